@@ -1,0 +1,35 @@
+# zpt-kit: two commands set everything up on a fresh machine.
+#   make reproduce   data, checkpoints, tables (PRESET=fast by default, PRESET=full for paper scale)
+#   make test        unit tests + every notebook under nbval
+#   make lab         JupyterLab on the notebooks
+PRESET ?= fast
+export ZPT_PRESET := $(PRESET)
+PY := .venv/bin/python
+STAMP := .venv/.installed
+
+.PHONY: reproduce test lab venv clean-data
+
+venv: $(STAMP)
+
+# The venv is rebuilt whenever the pins change. torch is pinned to the CPU wheel on disk.
+$(STAMP): requirements.txt pyproject.toml
+	test -x $(PY) || python3 -m venv .venv
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements.txt
+	$(PY) -m pip install -q --no-deps -e .
+	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
+	touch $(STAMP)
+
+reproduce: $(STAMP)
+	$(PY) -m data_gen.build all --preset $(PRESET)
+	$(PY) -m zptlib.reproduce --preset $(PRESET)
+
+test: $(STAMP)
+	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q --nbval-lax --nbval-cell-timeout=900 notebooks
+
+lab: $(STAMP)
+	.venv/bin/jupyter lab notebooks
+
+clean-data:
+	rm -rf data

@@ -1,0 +1,219 @@
+"""Build the kit's datasets into ``data/<preset>/<set>/``, each with a ``manifest.json``.
+
+Usage::
+
+    python -m data_gen.build humans --preset fast
+    python -m data_gen.build all --preset full
+
+A second run with the same arguments and unchanged generator code is a cache hit and returns in
+seconds: the manifest records the preset, seed, sizes and a hash of the generating source code;
+when all match and the listed files exist, nothing is rebuilt. ``--force`` rebuilds.
+
+Each set registers a builder ``fn(out_dir, preset_name, seed) -> dict`` in :data:`SETS`; the
+builder writes its files into ``out_dir`` and returns the counts to store in the manifest.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib.metadata
+import json
+import platform
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from zptlib import REPO_ROOT
+from zptlib.presets import PRESETS, as_dict, data_preset, preset_name
+
+DATA_ROOT = REPO_ROOT / "data"
+
+#: Base seed of each set; far apart so that no two sets share a random stream.
+SET_SEEDS = {
+    "humans": 0,
+    "motions": 500,
+    "stylized-train": 1000,
+    "stylized-test": 2000,
+    "clothed-test": 3000,
+    "eval-pairs": 4000,
+}
+
+# Source files whose content defines the data; editing any of them invalidates the cache.
+_SOURCE_GLOBS = ["data_gen/*.py", "zptlib/skeleton.py", "zptlib/sampling.py", "zptlib/pose.py",
+                 "zptlib/frame.py", "zptlib/character.py", "zptlib/lbs.py", "zptlib/presets.py"]  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SetSpec:
+    """A registered dataset: its builder and the sets it reads."""
+
+    build: Callable[[Path, str, int], dict]
+    needs: tuple[str, ...] = ()
+
+
+def _build_humans(out_dir: Path, preset: str, seed: int) -> dict:
+    from data_gen.humans import build_human_set
+
+    return build_human_set(out_dir, preset, seed)
+
+
+def _lazy(module: str, func: str) -> Callable[[Path, str, int], dict]:
+    """A builder that imports its module only when run (keeps ``--help`` fast)."""
+
+    def run(out_dir: Path, preset: str, seed: int) -> dict:
+        mod = importlib.import_module(module)
+        return getattr(mod, func)(out_dir, preset, seed)
+
+    return run
+
+
+#: Registered sets, in build order for ``all``.
+SETS: dict[str, SetSpec] = {
+    "humans": SetSpec(_build_humans),
+}
+
+
+def register(name: str, module: str, func: str, needs: tuple[str, ...] = ()) -> None:
+    """Register a set built by ``module.func(out_dir, preset, seed) -> counts``."""
+    if name not in SET_SEEDS:
+        raise ValueError(f"set {name!r} has no seed in SET_SEEDS")
+    SETS[name] = SetSpec(_lazy(module, func), needs)
+
+
+def source_hash() -> str:
+    """sha256 of the data-generating source code (first 16 hex digits)."""
+    h = hashlib.sha256()
+    for pattern in _SOURCE_GLOBS:
+        for p in sorted(REPO_ROOT.glob(pattern)):
+            h.update(p.name.encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def package_versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for pkg in ("numpy", "scipy", "torch", "anny", "libigl", "trimesh", "fast-simplification"):
+        try:
+            out[pkg] = importlib.metadata.version(pkg)
+        except importlib.metadata.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def set_dir(name: str, preset: str | None = None) -> Path:
+    """``data/<preset>/<set>``."""
+    return DATA_ROOT / preset_name(preset) / name
+
+
+def manifest_hash(manifest: dict) -> str:
+    """Content hash of a manifest, without its timing fields: what a checkpoint records."""
+    keep = {k: v for k, v in manifest.items() if k not in ("build_seconds", "built_at")}
+    return hashlib.sha256(json.dumps(keep, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def load_manifest(name: str, preset: str | None = None) -> dict:
+    """The manifest of a built set; a clear error if it was not built."""
+    path = set_dir(name, preset) / "manifest.json"
+    if not path.exists():
+        raise FileNotFoundError(
+            f"dataset {name!r} ({preset_name(preset)}) is not built: run "
+            f"`python -m data_gen.build {name} --preset {preset_name(preset)}`"
+        )
+    return json.loads(path.read_text())
+
+
+def _cache_hit(out_dir: Path, expect: dict) -> bool:
+    path = out_dir / "manifest.json"
+    if not path.exists():
+        return False
+    try:
+        m = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return False
+    if any(m.get(k) != v for k, v in expect.items()):
+        return False
+    return all((out_dir / f).exists() for f in m.get("files", []))
+
+
+def _dir_size(path: Path) -> int:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file() and p.name != "manifest.json")
+
+
+def build(name: str, preset: str | None = None, *, force: bool = False, quiet: bool = False) -> dict:
+    """Build one set (and the sets it needs) unless cached; returns its manifest."""
+    preset = preset_name(preset)
+    if name not in SETS:
+        raise ValueError(f"unknown set {name!r}; choose from {sorted(SETS)} or 'all'")
+    spec = SETS[name]
+    for dep in spec.needs:
+        build(dep, preset, force=False, quiet=quiet)
+    out_dir = set_dir(name, preset)
+    expect = {
+        "set": name,
+        "preset": preset,
+        "seed": SET_SEEDS[name],
+        "config": as_dict(data_preset(preset)),
+        "source_hash": source_hash(),
+    }
+    if not force and _cache_hit(out_dir, expect):
+        if not quiet:
+            print(f"[data] {name} ({preset}): cache hit, {out_dir.relative_to(REPO_ROOT)}")
+        return json.loads((out_dir / "manifest.json").read_text())
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    out_dir.mkdir(parents=True)
+    if not quiet:
+        print(f"[data] building {name} ({preset}) -> {out_dir.relative_to(REPO_ROOT)}")
+    t0 = time.time()
+    counts = spec.build(out_dir, preset, SET_SEEDS[name])
+    files = sorted(str(p.relative_to(out_dir)) for p in out_dir.rglob("*") if p.is_file())
+    manifest = dict(
+        expect,
+        counts=counts,
+        versions=package_versions(),
+        files=files,
+        disk_bytes=_dir_size(out_dir),
+        build_seconds=round(time.time() - t0, 1),
+        built_at=time.strftime("%Y-%m-%dT%H:%M:%S"),
+    )
+    (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    if not quiet:
+        print(f"[data] {name}: {manifest['disk_bytes'] / 1e6:.1f} MB in {manifest['build_seconds']} s")
+    return manifest
+
+
+def _register_all() -> None:
+    # Sets of later modules; imported lazily so a missing optional module never breaks `humans`.
+    optional = [
+        ("motions", "data_gen.motions", "build_motion_set", ()),
+        ("stylized-train", "data_gen.stylize", "build_stylized_train", ()),
+        ("stylized-test", "data_gen.stylize", "build_stylized_test", ()),
+        ("clothed-test", "data_gen.clothing", "build_clothed_test", ()),
+        ("eval-pairs", "data_gen.eval_pairs", "build_eval_pairs", ("motions", "stylized-test", "clothed-test")),
+    ]
+    for name, module, func, needs in optional:
+        if (REPO_ROOT / (module.replace(".", "/") + ".py")).exists():
+            register(name, module, func, needs)
+
+
+_register_all()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m data_gen.build", description=__doc__.split("\n")[0])
+    parser.add_argument("set", choices=sorted(SETS) + ["all"], help="dataset to build")
+    parser.add_argument("--preset", choices=PRESETS, default=None, help="fast (default, or $ZPT_PRESET) or full")
+    parser.add_argument("--force", action="store_true", help="rebuild even if cached")
+    args = parser.parse_args(argv)
+    names = list(SETS) if args.set == "all" else [args.set]
+    for n in names:
+        build(n, args.preset, force=args.force)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

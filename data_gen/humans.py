@@ -1,0 +1,144 @@
+"""Training humans: Anny phenotypes drawn at random (the paper's 40 SMPL humans).
+
+Phenotype ranges (Anny's parameters are in [0, 1]; documented here, used by ``sample_humans``):
+
+============  ============  ================================================================
+phenotype     range         why
+============  ============  ================================================================
+gender        [0, 1]        full range, male (0) to female (1)
+age           [0.6, 1.0]    adults only: Anny's age anchors are newborn -1/3, baby 0, child 1/3,
+                            young 2/3 (about 25 years), old 1; 0.6 is a late-teen / young adult
+muscle        [0.1, 0.9]    clear of the extremes, whose blendshapes exaggerate the surface
+weight        [0.1, 0.9]    idem
+height        [0.15, 0.55]  adult statures, about 1.45 m to 1.9 m (Anny's height 0.5 at age 2/3
+                            is already 1.84 m, 1.0 is 2.4 m)
+proportions   [0.2, 0.8]    idem
+============  ============  ================================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from data_gen.anny_body import anny_characters
+from zptlib.character import Character
+
+#: Documented phenotype ranges of the training humans (low, high).
+PHENOTYPE_RANGES: dict[str, tuple[float, float]] = {
+    "gender": (0.0, 1.0),
+    "age": (0.6, 1.0),
+    "muscle": (0.1, 0.9),
+    "weight": (0.1, 0.9),
+    "height": (0.15, 0.55),
+    "proportions": (0.2, 0.8),
+}
+
+
+def sample_phenotypes(n: int, seed: int) -> dict[str, np.ndarray]:
+    """Uniform phenotypes inside :data:`PHENOTYPE_RANGES`: name -> (n,) float64."""
+    rng = np.random.default_rng(seed)
+    return {k: rng.uniform(lo, hi, size=n) for k, (lo, hi) in PHENOTYPE_RANGES.items()}
+
+
+def sample_humans(n: int, seed: int) -> list[Character]:
+    """Draw ``n`` Anny humans in T-pose, canonical frame.
+
+    Parameters
+    ----------
+    n : number of humans.
+    seed : random seed; same seed, same humans.
+
+    Returns
+    -------
+    list of Characters with rest mesh, faces, 21-joint skinning weights and rest joints;
+    ``meta["phenotype"]`` holds the drawn values.
+    """
+    if n <= 0:
+        raise ValueError(f"n must be positive, got {n}")
+    ph = sample_phenotypes(n, seed)
+    chars = anny_characters(ph, names=[f"human-{seed}-{i:03d}" for i in range(n)])
+    for c in chars:
+        c.meta["seed"] = seed
+    return chars
+
+
+def build_human_set(out_dir, preset: str, seed: int) -> dict:
+    """Write the training humans of a preset (``python -m data_gen.build humans``).
+
+    Files
+    -----
+    ``characters/<name>.npz``: rest mesh, faces, weights, joints (:meth:`Character.save`).
+    ``samples.npz``: per human, ``surface_face (H, N)``, ``surface_bary (H, N, 3)``,
+    ``surface_part (H, N)``; ``occ_points (H, M, 3)``, ``occ_inside (H, M)``, ``occ_part (H, M)``
+    (part of the nearest vertex, for a part loss off the surface).
+    ``poses.npz``: ``poses (H, P, J, 3)`` axis-angle training poses. Posed meshes are not stored:
+    a loader poses a rest mesh by LBS on the fly (0.2 ms per pose), which keeps the full set at
+    tens of MB instead of the ~330 GB that 200,000 posed meshes would take.
+    """
+    from pathlib import Path
+
+    from scipy.spatial import cKDTree
+    from tqdm.auto import tqdm
+
+    from zptlib.pose import sample_poses
+    from zptlib.presets import data_preset
+    from zptlib.sampling import occupancy, sample_occupancy_queries, sample_surface
+
+    cfg = data_preset(preset)
+    out_dir = Path(out_dir)
+    (out_dir / "characters").mkdir(parents=True, exist_ok=True)
+    humans = sample_humans(cfg.n_humans, seed)
+    rng = np.random.default_rng(seed + 1)
+    keys = ["surface_face", "surface_bary", "surface_part", "occ_points", "occ_inside", "occ_part"]
+    cols: dict[str, list] = {k: [] for k in keys}
+    poses = []
+    for h in tqdm(humans, desc="humans", leave=False):
+        h.save(out_dir / "characters" / f"{h.name}.npz")
+        labels = h.part_labels()
+        surf = sample_surface(h.vertices, h.faces, cfg.n_surface, seed=int(rng.integers(2**31)))
+        q = sample_occupancy_queries(h.vertices, h.faces, cfg.n_occupancy, seed=int(rng.integers(2**31)))
+        cols["surface_face"].append(surf.face.astype(np.int32))
+        cols["surface_bary"].append(surf.bary)
+        cols["surface_part"].append(surf.labels(labels, h.faces).astype(np.int8))
+        cols["occ_points"].append(q)
+        cols["occ_inside"].append(occupancy(h.vertices, h.faces, q))
+        cols["occ_part"].append(labels[cKDTree(h.vertices).query(q)[1]].astype(np.int8))
+        poses.append(sample_poses(cfg.poses_per_human, seed=int(rng.integers(2**31))))
+    np.savez_compressed(out_dir / "samples.npz", names=np.array([h.name for h in humans]),
+                        **{k: np.stack(v) for k, v in cols.items()})  # fmt: skip
+    np.savez_compressed(out_dir / "poses.npz", poses=np.stack(poses))
+    return {
+        "humans": len(humans),
+        "poses_per_human": cfg.poses_per_human,
+        "pairs": len(humans) * cfg.poses_per_human,
+        "surface_samples": cfg.n_surface,
+        "occupancy_points": cfg.n_occupancy,
+        "vertices": int(humans[0].num_vertices),
+        "faces": int(len(humans[0].faces)),
+    }
+
+
+@dataclass
+class HumanSet:
+    """A loaded human training set (see :func:`build_human_set` for the arrays)."""
+
+    characters: list[Character]
+    samples: dict[str, np.ndarray]
+    poses: np.ndarray
+    manifest: dict
+
+
+def load_human_set(preset: str | None = None) -> HumanSet:
+    """Load the built human set of a preset (build it first with ``python -m data_gen.build humans``)."""
+    from data_gen.build import load_manifest, set_dir
+
+    manifest = load_manifest("humans", preset)
+    d = set_dir("humans", preset)
+    with np.load(d / "samples.npz") as z:
+        samples = {k: z[k] for k in z.files}
+    chars = [Character.load(d / "characters" / f"{n}.npz") for n in samples["names"]]
+    with np.load(d / "poses.npz") as z:
+        poses = z["poses"]
+    return HumanSet(chars, samples, poses, manifest)
