@@ -67,47 +67,24 @@ def sample_humans(n: int, seed: int) -> list[Character]:
 def build_human_set(out_dir, preset: str, seed: int) -> dict:
     """Write the training humans of a preset (``python -m data_gen.build humans``).
 
-    Files
-    -----
-    ``characters/<name>.npz``: rest mesh, faces, weights, joints (:meth:`Character.save`).
-    ``samples.npz``: per human, ``surface_face (H, N)``, ``surface_bary (H, N, 3)``,
-    ``surface_part (H, N)``; ``occ_points (H, M, 3)``, ``occ_inside (H, M)``, ``occ_part (H, M)``
-    (part of the nearest vertex, for a part loss off the surface).
-    ``poses.npz``: ``poses (H, P, J, 3)`` axis-angle training poses. Posed meshes are not stored:
-    a loader poses a rest mesh by LBS on the fly (0.2 ms per pose), which keeps the full set at
-    tens of MB instead of the ~330 GB that 200,000 posed meshes would take.
+    Files: the :mod:`data_gen.charset` layout (``characters/*.npz``, ``samples.npz``) plus
+    ``poses.npz`` with ``poses (H, P, J, 3)`` axis-angle training poses. Posed meshes are not
+    stored: a loader poses a rest mesh by LBS on the fly (well under a millisecond per pose),
+    which keeps the full set at tens of MB instead of the ~330 GB that 200,000 posed meshes of
+    13,718 float32 vertices and their samples would take.
     """
     from pathlib import Path
 
-    from scipy.spatial import cKDTree
-    from tqdm.auto import tqdm
-
+    from data_gen.charset import save_character_set
     from zptlib.pose import sample_poses
     from zptlib.presets import data_preset
-    from zptlib.sampling import occupancy, sample_occupancy_queries, sample_surface
 
     cfg = data_preset(preset)
     out_dir = Path(out_dir)
-    (out_dir / "characters").mkdir(parents=True, exist_ok=True)
     humans = sample_humans(cfg.n_humans, seed)
-    rng = np.random.default_rng(seed + 1)
-    keys = ["surface_face", "surface_bary", "surface_part", "occ_points", "occ_inside", "occ_part"]
-    cols: dict[str, list] = {k: [] for k in keys}
-    poses = []
-    for h in tqdm(humans, desc="humans", leave=False):
-        h.save(out_dir / "characters" / f"{h.name}.npz")
-        labels = h.part_labels()
-        surf = sample_surface(h.vertices, h.faces, cfg.n_surface, seed=int(rng.integers(2**31)))
-        q = sample_occupancy_queries(h.vertices, h.faces, cfg.n_occupancy, seed=int(rng.integers(2**31)))
-        cols["surface_face"].append(surf.face.astype(np.int32))
-        cols["surface_bary"].append(surf.bary)
-        cols["surface_part"].append(surf.labels(labels, h.faces).astype(np.int8))
-        cols["occ_points"].append(q)
-        cols["occ_inside"].append(occupancy(h.vertices, h.faces, q))
-        cols["occ_part"].append(labels[cKDTree(h.vertices).query(q)[1]].astype(np.int8))
-        poses.append(sample_poses(cfg.poses_per_human, seed=int(rng.integers(2**31))))
-    np.savez_compressed(out_dir / "samples.npz", names=np.array([h.name for h in humans]),
-                        **{k: np.stack(v) for k, v in cols.items()})  # fmt: skip
+    save_character_set(out_dir, humans, cfg.n_surface, cfg.n_occupancy, seed + 1, desc="humans")
+    # One pose stream per human, seeded apart from the sample stream.
+    poses = [sample_poses(cfg.poses_per_human, seed=seed * 100003 + 7919 * (i + 1)) for i in range(len(humans))]
     np.savez_compressed(out_dir / "poses.npz", poses=np.stack(poses))
     return {
         "humans": len(humans),
@@ -122,7 +99,7 @@ def build_human_set(out_dir, preset: str, seed: int) -> dict:
 
 @dataclass
 class HumanSet:
-    """A loaded human training set (see :func:`build_human_set` for the arrays)."""
+    """A loaded human training set (see :func:`build_human_set` and :mod:`data_gen.charset`)."""
 
     characters: list[Character]
     samples: dict[str, np.ndarray]
@@ -131,14 +108,11 @@ class HumanSet:
 
 
 def load_human_set(preset: str | None = None) -> HumanSet:
-    """Load the built human set of a preset (build it first with ``python -m data_gen.build humans``)."""
-    from data_gen.build import load_manifest, set_dir
+    """Load the built human set of a preset (build it with ``python -m data_gen.build humans``)."""
+    from data_gen.build import set_dir
+    from data_gen.charset import load_character_set
 
-    manifest = load_manifest("humans", preset)
-    d = set_dir("humans", preset)
-    with np.load(d / "samples.npz") as z:
-        samples = {k: z[k] for k in z.files}
-    chars = [Character.load(d / "characters" / f"{n}.npz") for n in samples["names"]]
-    with np.load(d / "poses.npz") as z:
+    chars, samples, manifest = load_character_set("humans", preset)
+    with np.load(set_dir("humans", preset) / "poses.npz") as z:
         poses = z["poses"]
     return HumanSet(chars, samples, poses, manifest)

@@ -1,0 +1,84 @@
+"""Writing and reading a set of characters with their training samples (one layout for all sets).
+
+Layout of a set directory::
+
+    characters/<name>.npz   one Character each (rest mesh, faces, weights, joints, meta)
+    samples.npz             names (C,); surface_face (C, N), surface_bary (C, N, 3), surface_part (C, N);
+                            occ_points (C, M, 3), occ_inside (C, M), occ_part (C, M)
+
+``surface_part`` / ``occ_part`` come from each character's own rig (argmax skinning weight through
+the parts table; ``occ_part`` is the part of the nearest vertex): training uses them only for
+humans, evaluation uses them as ground truth on the test sets.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from zptlib.character import Character
+from zptlib.sampling import occupancy, sample_occupancy_queries, sample_surface
+
+SAMPLE_KEYS = ("surface_face", "surface_bary", "surface_part", "occ_points", "occ_inside", "occ_part")
+
+
+def character_samples(character: Character, n_surface: int, n_occupancy: int, seed: int) -> dict[str, np.ndarray]:
+    """Surface samples and labelled occupancy queries of one character (keys: :data:`SAMPLE_KEYS`)."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    labels = character.part_labels()
+    v, f = character.vertices, character.faces
+    surf = sample_surface(v, f, n_surface, seed=int(rng.integers(2**31)))
+    q = sample_occupancy_queries(v, f, n_occupancy, seed=int(rng.integers(2**31)))
+    return {
+        "surface_face": surf.face.astype(np.int32),
+        "surface_bary": surf.bary,
+        "surface_part": surf.labels(labels, f).astype(np.int8),
+        "occ_points": q,
+        "occ_inside": occupancy(v, f, q),
+        "occ_part": labels[cKDTree(v).query(q)[1]].astype(np.int8),
+    }
+
+
+def save_character_set(out_dir: Path, characters: list[Character], n_surface: int, n_occupancy: int,
+                       seed: int, desc: str = "characters") -> None:  # fmt: skip
+    """Write ``characters/*.npz`` and ``samples.npz`` for a list of characters."""
+    from tqdm.auto import tqdm
+
+    out_dir = Path(out_dir)
+    (out_dir / "characters").mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    cols: dict[str, list] = {k: [] for k in SAMPLE_KEYS}
+    for c in tqdm(characters, desc=desc, leave=False):
+        c.save(out_dir / "characters" / f"{c.name}.npz")
+        s = character_samples(c, n_surface, n_occupancy, seed=int(rng.integers(2**31)))
+        for k in SAMPLE_KEYS:
+            cols[k].append(s[k])
+    np.savez_compressed(out_dir / "samples.npz", names=np.array([c.name for c in characters]),
+                        **{k: np.stack(v) for k, v in cols.items()})  # fmt: skip
+
+
+def load_character_set(name: str, preset: str | None = None, *, samples: bool = True):
+    """Load a built set: ``(characters, samples dict or None, manifest)``.
+
+    Parameters
+    ----------
+    name : set name, e.g. ``"humans"``, ``"stylized-test"``.
+    preset : ``"fast"`` or ``"full"`` (default: the preset in force).
+    samples : also load ``samples.npz``.
+    """
+    from data_gen.build import load_manifest, set_dir
+
+    manifest = load_manifest(name, preset)
+    d = set_dir(name, preset)
+    smp = None
+    if samples and (d / "samples.npz").exists():
+        with np.load(d / "samples.npz") as z:
+            smp = {k: z[k] for k in z.files}
+        names = [str(n) for n in smp["names"]]
+    else:
+        names = sorted(p.stem for p in (d / "characters").glob("*.npz"))
+    chars = [Character.load(d / "characters" / f"{n}.npz") for n in names]
+    return chars, smp, manifest
