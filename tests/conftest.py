@@ -1,0 +1,23 @@
+"""Shared fixtures: Anny bodies are built once per test session."""
+
+import os
+
+import pytest
+
+os.environ.setdefault("WARP_LOG_LEVEL", "error")
+
+
+@pytest.fixture(scope="session")
+def avatar():
+    """The fixed average human (source avatar), canonical frame, T-pose."""
+    from data_gen.anny_body import average_human
+
+    return average_human()
+
+
+@pytest.fixture(scope="session")
+def humans():
+    """Three sampled training humans."""
+    from data_gen.humans import sample_humans
+
+    return sample_humans(3, seed=123)

@@ -1,0 +1,42 @@
+import json
+import time
+
+import numpy as np
+
+from data_gen import build
+from data_gen.humans import load_human_set
+from zptlib.pose import within_limits
+from zptlib.presets import data_preset
+
+
+def test_humans_fast_build_manifest_and_cache_hit():
+    m = build.build("humans", "fast", quiet=True)
+    t = time.time()
+    again = build.build("humans", "fast", quiet=True)
+    assert time.time() - t < 5.0  # a cache hit takes seconds
+    assert again == m
+    cfg = data_preset("fast")
+    assert m["counts"]["humans"] == cfg.n_humans and m["seed"] == build.SET_SEEDS["humans"]
+    assert m["versions"]["anny"] and m["disk_bytes"] > 0
+    d = build.set_dir("humans", "fast")
+    assert json.loads((d / "manifest.json").read_text())["source_hash"] == build.source_hash()
+
+
+def test_loaded_set_is_consistent():
+    hs = load_human_set("fast")
+    cfg = data_preset("fast")
+    assert len(hs.characters) == cfg.n_humans
+    assert hs.poses.shape == (cfg.n_humans, cfg.poses_per_human, 21, 3)
+    assert within_limits(hs.poses.reshape(-1, 21, 3)).all()
+    s = hs.samples
+    assert s["occ_points"].shape == (cfg.n_humans, cfg.n_occupancy, 3)
+    assert 0.05 < s["occ_inside"].mean() < 0.6
+    assert s["surface_part"].min() >= 0 and s["surface_part"].max() < 17
+    # every human has its own poses
+    assert not np.allclose(hs.poses[0], hs.poses[1])
+
+
+def test_manifest_hash_ignores_timing():
+    m = build.load_manifest("humans", "fast")
+    m2 = dict(m, build_seconds=123.0, built_at="never")
+    assert build.manifest_hash(m) == build.manifest_hash(m2)
