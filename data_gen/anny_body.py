@@ -37,14 +37,16 @@ def anny_model(local_changes: bool = False):
     # Anny imports NVIDIA warp, which prints a banner about the missing CUDA driver; keep it
     # out of notebooks and logs.
     os.environ.setdefault("WARP_LOG_LEVEL", "error")
-    with contextlib.redirect_stdout(io.StringIO()):
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         import anny
 
         if local_changes:
             model = anny.Anny(local_changes="all", extrapolate_phenotypes=True)
         else:
             model = anny.Anny()
-    model.eval()
+        model.eval()
+        with torch.no_grad():
+            model()  # the first forward loads warp's skinning kernel, which prints a line too
     return model
 
 
