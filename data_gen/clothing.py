@@ -1,0 +1,672 @@
+"""Clothed test humans: Anny bodies wearing procedural garments (the paper's 16 MGN humans).
+
+A garment is built in two ways, both in the rest (T-) pose:
+
+* **offset shell** (shirt, jacket, trousers, the waistband of a skirt, the bodice of a dress or
+  long coat): a region of the body surface chosen by part labels and heights, subdivided once,
+  pushed outward along smoothed normals by the garment's thickness plus the thickness of the
+  garments already under it, with procedural wrinkles, relaxed by a few Laplacian steps and kept
+  at least half its thickness outside the body (signed distance);
+* **hanging tube** (the lower part of a skirt, dress or long coat): a surface of revolution about
+  a vertical axis, grown ring by ring from the lower boundary loop of the offset part down to the
+  hem. Each ring encloses the convex hull of everything already dressed at its height (legs,
+  trousers) plus a clearance and widens by ``flare`` per metre of drop, so the skirt bridges the
+  gap between the legs instead of wrapping each leg. Vertical folds grow towards the hem.
+
+Skinning: body vertices keep their weights; garment vertices take the inverse-distance weighted
+weights of their ``k`` nearest body vertices, then Laplacian-smoothed over the garment mesh so
+neighbouring garment vertices move alike (no tearing between the legs). Body faces hidden under a
+tight shell (more than two rings inside its region) are removed, as a scanned clothed human has
+no skin under its clothes. The result is one :class:`~zptlib.character.Character`: several mesh
+components, not watertight (occupancy is by winding numbers), fewer than ~25k vertices.
+
+Garment kinds and parameter ranges drawn by :func:`sample_outfit` (lengths in metres; ``length``
+and ``sleeve`` are fractions whose meaning depends on the kind, see :class:`GarmentSpec`):
+
+==============  =========  ==============  ===========  ============  =============  ==========
+kind            slot       thickness (m)   length       sleeve        flare          wrinkle (m)
+==============  =========  ==============  ===========  ============  =============  ==========
+shirt           top        0.006 - 0.015   0.5 - 1.0    0.15 - 1.0    --             0 - 0.006
+jacket          top        0.015 - 0.030   0.7 - 1.0    0.85 - 1.0    --             0 - 0.008
+trousers        bottom     0.005 - 0.012   0.8 - 1.0    --            --             0 - 0.005
+baggy-trousers  bottom     0.015 - 0.030   0.9 - 1.0    --            0.01 - 0.04    0.004 - 0.012
+skirt           bottom     0.006 - 0.012   0.3 - 0.8    --            0.10 - 0.45    0.005 - 0.020
+dress           full       0.006 - 0.012   0.3 - 0.9    0.0 - 0.4     0.10 - 0.40    0.005 - 0.020
+long-coat       full       0.015 - 0.030   0.55 - 0.85  0.9 - 1.0     0.05 - 0.25    0.004 - 0.015
+==============  =========  ==============  ===========  ============  =============  ==========
+
+Outfits (one family per character): shirt or jacket over trousers / baggy trousers / a skirt; a
+dress; a long coat over trousers or baggy trousers. Body phenotypes use the documented ranges of
+:data:`data_gen.humans.PHENOTYPE_RANGES` from their own seed stream (a ``SeedSequence`` keyed by
+the set seed and a tag), disjoint from the training humans'.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import ConvexHull, cKDTree
+
+from zptlib import skeleton
+from zptlib.character import Character
+
+#: Garment kinds and the slot each fills.
+GARMENT_SLOTS: dict[str, str] = {
+    "shirt": "top",
+    "jacket": "top",
+    "trousers": "bottom",
+    "baggy-trousers": "bottom",
+    "skirt": "bottom",
+    "dress": "full",
+    "long-coat": "full",
+}
+GARMENT_KINDS: tuple[str, ...] = tuple(GARMENT_SLOTS)
+
+#: Sampling ranges (low, high) per kind and parameter; see the module table.
+GARMENT_RANGES: dict[str, dict[str, tuple[float, float]]] = {
+    "shirt": dict(thickness=(0.006, 0.015), length=(0.5, 1.0), sleeve=(0.15, 1.0), flare=(0, 0), wrinkle=(0, 0.006)),
+    "jacket": dict(thickness=(0.015, 0.030), length=(0.7, 1.0), sleeve=(0.85, 1.0), flare=(0, 0), wrinkle=(0, 0.008)),
+    "trousers": dict(thickness=(0.005, 0.012), length=(0.8, 1.0), sleeve=(0, 0), flare=(0, 0), wrinkle=(0, 0.005)),
+    "baggy-trousers": dict(thickness=(0.015, 0.030), length=(0.9, 1.0), sleeve=(0, 0), flare=(0.01, 0.04),
+                           wrinkle=(0.004, 0.012)),
+    "skirt": dict(thickness=(0.006, 0.012), length=(0.3, 0.8), sleeve=(0, 0), flare=(0.10, 0.45), wrinkle=(0.005, 0.020)),
+    "dress": dict(thickness=(0.006, 0.012), length=(0.3, 0.9), sleeve=(0.0, 0.4), flare=(0.10, 0.40), wrinkle=(0.005, 0.020)),
+    "long-coat": dict(thickness=(0.015, 0.030), length=(0.55, 0.85), sleeve=(0.9, 1.0), flare=(0.05, 0.25),
+                      wrinkle=(0.004, 0.015)),
+}  # fmt: skip
+
+#: Outfit families drawn by :func:`sample_outfit`: lists of (kind choices) from inner to outer.
+OUTFIT_FAMILIES: dict[str, tuple[tuple[str, ...], ...]] = {
+    "top+trousers": (("trousers",), ("shirt", "jacket")),
+    "top+baggy": (("baggy-trousers",), ("shirt", "jacket")),
+    "top+skirt": (("shirt",), ("skirt",)),
+    "dress": (("dress",),),
+    "long-coat": (("trousers", "baggy-trousers"), ("long-coat",)),
+}
+
+# Build order, inner to outer: a shirt is tucked into a skirt, a jacket or coat goes over all.
+_LAYER = {"trousers": 0, "baggy-trousers": 0, "shirt": 1, "skirt": 2, "jacket": 3, "dress": 4, "long-coat": 4}
+_TUBE_KINDS = ("skirt", "dress", "long-coat")
+
+
+@dataclass(frozen=True)
+class GarmentSpec:
+    """Parameters of one procedural garment (sampling ranges in :data:`GARMENT_RANGES`).
+
+    Attributes
+    ----------
+    kind : one of :data:`GARMENT_KINDS`.
+    thickness : offset of the shell from what it covers, metres, in (0, 0.08]; for skirts,
+        dresses and coats it is also the clearance of the hanging part around the legs.
+    length : fraction in [0, 1]. Tops: hem from the waist (0) down to the hip joints (1).
+        Trousers: leg from the crotch (0) down to the ankle (1). Skirt, dress, long coat: hem from
+        the hips (0) down to just above the ankle (1).
+    sleeve : fraction in [0, 1] of the arm covered, from the shoulder (0, sleeveless) to the
+        wrist (1); tops, dresses and coats only.
+    flare : skirts, dresses, coats: widening of the hanging part, metres of radius per metre of
+        drop, in [0, 1]. Baggy trousers: extra looseness at the ankle, metres, in [0, 0.08].
+    wrinkle : amplitude of the procedural wrinkles (offset shells) and folds (hanging parts),
+        metres, in [0, 0.05].
+    wavelength : wrinkle wavelength, metres, in [0.02, 0.5].
+    """
+
+    kind: str
+    thickness: float
+    length: float = 1.0
+    sleeve: float = 0.0
+    flare: float = 0.0
+    wrinkle: float = 0.0
+    wavelength: float = 0.08
+
+    def __post_init__(self):
+        if self.kind not in GARMENT_SLOTS:
+            raise ValueError(f"unknown garment kind {self.kind!r}; choose one of {GARMENT_KINDS}")
+        checks = {
+            "thickness": (self.thickness, 1e-4, 0.08),
+            "length": (self.length, 0.0, 1.0),
+            "sleeve": (self.sleeve, 0.0, 1.0),
+            "flare": (self.flare, 0.0, 1.0 if self.kind in _TUBE_KINDS else 0.08),
+            "wrinkle": (self.wrinkle, 0.0, 0.05),
+            "wavelength": (self.wavelength, 0.02, 0.5),
+        }
+        for name, (val, lo, hi) in checks.items():
+            if not (np.isfinite(val) and lo <= val <= hi):
+                raise ValueError(f"garment {self.kind!r}: {name} = {val} outside [{lo}, {hi}]")
+
+    @property
+    def slot(self) -> str:
+        """``"top"``, ``"bottom"`` or ``"full"``."""
+        return GARMENT_SLOTS[self.kind]
+
+
+def sample_garment(kind: str, rng: np.random.Generator) -> GarmentSpec:
+    """One garment of a given kind with parameters uniform in :data:`GARMENT_RANGES`."""
+    if kind not in GARMENT_RANGES:
+        raise ValueError(f"unknown garment kind {kind!r}; choose one of {GARMENT_KINDS}")
+    r = GARMENT_RANGES[kind]
+    vals = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in r.items()}
+    return GarmentSpec(kind=kind, wavelength=float(rng.uniform(0.05, 0.12)), **vals)
+
+
+def sample_outfit(seed: int, family: str | None = None) -> list[GarmentSpec]:
+    """Draw an outfit: a top and a bottom, or a dress, or a long coat over trousers.
+
+    Parameters
+    ----------
+    seed : random seed; same seed, same outfit.
+    family : one of :data:`OUTFIT_FAMILIES` (default: drawn with the seed).
+
+    Returns
+    -------
+    list of GarmentSpec, inner layer first.
+    """
+    if family is not None and family not in OUTFIT_FAMILIES:
+        raise ValueError(f"unknown outfit family {family!r}; choose one of {tuple(OUTFIT_FAMILIES)}")
+    rng = np.random.default_rng(seed)
+    fams = tuple(OUTFIT_FAMILIES)
+    fam = family or fams[int(rng.integers(len(fams)))]
+    return [sample_garment(str(rng.choice(choices)), rng) for choices in OUTFIT_FAMILIES[fam]]
+
+
+# ---------------------------------------------------------------------------------------------
+# Mesh helpers
+# ---------------------------------------------------------------------------------------------
+
+
+def _adjacency(faces: np.ndarray, n: int) -> sp.csr_matrix:
+    """Symmetric (n, n) 0/1 vertex adjacency of a triangle mesh."""
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    A = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    A = ((A + A.T) > 0).astype(np.float64)
+    return A.tocsr()
+
+
+def _smooth(x: np.ndarray, A: sp.csr_matrix, iters: int, lam: float = 0.5, fixed: np.ndarray | None = None):
+    """Uniform Laplacian smoothing ``x <- (1 - lam) x + lam mean_nbr(x)``; ``fixed`` rows stay."""
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    inv = 1.0 / np.maximum(deg, 1)
+    x = x.copy()
+    for _ in range(iters):
+        avg = (A @ x) * inv[:, None]
+        new = (1 - lam) * x + lam * avg
+        if fixed is not None:
+            new[fixed] = x[fixed]
+        x = new
+    return x
+
+
+def _vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    n = np.zeros_like(v)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # area-weighted
+    for k in range(3):
+        np.add.at(n, f[:, k], fn)
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+
+
+def _unique_edges(f: np.ndarray) -> np.ndarray:
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    return np.unique(e, axis=0)
+
+
+def _subdivide(f: np.ndarray, n: int) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Midpoint subdivision (each triangle into four): interpolation matrix ``S (n', n)`` and faces."""
+    e = _unique_edges(f)
+    key = {(int(a), int(b)): n + i for i, (a, b) in enumerate(e)}
+
+    def mid(a, b):
+        return np.array([key[(min(x, y), max(x, y))] for x, y in zip(a, b)])
+
+    m01, m12, m20 = mid(f[:, 0], f[:, 1]), mid(f[:, 1], f[:, 2]), mid(f[:, 2], f[:, 0])
+    nf = np.concatenate([
+        np.stack([f[:, 0], m01, m20], 1), np.stack([m01, f[:, 1], m12], 1),
+        np.stack([m20, m12, f[:, 2]], 1), np.stack([m01, m12, m20], 1),
+    ])  # fmt: skip
+    rows = np.concatenate([np.arange(n), np.repeat(np.arange(n, n + len(e)), 2)])
+    cols = np.concatenate([np.arange(n), e.ravel()])
+    vals = np.concatenate([np.ones(n), np.full(2 * len(e), 0.5)])
+    S = sp.csr_matrix((vals, (rows, cols)), shape=(n + len(e), n))
+    return S, nf
+
+
+def _boundary_loops(f: np.ndarray) -> list[np.ndarray]:
+    import igl
+
+    return [np.asarray(loop, dtype=np.int64) for loop in igl.boundary_loop_all(np.ascontiguousarray(f))]
+
+
+def _largest_component(f: np.ndarray) -> np.ndarray:
+    """Faces of the largest edge-connected component."""
+    import igl
+
+    _, comp = igl.facet_components(np.ascontiguousarray(f))
+    return f[comp == np.bincount(comp).argmax()]
+
+
+def _noise(p: np.ndarray, rng: np.random.Generator, wavelength: float, n_waves: int = 10) -> np.ndarray:
+    """Smooth random field in about [-1, 1] at points ``p (N, 3)``: a sum of plane waves."""
+    d = rng.normal(size=(n_waves, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    k = 2 * np.pi / wavelength * rng.uniform(0.7, 1.4, size=n_waves)
+    phase = rng.uniform(0, 2 * np.pi, size=n_waves)
+    s = np.sin(p @ (d * k[:, None]).T + phase).sum(axis=1)
+    return np.clip(s / np.sqrt(n_waves / 2), -1.5, 1.5) / 1.5
+
+
+# ---------------------------------------------------------------------------------------------
+# Body landmarks and context
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Body:
+    """The body being dressed, with what every garment needs."""
+
+    char: Character
+    A: sp.csr_matrix  # vertex adjacency
+    normals: np.ndarray  # (V, 3) smoothed outward normals
+    labels: np.ndarray  # (V,) part labels
+    tree: cKDTree
+    y_waist: float
+    y_hip: float
+    y_crotch: float
+    y_ankle: float
+    cover: np.ndarray  # (V,) thickness of the garments already on each body vertex
+    hidden: np.ndarray  # (V,) bool, body vertices hidden under a tight shell
+
+
+def _body_context(body: Character) -> _Body:
+    v, f = body.vertices.astype(np.float64), body.faces
+    A = _adjacency(f, len(v))
+    # Smoothed normals: shells follow the broad shape, not every crease of the skin.
+    nrm = _smooth(_vertex_normals(v, f), A, iters=8)
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+    labels = body.part_labels()
+    J = {n: body.joints[i] for i, n in enumerate(skeleton.JOINT_NAMES)}
+    y_hip = float((J["upperleg.L"][1] + J["upperleg.R"][1]) / 2)
+    y_waist = float(J["spine_lower"][1]) + 0.02
+    y_ankle = float((J["foot.L"][1] + J["foot.R"][1]) / 2)
+    # Crotch: the highest point between the legs, i.e. the lowest body point near the midplane
+    # in the pelvis / thigh parts.
+    P = skeleton.PART_NAMES
+    legs = np.isin(labels, [P.index(n) for n in ("pelvis", "thigh.L", "thigh.R")])
+    mid = legs & (np.abs(v[:, 0]) < 0.015)
+    y_crotch = float(v[mid, 1].min()) if mid.any() else y_hip - 0.08
+    return _Body(body, A, nrm, labels, cKDTree(v), y_waist, y_hip, y_crotch, y_ankle,
+                 np.zeros(len(v)), np.zeros(len(v), dtype=bool))  # fmt: skip
+
+
+def _parts(*names: str) -> list[int]:
+    return [skeleton.PART_NAMES.index(n) for n in names]
+
+
+def _arm_fraction(body: _Body) -> np.ndarray:
+    """(V,) position along the arm from the upper-arm joint (0) to the wrist (1); -inf off the arms."""
+    j = body.char.joints
+    x = body.char.vertices[:, 0].astype(np.float64)
+    ua = abs(float(j[skeleton.joint_index("upperarm.L")][0]))
+    wr = abs(float(j[skeleton.joint_index("wrist.L")][0]))
+    t = (np.abs(x) - ua) / (wr - ua)
+    arm = np.isin(body.labels, _parts("upperarm.L", "upperarm.R", "forearm.L", "forearm.R", "hand.L", "hand.R"))
+    return np.where(arm, t, -np.inf)
+
+
+def _region(body: _Body, spec: GarmentSpec, part: str) -> np.ndarray:
+    """(V,) bool body vertices covered by the offset part of a garment."""
+    y = body.char.vertices[:, 1]
+    lab = body.labels
+    if part == "top":
+        torso = np.isin(lab, _parts("chest", "abdomen", "pelvis"))
+        t = _arm_fraction(body)
+        # Sleeves end at ``sleeve`` of the way to the wrist; a sleeveless top keeps the shoulder cap.
+        arms = np.isfinite(t) & (t <= max(spec.sleeve, 0.02)) & ~np.isin(lab, _parts("hand.L", "hand.R"))
+        if spec.kind in ("dress", "long-coat"):
+            y_hem = body.y_hip
+        else:
+            y_hem = body.y_waist - spec.length * (body.y_waist - body.y_hip)
+        return (torso | arms) & (y >= y_hem)
+    if part == "trousers":
+        y_end = body.y_crotch - spec.length * (body.y_crotch - (body.y_ankle + 0.03))
+        legs = np.isin(lab, _parts("abdomen", "pelvis", "thigh.L", "thigh.R", "shin.L", "shin.R"))
+        return legs & (y <= body.y_waist - 0.02) & (y >= y_end)
+    if part == "band":  # waistband of a skirt
+        return np.isin(lab, _parts("abdomen", "pelvis")) & (y <= body.y_waist) & (y >= body.y_hip)
+    raise ValueError(part)
+
+
+# ---------------------------------------------------------------------------------------------
+# Garment pieces
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Piece:
+    vertices: np.ndarray  # (n, 3) float64
+    faces: np.ndarray  # (m, 3) int64
+    smooth_iters: int  # weight smoothing iterations
+
+
+def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.random.Generator) -> _Piece:
+    """A subdivided shell over the body vertices in ``mask``, offset outward (see module doc)."""
+    import igl
+
+    bv = body.char.vertices.astype(np.float64)
+    bf = body.char.faces
+    fm = bf[mask[bf].all(axis=1)]
+    if len(fm) < 20:
+        raise ValueError(f"garment {spec.kind!r}: its region on this body is empty")
+    fm = _largest_component(fm)
+    src = np.unique(fm)
+    local = np.full(len(bv), -1)
+    local[src] = np.arange(len(src))
+    f0 = local[fm]
+    S, f1 = _subdivide(f0, len(src))
+    P = S @ bv[src]
+    N = S @ body.normals[src]
+    N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
+    cover = S @ body.cover[src]
+
+    # Thickness: own ease (baggy trousers loosen towards the ankle) plus wrinkles.
+    t = np.full(len(P), spec.thickness)
+    if spec.kind == "baggy-trousers":
+        drop = np.clip((body.y_crotch - P[:, 1]) / max(body.y_crotch - body.y_ankle, 1e-3), 0, 1)
+        t = t + spec.flare * drop
+    wr = spec.wrinkle * _noise(P, rng, spec.wavelength)
+    off = cover + t + wr
+    X = P + off[:, None] * N
+
+    # Relax the shell (not its hems) so the offset of concave spots does not crease it.
+    A1 = _adjacency(f1, len(P))
+    bnd = np.zeros(len(P), dtype=bool)
+    for loop in _boundary_loops(f1):
+        bnd[loop] = True
+    X = _smooth(X, A1, iters=4, lam=0.5, fixed=bnd)
+
+    # Keep every shell vertex outside the body by at least what it covers plus half its ease.
+    need = cover + 0.5 * t
+    for _ in range(2):
+        s, _, C, _ = igl.signed_distance(X, bv, bf, sign_type=igl.SIGNED_DISTANCE_TYPE_FAST_WINDING_NUMBER)
+        low = s < need
+        if not low.any():
+            break
+        d = X[low] - C[low]
+        dn = np.linalg.norm(d, axis=1, keepdims=True)
+        dirn = np.where(dn > 1e-6, d / np.maximum(dn, 1e-12) * np.sign(s[low])[:, None], N[low])
+        X[low] = C[low] + dirn * need[low, None]
+    if spec.kind in ("trousers", "baggy-trousers"):
+        # Trouser legs keep to their side of the midplane (loose legs would cross otherwise).
+        legs = np.isin(body.labels[src], _parts("thigh.L", "thigh.R", "shin.L", "shin.R"))
+        side = np.sign(S @ bv[src, 0])
+        leg1 = (S @ legs.astype(float)) > 0.99
+        X[leg1, 0] = side[leg1] * np.maximum(np.abs(X[leg1, 0]), 0.004)
+
+    # Bookkeeping for the outer layers: what this shell covers, and the skin it hides.
+    covered = np.zeros(len(bv))
+    covered[src] = off[: len(src)] + spec.wrinkle
+    grown = np.maximum(covered, (body.A @ sp.diags(covered)).max(axis=1).toarray().ravel())
+    body.cover = np.maximum(body.cover, grown)
+    inner = np.zeros(len(bv), dtype=bool)
+    inner[src] = True
+    for _ in range(2):  # erode by two rings: the skin near a hem stays visible
+        edge = (body.A @ (~inner).astype(float)) > 0
+        inner &= ~edge
+    body.hidden |= inner
+    return _Piece(X, f1, smooth_iters=6)
+
+
+def _hull_radius(pts2: np.ndarray, centre: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """Distance from ``centre`` to the convex hull boundary of 2-D points along unit ``dirs (K, 2)``."""
+    if len(pts2) < 4:
+        return np.zeros(len(dirs))
+    try:
+        hull = ConvexHull(pts2)
+    except Exception:  # degenerate band (collinear points)
+        return np.zeros(len(dirs))
+    n, d = hull.equations[:, :2], hull.equations[:, 2]
+    slack = -(n @ centre + d)  # > 0 when the centre is inside
+    nu = dirs @ n.T  # (K, E)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(nu > 1e-9, slack[None] / nu, np.inf)
+    return np.clip(r.min(axis=1), 0, None)
+
+
+def _hanging_tube(body: _Body, spec: GarmentSpec, top: _Piece, dressed: np.ndarray,
+                  rng: np.random.Generator) -> _Piece:  # fmt: skip
+    """Grow the hanging part of a skirt / dress / coat from the lowest boundary loop of ``top``."""
+    loops = _boundary_loops(top.faces)
+    loop = min(loops, key=lambda lp: top.vertices[lp, 1].mean())
+    L = top.vertices[loop]
+    centre = L[:, [0, 2]].mean(axis=0)
+    # Orient the loop counter-clockwise seen from above (angle from +z towards +x increasing).
+    ang = np.unwrap(np.arctan2(L[:, 0] - centre[0], L[:, 2] - centre[1]))
+    if ang[-1] < ang[0]:
+        loop, L = loop[::-1], L[::-1]
+    K = len(loop)
+    # Column angles uniform in arc length: the loop itself zig-zags a little.
+    seg = np.linalg.norm(np.roll(L, -1, axis=0) - L, axis=1)
+    s = np.concatenate([[0], np.cumsum(seg)[:-1]]) / seg.sum()
+    a0 = np.arctan2(L[0, 0] - centre[0], L[0, 2] - centre[1])
+    phi = a0 + 2 * np.pi * s
+    dirs = np.stack([np.sin(phi), np.cos(phi)], axis=1)  # (x, z)
+
+    y_top = L[:, 1]
+    y_hem = body.y_hip - spec.length * (body.y_hip - (body.y_ankle + 0.06))
+    y_hem = min(y_hem, float(y_top.min()) - 0.05)
+    R = max(3, int(np.ceil((float(y_top.mean()) - y_hem) / 0.02)))
+    r_prev = np.linalg.norm(L[:, [0, 2]] - centre, axis=1)
+    folds_n = rng.integers(5, 13, size=3)
+    folds_p = rng.uniform(0, 2 * np.pi, size=3)
+    fold = sum(np.sin(n * phi + p) for n, p in zip(folds_n, folds_p)) / 3
+    wob = _noise(np.stack([np.cos(phi), np.sin(phi), np.zeros(K)], 1) * 0.3, rng, 0.25)
+    dxz = dressed[:, [0, 2]]
+    rings = []
+    for j in range(1, R + 1):
+        u = j / R
+        y = y_top + (y_hem - y_top) * u
+        ym = float(y.mean())
+        band = np.abs(dressed[:, 1] - ym) < 0.025
+        need = _hull_radius(dxz[band], centre, dirs) + spec.thickness
+        dy = float(np.mean(y_top - y) / j) if j > 0 else 0.0
+        r = np.maximum(r_prev + spec.flare * dy, need)
+        # Circular smoothing keeps the cross-section round-ish; the need is re-imposed after.
+        for _ in range(2):
+            r = 0.25 * np.roll(r, 1) + 0.5 * r + 0.25 * np.roll(r, -1)
+        r = np.maximum(r, need)
+        r_prev = r
+        # Folds deepen towards the hem; they never dig into what is underneath.
+        rr = np.maximum(r + spec.wrinkle * u * (fold + 0.3 * wob), need - 0.5 * spec.thickness)
+        rings.append(np.stack([centre[0] + rr * dirs[:, 0], y, centre[1] + rr * dirs[:, 1]], axis=1))
+    rings = np.concatenate(rings)
+    n0 = len(top.vertices)
+    # Ring 0 is the loop itself (shared vertices), ring j >= 1 is new.
+    idx = np.concatenate([loop[None], n0 + np.arange(R * K).reshape(R, K)])
+    a, b = idx[:-1], idx[1:]
+    an, bn = np.roll(a, -1, axis=1), np.roll(b, -1, axis=1)
+    f = np.concatenate([np.stack([a, b, bn], -1).reshape(-1, 3), np.stack([a, bn, an], -1).reshape(-1, 3)])
+    V = np.concatenate([top.vertices, rings])
+    # Outward normals, like the shell (whose orientation comes from the body).
+    fn = np.cross(V[f[:, 1]] - V[f[:, 0]], V[f[:, 2]] - V[f[:, 0]])
+    cen = V[f].mean(axis=1)
+    radial = cen[:, [0, 2]] - centre
+    if (fn[:, 0] * radial[:, 0] + fn[:, 2] * radial[:, 1]).sum() < 0:
+        f = f[:, ::-1]
+    return _Piece(V, np.concatenate([top.faces, f]), smooth_iters=25)
+
+
+def _garment_weights(body: _Body, piece: _Piece, k: int = 8) -> np.ndarray:
+    """Inverse-distance weights of the ``k`` nearest body vertices, Laplacian-smoothed over the garment."""
+    d, i = body.tree.query(piece.vertices, k=k)
+    w = 1.0 / np.maximum(d, 1e-4) ** 2
+    w /= w.sum(axis=1, keepdims=True)
+    W = (body.char.weights[i] * w[..., None]).sum(axis=1).astype(np.float64)
+    A = _adjacency(piece.faces, len(piece.vertices))
+    W = _smooth(W, A, iters=piece.smooth_iters, lam=0.5)
+    W = np.clip(W, 0, None)
+    return W / W.sum(axis=1, keepdims=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# Public API
+# ---------------------------------------------------------------------------------------------
+
+
+def dress(body: Character, garments: list[GarmentSpec] | None = None, seed: int = 0,
+          remove_hidden: bool = True) -> Character:  # fmt: skip
+    """Dress a rest-pose (T-pose) body in procedural garments: one skinned, multi-part Character.
+
+    Parameters
+    ----------
+    body : a T-pose Anny-like body in the canonical frame with 21-joint weights.
+    garments : the outfit (default: ``sample_outfit(seed)``); at most one garment per kind.
+    seed : random seed of the wrinkles and folds; same inputs and seed, same character.
+    remove_hidden : drop body faces hidden under tight shells.
+
+    Returns
+    -------
+    Character with vertices ``(V', 3)``: the kept body vertices first (their weights unchanged),
+    then each garment's vertices; ``meta["garments"]`` lists each garment's spec and vertex range.
+    """
+    if not isinstance(body, Character):
+        raise ValueError(f"body must be a Character, got {type(body).__name__}")
+    if garments is None:
+        garments = sample_outfit(seed)
+    garments = list(garments)
+    if not garments:
+        raise ValueError("garments is empty: give at least one GarmentSpec (or None to sample an outfit)")
+    for g in garments:
+        if not isinstance(g, GarmentSpec):
+            raise ValueError(f"garments must be GarmentSpec objects, got {type(g).__name__}")
+    kinds = [g.kind for g in garments]
+    if len(set(kinds)) != len(kinds):
+        raise ValueError(f"each garment kind at most once per outfit, got {kinds}")
+    if sum(GARMENT_SLOTS[k] in ("bottom",) for k in kinds) > 1:
+        raise ValueError(f"at most one bottom (trousers, baggy trousers or skirt), got {kinds}")
+    if "skirt" in kinds and any(GARMENT_SLOTS[k] == "full" for k in kinds):
+        raise ValueError("a skirt cannot be worn under a dress or long coat")
+    h = body.height
+    if not 0.5 < h < 3.0:
+        raise ValueError(f"body height {h:.2f} m is outside (0.5, 3.0): expected a human in metres")
+
+    rng = np.random.default_rng(seed)
+    ctx = _body_context(body)
+    order = sorted(garments, key=lambda g: _LAYER[g.kind])
+    pieces: list[tuple[GarmentSpec, _Piece]] = []
+    for g in order:
+        grng = np.random.default_rng(rng.integers(2**63))
+        if g.kind in ("trousers", "baggy-trousers"):
+            piece = _offset_shell(ctx, g, _region(ctx, g, "trousers"), grng)
+        elif g.kind in ("shirt", "jacket"):
+            piece = _offset_shell(ctx, g, _region(ctx, g, "top"), grng)
+        else:
+            top = _offset_shell(ctx, g, _region(ctx, g, "band" if g.kind == "skirt" else "top"), grng)
+            dressed = np.concatenate([body.vertices.astype(np.float64)] + [p.vertices for _, p in pieces] + [top.vertices])
+            piece = _hanging_tube(ctx, g, top, dressed, grng)
+        pieces.append((g, piece))
+
+    # Body: keep its weights; drop the skin under the shells.
+    bf = body.faces
+    if remove_hidden:
+        bf = bf[~ctx.hidden[bf].all(axis=1)]
+    keep = np.unique(bf)
+    remap = np.full(body.num_vertices, -1)
+    remap[keep] = np.arange(len(keep))
+    verts = [body.vertices[keep].astype(np.float64)]
+    faces = [remap[bf]]
+    weights = [body.weights[keep].astype(np.float64)]
+    n = len(keep)
+    meta_g = []
+    for g, p in pieces:
+        verts.append(p.vertices)
+        faces.append(p.faces + n)
+        weights.append(_garment_weights(ctx, p))
+        meta_g.append(dict(asdict(g), first_vertex=int(n), num_vertices=int(len(p.vertices))))
+        n += len(p.vertices)
+    meta = {
+        "source": "anny+garments",
+        "phenotype": dict(body.meta.get("phenotype", {})),
+        "body": body.name,
+        "body_vertices": int(len(keep)),
+        "garments": meta_g,
+        "garment_kinds": [g.kind for g, _ in pieces],
+        "seed": int(seed),
+    }
+    return Character(np.concatenate(verts), np.concatenate(faces), np.concatenate(weights).astype(np.float32),
+                     body.joints, name=body.name, meta=meta)  # fmt: skip
+
+
+def garment_mask(character: Character) -> np.ndarray:
+    """(V,) bool: which vertices of a dressed character belong to garments (from its meta)."""
+    m = np.zeros(character.num_vertices, dtype=bool)
+    for g in character.meta.get("garments", []):
+        m[g["first_vertex"] : g["first_vertex"] + g["num_vertices"]] = True
+    return m
+
+
+#: Seed-stream tag of the clothed-test bodies (keeps them apart from every integer-seeded stream).
+_PHENOTYPE_TAG = 0xC107_4E5
+
+
+def sample_clothed(n: int, seed: int) -> list[Character]:
+    """``n`` dressed test humans: bodies from their own phenotype stream, outfits cycling families.
+
+    Parameters
+    ----------
+    n : number of characters.
+    seed : random seed; same seed, same characters.
+    """
+    from data_gen.anny_body import anny_characters
+    from data_gen.humans import PHENOTYPE_RANGES
+
+    if n <= 0:
+        raise ValueError(f"n must be positive, got {n}")
+    rng = np.random.default_rng([seed, _PHENOTYPE_TAG])
+    ph = {k: rng.uniform(lo, hi, size=n) for k, (lo, hi) in PHENOTYPE_RANGES.items()}
+    bodies = anny_characters(ph, names=[f"clothed-{seed}-{i:03d}" for i in range(n)])
+    # Families cycle in a seeded order so that even 4 characters show 4 different outfits.
+    fams = list(OUTFIT_FAMILIES)
+    order = [fams[i] for i in rng.permutation(len(fams))]
+    out = []
+    for i, b in enumerate(bodies):
+        s = int(rng.integers(2**31))
+        outfit = sample_outfit(s, family=order[i % len(order)])
+        c = dress(b, outfit, seed=s)
+        c.meta["outfit_family"] = order[i % len(order)]
+        out.append(c)
+    return out
+
+
+def build_clothed_test(out_dir, preset: str, seed: int) -> dict:
+    """Write the clothed test set (``python -m data_gen.build clothed-test``).
+
+    Files: the :mod:`data_gen.charset` layout (``characters/*.npz``, ``samples.npz``).
+    """
+    import igl
+
+    from data_gen.charset import save_character_set
+    from zptlib.presets import data_preset
+
+    cfg = data_preset(preset)
+    chars = sample_clothed(cfg.n_clothed_test, seed)
+    save_character_set(Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1, desc="clothed")
+    hist: dict[str, int] = {}
+    for c in chars:
+        for k in c.meta["garment_kinds"]:
+            hist[k] = hist.get(k, 0) + 1
+    return {
+        "characters": len(chars),
+        "garment_kinds": dict(sorted(hist.items())),
+        "outfit_families": [c.meta["outfit_family"] for c in chars],
+        "vertices": [int(c.num_vertices) for c in chars],
+        "garment_vertices": [int(garment_mask(c).sum()) for c in chars],
+        "components": [int(len(np.unique(igl.vertex_components(c.faces)))) for c in chars],
+        "surface_samples": cfg.n_surface,
+        "occupancy_points": cfg.n_occupancy,
+    }
+
+
+__all__ = [
+    "GARMENT_KINDS", "GARMENT_RANGES", "GARMENT_SLOTS", "OUTFIT_FAMILIES", "GarmentSpec",
+    "build_clothed_test", "dress", "garment_mask", "sample_clothed", "sample_garment", "sample_outfit",
+]  # fmt: skip
