@@ -21,6 +21,10 @@ dependencies:
       - trame==4.0.0
       - trame-vtk==2.11.17
       - trame-vuetify==3.3.0
+      - trame-pyvista==0.2.3
+      - trame-dataclass==2.2.2
+      - trame-rca==2.11.8
+      - trame-vtklocal==1.8.0
       - ipywidgets==8.1.9
       - matplotlib==3.11.2
       - pandas==3.1.2
