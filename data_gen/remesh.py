@@ -1,0 +1,202 @@
+"""Re-meshing with skinning-weight transfer: new topology, same rig.
+
+Two ways to give a character a connectivity unlike Anny's:
+
+* :func:`decimate` -- quadric edge collapse (``fast_simplification``): same components, fewer
+  vertices, new triangles;
+* :func:`voxel_remesh` -- the generalised winding number sampled on a grid and contoured at 0.5
+  by marching cubes (``skimage``): touching shells fuse into one surface, thin parts (fingers)
+  melt into mittens, holes and self-intersections disappear, and the vertex layout is a regular
+  grid's. The winding number is exact only where it matters: it is evaluated on grid nodes in a
+  narrow band around the surface, and each connected region of far nodes takes the inside/outside
+  value of one of its nodes (a far region never crosses the surface), which makes a 1.5 cm grid of
+  a T-posed body cost a fraction of a second.
+
+Weights are carried over by :func:`transfer_weights` (closest point on the source surface,
+barycentric interpolation of its triangle's weights) and :func:`smooth_weights` (a few Jacobi
+steps of the uniform graph Laplacian on the new mesh), so the rig poses the new mesh.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from zptlib.character import validate_mesh
+
+
+def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
+    """Symmetric 0/1 vertex adjacency ``(V, V)`` of a triangle mesh."""
+    f = np.asarray(faces, dtype=np.int64)
+    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0]])
+    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
+    a = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n_vertices, n_vertices)).tocsr()
+    a.data[:] = 1.0
+    return a
+
+
+def connected_components(faces: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
+    """Connected components of the vertex graph: ``(count, (V,) int64 label)``.
+
+    Unreferenced vertices count as components of their own."""
+    from scipy.sparse.csgraph import connected_components as cc
+
+    n, lab = cc(vertex_adjacency(faces, n_vertices), directed=False)
+    return int(n), lab.astype(np.int64)
+
+
+def compact(vertices: np.ndarray, faces: np.ndarray, *extra: np.ndarray):
+    """Drop unreferenced vertices (and the matching rows of ``extra`` per-vertex arrays)."""
+    used = np.unique(faces)
+    remap = -np.ones(len(vertices), dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    out = [vertices[used], remap[faces]]
+    out += [e[used] for e in extra]
+    return tuple(out)
+
+
+def remove_small_components(vertices: np.ndarray, faces: np.ndarray, min_vertices: int = 30):
+    """Remove connected components with fewer than ``min_vertices`` vertices (marching-cubes
+    crumbs); returns ``(vertices, faces)``."""
+    n, lab = connected_components(faces, len(vertices))
+    if n == 1:
+        return vertices, faces
+    size = np.bincount(lab, minlength=n)
+    keep_face = size[lab[faces[:, 0]]] >= min_vertices
+    if not keep_face.any():
+        return vertices, faces
+    return compact(vertices, faces[keep_face])
+
+
+def decimate(vertices: np.ndarray, faces: np.ndarray, target_vertices: int, aggressiveness: float = 7.0):
+    """Quadric decimation to about ``target_vertices`` vertices; returns ``(vertices (V', 3) float64,
+    faces (F', 3) int64)``. A mesh already at or below the target is returned unchanged."""
+    import fast_simplification
+
+    validate_mesh(vertices, faces, what="mesh to decimate")
+    if target_vertices < 4:
+        raise ValueError(f"target_vertices must be >= 4, got {target_vertices}")
+    if len(vertices) <= target_vertices:
+        return np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+    # A closed triangle mesh has about twice as many faces as vertices.
+    reduction = 1.0 - target_vertices / len(vertices)
+    v, f = fast_simplification.simplify(
+        np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int32),
+        target_reduction=float(reduction), agg=aggressiveness,
+    )  # fmt: skip
+    v, f = compact(v, np.asarray(f, dtype=np.int64))
+    return v, f
+
+
+def voxel_remesh(vertices: np.ndarray, faces: np.ndarray, voxel_size: float, seed: int = 0, band: float = 2.0):
+    """Re-mesh a (possibly open, multi-shell, self-intersecting) triangle soup as the zero level
+    set of a signed distance on a grid whose sign (inside where the generalised winding number
+    exceeds 0.5) is robust to holes and overlapping shells.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float vertices.
+    faces : (F, 3) int faces.
+    voxel_size : grid spacing in the mesh's units (metres).
+    seed : seed of the surface samples that define the narrow band.
+    band : half-width of the exactly evaluated band, in voxels.
+
+    Returns
+    -------
+    ``(vertices (V', 3) float64, faces (F', 3) int64)``: a closed, manifold-ish surface whose
+    components are the separate solids of the input.
+    """
+    from scipy import ndimage
+    import igl
+    from skimage.measure import marching_cubes
+
+    from zptlib.sampling import face_areas, sample_surface, winding_numbers
+
+    validate_mesh(vertices, faces, what="mesh to re-mesh")
+    if not voxel_size > 0:
+        raise ValueError(f"voxel_size must be positive, got {voxel_size}")
+    v = np.asarray(vertices, dtype=np.float64)
+    h = float(voxel_size)
+    lo = v.min(0) - 3 * h
+    hi = v.max(0) + 3 * h
+    shape = np.ceil((hi - lo) / h).astype(int) + 1
+    if np.prod(shape) > 8e6:
+        raise ValueError(f"voxel grid {tuple(shape)} is too large; use a larger voxel_size")
+    # Surface samples about h/2 apart mark the cells they fall in; the band is those cells'
+    # corners grown by `band` voxels, so it has no holes a far region could leak through.
+    area = face_areas(v, faces).sum()
+    n_samples = int(min(400_000, max(20_000, 4.0 * area / h**2)))
+    samples = sample_surface(v, faces, n_samples, seed=seed).points(v, faces)
+    cell = np.floor((samples - lo) / h).astype(np.int64)
+    near = np.zeros(shape, dtype=bool)
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                near[cell[:, 0] + dx, cell[:, 1] + dy, cell[:, 2] + dz] = True
+    near = ndimage.binary_dilation(near, iterations=int(np.ceil(band - 1)) or 1)
+    idx = np.argwhere(near)
+    pts = lo + h * idx
+    d2, _, _ = igl.point_mesh_squared_distance(np.ascontiguousarray(pts), np.ascontiguousarray(v),
+                                               np.ascontiguousarray(faces, dtype=np.int64))  # fmt: skip
+    inside = winding_numbers(v, faces, pts) > 0.5
+    # Signed distance (positive inside) in the band: marching cubes then interpolates smoothly
+    # (the winding number alone is a 0/1 step and would give a staircase).
+    field = np.empty(shape)
+    field[near] = np.where(inside, 1.0, -1.0) * np.sqrt(d2)
+    lab, n_lab = ndimage.label(~near)
+    if n_lab:
+        # One representative node per far region decides the whole region.
+        reps = np.array(ndimage.minimum_position(lab, lab, index=np.arange(1, n_lab + 1)))
+        rep_in = winding_numbers(v, faces, lo + h * reps) > 0.5
+        val = np.r_[0.0, np.where(rep_in, 1.0, -1.0) * band * h]
+        far = ~near
+        field[far] = val[lab[far]]
+    mv, mf, _, _ = marching_cubes(field, level=0.0, spacing=(h, h, h))
+    mv = mv + lo
+    # skimage's winding is inward for a field that is larger inside; flip to outward normals.
+    mf = np.ascontiguousarray(mf[:, ::-1], dtype=np.int64)
+    return remove_small_components(mv, mf, min_vertices=30)
+
+
+def transfer_weights(src_vertices: np.ndarray, src_faces: np.ndarray, src_weights: np.ndarray,
+                     points: np.ndarray) -> np.ndarray:  # fmt: skip
+    """Skinning weights at arbitrary points from the closest point on a source surface.
+
+    Parameters
+    ----------
+    src_vertices : (V, 3) source vertices.
+    src_faces : (F, 3) source faces.
+    src_weights : (V, J) source weights.
+    points : (N, 3) points to give weights to.
+
+    Returns
+    -------
+    (N, J) float64 weights, rows summing to 1 (barycentric blend of the closest triangle's).
+    """
+    import igl
+
+    sv = np.ascontiguousarray(src_vertices, dtype=np.float64)
+    sf = np.ascontiguousarray(src_faces, dtype=np.int64)
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    _, fi, closest = igl.point_mesh_squared_distance(p, sv, sf)
+    tri = sf[fi]
+    bary = igl.barycentric_coordinates(closest, sv[tri[:, 0]], sv[tri[:, 1]], sv[tri[:, 2]])
+    bary = np.clip(np.nan_to_num(bary, nan=1.0 / 3), 0.0, None)
+    bary /= np.maximum(bary.sum(1, keepdims=True), 1e-12)
+    w = (np.asarray(src_weights, dtype=np.float64)[tri] * bary[..., None]).sum(1)
+    return w / np.maximum(w.sum(1, keepdims=True), 1e-12)
+
+
+def smooth_weights(faces: np.ndarray, weights: np.ndarray, iterations: int = 3, lam: float = 0.5) -> np.ndarray:
+    """Blend each vertex's weights with its neighbours' mean (``w <- (1-lam) w + lam mean_nbr w``),
+    ``iterations`` times; rows renormalised to 1. Weights never leak across components."""
+    w = np.asarray(weights, dtype=np.float64)
+    a = vertex_adjacency(faces, len(w))
+    deg = np.asarray(a.sum(1)).ravel()
+    inv = np.where(deg > 0, 1.0 / np.maximum(deg, 1), 0.0)
+    mean_op = sp.diags(inv) @ a
+    has = (deg > 0)[:, None]
+    for _ in range(iterations):
+        w = np.where(has, (1 - lam) * w + lam * (mean_op @ w), w)
+    w = np.clip(w, 0.0, None)
+    return w / np.maximum(w.sum(1, keepdims=True), 1e-12)
