@@ -273,15 +273,23 @@ class _Body:
     y_hip: float
     y_crotch: float
     y_ankle: float
+    y_seat: float  # a little above the crotch: the lowest height where the torso is one loop
     cover: np.ndarray  # (V,) thickness of the garments already on each body vertex
     hidden: np.ndarray  # (V,) bool, body vertices hidden under a tight shell
+    raw_normals: np.ndarray  # (V, 3) unsmoothed vertex normals (for signs of distances)
+    aabb: object  # igl.AABB of the body mesh
 
 
 def _body_context(body: Character) -> _Body:
+    import igl
+
     v, f = body.vertices.astype(np.float64), body.faces
     A = _adjacency(f, len(v))
+    raw = _vertex_normals(v, f)
+    aabb = igl.AABB()
+    aabb.init(v, f)
     # Smoothed normals: shells follow the broad shape, not every crease of the skin.
-    nrm = _smooth(_vertex_normals(v, f), A, iters=8)
+    nrm = _smooth(raw, A, iters=8)
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
     labels = body.part_labels()
     J = {n: body.joints[i] for i, n in enumerate(skeleton.JOINT_NAMES)}
@@ -289,13 +297,14 @@ def _body_context(body: Character) -> _Body:
     y_waist = float(J["spine_lower"][1]) + 0.02
     y_ankle = float((J["foot.L"][1] + J["foot.R"][1]) / 2)
     # Crotch: the highest point between the legs, i.e. the lowest body point near the midplane
-    # in the pelvis / thigh parts.
+    # in the pelvis part
     P = skeleton.PART_NAMES
-    legs = np.isin(labels, [P.index(n) for n in ("pelvis", "thigh.L", "thigh.R")])
-    mid = legs & (np.abs(v[:, 0]) < 0.015)
+    # (pelvis part only: the thighs of a heavy body touch below the crotch).
+    mid = (labels == P.index("pelvis")) & (np.abs(v[:, 0]) < 0.015)
     y_crotch = float(v[mid, 1].min()) if mid.any() else y_hip - 0.08
-    return _Body(body, A, nrm, labels, cKDTree(v), y_waist, y_hip, y_crotch, y_ankle,
-                 np.zeros(len(v)), np.zeros(len(v), dtype=bool))  # fmt: skip
+    y_seat = y_crotch + 0.3 * (y_hip - y_crotch)
+    return _Body(body, A, nrm, labels, cKDTree(v), y_waist, y_hip, y_crotch, y_ankle, y_seat,
+                 np.zeros(len(v)), np.zeros(len(v), dtype=bool), raw, aabb)  # fmt: skip
 
 
 def _parts(*names: str) -> list[int]:
@@ -318,12 +327,13 @@ def _region(body: _Body, spec: GarmentSpec, part: str) -> np.ndarray:
     y = body.char.vertices[:, 1]
     lab = body.labels
     if part == "top":
-        torso = np.isin(lab, _parts("chest", "abdomen", "pelvis"))
+        # Thighs too: at the sides, the thigh part reaches above the hip joints.
+        torso = np.isin(lab, _parts("chest", "abdomen", "pelvis", "thigh.L", "thigh.R"))
         t = _arm_fraction(body)
         # Sleeves end at ``sleeve`` of the way to the wrist; a sleeveless top keeps the shoulder cap.
         arms = np.isfinite(t) & (t <= max(spec.sleeve, 0.02)) & ~np.isin(lab, _parts("hand.L", "hand.R"))
         if spec.kind in ("dress", "long-coat"):
-            y_hem = body.y_hip
+            y_hem = body.y_seat  # the hanging part starts here
         else:
             y_hem = body.y_waist - spec.length * (body.y_waist - body.y_hip)
         return (torso | arms) & (y >= y_hem)
@@ -332,7 +342,7 @@ def _region(body: _Body, spec: GarmentSpec, part: str) -> np.ndarray:
         legs = np.isin(lab, _parts("abdomen", "pelvis", "thigh.L", "thigh.R", "shin.L", "shin.R"))
         return legs & (y <= body.y_waist - 0.02) & (y >= y_end)
     if part == "band":  # waistband of a skirt
-        return np.isin(lab, _parts("abdomen", "pelvis")) & (y <= body.y_waist) & (y >= body.y_hip)
+        return np.isin(lab, _parts("abdomen", "pelvis", "thigh.L", "thigh.R")) & (y <= body.y_waist) & (y >= body.y_seat)
     raise ValueError(part)
 
 
@@ -346,12 +356,13 @@ class _Piece:
     vertices: np.ndarray  # (n, 3) float64
     faces: np.ndarray  # (m, 3) int64
     smooth_iters: int  # weight smoothing iterations
+    grid: np.ndarray | None = None  # (R, K) vertex indices of a hanging tube's rings, top first
+    need: np.ndarray | None = None  # (n,) clearance a shell keeps from the body
 
 
-def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.random.Generator) -> _Piece:
-    """A subdivided shell over the body vertices in ``mask``, offset outward (see module doc)."""
-    import igl
-
+def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.random.Generator,
+                  subdivide: bool = True) -> _Piece:  # fmt: skip
+    """A shell over the body vertices in ``mask`` (subdivided once), offset outward (see module doc)."""
     bv = body.char.vertices.astype(np.float64)
     bf = body.char.faces
     fm = bf[mask[bf].all(axis=1)]
@@ -362,7 +373,10 @@ def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.rand
     local = np.full(len(bv), -1)
     local[src] = np.arange(len(src))
     f0 = local[fm]
-    S, f1 = _subdivide(f0, len(src))
+    if subdivide:
+        S, f1 = _subdivide(f0, len(src))
+    else:
+        S, f1 = sp.identity(len(src), format="csr"), f0
     P = S @ bv[src]
     N = S @ body.normals[src]
     N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
@@ -373,7 +387,9 @@ def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.rand
     if spec.kind == "baggy-trousers":
         drop = np.clip((body.y_crotch - P[:, 1]) / max(body.y_crotch - body.y_ankle, 1e-3), 0, 1)
         t = t + spec.flare * drop
-    wr = spec.wrinkle * _noise(P, rng, spec.wavelength)
+    # Wrinkles of a shell stay below its ease; a dress's or coat's big folds are for its skirt.
+    amp = min(spec.wrinkle, spec.thickness) * (0.3 if spec.kind in _TUBE_KINDS else 1.0)
+    wr = amp * _noise(P, rng, spec.wavelength)
     off = cover + t + wr
     X = P + off[:, None] * N
 
@@ -382,29 +398,28 @@ def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.rand
     bnd = np.zeros(len(P), dtype=bool)
     for loop in _boundary_loops(f1):
         bnd[loop] = True
-    X = _smooth(X, A1, iters=4, lam=0.5, fixed=bnd)
-
-    # Keep every shell vertex outside the body by at least what it covers plus half its ease.
+        # Hems and cuffs follow the body's edges and zig-zag; a planar loop looks cut.
+        q = X[loop]
+        c = q.mean(axis=0)
+        nrm = np.linalg.svd(q - c, full_matrices=False)[2][-1]
+        dist = (q - c) @ nrm
+        if np.sqrt(np.mean(dist**2)) < 0.015:
+            X[loop] = q - dist[:, None] * nrm
     need = cover + 0.5 * t
-    for _ in range(2):
-        s, _, C, _ = igl.signed_distance(X, bv, bf, sign_type=igl.SIGNED_DISTANCE_TYPE_FAST_WINDING_NUMBER)
-        low = s < need
-        if not low.any():
-            break
-        d = X[low] - C[low]
-        dn = np.linalg.norm(d, axis=1, keepdims=True)
-        dirn = np.where(dn > 1e-6, d / np.maximum(dn, 1e-12) * np.sign(s[low])[:, None], N[low])
-        X[low] = C[low] + dirn * need[low, None]
-    if spec.kind in ("trousers", "baggy-trousers"):
-        # Trouser legs keep to their side of the midplane (loose legs would cross otherwise).
-        legs = np.isin(body.labels[src], _parts("thigh.L", "thigh.R", "shin.L", "shin.R"))
-        side = np.sign(S @ bv[src, 0])
-        leg1 = (S @ legs.astype(float)) > 0.99
-        X[leg1, 0] = side[leg1] * np.maximum(np.abs(X[leg1, 0]), 0.004)
+    legs = np.isin(body.labels[src], _parts("thigh.L", "thigh.R", "shin.L", "shin.R"))
+    leg1 = (S @ legs.astype(float)) > 0.99
+    side = np.sign(S @ bv[src, 0])
+    for _ in range(3):
+        X = _smooth(X, A1, iters=3, lam=0.5, fixed=bnd)
+        # Keep every shell vertex outside the body by at least what it covers plus half its ease.
+        X = _push_out(X, body, need, N)
+        if spec.kind in ("trousers", "baggy-trousers"):
+            # Trouser legs keep to their side of the midplane (loose legs would cross otherwise).
+            X[leg1, 0] = side[leg1] * np.maximum(np.abs(X[leg1, 0]), 0.004)
 
     # Bookkeeping for the outer layers: what this shell covers, and the skin it hides.
     covered = np.zeros(len(bv))
-    covered[src] = off[: len(src)] + spec.wrinkle
+    covered[src] = off[: len(src)] + amp
     grown = np.maximum(covered, (body.A @ sp.diags(covered)).max(axis=1).toarray().ravel())
     body.cover = np.maximum(body.cover, grown)
     inner = np.zeros(len(bv), dtype=bool)
@@ -413,7 +428,7 @@ def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.rand
         edge = (body.A @ (~inner).astype(float)) > 0
         inner &= ~edge
     body.hidden |= inner
-    return _Piece(X, f1, smooth_iters=6)
+    return _Piece(X, f1, smooth_iters=6, need=need)
 
 
 def _hull_radius(pts2: np.ndarray, centre: np.ndarray, dirs: np.ndarray) -> np.ndarray:
@@ -432,34 +447,103 @@ def _hull_radius(pts2: np.ndarray, centre: np.ndarray, dirs: np.ndarray) -> np.n
     return np.clip(r.min(axis=1), 0, None)
 
 
+def _signed_distance(body: _Body, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance of points to the body (negative inside) and their closest body points.
+
+    The sign is that of the offset along the body normal interpolated at the closest point, which
+    is reliable this close to the skin and an order of magnitude faster than a winding number.
+    """
+    bv, bf = body.char.vertices.astype(np.float64), body.char.faces
+    d2, face, C = body.aabb.squared_distance(bv, bf, np.ascontiguousarray(X, dtype=np.float64))
+    tri = bv[bf[face]]  # (n, 3, 3)
+    # Barycentric coordinates of the closest points.
+    e0, e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], C - tri[:, 0]
+    d00, d01, d11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
+    d20, d21 = (e2 * e0).sum(1), (e2 * e1).sum(1)
+    den = np.maximum(d00 * d11 - d01 * d01, 1e-18)
+    b1 = (d11 * d20 - d01 * d21) / den
+    b2 = (d00 * d21 - d01 * d20) / den
+    bary = np.stack([1 - b1 - b2, b1, b2], axis=1)
+    n = (body.raw_normals[bf[face]] * bary[..., None]).sum(axis=1)
+    sign = np.where(((X - C) * n).sum(axis=1) < 0, -1.0, 1.0)
+    return sign * np.sqrt(np.maximum(d2, 0)), C
+
+
+def _push_out(X: np.ndarray, body: _Body, need: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Move points closer to (or inside) the body than ``need`` out to that distance."""
+    s, C = _signed_distance(body, X)
+    low = s < need
+    d = X[low] - C[low]
+    dn = np.linalg.norm(d, axis=1, keepdims=True)
+    dirn = np.where(dn > 1e-6, d / np.maximum(dn, 1e-12) * np.sign(s[low])[:, None], fallback[low])
+    X = X.copy()
+    X[low] = C[low] + dirn * need[low, None]
+    return X
+
+
+def _drape(piece: _Piece, body: _Body, y_full: float, y_none: float, rounds: int = 12) -> None:
+    """Let the lower part of a dress's or coat's shell hang: span the groin and the small of the
+    back instead of following them (in place).
+
+    Vertices below ``y_none`` are relaxed by Laplacian smoothing (its lower hem along itself),
+    fully below ``y_full`` and fading out at ``y_none``, and pushed back out of the body after
+    every round; smoothing flattens hollows, the push keeps the bumps it must cover.
+    """
+    X, f = piece.vertices, piece.faces
+    n = len(X)
+    A = _adjacency(f, n).tolil()
+    for loop in _boundary_loops(f):
+        for i, v in enumerate(loop):  # a hem vertex relaxes along the hem only
+            A.rows[v] = sorted({int(loop[i - 1]), int(loop[(i + 1) % len(loop)])})
+            A.data[v] = [1.0] * len(A.rows[v])
+    A = A.tocsr()
+    w = np.clip((y_none - X[:, 1]) / max(y_none - y_full, 1e-6), 0, 1)[:, None]
+    move = w[:, 0] > 0
+    if not move.any():
+        return
+    deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1)
+    for _ in range(rounds):
+        for _ in range(3):
+            avg = (A @ X) / deg[:, None]
+            X = X + 0.5 * w * (avg - X)
+        X[move] = _push_out(X[move], body, piece.need[move], _vertex_normals(X, f)[move])
+    piece.vertices[:] = X
+
+
 def _hanging_tube(body: _Body, spec: GarmentSpec, top: _Piece, dressed: np.ndarray,
                   rng: np.random.Generator) -> _Piece:  # fmt: skip
     """Grow the hanging part of a skirt / dress / coat from the lowest boundary loop of ``top``."""
     loops = _boundary_loops(top.faces)
     loop = min(loops, key=lambda lp: top.vertices[lp, 1].mean())
+    _drape(top, body, body.y_hip - 0.02, body.y_hip + 0.06)
     L = top.vertices[loop]
     centre = L[:, [0, 2]].mean(axis=0)
     # Orient the loop counter-clockwise seen from above (angle from +z towards +x increasing).
     ang = np.unwrap(np.arctan2(L[:, 0] - centre[0], L[:, 2] - centre[1]))
     if ang[-1] < ang[0]:
         loop, L = loop[::-1], L[::-1]
-    K = len(loop)
-    # Column angles uniform in arc length: the loop itself zig-zags a little.
-    seg = np.linalg.norm(np.roll(L, -1, axis=0) - L, axis=1)
-    s = np.concatenate([[0], np.cumsum(seg)[:-1]]) / seg.sum()
-    a0 = np.arctan2(L[0, 0] - centre[0], L[0, 2] - centre[1])
-    phi = a0 + 2 * np.pi * s
-    dirs = np.stack([np.sin(phi), np.cos(phi)], axis=1)  # (x, z)
+    # Loop angles, made monotone (the loop may zig-zag a little); the rings below have uniform
+    # angles and are zipped onto the loop, so no column is squeezed against its neighbour.
+    theta = np.maximum.accumulate(np.unwrap(np.arctan2(L[:, 0] - centre[0], L[:, 2] - centre[1])))
+    K0 = len(loop)
+    K = max(24, K0)
+    uniform = theta[0] + 2 * np.pi * np.arange(K) / K
+    dirs = np.stack([np.sin(uniform), np.cos(uniform)], axis=1)  # (x, z)
+    per = theta[0] + 2 * np.pi
+    th_ext = np.concatenate([theta, [per]])
 
-    y_top = L[:, 1]
+    def on_loop(values):  # loop values at the uniform angles (periodic interpolation)
+        return np.interp(uniform, th_ext, np.concatenate([values, values[:1]]))
+
+    y_top = on_loop(L[:, 1])
     y_hem = body.y_hip - spec.length * (body.y_hip - (body.y_ankle + 0.06))
     y_hem = min(y_hem, float(y_top.min()) - 0.05)
     R = max(3, int(np.ceil((float(y_top.mean()) - y_hem) / 0.02)))
-    r_prev = np.linalg.norm(L[:, [0, 2]] - centre, axis=1)
+    r_prev = on_loop(np.linalg.norm(L[:, [0, 2]] - centre, axis=1))
     folds_n = rng.integers(5, 13, size=3)
     folds_p = rng.uniform(0, 2 * np.pi, size=3)
-    fold = sum(np.sin(n * phi + p) for n, p in zip(folds_n, folds_p)) / 3
-    wob = _noise(np.stack([np.cos(phi), np.sin(phi), np.zeros(K)], 1) * 0.3, rng, 0.25)
+    fold = sum(np.sin(n * uniform + p) for n, p in zip(folds_n, folds_p)) / 3
+    wob = _noise(np.stack([np.cos(uniform), np.sin(uniform), np.zeros(K)], 1) * 0.3, rng, 0.25)
     dxz = dressed[:, [0, 2]]
     rings = []
     for j in range(1, R + 1):
@@ -468,7 +552,7 @@ def _hanging_tube(body: _Body, spec: GarmentSpec, top: _Piece, dressed: np.ndarr
         ym = float(y.mean())
         band = np.abs(dressed[:, 1] - ym) < 0.025
         need = _hull_radius(dxz[band], centre, dirs) + spec.thickness
-        dy = float(np.mean(y_top - y) / j) if j > 0 else 0.0
+        dy = float(np.mean(y_top - y) / j)
         r = np.maximum(r_prev + spec.flare * dy, need)
         # Circular smoothing keeps the cross-section round-ish; the need is re-imposed after.
         for _ in range(2):
@@ -480,11 +564,22 @@ def _hanging_tube(body: _Body, spec: GarmentSpec, top: _Piece, dressed: np.ndarr
         rings.append(np.stack([centre[0] + rr * dirs[:, 0], y, centre[1] + rr * dirs[:, 1]], axis=1))
     rings = np.concatenate(rings)
     n0 = len(top.vertices)
-    # Ring 0 is the loop itself (shared vertices), ring j >= 1 is new.
-    idx = np.concatenate([loop[None], n0 + np.arange(R * K).reshape(R, K)])
+    idx = n0 + np.arange(R * K).reshape(R, K)
+    # Zip the loop (K0 vertices at angles theta) onto ring 1 (K uniform angles), then a grid.
+    zf = []
+    i = k = 0
+    ta, tb = th_ext, np.concatenate([uniform, [per]])
+    while i < K0 or k < K:
+        if k >= K or (i < K0 and ta[i + 1] <= tb[k + 1]):
+            zf.append((loop[i], idx[0, k % K], loop[(i + 1) % K0]))
+            i += 1
+        else:
+            zf.append((loop[i % K0], idx[0, k], idx[0, (k + 1) % K]))
+            k += 1
     a, b = idx[:-1], idx[1:]
     an, bn = np.roll(a, -1, axis=1), np.roll(b, -1, axis=1)
-    f = np.concatenate([np.stack([a, b, bn], -1).reshape(-1, 3), np.stack([a, bn, an], -1).reshape(-1, 3)])
+    f = np.concatenate([np.array(zf), np.stack([a, b, bn], -1).reshape(-1, 3),
+                        np.stack([a, bn, an], -1).reshape(-1, 3)])  # fmt: skip
     V = np.concatenate([top.vertices, rings])
     # Outward normals, like the shell (whose orientation comes from the body).
     fn = np.cross(V[f[:, 1]] - V[f[:, 0]], V[f[:, 2]] - V[f[:, 0]])
@@ -492,15 +587,27 @@ def _hanging_tube(body: _Body, spec: GarmentSpec, top: _Piece, dressed: np.ndarr
     radial = cen[:, [0, 2]] - centre
     if (fn[:, 0] * radial[:, 0] + fn[:, 2] * radial[:, 1]).sum() < 0:
         f = f[:, ::-1]
-    return _Piece(V, np.concatenate([top.faces, f]), smooth_iters=25)
+    return _Piece(V, np.concatenate([top.faces, f]), smooth_iters=8, grid=idx)
 
 
-def _garment_weights(body: _Body, piece: _Piece, k: int = 8) -> np.ndarray:
-    """Inverse-distance weights of the ``k`` nearest body vertices, Laplacian-smoothed over the garment."""
+def _garment_weights(body: _Body, piece: _Piece, k: int = 8, ring_sigma_deg: float = 40.0) -> np.ndarray:
+    """Inverse-distance weights of the ``k`` nearest body vertices, Laplacian-smoothed over the garment.
+
+    A hanging tube is first smoothed along its rings with a circular Gaussian of
+    ``ring_sigma_deg``: the front and back of a skirt then blend from one thigh to the other over
+    a quarter turn instead of a few vertices, so a stride stretches the whole skirt a little rather
+    than the strip between the legs a lot.
+    """
+    from scipy.ndimage import gaussian_filter1d
+
     d, i = body.tree.query(piece.vertices, k=k)
     w = 1.0 / np.maximum(d, 1e-4) ** 2
     w /= w.sum(axis=1, keepdims=True)
     W = (body.char.weights[i] * w[..., None]).sum(axis=1).astype(np.float64)
+    if piece.grid is not None:
+        K = piece.grid.shape[1]
+        G = W[piece.grid]  # (R, K, J)
+        W[piece.grid] = gaussian_filter1d(G, sigma=K * ring_sigma_deg / 360.0, axis=1, mode="wrap")
     A = _adjacency(piece.faces, len(piece.vertices))
     W = _smooth(W, A, iters=piece.smooth_iters, lam=0.5)
     W = np.clip(W, 0, None)
@@ -512,8 +619,38 @@ def _garment_weights(body: _Body, piece: _Piece, k: int = 8) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 
 
+def _build_pieces(body: Character, order: list[GarmentSpec], seed: int, coarse: int = 0):
+    """Build the garments in layer order; the first ``coarse`` ones are not subdivided."""
+    rng = np.random.default_rng(seed)
+    ctx = _body_context(body)
+    pieces: list[tuple[GarmentSpec, _Piece]] = []
+    for i, g in enumerate(order):
+        grng = np.random.default_rng(rng.integers(2**63))
+        sub = i >= coarse
+        if g.kind in ("trousers", "baggy-trousers"):
+            piece = _offset_shell(ctx, g, _region(ctx, g, "trousers"), grng, sub)
+        elif g.kind in ("shirt", "jacket"):
+            piece = _offset_shell(ctx, g, _region(ctx, g, "top"), grng, sub)
+        else:
+            top = _offset_shell(ctx, g, _region(ctx, g, "band" if g.kind == "skirt" else "top"), grng, sub)
+            # The hanging part clears the body and the garments under it (not its own bodice,
+            # which is already one thickness out).
+            dressed = np.concatenate([body.vertices.astype(np.float64)] + [p.vertices for _, p in pieces])
+            piece = _hanging_tube(ctx, g, top, dressed, grng)
+        pieces.append((g, piece))
+    return ctx, pieces
+
+
+def _kept_body(ctx: _Body, remove_hidden: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Body vertices kept (sorted indices) and the kept faces (old indices)."""
+    bf = ctx.char.faces
+    if remove_hidden:
+        bf = bf[~ctx.hidden[bf].all(axis=1)]
+    return np.unique(bf), bf
+
+
 def dress(body: Character, garments: list[GarmentSpec] | None = None, seed: int = 0,
-          remove_hidden: bool = True) -> Character:  # fmt: skip
+          remove_hidden: bool = True, max_vertices: int = 25000) -> Character:  # fmt: skip
     """Dress a rest-pose (T-pose) body in procedural garments: one skinned, multi-part Character.
 
     Parameters
@@ -522,6 +659,8 @@ def dress(body: Character, garments: list[GarmentSpec] | None = None, seed: int 
     garments : the outfit (default: ``sample_outfit(seed)``); at most one garment per kind.
     seed : random seed of the wrinkles and folds; same inputs and seed, same character.
     remove_hidden : drop body faces hidden under tight shells.
+    max_vertices : vertex budget; inner garments are left unsubdivided until the total fits
+        (it may still be exceeded when even unsubdivided garments do not fit).
 
     Returns
     -------
@@ -549,27 +688,15 @@ def dress(body: Character, garments: list[GarmentSpec] | None = None, seed: int 
     if not 0.5 < h < 3.0:
         raise ValueError(f"body height {h:.2f} m is outside (0.5, 3.0): expected a human in metres")
 
-    rng = np.random.default_rng(seed)
-    ctx = _body_context(body)
     order = sorted(garments, key=lambda g: _LAYER[g.kind])
-    pieces: list[tuple[GarmentSpec, _Piece]] = []
-    for g in order:
-        grng = np.random.default_rng(rng.integers(2**63))
-        if g.kind in ("trousers", "baggy-trousers"):
-            piece = _offset_shell(ctx, g, _region(ctx, g, "trousers"), grng)
-        elif g.kind in ("shirt", "jacket"):
-            piece = _offset_shell(ctx, g, _region(ctx, g, "top"), grng)
-        else:
-            top = _offset_shell(ctx, g, _region(ctx, g, "band" if g.kind == "skirt" else "top"), grng)
-            dressed = np.concatenate([body.vertices.astype(np.float64)] + [p.vertices for _, p in pieces] + [top.vertices])
-            piece = _hanging_tube(ctx, g, top, dressed, grng)
-        pieces.append((g, piece))
-
-    # Body: keep its weights; drop the skin under the shells.
-    bf = body.faces
-    if remove_hidden:
-        bf = bf[~ctx.hidden[bf].all(axis=1)]
-    keep = np.unique(bf)
+    # Within the vertex budget: shells are subdivided once, except (inner layers first) where
+    # the total would exceed ``max_vertices``.
+    for n_coarse in range(len(order) + 1):
+        ctx, pieces = _build_pieces(body, order, seed, coarse=n_coarse)
+        keep, bf = _kept_body(ctx, remove_hidden)
+        total = len(keep) + sum(len(p.vertices) for _, p in pieces)
+        if total <= max_vertices:
+            break
     remap = np.full(body.num_vertices, -1)
     remap[keep] = np.arange(len(keep))
     verts = [body.vertices[keep].astype(np.float64)]
@@ -577,11 +704,12 @@ def dress(body: Character, garments: list[GarmentSpec] | None = None, seed: int 
     weights = [body.weights[keep].astype(np.float64)]
     n = len(keep)
     meta_g = []
-    for g, p in pieces:
+    for i, (g, p) in enumerate(pieces):
         verts.append(p.vertices)
         faces.append(p.faces + n)
         weights.append(_garment_weights(ctx, p))
-        meta_g.append(dict(asdict(g), first_vertex=int(n), num_vertices=int(len(p.vertices))))
+        meta_g.append(dict(asdict(g), first_vertex=int(n), num_vertices=int(len(p.vertices)),
+                           subdivided=bool(i >= n_coarse)))  # fmt: skip
         n += len(p.vertices)
     meta = {
         "source": "anny+garments",
@@ -608,6 +736,15 @@ def garment_mask(character: Character) -> np.ndarray:
 _PHENOTYPE_TAG = 0xC107_4E5
 
 
+def _phenotypes(n: int, seed: int) -> tuple[dict[str, np.ndarray], np.random.Generator]:
+    """Body phenotypes of the clothed set (uniform in the training ranges, own stream) and the
+    generator, which then draws the outfits."""
+    from data_gen.humans import PHENOTYPE_RANGES
+
+    rng = np.random.default_rng([seed, _PHENOTYPE_TAG])
+    return {k: rng.uniform(lo, hi, size=n) for k, (lo, hi) in PHENOTYPE_RANGES.items()}, rng
+
+
 def sample_clothed(n: int, seed: int) -> list[Character]:
     """``n`` dressed test humans: bodies from their own phenotype stream, outfits cycling families.
 
@@ -617,12 +754,10 @@ def sample_clothed(n: int, seed: int) -> list[Character]:
     seed : random seed; same seed, same characters.
     """
     from data_gen.anny_body import anny_characters
-    from data_gen.humans import PHENOTYPE_RANGES
 
     if n <= 0:
         raise ValueError(f"n must be positive, got {n}")
-    rng = np.random.default_rng([seed, _PHENOTYPE_TAG])
-    ph = {k: rng.uniform(lo, hi, size=n) for k, (lo, hi) in PHENOTYPE_RANGES.items()}
+    ph, rng = _phenotypes(n, seed)
     bodies = anny_characters(ph, names=[f"clothed-{seed}-{i:03d}" for i in range(n)])
     # Families cycle in a seeded order so that even 4 characters show 4 different outfits.
     fams = list(OUTFIT_FAMILIES)
