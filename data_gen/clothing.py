@@ -385,8 +385,10 @@ def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.rand
     # Thickness: own ease (baggy trousers loosen towards the ankle) plus wrinkles.
     t = np.full(len(P), spec.thickness)
     if spec.kind == "baggy-trousers":
+        # Snug at the waistband, loose from the seat down, looser still at the ankle.
+        seat = np.clip((body.y_waist - P[:, 1]) / max(body.y_waist - body.y_crotch, 1e-3), 0, 1)
         drop = np.clip((body.y_crotch - P[:, 1]) / max(body.y_crotch - body.y_ankle, 1e-3), 0, 1)
-        t = t + spec.flare * drop
+        t = t * (0.3 + 0.7 * seat) + spec.flare * drop
     # Wrinkles of a shell stay below its ease; a dress's or coat's big folds are for its skirt.
     amp = min(spec.wrinkle, spec.thickness) * (0.3 if spec.kind in _TUBE_KINDS else 1.0)
     wr = amp * _noise(P, rng, spec.wavelength)
@@ -421,7 +423,8 @@ def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.rand
     covered = np.zeros(len(bv))
     covered[src] = off[: len(src)] + amp
     grown = np.maximum(covered, (body.A @ sp.diags(covered)).max(axis=1).toarray().ravel())
-    body.cover = np.maximum(body.cover, grown)
+    # Taper the edge of what is covered so an outer layer rises over a waistband gradually.
+    body.cover = np.maximum(body.cover, np.maximum(grown, _smooth(grown[:, None], body.A, iters=6)[:, 0]))
     inner = np.zeros(len(bv), dtype=bool)
     inner[src] = True
     for _ in range(2):  # erode by two rings: the skin near a hem stays visible
@@ -643,9 +646,18 @@ def _build_pieces(body: Character, order: list[GarmentSpec], seed: int, coarse: 
 
 def _kept_body(ctx: _Body, remove_hidden: bool) -> tuple[np.ndarray, np.ndarray]:
     """Body vertices kept (sorted indices) and the kept faces (old indices)."""
+    import igl
+
     bf = ctx.char.faces
     if remove_hidden:
         bf = bf[~ctx.hidden[bf].all(axis=1)]
+        # Islands of skin left between two garments (a strip at the waist under the shirt's hem
+        # and the trousers' waistband) are invisible: drop every component lying under cloth.
+        comp = igl.vertex_components(np.ascontiguousarray(bf))
+        fc = comp[bf[:, 0]]
+        under = np.ones(comp.max() + 1, dtype=bool)
+        np.logical_and.at(under, comp[np.unique(bf)], ctx.cover[np.unique(bf)] > 0)
+        bf = bf[~under[fc]]
     return np.unique(bf), bf
 
 
