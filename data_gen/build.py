@@ -42,17 +42,23 @@ SET_SEEDS = {
     "eval-pairs": 4000,
 }
 
-# Source files whose content defines the data; editing any of them invalidates the cache.
-_SOURCE_GLOBS = ["data_gen/*.py", "zptlib/skeleton.py", "zptlib/sampling.py", "zptlib/pose.py",
-                 "zptlib/frame.py", "zptlib/character.py", "zptlib/lbs.py", "zptlib/presets.py"]  # fmt: skip
+# Source files whose content defines every set; editing one invalidates every cached set.
+_CORE_SOURCES = ("zptlib/skeleton.py", "zptlib/sampling.py", "zptlib/pose.py", "zptlib/frame.py",
+                 "zptlib/character.py", "zptlib/lbs.py", "zptlib/presets.py",
+                 "data_gen/anny_body.py", "data_gen/charset.py")  # fmt: skip
 
 
 @dataclass(frozen=True)
 class SetSpec:
-    """A registered dataset: its builder and the sets it reads."""
+    """A registered dataset: its builder, the sets it reads and its own source files.
+
+    The cache key hashes the core sources plus ``sources``, so editing one generator does not
+    invalidate (and force a rebuild of) the sets of the others.
+    """
 
     build: Callable[[Path, str, int], dict]
     needs: tuple[str, ...] = ()
+    sources: tuple[str, ...] = ()
 
 
 def _build_humans(out_dir: Path, preset: str, seed: int) -> dict:
@@ -73,24 +79,33 @@ def _lazy(module: str, func: str) -> Callable[[Path, str, int], dict]:
 
 #: Registered sets, in build order for ``all``.
 SETS: dict[str, SetSpec] = {
-    "humans": SetSpec(_build_humans),
+    "humans": SetSpec(_build_humans, sources=("data_gen/humans.py",)),
 }
 
 
-def register(name: str, module: str, func: str, needs: tuple[str, ...] = ()) -> None:
-    """Register a set built by ``module.func(out_dir, preset, seed) -> counts``."""
+def register(name: str, module: str, func: str, needs: tuple[str, ...] = (), sources: tuple[str, ...] = ()) -> None:
+    """Register a set built by ``module.func(out_dir, preset, seed) -> counts``.
+
+    ``sources``: the repository files (besides the core ones) whose content defines the set.
+    """
     if name not in SET_SEEDS:
         raise ValueError(f"set {name!r} has no seed in SET_SEEDS")
-    SETS[name] = SetSpec(_lazy(module, func), needs)
+    SETS[name] = SetSpec(_lazy(module, func), needs, sources)
 
 
-def source_hash() -> str:
-    """sha256 of the data-generating source code (first 16 hex digits)."""
+def source_hash(name: str | None = None) -> str:
+    """sha256 (first 16 hex digits) of the source code that defines a set (all sets if None)."""
+    if name is None:
+        files = set(_CORE_SOURCES).union(*(spec.sources for spec in SETS.values()))
+    else:
+        files = set(_CORE_SOURCES) | set(SETS[name].sources)
+        for dep in SETS[name].needs:  # a set changes when a set it reads changes
+            files |= set(SETS[dep].sources)
     h = hashlib.sha256()
-    for pattern in _SOURCE_GLOBS:
-        for p in sorted(REPO_ROOT.glob(pattern)):
-            h.update(p.name.encode())
-            h.update(p.read_bytes())
+    for rel in sorted(files):
+        p = REPO_ROOT / rel
+        h.update(rel.encode())
+        h.update(p.read_bytes() if p.exists() else b"missing")
     return h.hexdigest()[:16]
 
 
@@ -157,7 +172,7 @@ def build(name: str, preset: str | None = None, *, force: bool = False, quiet: b
         "preset": preset,
         "seed": SET_SEEDS[name],
         "config": as_dict(data_preset(preset)),
-        "source_hash": source_hash(),
+        "source_hash": source_hash(name),
     }
     if not force and _cache_hit(out_dir, expect):
         if not quiet:
@@ -188,16 +203,19 @@ def build(name: str, preset: str | None = None, *, force: bool = False, quiet: b
 
 def _register_all() -> None:
     # Sets of later modules; imported lazily so a missing optional module never breaks `humans`.
+    stylize = ("data_gen/stylize.py", "data_gen/accessories.py", "data_gen/remesh.py")
+    clothing = ("data_gen/clothing.py", "data_gen/humans.py")
     optional = [
-        ("motions", "data_gen.motions", "build_motion_set", ()),
-        ("stylized-train", "data_gen.stylize", "build_stylized_train", ()),
-        ("stylized-test", "data_gen.stylize", "build_stylized_test", ()),
-        ("clothed-test", "data_gen.clothing", "build_clothed_test", ()),
-        ("eval-pairs", "data_gen.eval_pairs", "build_eval_pairs", ("motions", "stylized-test", "clothed-test")),
+        ("motions", "data_gen.motions", "build_motion_set", (), ("data_gen/motions.py",)),
+        ("stylized-train", "data_gen.stylize", "build_stylized_train", (), stylize),
+        ("stylized-test", "data_gen.stylize", "build_stylized_test", (), stylize),
+        ("clothed-test", "data_gen.clothing", "build_clothed_test", (), clothing),
+        ("eval-pairs", "data_gen.eval_pairs", "build_eval_pairs", ("motions", "stylized-test", "clothed-test"),
+         ("data_gen/eval_pairs.py",)),
     ]
-    for name, module, func, needs in optional:
+    for name, module, func, needs, sources in optional:
         if (REPO_ROOT / (module.replace(".", "/") + ".py")).exists():
-            register(name, module, func, needs)
+            register(name, module, func, needs, sources)
 
 
 _register_all()

@@ -19,7 +19,7 @@ def test_humans_fast_build_manifest_and_cache_hit():
     assert m["counts"]["humans"] == cfg.n_humans and m["seed"] == build.SET_SEEDS["humans"]
     assert m["versions"]["anny"] and m["disk_bytes"] > 0
     d = build.set_dir("humans", "fast")
-    assert json.loads((d / "manifest.json").read_text())["source_hash"] == build.source_hash()
+    assert json.loads((d / "manifest.json").read_text())["source_hash"] == build.source_hash("humans")
 
 
 def test_loaded_set_is_consistent():
@@ -40,3 +40,9 @@ def test_manifest_hash_ignores_timing():
     m = build.load_manifest("humans", "fast")
     m2 = dict(m, build_seconds=123.0, built_at="never")
     assert build.manifest_hash(m) == build.manifest_hash(m2)
+
+
+def test_source_hash_is_per_set():
+    # Editing one generator must not invalidate the others' caches.
+    assert build.source_hash("humans") != build.source_hash(None)
+    assert "data_gen/humans.py" in build.SETS["humans"].sources
