@@ -5,23 +5,30 @@ A garment is built in two ways, both in the rest (T-) pose:
 * **offset shell** (shirt, jacket, trousers, the waistband of a skirt, the bodice of a dress or
   long coat): a region of the body surface chosen by part labels and heights, subdivided once,
   pushed outward along smoothed normals by the garment's thickness plus the thickness of the
-  garments already under it, with procedural wrinkles, relaxed by a few Laplacian steps and kept
-  at least half its thickness outside the body (signed distance);
-* **hanging tube** (the lower part of a skirt, dress or long coat): a surface of revolution about
-  a vertical axis, grown ring by ring from the lower boundary loop of the offset part down to the
-  hem. Each ring encloses the convex hull of everything already dressed at its height (legs,
-  trousers) plus a clearance and widens by ``flare`` per metre of drop, so the skirt bridges the
-  gap between the legs instead of wrapping each leg. Vertical folds grow towards the hem.
+  garments already under it, with procedural wrinkles; its hems and cuffs are made planar, and it
+  is relaxed by Laplacian steps while kept at least half its thickness outside the body (signed
+  distance). Shells are layered inner to outer: trousers, shirt, skirt, jacket, dress / coat.
+* **hanging tube** (the lower part of a skirt, dress or long coat): the shell above ends at the
+  seat (a little above the crotch, where the torso's cross-section is still one loop), is draped
+  there (smoothed across the groin and the small of the back), and a surface of revolution about
+  a vertical axis is zipped onto its lower hem and grown ring by ring down to the garment's hem.
+  Each ring encloses the convex hull of what lies under it at its height (legs, trousers) plus a
+  clearance and widens by ``flare`` per metre of drop, so a skirt bridges the gap between the
+  legs instead of wrapping each leg. Vertical folds deepen towards the hem.
 
 Skinning: body vertices keep their weights; garment vertices take the inverse-distance weighted
-weights of their ``k`` nearest body vertices, then Laplacian-smoothed over the garment mesh so
-neighbouring garment vertices move alike (no tearing between the legs). Body faces hidden under a
-tight shell (more than two rings inside its region) are removed, as a scanned clothed human has
-no skin under its clothes. The result is one :class:`~zptlib.character.Character`: several mesh
-components, not watertight (occupancy is by winding numbers), fewer than ~25k vertices.
+weights of their ``k`` nearest body vertices, smoothed along the rings of a hanging tube (a
+circular Gaussian of 40 degrees) and then by a few Laplacian steps over the garment mesh, so
+neighbouring garment vertices move alike and a stride stretches a skirt a little everywhere
+rather than tearing it between the legs. Skin hidden under a tight shell (more than two rings
+inside its region), and islands of skin left under cloth, are removed, as a scanned clothed human
+has no skin under its clothes. The result is one :class:`~zptlib.character.Character`: several
+mesh components, not watertight (occupancy is by winding numbers), at most ``max_vertices``
+(25k) vertices: inner garments are left unsubdivided when the budget would be exceeded.
 
 Garment kinds and parameter ranges drawn by :func:`sample_outfit` (lengths in metres; ``length``
-and ``sleeve`` are fractions whose meaning depends on the kind, see :class:`GarmentSpec`):
+and ``sleeve`` are fractions whose meaning depends on the kind, see :class:`GarmentSpec`; the
+wrinkle wavelength is drawn in 0.05 - 0.12 m for every kind):
 
 ==============  =========  ==============  ===========  ============  =============  ==========
 kind            slot       thickness (m)   length       sleeve        flare          wrinkle (m)
@@ -748,38 +755,52 @@ def garment_mask(character: Character) -> np.ndarray:
 _PHENOTYPE_TAG = 0xC107_4E5
 
 
-def _phenotypes(n: int, seed: int) -> tuple[dict[str, np.ndarray], np.random.Generator]:
-    """Body phenotypes of the clothed set (uniform in the training ranges, own stream) and the
-    generator, which then draws the outfits."""
+def _draws(n: int, seed: int) -> tuple[dict[str, np.ndarray], list[int], list[str]]:
+    """Phenotypes ``name -> (n,)``, outfit seeds and outfit families of the clothed set.
+
+    Character ``i`` draws from its own stream ``SeedSequence([seed, tag, i])``, so the first
+    characters of a larger set are those of a smaller one (the fast set is part of the full one)
+    and no stream coincides with the training humans' integer-seeded ones. Phenotypes are uniform
+    in :data:`data_gen.humans.PHENOTYPE_RANGES`; families cycle in a seeded order so that even four
+    characters wear four different kinds of outfit.
+    """
     from data_gen.humans import PHENOTYPE_RANGES
 
-    rng = np.random.default_rng([seed, _PHENOTYPE_TAG])
-    return {k: rng.uniform(lo, hi, size=n) for k, (lo, hi) in PHENOTYPE_RANGES.items()}, rng
+    fams = list(OUTFIT_FAMILIES)
+    order = [fams[i] for i in np.random.default_rng([seed, _PHENOTYPE_TAG]).permutation(len(fams))]
+    ph: dict[str, list[float]] = {k: [] for k in PHENOTYPE_RANGES}
+    seeds = []
+    for i in range(n):
+        rng = np.random.default_rng([seed, _PHENOTYPE_TAG, i])
+        for k, (lo, hi) in PHENOTYPE_RANGES.items():
+            ph[k].append(float(rng.uniform(lo, hi)))
+        seeds.append(int(rng.integers(2**31)))
+    return {k: np.array(v) for k, v in ph.items()}, seeds, [order[i % len(order)] for i in range(n)]
 
 
 def sample_clothed(n: int, seed: int) -> list[Character]:
-    """``n`` dressed test humans: bodies from their own phenotype stream, outfits cycling families.
+    """``n`` dressed test humans (see :func:`_draws` for the random streams).
 
     Parameters
     ----------
     n : number of characters.
     seed : random seed; same seed, same characters.
+
+    Returns
+    -------
+    list of Characters; ``meta`` records the phenotype, the garments (kind, thickness, ...),
+    the outfit family and the seed.
     """
     from data_gen.anny_body import anny_characters
 
     if n <= 0:
         raise ValueError(f"n must be positive, got {n}")
-    ph, rng = _phenotypes(n, seed)
+    ph, seeds, families = _draws(n, seed)
     bodies = anny_characters(ph, names=[f"clothed-{seed}-{i:03d}" for i in range(n)])
-    # Families cycle in a seeded order so that even 4 characters show 4 different outfits.
-    fams = list(OUTFIT_FAMILIES)
-    order = [fams[i] for i in rng.permutation(len(fams))]
     out = []
-    for i, b in enumerate(bodies):
-        s = int(rng.integers(2**31))
-        outfit = sample_outfit(s, family=order[i % len(order)])
-        c = dress(b, outfit, seed=s)
-        c.meta["outfit_family"] = order[i % len(order)]
+    for b, s, fam in zip(bodies, seeds, families):
+        c = dress(b, sample_outfit(s, family=fam), seed=s)
+        c.meta["outfit_family"] = fam
         out.append(c)
     return out
 

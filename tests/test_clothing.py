@@ -124,8 +124,12 @@ def test_sampled_outfits_inside_documented_ranges():
 def test_clothed_bodies_have_their_own_phenotype_stream():
     from data_gen.humans import PHENOTYPE_RANGES, sample_phenotypes
 
-    ph, _ = clothing._phenotypes(16, seed=3000)
+    ph, seeds, fams = clothing._draws(16, seed=3000)
+    small = clothing._draws(4, seed=3000)
+    assert small[1] == seeds[:4] and small[2] == fams[:4]  # the fast set is part of the full one
+    assert len(set(fams[:5])) == 5
     for k, (lo, hi) in PHENOTYPE_RANGES.items():
+        assert np.array_equal(small[0][k], ph[k][:4])
         assert (ph[k] >= lo).all() and (ph[k] <= hi).all()
         for s in (0, 3000):  # the training humans' seed, and the same integer seed
             assert not np.isclose(ph[k][:, None], sample_phenotypes(40, s)[k][None]).any()
