@@ -1,0 +1,168 @@
+"""Train the pose prior (:mod:`zptlib.pose_prior`) and write ``checkpoints/pose_prior.pt``.
+
+Usage::
+
+    python -m zptlib.train_pose_prior --preset full            # ~100k sampled poses + motion frames
+    python -m zptlib.train_pose_prior --preset fast --out /tmp/pp.pt
+
+Training data: poses drawn inside the joint limits by :func:`zptlib.pose.sample_poses` plus, when
+``data_gen/motions.py`` exists, frames of procedural *training* motion clips
+(``data_gen.motions.train_motion_frames``), which are disjoint from the 28 test motions. The
+checkpoint stores the config, the final losses, the command, a description and SHA-256 of the
+training arrays, the wall time, and is rewritten every ``checkpoint_every`` steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import math
+import shlex
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from zptlib import REPO_ROOT, lbs, pose
+from zptlib.pose_prior import CHECKPOINT, PosePrior, PosePriorConfig, config, save_checkpoint, vae_loss
+
+
+def training_poses(cfg: PosePriorConfig) -> tuple[np.ndarray, dict]:
+    """The training poses and their description.
+
+    Returns
+    -------
+    poses : (N, 21, 3) float32 axis-angle.
+    description : JSON-serialisable dict (sources, counts, seeds, SHA-256 of the array).
+    """
+    parts = [pose.sample_poses(cfg.n_sampled_poses, seed=cfg.seed + 1)]
+    desc: dict = {"sample_poses": {"n": cfg.n_sampled_poses, "seed": cfg.seed + 1}}
+    motions_py = REPO_ROOT / "data_gen" / "motions.py"
+    if cfg.n_motion_clips > 0 and motions_py.exists():
+        from data_gen import motions
+
+        frames = motions.train_motion_frames(cfg.n_motion_clips, seed=cfg.seed + 2).astype(np.float32)
+        parts.append(frames)
+        desc["train_motion_frames"] = {
+            "n_clips": cfg.n_motion_clips,
+            "seed": cfg.seed + 2,
+            "n_frames": int(len(frames)),
+            "motions_py_sha256": hashlib.sha256(motions_py.read_bytes()).hexdigest()[:16],
+        }
+        # train_motion_frames already drops frames near a test frame; record the margin.
+        desc["train_motion_frames"]["min_pose_distance_to_test_deg"] = float(
+            motions.min_pose_distance(frames, motions.test_frames()).min()
+        )
+    else:
+        desc["train_motion_frames"] = None
+    poses_ = np.concatenate(parts).astype(np.float32)
+    if not np.isfinite(poses_).all():
+        raise ValueError("training poses contain NaN")
+    desc["n_total"] = int(len(poses_))
+    desc["sha256"] = hashlib.sha256(np.ascontiguousarray(poses_).tobytes()).hexdigest()[:16]
+    return poses_, desc
+
+
+def train(cfg: PosePriorConfig, out: Path, command: str, threads: int = 1, progress: bool = True) -> dict:
+    """Train a prior with ``cfg`` and save it to ``out``; returns the final losses."""
+    from tqdm.auto import tqdm
+
+    from data_gen.anny_body import average_human
+
+    torch.set_num_threads(threads)
+    torch.manual_seed(cfg.seed)
+    t_start, cpu_start = time.time(), time.process_time()
+    data, desc = training_poses(cfg)
+    rot_all = lbs.axis_angle_to_matrix(torch.as_tensor(data))  # (N, 21, 3, 3), ~80 MB for 100k+
+    model = PosePrior(cfg, average_human().joints)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    g = torch.Generator().manual_seed(cfg.seed)
+    # Validation on held-out sampled poses (another seed): monitoring only, never selection.
+    val_rot = lbs.axis_angle_to_matrix(torch.as_tensor(pose.sample_poses(1024, seed=cfg.seed + 99)))
+    history: list[dict] = []
+    ema = None
+    bar = tqdm(range(cfg.steps), desc="pose prior", disable=not progress, mininterval=5.0)
+
+    def snapshot(step: int, final: bool) -> dict:
+        model.eval()
+        with torch.no_grad():
+            val = vae_loss(model, val_rot, cfg.kl_weight, generator=torch.Generator().manual_seed(0))
+            mu, _ = model.encode_rotmats(val_rot)
+            j_hat, j = model.fk(model.decode_rotmats(mu))[0], model.fk(val_rot)[0]
+            val_mpjpe = (j_hat - j).norm(dim=-1).mean().item() * 100
+        model.train()
+        losses = {
+            "step": step,
+            "train_total": ema["total"],
+            "train_rec_cm2": ema["rec"],
+            "train_kl": ema["kl"],
+            "train_mpjpe_cm": ema["mpjpe"],
+            "val_rec_cm2": float(val.rec),
+            "val_kl": float(val.kl),
+            "val_recon_mpjpe_cm": val_mpjpe,
+        }
+        save_checkpoint(
+            model, out,
+            data_manifest_hash=desc["sha256"], data=desc, command=command,
+            final_losses=losses, history=history, wall_time_s=time.time() - t_start,
+            cpu_time_s=time.process_time() - cpu_start,
+            steps_done=step, complete=final, threads=threads,
+        )  # fmt: skip
+        return losses
+
+    for step in bar:
+        frac = step / max(cfg.steps - 1, 1)
+        lr = cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (1 + math.cos(math.pi * frac))
+        for grp in opt.param_groups:
+            grp["lr"] = lr
+        beta = cfg.kl_weight * min(1.0, frac / cfg.kl_warmup) if cfg.kl_warmup > 0 else cfg.kl_weight
+        idx = torch.randint(len(rot_all), (cfg.batch_size,), generator=g)
+        L = vae_loss(model, rot_all[idx], beta, generator=g)
+        opt.zero_grad(set_to_none=True)
+        L.total.backward()
+        opt.step()
+        cur = {"total": L.total.item(), "rec": L.rec.item(), "kl": L.kl.item(), "mpjpe": L.mpjpe_cm.item()}
+        ema = cur if ema is None else {k: 0.98 * ema[k] + 0.02 * v for k, v in cur.items()}
+        if step % 200 == 0:
+            bar.set_postfix(mpjpe_cm=f"{ema['mpjpe']:.2f}", kl=f"{ema['kl']:.1f}", refresh=False)
+        if (step + 1) % cfg.checkpoint_every == 0 and step + 1 < cfg.steps:
+            history.append(snapshot(step + 1, final=False))
+    final = snapshot(cfg.steps, final=True)
+    history.append(final)
+    save_checkpoint(
+        model, out,
+        data_manifest_hash=desc["sha256"], data=desc, command=command,
+        final_losses=final, history=history, wall_time_s=time.time() - t_start,
+        cpu_time_s=time.process_time() - cpu_start,
+        steps_done=cfg.steps, complete=True, threads=threads,
+    )  # fmt: skip
+    return final
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = argparse.ArgumentParser(prog="python -m zptlib.train_pose_prior", description=__doc__.split("\n")[0])
+    parser.add_argument("--preset", choices=("fast", "full"), default=None, help="default: $ZPT_PRESET or fast")
+    parser.add_argument("--out", type=Path, default=CHECKPOINT, help="checkpoint path")
+    parser.add_argument("--steps", type=int, default=None, help="override the preset's steps")
+    parser.add_argument("--kl-weight", type=float, default=None, help="override beta")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (the machine is shared)")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    cfg = config(args.preset)
+    if args.steps is not None:
+        cfg = replace(cfg, steps=args.steps)
+    if args.kl_weight is not None:
+        cfg = replace(cfg, kl_weight=args.kl_weight)
+    command = "python -m zptlib.train_pose_prior " + " ".join(shlex.quote(a) for a in argv)
+    final = train(cfg, args.out, command.strip(), threads=args.threads, progress=not args.no_progress)
+    print("[pose prior] " + ", ".join(f"{k}={v:.4g}" for k, v in final.items() if k != "step"))
+    print(f"[pose prior] wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
