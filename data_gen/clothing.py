@@ -72,17 +72,20 @@ GARMENT_SLOTS: dict[str, str] = {
 }
 GARMENT_KINDS: tuple[str, ...] = tuple(GARMENT_SLOTS)
 
+def _ranges(thickness, length, sleeve, flare, wrinkle) -> dict[str, tuple[float, float]]:
+    return dict(thickness=thickness, length=length, sleeve=sleeve, flare=flare, wrinkle=wrinkle)
+
+
 #: Sampling ranges (low, high) per kind and parameter; see the module table.
 GARMENT_RANGES: dict[str, dict[str, tuple[float, float]]] = {
-    "shirt": dict(thickness=(0.006, 0.015), length=(0.5, 1.0), sleeve=(0.15, 1.0), flare=(0, 0), wrinkle=(0, 0.006)),
-    "jacket": dict(thickness=(0.015, 0.030), length=(0.7, 1.0), sleeve=(0.85, 1.0), flare=(0, 0), wrinkle=(0, 0.008)),
-    "trousers": dict(thickness=(0.005, 0.012), length=(0.8, 1.0), sleeve=(0, 0), flare=(0, 0), wrinkle=(0, 0.005)),
-    "baggy-trousers": dict(thickness=(0.015, 0.030), length=(0.9, 1.0), sleeve=(0, 0), flare=(0.01, 0.04),
-                           wrinkle=(0.004, 0.012)),
-    "skirt": dict(thickness=(0.006, 0.012), length=(0.3, 0.8), sleeve=(0, 0), flare=(0.10, 0.45), wrinkle=(0.005, 0.020)),
-    "dress": dict(thickness=(0.006, 0.012), length=(0.3, 0.9), sleeve=(0.0, 0.4), flare=(0.10, 0.40), wrinkle=(0.005, 0.020)),
-    "long-coat": dict(thickness=(0.015, 0.030), length=(0.55, 0.85), sleeve=(0.9, 1.0), flare=(0.05, 0.25),
-                      wrinkle=(0.004, 0.015)),
+    #                 thickness        length       sleeve       flare          wrinkle
+    "shirt": _ranges((0.006, 0.015), (0.5, 1.0), (0.15, 1.0), (0.0, 0.0), (0.0, 0.006)),
+    "jacket": _ranges((0.015, 0.030), (0.7, 1.0), (0.85, 1.0), (0.0, 0.0), (0.0, 0.008)),
+    "trousers": _ranges((0.005, 0.012), (0.8, 1.0), (0.0, 0.0), (0.0, 0.0), (0.0, 0.005)),
+    "baggy-trousers": _ranges((0.015, 0.030), (0.9, 1.0), (0.0, 0.0), (0.01, 0.04), (0.004, 0.012)),
+    "skirt": _ranges((0.006, 0.012), (0.3, 0.8), (0.0, 0.0), (0.10, 0.45), (0.005, 0.020)),
+    "dress": _ranges((0.006, 0.012), (0.3, 0.9), (0.0, 0.4), (0.10, 0.40), (0.005, 0.020)),
+    "long-coat": _ranges((0.015, 0.030), (0.55, 0.85), (0.9, 1.0), (0.05, 0.25), (0.004, 0.015)),
 }  # fmt: skip
 
 #: Outfit families drawn by :func:`sample_outfit`: lists of (kind choices) from inner to outer.
@@ -325,7 +328,8 @@ def _arm_fraction(body: _Body) -> np.ndarray:
     ua = abs(float(j[skeleton.joint_index("upperarm.L")][0]))
     wr = abs(float(j[skeleton.joint_index("wrist.L")][0]))
     t = (np.abs(x) - ua) / (wr - ua)
-    arm = np.isin(body.labels, _parts("upperarm.L", "upperarm.R", "forearm.L", "forearm.R", "hand.L", "hand.R"))
+    arm_parts = _parts("upperarm.L", "upperarm.R", "forearm.L", "forearm.R", "hand.L", "hand.R")
+    arm = np.isin(body.labels, arm_parts)
     return np.where(arm, t, -np.inf)
 
 
@@ -349,7 +353,8 @@ def _region(body: _Body, spec: GarmentSpec, part: str) -> np.ndarray:
         legs = np.isin(lab, _parts("abdomen", "pelvis", "thigh.L", "thigh.R", "shin.L", "shin.R"))
         return legs & (y <= body.y_waist - 0.02) & (y >= y_end)
     if part == "band":  # waistband of a skirt
-        return np.isin(lab, _parts("abdomen", "pelvis", "thigh.L", "thigh.R")) & (y <= body.y_waist) & (y >= body.y_seat)
+        hips = np.isin(lab, _parts("abdomen", "pelvis", "thigh.L", "thigh.R"))
+        return hips & (y <= body.y_waist) & (y >= body.y_seat)
     raise ValueError(part)
 
 
