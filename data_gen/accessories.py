@@ -20,6 +20,8 @@ cape           thick sheet from the shoulders to the knees                 blend
                                                                            pelvis -> thighs
 armour         chest plate offset from the chest, optional belt            copied from the torso
 pauldrons      domes on both shoulders                                     rigid: upper arms
+boots          shells over the feet and lower shins                        copied from the legs
+gloves         shells over the hands and wrists                            copied from the arms
 wings          two swept flat wings on the upper back  (test only)         rigid: spine_upper
 antlers        branching tubes on the head            (test only)          rigid: head
 shield         round disk on the left forearm          (test only)         rigid: lowerarm.L
@@ -29,6 +31,7 @@ sword          blade, guard and grip in the right hand (test only)         rigid
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +45,7 @@ NJ = skeleton.NUM_JOINTS
 #: Accessory kinds seen in training (and in test).
 TRAIN_KINDS: tuple[str, ...] = (
     "hat", "helmet", "horns", "big_ears", "hair", "backpack", "tail", "cape", "armour", "pauldrons",
+    "boots", "gloves",
 )  # fmt: skip
 #: Accessory kinds that only the test family uses (out of distribution, as Mixamo's are).
 TEST_ONLY_KINDS: tuple[str, ...] = ("wings", "antlers", "shield", "sword")
@@ -54,7 +58,7 @@ EXCLUSIVE: tuple[frozenset, ...] = tuple(
     for p in [
         ("hat", "helmet"), ("hat", "horns"), ("hat", "antlers"), ("helmet", "antlers"),
         ("horns", "antlers"), ("backpack", "cape"), ("backpack", "wings"), ("cape", "wings"),
-        ("big_ears", "helmet"),
+        ("big_ears", "helmet"), ("gloves", "sword"), ("gloves", "shield"),
     ]
 )  # fmt: skip
 
@@ -91,11 +95,32 @@ def _merge(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.n
     return np.concatenate(vs), np.concatenate(fs)
 
 
-def _sphere(subdivisions: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    import trimesh
+@functools.lru_cache(maxsize=8)
+def _icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
+    t = (1 + 5**0.5) / 2
+    v = [[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t], [0, -1, -t], [0, 1, -t],
+         [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]]  # fmt: skip
+    f = [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
+         [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11],
+         [6, 2, 10], [8, 6, 7], [9, 8, 1]]  # fmt: skip
+    v = np.array(v, dtype=np.float64)
+    f = np.array(f, dtype=np.int64)
+    for _ in range(subdivisions):
+        # Split every edge once (shared midpoints) and every triangle into four.
+        e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        uniq, inv = np.unique(e, axis=0, return_inverse=True)
+        mid = len(v) + inv.ravel().reshape(3, -1).T  # (F, 3): midpoints of edges 01, 12, 20
+        v = np.vstack([v, 0.5 * (v[uniq[:, 0]] + v[uniq[:, 1]])])
+        a, b, c = f.T
+        m01, m12, m20 = mid.T
+        f = np.concatenate([np.stack(x, 1) for x in ([a, m01, m20], [b, m12, m01], [c, m20, m12], [m01, m12, m20])])
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    return v, f
 
-    m = trimesh.creation.icosphere(subdivisions=subdivisions)
-    return np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
+
+def _sphere(subdivisions: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    v, f = _icosphere(subdivisions)
+    return v.copy(), f.copy()
 
 
 def ellipsoid(center, radii, rotation=None, subdivisions: int = 2, squareness: float = 1.0):
@@ -198,26 +223,27 @@ def thick_sheet(grid: np.ndarray, normals: np.ndarray, thickness: float):
 
 def shell_from_patch(vertices: np.ndarray, faces: np.ndarray, face_mask: np.ndarray, inner: float, outer: float):
     """A closed shell over a patch of a surface: the patch offset along its vertex normals by
-    ``outer`` and by ``inner`` (both outward distances, ``outer > inner``), stitched at the
-    patch border.
+    ``outer`` and by ``inner`` (outward distances, ``outer > inner``; scalars or per source
+    vertex ``(V,)``), stitched at the patch border.
 
     Returns
     -------
     (vertices (2P, 3), faces, source vertex index (2P,)) -- the index lets the caller copy the
     patch's skinning weights.
     """
-    import trimesh
+    import igl
 
     pf = faces[face_mask]
     if len(pf) == 0:
         raise ValueError("empty patch: no faces selected")
-    m = trimesh.Trimesh(vertices, faces, process=False)
-    vn = np.asarray(m.vertex_normals)
+    vn = igl.per_vertex_normals(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64))
     used = np.unique(pf)
     remap = -np.ones(len(vertices), dtype=np.int64)
     remap[used] = np.arange(len(used))
     lf = remap[pf]
     P = len(used)
+    outer = np.broadcast_to(np.asarray(outer, dtype=np.float64), (len(vertices),))[used, None]
+    inner = np.broadcast_to(np.asarray(inner, dtype=np.float64), (len(vertices),))[used, None]
     v = np.concatenate([vertices[used] + outer * vn[used], vertices[used] + inner * vn[used]])
     f = [lf, lf[:, ::-1] + P]
     # Border edges appear once in the patch (interior edges twice, in opposite directions).
@@ -346,7 +372,7 @@ def _horns(b: Body, rng) -> Accessory:
 
 def _big_ears(b: Body, rng) -> Accessory:
     c, hh = b.head_center, b.head_half
-    length = rng.uniform(0.6, 1.3) * hh[1]
+    length = rng.uniform(1.0, 2.0) * hh[1]
     angle = rng.uniform(10, 60)
     parts = []
     for sx in (1, -1):
@@ -354,7 +380,7 @@ def _big_ears(b: Body, rng) -> Accessory:
         center = np.array([c[0] + sx * (0.9 * hh[0] + 0.45 * length * np.sin(np.radians(90 - angle))),
                            c[1] + 0.05 * hh[1] + 0.45 * length * np.cos(np.radians(90 - angle)),
                            c[2] - 0.1 * hh[2]])  # fmt: skip
-        parts.append(ellipsoid(center, [0.3 * length, 0.5 * length, 0.06 * length], rotation=rot @ _rot("y", sx * 15)))
+        parts.append(ellipsoid(center, [0.25 * length, 0.5 * length, 0.08 * length], rotation=rot @ _rot("y", sx * 15)))
     v, f = _merge(parts)
     return Accessory("big_ears", v, f, _one_hot(len(v), "head"))
 
@@ -369,8 +395,10 @@ def _hair(b: Body, rng) -> Accessory:
     face = (v[:, 2] > c[2] + 0.25 * hh[2]) & (v[:, 1] < b.head_hi[1] - 0.35 * hh[1])
     ok = (w_head > 0.3) & ~face & ((v[:, 1] > brow) | ((v[:, 2] < c[2]) & (v[:, 1] > back_cut)))
     fm = ok[f].all(1)
-    thick = rng.uniform(0.06, 0.18) * hh[0]
-    sv, sf, src = shell_from_patch(v, f, fm, inner=0.15 * thick, outer=thick)
+    thick = rng.uniform(0.15, 0.4) * hh[0]
+    # More volume on the crown than at the fringe and the nape.
+    rise = np.clip((v[:, 1] - back_cut) / max(b.head_hi[1] - back_cut, 1e-6), 0.0, 1.0)
+    sv, sf, src = shell_from_patch(v, f, fm, inner=0.1 * thick, outer=thick * (0.5 + 0.8 * rise))
     w = b.weights[src]
     parts_v, parts_f, parts_w = [sv], [sf], [w]
     if rng.random() < 0.4:  # ponytail
@@ -496,6 +524,33 @@ def _pauldrons(b: Body, rng) -> Accessory:
     return Accessory("pauldrons", v, f, np.concatenate(ws))
 
 
+def _limb_ends(b: Body, rng, kind: str, end: str, limb: str, reach: tuple[float, float]) -> Accessory:
+    """Boots / gloves: a shell over the hands or feet and part of the next segment up; the
+    weights are copied from the body, so they bend at the ankle or wrist with it."""
+    v, f, w = b.vertices, b.faces, b.weights
+    jt = b.joints
+    ok = np.zeros(len(v), dtype=bool)
+    frac = rng.uniform(*reach)
+    for side in "LR":
+        e, l = J(f"{end}.{side}"), J(f"{limb}.{side}")
+        axis = jt[e] - jt[l]
+        # Along the limb from the end joint back towards its parent joint, by `frac` of the bone.
+        u = (v - jt[l]) @ axis / (axis @ axis)
+        ok |= (w[:, e] > 0.5) | ((w[:, l] + w[:, e] > 0.5) & (u > 1.0 - frac))
+    fm = ok[f].all(1)
+    thick = rng.uniform(0.006, 0.015) * b.height
+    sv, sf, src = shell_from_patch(v, f, fm, inner=0.15 * thick, outer=thick)
+    return Accessory(kind, sv, sf, w[src].copy())
+
+
+def _boots(b: Body, rng) -> Accessory:
+    return _limb_ends(b, rng, "boots", "foot", "lowerleg", (0.2, 0.7))
+
+
+def _gloves(b: Body, rng) -> Accessory:
+    return _limb_ends(b, rng, "gloves", "wrist", "lowerarm", (0.05, 0.5))
+
+
 def _wings(b: Body, rng) -> Accessory:
     jt = b.joints
     y0 = 0.5 * (jt[J("spine_upper"), 1] + jt[J("neck"), 1])
@@ -515,7 +570,7 @@ def _wings(b: Body, rng) -> Accessory:
         grid[..., 2] = back - 0.04 * b.height - 0.15 * span * s - 0.02 * b.height * np.sin(np.pi * t)
         normals = np.zeros_like(grid)
         normals[..., 2] = 1.0
-        parts.append(thick_sheet(grid, normals, 0.012 * b.height))
+        parts.append(thick_sheet(grid, normals, 0.022 * b.height))
     v, f = _merge(parts)
     return Accessory("wings", v, f, _one_hot(len(v), "spine_upper"))
 
@@ -549,7 +604,7 @@ def _shield(b: Body, rng) -> Accessory:
     jt = b.joints
     a, e = jt[J("lowerarm.L")], jt[J("wrist.L")]
     mid = a + 0.5 * (e - a)
-    radius = rng.uniform(0.1, 0.17) * b.height
+    radius = rng.uniform(0.08, 0.14) * b.height
     thick = 0.02 * b.height
     # The forearm's front surface at mid-length, then the disk just in front of it.
     v = b.vertices
@@ -580,7 +635,7 @@ def _sword(b: Body, rng) -> Accessory:
 _BUILDERS = {
     "hat": _hat, "helmet": _helmet, "horns": _horns, "big_ears": _big_ears, "hair": _hair,
     "backpack": _backpack, "tail": _tail, "cape": _cape, "armour": _armour, "pauldrons": _pauldrons,
-    "wings": _wings, "antlers": _antlers, "shield": _shield, "sword": _sword,
+    "boots": _boots, "gloves": _gloves, "wings": _wings, "antlers": _antlers, "shield": _shield, "sword": _sword,
 }  # fmt: skip
 
 

@@ -128,29 +128,35 @@ def voxel_remesh(vertices: np.ndarray, faces: np.ndarray, voxel_size: float, see
     n_samples = int(min(400_000, max(20_000, 4.0 * area / h**2)))
     samples = sample_surface(v, faces, n_samples, seed=seed).points(v, faces)
     cell = np.floor((samples - lo) / h).astype(np.int64)
-    near = np.zeros(shape, dtype=bool)
+    core = np.zeros(shape, dtype=bool)
     for dx in (0, 1):
         for dy in (0, 1):
             for dz in (0, 1):
-                near[cell[:, 0] + dx, cell[:, 1] + dy, cell[:, 2] + dz] = True
-    near = ndimage.binary_dilation(near, iterations=int(np.ceil(band - 1)) or 1)
-    idx = np.argwhere(near)
+                core[cell[:, 0] + dx, cell[:, 1] + dy, cell[:, 2] + dz] = True
+    # The band (the core grown by a ring) keeps far regions from touching each other across the
+    # surface. Only core nodes (corners of cells the surface passes through) need the exact
+    # signed distance; a ring node shares no cell with the surface, so it takes the sign of the
+    # far region next to it.
+    near = ndimage.binary_dilation(core, iterations=max(1, int(np.ceil(band - 1))))
+    idx = np.argwhere(core)
     pts = lo + h * idx
     d2, _, _ = igl.point_mesh_squared_distance(np.ascontiguousarray(pts), np.ascontiguousarray(v),
                                                np.ascontiguousarray(faces, dtype=np.int64))  # fmt: skip
     inside = winding_numbers(v, faces, pts) > 0.5
-    # Signed distance (positive inside) in the band: marching cubes then interpolates smoothly
-    # (the winding number alone is a 0/1 step and would give a staircase).
-    field = np.empty(shape)
-    field[near] = np.where(inside, 1.0, -1.0) * np.sqrt(d2)
+    # Signed distance (positive inside): marching cubes then interpolates smoothly (the winding
+    # number alone is a 0/1 step and would give a staircase).
+    field = np.zeros(shape)
+    field[core] = np.where(inside, 1.0, -1.0) * np.sqrt(d2)
     lab, n_lab = ndimage.label(~near)
     if n_lab:
         # One representative node per far region decides the whole region.
         reps = np.array(ndimage.minimum_position(lab, lab, index=np.arange(1, n_lab + 1)))
         rep_in = winding_numbers(v, faces, lo + h * reps) > 0.5
         val = np.r_[0.0, np.where(rep_in, 1.0, -1.0) * band * h]
-        far = ~near
-        field[far] = val[lab[far]]
+        # Every node outside the core takes the value of its nearest far node.
+        _, (ii, jj, kk) = ndimage.distance_transform_cdt(near, metric="taxicab", return_indices=True)
+        filled = val[lab[ii, jj, kk]]
+        field[~core] = filled[~core]
     mv, mf, _, _ = marching_cubes(field, level=0.0, spacing=(h, h, h))
     mv = mv + lo
     # skimage's winding is inward for a field that is larger inside; flip to outward normals.

@@ -17,7 +17,7 @@ A character is made in three steps (:func:`stylize_stages` returns all three, fo
    * ``thickness`` of a limb segment: the part of ``v - t_j`` orthogonal to the bone scaled by
      ``1 + (r - 1) w_j``.
 
-2. **Accessories** from :mod:`data_gen.accessories` (14 kinds, 4 of them test-only), closed
+2. **Accessories** from :mod:`data_gen.accessories` (16 kinds, 4 of them test-only), closed
    shells skinned rigidly to one joint or blended along a chain.
 
 3. **Topology** (:mod:`data_gen.remesh`): every character is re-meshed, either by quadric
@@ -94,7 +94,7 @@ PHENOTYPE_RANGES: dict[str, dict[str, tuple[float, float]]] = {
 }  # fmt: skip
 
 #: Anny local changes used (body-scale ones; ``l-``/``r-`` pairs get the same value, so the
-#: characters stay symmetric). The stomach is capped at 1.5: at 2.5 its surface folds.
+#: characters stay symmetric). The stomach is capped at 1.0: beyond it the belly of a child becomes a flat disc, at 2.5 the surface folds.
 LOCAL_CHANGES: tuple[str, ...] = (
     "head-scale-vert-incr", "head-scale-horiz-incr", "head-scale-depth-incr", "head-fat-incr",
     "neck-scale-horiz-incr", "measure-neck-circ-incr", "torso-scale-horiz-incr",
@@ -106,7 +106,7 @@ LOCAL_CHANGES: tuple[str, ...] = (
 )  # fmt: skip
 _SIDED = {"hand-scale-incr", "foot-scale-incr", "ear-scale-incr", "eye-scale-incr"}
 _LC_MAX = {"train": 1.5, "test": 2.0}
-_LC_CAP = {"stomach-pregnant-incr": 1.5}
+_LC_CAP = {"stomach-pregnant-incr": 1.0}
 
 #: Archetypes: which factors are pushed up (+) or down (-) together.
 ARCHETYPES: dict[str, dict[str, int]] = {
@@ -142,7 +142,7 @@ class Style:
     remesh : ``"decimate"`` or ``"voxel"``.
     fuse_accessories : voxel mode only: fuse the accessories with the body (one solid) instead
         of appending them as separate shells.
-    target_vertices : vertex budget of the re-meshed body.
+    target_vertices : vertex budget of the whole re-meshed character (body and accessories).
     voxel_size : voxel edge as a fraction of the character's height (voxel mode).
     """
 
@@ -284,7 +284,7 @@ def sample_style(family: str, seed: int) -> Style:
         family=family, seed=int(seed), archetype=archetype, phenotype=phen, local_changes=lcs,
         accessories=_draw_accessories(rng, family), remesh=mode,
         fuse_accessories=bool(mode == "voxel" and rng.random() < 0.5),
-        target_vertices=int(rng.integers(3000, 9001)), voxel_size=float(1 / rng.uniform(95, 125)),
+        target_vertices=int(rng.integers(3000, 10001)), voxel_size=float(1 / rng.uniform(80, 105)),
         **factors,
     ).validate()  # fmt: skip
 
@@ -426,11 +426,14 @@ def _decimate_with_weights(v, f, w, target: int):
 
 def remesh_character(body: Character, accs: list[acc_lib.Accessory], style: Style) -> Character:
     """Step 3: new topology for body + accessories, weights carried over; feet on y = 0."""
-    target = int(style.target_vertices)
+    total = int(style.target_vertices)
     acc_parts = []
     for a in accs:
-        # Accessories get their own, coarser triangulation too.
-        acc_parts.append(_decimate_with_weights(a.vertices, a.faces, a.weights, max(200, min(1500, len(a.vertices) // 2))))
+        # Accessories get their own, coarser triangulation too, within 12% of the budget each.
+        budget = max(150, min(len(a.vertices) // 2, int(0.12 * total)))
+        acc_parts.append(_decimate_with_weights(a.vertices, a.faces, a.weights, budget))
+    # The body takes what the separate accessories leave of the budget.
+    target = max(2000, total - sum(len(p[0]) for p in acc_parts))
     if style.remesh == "decimate":
         parts = [_decimate_with_weights(body.vertices.astype(np.float64), body.faces,
                                         body.weights.astype(np.float64), target)] + acc_parts  # fmt: skip
@@ -443,7 +446,7 @@ def remesh_character(body: Character, accs: list[acc_lib.Accessory], style: Styl
             sv, sf, sw = body.vertices.astype(np.float64), body.faces, body.weights.astype(np.float64)
             extra = acc_parts
         mv, mf = remesh.voxel_remesh(sv, sf, h, seed=style.seed)
-        mv, mf = remesh.decimate(mv, mf, target)
+        mv, mf = remesh.decimate(mv, mf, total if not extra else target)
         mw = remesh.smooth_weights(mf, remesh.transfer_weights(sv, sf, sw, mv), iterations=3)
         parts = [(mv, mf, mw)] + extra
     v, f, w = _merge_parts(parts)
