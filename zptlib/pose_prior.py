@@ -117,19 +117,6 @@ _SEQ = tuple(lim.seq for lim in skeleton.JOINT_LIMITS)
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 
 
-def _axis_rotation(axis: int, angle: torch.Tensor) -> torch.Tensor:
-    """(...,) radians -> (..., 3, 3) rotation about a coordinate axis."""
-    c, s = torch.cos(angle), torch.sin(angle)
-    one, zero = torch.ones_like(angle), torch.zeros_like(angle)
-    if axis == 0:
-        m = [one, zero, zero, zero, c, -s, zero, s, c]
-    elif axis == 1:
-        m = [c, zero, s, zero, one, zero, -s, zero, c]
-    else:
-        m = [c, -s, zero, s, c, zero, zero, zero, one]
-    return torch.stack(m, dim=-1).reshape(angle.shape + (3, 3))
-
-
 def _skew(axes: np.ndarray) -> np.ndarray:
     """(J, 3) unit axes -> (J, 3, 3) cross-product matrices."""
     x, y, z = axes.T
