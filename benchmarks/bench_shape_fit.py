@@ -1,0 +1,63 @@
+"""Shape-code fitting of unseen characters: time per character and IoU of the reconstruction.
+
+Usage: ``python benchmarks/bench_shape_fit.py [--checkpoint checkpoints/shape.pt] [--set stylized-test]
+[--preset fast] [--limit 4] [--threads 2]``
+
+For each character of the set: :func:`zptlib.shape.fit_shape_code` (decoder frozen, code from the
+mean training code, occupancy samples computed inside the timed call), then the volumetric IoU on
+100,000 uniform points in the padded bounding box and the part accuracy against the character's
+own rig. Prints one line per character, the median / max fit time and the target (<= 10 s).
+The paper: 2.35 s for the samples plus 3.41 s for 2,000 iterations on an RTX 3060.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+
+os.environ.setdefault("WARP_LOG_LEVEL", "error")
+
+
+def main() -> None:
+    import torch
+
+    from data_gen.charset import load_character_set
+    from zptlib import REPO_ROOT
+    from zptlib.metrics import part_accuracy
+    from zptlib.shape import fit_shape_code, load_shape_model, predict_parts, volumetric_iou
+    from zptlib.skeleton import NUM_PARTS
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))
+    ap.add_argument("--set", default="stylized-test")
+    ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
+    ap.add_argument("--limit", type=int, default=0, help="first N characters only (0 = all)")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+
+    model, ckpt = load_shape_model(args.checkpoint)
+    chars, _, _ = load_character_set(args.set, args.preset, samples=False)
+    if args.limit:
+        chars = chars[: args.limit]
+    fit_shape_code(model, chars[0], max_iterations=3, seed=args.seed)  # warm-up (library loads)
+    times, ious = [], []
+    print(f"checkpoint {args.checkpoint} ({ckpt['steps_done']} steps); set {args.set}, {len(chars)} characters")
+    for c in chars:
+        fit = fit_shape_code(model, c, seed=args.seed)
+        iou = volumetric_iou(model, c, fit, n=100_000, seed=args.seed)
+        acc = part_accuracy(predict_parts(model, c, fit).labels, c.part_labels(), num_parts=NUM_PARTS).accuracy
+        times.append(fit.seconds)
+        ious.append(iou)
+        print(f"{c.name:28s} fit {fit.seconds:5.2f} s (samples {fit.sample_seconds:4.2f} s, "
+              f"{fit.iterations:3d} it, {fit.stopped}), IoU {iou:.3f}, parts {100 * acc:.1f}%")  # fmt: skip
+    print(f"fit time: median {statistics.median(times):.2f} s, max {max(times):.2f} s "
+          f"(target <= 10 s: {'met' if max(times) <= 10 else 'NOT met'})")  # fmt: skip
+    print(f"IoU: mean {statistics.mean(ious):.3f}, min {min(ious):.3f} (target >= 0.8: "
+          f"{'met' if statistics.mean(ious) >= 0.8 else 'NOT met'})")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,222 @@
+"""Tests of zptlib/shape.py (and the checkpoints of zptlib/train_shape.py, the baseline part transfer)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from zptlib import REPO_ROOT
+from zptlib.shape import (
+    ShapeAutoDecoder,
+    ShapeConfig,
+    ShapeFit,
+    code_regularization,
+    fit_shape_code,
+    fourier_features,
+    inverse_loss,
+    load_shape_model,
+    normalize_points,
+    denormalize_points,
+    occupancy_loss,
+    part_loss,
+    predict_parts,
+    volumetric_iou,
+)
+from zptlib.skeleton import NUM_PARTS
+
+TINY = ShapeConfig(code_dim=8, embed_dim=16, hidden=32, f_layers=2, head_hidden=16, head_layers=1, fourier_octaves=2)
+
+
+def _box_mesh(height=1.6):
+    import trimesh
+
+    m = trimesh.creation.box(extents=(0.5, height, 0.3))
+    v = np.asarray(m.vertices) + np.array([0.0, height / 2, 0.0])
+    return v, np.asarray(m.faces)
+
+
+def _tiny_model(use_inverse=True, n=3, seed=0):
+    torch.manual_seed(seed)
+    return ShapeAutoDecoder(n, ShapeConfig(**{**TINY.__dict__, "use_inverse": use_inverse}),
+                            generator=torch.Generator().manual_seed(seed))  # fmt: skip
+
+
+# ---------------------------------------------------------------------------------- losses
+
+
+def test_occupancy_loss_matches_slow_reference():
+    g = torch.Generator().manual_seed(1)
+    logits = torch.randn(4, 50, generator=g, dtype=torch.float64)
+    inside = torch.rand(4, 50, generator=g) > 0.5
+    ref = 0.0
+    for l, o in zip(logits.flatten().tolist(), inside.flatten().tolist()):
+        p = 1 / (1 + math.exp(-l))
+        ref -= o * math.log(p) + (1 - o) * math.log(1 - p)
+    assert occupancy_loss(logits, inside).item() == pytest.approx(ref / logits.numel(), rel=1e-9)
+
+
+def test_part_loss_matches_slow_reference_and_mask():
+    g = torch.Generator().manual_seed(2)
+    logits = torch.randn(3, 20, NUM_PARTS, generator=g, dtype=torch.float64)
+    labels = torch.randint(NUM_PARTS, (3, 20), generator=g)
+    mask = torch.rand(3, 20, generator=g) > 0.3
+    terms = []
+    for b in range(3):
+        for n in range(20):
+            row = logits[b, n].tolist()
+            lse = math.log(sum(math.exp(v) for v in row))
+            terms.append((-(row[int(labels[b, n])] - lse), bool(mask[b, n])))
+    assert part_loss(logits, labels).item() == pytest.approx(np.mean([t for t, _ in terms]), rel=1e-9)
+    assert part_loss(logits, labels, mask).item() == pytest.approx(np.mean([t for t, m in terms if m]), rel=1e-9)
+    assert part_loss(logits, labels, torch.zeros_like(mask)).item() == 0.0
+
+
+def test_inverse_loss_and_code_regularization_match_references():
+    g = torch.Generator().manual_seed(3)
+    a, b = torch.randn(2, 7, 3, generator=g, dtype=torch.float64), torch.randn(2, 7, 3, generator=g, dtype=torch.float64)
+    ref = np.mean([np.sum((a[i, j].numpy() - b[i, j].numpy()) ** 2) for i in range(2) for j in range(7)])
+    assert inverse_loss(a, b).item() == pytest.approx(ref, rel=1e-12)
+    c = torch.randn(5, 8, generator=g, dtype=torch.float64)
+    assert code_regularization(c, 2.0).item() == pytest.approx(np.mean([float(r @ r) for r in c]) / 4, rel=1e-12)
+    assert code_regularization(torch.zeros(8)).item() == 0.0
+
+
+def test_loss_shape_mismatch_raises():
+    with pytest.raises(ValueError):
+        occupancy_loss(torch.zeros(3), torch.zeros(4))
+    with pytest.raises(ValueError):
+        part_loss(torch.zeros(3, NUM_PARTS), torch.zeros(4, dtype=torch.long))
+    with pytest.raises(ValueError):
+        inverse_loss(torch.zeros(3, 3), torch.zeros(3, 2))
+    with pytest.raises(ValueError):
+        code_regularization(torch.zeros(3), sigma=0)
+
+
+# ---------------------------------------------------------------------------------- modules
+
+
+def test_forward_shapes_and_inverse_switch():
+    m = _tiny_model()
+    x = torch.rand(2, 11, 3) - 0.5
+    out = m(x, torch.tensor([0, 2]))
+    assert out.embedding.shape == (2, 11, TINY.embed_dim)
+    assert out.occupancy_logits.shape == (2, 11)
+    assert out.part_logits.shape == (2, 11, NUM_PARTS)
+    assert out.inverse.shape == (2, 11, 3)
+    m0 = _tiny_model(use_inverse=False)
+    assert m0.decoder.inv_head is None
+    assert m0(x, torch.tensor([0, 1])).inverse is None
+    # "w/o inv" drops exactly Q's parameters.
+    n_q = sum(p.numel() for p in m.decoder.inv_head.parameters())
+    assert sum(p.numel() for p in m.parameters()) - sum(p.numel() for p in m0.parameters()) == n_q
+
+
+def test_code_table_init_is_small_and_seeded():
+    a, b = _tiny_model(n=50, seed=4), _tiny_model(n=50, seed=4)
+    assert torch.equal(a.codes.weight, b.codes.weight)
+    assert a.codes.weight.std().item() == pytest.approx(TINY.code_init_std, rel=0.3)
+    assert a.mean_code().shape == (TINY.code_dim,)
+
+
+def test_code_regularization_pulls_codes_to_zero():
+    c = torch.full((4, 8), 3.0, requires_grad=True)
+    opt = torch.optim.SGD([c], lr=0.1)
+    for _ in range(200):
+        opt.zero_grad()
+        code_regularization(c).backward()
+        opt.step()
+    assert c.abs().max().item() < 0.1
+
+
+def test_fourier_features_and_normalisation():
+    x = torch.rand(5, 3)
+    f = fourier_features(x, 3)
+    assert f.shape == (5, 3 + 18)
+    assert torch.equal(f[:, :3], x)
+    assert torch.allclose(f[:, 3], torch.sin(torch.pi * x[:, 0]))
+    v, _ = _box_mesh(1.6)
+    n = normalize_points(v, 1.6)
+    assert n[:, 1].min() == pytest.approx(-0.5) and n[:, 1].max() == pytest.approx(0.5)
+    assert np.allclose(denormalize_points(n, 1.6), v)
+
+
+def test_bad_input_raises_value_error():
+    m = _tiny_model()
+    with pytest.raises(ValueError):
+        m.decoder(torch.zeros(2, 5, 2), torch.zeros(2, TINY.code_dim))
+    with pytest.raises(ValueError):
+        m.decoder(torch.zeros(2, 5, 3), torch.zeros(3, TINY.code_dim))
+    with pytest.raises(ValueError):
+        fit_shape_code(m, "not a mesh")
+    with pytest.raises(ValueError):
+        fit_shape_code(m, (np.zeros((3, 3)), np.array([[0, 1, 5]])))
+    with pytest.raises(ValueError):
+        fit_shape_code(m, _box_mesh(), max_iterations=0)
+    with pytest.raises(ValueError):
+        predict_parts(m, np.zeros((4, 2)), torch.zeros(TINY.code_dim), height=1.0)
+    with pytest.raises(ValueError):
+        predict_parts(m, _box_mesh(), torch.zeros(TINY.code_dim + 1))
+    with pytest.raises(ValueError):
+        ShapeConfig(hidden=0)
+    with pytest.raises(FileNotFoundError):
+        load_shape_model(REPO_ROOT / "checkpoints" / "does_not_exist.pt")
+
+
+# ---------------------------------------------------------------------------------- inference
+
+
+def test_fit_shape_code_is_deterministic_and_decoder_frozen():
+    m = _tiny_model()
+    before = {k: v.clone() for k, v in m.state_dict().items()}
+    mesh = _box_mesh()
+    a = fit_shape_code(m, mesh, n_queries=2000, points_per_iteration=256, max_iterations=15, seed=7)
+    b = fit_shape_code(m, mesh, n_queries=2000, points_per_iteration=256, max_iterations=15, seed=7)
+    assert isinstance(a, ShapeFit)
+    assert torch.equal(a.code, b.code) and a.losses == b.losses
+    assert a.iterations == len(a.losses) <= 15 and a.stopped in ("plateau", "max_iterations")
+    assert a.height == pytest.approx(1.6)
+    assert not torch.equal(a.code, m.mean_code())  # the code moved
+    for k, v in m.state_dict().items():
+        assert torch.equal(v, before[k]), k  # the decoder did not
+    assert all(p.requires_grad for p in m.parameters())
+    pred = predict_parts(m, mesh, a)
+    assert pred.labels.shape == (8,) and pred.probabilities.shape == (8, NUM_PARTS)
+    assert np.allclose(pred.probabilities.sum(1), 1, atol=1e-5)
+    iou = volumetric_iou(m, mesh, a, n=2000)
+    assert 0.0 <= iou <= 1.0
+
+
+# ---------------------------------------------------------------------------------- checkpoints / baseline
+
+
+@pytest.mark.parametrize("name", ["shape.pt", "shape_wo_inv.pt"])
+def test_committed_checkpoint_loads(name):
+    path = REPO_ROOT / "checkpoints" / name
+    if not path.exists():
+        pytest.skip(f"{name} not trained yet")
+    model, ckpt = load_shape_model(path)
+    assert model.config.use_inverse == (name == "shape.pt")
+    assert (model.decoder.inv_head is None) == (name != "shape.pt")
+    assert set(ckpt["config"]) == {"train", "model"}
+    assert {"humans", "stylized-train"} <= set(ckpt["data_manifest_hash"])
+    assert all(isinstance(h, str) and len(h) == 16 for h in ckpt["data_manifest_hash"].values())
+    assert {"occ", "part", "code", "total"} <= set(ckpt["final_losses"])
+    assert ("inverse" in ckpt["final_losses"]) == (name == "shape.pt")
+    assert all(np.isfinite(v) for v in ckpt["final_losses"].values())
+    assert ckpt["command"].startswith("python -m zptlib.train_shape")
+    assert len(ckpt["history"]["step"]) == len(ckpt["history"]["occ"]) > 1
+    assert model.codes.weight.shape[0] == len(ckpt["names"]) == len(ckpt["is_human"])
+
+
+def test_nearest_point_parts_labels_the_reference_itself():
+    from zptlib.baselines import nearest_point_parts, reference_human
+
+    ref = reference_human()
+    res = nearest_point_parts(ref.vertices * 1.3)  # a scaled copy stands on the same ground
+    assert res.scale == pytest.approx(1.3)
+    assert (res.labels == ref.part_labels()).mean() > 0.999
+    with pytest.raises(ValueError):
+        nearest_point_parts(np.zeros((5, 2)))
