@@ -40,6 +40,48 @@ def data_summary(preset: str) -> str:
     return "\n".join(head + rows + tail)
 
 
+def pose_prior_table(preset: str) -> str:
+    """Markdown table of the committed pose prior on the 28 test motions (encode/decode and fit)."""
+    import numpy as np
+    import torch
+
+    from data_gen import motions
+    from data_gen.anny_body import average_human
+    from zptlib.pose import pose_character
+    from zptlib.pose_prior import fit_pose_code, load_checkpoint, load_pose_prior
+
+    prior, ck = load_pose_prior(), load_checkpoint()
+    avatar = average_human()
+    step = 1 if preset == "full" else 3  # fast: every third frame is fitted
+    rows, tot, frames = [], np.zeros(4), np.zeros(2)
+    for clip in motions.test_motions():
+        gt = pose_character(avatar, clip.poses)
+        with torch.no_grad():
+            rec = pose_character(avatar, prior.decode(prior.encode(clip.poses)))
+        rec_j = (rec.joints - gt.joints).norm(dim=-1).mean().item() * 100
+        rec_v = (rec.vertices - gt.vertices).norm(dim=-1).mean().item() * 100
+        target = pose_character(avatar, clip.poses[::step], clip.transl[::step])
+        fit = fit_pose_code(target.joints.numpy(), target.vertices.numpy(), model=prior, avatar=avatar)
+        rows.append(f"| {clip.name} | {clip.num_frames} | {rec_j:.2f} | {rec_v:.2f} | {fit.mpjpe_cm:.2f} | {fit.mpve_cm:.2f} |")
+        n, nf = clip.num_frames, len(target.joints)
+        tot += [rec_j * n, rec_v * n, fit.mpjpe_cm * nf, fit.mpve_cm * nf]
+        frames += [n, nf]
+    mean = tot / np.repeat(frames, 2)
+    head = [
+        f"# Pose prior on the 28 test motions ({preset} preset)",
+        "",
+        f"Checkpoint `checkpoints/pose_prior.pt` (trained with `{ck['command']}`); average human of "
+        f"{avatar.height:.2f} m. Errors in cm: MPJPE = mean per-joint position error, MPVE = mean per-vertex error. "
+        f"Fit: `fit_pose_code` on the posed mesh ({'all frames' if step == 1 else 'every third frame'}).",
+        "",
+        "| motion | frames | encode/decode MPJPE | encode/decode MPVE | fit MPJPE | fit MPVE |",
+        "|---|---|---|---|---|---|",
+    ]
+    tail = [f"| **all** | {int(frames[0])} | {mean[0]:.2f} | {mean[1]:.2f} | {mean[2]:.2f} | {mean[3]:.2f} |", "",
+            "Targets (issue C): encode/decode MPJPE < 3 cm, fit MPJPE < 2 cm.", ""]  # fmt: skip
+    return "\n".join(head + rows + tail)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m zptlib.reproduce")
     parser.add_argument("--preset", choices=PRESETS, default=None)
@@ -48,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     RESULTS.mkdir(exist_ok=True)
     out = RESULTS / "data_summary.md"
     out.write_text(data_summary(preset))
+    print(f"[reproduce] wrote {out.relative_to(REPO_ROOT)}")
+    out = RESULTS / "pose_prior.md"
+    out.write_text(pose_prior_table(preset))
     print(f"[reproduce] wrote {out.relative_to(REPO_ROOT)}")
     return 0
 
