@@ -158,6 +158,10 @@ def _dir_size(path: Path) -> int:
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file() and p.name != "manifest.json")
 
 
+# Sets already checked or built in this process (a dependency is not checked twice by `all`).
+_checked: set[tuple[str, str]] = set()
+
+
 def build(name: str, preset: str | None = None, *, force: bool = False, quiet: bool = False) -> dict:
     """Build one set (and the sets it needs) unless cached; returns its manifest."""
     preset = preset_name(preset)
@@ -165,7 +169,8 @@ def build(name: str, preset: str | None = None, *, force: bool = False, quiet: b
         raise ValueError(f"unknown set {name!r}; choose from {sorted(SETS)} or 'all'")
     spec = SETS[name]
     for dep in spec.needs:
-        build(dep, preset, force=False, quiet=quiet)
+        if (dep, preset) not in _checked:
+            build(dep, preset, force=False, quiet=quiet)
     out_dir = set_dir(name, preset)
     expect = {
         "set": name,
@@ -174,6 +179,7 @@ def build(name: str, preset: str | None = None, *, force: bool = False, quiet: b
         "config": as_dict(data_preset(preset)),
         "source_hash": source_hash(name),
     }
+    _checked.add((name, preset))
     if not force and _cache_hit(out_dir, expect):
         if not quiet:
             print(f"[data] {name} ({preset}): cache hit, {out_dir.relative_to(REPO_ROOT)}")
