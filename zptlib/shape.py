@@ -716,7 +716,8 @@ class CharacterEvaluation:
     part_accuracy : vertex part accuracy of ``P`` against the character's own rig.
     fit_seconds : wall time of :func:`fit_shape_code`.
     iterations : fitting iterations.
-    code_norm : norm of the fitted code (training codes: see ``code_norms`` of the model).
+    code_norm : norm of the fitted code (compare with the training codes, ``model.codes``).
+    fit : the :class:`ShapeFit` itself (for reconstructions and part plots).
     """
 
     name: str
@@ -725,6 +726,7 @@ class CharacterEvaluation:
     fit_seconds: float
     iterations: int
     code_norm: float
+    fit: ShapeFit | None = field(default=None, repr=False, compare=False)
 
 
 def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, iou_points: int = 100_000,
@@ -754,7 +756,7 @@ def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, i
         iou = volumetric_iou(model, c, fit, n=iou_points, seed=seed, device=device)
         pred = predict_parts(model, c, fit, device=device).labels
         acc = part_accuracy(pred, c.part_labels(), num_parts=model.config.num_parts).accuracy
-        rows.append(CharacterEvaluation(c.name, iou, acc, fit.seconds, fit.iterations, float(fit.code.norm())))
+        rows.append(CharacterEvaluation(c.name, iou, acc, fit.seconds, fit.iterations, float(fit.code.norm()), fit))
     return rows
 
 

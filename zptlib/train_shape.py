@@ -287,6 +287,8 @@ class EvaluationRow:
     fit_seconds : mean fit time (NaN for the baseline).
     characters : characters evaluated.
     per_character : per-character accuracy, in set order.
+    evaluations : the per-character :class:`~zptlib.shape.CharacterEvaluation` (empty for the
+        baseline).
     """
 
     set: str
@@ -296,6 +298,7 @@ class EvaluationRow:
     fit_seconds: float
     characters: int
     per_character: list[float] = field(repr=False)
+    evaluations: list = field(default_factory=list, repr=False)
 
 
 def evaluate_sets(checkpoints: dict[str, str | Path], sets: tuple[str, ...] = ("stylized-test", "clothed-test"),
@@ -325,7 +328,7 @@ def evaluate_sets(checkpoints: dict[str, str | Path], sets: tuple[str, ...] = ("
             ev = evaluate_characters(model, chars, seed=seed, iou_points=iou_points, progress=progress)
             accs = [e.part_accuracy for e in ev]
             rows.append(EvaluationRow(set_name, method, float(np.mean(accs)), float(np.mean([e.iou for e in ev])),
-                                      float(np.mean([e.fit_seconds for e in ev])), len(chars), accs))  # fmt: skip
+                                      float(np.mean([e.fit_seconds for e in ev])), len(chars), accs, ev))  # fmt: skip
     return rows
 
 
