@@ -1,7 +1,7 @@
 """Shape-code fitting of unseen characters: time per character and IoU of the reconstruction.
 
 Usage: ``python benchmarks/bench_shape_fit.py [--checkpoint checkpoints/shape.pt] [--set stylized-test]
-[--preset fast] [--limit 4] [--threads 2]``
+[--preset fast] [--limit 4] [--threads 1]``
 
 For each character of the set: :func:`zptlib.shape.fit_shape_code` (decoder frozen, code from the
 mean training code, occupancy samples computed inside the timed call), then the volumetric IoU on
@@ -33,7 +33,7 @@ def main() -> None:
     ap.add_argument("--set", default="stylized-test")
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--limit", type=int, default=0, help="first N characters only (0 = all)")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (2 oversubscribe a shared machine: 5-10x slower)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
