@@ -18,6 +18,9 @@ from zptlib.shape import (
     fourier_features,
     inverse_loss,
     load_shape_model,
+    local_regularization,
+    predict_occupancy,
+    smooth_on_mesh,
     normalize_points,
     denormalize_points,
     occupancy_loss,
@@ -38,10 +41,10 @@ def _box_mesh(height=1.6):
     return v, np.asarray(m.faces)
 
 
-def _tiny_model(use_inverse=True, n=3, seed=0):
+def _tiny_model(use_inverse=True, n=3, seed=0, local_resolution=0):
     torch.manual_seed(seed)
-    return ShapeAutoDecoder(n, ShapeConfig(**{**TINY.__dict__, "use_inverse": use_inverse}),
-                            generator=torch.Generator().manual_seed(seed))  # fmt: skip
+    cfg = ShapeConfig(**{**TINY.__dict__, "use_inverse": use_inverse, "local_resolution": local_resolution, "local_channels": 2})
+    return ShapeAutoDecoder(n, cfg, generator=torch.Generator().manual_seed(seed))
 
 
 # ---------------------------------------------------------------------------------- losses
@@ -95,7 +98,87 @@ def test_loss_shape_mismatch_raises():
         code_regularization(torch.zeros(3), sigma=0)
 
 
+def test_local_regularization_matches_slow_reference():
+    g = torch.Generator().manual_seed(3)
+    z = torch.randn(2, 3, 4, 4, 4, generator=g, dtype=torch.float64)
+    ref = sum(float((z[b, :, i, j, k] ** 2).sum()) for b in range(2) for i in range(4) for j in range(4) for k in range(4))
+    assert local_regularization(z, sigma=2.0).item() == pytest.approx(ref / (2 * 64) / 4.0, rel=1e-9)
+    assert local_regularization(z[0]).item() == pytest.approx(float((z[0] ** 2).sum(0).mean()), rel=1e-9)
+
+
 # ---------------------------------------------------------------------------------- modules
+
+
+def test_local_grid_read_matches_trilinear_reference():
+    m = _tiny_model(local_resolution=3)
+    dec = m.decoder
+    z = torch.randn(1, 2, 3, 3, 3, generator=torch.Generator().manual_seed(0))
+    b = dec.encoding.bounds
+    x = (torch.rand(1, 6, 3, generator=torch.Generator().manual_seed(1)) * 2 - 1) * b  # inside the box
+    got = dec.sample_local(x, z)[0]
+    u = ((x[0] / b + 1) / 2 * 2).numpy()  # cell coordinates in [0, 2] (align_corners: corners on cells)
+    for n in range(6):
+        i0 = np.minimum(np.floor(u[n]).astype(int), 1)
+        t = u[n] - i0
+        ref = torch.zeros(2)
+        for dx in (0, 1):
+            for dy in (0, 1):
+                for dz in (0, 1):
+                    w = (t[0] if dx else 1 - t[0]) * (t[1] if dy else 1 - t[1]) * (t[2] if dz else 1 - t[2])
+                    # grid_sample indexes (x, y, z) as (W, H, D): the last three dims in reverse.
+                    ref += w * z[0, :, i0[2] + dz, i0[1] + dy, i0[0] + dx]
+        assert torch.allclose(got[n], ref, atol=1e-5)
+    far = torch.full((1, 2, 3), 5.0)  # outside the box: the prior mean, zero
+    assert torch.equal(dec.sample_local(far, z), torch.zeros(1, 2, 2))
+    with pytest.raises(ValueError):
+        dec.sample_local(x, torch.zeros(1, 2, 4, 4, 4))
+
+
+def test_local_codes_change_occupancy_and_fit_moves_them():
+    m = _tiny_model(local_resolution=4, n=4)
+    assert m.local_codes.weight.shape == (4, 2 * 4**3) and m.local_codes.sparse
+    assert m.local(torch.tensor([1, 3])).shape == (2, 2, 4, 4, 4)
+    x = torch.rand(2, 9, 3) - 0.5
+    a = m(x, torch.tensor([0, 1])).occupancy_logits
+    with torch.no_grad():
+        m.local_codes.weight[1] += 1.0
+    b = m(x, torch.tensor([0, 1])).occupancy_logits
+    assert torch.equal(a[0], b[0]) and not torch.equal(a[1], b[1])
+    m.update_local_mean()
+    assert torch.allclose(m.local_mean.flatten(), m.local_codes.weight.mean(0))
+    mesh = _box_mesh()
+    fit = fit_shape_code(m, mesh, n_queries=2000, points_per_iteration=256, max_iterations=10, seed=1)
+    assert fit.local is not None and fit.local.shape == (2, 4, 4, 4)
+    assert not torch.equal(fit.local, m.local_mean)
+    pts = np.random.default_rng(0).uniform(-0.3, 1.8, size=(50, 3))
+    # A fit carries its local grid; a bare code decodes with the mean grid unless one is given.
+    with_fit = predict_occupancy(m, pts, fit)
+    assert np.allclose(with_fit, predict_occupancy(m, pts, fit.code, fit.height, local=fit.local), atol=1e-6)
+    assert not np.allclose(with_fit, predict_occupancy(m, pts, fit.code, fit.height))
+
+
+def test_height_band_warp_is_an_occupancy_preserving_bijection():
+    from zptlib.sampling import occupancy
+    from zptlib.train_shape import height_band_warp
+
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-0.6, 0.6, size=(4000, 3)).astype(np.float32)
+    y1 = height_band_warp(x, np.random.default_rng(5))
+    assert np.array_equal(y1, height_band_warp(x, np.random.default_rng(5)))  # same seed, same warp
+    # y' depends on y alone and increases with it; the ends of the unit height stay put.
+    order = np.argsort(x[:, 1])
+    assert np.all(np.diff(y1[order, 1]) >= -1e-6)
+    ends = height_band_warp(np.array([[0.1, -0.5, 0.0], [0.0, 0.5, 0.1]], np.float32), np.random.default_rng(5))
+    assert np.allclose(ends[:, 1], [-0.5, 0.5], atol=1e-6)
+    # A point inside a (normalised) box mesh stays inside the warped mesh.
+    v, f = _box_mesh(1.0)
+    vn = normalize_points(v, 1.0)
+    sub = __import__("trimesh").Trimesh(vn, f).subdivide().subdivide().subdivide()  # the warp bends faces
+    vw = height_band_warp(np.asarray(sub.vertices, np.float32), np.random.default_rng(5))
+    inside = occupancy(np.asarray(sub.vertices), np.asarray(sub.faces), x)
+    assert inside.any() and (~inside).any()
+    agree = occupancy(vw.astype(np.float64), np.asarray(sub.faces), y1) == inside
+    assert agree.mean() > 0.99  # the rest: points within a facet's chord of the bent surface
 
 
 def test_forward_shapes_and_inverse_switch():
@@ -183,10 +266,37 @@ def test_fit_shape_code_is_deterministic_and_decoder_frozen():
         assert torch.equal(v, before[k]), k  # the decoder did not
     assert all(p.requires_grad for p in m.parameters())
     pred = predict_parts(m, mesh, a)
-    assert pred.labels.shape == (8,) and pred.probabilities.shape == (8, NUM_PARTS)
+    assert pred.labels.shape == pred.raw_labels.shape == (8,) and pred.probabilities.shape == (8, NUM_PARTS)
+    assert np.array_equal(predict_parts(m, mesh, a, smooth=0).labels, pred.raw_labels)
+    assert np.array_equal(pred.raw_labels, pred.probabilities.argmax(1))
     assert np.allclose(pred.probabilities.sum(1), 1, atol=1e-5)
     iou = volumetric_iou(m, mesh, a, n=2000)
     assert 0.0 <= iou <= 1.0
+
+
+def test_smooth_on_mesh_matches_slow_reference_and_keeps_components_apart():
+    import trimesh
+
+    a = trimesh.creation.icosphere(subdivisions=1)
+    b = trimesh.creation.icosphere(subdivisions=1)
+    v = np.concatenate([a.vertices, b.vertices + 3.0])
+    f = np.concatenate([a.faces, b.faces + len(a.vertices)])
+    vals = np.random.default_rng(0).random((len(v), 4))
+    vals[len(a.vertices):] = 0.0  # the second sphere holds zeros and must keep them
+    nbrs = [{i} for i in range(len(v))]
+    for tri in f:
+        for x in tri:
+            nbrs[x].update(int(y) for y in tri)
+    ref = vals.copy()
+    for _ in range(3):
+        ref = np.stack([ref[sorted(n)].mean(0) for n in nbrs])
+    got = smooth_on_mesh(vals, f, 3)
+    assert np.allclose(got, ref)
+    assert np.all(got[len(a.vertices):] == 0.0)
+    assert np.array_equal(smooth_on_mesh(vals, f, 0), vals)
+    # Averaging keeps each row a distribution.
+    p = vals[: len(a.vertices)] / vals[: len(a.vertices)].sum(1, keepdims=True)
+    assert np.allclose(smooth_on_mesh(p, a.faces, 5).sum(1), 1.0)
 
 
 # ---------------------------------------------------------------------------------- checkpoints / baseline
@@ -209,6 +319,10 @@ def test_committed_checkpoint_loads(name):
     assert ckpt["command"].startswith("python -m zptlib.train_shape")
     assert len(ckpt["history"]["step"]) == len(ckpt["history"]["occ"]) > 1
     assert model.codes.weight.shape[0] == len(ckpt["names"]) == len(ckpt["is_human"])
+    if model.config.local_resolution:  # the humans' local grids only, and the mean grid
+        n_base = sum(1 for n, h in zip(ckpt["names"], ckpt["is_human"]) if h and "~warp" not in n)
+        assert model.local_codes.weight.shape[0] == n_base > 0
+        assert torch.isfinite(model.local_mean).all() and model.local_mean.abs().sum() > 0
 
 
 def test_nearest_point_parts_labels_the_reference_itself():

@@ -84,34 +84,28 @@ def pose_prior_table(preset: str) -> str:
 
 def shape_table(preset: str) -> str:
     """Markdown table of the shape module on the test sets: IoU and part accuracy vs the baselines."""
-    import numpy as np
-
-    from data_gen.charset import load_character_set
-    from zptlib.baselines import nearest_point_parts
-    from zptlib.metrics import part_accuracy
-    from zptlib.shape import evaluate_characters, load_shape_model
+    from zptlib.train_shape import evaluate_sets
 
     ckpt_dir = REPO_ROOT / "checkpoints"
-    models = {"ZPT shape module (full)": "shape.pt", "w/o inverse MLP": "shape_wo_inv.pt"}
-    loaded = {k: load_shape_model(ckpt_dir / f) for k, f in models.items() if (ckpt_dir / f).exists()}
+    models = {"w/o inverse MLP": "shape_wo_inv.pt", "ZPT shape module (full)": "shape.pt"}
+    found = {k: ckpt_dir / f for k, f in models.items() if (ckpt_dir / f).exists()}
     rows = []
-    for set_name in ("stylized-test", "clothed-test"):
-        chars, _, _ = load_character_set(set_name, preset, samples=False)
-        nbs = [part_accuracy(nearest_point_parts(c).labels, c.part_labels(), num_parts=17).accuracy for c in chars]
-        rows.append(f"| {set_name} | nearest-point transfer (NBS-like baseline) | - | {100 * np.mean(nbs):.1f}% | - |")
-        for label, (model, _) in loaded.items():
-            ev = evaluate_characters(model, chars, seed=0, progress=False)
-            rows.append(f"| {set_name} | {label} | {np.mean([e.iou for e in ev]):.3f} | "
-                        f"{100 * np.mean([e.part_accuracy for e in ev]):.1f}% | {np.mean([e.fit_seconds for e in ev]):.1f} |")  # fmt: skip
+    for r in evaluate_sets(found, preset=preset, seed=0, progress=False):
+        if r.method == "nearest-point":
+            rows.append(f"| {r.set} | nearest-point transfer (NBS-like baseline) | - | {100 * r.part_accuracy:.1f}% | - | - |")
+        else:
+            rows.append(f"| {r.set} | {r.method} | {r.iou:.3f} | {100 * r.part_accuracy:.1f}% | "
+                        f"{100 * r.raw_part_accuracy:.1f}% | {r.fit_seconds:.1f} |")  # fmt: skip
     head = [
         f"# Shape understanding module on unseen characters ({preset} preset)",
         "",
         "Volumetric IoU of the fitted reconstruction (100,000 uniform points in the padded box), vertex part "
-        "accuracy against each character's own rig, and the time of `fit_shape_code` per character. Seed 0.",
+        "accuracy against each character's own rig (`predict_parts`, and its per-point argmax without mesh "
+        "smoothing), and the time of `fit_shape_code` per character. Seed 0.",
         "Paper, Tab. 2 (Mixamo, other data): NBS 67.8%, SPT 75.6%, ZPT 86.9%.",
         "",
-        "| set | method | IoU | part accuracy | fit s |",
-        "|---|---|---|---|---|",
+        "| set | method | IoU | part accuracy | without smoothing | fit s |",
+        "|---|---|---|---|---|---|",
     ]
     return "\n".join(head + rows + [""])
 

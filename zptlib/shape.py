@@ -3,7 +3,8 @@
 An auto-decoder (DeepSDF style): every training character owns a learnable shape code
 ``s`` (d-dim); the decoder maps a query point and a code to an embedding and three heads read it:
 
-- ``F([gamma(x), s]) -> e``   embedding of a query point (``gamma``: Fourier features of x);
+- ``F([gamma(x), z(x), s]) -> e``   embedding of a query point (``gamma``: Fourier features of x
+  and shared grids; ``z(x)``: the character's local latent grid read at x, see below);
 - ``O(e) -> occupancy``       logit of "x is inside", loss :func:`occupancy_loss` (Eq. 1);
 - ``P(e) -> K part logits``   K = :data:`zptlib.skeleton.NUM_PARTS`, loss :func:`part_loss`
   (Eq. 2, humans only);
@@ -12,7 +13,19 @@ An auto-decoder (DeepSDF style): every training character owns a learnable shape
 
 For an unseen character the decoder is frozen and only its code is optimised against
 winding-number occupancy samples (:func:`fit_shape_code`); :func:`predict_parts` then labels every
-vertex with ``argmax P``.
+vertex with ``argmax P`` (after averaging over mesh neighbourhoods, :func:`smooth_on_mesh`).
+
+Local codes (a deviation from the paper, ``ShapeConfig.local_resolution``)
+-------------------------------------------------------------------------
+Besides the global code ``s``, every character owns a coarse latent grid ``z`` (C channels on R^3
+cells over the ``grid_bounds`` box), auto-decoded exactly like ``s`` (small-std init, Gaussian
+prior :func:`local_regularization`, a frozen-decoder fit for unseen characters): DeepLS (Chabra et
+al. 2020), the local form of DeepSDF. With the global code only (the paper's design,
+``local_resolution=0``), the decoder trained here reconstructed its 600 training characters at
+IoU 0.81-0.94 but unseen stylized-test characters (exaggerated proportions, test-only accessories)
+at 0.42 with the fit's loss stuck: no global code of that decoder describes them. With a 16^3 x 8
+local grid, a 12-minute training already fitted them at IoU 0.82 (both measured on this machine).
+``s`` stays the character's summary for the pose module; ``z`` only adds local detail.
 
 Point normalisation
 -------------------
@@ -33,6 +46,9 @@ Sizes, chosen for a 2-core CPU shared by several jobs (see ``DESIGN.md``, "Measu
   training IoU of only 0.72 in 8 minutes; raw x with F 4x128 did not learn occupancy at all in 150
   steps (BCE stuck at the base rate, 0.59), Fourier features brought it to 0.28 and the grids to
   0.19 in the same steps.
+- local grid ``z``: 16^3 cells x 8 channels (cells 1/16-1/11 of the height): 32,768 numbers
+  per character, fitted in the same ~100-200 Adam iterations as ``s`` (each iteration's 2,048
+  points touch most cells near the surface); ``zeros`` padding outside the box.
 - ``F``: 4 layers of 128 (SiLU). A 256-wide F costs about 3x more per step on this machine
   (10 s against 3.8 s per step of 32 x 1,024 points under load) and an hour then holds too few
   steps; with the grids, 128 wide reached a training-code IoU of 0.85-0.93 on the 40 humans in 400
@@ -72,9 +88,11 @@ __all__ = [
     "part_loss",
     "inverse_loss",
     "code_regularization",
+    "local_regularization",
     "fit_shape_code",
     "predict_parts",
     "predict_occupancy",
+    "smooth_on_mesh",
     "volumetric_iou",
     "reconstruct",
     "load_shape_model",
@@ -109,7 +127,22 @@ class ShapeConfig:
     use_inverse : build ``Q`` and train with ``L_Q`` (False: the "w/o inv" ablation).
     code_init_std : std of the initial codes (DeepSDF: small, 0.01).
     code_sigma : prior std of codes; the regulariser is ``||s||^2 / sigma^2`` (DeepSDF).
+    local_resolution : cells per axis of each character's local latent grid ``z`` (DeepLS-style
+        local codes over the ``grid_bounds`` box, auto-decoded like ``s``); 0 = the global code
+        only, as in the paper.
+    local_channels : channels C of the local latent grid.
     """
+
+    @property
+    def local_shape(self) -> tuple[int, int, int, int]:
+        """``(C, R, R, R)`` of one character's local latent grid (``R = 0``: none)."""
+        r = self.local_resolution
+        return (self.local_channels, r, r, r)
+
+    @property
+    def local_size(self) -> int:
+        """Entries of one local latent grid (0 without local codes)."""
+        return self.local_channels * self.local_resolution**3 if self.local_resolution else 0
 
     code_dim: int = 64
     embed_dim: int = 64
@@ -125,6 +158,8 @@ class ShapeConfig:
     use_inverse: bool = True
     code_init_std: float = 0.01
     code_sigma: float = 1.0
+    local_resolution: int = 0
+    local_channels: int = 8
 
     def __post_init__(self):
         for name in ("code_dim", "embed_dim", "hidden", "f_layers", "head_hidden", "num_parts"):
@@ -136,6 +171,8 @@ class ShapeConfig:
             raise ValueError("ShapeConfig.grid_resolutions (each >= 2) and grid_channels must have the same length")
         if not self.code_sigma > 0 or not self.code_init_std >= 0:
             raise ValueError("ShapeConfig.code_sigma must be > 0 and code_init_std >= 0")
+        if self.local_resolution < 0 or self.local_resolution == 1 or (self.local_resolution and self.local_channels < 1):
+            raise ValueError("ShapeConfig.local_resolution must be 0 or >= 2, with local_channels >= 1")
 
 
 def mesh_height(vertices) -> float:
@@ -268,7 +305,7 @@ class ShapeDecoder(nn.Module):
         self.config = config
         c = config
         self.encoding = PointEncoding(c)
-        d_x = self.encoding.dim
+        d_x = self.encoding.dim + (c.local_channels if c.local_resolution else 0)
         # The first layer of F is split into a point part and a code part: the code term is the
         # same for every point of a character, so it is computed once per character.
         self.f_point = nn.Linear(d_x, c.hidden)
@@ -278,18 +315,42 @@ class ShapeDecoder(nn.Module):
         self.part_head = _mlp(c.embed_dim, c.head_hidden, c.head_layers, c.num_parts)
         self.inv_head = _mlp(c.code_dim + c.embed_dim, c.head_hidden, c.head_layers, 3) if c.use_inverse else None
 
-    def embed(self, x: torch.Tensor, codes: torch.Tensor) -> torch.Tensor:
-        """``e = F([gamma(x), s])``: x (B, N, 3) normalised points, codes (B, d) -> (B, N, E)."""
-        h = self.f_point(self.encoding(x)) + self.f_code(codes)[:, None, :]
+    def sample_local(self, x: torch.Tensor, local: torch.Tensor | None) -> torch.Tensor:
+        """Trilinear read of the local latent grids: x (B, N, 3), local (B, C, R, R, R) -> (B, N, C).
+
+        ``local=None`` reads zeros (the prior mean of the local codes).
+        """
+        B, N, _ = x.shape
+        C = self.config.local_channels
+        if local is None:
+            return x.new_zeros(B, N, C)
+        if local.shape != (B, *self.config.local_shape):
+            raise ValueError(f"local codes must have shape {(B, *self.config.local_shape)}, got {tuple(local.shape)}")
+        g = (x / self.encoding.bounds).reshape(B, N, 1, 1, 3)
+        # Zero padding: outside the box the local code is its prior mean, so far points carry
+        # no character-specific latent.
+        f = nnf.grid_sample(local, g, mode="bilinear", padding_mode="zeros", align_corners=True)
+        return f.reshape(B, C, N).transpose(1, 2)
+
+    def embed(self, x: torch.Tensor, codes: torch.Tensor, local: torch.Tensor | None = None) -> torch.Tensor:
+        """``e = F([gamma(x), z(x), s])``: x (B, N, 3) normalised points, codes (B, d), local
+        (B, C, R, R, R) or None (models with local codes) -> (B, N, E)."""
+        feats = self.encoding(x)
+        if self.config.local_resolution:
+            feats = torch.cat([feats, self.sample_local(x, local)], dim=-1)
+        h = self.f_point(feats) + self.f_code(codes)[:, None, :]
         return self.f_rest(h)
 
-    def forward(self, x: torch.Tensor, codes: torch.Tensor, *, parts: bool = True, inverse: bool = True) -> ShapeOutput:
+    def forward(self, x: torch.Tensor, codes: torch.Tensor, local: torch.Tensor | None = None, *,
+                parts: bool = True, inverse: bool = True) -> ShapeOutput:  # fmt: skip
         """Run ``F`` and the heads.
 
         Parameters
         ----------
         x : (B, N, 3) float normalised points (:func:`normalize_points`).
         codes : (B, d) float shape codes.
+        local : (B, C, R, R, R) float local latent grids, or None (zeros; ignored by models
+            without local codes).
         parts, inverse : evaluate ``P`` / ``Q`` (skip them when only occupancy is needed).
 
         Returns
@@ -300,7 +361,7 @@ class ShapeDecoder(nn.Module):
             raise ValueError(f"x must have shape (B, N, 3), got {tuple(x.shape)}")
         if codes.ndim != 2 or codes.shape[0] != x.shape[0] or codes.shape[1] != self.config.code_dim:
             raise ValueError(f"codes must have shape ({x.shape[0]}, {self.config.code_dim}), got {tuple(codes.shape)}")
-        e = self.embed(x, codes)
+        e = self.embed(x, codes, local)
         occ = self.occ_head(e)[..., 0]
         part = self.part_head(e) if parts else None
         inv = None
@@ -319,10 +380,17 @@ class ShapeAutoDecoder(nn.Module):
     config : sizes.
     names : optional character names, row order (kept in the checkpoint).
     generator : seeds the code initialisation ``N(0, code_init_std^2)``.
+    num_local : rows of the local-code table (default ``num_shapes``; a checkpoint keeps only the
+        humans' local grids, the first rows, to stay small).
+
+    With ``config.local_resolution`` > 0 every character also owns a local latent grid
+    ``z`` (C, R, R, R) (DeepLS, Chabra et al. 2020: local codes decoded by the same network),
+    initialised and regularised like ``s``; ``local_mean`` is the mean training grid, the warm
+    start of :func:`fit_shape_code`.
     """
 
     def __init__(self, num_shapes: int, config: ShapeConfig = ShapeConfig(), names: list[str] | None = None,
-                 generator: torch.Generator | None = None):  # fmt: skip
+                 generator: torch.Generator | None = None, num_local: int | None = None):  # fmt: skip
         super().__init__()
         if num_shapes < 1:
             raise ValueError(f"num_shapes must be >= 1, got {num_shapes}")
@@ -334,14 +402,34 @@ class ShapeAutoDecoder(nn.Module):
         with torch.no_grad():
             self.codes.weight.copy_(torch.randn(num_shapes, config.code_dim, generator=generator) * config.code_init_std)
         self.names = list(names) if names is not None else [str(i) for i in range(num_shapes)]
+        self.local_codes: nn.Embedding | None = None
+        if config.local_resolution:
+            n_local = num_shapes if num_local is None else int(num_local)
+            # sparse: a step touches the grids of its batch only (SparseAdam updates those rows).
+            self.local_codes = nn.Embedding(n_local, config.local_size, sparse=True)
+            with torch.no_grad():
+                self.local_codes.weight.copy_(torch.randn(n_local, config.local_size, generator=generator) * config.code_init_std)
+            self.register_buffer("local_mean", torch.zeros(config.local_shape))
 
     def mean_code(self) -> torch.Tensor:
         """(d,) mean of the training codes: the warm start of :func:`fit_shape_code`."""
         return self.codes.weight.detach().mean(0)
 
+    def local(self, index: torch.Tensor) -> torch.Tensor | None:
+        """(B, C, R, R, R) local grids of training characters ``index`` (B,), or None without them."""
+        if self.local_codes is None:
+            return None
+        return self.local_codes(index).view(len(index), *self.config.local_shape)
+
+    @torch.no_grad()
+    def update_local_mean(self) -> None:
+        """Set ``local_mean`` to the mean of the local-code table (before trimming it)."""
+        if self.local_codes is not None:
+            self.local_mean.copy_(self.local_codes.weight.mean(0).view(self.config.local_shape))
+
     def forward(self, x: torch.Tensor, index: torch.Tensor, **kw) -> ShapeOutput:
         """Decoder outputs for training characters ``index`` (B,) at points x (B, N, 3)."""
-        return self.decoder(x, self.codes(index), **kw)
+        return self.decoder(x, self.codes(index), self.local(index), **kw)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -411,6 +499,26 @@ def inverse_loss(x_hat: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     return ((x_hat - x) ** 2).sum(-1).mean()
 
 
+def local_regularization(local: torch.Tensor, sigma: float = 1.0) -> torch.Tensor:
+    """Prior of the local latent grids (DeepLS: a zero-mean Gaussian per cell), averaged over cells:
+
+    ``L_z = (1/(B R^3)) sum_b sum_cells ||z_b,cell||^2 / sigma^2``
+
+    Parameters
+    ----------
+    local : (B, C, R, R, R) or (C, R, R, R) float.
+    sigma : prior std.
+
+    Returns
+    -------
+    () float.
+    """
+    if not sigma > 0:
+        raise ValueError(f"sigma must be positive, got {sigma}")
+    z = local.reshape(-1, *local.shape[-4:])
+    return (z**2).sum(1).mean() / sigma**2
+
+
 def code_regularization(codes: torch.Tensor, sigma: float = 1.0) -> torch.Tensor:
     """DeepSDF code prior (a zero-mean Gaussian of std ``sigma``), averaged over codes:
 
@@ -464,6 +572,7 @@ class ShapeFit:
     stopped : ``"plateau"`` or ``"max_iterations"``.
     seconds : wall time, including the occupancy samples.
     sample_seconds : of which computing the occupancy samples.
+    local : (C, R, R, R) float32 fitted local latent grid, or None (model without local codes).
     """
 
     code: torch.Tensor
@@ -473,6 +582,7 @@ class ShapeFit:
     stopped: str
     seconds: float
     sample_seconds: float
+    local: torch.Tensor | None = field(default=None, repr=False)
 
 
 def fit_shape_code(
@@ -481,11 +591,14 @@ def fit_shape_code(
     *,
     n_queries: int = 20000,
     points_per_iteration: int = 2048,
-    max_iterations: int = 150,
+    max_iterations: int = 200,
     lr: float = 2e-2,
+    local_lr: float = 5e-2,
     patience: int = 20,
     min_improvement: float = 0.01,
     code_weight: float = 1e-3,
+    local_weight: float = 1e-2,
+    near_fraction: float = 0.6,
     seed: int = 0,
     device: str | torch.device = "cpu",
     init: torch.Tensor | None = None,
@@ -494,14 +607,18 @@ def fit_shape_code(
 
     Loss per iteration: ``L_O`` on ``points_per_iteration`` points drawn from a pool of
     ``n_queries`` winding-number labelled queries (:func:`zptlib.sampling.sample_occupancy_queries`,
-    80 % near the surface) plus ``code_weight * ||s||^2 / sigma^2``, the same prior weight as in
-    training (``TrainConfig.w_code``), so the fit is the same MAP estimate the codes were trained as.
+    ``near_fraction`` of them near the surface, the rest uniform in the padded box) plus
+    ``code_weight * ||s||^2 / sigma^2`` and, for a model with local codes,
+    ``local_weight * L_z`` (:func:`local_regularization`): the same prior weights as in training
+    (``TrainConfig.w_code``, ``w_local``), so the fit is the same MAP estimate the codes were
+    trained as.
 
-    Warm start: the mean training code (the centre of the code distribution, so the decoder
-    starts from an "average character" and the fitted code stays in the range the pose module
-    saw). Stopping rule: after ``patience`` iterations without the 10-iteration running mean of
-    the loss dropping by a relative ``min_improvement`` below its best, or at ``max_iterations``.
-    Adam with ``lr`` 2e-2 (the paper's 1e-4 needs its 2,000 iterations; we use far fewer).
+    Warm start: the mean training code (and the mean local grid), the centre of the code
+    distribution, so the decoder starts from an "average character" and the fitted code stays in
+    the range the pose module saw. Stopping rule: after ``patience`` iterations without the
+    10-iteration running mean of the loss dropping by a relative ``min_improvement`` below its
+    best, or at ``max_iterations``. Adam with ``lr`` 2e-2 for ``s`` and ``local_lr`` for ``z``
+    (the paper's 1e-4 needs its 2,000 iterations; we use far fewer).
 
     Parameters
     ----------
@@ -516,14 +633,16 @@ def fit_shape_code(
     -------
     ShapeFit.
     """
-    from zptlib.sampling import occupancy, sample_occupancy_queries
+    from zptlib.sampling import OccupancySamplerConfig, occupancy, sample_occupancy_queries
 
     if n_queries < 1 or points_per_iteration < 1 or max_iterations < 1 or patience < 1:
         raise ValueError("n_queries, points_per_iteration, max_iterations and patience must be >= 1")
+    if not 0.0 <= near_fraction <= 1.0:
+        raise ValueError(f"near_fraction must be in [0, 1], got {near_fraction}")
     t0 = time.perf_counter()
     v, f = _as_mesh(mesh)
     h = mesh_height(v)
-    q = sample_occupancy_queries(v, f, n_queries, seed=seed)
+    q = sample_occupancy_queries(v, f, n_queries, seed=seed, config=OccupancySamplerConfig(near_fraction=near_fraction))
     inside = occupancy(v, f, q)
     t_sample = time.perf_counter() - t0
     dev = torch.device(device)
@@ -536,7 +655,12 @@ def fit_shape_code(
     if start.shape != (model.config.code_dim,):
         raise ValueError(f"init must have shape ({model.config.code_dim},), got {tuple(start.shape)}")
     code = start.detach().clone().to(dev).requires_grad_(True)
-    opt = torch.optim.Adam([code], lr=lr)
+    groups = [{"params": [code], "lr": lr}]
+    local = None
+    if model.config.local_resolution:
+        local = model.local_mean.detach().clone().to(dev).requires_grad_(True)
+        groups.append({"params": [local], "lr": local_lr})
+    opt = torch.optim.Adam(groups)
     gen = torch.Generator(device="cpu").manual_seed(seed)
     params = list(dec.parameters())
     req = [p.requires_grad for p in params]
@@ -544,13 +668,14 @@ def fit_shape_code(
         p.requires_grad_(False)  # frozen decoder: no weight gradients, only the code's
     losses: list[float] = []
     best, since_best, stopped = float("inf"), 0, "max_iterations"
+    sigma = model.config.code_sigma
     try:
         for _ in range(max_iterations):
             idx = torch.randint(len(xq), (points_per_iteration,), generator=gen).to(dev)
-            out = dec(xq[idx][None], code[None], parts=False, inverse=False)
-            loss = occupancy_loss(out.occupancy_logits[0], oq[idx]) + code_weight * code_regularization(
-                code, model.config.code_sigma
-            )
+            out = dec(xq[idx][None], code[None], None if local is None else local[None], parts=False, inverse=False)
+            loss = occupancy_loss(out.occupancy_logits[0], oq[idx]) + code_weight * code_regularization(code, sigma)
+            if local is not None:
+                loss = loss + local_weight * local_regularization(local, sigma)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -567,7 +692,22 @@ def fit_shape_code(
         for p, r in zip(params, req):
             p.requires_grad_(r)
         dec.train(was_training)
-    return ShapeFit(code.detach().cpu(), h, losses, len(losses), stopped, time.perf_counter() - t0, t_sample)
+    return ShapeFit(code.detach().cpu(), h, losses, len(losses), stopped, time.perf_counter() - t0, t_sample,
+                    None if local is None else local.detach().cpu())  # fmt: skip
+
+
+def _local_of(model: ShapeAutoDecoder, fit_or_code, local) -> torch.Tensor | None:
+    """The (C, R, R, R) local grid to decode with: the fit's, the given one, else the mean."""
+    if not model.config.local_resolution:
+        return None
+    if isinstance(fit_or_code, ShapeFit) and fit_or_code.local is not None:
+        return fit_or_code.local
+    if local is not None:
+        z = torch.as_tensor(local, dtype=torch.float32)
+        if z.shape != model.config.local_shape:
+            raise ValueError(f"local must have shape {model.config.local_shape}, got {tuple(z.shape)}")
+        return z
+    return model.local_mean.detach()
 
 
 def _code_and_height(fit_or_code, height, mesh_v) -> tuple[torch.Tensor, float]:
@@ -579,10 +719,11 @@ def _code_and_height(fit_or_code, height, mesh_v) -> tuple[torch.Tensor, float]:
 
 @torch.no_grad()
 def predict_occupancy(model: ShapeAutoDecoder, points, fit_or_code, height: float | None = None, *,
-                      chunk: int = 32768, device: str | torch.device = "cpu") -> np.ndarray:  # fmt: skip
+                      local=None, chunk: int = 32768, device: str | torch.device = "cpu") -> np.ndarray:  # fmt: skip
     """Occupancy logits of canonical-frame points: ``(N, 3) -> (N,) float32`` (inside: > 0).
 
-    ``fit_or_code`` is a :class:`ShapeFit` or a (d,) code; with a bare code ``height`` is needed.
+    ``fit_or_code`` is a :class:`ShapeFit` or a (d,) code; with a bare code ``height`` is needed
+    and, for a model with local codes, ``local`` (C, R, R, R) (default: the mean local grid).
     """
     if isinstance(fit_or_code, ShapeFit):
         code, h = fit_or_code.code, fit_or_code.height
@@ -596,8 +737,10 @@ def predict_occupancy(model: ShapeAutoDecoder, points, fit_or_code, height: floa
     dev = torch.device(device)
     x = torch.as_tensor(normalize_points(p, h), device=dev)
     c = code.to(dev)[None]
+    z = _local_of(model, fit_or_code, local)
+    z = None if z is None else z.to(dev)[None]
     dec = model.decoder.eval()
-    out = [dec(x[i : i + chunk][None], c, parts=False, inverse=False).occupancy_logits[0] for i in range(0, len(x), chunk)]
+    out = [dec(x[i : i + chunk][None], c, z, parts=False, inverse=False).occupancy_logits[0] for i in range(0, len(x), chunk)]
     return torch.cat(out).cpu().numpy() if out else np.zeros(0, np.float32)
 
 
@@ -607,18 +750,59 @@ class PartPrediction:
 
     Attributes
     ----------
-    labels : (V,) int64 part index per vertex (argmax of ``P``).
-    probabilities : (V, K) float32 softmax of ``P``.
+    labels : (V,) int64 part index per vertex (argmax of the smoothed probabilities).
+    probabilities : (V, K) float32 softmax of ``P`` (before smoothing).
+    raw_labels : (V,) int64 per-point argmax of ``P``, without smoothing.
     """
 
     labels: np.ndarray
     probabilities: np.ndarray = field(repr=False)
+    raw_labels: np.ndarray = field(repr=False, default=None)
+
+
+def smooth_on_mesh(values: np.ndarray, faces: np.ndarray, iterations: int) -> np.ndarray:
+    """Average per-vertex values over each vertex's one-ring (itself included), ``iterations`` times.
+
+    ``v <- D^-1 (A + I) v`` with ``A`` the vertex adjacency of ``faces`` and ``D`` its row sums;
+    disconnected components never mix.
+
+    Parameters
+    ----------
+    values : (V, K) float per-vertex values (part probabilities).
+    faces : (F, 3) int triangles.
+    iterations : rounds of averaging (0 returns ``values`` unchanged).
+
+    Returns
+    -------
+    (V, K) float64.
+    """
+    import scipy.sparse as sp
+
+    v = np.asarray(values, dtype=np.float64)
+    if iterations <= 0:
+        return v
+    f = np.asarray(faces, dtype=np.int64)
+    n = len(v)
+    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0], np.arange(n)])
+    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2], np.arange(n)])
+    a = sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    a.data[:] = 1.0  # an edge shared by two faces counts once
+    w = sp.diags(1.0 / np.asarray(a.sum(1)).ravel()) @ a
+    for _ in range(iterations):
+        v = w @ v
+    return v
 
 
 @torch.no_grad()
 def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | None = None, *,
-                  chunk: int = 32768, device: str | torch.device = "cpu") -> PartPrediction:  # fmt: skip
+                  local=None, smooth: int = 10, chunk: int = 32768,
+                  device: str | torch.device = "cpu") -> PartPrediction:  # fmt: skip
     """Part label of every vertex of a character: ``argmax_k P(F([x, s]))_k``.
+
+    With a mesh (not bare vertices) and ``smooth`` > 0, the probabilities are first averaged over
+    one-ring neighbourhoods ``smooth`` times (:func:`smooth_on_mesh`): parts are contiguous
+    surface patches, while ``P`` is evaluated point by point and flickers near part borders and on
+    thin shapes. ``smooth=0`` gives the plain per-point argmax (``raw_labels`` always holds it).
 
     Parameters
     ----------
@@ -627,28 +811,34 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
         vertices are labelled, so a ``(V, 3)`` array is accepted too.
     fit_or_code : :class:`ShapeFit` from :func:`fit_shape_code`, or a (d,) code.
     height : needed with a bare code when it is not the mesh's own Y extent.
+    local : (C, R, R, R) local grid with a bare code (default: the mean local grid).
     device : where to run.
 
     Returns
     -------
     PartPrediction.
     """
+    faces = None
     if isinstance(mesh, np.ndarray) or isinstance(mesh, torch.Tensor):
         v = np.asarray(mesh, dtype=np.float64)
         if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
             raise ValueError(f"vertices must have shape (V, 3), got {v.shape}")
     else:
-        v, _ = _as_mesh(mesh)
+        v, faces = _as_mesh(mesh)
     code, h = _code_and_height(fit_or_code, height, v)
     if code.shape != (model.config.code_dim,):
         raise ValueError(f"code must have shape ({model.config.code_dim},), got {tuple(code.shape)}")
     dev = torch.device(device)
     x = torch.as_tensor(normalize_points(v.astype(np.float32), h), device=dev)
+    z = _local_of(model, fit_or_code, local)
+    z = None if z is None else z.to(dev)[None]
     dec = model.decoder.eval()
-    logits = torch.cat([dec(x[i : i + chunk][None], code.to(dev)[None], inverse=False).part_logits[0]
+    logits = torch.cat([dec(x[i : i + chunk][None], code.to(dev)[None], z, inverse=False).part_logits[0]
                         for i in range(0, len(x), chunk)])  # fmt: skip
-    prob = torch.softmax(logits, -1)
-    return PartPrediction(prob.argmax(-1).cpu().numpy().astype(np.int64), prob.cpu().numpy())
+    prob = torch.softmax(logits, -1).cpu().numpy()
+    raw = prob.argmax(-1).astype(np.int64)
+    labels = raw if faces is None or smooth <= 0 else smooth_on_mesh(prob, faces, smooth).argmax(-1).astype(np.int64)
+    return PartPrediction(labels, prob, raw)
 
 
 def volumetric_iou(model: ShapeAutoDecoder, mesh, fit: ShapeFit, *, n: int = 100_000, padding: float = 0.05,
@@ -713,7 +903,8 @@ class CharacterEvaluation:
     ----------
     name : character name.
     iou : volumetric IoU of the fitted reconstruction (100,000 uniform points, padded box).
-    part_accuracy : vertex part accuracy of ``P`` against the character's own rig.
+    part_accuracy : vertex part accuracy of :func:`predict_parts` against the character's own rig.
+    raw_part_accuracy : the same for the per-point argmax, without mesh smoothing.
     fit_seconds : wall time of :func:`fit_shape_code`.
     iterations : fitting iterations.
     code_norm : norm of the fitted code (compare with the training codes, ``model.codes``).
@@ -723,6 +914,7 @@ class CharacterEvaluation:
     name: str
     iou: float
     part_accuracy: float
+    raw_part_accuracy: float
     fit_seconds: float
     iterations: int
     code_norm: float
@@ -754,9 +946,11 @@ def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, i
     for c in tqdm(characters, desc="fit", disable=not progress, leave=False):
         fit = fit_shape_code(model, c, seed=seed, device=device, **fit_kw)
         iou = volumetric_iou(model, c, fit, n=iou_points, seed=seed, device=device)
-        pred = predict_parts(model, c, fit, device=device).labels
-        acc = part_accuracy(pred, c.part_labels(), num_parts=model.config.num_parts).accuracy
-        rows.append(CharacterEvaluation(c.name, iou, acc, fit.seconds, fit.iterations, float(fit.code.norm()), fit))
+        pred = predict_parts(model, c, fit, device=device)
+        gt = c.part_labels()
+        acc = part_accuracy(pred.labels, gt, num_parts=model.config.num_parts).accuracy
+        raw = part_accuracy(pred.raw_labels, gt, num_parts=model.config.num_parts).accuracy
+        rows.append(CharacterEvaluation(c.name, iou, acc, raw, fit.seconds, fit.iterations, float(fit.code.norm()), fit))
     return rows
 
 
@@ -780,7 +974,8 @@ def load_shape_model(path: str | Path, device: str | torch.device = "cpu") -> tu
             mc[k] = tuple(mc[k])
     cfg = ShapeConfig(**mc)
     n = ckpt["state_dict"]["codes.weight"].shape[0]
-    model = ShapeAutoDecoder(n, cfg, names=ckpt.get("names"))
+    n_local = ckpt["state_dict"]["local_codes.weight"].shape[0] if "local_codes.weight" in ckpt["state_dict"] else None
+    model = ShapeAutoDecoder(n, cfg, names=ckpt.get("names"), num_local=n_local)
     model.load_state_dict(ckpt["state_dict"])
     return model.to(device).eval(), ckpt
 

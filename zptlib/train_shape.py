@@ -11,12 +11,22 @@ Every step draws ``shapes_per_step`` characters (a fixed share of humans, so the
 only humans supervise, sees labels in every step) and for each of them ``occ_points`` occupancy
 queries plus ``surface_points`` surface samples:
 
-- ``L_O`` on the occupancy queries of every character;
+- ``L_O`` on the occupancy queries of every character, plus ``far_points`` uniform queries over
+  the whole normalised grid box (outside the character's bounding box they are outside for
+  free; inside it they are labelled by winding numbers when the pools are loaded);
 - ``L_P`` on the queries and surface samples of the humans (labels from their rigs);
 - ``L_Q`` on all points of every character (if ``use_inverse``);
-- the DeepSDF code prior on the codes of the batch.
+- the DeepSDF code prior on the codes of the batch (and the DeepLS prior on their local grids).
 
-``L = L_O + w_part L_P + w_inverse L_Q + w_code L_s``.
+``L = L_O + w_part L_P + w_inverse L_Q + w_code L_s + w_local L_z``.
+
+Augmentation of the labelled humans (``human_warps``): each human also enters training as
+``human_warps`` copies bent by a random invertible "height-band" warp of the normalised frame
+(:func:`height_band_warp`: bands of the height stretched or shrunk, the trunk's cross-section
+widened or narrowed band by band), with its own code; points, occupancy and part labels move with the warp, so no label is recomputed. The
+paper supervises ``P`` on unaugmented SMPL humans; this kit's 40 Anny humans vary less in
+proportions than its stylized test set, and the warps teach ``P`` that a part's place in the
+height varies.
 
 The checkpoint (``torch.save`` dict) holds ``config`` (model + training), ``state_dict``
 (decoder and code table), ``names``, ``data_manifest_hash`` (one per set), ``command``,
@@ -41,7 +51,9 @@ from zptlib.shape import (
     ShapeAutoDecoder,
     ShapeConfig,
     code_regularization,
+    denormalize_points,
     inverse_loss,
+    local_regularization,
     normalize_points,
     occupancy_loss,
     part_loss,
@@ -68,6 +80,10 @@ class TrainConfig:
     checkpoint_every : steps between checkpoint writes.
     log_every : steps averaged into one point of the loss history.
     seed : seeds the code table, the initial weights, the pools and the batches.
+    far_points, far_pool : uniform queries over the grid box per character and step, and their
+        pool size per character.
+    local_lr, w_local : learning rate (SparseAdam) and prior weight of the local latent grids.
+    human_warps : warped copies of each training human (0 = none).
     model : decoder sizes.
     """
 
@@ -88,13 +104,18 @@ class TrainConfig:
     checkpoint_every: int = 250
     log_every: int = 25
     seed: int = 0
-    model: ShapeConfig = field(default_factory=ShapeConfig)
+    far_points: int = 128
+    far_pool: int = 8192
+    local_lr: float = 1e-2
+    w_local: float = 1e-2
+    human_warps: int = 6
+    model: ShapeConfig = field(default_factory=lambda: ShapeConfig(local_resolution=16, local_channels=8))
 
 
 TRAIN_PRESETS: dict[str, TrainConfig] = {
     "fast": TrainConfig(preset="fast", steps=300, shapes_per_step=8, human_shapes_per_step=4, pool_size=20000,
-                        max_minutes=10.0, checkpoint_every=100, log_every=10),
-    "full": TrainConfig(),
+                        max_minutes=10.0, checkpoint_every=100, log_every=10, far_pool=4096, human_warps=1),
+    "full": TrainConfig(steps=8000, occ_points=640),
 }  # fmt: skip
 
 
@@ -108,8 +129,10 @@ class TrainingData:
     is_human : (C,) bool.
     occ_x : (C, M, 3) float32 occupancy queries; occ_in (C, M) bool; occ_part (C, M) int8.
     surf_x : (C, S, 3) float32 surface samples; surf_part (C, S) int8 (meaningful for humans).
+    far_x : (C, Mf, 3) float32 uniform queries over the grid box; far_in (C, Mf) bool.
     heights : (C,) float64 rest heights (metres).
     manifest_hashes : set name -> manifest hash.
+    n_base_humans : the unaugmented humans, rows ``[0, n_base_humans)``.
     """
 
     names: list[str]
@@ -119,45 +142,141 @@ class TrainingData:
     occ_part: torch.Tensor
     surf_x: torch.Tensor
     surf_part: torch.Tensor
+    far_x: torch.Tensor
+    far_in: torch.Tensor
     heights: np.ndarray
     manifest_hashes: dict[str, str]
+    n_base_humans: int
 
 
-def load_training_data(preset: str, pool_size: int, seed: int, sets: tuple[str, ...] = ("humans", "stylized-train")) -> TrainingData:
-    """Load ``sets`` (the first is the labelled humans) into point pools."""
+def height_band_warp(x: np.ndarray, rng: np.random.Generator, bands: int = 8, stretch: tuple[float, float] = (-0.7, 1.0),
+                     core: tuple[float, float] = (-0.3, 0.8), limb: tuple[float, float] = (-0.3, 0.3),
+                     core_radius: float = 0.12) -> np.ndarray:  # fmt: skip
+    """A random smooth invertible warp of normalised points (unit height, centred): ``(N, 3) -> (N, 3)``.
+
+    - Height: ``y' = g(y)``, ``g`` piecewise linear and increasing with ``g(-1/2) = -1/2`` and
+      ``g(1/2) = 1/2``: each of ``bands`` equal bands of the height gets a length
+      ``exp(U(stretch))``, then all are rescaled to sum to 1 (slope 1 beyond the ends).
+    - Cross-section, for x and z separately: ``u' = sign(u) phi_y(|u|)`` with ``phi`` linear of
+      slope ``c(y)`` up to ``core_radius`` (the trunk and head widen or narrow) and of slope
+      ``l(y)`` beyond it (limbs move out with the trunk and change length less); ``c`` and ``l``
+      are ``exp(U(core))`` and ``exp(U(limb))`` at the band knots, linear between.
+
+    Every slope is positive, so the warp is a bijection and inside points stay inside:
+    occupancy and part labels carry over without recomputation.
+    """
+    knots = np.linspace(-0.5, 0.5, bands + 1)
+    lengths = np.exp(rng.uniform(*stretch, size=bands))
+    new_knots = np.concatenate([[-0.5], -0.5 + np.cumsum(lengths / lengths.sum())])
+    y = x[:, 1]
+    yy = np.where((y < -0.5) | (y > 0.5), y, np.interp(y, knots, new_knots))
+    out = [None, yy, None]
+    for axis in (0, 2):
+        c = np.interp(y, knots, np.exp(rng.uniform(*core, size=bands + 1)))
+        limb_slope = np.interp(y, knots, np.exp(rng.uniform(*limb, size=bands + 1)))
+        u = np.abs(x[:, axis])
+        phi = np.where(u < core_radius, c * u, c * core_radius + limb_slope * (u - core_radius))
+        out[axis] = np.sign(x[:, axis]) * phi
+    return np.stack(out, axis=1).astype(x.dtype)
+
+
+def _far_pool(c, n: int, bounds, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` uniform points over the normalised grid box and their occupancy."""
+    from zptlib.sampling import occupancy
+
+    b = np.asarray(bounds, dtype=np.float64)
+    xn = rng.uniform(-b, b, size=(n, 3))
+    x = denormalize_points(xn, c.height)
+    lo, hi = c.vertices.min(0), c.vertices.max(0)
+    inside = np.zeros(n, dtype=bool)
+    box = np.all((x >= lo) & (x <= hi), axis=1)  # outside the bounding box: outside the mesh
+    if box.any():
+        inside[box] = occupancy(c.vertices, c.faces, x[box])
+    return xn.astype(np.float32), inside
+
+
+def load_training_data(preset: str, pool_size: int, seed: int, sets: tuple[str, ...] = ("humans", "stylized-train"),
+                       *, far_pool: int = 8192, bounds=ShapeConfig().grid_bounds, human_warps: int = 0,
+                       progress: bool = True) -> TrainingData:  # fmt: skip
+    """Load ``sets`` (the first is the labelled humans) into point pools.
+
+    Row order: the humans, then their ``human_warps`` warped copies each
+    (:func:`height_band_warp`), then the other sets.
+    """
+    from tqdm.auto import tqdm
+
     from data_gen.build import manifest_hash
     from data_gen.charset import load_character_set
     from zptlib.sampling import SurfaceSamples
 
     rng = np.random.default_rng(seed)
-    names, human, ox, oi, op, sx, sp, hs = [], [], [], [], [], [], [], []
+    rows: list[dict] = []
     hashes = {}
     for k, set_name in enumerate(sets):
         chars, smp, manifest = load_character_set(set_name, preset)
         if smp is None:
             raise ValueError(f"set {set_name!r} ({preset}) has no samples.npz")
         hashes[set_name] = manifest_hash(manifest)
-        for i, c in enumerate(chars):
+        for i, c in enumerate(tqdm(chars, desc=f"pools {set_name}", disable=not progress, leave=False)):
             h = c.height
             m = smp["occ_points"].shape[1]
             keep = rng.choice(m, size=min(pool_size, m), replace=False)
-            ox.append(normalize_points(smp["occ_points"][i][keep].astype(np.float32), h))
-            oi.append(smp["occ_inside"][i][keep])
-            op.append(smp["occ_part"][i][keep].astype(np.int8))  # int8: 17 parts, a quarter of the memory
             surf = SurfaceSamples(smp["surface_face"][i].astype(np.int64), smp["surface_bary"][i])
-            sx.append(normalize_points(surf.points(c.vertices, c.faces).astype(np.float32), h))
-            sp.append(smp["surface_part"][i].astype(np.int8))
-            names.append(c.name)
-            human.append(k == 0)
-            hs.append(h)
+            fx, fi = _far_pool(c, far_pool, bounds, rng)
+            rows.append(dict(
+                name=c.name, human=k == 0, height=h,
+                ox=normalize_points(smp["occ_points"][i][keep].astype(np.float32), h), oi=smp["occ_inside"][i][keep],
+                op=smp["occ_part"][i][keep].astype(np.int8),  # int8: 17 parts, a quarter of the memory
+                sx=normalize_points(surf.points(c.vertices, c.faces).astype(np.float32), h),
+                sp=smp["surface_part"][i].astype(np.int8), fx=fx, fi=fi,
+            ))  # fmt: skip
+    n_base = sum(r["human"] for r in rows)
+    warped = []
+    for r in rows[:n_base]:
+        for w in range(human_warps):
+            # One seed per copy: the same warp moves its occupancy, surface and far points.
+            ws = int(rng.integers(2**31))
+            warp = lambda x: height_band_warp(x, np.random.default_rng(ws))  # noqa: E731
+            warped.append(dict(r, name=f"{r['name']}~warp{w}", ox=warp(r["ox"]), sx=warp(r["sx"]), fx=warp(r["fx"])))
+    rows = rows[:n_base] + warped + rows[n_base:]
     # Sets of different presets store different counts: keep the common number of points.
-    m_occ, m_surf = min(len(a) for a in ox), min(len(a) for a in sx)
-    st = lambda arrs, m: torch.from_numpy(np.stack([a[:m] for a in arrs]))  # noqa: E731
-    return TrainingData(names, torch.tensor(human), st(ox, m_occ), st(oi, m_occ), st(op, m_occ),
-                        st(sx, m_surf), st(sp, m_surf), np.array(hs), hashes)  # fmt: skip
+    def st(key):
+        m = min(len(r[key]) for r in rows)
+        return torch.from_numpy(np.stack([r[key][:m] for r in rows]))
+
+    return TrainingData([r["name"] for r in rows], torch.tensor([r["human"] for r in rows]), st("ox"), st("oi"),
+                        st("op"), st("sx"), st("sp"), st("fx"), st("fi"), np.array([r["height"] for r in rows]),
+                        hashes, n_base)  # fmt: skip
 
 
-def _batch(data: TrainingData, cfg: TrainConfig, gen: torch.Generator):
+@dataclass
+class Batch:
+    """One training step's points, ``B`` characters (the first ``n_h`` humans).
+
+    Attributes
+    ----------
+    idx : (B,) int64 character rows.
+    n_h : humans among them (the first rows).
+    x : (B, No + Ns + Nf, 3) float32 points: occupancy queries, surface samples, far queries.
+    inside : (B, No + Nf) bool occupancy of the occupancy and far queries.
+    parts : (B, No + Ns) int64 part labels of the occupancy queries and surface samples.
+    n_occ, n_surf : No and Ns.
+    """
+
+    idx: torch.Tensor
+    n_h: int
+    x: torch.Tensor
+    inside: torch.Tensor
+    parts: torch.Tensor
+    n_occ: int
+    n_surf: int
+
+    def to(self, device) -> "Batch":
+        return replace(self, idx=self.idx.to(device), x=self.x.to(device), inside=self.inside.to(device),
+                       parts=self.parts.to(device))  # fmt: skip
+
+
+def _batch(data: TrainingData, cfg: TrainConfig, gen: torch.Generator) -> Batch:
     humans = torch.nonzero(data.is_human)[:, 0]
     others = torch.nonzero(~data.is_human)[:, 0]
     n_h = cfg.human_shapes_per_step if len(others) else cfg.shapes_per_step
@@ -168,38 +287,51 @@ def _batch(data: TrainingData, cfg: TrainConfig, gen: torch.Generator):
     B = len(idx)
     oq = torch.randint(data.occ_x.shape[1], (B, cfg.occ_points), generator=gen)
     sq = torch.randint(data.surf_x.shape[1], (B, cfg.surface_points), generator=gen)
+    n_far = cfg.far_points if data.far_x.shape[1] else 0
+    fq = torch.randint(max(data.far_x.shape[1], 1), (B, n_far), generator=gen)
     rows = idx[:, None]
-    x = torch.cat([data.occ_x[rows, oq], data.surf_x[rows, sq]], dim=1)
-    inside = data.occ_in[rows, oq]
+    x = torch.cat([data.occ_x[rows, oq], data.surf_x[rows, sq], data.far_x[rows, fq]], dim=1)
+    inside = torch.cat([data.occ_in[rows, oq], data.far_in[rows, fq]], dim=1)
     parts = torch.cat([data.occ_part[rows, oq], data.surf_part[rows, sq]], dim=1).long()
-    return idx, n_h, x, inside, parts
+    return Batch(idx, n_h, x, inside, parts, cfg.occ_points, cfg.surface_points)
 
 
-def training_losses(model: ShapeAutoDecoder, idx, n_h: int, x, inside, parts, cfg: TrainConfig) -> dict[str, torch.Tensor]:
+def training_losses(model: ShapeAutoDecoder, batch: Batch, cfg: TrainConfig) -> dict[str, torch.Tensor]:
     """All loss terms of one batch (see the module docstring); ``"total"`` is the weighted sum."""
+    idx, n_h, x = batch.idx, batch.n_h, batch.x
     codes = model.codes(idx)
-    out = model.decoder(x, codes, parts=False, inverse=True)
-    n_occ = inside.shape[1]
-    losses = {"occ": occupancy_loss(out.occupancy_logits[:, :n_occ], inside)}
+    local = model.local(idx)
+    out = model.decoder(x, codes, local, parts=False, inverse=True)
+    no, ns = batch.n_occ, batch.n_surf
+    occ_logits = torch.cat([out.occupancy_logits[:, :no], out.occupancy_logits[:, no + ns :]], dim=1)
+    losses = {"occ": occupancy_loss(occ_logits, batch.inside)}
     # P only on the humans' rows: stylized characters carry no part labels.
-    losses["part"] = part_loss(model.decoder.part_head(out.embedding[:n_h]), parts[:n_h])
+    losses["part"] = part_loss(model.decoder.part_head(out.embedding[:n_h, : no + ns]), batch.parts[:n_h])
     losses["code"] = code_regularization(codes, model.config.code_sigma)
     total = losses["occ"] + cfg.w_part * losses["part"] + cfg.w_code * losses["code"]
+    if local is not None:
+        losses["local"] = local_regularization(local, model.config.code_sigma)
+        total = total + cfg.w_local * losses["local"]
     if out.inverse is not None:
         losses["inverse"] = inverse_loss(out.inverse, x)
         total = total + cfg.w_inverse * losses["inverse"]
     with torch.no_grad():
-        pred = out.occupancy_logits[:, :n_occ] > 0
-        losses["occ_acc"] = (pred == inside).float().mean()
+        losses["occ_acc"] = ((occ_logits > 0) == batch.inside).float().mean()
     losses["total"] = total
     return losses
 
 
 def _checkpoint(model, cfg, data, history, command, t_train, step, done) -> dict:
     final = {k: v[-1] for k, v in history.items() if v and k != "step"}
+    model.update_local_mean()
+    state = dict(model.state_dict())
+    if "local_codes.weight" in state:
+        # Keep the unaugmented humans' local grids only (the first rows): with all 760 the
+        # file would be ~100 MB; the mean grid (the fit's warm start) is kept as `local_mean`.
+        state["local_codes.weight"] = state["local_codes.weight"][: data.n_base_humans].clone()
     return {
         "config": {"train": {k: v for k, v in asdict(cfg).items() if k != "model"}, "model": asdict(cfg.model)},
-        "state_dict": model.state_dict(),
+        "state_dict": state,
         "names": data.names,
         "is_human": data.is_human.tolist(),
         "heights": data.heights.tolist(),
@@ -223,7 +355,8 @@ def train(cfg: TrainConfig, out: Path, *, device: str | torch.device = "cpu", co
         raise ValueError("need steps >= 1 and human_shapes_per_step <= shapes_per_step")
     torch.manual_seed(cfg.seed)
     if data is None:
-        data = load_training_data(cfg.preset, cfg.pool_size, cfg.seed)
+        data = load_training_data(cfg.preset, cfg.pool_size, cfg.seed, far_pool=cfg.far_pool,
+                                  bounds=cfg.model.grid_bounds, human_warps=cfg.human_warps, progress=progress)  # fmt: skip
     dev = torch.device(device)
     gen = torch.Generator().manual_seed(cfg.seed)
     model = ShapeAutoDecoder(len(data.names), cfg.model, names=data.names, generator=gen).to(dev)
@@ -232,7 +365,9 @@ def train(cfg: TrainConfig, out: Path, *, device: str | torch.device = "cpu", co
     opt = torch.optim.Adam([{"params": mlp, "lr": cfg.lr},
                             {"params": list(model.decoder.encoding.grids.parameters()), "lr": cfg.grid_lr},
                             {"params": model.codes.parameters(), "lr": cfg.code_lr}])  # fmt: skip
-    base = [cfg.lr, cfg.grid_lr, cfg.code_lr]
+    opts = [(opt, [cfg.lr, cfg.grid_lr, cfg.code_lr])]
+    if model.local_codes is not None:
+        opts.append((torch.optim.SparseAdam(list(model.local_codes.parameters()), lr=cfg.local_lr), [cfg.local_lr]))
     history: dict[str, list[float]] = {"step": []}
     acc: dict[str, list[float]] = {}
     t0 = time.time()
@@ -244,13 +379,15 @@ def train(cfg: TrainConfig, out: Path, *, device: str | torch.device = "cpu", co
         # The cosine follows whichever is further along, steps or wall time, so a run stopped by
         # the wall-time guard on a busy machine still ends with a decayed learning rate.
         frac = min(1.0, max(step / max(cfg.steps - 1, 1), (time.time() - t0) / 60 / cfg.max_minutes))
-        for g, lr0 in zip(opt.param_groups, base):
-            g["lr"] = lr0 * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * frac)))
-        idx, n_h, x, inside, parts = _batch(data, cfg, gen)
-        losses = training_losses(model, idx.to(dev), n_h, x.to(dev), inside.to(dev), parts.to(dev), cfg)
-        opt.zero_grad(set_to_none=True)
+        for o, base in opts:
+            for g, lr0 in zip(o.param_groups, base):
+                g["lr"] = lr0 * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * frac)))
+        losses = training_losses(model, _batch(data, cfg, gen).to(dev), cfg)
+        for o, _ in opts:
+            o.zero_grad(set_to_none=True)
         losses["total"].backward()
-        opt.step()
+        for o, _ in opts:
+            o.step()
         for k, v in losses.items():
             acc.setdefault(k, []).append(float(v.detach()))
         if (step + 1) % cfg.log_every == 0:
@@ -283,6 +420,7 @@ class EvaluationRow:
     set : test set name.
     method : ``"nearest-point"``, ``"w/o inv"`` or ``"full"``.
     part_accuracy : mean vertex part accuracy (fraction).
+    raw_part_accuracy : the same without mesh smoothing of ``P`` (the baseline: equal).
     iou : mean volumetric IoU of the fitted reconstruction (NaN for the baseline).
     fit_seconds : mean fit time (NaN for the baseline).
     characters : characters evaluated.
@@ -294,6 +432,7 @@ class EvaluationRow:
     set: str
     method: str
     part_accuracy: float
+    raw_part_accuracy: float
     iou: float
     fit_seconds: float
     characters: int
@@ -323,11 +462,13 @@ def evaluate_sets(checkpoints: dict[str, str | Path], sets: tuple[str, ...] = ("
     for set_name in sets:
         chars, _, _ = load_character_set(set_name, preset, samples=False)
         base = [part_accuracy(nearest_point_parts(c).labels, c.part_labels()).accuracy for c in chars]
-        rows.append(EvaluationRow(set_name, "nearest-point", float(np.mean(base)), float("nan"), float("nan"), len(chars), base))
+        b = float(np.mean(base))
+        rows.append(EvaluationRow(set_name, "nearest-point", b, b, float("nan"), float("nan"), len(chars), base))
         for method, model in models.items():
             ev = evaluate_characters(model, chars, seed=seed, iou_points=iou_points, progress=progress)
             accs = [e.part_accuracy for e in ev]
-            rows.append(EvaluationRow(set_name, method, float(np.mean(accs)), float(np.mean([e.iou for e in ev])),
+            rows.append(EvaluationRow(set_name, method, float(np.mean(accs)), float(np.mean([e.raw_part_accuracy for e in ev])),
+                                      float(np.mean([e.iou for e in ev])),
                                       float(np.mean([e.fit_seconds for e in ev])), len(chars), accs, ev))  # fmt: skip
     return rows
 
@@ -340,6 +481,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=None)
     p.add_argument("--max-minutes", type=float, default=None)
     p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--human-warps", type=int, default=None, help="warped copies of each human (augmentation)")
+    p.add_argument("--local-resolution", type=int, default=None, help="local latent grid cells per axis (0: global code only)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine is shared)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--evaluate", action="store_true",
@@ -349,9 +492,9 @@ def main(argv: list[str] | None = None) -> int:
     if a.evaluate:
         ck = {"w/o inv": REPO_ROOT / "checkpoints" / "shape_wo_inv.pt", "full": REPO_ROOT / "checkpoints" / "shape.pt"}
         rows = evaluate_sets(ck, preset=a.preset, seed=a.seed or 0)
-        print(f"{'set':15s} {'method':14s} {'parts %':>8s} {'IoU':>6s} {'fit s':>6s}")
+        print(f"{'set':15s} {'method':14s} {'parts %':>8s} {'raw %':>6s} {'IoU':>6s} {'fit s':>6s}")
         for r in rows:
-            print(f"{r.set:15s} {r.method:14s} {100 * r.part_accuracy:8.1f} {r.iou:6.3f} {r.fit_seconds:6.2f}")
+            print(f"{r.set:15s} {r.method:14s} {100 * r.part_accuracy:8.1f} {100 * r.raw_part_accuracy:6.1f} {r.iou:6.3f} {r.fit_seconds:6.2f}")
         return 0
     cfg = TRAIN_PRESETS[a.preset]
     if a.no_inverse:
@@ -362,6 +505,10 @@ def main(argv: list[str] | None = None) -> int:
         cfg = replace(cfg, max_minutes=a.max_minutes)
     if a.seed is not None:
         cfg = replace(cfg, seed=a.seed)
+    if a.human_warps is not None:
+        cfg = replace(cfg, human_warps=a.human_warps)
+    if a.local_resolution is not None:
+        cfg = replace(cfg, model=replace(cfg.model, local_resolution=a.local_resolution))
     name = "shape" + ("_wo_inv" if a.no_inverse else "") + ("_fast" if a.preset == "fast" else "")
     out = Path(a.out) if a.out else REPO_ROOT / "checkpoints" / f"{name}.pt"
     command = "python -m zptlib.train_shape " + " ".join(sys.argv[1:] if argv is None else argv)

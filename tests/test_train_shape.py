@@ -1,0 +1,101 @@
+"""Tests of zptlib/train_shape.py: pools, batches, a tiny training run and its checkpoint."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from zptlib.sampling import occupancy, sample_occupancy_queries
+from zptlib.shape import ShapeConfig, load_shape_model, normalize_points
+from zptlib.train_shape import TrainConfig, TrainingData, _batch, _far_pool, train, training_losses
+
+TINY = ShapeConfig(code_dim=8, embed_dim=16, hidden=32, f_layers=2, head_hidden=16, head_layers=1, fourier_octaves=2,
+                   grid_resolutions=(4,), grid_channels=(2,), local_resolution=4, local_channels=2)  # fmt: skip
+
+
+def _box(extents, height):
+    import trimesh
+
+    m = trimesh.creation.box(extents=(extents[0], height, extents[1]))
+    v = np.asarray(m.vertices) + np.array([0.0, height / 2, 0.0])
+    return SimpleNamespace(vertices=v, faces=np.asarray(m.faces), height=height)
+
+
+def _data(n_humans=2, n_other=2, m=600, seed=0) -> TrainingData:
+    """Box "characters": the humans' part label is 0 below half height, 1 above."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for k in range(n_humans + n_other):
+        c = _box((0.3 + 0.1 * k, 0.2), 1.5 + 0.1 * k)
+        q = sample_occupancy_queries(c.vertices, c.faces, m, seed=k)
+        ins = occupancy(c.vertices, c.faces, q)
+        s = sample_occupancy_queries(c.vertices, c.faces, m // 2, seed=100 + k)  # stand-in surface samples
+        fx, fi = _far_pool(c, m // 2, TINY.grid_bounds, rng)
+        rows.append((normalize_points(q, c.height), ins, (q[:, 1] > c.height / 2).astype(np.int8),
+                     normalize_points(s, c.height), (s[:, 1] > c.height / 2).astype(np.int8), fx, fi, c.height))  # fmt: skip
+    st = lambda i: torch.from_numpy(np.stack([r[i] for r in rows]))  # noqa: E731
+    n = n_humans + n_other
+    return TrainingData([f"c{k}" for k in range(n)], torch.tensor([k < n_humans for k in range(n)]), st(0), st(1),
+                        st(2), st(3), st(4), st(5), st(6), np.array([r[7] for r in rows]), {"humans": "0" * 16},
+                        n_humans)  # fmt: skip
+
+
+def _cfg(**kw) -> TrainConfig:
+    base = TrainConfig(preset="fast", steps=60, shapes_per_step=4, human_shapes_per_step=2, occ_points=128,
+                       surface_points=32, far_points=32, checkpoint_every=1000, log_every=10, max_minutes=5.0,
+                       human_warps=0, model=TINY)  # fmt: skip
+    return replace(base, **kw)
+
+
+def test_far_pool_labels_match_winding_numbers():
+    c = _box((0.4, 0.3), 1.6)
+    xn, inside = _far_pool(c, 3000, TINY.grid_bounds, np.random.default_rng(0))
+    assert xn.shape == (3000, 3) and inside.shape == (3000,)
+    assert np.all(np.abs(xn) <= np.asarray(TINY.grid_bounds) + 1e-6)  # spans the whole grid box
+    x = xn * c.height + np.array([0.0, c.height / 2, 0.0])
+    assert np.array_equal(inside, occupancy(c.vertices, c.faces, x))
+    assert 0 < inside.sum() < len(inside)
+
+
+def test_batch_layout_and_losses():
+    data = _data()
+    cfg = _cfg()
+    b = _batch(data, cfg, torch.Generator().manual_seed(0))
+    assert b.x.shape == (4, 128 + 32 + 32, 3)
+    assert b.inside.shape == (4, 128 + 32) and b.parts.shape == (4, 128 + 32)
+    assert b.n_h == 2 and bool(data.is_human[b.idx[:2]].all()) and not bool(data.is_human[b.idx[2:]].any())
+    from zptlib.shape import ShapeAutoDecoder
+
+    model = ShapeAutoDecoder(len(data.names), TINY)
+    losses = training_losses(model, b, cfg)
+    assert {"occ", "part", "code", "local", "inverse", "occ_acc", "total"} <= set(losses)
+    expect = (losses["occ"] + cfg.w_part * losses["part"] + cfg.w_code * losses["code"]
+              + cfg.w_local * losses["local"] + cfg.w_inverse * losses["inverse"])  # fmt: skip
+    assert torch.isclose(losses["total"], expect)
+
+
+def test_tiny_training_learns_and_checkpoint_reloads(tmp_path):
+    data = _data()
+    out = tmp_path / "tiny.pt"
+    ckpt = train(_cfg(), out, data=data, command="python -m zptlib.train_shape --test", progress=False)
+    h = ckpt["history"]
+    assert h["occ"][-1] < h["occ"][0] and h["part"][-1] < h["part"][0]
+    assert ckpt["finished"] and ckpt["steps_done"] == 60
+    # Only the unaugmented humans' local grids are stored; their mean over all rows is kept.
+    assert ckpt["state_dict"]["local_codes.weight"].shape == (2, TINY.local_size)
+    model, again = load_shape_model(out)
+    assert model.local_codes.weight.shape[0] == 2 and model.codes.weight.shape[0] == 4
+    assert model.local_mean.abs().sum() > 0
+    assert again["config"]["model"]["local_resolution"] == 4
+    # Same seed, same run.
+    ckpt2 = train(_cfg(), tmp_path / "tiny2.pt", data=data, progress=False)
+    assert ckpt2["history"]["total"] == h["total"]
+
+
+def test_bad_training_config_raises():
+    with pytest.raises(ValueError):
+        train(_cfg(human_shapes_per_step=9), "unused.pt", data=_data(), progress=False)
