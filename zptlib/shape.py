@@ -513,10 +513,9 @@ def local_regularization(local: torch.Tensor, sigma: float = 1.0) -> torch.Tenso
     -------
     () float.
     """
-    if not sigma > 0:
-        raise ValueError(f"sigma must be positive, got {sigma}")
     z = local.reshape(-1, *local.shape[-4:])
-    return (z**2).sum(1).mean() / sigma**2
+    # Each cell's C-vector is one code of the DeepSDF prior: the same Gaussian, per cell.
+    return code_regularization(z.flatten(2).transpose(1, 2), sigma)
 
 
 def code_regularization(codes: torch.Tensor, sigma: float = 1.0) -> torch.Tensor:

@@ -22,9 +22,9 @@ queries plus ``surface_points`` surface samples:
 
 Augmentation of the labelled humans (``human_warps``): each human also enters training as
 ``human_warps`` copies bent by a random invertible "height-band" warp of the normalised frame
-(:func:`height_band_warp`: bands of the height stretched or shrunk, the trunk's cross-section
-widened or narrowed band by band), with its own code; points, occupancy and part labels move with the warp, so no label is recomputed. The
-paper supervises ``P`` on unaugmented SMPL humans; this kit's 40 Anny humans vary less in
+(:func:`height_band_warp`: bands of the height stretched or shrunk, the cross-section scaled
+band by band), with its own code; points, occupancy and part labels move with the warp, so no
+label is recomputed. The paper supervises ``P`` on unaugmented SMPL humans; this kit's 40 Anny humans vary less in
 proportions than its stylized test set, and the warps teach ``P`` that a part's place in the
 height varies.
 
@@ -118,7 +118,7 @@ class TrainConfig:
 TRAIN_PRESETS: dict[str, TrainConfig] = {
     "fast": TrainConfig(preset="fast", steps=300, shapes_per_step=8, human_shapes_per_step=4, pool_size=20000,
                         max_minutes=10.0, checkpoint_every=100, log_every=10, far_pool=4096, human_warps=1),
-    "full": TrainConfig(steps=8000, occ_points=640),
+    "full": TrainConfig(steps=12000, occ_points=640, max_minutes=72.0),  # the committed checkpoints' run
 }  # fmt: skip
 
 
