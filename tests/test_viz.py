@@ -33,8 +33,26 @@ def two_tetras(gap=0.5):
     return (np.vstack([va, vb]), np.vstack([fa, fb + 4])), np.repeat([0, 1], 4)
 
 
+def octahedron(centre=(0.0, 0.0, 0.0), size=0.3):
+    """An octahedron: (6, 3) float32 vertices, (8, 3) int64 faces (another connectivity than tetra)."""
+    v = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], np.float32) * size / 2
+    f = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    return v + np.asarray(centre, np.float32), f
+
+
 def _foreground(img: np.ndarray) -> np.ndarray:
-    return (np.abs(img.astype(int) - 255).sum(-1) > 30)
+    return np.abs(img.astype(int) - 255).sum(-1) > 30
+
+
+def _ink(img: np.ndarray) -> np.ndarray:
+    """Pixels of black title text: dark and grey, unlike the background and coloured or light meshes."""
+    return (img.max(-1) < 100) & (rgb_to_hsv(img / 255.0)[..., 1] < 0.25)
+
+
+def _runs(mask_1d: np.ndarray) -> int:
+    """Number of runs of True, e.g. lines of text in a per-row mask."""
+    m = np.r_[False, mask_1d, False].astype(int)
+    return int((np.diff(m) == 1).sum())
 
 
 def _hue_mask(img: np.ndarray, rgb) -> np.ndarray:
@@ -48,8 +66,13 @@ def _hue_mask(img: np.ndarray, rgb) -> np.ndarray:
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_two_meshes_render_non_blank_image_of_requested_size(backend):
     backend = _backend(backend)
-    img = viz.show_meshes([tetra(), tetra((0, 0, 0), 0.5)], titles=["small", "big"],
-                          window_size=(400, 300), backend=backend, return_image=True)
+    img = viz.show_meshes(
+        [tetra(), tetra((0, 0, 0), 0.5)],
+        titles=["small", "big"],
+        window_size=(400, 300),
+        backend=backend,
+        return_image=True,
+    )
     assert img.shape == (300, 400, 3) and img.dtype == np.uint8
     fg = _foreground(img)
     assert img.std() > 5
@@ -62,15 +85,15 @@ def test_two_meshes_render_non_blank_image_of_requested_size(backend):
 def test_categorical_labels_get_distinct_colours_on_the_expected_side(backend):
     backend = _backend(backend)
     mesh, labels = two_tetras()
-    img = viz.show_meshes(mesh, scalars=labels, window_size=(300, 200), backend=backend,
-                          return_image=True)
+    img = viz.show_meshes(mesh, scalars=labels, window_size=(300, 200), backend=backend, return_image=True)
     blue, orange = _hue_mask(img, viz.PALETTE[0]), _hue_mask(img, viz.PALETTE[1])
     assert blue.mean() > 0.005 and orange.mean() > 0.005
     # Front view from +Z with Y up puts +X (label 1) on the right.
     cols = np.arange(img.shape[1])
     assert (cols * blue).sum() / blue.sum() < 150 < (cols * orange).sum() / orange.sum()
-    back = viz.show_meshes(mesh, scalars=labels, window_size=(300, 200), camera="back",
-                           backend=backend, return_image=True)
+    back = viz.show_meshes(
+        mesh, scalars=labels, window_size=(300, 200), camera="back", backend=backend, return_image=True
+    )
     assert (cols * _hue_mask(back, viz.PALETTE[1])).sum() / _hue_mask(back, viz.PALETTE[1]).sum() < 150
 
 
@@ -98,8 +121,12 @@ def test_inputs_points_and_float_scalars(backend):
         [sphere, (torch.tensor(v), torch.tensor(f)), None, (v, f)],
         scalars=[height, None, None, np.arange(4)],  # per vertex float, none, -, per face labels
         points=[None, (pts, np.linalg.norm(pts, axis=1) < 0.3), pts, (pts, np.zeros((300, 3)))],
-        titles=["float", "torch + occupancy", "points only", "per face"], ncols=2,
-        camera="3/4", backend=backend, return_image=True)
+        titles=["float", "torch + occupancy", "points only", "per face"],
+        ncols=2,
+        camera="3/4",
+        backend=backend,
+        return_image=True,
+    )
     assert img.shape == (840, 600, 3)
     for cell in (img[:420, :300], img[:420, 300:], img[420:, :300], img[420:, 300:]):
         assert _foreground(cell).mean() > 0.01
@@ -137,6 +164,8 @@ def test_returns_none_by_default_and_writes_png(tmp_path):
         (tetra(), {"camera": "top"}, r"camera must be one of"),
         (tetra(), {"camera": (0, 0, 0)}, r"non-zero finite 3-vector"),
         (tetra(), {"backend": "vulkan"}, r"plot backend must be one of"),
+        (tetra(), {"frame": "fit"}, r"frame must be one of \('auto', 'shared', 'each'\)"),
+        (tetra(), {"frame": 1}, r"frame must be one of"),
         ([], {}, r"no meshes"),
         ("cube", {}, r"expected \(vertices, faces\)"),
     ],
@@ -196,3 +225,136 @@ def test_gallery_of_four_14k_vertex_meshes_is_fast(backend):
     img = viz.show_meshes(meshes, scalars=scalars, backend=backend, return_image=True)
     assert time.process_time() - t < 3.0
     assert img.shape == (420, 1200, 3)
+
+
+LONG = "a stylized character with a hat, a tail and a backpack, seen from the front"
+
+
+def _width_estimate(line: str, px: int) -> float:
+    # A conservative average glyph width: 0.6 em.
+    return 0.6 * px * len(line)
+
+
+@pytest.mark.parametrize("width", [60, 100, 140, 300, 600])
+@pytest.mark.parametrize("title", ["small", "frame 12", "decoded O, IoU 0.83", LONG, "x" * 120])
+def test_title_layout_fits_its_width(title, width):
+    lo, hi = viz._title_font_range(width, 420)
+    avail = viz._title_width(width)
+    lines, px = viz._layout_title(title, avail, _width_estimate, lo, hi)
+    assert lo <= px <= hi and 1 <= len(lines) <= 2
+    # Font size times the character count fits the panel, less its margins, on every line.
+    assert all(0.6 * px * len(line) <= avail < width for line in lines)
+    if not any(line.endswith("...") for line in lines):
+        assert " ".join(lines).replace("_ ", "_") == title  # wrapped, nothing lost
+    if 0.6 * hi * len(title) <= avail:
+        assert lines == [title] and px == hi  # a title that fits is left alone
+
+
+def test_title_layout_wraps_then_shrinks_then_cuts():
+    measure = _width_estimate
+    one, px1 = viz._layout_title("frame 3", 280, measure, 9, 16)
+    assert one == ["frame 3"] and px1 == 16
+    two, px2 = viz._layout_title(LONG, 280, measure, 9, 16)
+    assert len(two) == 2 and " ".join(two) == LONG and px2 > 9
+    assert abs(len(two[0]) - len(two[1])) <= 12  # cut near the middle, not after the first word
+    cut, px3 = viz._layout_title(LONG * 3, 280, measure, 9, 16)
+    assert px3 == 9 and len(cut) == 2 and cut[1].endswith("...")
+    solid, _ = viz._layout_title("x" * 120, 280, measure, 9, 16)  # nowhere to wrap: ellipsis
+    assert len(solid) == 1 and solid[0].endswith("...") and 0.6 * 9 * len(solid[0]) <= 280
+    forced, _ = viz._layout_title("input 0\ndecoded", 280, measure, 9, 16)
+    assert forced == ["input 0", "decoded"]
+    assert viz._layout_title("", 280, measure, 9, 16)[0] == []
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_long_titles_stay_inside_their_subplots(backend):
+    backend = _backend(backend)
+    titles = [LONG, "short", "walk_forward_fast_with_arms_swinging_and_head_turning_left"]
+    img = viz.show_meshes(
+        [tetra(), tetra(), tetra()],
+        scalars=[np.zeros(4, int)] * 3,
+        titles=titles,
+        backend=backend,
+        return_image=True,
+    )
+    assert img.shape == (420, 900, 3)
+    band = _ink(img[:70])  # the title rows: the camera keeps the meshes below them
+    for k in range(3):
+        panel = band[:, 300 * k : 300 * (k + 1)]
+        assert panel.sum() > 30, f"title {k} not drawn"
+        # No title ink on or near the subplot's left and right edges: nothing clipped, no overlap.
+        assert not panel[:, :3].any() and not panel[:, -3:].any(), f"title {k} reaches its edge"
+    assert _runs(band[:, :300].any(1)) == 2  # the long title is wrapped onto two lines
+    assert _runs(band[:, 300:600].any(1)) == 1
+    # Each title sits above its mesh (label 0: blue), which the camera keeps out of the title rows.
+    mesh = _hue_mask(img, viz.PALETTE[0])
+    for k in range(3):
+        title_rows = np.flatnonzero(band[:, 300 * k : 300 * (k + 1)].any(1))
+        mesh_rows = np.flatnonzero(mesh[:, 300 * k : 300 * (k + 1)].any(1))
+        assert len(mesh_rows) and mesh_rows.min() > title_rows.max()
+
+
+def _heights(img: np.ndarray, ncols: int) -> list[int]:
+    w = img.shape[1] // ncols
+    out = []
+    for k in range(ncols):
+        rows = np.flatnonzero(_foreground(img[:, k * w + 3 : (k + 1) * w - 3]).any(1))
+        out.append(int(rows.max() - rows.min() + 1) if len(rows) else 0)
+    return out
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_frame_each_fills_every_panel_shared_keeps_one_scale(backend):
+    backend = _backend(backend)
+    v, f = tetra()
+    tall = (v * np.float32([1, 6, 1]) + np.float32([0, 0.9, 0]), f)  # 1.8 tall, 0.3 wide
+    meshes = [tall, tetra((0, 0.1, 0), 0.2)]  # a tall and a small "character", 1:9 in height
+    kw = dict(window_size=(600, 420), backend=backend, return_image=True)
+    big, small = _heights(viz.show_meshes(meshes, frame="each", **kw), 2)
+    assert big > 250 and small >= 0.6 * big
+    big_s, small_s = _heights(viz.show_meshes(meshes, frame="shared", **kw), 2)
+    assert big_s > 250 and small_s < 0.25 * big_s  # the small one stays small
+
+
+def test_frame_auto_is_shared_for_one_connectivity_else_each():
+    kw = dict(window_size=(400, 300), backend="matplotlib", return_image=True)
+    poses = [tetra((0, 0.5, 0), 1.0), tetra((0, 0.1, 0), 0.2)]  # same faces: one character
+    auto = viz.show_meshes(poses, **kw)
+    assert np.array_equal(auto, viz.show_meshes(poses, frame="shared", **kw))
+    assert np.array_equal(auto, viz.show_meshes(poses, frame=None, **kw))
+    assert not np.array_equal(auto, viz.show_meshes(poses, frame="each", **kw))
+    cast = [tetra((0, 0.5, 0), 1.0), octahedron((0, 0.1, 0), 0.2)]  # two different characters
+    assert np.array_equal(viz.show_meshes(cast, **kw), viz.show_meshes(cast, frame="each", **kw))
+
+
+def test_widget_size_leaves_room_for_the_toolbar():
+    (w, h), strip = viz._widget_size((300, 230), 1)
+    assert h >= 450 and w >= 600 and strip >= 56  # the toolbar sits 20 px down and is 36 px tall
+    (w2, h2), _ = viz._widget_size((1200, 840), 2)
+    assert w2 == 1200 and h2 >= 2 * 400 + strip  # scales with the rows; a large size is kept
+    assert viz._widget_size((2000, 2000), 2)[0] == (2000, 2000 + strip)
+
+
+def test_interactive_widget_shows_toolbar_strip_and_keeps_image_size(monkeypatch):
+    pv = pytest.importorskip("pyvista")
+    _backend("static")  # the widget renders with VTK: needs a GL here
+    shown = {}
+
+    def fake_show(self, **kwargs):  # no Jupyter here: capture what the widget would get
+        shown.update(kwargs, size=tuple(self.window_size), img=self.screenshot(return_img=True))
+        self.close()
+
+    monkeypatch.setattr(viz, "resolve_backend", lambda backend=None: "interactive")
+    monkeypatch.setattr(pv.Plotter, "show", fake_show)
+    img = viz.show_meshes(
+        [tetra(), tetra()], titles=["left", "right"], window_size=(600, 300), return_image=True
+    )
+    assert img.shape == (300, 600, 3)  # window_size still sizes the returned image
+    w, h = shown["size"]
+    assert shown["jupyter_backend"] == "trame"
+    assert shown["jupyter_kwargs"] == {"width": f"{w}px", "height": f"{h}px"} and h >= 450 and w >= 600
+    widget = shown["img"][..., :3]
+    strip = viz._TOOLBAR_PX
+    assert not _foreground(widget[:strip]).any()  # the toolbar floats over an empty strip
+    ink = np.flatnonzero(_ink(widget).any(1))
+    assert len(ink) and strip < ink.min() < strip + 40  # the titles start just below it
