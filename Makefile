@@ -7,7 +7,9 @@ export ZPT_PRESET := $(PRESET)
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: reproduce test lab venv clean-data
+SET ?= all
+
+.PHONY: reproduce test lab venv data clean-data
 
 venv: $(STAMP)
 
@@ -19,6 +21,10 @@ $(STAMP): requirements.txt pyproject.toml
 	$(PY) -m pip install -q --no-deps -e .
 	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
 	touch $(STAMP)
+
+# One dataset (or all): make data SET=motions PRESET=full
+data: $(STAMP)
+	$(PY) -m data_gen.build $(SET) --preset $(PRESET)
 
 reproduce: $(STAMP)
 	$(PY) -m data_gen.build all --preset $(PRESET)

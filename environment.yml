@@ -34,5 +34,6 @@ dependencies:
       - nbformat==5.11.1
       - nbclient==0.11.0
       - pytest==9.2.0
+      - ruff==0.14.10
       - nbval==0.11.0
       - -e .

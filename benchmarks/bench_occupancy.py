@@ -20,7 +20,7 @@ os.environ.setdefault("WARP_LOG_LEVEL", "error")
 def main() -> None:
     import trimesh
 
-    from data_gen.anny_body import average_human
+    from zptlib.body import average_human
     from zptlib.sampling import occupancy, sample_occupancy_queries
 
     ap = argparse.ArgumentParser()

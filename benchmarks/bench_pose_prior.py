@@ -27,7 +27,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     from data_gen import motions
-    from data_gen.anny_body import average_human
+    from zptlib.body import average_human
     from zptlib import pose
     from zptlib.pose_prior import CHECKPOINT, _load_cached, fit_pose_code, load_pose_prior
 
@@ -46,7 +46,10 @@ def main() -> None:
     n = len(clip.poses)
     t_joints = _best_of(lambda: fit_pose_code(pj, model=prior), 2)
     t_mesh = _best_of(lambda: fit_pose_code(pj, pv, model=prior, avatar=human), 2)
-    rows += [(f"fit_pose_code, joints only, {n} frames", t_joints), (f"fit_pose_code, posed mesh, {n} frames", t_mesh)]
+    rows += [
+        (f"fit_pose_code, joints only, {n} frames", t_joints),
+        (f"fit_pose_code, posed mesh, {n} frames", t_mesh),
+    ]
     print(f"| pose prior ({args.threads} thread(s)) | seconds |\n|---|---|")
     for name, t in rows:
         print(f"| {name} | {t:.3f} |")

@@ -26,14 +26,19 @@ def main() -> None:
     from zptlib import REPO_ROOT
     from zptlib.metrics import part_accuracy
     from zptlib.shape import fit_shape_code, load_shape_model, predict_parts, volumetric_iou
-    from zptlib.skeleton import NUM_PARTS
+    from zptlib.skeleton import HUMAN
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))
     ap.add_argument("--set", default="stylized-test")
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--limit", type=int, default=0, help="first N characters only (0 = all)")
-    ap.add_argument("--threads", type=int, default=1, help="torch threads (2 oversubscribe a shared machine: 5-10x slower)")
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads (2 oversubscribe a shared machine: 5-10x slower)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -44,11 +49,15 @@ def main() -> None:
         chars = chars[: args.limit]
     fit_shape_code(model, chars[0], max_iterations=3, seed=args.seed)  # warm-up (library loads)
     times, ious = [], []
-    print(f"checkpoint {args.checkpoint} ({ckpt['steps_done']} steps); set {args.set}, {len(chars)} characters")
+    print(
+        f"checkpoint {args.checkpoint} ({ckpt['steps_done']} steps); set {args.set}, {len(chars)} characters"
+    )
     for c in chars:
         fit = fit_shape_code(model, c, seed=args.seed)
         iou = volumetric_iou(model, c, fit, n=100_000, seed=args.seed)
-        acc = part_accuracy(predict_parts(model, c, fit).labels, c.part_labels(), num_parts=NUM_PARTS).accuracy
+        acc = part_accuracy(
+            predict_parts(model, c, fit).labels, c.part_labels(), num_parts=HUMAN.num_parts
+        ).accuracy
         times.append(fit.seconds)
         ious.append(iou)
         print(f"{c.name:28s} fit {fit.seconds:5.2f} s (samples {fit.sample_seconds:4.2f} s, "

@@ -39,8 +39,8 @@ import numpy as np
 from zptlib import skeleton
 from zptlib.character import Character
 
-J = skeleton.joint_index
-NJ = skeleton.NUM_JOINTS
+J = skeleton.HUMAN.joint_index
+NJ = skeleton.HUMAN.num_joints
 
 #: Accessory kinds seen in training (and in test).
 TRAIN_KINDS: tuple[str, ...] = (
@@ -113,7 +113,9 @@ def _icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
         v = np.vstack([v, 0.5 * (v[uniq[:, 0]] + v[uniq[:, 1]])])
         a, b, c = f.T
         m01, m12, m20 = mid.T
-        f = np.concatenate([np.stack(x, 1) for x in ([a, m01, m20], [b, m12, m01], [c, m20, m12], [m01, m12, m20])])
+        f = np.concatenate(
+            [np.stack(x, 1) for x in ([a, m01, m20], [b, m12, m01], [c, m20, m12], [m01, m12, m20])]
+        )
     v /= np.linalg.norm(v, axis=1, keepdims=True)
     return v, f
 
@@ -221,7 +223,9 @@ def thick_sheet(grid: np.ndarray, normals: np.ndarray, thickness: float):
     return v, _orient_outward(v, f)
 
 
-def shell_from_patch(vertices: np.ndarray, faces: np.ndarray, face_mask: np.ndarray, inner: float, outer: float):
+def shell_from_patch(
+    vertices: np.ndarray, faces: np.ndarray, face_mask: np.ndarray, inner: float, outer: float
+):
     """A closed shell over a patch of a surface: the patch offset along its vertex normals by
     ``outer`` and by ``inner`` (outward distances, ``outer > inner``; scalars or per source
     vertex ``(V,)``), stitched at the patch border.
@@ -236,7 +240,9 @@ def shell_from_patch(vertices: np.ndarray, faces: np.ndarray, face_mask: np.ndar
     pf = faces[face_mask]
     if len(pf) == 0:
         raise ValueError("empty patch: no faces selected")
-    vn = igl.per_vertex_normals(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64))
+    vn = igl.per_vertex_normals(
+        np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64)
+    )
     used = np.unique(pf)
     remap = -np.ones(len(vertices), dtype=np.int64)
     remap[used] = np.arange(len(used))
@@ -324,7 +330,9 @@ def _hat(b: Body, rng) -> Accessory:
     brim_r = r * rng.uniform(1.35, 1.9)
     parts.append(cylinder([0, -0.006 * b.height, 0], [0, 0.006 * b.height, 0], brim_r, sides=32))
     if rng.random() < 0.5:  # top hat
-        parts.append(cylinder([0, 0, 0], [0, rng.uniform(1.0, 1.8) * hh[1], 0], r * rng.uniform(0.85, 1.0), sides=28))
+        parts.append(
+            cylinder([0, 0, 0], [0, rng.uniform(1.0, 1.8) * hh[1], 0], r * rng.uniform(0.85, 1.0), sides=28)
+        )
     else:  # wizard cone, bent backwards
         n = 12
         s = np.linspace(0, 1, n)
@@ -380,7 +388,9 @@ def _big_ears(b: Body, rng) -> Accessory:
         center = np.array([c[0] + sx * (0.9 * hh[0] + 0.45 * length * np.sin(np.radians(90 - angle))),
                            c[1] + 0.05 * hh[1] + 0.45 * length * np.cos(np.radians(90 - angle)),
                            c[2] - 0.1 * hh[2]])  # fmt: skip
-        parts.append(ellipsoid(center, [0.25 * length, 0.5 * length, 0.08 * length], rotation=rot @ _rot("y", sx * 15)))
+        parts.append(
+            ellipsoid(center, [0.25 * length, 0.5 * length, 0.08 * length], rotation=rot @ _rot("y", sx * 15))
+        )
     v, f = _merge(parts)
     return Accessory("big_ears", v, f, _one_hot(len(v), "head"))
 
@@ -421,7 +431,9 @@ def _backpack(b: Body, rng) -> Accessory:
     jt = b.joints
     sw = abs(jt[J("shoulder.L"), 0] - jt[J("shoulder.R"), 0])
     y = 0.5 * (jt[J("spine_upper"), 1] + jt[J("neck"), 1]) - 0.05 * b.height
-    size = np.array([rng.uniform(0.6, 0.9) * sw, rng.uniform(0.1, 0.17) * b.height, rng.uniform(0.07, 0.13) * b.height])
+    size = np.array(
+        [rng.uniform(0.6, 0.9) * sw, rng.uniform(0.1, 0.17) * b.height, rng.uniform(0.07, 0.13) * b.height]
+    )
     back = b.back_z(y, 0.5 * size[0], 0.5 * size[1])
     center = np.array([0.0, y, back - 0.5 * size[2] - 0.005 * b.height])
     v, f = ellipsoid(center, 0.5 * size, subdivisions=3, squareness=0.35)
@@ -483,7 +495,9 @@ def _cape(b: Body, rng) -> Accessory:
         lo = heights[k + 1] if k + 1 < len(chain) else -np.inf
         mid = heights[k]
         up = np.clip((hi - y) / max(hi - mid, 1e-6), 0, 1) if k > 0 else (y >= mid).astype(float)
-        down = np.clip((y - lo) / max(mid - lo, 1e-6), 0, 1) if k + 1 < len(chain) else (y <= mid).astype(float)
+        down = (
+            np.clip((y - lo) / max(mid - lo, 1e-6), 0, 1) if k + 1 < len(chain) else (y <= mid).astype(float)
+        )
         w[:, J(chain[k])] = np.where(y >= mid, up, down)
     leg = np.clip((heights[2] - y) / max(heights[2] - bottom, 1e-6), 0, 1) * 0.6
     left = 1 / (1 + np.exp(-v[:, 0] / (0.15 * sw)))
@@ -532,11 +546,11 @@ def _limb_ends(b: Body, rng, kind: str, end: str, limb: str, reach: tuple[float,
     ok = np.zeros(len(v), dtype=bool)
     frac = rng.uniform(*reach)
     for side in "LR":
-        e, l = J(f"{end}.{side}"), J(f"{limb}.{side}")
-        axis = jt[e] - jt[l]
+        e, lj = J(f"{end}.{side}"), J(f"{limb}.{side}")
+        axis = jt[e] - jt[lj]
         # Along the limb from the end joint back towards its parent joint, by `frac` of the bone.
-        u = (v - jt[l]) @ axis / (axis @ axis)
-        ok |= (w[:, e] > 0.5) | ((w[:, l] + w[:, e] > 0.5) & (u > 1.0 - frac))
+        u = (v - jt[lj]) @ axis / (axis @ axis)
+        ok |= (w[:, e] > 0.5) | ((w[:, lj] + w[:, e] > 0.5) & (u > 1.0 - frac))
     fm = ok[f].all(1)
     thick = rng.uniform(0.006, 0.015) * b.height
     sv, sf, src = shell_from_patch(v, f, fm, inner=0.15 * thick, outer=thick)
@@ -626,8 +640,15 @@ def _sword(b: Body, rng) -> Accessory:
     width = rng.uniform(0.025, 0.045) * b.height
     blade = ellipsoid(grip + np.array([0, 0, 0.06 * b.height + 0.5 * length]), [0.12 * width, 0.5 * width, 0.5 * length],
                       subdivisions=3, squareness=0.5)  # fmt: skip
-    guard = ellipsoid(grip + np.array([0, 0, 0.05 * b.height]), [0.3 * width, 1.6 * width, 0.2 * width], squareness=0.5)
-    handle = cylinder(grip - np.array([0, 0, 0.06 * b.height]), grip + np.array([0, 0, 0.05 * b.height]), 0.012 * b.height, 12)
+    guard = ellipsoid(
+        grip + np.array([0, 0, 0.05 * b.height]), [0.3 * width, 1.6 * width, 0.2 * width], squareness=0.5
+    )
+    handle = cylinder(
+        grip - np.array([0, 0, 0.06 * b.height]),
+        grip + np.array([0, 0, 0.05 * b.height]),
+        0.012 * b.height,
+        12,
+    )
     v, f = _merge([blade, guard, handle])
     return Accessory("sword", v, f, _one_hot(len(v), "wrist.R"))
 

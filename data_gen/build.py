@@ -28,9 +28,8 @@ from pathlib import Path
 from typing import Callable
 
 from zptlib import REPO_ROOT
+from zptlib.datasets import set_dir
 from zptlib.presets import PRESETS, as_dict, data_preset, preset_name
-
-DATA_ROOT = REPO_ROOT / "data"
 
 #: Base seed of each set; far apart so that no two sets share a random stream.
 SET_SEEDS = {
@@ -44,8 +43,8 @@ SET_SEEDS = {
 
 # Source files whose content defines every set; editing one invalidates every cached set.
 _CORE_SOURCES = ("zptlib/skeleton.py", "zptlib/sampling.py", "zptlib/pose.py", "zptlib/frame.py",
-                 "zptlib/character.py", "zptlib/lbs.py", "zptlib/presets.py",
-                 "data_gen/anny_body.py", "data_gen/charset.py")  # fmt: skip
+                 "zptlib/character.py", "zptlib/lbs.py", "zptlib/presets.py", "zptlib/mesh.py",
+                 "zptlib/body.py", "data_gen/charset.py")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -61,36 +60,61 @@ class SetSpec:
     sources: tuple[str, ...] = ()
 
 
+# Each builder imports its generator only when run, so ``--help`` and a cache hit stay fast.
 def _build_humans(out_dir: Path, preset: str, seed: int) -> dict:
     from data_gen.humans import build_human_set
 
     return build_human_set(out_dir, preset, seed)
 
 
-def _lazy(module: str, func: str) -> Callable[[Path, str, int], dict]:
-    """A builder that imports its module only when run (keeps ``--help`` fast)."""
+def _build_motions(out_dir: Path, preset: str, seed: int) -> dict:
+    from data_gen.motion_set import build_motion_set
 
-    def run(out_dir: Path, preset: str, seed: int) -> dict:
-        mod = importlib.import_module(module)
-        return getattr(mod, func)(out_dir, preset, seed)
-
-    return run
+    return build_motion_set(out_dir, preset, seed)
 
 
-#: Registered sets, in build order for ``all``.
+def _build_stylized_train(out_dir: Path, preset: str, seed: int) -> dict:
+    from data_gen.stylize import build_stylized_train
+
+    return build_stylized_train(out_dir, preset, seed)
+
+
+def _build_stylized_test(out_dir: Path, preset: str, seed: int) -> dict:
+    from data_gen.stylize import build_stylized_test
+
+    return build_stylized_test(out_dir, preset, seed)
+
+
+def _build_clothed_test(out_dir: Path, preset: str, seed: int) -> dict:
+    from data_gen.clothing import build_clothed_test
+
+    return build_clothed_test(out_dir, preset, seed)
+
+
+def _build_eval_pairs(out_dir: Path, preset: str, seed: int) -> dict:
+    from data_gen.eval_pairs import build_eval_pairs
+
+    return build_eval_pairs(out_dir, preset, seed)
+
+
+_STYLIZE = ("data_gen/stylize.py", "data_gen/accessories.py", "data_gen/remesh.py")
+_MOTIONS = ("data_gen/motion_set.py", "data_gen/motions.py", "data_gen/clips.py", "data_gen/train_motions.py")
+
+#: Every set, in build order for ``all``; ``sources`` are the files (besides the core ones) whose
+#: content defines the set.
 SETS: dict[str, SetSpec] = {
     "humans": SetSpec(_build_humans, sources=("data_gen/humans.py",)),
+    "motions": SetSpec(_build_motions, sources=_MOTIONS),
+    "stylized-train": SetSpec(_build_stylized_train, sources=_STYLIZE),
+    "stylized-test": SetSpec(_build_stylized_test, sources=_STYLIZE),
+    "clothed-test": SetSpec(_build_clothed_test, sources=("data_gen/clothing.py", "data_gen/humans.py")),
+    "eval-pairs": SetSpec(
+        _build_eval_pairs,
+        needs=("motions", "stylized-test", "clothed-test"),
+        sources=("data_gen/eval_pairs.py", "zptlib/datasets.py"),
+    ),
 }
-
-
-def register(name: str, module: str, func: str, needs: tuple[str, ...] = (), sources: tuple[str, ...] = ()) -> None:
-    """Register a set built by ``module.func(out_dir, preset, seed) -> counts``.
-
-    ``sources``: the repository files (besides the core ones) whose content defines the set.
-    """
-    if name not in SET_SEEDS:
-        raise ValueError(f"set {name!r} has no seed in SET_SEEDS")
-    SETS[name] = SetSpec(_lazy(module, func), needs, sources)
+assert set(SETS) == set(SET_SEEDS), "every set needs a seed in SET_SEEDS"
 
 
 def source_hash(name: str | None = None) -> str:
@@ -117,28 +141,6 @@ def package_versions() -> dict[str, str]:
         except importlib.metadata.PackageNotFoundError:
             out[pkg] = "not installed"
     return out
-
-
-def set_dir(name: str, preset: str | None = None) -> Path:
-    """``data/<preset>/<set>``."""
-    return DATA_ROOT / preset_name(preset) / name
-
-
-def manifest_hash(manifest: dict) -> str:
-    """Content hash of a manifest, without its timing fields: what a checkpoint records."""
-    keep = {k: v for k, v in manifest.items() if k not in ("build_seconds", "built_at")}
-    return hashlib.sha256(json.dumps(keep, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def load_manifest(name: str, preset: str | None = None) -> dict:
-    """The manifest of a built set; a clear error if it was not built."""
-    path = set_dir(name, preset) / "manifest.json"
-    if not path.exists():
-        raise FileNotFoundError(
-            f"dataset {name!r} ({preset_name(preset)}) is not built: run "
-            f"`python -m data_gen.build {name} --preset {preset_name(preset)}`"
-        )
-    return json.loads(path.read_text())
 
 
 def _cache_hit(out_dir: Path, expect: dict) -> bool:
@@ -207,30 +209,12 @@ def build(name: str, preset: str | None = None, *, force: bool = False, quiet: b
     return manifest
 
 
-def _register_all() -> None:
-    # Sets of later modules; imported lazily so a missing optional module never breaks `humans`.
-    stylize = ("data_gen/stylize.py", "data_gen/accessories.py", "data_gen/remesh.py")
-    clothing = ("data_gen/clothing.py", "data_gen/humans.py")
-    optional = [
-        ("motions", "data_gen.motions", "build_motion_set", (), ("data_gen/motions.py",)),
-        ("stylized-train", "data_gen.stylize", "build_stylized_train", (), stylize),
-        ("stylized-test", "data_gen.stylize", "build_stylized_test", (), stylize),
-        ("clothed-test", "data_gen.clothing", "build_clothed_test", (), clothing),
-        ("eval-pairs", "data_gen.eval_pairs", "build_eval_pairs", ("motions", "stylized-test", "clothed-test"),
-         ("data_gen/eval_pairs.py",)),
-    ]
-    for name, module, func, needs, sources in optional:
-        if (REPO_ROOT / (module.replace(".", "/") + ".py")).exists():
-            register(name, module, func, needs, sources)
-
-
-_register_all()
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m data_gen.build", description=__doc__.split("\n")[0])
     parser.add_argument("set", choices=sorted(SETS) + ["all"], help="dataset to build")
-    parser.add_argument("--preset", choices=PRESETS, default=None, help="fast (default, or $ZPT_PRESET) or full")
+    parser.add_argument(
+        "--preset", choices=PRESETS, default=None, help="fast (default, or $ZPT_PRESET) or full"
+    )
     parser.add_argument("--force", action="store_true", help="rebuild even if cached")
     args = parser.parse_args(argv)
     names = list(SETS) if args.set == "all" else [args.set]

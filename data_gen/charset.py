@@ -1,10 +1,5 @@
-"""Writing and reading a set of characters with their training samples (one layout for all sets).
-
-Layout of a set directory::
-
-    characters/<name>.npz   one Character each (rest mesh, faces, weights, joints, meta)
-    samples.npz             names (C,); surface_face (C, N), surface_bary (C, N, 3), surface_part (C, N);
-                            occ_points (C, M, 3), occ_inside (C, M), occ_part (C, M)
+"""Writing a set of characters with their training samples (one layout for all sets; the layout
+and its reader are :mod:`zptlib.datasets`).
 
 ``surface_part`` / ``occ_part`` come from each character's own rig (argmax skinning weight through
 the parts table; ``occ_part`` is the part of the nearest vertex): training uses them only for
@@ -18,12 +13,13 @@ from pathlib import Path
 import numpy as np
 
 from zptlib.character import Character
+from zptlib.datasets import SAMPLE_KEYS
 from zptlib.sampling import occupancy, sample_occupancy_queries, sample_surface
 
-SAMPLE_KEYS = ("surface_face", "surface_bary", "surface_part", "occ_points", "occ_inside", "occ_part")
 
-
-def character_samples(character: Character, n_surface: int, n_occupancy: int, seed: int) -> dict[str, np.ndarray]:
+def character_samples(
+    character: Character, n_surface: int, n_occupancy: int, seed: int
+) -> dict[str, np.ndarray]:
     """Surface samples and labelled occupancy queries of one character (keys: :data:`SAMPLE_KEYS`)."""
     from scipy.spatial import cKDTree
 
@@ -58,27 +54,3 @@ def save_character_set(out_dir: Path, characters: list[Character], n_surface: in
             cols[k].append(s[k])
     np.savez_compressed(out_dir / "samples.npz", names=np.array([c.name for c in characters]),
                         **{k: np.stack(v) for k, v in cols.items()})  # fmt: skip
-
-
-def load_character_set(name: str, preset: str | None = None, *, samples: bool = True):
-    """Load a built set: ``(characters, samples dict or None, manifest)``.
-
-    Parameters
-    ----------
-    name : set name, e.g. ``"humans"``, ``"stylized-test"``.
-    preset : ``"fast"`` or ``"full"`` (default: the preset in force).
-    samples : also load ``samples.npz``.
-    """
-    from data_gen.build import load_manifest, set_dir
-
-    manifest = load_manifest(name, preset)
-    d = set_dir(name, preset)
-    smp = None
-    if samples and (d / "samples.npz").exists():
-        with np.load(d / "samples.npz") as z:
-            smp = {k: z[k] for k in z.files}
-        names = [str(n) for n in smp["names"]]
-    else:
-        names = sorted(p.stem for p in (d / "characters").glob("*.npz"))
-    chars = [Character.load(d / "characters" / f"{n}.npz") for n in names]
-    return chars, smp, manifest

@@ -57,6 +57,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import ConvexHull, cKDTree
 
+from zptlib import mesh as meshlib
 from zptlib import skeleton
 from zptlib.character import Character
 
@@ -71,6 +72,7 @@ GARMENT_SLOTS: dict[str, str] = {
     "long-coat": "full",
 }
 GARMENT_KINDS: tuple[str, ...] = tuple(GARMENT_SLOTS)
+
 
 def _ranges(thickness, length, sleeve, flare, wrinkle) -> dict[str, tuple[float, float]]:
     return dict(thickness=thickness, length=length, sleeve=sleeve, flare=flare, wrinkle=wrinkle)
@@ -186,75 +188,6 @@ def sample_outfit(seed: int, family: str | None = None) -> list[GarmentSpec]:
 # ---------------------------------------------------------------------------------------------
 
 
-def _adjacency(faces: np.ndarray, n: int) -> sp.csr_matrix:
-    """Symmetric (n, n) 0/1 vertex adjacency of a triangle mesh."""
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    A = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
-    A = ((A + A.T) > 0).astype(np.float64)
-    return A.tocsr()
-
-
-def _smooth(x: np.ndarray, A: sp.csr_matrix, iters: int, lam: float = 0.5, fixed: np.ndarray | None = None):
-    """Uniform Laplacian smoothing ``x <- (1 - lam) x + lam mean_nbr(x)``; ``fixed`` rows stay."""
-    deg = np.asarray(A.sum(axis=1)).ravel()
-    inv = 1.0 / np.maximum(deg, 1)
-    x = x.copy()
-    for _ in range(iters):
-        avg = (A @ x) * inv[:, None]
-        new = (1 - lam) * x + lam * avg
-        if fixed is not None:
-            new[fixed] = x[fixed]
-        x = new
-    return x
-
-
-def _vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    n = np.zeros_like(v)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # area-weighted
-    for k in range(3):
-        np.add.at(n, f[:, k], fn)
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-
-
-def _unique_edges(f: np.ndarray) -> np.ndarray:
-    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    return np.unique(e, axis=0)
-
-
-def _subdivide(f: np.ndarray, n: int) -> tuple[sp.csr_matrix, np.ndarray]:
-    """Midpoint subdivision (each triangle into four): interpolation matrix ``S (n', n)`` and faces."""
-    e = _unique_edges(f)
-    key = {(int(a), int(b)): n + i for i, (a, b) in enumerate(e)}
-
-    def mid(a, b):
-        return np.array([key[(min(x, y), max(x, y))] for x, y in zip(a, b)])
-
-    m01, m12, m20 = mid(f[:, 0], f[:, 1]), mid(f[:, 1], f[:, 2]), mid(f[:, 2], f[:, 0])
-    nf = np.concatenate([
-        np.stack([f[:, 0], m01, m20], 1), np.stack([m01, f[:, 1], m12], 1),
-        np.stack([m20, m12, f[:, 2]], 1), np.stack([m01, m12, m20], 1),
-    ])  # fmt: skip
-    rows = np.concatenate([np.arange(n), np.repeat(np.arange(n, n + len(e)), 2)])
-    cols = np.concatenate([np.arange(n), e.ravel()])
-    vals = np.concatenate([np.ones(n), np.full(2 * len(e), 0.5)])
-    S = sp.csr_matrix((vals, (rows, cols)), shape=(n + len(e), n))
-    return S, nf
-
-
-def _boundary_loops(f: np.ndarray) -> list[np.ndarray]:
-    import igl
-
-    return [np.asarray(loop, dtype=np.int64) for loop in igl.boundary_loop_all(np.ascontiguousarray(f))]
-
-
-def _largest_component(f: np.ndarray) -> np.ndarray:
-    """Faces of the largest edge-connected component."""
-    import igl
-
-    _, comp = igl.facet_components(np.ascontiguousarray(f))
-    return f[comp == np.bincount(comp).argmax()]
-
-
 def _noise(p: np.ndarray, rng: np.random.Generator, wavelength: float, n_waves: int = 10) -> np.ndarray:
     """Smooth random field in about [-1, 1] at points ``p (N, 3)``: a sum of plane waves."""
     d = rng.normal(size=(n_waves, 3))
@@ -294,21 +227,21 @@ def _body_context(body: Character) -> _Body:
     import igl
 
     v, f = body.vertices.astype(np.float64), body.faces
-    A = _adjacency(f, len(v))
-    raw = _vertex_normals(v, f)
+    A = meshlib.vertex_adjacency(f, len(v))
+    raw = meshlib.vertex_normals(v, f)
     aabb = igl.AABB()
     aabb.init(v, f)
     # Smoothed normals: shells follow the broad shape, not every crease of the skin.
-    nrm = _smooth(raw, A, iters=8)
+    nrm = meshlib.laplacian_smooth(raw, A, 8)
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
     labels = body.part_labels()
-    J = {n: body.joints[i] for i, n in enumerate(skeleton.JOINT_NAMES)}
+    J = {n: body.joints[i] for i, n in enumerate(skeleton.HUMAN.joint_names)}
     y_hip = float((J["upperleg.L"][1] + J["upperleg.R"][1]) / 2)
     y_waist = float(J["spine_lower"][1]) + 0.02
     y_ankle = float((J["foot.L"][1] + J["foot.R"][1]) / 2)
     # Crotch: the highest point between the legs, i.e. the lowest body point near the midplane
     # in the pelvis part
-    P = skeleton.PART_NAMES
+    P = skeleton.HUMAN.part_names
     # (pelvis part only: the thighs of a heavy body touch below the crotch).
     mid = (labels == P.index("pelvis")) & (np.abs(v[:, 0]) < 0.015)
     y_crotch = float(v[mid, 1].min()) if mid.any() else y_hip - 0.08
@@ -318,15 +251,15 @@ def _body_context(body: Character) -> _Body:
 
 
 def _parts(*names: str) -> list[int]:
-    return [skeleton.PART_NAMES.index(n) for n in names]
+    return [skeleton.HUMAN.part_names.index(n) for n in names]
 
 
 def _arm_fraction(body: _Body) -> np.ndarray:
     """(V,) position along the arm from the upper-arm joint (0) to the wrist (1); -inf off the arms."""
     j = body.char.joints
     x = body.char.vertices[:, 0].astype(np.float64)
-    ua = abs(float(j[skeleton.joint_index("upperarm.L")][0]))
-    wr = abs(float(j[skeleton.joint_index("wrist.L")][0]))
+    ua = abs(float(j[skeleton.HUMAN.joint_index("upperarm.L")][0]))
+    wr = abs(float(j[skeleton.HUMAN.joint_index("wrist.L")][0]))
     t = (np.abs(x) - ua) / (wr - ua)
     arm_parts = _parts("upperarm.L", "upperarm.R", "forearm.L", "forearm.R", "hand.L", "hand.R")
     arm = np.isin(body.labels, arm_parts)
@@ -380,13 +313,13 @@ def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.rand
     fm = bf[mask[bf].all(axis=1)]
     if len(fm) < 20:
         raise ValueError(f"garment {spec.kind!r}: its region on this body is empty")
-    fm = _largest_component(fm)
+    fm = meshlib.largest_component(fm)
     src = np.unique(fm)
     local = np.full(len(bv), -1)
     local[src] = np.arange(len(src))
     f0 = local[fm]
     if subdivide:
-        S, f1 = _subdivide(f0, len(src))
+        S, f1 = meshlib.subdivide(f0, len(src))
     else:
         S, f1 = sp.identity(len(src), format="csr"), f0
     P = S @ bv[src]
@@ -408,9 +341,9 @@ def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.rand
     X = P + off[:, None] * N
 
     # Relax the shell (not its hems) so the offset of concave spots does not crease it.
-    A1 = _adjacency(f1, len(P))
+    A1 = meshlib.vertex_adjacency(f1, len(P))
     bnd = np.zeros(len(P), dtype=bool)
-    for loop in _boundary_loops(f1):
+    for loop in meshlib.boundary_loops(f1):
         bnd[loop] = True
         # Hems and cuffs follow the body's edges and zig-zag; a planar loop looks cut.
         q = X[loop]
@@ -424,7 +357,7 @@ def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.rand
     leg1 = (S @ legs.astype(float)) > 0.99
     side = np.sign(S @ bv[src, 0])
     for _ in range(3):
-        X = _smooth(X, A1, iters=3, lam=0.5, fixed=bnd)
+        X = meshlib.laplacian_smooth(X, A1, 3, lam=0.5, fixed=bnd)
         # Keep every shell vertex outside the body by at least what it covers plus half its ease.
         X = _push_out(X, body, need, N)
         if spec.kind in ("trousers", "baggy-trousers"):
@@ -436,7 +369,9 @@ def _offset_shell(body: _Body, spec: GarmentSpec, mask: np.ndarray, rng: np.rand
     covered[src] = off[: len(src)] + amp
     grown = np.maximum(covered, (body.A @ sp.diags(covered)).max(axis=1).toarray().ravel())
     # Taper the edge of what is covered so an outer layer rises over a waistband gradually.
-    body.cover = np.maximum(body.cover, np.maximum(grown, _smooth(grown[:, None], body.A, iters=6)[:, 0]))
+    body.cover = np.maximum(
+        body.cover, np.maximum(grown, meshlib.laplacian_smooth(grown[:, None], body.A, 6)[:, 0])
+    )
     inner = np.zeros(len(bv), dtype=bool)
     inner[src] = True
     for _ in range(2):  # erode by two rings: the skin near a hem stays visible
@@ -506,8 +441,8 @@ def _drape(piece: _Piece, body: _Body, y_full: float, y_none: float, rounds: int
     """
     X, f = piece.vertices, piece.faces
     n = len(X)
-    A = _adjacency(f, n).tolil()
-    for loop in _boundary_loops(f):
+    A = meshlib.vertex_adjacency(f, n).tolil()
+    for loop in meshlib.boundary_loops(f):
         for i, v in enumerate(loop):  # a hem vertex relaxes along the hem only
             A.rows[v] = sorted({int(loop[i - 1]), int(loop[(i + 1) % len(loop)])})
             A.data[v] = [1.0] * len(A.rows[v])
@@ -521,14 +456,14 @@ def _drape(piece: _Piece, body: _Body, y_full: float, y_none: float, rounds: int
         for _ in range(3):
             avg = (A @ X) / deg[:, None]
             X = X + 0.5 * w * (avg - X)
-        X[move] = _push_out(X[move], body, piece.need[move], _vertex_normals(X, f)[move])
+        X[move] = _push_out(X[move], body, piece.need[move], meshlib.vertex_normals(X, f)[move])
     piece.vertices[:] = X
 
 
 def _hanging_tube(body: _Body, spec: GarmentSpec, top: _Piece, dressed: np.ndarray,
                   rng: np.random.Generator) -> _Piece:  # fmt: skip
     """Grow the hanging part of a skirt / dress / coat from the lowest boundary loop of ``top``."""
-    loops = _boundary_loops(top.faces)
+    loops = meshlib.boundary_loops(top.faces)
     loop = min(loops, key=lambda lp: top.vertices[lp, 1].mean())
     _drape(top, body, body.y_hip - 0.02, body.y_hip + 0.06)
     L = top.vertices[loop]
@@ -623,8 +558,8 @@ def _garment_weights(body: _Body, piece: _Piece, k: int = 8, ring_sigma_deg: flo
         K = piece.grid.shape[1]
         G = W[piece.grid]  # (R, K, J)
         W[piece.grid] = gaussian_filter1d(G, sigma=K * ring_sigma_deg / 360.0, axis=1, mode="wrap")
-    A = _adjacency(piece.faces, len(piece.vertices))
-    W = _smooth(W, A, iters=piece.smooth_iters, lam=0.5)
+    A = meshlib.vertex_adjacency(piece.faces, len(piece.vertices))
+    W = meshlib.laplacian_smooth(W, A, piece.smooth_iters, lam=0.5)
     W = np.clip(W, 0, None)
     return W / W.sum(axis=1, keepdims=True)
 
@@ -796,7 +731,7 @@ def sample_clothed(n: int, seed: int) -> list[Character]:
     list of Characters; ``meta`` records the phenotype, the garments (kind, thickness, ...),
     the outfit family and the seed.
     """
-    from data_gen.anny_body import anny_characters
+    from zptlib.body import anny_characters
 
     if n <= 0:
         raise ValueError(f"n must be positive, got {n}")

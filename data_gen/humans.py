@@ -18,11 +18,9 @@ proportions   [0.2, 0.8]    idem
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from data_gen.anny_body import anny_characters
+from zptlib.body import anny_characters
 from zptlib.character import Character
 
 #: Documented phenotype ranges of the training humans (low, high).
@@ -67,7 +65,7 @@ def sample_humans(n: int, seed: int) -> list[Character]:
 def build_human_set(out_dir, preset: str, seed: int) -> dict:
     """Write the training humans of a preset (``python -m data_gen.build humans``).
 
-    Files: the :mod:`data_gen.charset` layout (``characters/*.npz``, ``samples.npz``) plus
+    Files: the character-set layout of :mod:`zptlib.datasets` (``characters/*.npz``, ``samples.npz``) plus
     ``poses.npz`` with ``poses (H, P, J, 3)`` axis-angle training poses. Posed meshes are not
     stored: a loader poses a rest mesh by LBS on the fly (well under a millisecond per pose),
     which keeps the full set at tens of MB instead of the ~330 GB that 200,000 posed meshes of
@@ -84,7 +82,9 @@ def build_human_set(out_dir, preset: str, seed: int) -> dict:
     humans = sample_humans(cfg.n_humans, seed)
     save_character_set(out_dir, humans, cfg.n_surface, cfg.n_occupancy, seed + 1, desc="humans")
     # One pose stream per human, seeded apart from the sample stream.
-    poses = [sample_poses(cfg.poses_per_human, seed=seed * 100003 + 7919 * (i + 1)) for i in range(len(humans))]
+    poses = [
+        sample_poses(cfg.poses_per_human, seed=seed * 100003 + 7919 * (i + 1)) for i in range(len(humans))
+    ]
     np.savez_compressed(out_dir / "poses.npz", poses=np.stack(poses))
     return {
         "humans": len(humans),
@@ -95,24 +95,3 @@ def build_human_set(out_dir, preset: str, seed: int) -> dict:
         "vertices": int(humans[0].num_vertices),
         "faces": int(len(humans[0].faces)),
     }
-
-
-@dataclass
-class HumanSet:
-    """A loaded human training set (see :func:`build_human_set` and :mod:`data_gen.charset`)."""
-
-    characters: list[Character]
-    samples: dict[str, np.ndarray]
-    poses: np.ndarray
-    manifest: dict
-
-
-def load_human_set(preset: str | None = None) -> HumanSet:
-    """Load the built human set of a preset (build it with ``python -m data_gen.build humans``)."""
-    from data_gen.build import set_dir
-    from data_gen.charset import load_character_set
-
-    chars, samples, manifest = load_character_set("humans", preset)
-    with np.load(set_dir("humans", preset) / "poses.npz") as z:
-        poses = z["poses"]
-    return HumanSet(chars, samples, poses, manifest)

@@ -20,52 +20,9 @@ steps of the uniform graph Laplacian on the new mesh), so the rig poses the new 
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
-from zptlib.character import validate_mesh
-
-
-def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
-    """Symmetric 0/1 vertex adjacency ``(V, V)`` of a triangle mesh."""
-    f = np.asarray(faces, dtype=np.int64)
-    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0]])
-    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
-    a = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n_vertices, n_vertices)).tocsr()
-    a.data[:] = 1.0
-    return a
-
-
-def connected_components(faces: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
-    """Connected components of the vertex graph: ``(count, (V,) int64 label)``.
-
-    Unreferenced vertices count as components of their own."""
-    from scipy.sparse.csgraph import connected_components as cc
-
-    n, lab = cc(vertex_adjacency(faces, n_vertices), directed=False)
-    return int(n), lab.astype(np.int64)
-
-
-def compact(vertices: np.ndarray, faces: np.ndarray, *extra: np.ndarray):
-    """Drop unreferenced vertices (and the matching rows of ``extra`` per-vertex arrays)."""
-    used = np.unique(faces)
-    remap = -np.ones(len(vertices), dtype=np.int64)
-    remap[used] = np.arange(len(used))
-    out = [vertices[used], remap[faces]]
-    out += [e[used] for e in extra]
-    return tuple(out)
-
-
-def remove_small_components(vertices: np.ndarray, faces: np.ndarray, min_vertices: int = 30):
-    """Remove connected components with fewer than ``min_vertices`` vertices (marching-cubes
-    crumbs); returns ``(vertices, faces)``."""
-    n, lab = connected_components(faces, len(vertices))
-    if n == 1:
-        return vertices, faces
-    size = np.bincount(lab, minlength=n)
-    keep_face = size[lab[faces[:, 0]]] >= min_vertices
-    if not keep_face.any():
-        return vertices, faces
-    return compact(vertices, faces[keep_face])
+from zptlib import mesh as meshlib
+from zptlib.mesh import compact, remove_small_components, validate_mesh
 
 
 def decimate(vertices: np.ndarray, faces: np.ndarray, target_vertices: int, aggressiveness: float = 7.0):
@@ -88,7 +45,9 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, target_vertices: int, aggr
     return v, f
 
 
-def voxel_remesh(vertices: np.ndarray, faces: np.ndarray, voxel_size: float, seed: int = 0, band: float = 2.0):
+def voxel_remesh(
+    vertices: np.ndarray, faces: np.ndarray, voxel_size: float, seed: int = 0, band: float = 2.0
+):
     """Re-mesh a (possibly open, multi-shell, self-intersecting) triangle soup as the zero level
     set of a signed distance on a grid whose sign (inside where the generalised winding number
     exceeds 0.5) is robust to holes and overlapping shells.
@@ -193,16 +152,13 @@ def transfer_weights(src_vertices: np.ndarray, src_faces: np.ndarray, src_weight
     return w / np.maximum(w.sum(1, keepdims=True), 1e-12)
 
 
-def smooth_weights(faces: np.ndarray, weights: np.ndarray, iterations: int = 3, lam: float = 0.5) -> np.ndarray:
-    """Blend each vertex's weights with its neighbours' mean (``w <- (1-lam) w + lam mean_nbr w``),
-    ``iterations`` times; rows renormalised to 1. Weights never leak across components."""
+def smooth_weights(
+    faces: np.ndarray, weights: np.ndarray, iterations: int = 3, lam: float = 0.5
+) -> np.ndarray:
+    """Blend each vertex's weights with its neighbours' mean (``w <- (1-lam) w + lam mean_nbr w``,
+    :func:`zptlib.mesh.laplacian_smooth`), ``iterations`` times; rows renormalised to 1. Weights
+    never leak across components."""
     w = np.asarray(weights, dtype=np.float64)
-    a = vertex_adjacency(faces, len(w))
-    deg = np.asarray(a.sum(1)).ravel()
-    inv = np.where(deg > 0, 1.0 / np.maximum(deg, 1), 0.0)
-    mean_op = sp.diags(inv) @ a
-    has = (deg > 0)[:, None]
-    for _ in range(iterations):
-        w = np.where(has, (1 - lam) * w + lam * (mean_op @ w), w)
+    w = meshlib.laplacian_smooth(w, meshlib.vertex_adjacency(faces, len(w)), iterations, lam=lam)
     w = np.clip(w, 0.0, None)
     return w / np.maximum(w.sum(1, keepdims=True), 1e-12)

@@ -61,10 +61,11 @@ import numpy as np
 
 from data_gen import accessories as acc_lib
 from data_gen import remesh
+from zptlib import mesh as meshlib
 from zptlib import skeleton
 from zptlib.character import Character
 
-J = skeleton.joint_index
+J = skeleton.HUMAN.joint_index
 FAMILIES = ("train", "test")
 ANNY_VERTICES = 13718
 
@@ -277,7 +278,7 @@ def sample_style(family: str, seed: int) -> Style:
         name = str(name)
         mag = rng.uniform(0.3, _LC_MAX[family])
         val = float(np.clip(mag * rng.choice([-1, 1]), -_LC_CAP.get(name, 9), _LC_CAP.get(name, 9)))
-        for lab in ([f"l-{name}", f"r-{name}"] if name in _SIDED else [name]):
+        for lab in [f"l-{name}", f"r-{name}"] if name in _SIDED else [name]:
             lcs[lab] = val
     mode = "voxel" if rng.random() < 0.3 else "decimate"
     return Style(
@@ -304,8 +305,8 @@ _CHILD = {
 
 def _descendants(j: int) -> np.ndarray:
     out = [j]
-    for k in range(j + 1, skeleton.NUM_JOINTS):
-        if skeleton.PARENTS[k] in out:
+    for k in range(j + 1, skeleton.HUMAN.num_joints):
+        if skeleton.HUMAN.parents[k] in out:
             out.append(k)
     return np.array(out[1:], dtype=np.int64)
 
@@ -397,7 +398,9 @@ def apply_proportions(base: Character, style: Style) -> Character:
 
 def make_accessories(body: Character, style: Style) -> list[acc_lib.Accessory]:
     """Step 2: the style's accessories fitted to the proportioned body."""
-    return [acc_lib.make_accessory(k, body, seed=style.seed * 31 + i) for i, k in enumerate(style.accessories)]
+    return [
+        acc_lib.make_accessory(k, body, seed=style.seed * 31 + i) for i, k in enumerate(style.accessories)
+    ]
 
 
 def _with_accessories(body: Character, accs: list[acc_lib.Accessory]):
@@ -453,7 +456,7 @@ def remesh_character(body: Character, accs: list[acc_lib.Accessory], style: Styl
     # Re-meshing moves the soles by a fraction of a voxel: put them back on y = 0, rig included.
     shift = np.array([0.0, -v[:, 1].min(), 0.0])
     v = v + shift
-    n_comp, _ = remesh.connected_components(f, len(v))
+    n_comp, _ = meshlib.connected_components(f, len(v))
     meta = dict(body.meta)
     meta.pop("stage", None)
     meta.update(
@@ -509,9 +512,11 @@ def stylize_character(base: Character, style: Style, seed: int) -> Character:
     return stylize_stages(base, style, seed).final
 
 
-def base_characters(styles: list[Style], names: list[str] | None = None, batch_size: int = 16) -> list[Character]:
+def base_characters(
+    styles: list[Style], names: list[str] | None = None, batch_size: int = 16
+) -> list[Character]:
     """Anny bodies of the styles' phenotypes and local changes, built in batched forwards."""
-    from data_gen.anny_body import anny_characters
+    from zptlib.body import anny_characters
 
     if not styles:
         raise ValueError("no styles given")
@@ -564,7 +569,9 @@ def style_counts(chars: list[Character]) -> dict:
     for c in chars:
         a = c.meta["style"]["archetype"]
         arch[a] = arch.get(a, 0) + 1
-        m = c.meta["remesh"] + ("+fused" if c.meta["style"]["fuse_accessories"] and c.meta["accessory_kinds"] else "")
+        m = c.meta["remesh"] + (
+            "+fused" if c.meta["style"]["fuse_accessories"] and c.meta["accessory_kinds"] else ""
+        )
         modes[m] = modes.get(m, 0) + 1
     factors = {k: [round(float(min(c.meta["factors"][k] for c in chars)), 3),
                    round(float(max(c.meta["factors"][k] for c in chars)), 3)] for k in FACTORS}  # fmt: skip
@@ -591,7 +598,9 @@ def _build(out_dir, preset: str, seed: int, family: str, n: int) -> dict:
     t0 = time.time()
     chars = sample_stylized(family, n, seed)
     t1 = time.time()
-    save_character_set(Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1, desc=f"stylized-{family}")
+    save_character_set(
+        Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1, desc=f"stylized-{family}"
+    )
     counts = style_counts(chars)
     counts.update(family=family, surface_samples=cfg.n_surface, occupancy_points=cfg.n_occupancy,
                   synth_seconds_per_character=round((t1 - t0) / n, 3),

@@ -10,7 +10,7 @@ os.environ.setdefault("WARP_LOG_LEVEL", "error")
 @pytest.fixture(scope="session")
 def avatar():
     """The fixed average human (source avatar), canonical frame, T-pose."""
-    from data_gen.anny_body import average_human
+    from zptlib.body import average_human
 
     return average_human()
 

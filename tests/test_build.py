@@ -4,7 +4,8 @@ import time
 import numpy as np
 
 from data_gen import build
-from data_gen.humans import load_human_set
+from zptlib import datasets
+from zptlib.datasets import load_human_set
 from zptlib.pose import within_limits
 from zptlib.presets import data_preset
 
@@ -18,7 +19,7 @@ def test_humans_fast_build_manifest_and_cache_hit():
     cfg = data_preset("fast")
     assert m["counts"]["humans"] == cfg.n_humans and m["seed"] == build.SET_SEEDS["humans"]
     assert m["versions"]["anny"] and m["disk_bytes"] > 0
-    d = build.set_dir("humans", "fast")
+    d = datasets.set_dir("humans", "fast")
     assert json.loads((d / "manifest.json").read_text())["source_hash"] == build.source_hash("humans")
 
 
@@ -37,9 +38,9 @@ def test_loaded_set_is_consistent():
 
 
 def test_manifest_hash_ignores_timing():
-    m = build.load_manifest("humans", "fast")
+    m = datasets.load_manifest("humans", "fast")
     m2 = dict(m, build_seconds=123.0, built_at="never")
-    assert build.manifest_hash(m) == build.manifest_hash(m2)
+    assert datasets.manifest_hash(m) == datasets.manifest_hash(m2)
 
 
 def test_source_hash_is_per_set():

@@ -1,4 +1,5 @@
-"""Tests of data_gen.eval_pairs on small stand-in characters (and on the real fast set when built)."""
+"""Tests of data_gen/eval_pairs.py (writing) and the evaluation-pair reader of zptlib/datasets.py, on
+small stand-in characters and on the real fast set."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import pytest
 
 from data_gen import eval_pairs as E
 from data_gen import motions as M
+from zptlib import datasets
 from zptlib import skeleton
 from zptlib.pose import pose_character
 
@@ -45,9 +47,9 @@ def test_shapes_and_ground_truth_is_lbs_of_the_stored_pose(tmp_path, stand_ins, 
     counts = _write(tmp_path, stand_ins, selection)
     assert counts == {"characters": 2, "pairs": 18, "gt_stored": True,
                       "gt_bytes": sum(9 * c.num_vertices * 12 for c in stand_ins)}  # fmt: skip
-    ep = E.read_eval_pairs(tmp_path, "stand-in")
+    ep = datasets.read_eval_pairs(tmp_path, "stand-in")
     assert ep.gt_stored and len(ep) == 18 and ep.character_names == [c.name for c in stand_ins]
-    assert ep.poses.shape == (3, 3, skeleton.NUM_JOINTS, 3) and ep.transl.shape == (3, 3, 3)
+    assert ep.poses.shape == (3, 3, skeleton.HUMAN.num_joints, 3) and ep.transl.shape == (3, 3, 3)
     assert ep.source_vertices.shape == (3, 3, ep.source.num_vertices, 3)
     walk = M.test_motion("walk")
     np.testing.assert_array_equal(ep.poses[0], walk.poses[ep.frame_index[0]])
@@ -73,7 +75,7 @@ def test_regenerated_ground_truth_matches_stored(tmp_path, stand_ins, selection)
     a.mkdir(), b.mkdir()
     assert _write(a, stand_ins, selection)["gt_stored"]
     assert not _write(b, stand_ins, selection, budget=1000)["gt_stored"]
-    ea, eb = E.read_eval_pairs(a, "stand-in"), E.read_eval_pairs(b, "stand-in")
+    ea, eb = datasets.read_eval_pairs(a, "stand-in"), datasets.read_eval_pairs(b, "stand-in")
     assert not eb.gt_stored
     for c in range(2):
         np.testing.assert_allclose(eb.gt_vertices(c), ea.gt_vertices(c), atol=1e-6)
@@ -99,21 +101,19 @@ def test_bad_input(tmp_path, selection):
     with pytest.raises(ValueError):
         E.write_eval_set(tmp_path, "empty", [], selection, seed=0)
     with pytest.raises(FileNotFoundError):
-        E.read_eval_pairs(tmp_path, "nothing")
+        datasets.read_eval_pairs(tmp_path, "nothing")
     with pytest.raises(ValueError):
-        E.load_eval_pairs("humans")
+        datasets.load_eval_pairs("humans")
 
 
 def test_real_fast_set():
-    from data_gen.build import SETS
-
-    if "clothed-test" not in SETS or "stylized-test" not in SETS:
-        pytest.skip("test sets not registered yet")
+    from data_gen.build import build
     from zptlib.presets import data_preset
 
+    build("eval-pairs", "fast", quiet=True)
     cfg = data_preset("fast")
-    for name in E.TEST_SETS:
-        ep = E.load_eval_pairs(name, "fast")
+    for name in datasets.TEST_SETS:
+        ep = datasets.load_eval_pairs(name, "fast")
         assert ep.frame_index.shape == (cfg.eval_motions, cfg.eval_frames_per_motion)
         assert ep.num_characters == (cfg.n_stylized_test if name == "stylized-test" else cfg.n_clothed_test)
         it = next(iter(ep))

@@ -25,25 +25,25 @@ def test_humans_in_canonical_frame_and_t_pose(humans):
         assert v[:, 1].min() == pytest.approx(0.0, abs=1e-6)  # feet on y = 0
         assert 1.4 < h.height < 2.05  # adult statures, metres
         assert abs(j[0, 0]) < 1e-6 and abs(j[0, 2]) < 1e-6  # pelvis on the Y axis
-        head, pelvis = j[skeleton.joint_index("head")], j[0]
+        head, pelvis = j[skeleton.HUMAN.joint_index("head")], j[0]
         assert head[1] > pelvis[1] + 0.4  # Y up
-        assert j[skeleton.joint_index("upperarm.L"), 0] > 0  # left is +X
+        assert j[skeleton.HUMAN.joint_index("upperarm.L"), 0] > 0  # left is +X
         # T-pose: both arm segments horizontal, pointing out along +-X.
         for s, sign in (("L", 1), ("R", -1)):
-            a, b, c = (j[skeleton.joint_index(f"{n}.{s}")] for n in ("upperarm", "lowerarm", "wrist"))
+            a, b, c = (j[skeleton.HUMAN.joint_index(f"{n}.{s}")] for n in ("upperarm", "lowerarm", "wrist"))
             for seg in (b - a, c - b):
                 d = seg / np.linalg.norm(seg)
                 assert d[0] * sign > 0.999
         # facing +Z: the nose (most forward head vertex) is in front of the head joint.
         labels = h.part_labels()
-        assert v[labels == skeleton.PART_NAMES.index("head"), 2].max() > head[2] + 0.08
+        assert v[labels == skeleton.HUMAN.part_names.index("head"), 2].max() > head[2] + 0.08
 
 
 def test_rig_and_weights_are_consistent(humans):
     for h in humans:
         assert np.allclose(h.weights.sum(1), 1, atol=1e-5)
         assert (h.weights >= 0).all()
-        assert h.weights.shape == (h.num_vertices, skeleton.NUM_JOINTS)
+        assert h.weights.shape == (h.num_vertices, skeleton.HUMAN.num_joints)
 
 
 def test_bad_count():

@@ -8,17 +8,17 @@ import numpy as np
 import pytest
 import torch
 
+from zptlib import mesh as meshlib
+from zptlib.mesh import unique_edges
 from zptlib.metrics import (
     ELSResult,
     PartAccuracyResult,
     PMDResult,
     els,
-    mesh_height,
     normalize_height,
     part_accuracy,
     pmd,
     resolve_height,
-    unique_edges,
 )
 
 
@@ -152,7 +152,7 @@ def test_pmd_batched_per_item_and_mean():
     assert r.cm == pytest.approx(np.mean(r.per_item_cm), rel=1e-12)
     # A single rest mesh is shared by every item of the batch.
     shared = pmd(pred, gt, rest=gt[0])
-    assert shared.heights == pytest.approx((mesh_height(gt[0])[0],) * 4)
+    assert shared.heights == pytest.approx((meshlib.heights(gt[0])[0],) * 4)
 
 
 def test_torch_inputs_match_numpy():
@@ -172,9 +172,9 @@ def test_normalize_height():
     v, _ = grid_mesh(height=1.7)
     n = normalize_height(v)
     assert n.shape == v.shape
-    assert mesh_height(n)[0] == pytest.approx(1.0, rel=1e-6)
+    assert meshlib.heights(n)[0] == pytest.approx(1.0, rel=1e-6)
     posed = v * 0.5
-    assert mesh_height(normalize_height(posed, rest=v))[0] == pytest.approx(0.5, rel=1e-6)
+    assert meshlib.heights(normalize_height(posed, rest=v))[0] == pytest.approx(0.5, rel=1e-6)
     h, src = resolve_height(np.stack([v, v]), height=1.7)
     assert h.tolist() == [1.7, 1.7] and src == "argument"
 
@@ -228,11 +228,6 @@ def test_els_quads_and_edge_lists_match_reference():
     messy = np.concatenate([edges, edges[:, ::-1], edges[:5]])
     assert els(pred, gt, messy).score == pytest.approx(els(pred, gt, quads).score, rel=1e-12)
     assert els(pred, gt, messy).num_edges == len(edges)
-
-
-def test_unique_edges_of_two_triangles():
-    e = unique_edges(np.array([[0, 1, 2], [2, 1, 3], [3, 3, 1]]))  # last face is degenerate
-    assert e.tolist() == [[0, 1], [0, 2], [1, 2], [1, 3], [2, 3]]
 
 
 def test_zero_length_gt_edges_are_excluded_and_counted():

@@ -55,7 +55,7 @@ def test_occupancy_query_mixture(avatar):
     assert q.shape == (10000, 3) and q.dtype == np.float32
     assert np.array_equal(q, sampling.sample_occupancy_queries(avatar.vertices, avatar.faces, 10000, seed=0))
     lo, hi = sampling.bounding_box(avatar.vertices, cfg.padding)
-    uni = q[int(10000 * cfg.near_fraction):]
+    uni = q[int(10000 * cfg.near_fraction) :]
     assert ((uni >= lo) & (uni <= hi)).all()
     mesh = trimesh.Trimesh(avatar.vertices, avatar.faces, process=False)
     _, d, _ = trimesh.proximity.closest_point(mesh, q[:2000:4])  # first shell: within a few sigma

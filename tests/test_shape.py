@@ -1,4 +1,4 @@
-"""Tests of zptlib/shape.py (and the checkpoints of zptlib/train_shape.py, the baseline part transfer)."""
+"""Tests of zptlib/shape.py: losses against slow references, the modules, the committed checkpoints."""
 
 from __future__ import annotations
 
@@ -10,41 +10,20 @@ import torch
 
 from zptlib import REPO_ROOT
 from zptlib.shape import (
-    ShapeAutoDecoder,
     ShapeConfig,
-    ShapeFit,
     code_regularization,
-    fit_shape_code,
+    denormalize_points,
     fourier_features,
     inverse_loss,
     load_shape_model,
     local_regularization,
-    predict_occupancy,
-    smooth_on_mesh,
     normalize_points,
-    denormalize_points,
     occupancy_loss,
     part_loss,
-    predict_parts,
-    volumetric_iou,
 )
-from zptlib.skeleton import NUM_PARTS
+from zptlib.skeleton import HUMAN
 
-TINY = ShapeConfig(code_dim=8, embed_dim=16, hidden=32, f_layers=2, head_hidden=16, head_layers=1, fourier_octaves=2)
-
-
-def _box_mesh(height=1.6):
-    import trimesh
-
-    m = trimesh.creation.box(extents=(0.5, height, 0.3))
-    v = np.asarray(m.vertices) + np.array([0.0, height / 2, 0.0])
-    return v, np.asarray(m.faces)
-
-
-def _tiny_model(use_inverse=True, n=3, seed=0, local_resolution=0):
-    torch.manual_seed(seed)
-    cfg = ShapeConfig(**{**TINY.__dict__, "use_inverse": use_inverse, "local_resolution": local_resolution, "local_channels": 2})
-    return ShapeAutoDecoder(n, cfg, generator=torch.Generator().manual_seed(seed))
+from tests.shape_helpers import TINY, box_mesh as _box_mesh, tiny_model as _tiny_model
 
 
 # ---------------------------------------------------------------------------------- losses
@@ -55,16 +34,16 @@ def test_occupancy_loss_matches_slow_reference():
     logits = torch.randn(4, 50, generator=g, dtype=torch.float64)
     inside = torch.rand(4, 50, generator=g) > 0.5
     ref = 0.0
-    for l, o in zip(logits.flatten().tolist(), inside.flatten().tolist()):
-        p = 1 / (1 + math.exp(-l))
+    for lg, o in zip(logits.flatten().tolist(), inside.flatten().tolist()):
+        p = 1 / (1 + math.exp(-lg))
         ref -= o * math.log(p) + (1 - o) * math.log(1 - p)
     assert occupancy_loss(logits, inside).item() == pytest.approx(ref / logits.numel(), rel=1e-9)
 
 
 def test_part_loss_matches_slow_reference_and_mask():
     g = torch.Generator().manual_seed(2)
-    logits = torch.randn(3, 20, NUM_PARTS, generator=g, dtype=torch.float64)
-    labels = torch.randint(NUM_PARTS, (3, 20), generator=g)
+    logits = torch.randn(3, 20, HUMAN.num_parts, generator=g, dtype=torch.float64)
+    labels = torch.randint(HUMAN.num_parts, (3, 20), generator=g)
     mask = torch.rand(3, 20, generator=g) > 0.3
     terms = []
     for b in range(3):
@@ -73,17 +52,24 @@ def test_part_loss_matches_slow_reference_and_mask():
             lse = math.log(sum(math.exp(v) for v in row))
             terms.append((-(row[int(labels[b, n])] - lse), bool(mask[b, n])))
     assert part_loss(logits, labels).item() == pytest.approx(np.mean([t for t, _ in terms]), rel=1e-9)
-    assert part_loss(logits, labels, mask).item() == pytest.approx(np.mean([t for t, m in terms if m]), rel=1e-9)
+    assert part_loss(logits, labels, mask).item() == pytest.approx(
+        np.mean([t for t, m in terms if m]), rel=1e-9
+    )
     assert part_loss(logits, labels, torch.zeros_like(mask)).item() == 0.0
 
 
 def test_inverse_loss_and_code_regularization_match_references():
     g = torch.Generator().manual_seed(3)
-    a, b = torch.randn(2, 7, 3, generator=g, dtype=torch.float64), torch.randn(2, 7, 3, generator=g, dtype=torch.float64)
+    a, b = (
+        torch.randn(2, 7, 3, generator=g, dtype=torch.float64),
+        torch.randn(2, 7, 3, generator=g, dtype=torch.float64),
+    )
     ref = np.mean([np.sum((a[i, j].numpy() - b[i, j].numpy()) ** 2) for i in range(2) for j in range(7)])
     assert inverse_loss(a, b).item() == pytest.approx(ref, rel=1e-12)
     c = torch.randn(5, 8, generator=g, dtype=torch.float64)
-    assert code_regularization(c, 2.0).item() == pytest.approx(np.mean([float(r @ r) for r in c]) / 4, rel=1e-12)
+    assert code_regularization(c, 2.0).item() == pytest.approx(
+        np.mean([float(r @ r) for r in c]) / 4, rel=1e-12
+    )
     assert code_regularization(torch.zeros(8)).item() == 0.0
 
 
@@ -91,7 +77,7 @@ def test_loss_shape_mismatch_raises():
     with pytest.raises(ValueError):
         occupancy_loss(torch.zeros(3), torch.zeros(4))
     with pytest.raises(ValueError):
-        part_loss(torch.zeros(3, NUM_PARTS), torch.zeros(4, dtype=torch.long))
+        part_loss(torch.zeros(3, HUMAN.num_parts), torch.zeros(4, dtype=torch.long))
     with pytest.raises(ValueError):
         inverse_loss(torch.zeros(3, 3), torch.zeros(3, 2))
     with pytest.raises(ValueError):
@@ -101,7 +87,13 @@ def test_loss_shape_mismatch_raises():
 def test_local_regularization_matches_slow_reference():
     g = torch.Generator().manual_seed(3)
     z = torch.randn(2, 3, 4, 4, 4, generator=g, dtype=torch.float64)
-    ref = sum(float((z[b, :, i, j, k] ** 2).sum()) for b in range(2) for i in range(4) for j in range(4) for k in range(4))
+    ref = sum(
+        float((z[b, :, i, j, k] ** 2).sum())
+        for b in range(2)
+        for i in range(4)
+        for j in range(4)
+        for k in range(4)
+    )
     assert local_regularization(z, sigma=2.0).item() == pytest.approx(ref / (2 * 64) / 4.0, rel=1e-9)
     assert local_regularization(z[0]).item() == pytest.approx(float((z[0] ** 2).sum(0).mean()), rel=1e-9)
 
@@ -134,60 +126,13 @@ def test_local_grid_read_matches_trilinear_reference():
         dec.sample_local(x, torch.zeros(1, 2, 4, 4, 4))
 
 
-def test_local_codes_change_occupancy_and_fit_moves_them():
-    m = _tiny_model(local_resolution=4, n=4)
-    assert m.local_codes.weight.shape == (4, 2 * 4**3) and m.local_codes.sparse
-    assert m.local(torch.tensor([1, 3])).shape == (2, 2, 4, 4, 4)
-    x = torch.rand(2, 9, 3) - 0.5
-    a = m(x, torch.tensor([0, 1])).occupancy_logits
-    with torch.no_grad():
-        m.local_codes.weight[1] += 1.0
-    b = m(x, torch.tensor([0, 1])).occupancy_logits
-    assert torch.equal(a[0], b[0]) and not torch.equal(a[1], b[1])
-    m.update_local_mean()
-    assert torch.allclose(m.local_mean.flatten(), m.local_codes.weight.mean(0))
-    mesh = _box_mesh()
-    fit = fit_shape_code(m, mesh, n_queries=2000, points_per_iteration=256, max_iterations=10, seed=1)
-    assert fit.local is not None and fit.local.shape == (2, 4, 4, 4)
-    assert not torch.equal(fit.local, m.local_mean)
-    pts = np.random.default_rng(0).uniform(-0.3, 1.8, size=(50, 3))
-    # A fit carries its local grid; a bare code decodes with the mean grid unless one is given.
-    with_fit = predict_occupancy(m, pts, fit)
-    assert np.allclose(with_fit, predict_occupancy(m, pts, fit.code, fit.height, local=fit.local), atol=1e-6)
-    assert not np.allclose(with_fit, predict_occupancy(m, pts, fit.code, fit.height))
-
-
-def test_height_band_warp_is_an_occupancy_preserving_bijection():
-    from zptlib.sampling import occupancy
-    from zptlib.train_shape import height_band_warp
-
-    rng = np.random.default_rng(0)
-    x = rng.uniform(-0.6, 0.6, size=(4000, 3)).astype(np.float32)
-    y1 = height_band_warp(x, np.random.default_rng(5))
-    assert np.array_equal(y1, height_band_warp(x, np.random.default_rng(5)))  # same seed, same warp
-    # y' depends on y alone and increases with it; the ends of the unit height stay put.
-    order = np.argsort(x[:, 1])
-    assert np.all(np.diff(y1[order, 1]) >= -1e-6)
-    ends = height_band_warp(np.array([[0.1, -0.5, 0.0], [0.0, 0.5, 0.1]], np.float32), np.random.default_rng(5))
-    assert np.allclose(ends[:, 1], [-0.5, 0.5], atol=1e-6)
-    # A point inside a (normalised) box mesh stays inside the warped mesh.
-    v, f = _box_mesh(1.0)
-    vn = normalize_points(v, 1.0)
-    sub = __import__("trimesh").Trimesh(vn, f).subdivide().subdivide().subdivide()  # the warp bends faces
-    vw = height_band_warp(np.asarray(sub.vertices, np.float32), np.random.default_rng(5))
-    inside = occupancy(np.asarray(sub.vertices), np.asarray(sub.faces), x)
-    assert inside.any() and (~inside).any()
-    agree = occupancy(vw.astype(np.float64), np.asarray(sub.faces), y1) == inside
-    assert agree.mean() > 0.99  # the rest: points within a facet's chord of the bent surface
-
-
 def test_forward_shapes_and_inverse_switch():
     m = _tiny_model()
     x = torch.rand(2, 11, 3) - 0.5
     out = m(x, torch.tensor([0, 2]))
     assert out.embedding.shape == (2, 11, TINY.embed_dim)
     assert out.occupancy_logits.shape == (2, 11)
-    assert out.part_logits.shape == (2, 11, NUM_PARTS)
+    assert out.part_logits.shape == (2, 11, HUMAN.num_parts)
     assert out.inverse.shape == (2, 11, 3)
     m0 = _tiny_model(use_inverse=False)
     assert m0.decoder.inv_head is None
@@ -233,16 +178,6 @@ def test_bad_input_raises_value_error():
     with pytest.raises(ValueError):
         m.decoder(torch.zeros(2, 5, 3), torch.zeros(3, TINY.code_dim))
     with pytest.raises(ValueError):
-        fit_shape_code(m, "not a mesh")
-    with pytest.raises(ValueError):
-        fit_shape_code(m, (np.zeros((3, 3)), np.array([[0, 1, 5]])))
-    with pytest.raises(ValueError):
-        fit_shape_code(m, _box_mesh(), max_iterations=0)
-    with pytest.raises(ValueError):
-        predict_parts(m, np.zeros((4, 2)), torch.zeros(TINY.code_dim), height=1.0)
-    with pytest.raises(ValueError):
-        predict_parts(m, _box_mesh(), torch.zeros(TINY.code_dim + 1))
-    with pytest.raises(ValueError):
         ShapeConfig(hidden=0)
     with pytest.raises(FileNotFoundError):
         load_shape_model(REPO_ROOT / "checkpoints" / "does_not_exist.pt")
@@ -251,62 +186,13 @@ def test_bad_input_raises_value_error():
 # ---------------------------------------------------------------------------------- inference
 
 
-def test_fit_shape_code_is_deterministic_and_decoder_frozen():
-    m = _tiny_model()
-    before = {k: v.clone() for k, v in m.state_dict().items()}
-    mesh = _box_mesh()
-    a = fit_shape_code(m, mesh, n_queries=2000, points_per_iteration=256, max_iterations=15, seed=7)
-    b = fit_shape_code(m, mesh, n_queries=2000, points_per_iteration=256, max_iterations=15, seed=7)
-    assert isinstance(a, ShapeFit)
-    assert torch.equal(a.code, b.code) and a.losses == b.losses
-    assert a.iterations == len(a.losses) <= 15 and a.stopped in ("plateau", "max_iterations")
-    assert a.height == pytest.approx(1.6)
-    assert not torch.equal(a.code, m.mean_code())  # the code moved
-    for k, v in m.state_dict().items():
-        assert torch.equal(v, before[k]), k  # the decoder did not
-    assert all(p.requires_grad for p in m.parameters())
-    pred = predict_parts(m, mesh, a)
-    assert pred.labels.shape == pred.raw_labels.shape == (8,) and pred.probabilities.shape == (8, NUM_PARTS)
-    assert np.array_equal(predict_parts(m, mesh, a, smooth=0).labels, pred.raw_labels)
-    assert np.array_equal(pred.raw_labels, pred.probabilities.argmax(1))
-    assert np.allclose(pred.probabilities.sum(1), 1, atol=1e-5)
-    iou = volumetric_iou(m, mesh, a, n=2000)
-    assert 0.0 <= iou <= 1.0
-
-
-def test_smooth_on_mesh_matches_slow_reference_and_keeps_components_apart():
-    import trimesh
-
-    a = trimesh.creation.icosphere(subdivisions=1)
-    b = trimesh.creation.icosphere(subdivisions=1)
-    v = np.concatenate([a.vertices, b.vertices + 3.0])
-    f = np.concatenate([a.faces, b.faces + len(a.vertices)])
-    vals = np.random.default_rng(0).random((len(v), 4))
-    vals[len(a.vertices):] = 0.0  # the second sphere holds zeros and must keep them
-    nbrs = [{i} for i in range(len(v))]
-    for tri in f:
-        for x in tri:
-            nbrs[x].update(int(y) for y in tri)
-    ref = vals.copy()
-    for _ in range(3):
-        ref = np.stack([ref[sorted(n)].mean(0) for n in nbrs])
-    got = smooth_on_mesh(vals, f, 3)
-    assert np.allclose(got, ref)
-    assert np.all(got[len(a.vertices):] == 0.0)
-    assert np.array_equal(smooth_on_mesh(vals, f, 0), vals)
-    # Averaging keeps each row a distribution.
-    p = vals[: len(a.vertices)] / vals[: len(a.vertices)].sum(1, keepdims=True)
-    assert np.allclose(smooth_on_mesh(p, a.faces, 5).sum(1), 1.0)
-
-
 # ---------------------------------------------------------------------------------- checkpoints / baseline
 
 
 @pytest.mark.parametrize("name", ["shape.pt", "shape_wo_inv.pt"])
 def test_committed_checkpoint_loads(name):
     path = REPO_ROOT / "checkpoints" / name
-    if not path.exists():
-        pytest.skip(f"{name} not trained yet")
+    assert path.exists(), f"committed checkpoint {name} is missing"
     model, ckpt = load_shape_model(path)
     assert model.config.use_inverse == (name == "shape.pt")
     assert (model.decoder.inv_head is None) == (name != "shape.pt")
@@ -323,14 +209,3 @@ def test_committed_checkpoint_loads(name):
         n_base = sum(1 for n, h in zip(ckpt["names"], ckpt["is_human"]) if h and "~warp" not in n)
         assert model.local_codes.weight.shape[0] == n_base > 0
         assert torch.isfinite(model.local_mean).all() and model.local_mean.abs().sum() > 0
-
-
-def test_nearest_point_parts_labels_the_reference_itself():
-    from zptlib.baselines import nearest_point_parts, reference_human
-
-    ref = reference_human()
-    res = nearest_point_parts(ref.vertices * 1.3)  # a scaled copy stands on the same ground
-    assert res.scale == pytest.approx(1.3)
-    assert (res.labels == ref.part_labels()).mean() > 0.999
-    with pytest.raises(ValueError):
-        nearest_point_parts(np.zeros((5, 2)))

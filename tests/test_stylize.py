@@ -8,7 +8,7 @@ import pytest
 from data_gen import accessories as acc_lib
 from data_gen import stylize as S
 from zptlib.character import Character
-from zptlib.metrics import unique_edges
+from zptlib.mesh import unique_edges
 from zptlib.pose import pose_character, sample_poses
 
 
@@ -16,8 +16,12 @@ from zptlib.pose import pose_character, sample_poses
 def made():
     """Three characters covering the re-meshing modes, from two Anny bodies."""
     st_a = replace(S.sample_style("train", 11), remesh="decimate", accessories=("hat", "cape", "tail"))
-    st_b = replace(S.sample_style("test", 12), remesh="voxel", fuse_accessories=True, accessories=("wings", "horns"))
-    st_c = replace(S.sample_style("test", 13), remesh="voxel", fuse_accessories=False, accessories=("sword", "hair"))
+    st_b = replace(
+        S.sample_style("test", 12), remesh="voxel", fuse_accessories=True, accessories=("wings", "horns")
+    )
+    st_c = replace(
+        S.sample_style("test", 13), remesh="voxel", fuse_accessories=False, accessories=("sword", "hair")
+    )
     styles = [st_a, st_b, st_c]
     bases = S.base_characters(styles, names=["a", "b", "c"])
     chars = [S.stylize_character(b, s, s.seed) for b, s in zip(bases, styles)]
@@ -101,7 +105,7 @@ def test_style_families_disjoint():
 
 def test_sets_manifest_seeds_and_components():
     from data_gen.build import build
-    from data_gen.charset import load_character_set
+    from zptlib.datasets import load_character_set
 
     build("stylized-train", "fast", quiet=True)
     build("stylized-test", "fast", quiet=True)

@@ -9,9 +9,18 @@ import numpy as np
 import pytest
 import torch
 
+from tests.shape_helpers import box_mesh as _box_mesh
 from zptlib.sampling import occupancy, sample_occupancy_queries
 from zptlib.shape import ShapeConfig, load_shape_model, normalize_points
-from zptlib.train_shape import TrainConfig, TrainingData, _batch, _far_pool, train, training_losses
+from zptlib.train_shape import (
+    height_band_warp,
+    TrainConfig,
+    TrainingData,
+    _batch,
+    _far_pool,
+    train,
+    training_losses,
+)
 
 TINY = ShapeConfig(code_dim=8, embed_dim=16, hidden=32, f_layers=2, head_hidden=16, head_layers=1, fourier_octaves=2,
                    grid_resolutions=(4,), grid_channels=(2,), local_resolution=4, local_channels=2)  # fmt: skip
@@ -99,3 +108,26 @@ def test_tiny_training_learns_and_checkpoint_reloads(tmp_path):
 def test_bad_training_config_raises():
     with pytest.raises(ValueError):
         train(_cfg(human_shapes_per_step=9), "unused.pt", data=_data(), progress=False)
+
+
+def test_height_band_warp_is_an_occupancy_preserving_bijection():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-0.6, 0.6, size=(4000, 3)).astype(np.float32)
+    y1 = height_band_warp(x, np.random.default_rng(5))
+    assert np.array_equal(y1, height_band_warp(x, np.random.default_rng(5)))  # same seed, same warp
+    # y' depends on y alone and increases with it; the ends of the unit height stay put.
+    order = np.argsort(x[:, 1])
+    assert np.all(np.diff(y1[order, 1]) >= -1e-6)
+    ends = height_band_warp(
+        np.array([[0.1, -0.5, 0.0], [0.0, 0.5, 0.1]], np.float32), np.random.default_rng(5)
+    )
+    assert np.allclose(ends[:, 1], [-0.5, 0.5], atol=1e-6)
+    # A point inside a (normalised) box mesh stays inside the warped mesh.
+    v, f = _box_mesh(1.0)
+    vn = normalize_points(v, 1.0)
+    sub = __import__("trimesh").Trimesh(vn, f).subdivide().subdivide().subdivide()  # the warp bends faces
+    vw = height_band_warp(np.asarray(sub.vertices, np.float32), np.random.default_rng(5))
+    inside = occupancy(np.asarray(sub.vertices), np.asarray(sub.faces), x)
+    assert inside.any() and (~inside).any()
+    agree = occupancy(vw.astype(np.float64), np.asarray(sub.faces), y1) == inside
+    assert agree.mean() > 0.99  # the rest: points within a facet's chord of the bent surface

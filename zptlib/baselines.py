@@ -3,7 +3,7 @@
 Nearest-point part transfer
 ---------------------------
 The "do the obvious thing" baseline of part segmentation: take the average human (the kit's
-source avatar, :func:`data_gen.anny_body.average_human`), scale it uniformly to the character's
+source avatar, :func:`zptlib.body.average_human`), scale it uniformly to the character's
 height about its feet (canonical frames share the ground plane ``y = 0`` and the vertical axis
 through the pelvis), and give every vertex of the character the part of the nearest vertex of the
 scaled human. It knows nothing about the character's proportions: a big head or short legs
@@ -13,18 +13,16 @@ shift the boundaries, which is what the shape module's part head should do bette
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
-
 import numpy as np
+
+from zptlib import mesh as meshlib
+from zptlib.body import average_human
 
 __all__ = ["NearestPartTransfer", "nearest_point_parts", "reference_human"]
 
 
-@lru_cache(maxsize=1)
 def reference_human():
-    """The average human, built once per process (Anny, about a second once its model is cached)."""
-    from data_gen.anny_body import average_human
-
+    """The average human (:func:`zptlib.body.average_human`, built once per process)."""
     return average_human()
 
 
@@ -67,11 +65,7 @@ def nearest_point_parts(vertices, reference=None) -> NearestPartTransfer:
     if not np.isfinite(v).all():
         raise ValueError("vertices contain NaN or infinite values")
     ref = reference if reference is not None else reference_human()
-    h = float(v[:, 1].max() - v[:, 1].min())
-    h_ref = float(ref.vertices[:, 1].max() - ref.vertices[:, 1].min())
-    if not h > 0:
-        raise ValueError("character has zero height along Y: is it in the canonical frame?")
-    scale = h / h_ref
+    scale = meshlib.height(v) / meshlib.height(ref.vertices)
     rv = np.asarray(ref.vertices, dtype=np.float64)
     # Scale about the feet: the reference's lowest point stays on the character's ground level.
     base = np.array([0.0, rv[:, 1].min(), 0.0])

@@ -1,4 +1,5 @@
-"""Anny bodies as :class:`~zptlib.character.Character`s: the one place that talks to Anny.
+"""The kit's body model: Anny bodies as :class:`~zptlib.character.Character`s, the one place that
+talks to Anny (as ``smplx`` keeps its body models), and the average human, built once per process.
 
 Conversion steps, all here so no other module knows Anny's conventions:
 
@@ -16,6 +17,8 @@ import contextlib
 import functools
 import io
 import os
+import sys
+import tempfile
 
 import numpy as np
 import torch
@@ -23,6 +26,36 @@ import torch
 from zptlib import frame, skeleton
 from zptlib.character import Character
 from zptlib.pose import pose_character
+
+
+@contextlib.contextmanager
+def _silenced():
+    """Silence Python-level and file-descriptor-level stdout/stderr inside the block.
+
+    Anny imports NVIDIA warp, whose native code prints "Warp CUDA warning: Could not find or load
+    the NVIDIA CUDA driver" straight to file descriptor 2 on a machine without a GPU; Jupyter
+    forwards that descriptor into every notebook as a red block, so ``redirect_stderr`` alone is
+    not enough. What was printed is kept and shown only if the block raises."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        try:
+            os.dup2(sink.fileno(), 1)
+            os.dup2(sink.fileno(), 2)
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                yield
+        except BaseException:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            sink.seek(0)
+            sys.stderr.write(sink.read().decode(errors="replace"))
+            raise
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
 
 
 @functools.lru_cache(maxsize=2)
@@ -37,7 +70,7 @@ def anny_model(local_changes: bool = False):
     # Anny imports NVIDIA warp, which prints a banner about the missing CUDA driver; keep it
     # out of notebooks and logs.
     os.environ.setdefault("WARP_LOG_LEVEL", "error")
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+    with _silenced():
         import anny
 
         if local_changes:
@@ -54,13 +87,13 @@ def anny_model(local_changes: bool = False):
 def _bone_maps(local_changes: bool):
     model = anny_model(local_changes)
     labels = list(model.bone_labels)
-    bone_to_joint = skeleton.anny_bone_to_joint(labels)
-    head_bone = np.array([labels.index(skeleton.ANNY_BONES[n][0]) for n in skeleton.JOINT_NAMES])
+    bone_to_joint = skeleton.HUMAN.bone_to_joint(labels)
+    head_bone = np.array([labels.index(skeleton.HUMAN.bone_map[n][0]) for n in skeleton.HUMAN.joint_names])
     faces = model.get_triangular_faces().cpu().numpy().astype(np.int64)
     idx = model.vertex_bone_indices.cpu().numpy()
     w = model.vertex_bone_weights.cpu().numpy().astype(np.float64)
     V = idx.shape[0]
-    joint_w = np.zeros((V, skeleton.NUM_JOINTS), dtype=np.float64)
+    joint_w = np.zeros((V, skeleton.HUMAN.num_joints), dtype=np.float64)
     np.add.at(joint_w, (np.repeat(np.arange(V), idx.shape[1]), bone_to_joint[idx].ravel()), w.ravel())
     joint_w /= joint_w.sum(axis=1, keepdims=True)
     return faces, joint_w.astype(np.float32), head_bone
@@ -79,8 +112,8 @@ def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _t_pose(vertices: np.ndarray, faces, weights, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Turn the arms of an A-pose body to a T-pose; returns new (vertices, joints)."""
-    J = skeleton.joint_index
-    pose = np.zeros((skeleton.NUM_JOINTS, 3))
+    J = skeleton.HUMAN.joint_index
+    pose = np.zeros((skeleton.HUMAN.num_joints, 3))
     for side, sign in (("L", 1.0), ("R", -1.0)):
         target = np.array([sign, 0.0, 0.0])
         ua, la, wr = J(f"upperarm.{side}"), J(f"lowerarm.{side}"), J(f"wrist.{side}")
@@ -93,7 +126,9 @@ def _t_pose(vertices: np.ndarray, faces, weights, joints: np.ndarray) -> tuple[n
 
         R_ua = Rotation.from_rotvec(r_ua)
         forearm_after_ua = R_ua.apply(joints[wr] - joints[la])
-        pose[la] = (R_ua.inv() * Rotation.from_rotvec(_rotation_between(forearm_after_ua, target)) * R_ua).as_rotvec()
+        pose[la] = (
+            R_ua.inv() * Rotation.from_rotvec(_rotation_between(forearm_after_ua, target)) * R_ua
+        ).as_rotvec()
     tmp = Character(vertices, faces, weights, joints, name="a-pose")
     posed = pose_character(tmp, pose[None].astype(np.float32))
     return posed.vertices[0].numpy(), posed.joints[0].numpy()
@@ -130,7 +165,9 @@ def anny_characters(
         kw = {k: torch.as_tensor(np.asarray(v)[sl], dtype=torch.float64) for k, v in phenotypes.items()}
         lc = None
         if use_lc:
-            lc = {k: torch.as_tensor(np.asarray(v)[sl], dtype=torch.float64) for k, v in local_changes.items()}
+            lc = {
+                k: torch.as_tensor(np.asarray(v)[sl], dtype=torch.float64) for k, v in local_changes.items()
+            }
         with torch.no_grad():
             res = model(phenotype_kwargs=kw, local_changes_kwargs=lc)
         verts = res["rest_vertices"].cpu().numpy()
@@ -141,11 +178,22 @@ def anny_characters(
             j = frame.anny_to_canonical(heads[b][head_bone])
             v, j = _t_pose(v.astype(np.float32), faces, weights, j.astype(np.float32))
             off = frame.ground_offset(v, j[0])
-            meta = {"source": "anny", "phenotype": {k: float(np.asarray(p)[i]) for k, p in phenotypes.items()}}
+            meta = {
+                "source": "anny",
+                "phenotype": {k: float(np.asarray(p)[i]) for k, p in phenotypes.items()},
+            }
             if use_lc:
                 meta["local_changes"] = {k: float(np.asarray(p)[i]) for k, p in local_changes.items()}
             out.append(Character(v + off, faces, weights, j + off, name=names[i], meta=meta))
     return out
+
+
+@functools.lru_cache(maxsize=1)
+def _average_human() -> Character:
+    ph = {k: np.array([0.5]) for k in ("gender", "muscle", "weight", "proportions")}
+    ph["age"] = np.array([2 / 3])
+    ph["height"] = np.array([0.375])
+    return anny_characters(ph, names=["average-human"])[0]
 
 
 def average_human() -> Character:
@@ -153,8 +201,9 @@ def average_human() -> Character:
     reference body of the nearest-point baselines.
 
     Phenotypes at 0.5 except age 2/3 (Anny's "young" adult anchor) and height 0.375, which give
-    an adult of about 1.7 m."""
-    ph = {k: np.array([0.5]) for k in ("gender", "muscle", "weight", "proportions")}
-    ph["age"] = np.array([2 / 3])
-    ph["height"] = np.array([0.375])
-    return anny_characters(ph, names=["average-human"])[0]
+    an adult of about 1.7 m. Built once per process; each call returns a copy, so a caller that
+    edits its arrays never changes anyone else's."""
+    c = _average_human()
+    return Character(
+        c.vertices.copy(), c.faces.copy(), c.weights.copy(), c.joints.copy(), c.name, dict(c.meta)
+    )

@@ -7,7 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from zptlib import skeleton
+from zptlib import mesh as meshlib
+from zptlib.mesh import validate_mesh
+from zptlib.skeleton import HUMAN, Skeleton, get as get_skeleton
 
 
 @dataclass
@@ -18,10 +20,11 @@ class Character:
     ----------
     vertices : (V, 3) float32 rest-pose vertex positions.
     faces : (F, 3) int64 triangle vertex indices.
-    weights : (V, J) float32 skinning weights over ``skeleton.JOINT_NAMES``; rows sum to 1.
+    weights : (V, J) float32 skinning weights over ``skeleton.joint_names``; rows sum to 1.
     joints : (J, 3) float32 rest-pose joint positions (rest orientations are the identity).
     name : identifier, e.g. ``"human-0003"``.
     meta : free-form facts (phenotype, style, accessories ...), JSON-serialisable.
+    skeleton : the :class:`~zptlib.skeleton.Skeleton` of the rig (default: the human one).
     """
 
     vertices: np.ndarray
@@ -30,6 +33,7 @@ class Character:
     joints: np.ndarray
     name: str = "character"
     meta: dict = field(default_factory=dict)
+    skeleton: Skeleton = HUMAN
 
     def __post_init__(self):
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float32)
@@ -37,7 +41,7 @@ class Character:
         self.weights = np.ascontiguousarray(self.weights, dtype=np.float32)
         self.joints = np.ascontiguousarray(self.joints, dtype=np.float32)
         validate_mesh(self.vertices, self.faces, what=f"character {self.name!r}")
-        V, J = len(self.vertices), skeleton.NUM_JOINTS
+        V, J = len(self.vertices), self.skeleton.num_joints
         if self.weights.shape != (V, J):
             raise ValueError(f"weights must be ({V}, {J}), got {self.weights.shape}")
         if self.joints.shape != (J, 3):
@@ -50,16 +54,16 @@ class Character:
     @property
     def height(self) -> float:
         """Rest-pose extent along Y in metres."""
-        return float(self.vertices[:, 1].max() - self.vertices[:, 1].min())
+        return meshlib.height(self.vertices, strict=False)
 
     @property
     def parents(self) -> np.ndarray:
         """(J,) int64 parent joint index, -1 for the root."""
-        return skeleton.PARENTS
+        return self.skeleton.parents
 
     def part_labels(self) -> np.ndarray:
         """(V,) int64 part label per vertex, by argmax of part-summed skinning weight."""
-        return skeleton.part_labels_from_weights(self.weights)
+        return self.skeleton.part_labels_from_weights(self.weights)
 
     def save(self, path: str | Path) -> None:
         """Write the character to a compressed ``.npz`` (meta stored as JSON)."""
@@ -73,6 +77,7 @@ class Character:
             joints=self.joints,
             name=np.array(self.name),
             meta=np.array(json.dumps(self.meta)),
+            skeleton=np.array(self.skeleton.name),
         )
 
     @classmethod
@@ -90,31 +95,5 @@ class Character:
                 joints=z["joints"],
                 name=str(z["name"]),
                 meta=json.loads(str(z["meta"])),
+                skeleton=get_skeleton(str(z["skeleton"])) if "skeleton" in z.files else HUMAN,
             )
-
-
-def validate_mesh(vertices, faces, *, what: str = "mesh") -> None:
-    """Raise ``ValueError`` naming the problem if a triangle mesh is unusable.
-
-    Parameters
-    ----------
-    vertices : (V, 3) float array.
-    faces : (F, 3) int array.
-    what : name used in the error message.
-    """
-    v = np.asarray(vertices)
-    f = np.asarray(faces)
-    if v.ndim != 2 or v.shape[-1] != 3:
-        raise ValueError(f"{what}: vertices must have shape (V, 3), got {v.shape}")
-    if len(v) == 0:
-        raise ValueError(f"{what}: the mesh is empty (no vertices)")
-    if not np.isfinite(v).all():
-        raise ValueError(f"{what}: vertices contain NaN or infinite values")
-    if f.ndim != 2 or f.shape[-1] != 3:
-        raise ValueError(f"{what}: faces must have shape (F, 3) (triangles), got {f.shape}")
-    if len(f) == 0:
-        raise ValueError(f"{what}: the mesh has no faces")
-    if not np.issubdtype(f.dtype, np.integer):
-        raise ValueError(f"{what}: faces must be integer indices, got {f.dtype}")
-    if f.min() < 0 or f.max() >= len(v):
-        raise ValueError(f"{what}: face indices out of range [0, {len(v)})")

@@ -48,9 +48,3 @@ def ground_offset(vertices: np.ndarray, root: np.ndarray) -> np.ndarray:
     (3,) translation to add to every point.
     """
     return np.array([-root[0], -vertices[:, 1].min(), -root[2]], dtype=vertices.dtype)
-
-
-def height(vertices: np.ndarray) -> float:
-    """Extent of a mesh along the up axis, in the mesh's units: ``(V, 3) -> float``."""
-    v = np.asarray(vertices)
-    return float(v[:, 1].max() - v[:, 1].min())

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from .frame import UP
+from zptlib.mesh import heights, unique_edges
 
 try:  # torch is optional for these functions: metrics must also run on plain numpy arrays.
     import torch
@@ -40,23 +40,16 @@ except ImportError:  # pragma: no cover - the kit always ships torch, but keep m
     torch = None
 
 __all__ = [
-    "UP_AXIS",
     "DEFAULT_MIN_EDGE_LENGTH",
     "PMDResult",
     "ELSResult",
     "PartAccuracyResult",
-    "mesh_height",
     "resolve_height",
     "normalize_height",
-    "unique_edges",
     "pmd",
     "els",
     "part_accuracy",
 ]
-
-#: Index of the up axis in canonical coordinates (Y), derived from :data:`zptlib.frame.UP` so the
-#: frame has one home.
-UP_AXIS: int = int(np.argmax(np.abs(UP)))
 
 #: Default threshold (input units, metres in the canonical frame) below which a ground-truth edge
 #: counts as zero-length and is left out of ELS: its ratio would be 0/0 or explode.
@@ -217,31 +210,6 @@ def _int_array(x: Any, name: str) -> np.ndarray:
 # --------------------------------------------------------------------------------------------------
 
 
-def mesh_height(vertices: Any) -> np.ndarray:
-    """Extent of each mesh along the up axis (Y).
-
-    .. math:: h = \\max_v V_{v,y} - \\min_v V_{v,y}
-
-    Parameters
-    ----------
-    vertices : (V, 3) or (B, V, 3) float32
-        Mesh vertices in the canonical frame (metres, Y-up).
-
-    Returns
-    -------
-    (B,) float64 ndarray
-        Height of each mesh (B = 1 for unbatched input), in input units.
-
-    Raises
-    ------
-    ValueError
-        Bad shape, empty or non-finite input.
-    """
-    v = _points(vertices, "vertices")
-    y = v[..., UP_AXIS]
-    return y.max(axis=1) - y.min(axis=1)
-
-
 def resolve_height(gt: Any, *, height: Any = None, rest: Any = None) -> tuple[np.ndarray, str]:
     """The height to scale to 1 m, one value per batch item, and where it came from.
 
@@ -274,10 +242,10 @@ def resolve_height(gt: Any, *, height: Any = None, rest: Any = None) -> tuple[np
         h = _to_numpy(height, "height").astype(np.float64).reshape(-1)
         source = "argument"
     elif rest is not None:
-        h = mesh_height(rest)
+        h = heights(_points(rest, "rest"))
         source = "rest"
     else:
-        h = mesh_height(g)
+        h = heights(g)
         source = "gt"
     if h.size == 1:
         h = np.full(b, h[0])
@@ -315,58 +283,6 @@ def normalize_height(vertices: Any, *, height: Any = None, rest: Any = None) -> 
     h, _ = resolve_height(v, height=height, rest=rest)
     out = v / h[:, None, None]
     return out[0] if _to_numpy(vertices, "vertices").ndim == 2 else out
-
-
-# --------------------------------------------------------------------------------------------------
-# Edges
-# --------------------------------------------------------------------------------------------------
-
-
-def unique_edges(faces_or_edges: Any, num_vertices: int | None = None) -> np.ndarray:
-    """Unique undirected edges of a mesh.
-
-    Parameters
-    ----------
-    faces_or_edges : (F, 3) int64 faces, (F, k) int64 polygons (k >= 3) or (E, 2) int64 edges
-        A 2-column array is read as an edge list; otherwise each row is a polygon whose
-        consecutive corners (and last-to-first) form its edges.
-    num_vertices : int, optional
-        If given, indices must lie in ``[0, num_vertices)``.
-
-    Returns
-    -------
-    (E, 2) int64 ndarray
-        Sorted rows ``(i, j)`` with ``i < j``, each undirected edge once. Self-loops (from
-        degenerate faces that repeat a vertex) are dropped: they are not edges.
-
-    Raises
-    ------
-    ValueError
-        Not 2-D, fewer than 2 columns, empty, non-integer, negative or out-of-range indices, or
-        no edge left after dropping self-loops.
-    """
-    f = _int_array(faces_or_edges, "faces_or_edges")
-    if f.ndim != 2 or f.shape[1] < 2:
-        raise ValueError(
-            f"faces_or_edges must have shape (F, 3), (F, k>=3) or (E, 2), got {tuple(f.shape)}"
-        )
-    if f.shape[0] == 0:
-        raise ValueError("faces_or_edges is empty")
-    if f.min() < 0:
-        raise ValueError(f"faces_or_edges has negative vertex index {int(f.min())}")
-    if num_vertices is not None and f.max() >= num_vertices:
-        raise ValueError(
-            f"faces_or_edges indexes vertex {int(f.max())} but the mesh has {num_vertices} vertices"
-        )
-    if f.shape[1] == 2:
-        e = f
-    else:
-        e = np.stack([f, np.roll(f, -1, axis=1)], axis=-1).reshape(-1, 2)
-    e = np.sort(e, axis=1)
-    e = e[e[:, 0] != e[:, 1]]
-    if e.shape[0] == 0:
-        raise ValueError("faces_or_edges yields no edge between distinct vertices")
-    return np.unique(e, axis=0)
 
 
 # --------------------------------------------------------------------------------------------------

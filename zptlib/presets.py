@@ -1,7 +1,11 @@
 """The two presets, ``fast`` (CI, minutes) and ``full`` (paper scale, hours), in one place.
 
 The preset is chosen by one argument (``--preset``) or one environment variable
-(``ZPT_PRESET``), never by editing a notebook.
+(``ZPT_PRESET``), never by editing a notebook. Every size that differs between the presets is
+written here: the datasets (:class:`DataPreset`), the evaluation (:class:`EvalPreset`) and, per
+trainer, the fields of its config dataclass that the preset overrides (:data:`TRAIN_OVERRIDES`;
+the dataclass defaults hold everything else). A trainer builds its config with
+``replace(Config(), **train_overrides(name, preset))``, so this module imports nothing heavy.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ class DataPreset:
         (paper: 600 RigNet, 19 Mixamo, 16 MGN).
     eval_motions : test motion clips used for evaluation pairs (0 = all 28).
     eval_frames_per_motion : frames subsampled per clip for evaluation pairs.
+    n_train_motion_clips : training motion clips stored in the ``motions`` set.
     """
 
     n_humans: int
@@ -45,18 +50,19 @@ class DataPreset:
     n_clothed_test: int
     eval_motions: int
     eval_frames_per_motion: int
+    n_train_motion_clips: int
 
 
 DATA_PRESETS: dict[str, DataPreset] = {
     "fast": DataPreset(
         n_humans=8, poses_per_human=256, n_surface=8192, n_occupancy=20000,
         n_stylized_train=16, n_stylized_test=4, n_clothed_test=4,
-        eval_motions=6, eval_frames_per_motion=4,
+        eval_motions=6, eval_frames_per_motion=4, n_train_motion_clips=64,
     ),
     "full": DataPreset(
         n_humans=40, poses_per_human=5000, n_surface=20000, n_occupancy=100000,
         n_stylized_train=600, n_stylized_test=19, n_clothed_test=16,
-        eval_motions=0, eval_frames_per_motion=10,
+        eval_motions=0, eval_frames_per_motion=10, n_train_motion_clips=1024,
     ),
 }  # fmt: skip
 
@@ -64,6 +70,51 @@ DATA_PRESETS: dict[str, DataPreset] = {
 def data_preset(preset: str | None = None) -> DataPreset:
     """The :class:`DataPreset` of a preset name (default: the one in force)."""
     return DATA_PRESETS[preset_name(preset)]
+
+
+@dataclass(frozen=True)
+class EvalPreset:
+    """Evaluation sizes.
+
+    Attributes
+    ----------
+    pose_fit_frame_step : the pose-prior table fits every n-th frame of each test motion.
+    """
+
+    pose_fit_frame_step: int
+
+
+EVAL_PRESETS: dict[str, EvalPreset] = {
+    "fast": EvalPreset(pose_fit_frame_step=3),
+    "full": EvalPreset(pose_fit_frame_step=1),
+}
+
+
+def eval_preset(preset: str | None = None) -> EvalPreset:
+    """The :class:`EvalPreset` of a preset name (default: the one in force)."""
+    return EVAL_PRESETS[preset_name(preset)]
+
+
+#: Per trainer and preset, the config fields that differ from the dataclass defaults
+#: (``zptlib.train_shape.TrainConfig``, ``zptlib.pose_prior.PosePriorConfig``).
+TRAIN_OVERRIDES: dict[str, dict[str, dict]] = {
+    "shape": {
+        "fast": dict(preset="fast", steps=300, shapes_per_step=8, human_shapes_per_step=4, pool_size=20000,
+                     max_minutes=10.0, checkpoint_every=100, log_every=10, far_pool=4096, human_warps=1),
+        "full": dict(preset="full", steps=12000, occ_points=640, max_minutes=72.0),  # the committed checkpoints' run
+    },
+    "pose_prior": {
+        "fast": dict(n_sampled_poses=20_000, n_motion_clips=50, steps=3_000, checkpoint_every=1_000),
+        "full": dict(),
+    },
+}  # fmt: skip
+
+
+def train_overrides(trainer: str, preset: str | None = None) -> dict:
+    """The fields a preset sets in a trainer's config (see :data:`TRAIN_OVERRIDES`)."""
+    if trainer not in TRAIN_OVERRIDES:
+        raise ValueError(f"unknown trainer {trainer!r}; choose one of {sorted(TRAIN_OVERRIDES)}")
+    return dict(TRAIN_OVERRIDES[trainer][preset_name(preset)])
 
 
 def as_dict(cfg) -> dict:

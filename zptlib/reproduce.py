@@ -1,128 +1,232 @@
-"""The main job's last step: write the result tables under ``results/``.
+"""The main job's last step: write every result table under ``results/``, as Markdown and CSV.
 
-``make reproduce`` first builds every dataset (``python -m data_gen.build all``), then runs
-``python -m zptlib.reproduce --preset <preset>``, which summarises what was built and, as the
-modules land, evaluates the committed checkpoints into metric tables.
+``make reproduce`` first builds every dataset, then runs ``python -m zptlib.reproduce --preset
+<preset>``, which summarises what was built and evaluates the committed checkpoints
+(:mod:`zptlib.evaluate`) into tables. Each table is written twice: ``results/<table>.md`` for
+reading and ``results/<table>.csv`` (one row per method and set, columns named with their units)
+for comparing runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import io
 import json
 import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
 
 from zptlib import REPO_ROOT
-from zptlib.presets import PRESETS, preset_name
+from zptlib.presets import PRESETS, eval_preset, preset_name
 
 RESULTS = REPO_ROOT / "results"
+CHECKPOINTS = REPO_ROOT / "checkpoints"
 
 
-def data_summary(preset: str) -> str:
-    """Markdown table of every built dataset of a preset, from the manifests."""
-    root = REPO_ROOT / "data" / preset
+@dataclass(frozen=True)
+class Column:
+    """One table column: the CSV name (with its unit), the Markdown header and the cell format."""
+
+    key: str
+    header: str
+    fmt: Callable[[object], str] = str
+
+
+@dataclass
+class Table:
+    """A result table: rows of values under named columns, with text above and below.
+
+    Attributes
+    ----------
+    name : file stem under ``results/``.
+    title : Markdown heading.
+    intro : lines of text between the heading and the table.
+    columns : the columns, in order.
+    rows : one dict per row, keyed by ``Column.key`` (None prints as ``-``).
+    outro : lines of text after the table.
+    """
+
+    name: str
+    title: str
+    intro: list[str]
+    columns: list[Column]
+    rows: list[dict] = field(default_factory=list)
+    outro: list[str] = field(default_factory=list)
+
+    def markdown(self) -> str:
+        head = [f"# {self.title}", "", *self.intro, ""] if self.intro else [f"# {self.title}", ""]
+        lines = ["| " + " | ".join(c.header for c in self.columns) + " |", "|" + "---|" * len(self.columns)]
+        for r in self.rows:
+            cells = ["-" if r.get(c.key) is None else c.fmt(r[c.key]) for c in self.columns]
+            lines.append("| " + " | ".join(cells) + " |")
+        tail = ["", *self.outro] if self.outro else []
+        return "\n".join(head + lines + tail + [""])
+
+    def csv(self) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow([c.key for c in self.columns])
+        for r in self.rows:
+            w.writerow(["" if r.get(c.key) is None else r[c.key] for c in self.columns])
+        return buf.getvalue()
+
+    def write(self, directory: Path = RESULTS) -> list[Path]:
+        directory.mkdir(parents=True, exist_ok=True)
+        out = [directory / f"{self.name}.md", directory / f"{self.name}.csv"]
+        out[0].write_text(self.markdown())
+        out[1].write_text(self.csv())
+        return out
+
+
+def _f(digits: int) -> Callable[[object], str]:
+    return lambda x: f"{x:.{digits}f}"
+
+
+def _pct(x) -> str:
+    return f"{100 * x:.1f}%"
+
+
+def data_summary(preset: str) -> Table:
+    """Every built dataset of a preset, from the manifests."""
+    from zptlib.datasets import DATA_ROOT
+
+    root = DATA_ROOT / preset
     rows = []
     for mpath in sorted(root.glob("*/manifest.json")):
         m = json.loads(mpath.read_text())
-        counts = ", ".join(f"{k}={v}" for k, v in m.get("counts", {}).items() if not isinstance(v, (dict, list)))
-        rows.append(f"| {m['set']} | {m['seed']} | {counts} | {m['disk_bytes'] / 1e6:.1f} MB | {m['source_hash']} |")
+        counts = ", ".join(
+            f"{k}={v}" for k, v in m.get("counts", {}).items() if not isinstance(v, (dict, list))
+        )
+        rows.append({"set": m["set"], "seed": m["seed"], "counts": counts, "disk_mb": round(m["disk_bytes"] / 1e6, 1),
+                     "source_hash": m["source_hash"]})  # fmt: skip
     if not rows:
-        raise SystemExit(f"no dataset is built for preset {preset!r}: run `python -m data_gen.build all --preset {preset}`")
+        raise SystemExit(f"no dataset is built for preset {preset!r}: run `make reproduce PRESET={preset}`")
     versions = json.loads(next(root.glob("*/manifest.json")).read_text())["versions"]
-    head = [
-        f"# Data summary ({preset} preset)",
-        "",
-        "Written by `make reproduce` (`python -m zptlib.reproduce`) from the dataset manifests.",
-        "",
-        "| set | seed | counts | disk | source hash |",
-        "|---|---|---|---|---|",
-    ]
-    tail = ["", "Package versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()), ""]
-    return "\n".join(head + rows + tail)
+    return Table(
+        "data_summary",
+        f"Data summary ({preset} preset)",
+        ["Written by `make reproduce` (`python -m zptlib.reproduce`) from the dataset manifests."],
+        [
+            Column("set", "set"),
+            Column("seed", "seed"),
+            Column("counts", "counts"),
+            Column("disk_mb", "disk", lambda x: f"{x:.1f} MB"),
+            Column("source_hash", "source hash"),
+        ],  # fmt: skip
+        rows,
+        ["Package versions: " + ", ".join(f"{k} {v}" for k, v in versions.items())],
+    )
 
 
-def pose_prior_table(preset: str) -> str:
-    """Markdown table of the committed pose prior on the 28 test motions (encode/decode and fit)."""
-    import numpy as np
-    import torch
+def pose_prior_table(preset: str, checkpoint: Path | None = None) -> Table:
+    """The committed pose prior on the 28 test motions (encode/decode and fit)."""
+    from zptlib.body import average_human
+    from zptlib.datasets import load_motions
+    from zptlib.evaluate import evaluate_pose_prior
+    from zptlib.pose_prior import CHECKPOINT, load_checkpoint, load_pose_prior
 
-    from data_gen import motions
-    from data_gen.anny_body import average_human
-    from zptlib.pose import pose_character
-    from zptlib.pose_prior import fit_pose_code, load_checkpoint, load_pose_prior
-
-    prior, ck = load_pose_prior(), load_checkpoint()
-    avatar = average_human()
-    step = 1 if preset == "full" else 3  # fast: every third frame is fitted
-    rows, tot, frames = [], np.zeros(4), np.zeros(2)
-    for clip in motions.test_motions():
-        gt = pose_character(avatar, clip.poses)
-        with torch.no_grad():
-            rec = pose_character(avatar, prior.decode(prior.encode(clip.poses)))
-        rec_j = (rec.joints - gt.joints).norm(dim=-1).mean().item() * 100
-        rec_v = (rec.vertices - gt.vertices).norm(dim=-1).mean().item() * 100
-        target = pose_character(avatar, clip.poses[::step], clip.transl[::step])
-        fit = fit_pose_code(target.joints.numpy(), target.vertices.numpy(), model=prior, avatar=avatar)
-        rows.append(f"| {clip.name} | {clip.num_frames} | {rec_j:.2f} | {rec_v:.2f} | {fit.mpjpe_cm:.2f} | {fit.mpve_cm:.2f} |")
-        n, nf = clip.num_frames, len(target.joints)
-        tot += [rec_j * n, rec_v * n, fit.mpjpe_cm * nf, fit.mpve_cm * nf]
-        frames += [n, nf]
-    mean = tot / np.repeat(frames, 2)
-    head = [
-        f"# Pose prior on the 28 test motions ({preset} preset)",
-        "",
-        f"Checkpoint `checkpoints/pose_prior.pt` (trained with `{ck['command']}`); average human of "
-        f"{avatar.height:.2f} m. Errors in cm: MPJPE = mean per-joint position error, MPVE = mean per-vertex error. "
-        f"Fit: `fit_pose_code` on the posed mesh ({'all frames' if step == 1 else 'every third frame'}).",
-        "",
-        "| motion | frames | encode/decode MPJPE | encode/decode MPVE | fit MPJPE | fit MPVE |",
-        "|---|---|---|---|---|---|",
-    ]
-    tail = [f"| **all** | {int(frames[0])} | {mean[0]:.2f} | {mean[1]:.2f} | {mean[2]:.2f} | {mean[3]:.2f} |", "",
-            "Targets (issue C): encode/decode MPJPE < 3 cm, fit MPJPE < 2 cm.", ""]  # fmt: skip
-    return "\n".join(head + rows + tail)
+    path = checkpoint or CHECKPOINT
+    prior, ck = load_pose_prior(path), load_checkpoint(path)
+    step = eval_preset(preset).pose_fit_frame_step
+    res = evaluate_pose_prior(prior, average_human(), load_motions(preset), frame_step=step, seed=0)
+    rows = [vars(r) for r in res.rows] + [dict(vars(res.mean), name="**all**")]
+    every = "all frames" if step == 1 else "every third frame" if step == 3 else f"every {step}th frame"
+    return Table(
+        "pose_prior",
+        f"Pose prior on the 28 test motions ({preset} preset)",
+        [
+            f"Checkpoint `{Path(path).relative_to(REPO_ROOT) if Path(path).is_relative_to(REPO_ROOT) else path}` "
+            f"(trained with `{ck['command']}`); average human of {res.avatar_height:.2f} m. Errors in cm: "
+            "MPJPE = mean per-joint position error, MPVE = mean per-vertex error. "
+            f"Fit: `fit_pose_code` on the posed mesh ({every})."
+        ],  # fmt: skip
+        [
+            Column("name", "motion"),
+            Column("frames", "frames"),
+            Column("recon_mpjpe_cm", "encode/decode MPJPE", _f(2)),
+            Column("recon_mpve_cm", "encode/decode MPVE", _f(2)),
+            Column("fit_mpjpe_cm", "fit MPJPE", _f(2)),
+            Column("fit_mpve_cm", "fit MPVE", _f(2)),
+        ],  # fmt: skip
+        rows,
+        ["Targets: encode/decode MPJPE < 3 cm, fit MPJPE < 2 cm."],
+    )
 
 
-def shape_table(preset: str) -> str:
-    """Markdown table of the shape module on the test sets: IoU and part accuracy vs the baselines."""
-    from zptlib.train_shape import evaluate_sets
+#: The shape-module rows: method label -> committed checkpoint file.
+SHAPE_MODELS = {"w/o inverse MLP": "shape_wo_inv.pt", "ZPT shape module (full)": "shape.pt"}
 
-    ckpt_dir = REPO_ROOT / "checkpoints"
-    models = {"w/o inverse MLP": "shape_wo_inv.pt", "ZPT shape module (full)": "shape.pt"}
-    found = {k: ckpt_dir / f for k, f in models.items() if (ckpt_dir / f).exists()}
+
+def shape_table(preset: str, checkpoints: dict[str, Path] | None = None) -> Table:
+    """The shape module on the test sets: IoU and part accuracy against the baselines.
+
+    ``checkpoints`` (method -> path) defaults to the committed ones; a missing file is an error,
+    not a silently shorter table.
+    """
+    from zptlib.evaluate import evaluate_sets
+
+    found = checkpoints or {k: CHECKPOINTS / f for k, f in SHAPE_MODELS.items()}
+    missing = [str(p) for p in found.values() if not Path(p).exists()]
+    if missing:
+        raise FileNotFoundError(f"committed shape checkpoints missing: {missing}")
     rows = []
     for r in evaluate_sets(found, preset=preset, seed=0, progress=False):
-        if r.method == "nearest-point":
-            rows.append(f"| {r.set} | nearest-point transfer (NBS-like baseline) | - | {100 * r.part_accuracy:.1f}% | - | - |")
-        else:
-            rows.append(f"| {r.set} | {r.method} | {r.iou:.3f} | {100 * r.part_accuracy:.1f}% | "
-                        f"{100 * r.raw_part_accuracy:.1f}% | {r.fit_seconds:.1f} |")  # fmt: skip
-    head = [
-        f"# Shape understanding module on unseen characters ({preset} preset)",
-        "",
-        "Volumetric IoU of the fitted reconstruction (100,000 uniform points in the padded box), vertex part "
-        "accuracy against each character's own rig (`predict_parts`, and its per-point argmax without mesh "
-        "smoothing), and the time of `fit_shape_code` per character. Seed 0.",
-        "Paper, Tab. 2 (Mixamo, other data): NBS 67.8%, SPT 75.6%, ZPT 86.9%.",
-        "",
-        "| set | method | IoU | part accuracy | without smoothing | fit s |",
-        "|---|---|---|---|---|---|",
-    ]
-    return "\n".join(head + rows + [""])
+        base = r.method == "nearest-point"
+        rows.append({
+            "set": r.set,
+            "method": "nearest-point transfer (NBS-like baseline)" if base else r.method,
+            "iou": None if base else r.iou,
+            "part_accuracy": r.part_accuracy,
+            "part_accuracy_unsmoothed": None if base else r.raw_part_accuracy,
+            "fit_seconds": None if base else r.fit_seconds,
+        })  # fmt: skip
+    return Table(
+        "shape",
+        f"Shape understanding module on unseen characters ({preset} preset)",
+        [
+            "Volumetric IoU of the fitted reconstruction (100,000 uniform points in the padded box), vertex part "
+            "accuracy against each character's own rig (`predict_parts`, and its per-point argmax without mesh "
+            "smoothing), and the time of `fit_shape_code` per character. Seed 0.",
+            "Paper, Tab. 2 (Mixamo, other data): NBS 67.8%, SPT 75.6%, ZPT 86.9%.",
+        ],  # fmt: skip
+        [
+            Column("set", "set"),
+            Column("method", "method"),
+            Column("iou", "IoU", _f(3)),
+            Column("part_accuracy", "part accuracy", _pct),
+            Column("part_accuracy_unsmoothed", "without smoothing", _pct),
+            Column("fit_seconds", "fit s", _f(1)),
+        ],  # fmt: skip
+        rows,
+    )
+
+
+#: Every table of the main job, in the order written.
+TABLES: dict[str, Callable[[str], Table]] = {
+    "data_summary": data_summary,
+    "pose_prior": pose_prior_table,
+    "shape": shape_table,
+}
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m zptlib.reproduce")
-    parser.add_argument("--preset", choices=PRESETS, default=None)
+    from tqdm.auto import tqdm
+
+    parser = argparse.ArgumentParser(prog="python -m zptlib.reproduce", description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--preset", choices=PRESETS, default=None, help="fast or full (default: $ZPT_PRESET, else fast)"
+    )
     args = parser.parse_args(argv)
     preset = preset_name(args.preset)
-    RESULTS.mkdir(exist_ok=True)
-    out = RESULTS / "data_summary.md"
-    out.write_text(data_summary(preset))
-    print(f"[reproduce] wrote {out.relative_to(REPO_ROOT)}")
-    for name, table in (("pose_prior.md", pose_prior_table), ("shape.md", shape_table)):
-        out = RESULTS / name
-        out.write_text(table(preset))
-        print(f"[reproduce] wrote {out.relative_to(REPO_ROOT)}")
+    written, t0 = [], time.time()
+    for name, make in tqdm(TABLES.items(), desc="tables", total=len(TABLES)):
+        written += make(preset).write()
+    print(f"[reproduce] {preset} preset: {len(TABLES)} tables in {time.time() - t0:.0f} s")
+    for p in written:
+        print(f"[reproduce] wrote {p.relative_to(REPO_ROOT)}")
     return 0
 
 

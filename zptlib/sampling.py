@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zptlib.character import validate_mesh
+from zptlib import mesh as meshlib
+from zptlib.mesh import validate_mesh
 
 
 @dataclass
@@ -64,7 +65,11 @@ class SurfaceSamples:
         corner = np.asarray(per_vertex_labels)[tri]  # (N, 3)
         nearest = corner[np.arange(len(tri)), self.bary.argmax(axis=1)]
         majority = np.where(corner[:, 1] == corner[:, 2], corner[:, 1], nearest)
-        return np.where(corner[:, 0] == corner[:, 1], corner[:, 0], np.where(corner[:, 0] == corner[:, 2], corner[:, 0], majority))
+        return np.where(
+            corner[:, 0] == corner[:, 1],
+            corner[:, 0],
+            np.where(corner[:, 0] == corner[:, 2], corner[:, 0], majority),
+        )
 
 
 def face_areas(vertices, faces) -> np.ndarray:
@@ -124,7 +129,7 @@ def bounding_box(vertices, padding: float = 0.05) -> tuple[np.ndarray, np.ndarra
     """Axis-aligned box of a mesh grown by ``padding`` x height on every side: ``(lo, hi)``."""
     v = np.asarray(vertices, dtype=np.float64)
     lo, hi = v.min(0), v.max(0)
-    pad = padding * (hi[1] - lo[1])
+    pad = padding * meshlib.height(v, strict=False)
     return lo - pad, hi + pad
 
 
@@ -147,7 +152,7 @@ def sample_occupancy_queries(
     """
     validate_mesh(vertices, faces)
     v = np.asarray(vertices, dtype=np.float64)
-    h = float(v[:, 1].max() - v[:, 1].min()) or float(np.ptp(v, axis=0).max())
+    h = meshlib.height(v, strict=False) or float(np.ptp(v, axis=0).max())
     if not h > 0:
         raise ValueError("mesh is degenerate (zero extent): cannot place query points")
     rng = np.random.default_rng(seed)

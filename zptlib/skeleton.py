@@ -1,6 +1,10 @@
-"""The posed body skeleton, its map onto Anny's 104 bones, the parts table and the joint limits.
+"""Skeletons as values: joints, parents, the bone map onto a source rig, the parts table and the
+joint limits, in one :class:`Skeleton` per kind of character.
 
-This module is the single home of these facts; everything else imports them.
+This module is the single home of these facts; everything else reads them from a
+:class:`Skeleton` (a :class:`~zptlib.character.Character` carries its own). :data:`HUMAN` is the
+kit's human skeleton, described below; adding another kind of character (a quadruped) means
+writing one more table and one more :class:`Skeleton`, nothing else.
 
 Skeleton
 --------
@@ -35,7 +39,8 @@ right side is the mirror image through the x = 0 plane (x-angles kept, y- and z-
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -76,57 +81,15 @@ for _s in ("L", "R"):
         (f"foot.{_s}", f"lowerleg.{_s}", _side(["foot"] + _TOES, _s)),
     ]
 
-#: Names of the posed joints, in kinematic order (a parent always precedes its children).
-JOINT_NAMES: tuple[str, ...] = tuple(j[0] for j in _JOINTS)
-#: Number of posed joints.
-NUM_JOINTS = len(JOINT_NAMES)
-#: Parent index of each joint, -1 for the root.
-PARENTS: np.ndarray = np.array(
-    [-1 if p is None else JOINT_NAMES.index(p) for _, p, _ in _JOINTS], dtype=np.int64
-)
-#: Anny bones owned by each joint; the first one's head is the joint position.
-ANNY_BONES: dict[str, tuple[str, ...]] = {n: b for n, _, b in _JOINTS}
-
-
-def joint_index(name: str) -> int:
-    """Index of a joint by name, with a clear error for unknown names."""
-    try:
-        return JOINT_NAMES.index(name)
-    except ValueError:
-        raise ValueError(f"unknown joint {name!r}; joints are {JOINT_NAMES}") from None
-
-
-def anny_bone_to_joint(bone_labels: list[str]) -> np.ndarray:
-    """Map each of Anny's bones to the posed joint that owns it.
-
-    Parameters
-    ----------
-    bone_labels : list of Anny bone names (``anny.Anny().bone_labels``, 104 of them).
-
-    Returns
-    -------
-    (len(bone_labels),) int64 joint index per Anny bone.
-    """
-    owner = {b: i for i, n in enumerate(JOINT_NAMES) for b in ANNY_BONES[n]}
-    missing = [b for b in bone_labels if b not in owner]
-    if missing:
-        raise ValueError(f"Anny bones without a joint in the skeleton table: {missing}")
-    return np.array([owner[b] for b in bone_labels], dtype=np.int64)
-
-
 # ---------------------------------------------------------------------------------------------
 # Parts table
 # ---------------------------------------------------------------------------------------------
 
-#: The K semantic part names.
-PART_NAMES: tuple[str, ...] = (
+_PART_NAMES: tuple[str, ...] = (
     "head", "neck", "chest", "abdomen", "pelvis",
     "upperarm.L", "forearm.L", "hand.L", "thigh.L", "shin.L", "foot.L",
     "upperarm.R", "forearm.R", "hand.R", "thigh.R", "shin.R", "foot.R",
 )  # fmt: skip
-#: Number of parts K.
-NUM_PARTS = len(PART_NAMES)
-
 _JOINT_PART = {
     "pelvis": "pelvis", "spine_lower": "abdomen", "spine_upper": "chest",
     "neck": "neck", "head": "head",
@@ -138,51 +101,6 @@ for _s in ("L", "R"):
         f"wrist.{_s}": f"hand.{_s}", f"upperleg.{_s}": f"thigh.{_s}",
         f"lowerleg.{_s}": f"shin.{_s}", f"foot.{_s}": f"foot.{_s}",
     })  # fmt: skip
-
-#: Part index of each joint, ``(J,) int64``.
-JOINT_TO_PART: np.ndarray = np.array(
-    [PART_NAMES.index(_JOINT_PART[n]) for n in JOINT_NAMES], dtype=np.int64
-)
-
-#: Index of the mirrored part (left <-> right), for symmetry checks and flips.
-MIRROR_PART: np.ndarray = np.array(
-    [
-        PART_NAMES.index(p.replace(".L", ".X").replace(".R", ".L").replace(".X", ".R"))
-        for p in PART_NAMES
-    ],
-    dtype=np.int64,
-)
-#: Index of the mirrored joint (left <-> right).
-MIRROR_JOINT: np.ndarray = np.array(
-    [
-        JOINT_NAMES.index(n.replace(".L", ".X").replace(".R", ".L").replace(".X", ".R"))
-        for n in JOINT_NAMES
-    ],
-    dtype=np.int64,
-)
-
-
-def part_labels_from_weights(weights: np.ndarray) -> np.ndarray:
-    """Per-vertex part labels by the argmax of skinning weight summed per part.
-
-    Summing the weights of the joints of one part first (clavicle + chest, say) keeps a vertex
-    shared by two joints of the same part from being labelled by a third one.
-
-    Parameters
-    ----------
-    weights : (V, J) float skinning weights over the posed joints.
-
-    Returns
-    -------
-    (V,) int64 part labels in ``[0, K)``.
-    """
-    weights = np.asarray(weights)
-    if weights.ndim != 2 or weights.shape[1] != NUM_JOINTS:
-        raise ValueError(f"weights must be (V, {NUM_JOINTS}), got {weights.shape}")
-    per_part = np.zeros((weights.shape[0], NUM_PARTS), dtype=np.float64)
-    np.add.at(per_part.T, JOINT_TO_PART, weights.T)
-    return per_part.argmax(axis=1).astype(np.int64)
-
 
 # ---------------------------------------------------------------------------------------------
 # Joint limits
@@ -252,5 +170,186 @@ def _limit_for(name: str) -> JointLimit:
     return _mirror(lim) if side == "R" else lim
 
 
-#: Joint limits per joint, in ``JOINT_NAMES`` order.
-JOINT_LIMITS: tuple[JointLimit, ...] = tuple(_limit_for(n) for n in JOINT_NAMES)
+# ---------------------------------------------------------------------------------------------
+# The Skeleton value
+# ---------------------------------------------------------------------------------------------
+
+
+def _mirror_name(n: str) -> str:
+    return n.replace(".L", ".X").replace(".R", ".L").replace(".X", ".R")
+
+
+@dataclass(frozen=True, eq=False)
+class Skeleton:
+    """A kind of character's rig: joints, parents, parts, limits and the map onto a source rig.
+
+    Rest orientations are the identity in the canonical frame, so a pose is ``(J, 3)`` axis-angle
+    local rotations in canonical axes.
+
+    Attributes
+    ----------
+    name : registry name (``"human"``); stored with every saved character.
+    joint_names : J joint names, parents before children.
+    parent_names : J parent names (None for the root).
+    part_names : K semantic part names.
+    joint_part : part name of each joint.
+    limits : J :class:`JointLimit`, one per joint.
+    bone_map : joint name -> bones of the source rig it owns (Anny's for the human; the first
+        bone's head is the joint position).
+    """
+
+    name: str
+    joint_names: tuple[str, ...]
+    parent_names: tuple[str | None, ...]
+    part_names: tuple[str, ...]
+    joint_part: tuple[str, ...]
+    limits: tuple[JointLimit, ...]
+    bone_map: dict[str, tuple[str, ...]] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        J = len(self.joint_names)
+        if not (len(self.parent_names) == len(self.joint_part) == len(self.limits) == J):
+            raise ValueError(f"skeleton {self.name!r}: every per-joint table needs {J} rows")
+        for j, p in enumerate(self.parent_names):
+            if (p is None) != (j == 0) or (p is not None and self.joint_names.index(p) >= j):
+                raise ValueError(
+                    f"skeleton {self.name!r}: joint {self.joint_names[j]!r} must follow its parent"
+                )
+        unknown = set(self.joint_part) - set(self.part_names)
+        if unknown:
+            raise ValueError(f"skeleton {self.name!r}: joints map to unknown parts {sorted(unknown)}")
+
+    # -- sizes and indices ----------------------------------------------------------------------
+
+    @property
+    def num_joints(self) -> int:
+        """J."""
+        return len(self.joint_names)
+
+    @property
+    def num_parts(self) -> int:
+        """K."""
+        return len(self.part_names)
+
+    @functools.cached_property
+    def parents(self) -> np.ndarray:
+        """(J,) int64 parent index, -1 for the root."""
+        return np.array(
+            [-1 if p is None else self.joint_names.index(p) for p in self.parent_names], dtype=np.int64
+        )
+
+    @functools.cached_property
+    def joint_to_part(self) -> np.ndarray:
+        """(J,) int64 part index of each joint."""
+        return np.array([self.part_names.index(p) for p in self.joint_part], dtype=np.int64)
+
+    @functools.cached_property
+    def mirror_joint(self) -> np.ndarray:
+        """(J,) int64 index of the mirrored joint (left <-> right; itself on the midline)."""
+        return np.array([self.joint_names.index(_mirror_name(n)) for n in self.joint_names], dtype=np.int64)
+
+    @functools.cached_property
+    def mirror_part(self) -> np.ndarray:
+        """(K,) int64 index of the mirrored part (left <-> right)."""
+        return np.array([self.part_names.index(_mirror_name(p)) for p in self.part_names], dtype=np.int64)
+
+    def joint_index(self, name: str) -> int:
+        """Index of a joint by name, with a clear error for unknown names."""
+        try:
+            return self.joint_names.index(name)
+        except ValueError:
+            raise ValueError(
+                f"unknown joint {name!r}; joints of {self.name!r} are {self.joint_names}"
+            ) from None
+
+    def part_index(self, name: str) -> int:
+        """Index of a part by name, with a clear error for unknown names."""
+        try:
+            return self.part_names.index(name)
+        except ValueError:
+            raise ValueError(f"unknown part {name!r}; parts of {self.name!r} are {self.part_names}") from None
+
+    # -- joint limits as arrays -----------------------------------------------------------------
+
+    @functools.cached_property
+    def limits_lo(self) -> np.ndarray:
+        """(J, 3) float64 lower Euler bounds, degrees, in each joint's ``seq`` order."""
+        return np.array([lim.lo for lim in self.limits], dtype=np.float64)
+
+    @functools.cached_property
+    def limits_hi(self) -> np.ndarray:
+        """(J, 3) float64 upper Euler bounds, degrees."""
+        return np.array([lim.hi for lim in self.limits], dtype=np.float64)
+
+    @functools.cached_property
+    def limits_neutral(self) -> np.ndarray:
+        """(J, 3) float64 neutral (most likely) Euler angles, degrees."""
+        return np.array([lim.neutral for lim in self.limits], dtype=np.float64)
+
+    @property
+    def limit_seqs(self) -> tuple[str, ...]:
+        """The intrinsic Euler sequence of each joint."""
+        return tuple(lim.seq for lim in self.limits)
+
+    # -- labels ---------------------------------------------------------------------------------
+
+    def part_labels_from_weights(self, weights: np.ndarray) -> np.ndarray:
+        """Per-vertex part labels by the argmax of skinning weight summed per part.
+
+        Summing the weights of the joints of one part first (clavicle + chest, say) keeps a vertex
+        shared by two joints of the same part from being labelled by a third one.
+
+        Parameters
+        ----------
+        weights : (V, J) float skinning weights over the joints.
+
+        Returns
+        -------
+        (V,) int64 part labels in ``[0, K)``.
+        """
+        weights = np.asarray(weights)
+        if weights.ndim != 2 or weights.shape[1] != self.num_joints:
+            raise ValueError(f"weights must be (V, {self.num_joints}), got {weights.shape}")
+        per_part = np.zeros((weights.shape[0], self.num_parts), dtype=np.float64)
+        np.add.at(per_part.T, self.joint_to_part, weights.T)
+        return per_part.argmax(axis=1).astype(np.int64)
+
+    def bone_to_joint(self, bone_labels: list[str]) -> np.ndarray:
+        """Map each bone of the source rig to the joint that owns it.
+
+        Parameters
+        ----------
+        bone_labels : bone names of the source rig (``anny.Anny().bone_labels``, 104 of them).
+
+        Returns
+        -------
+        (len(bone_labels),) int64 joint index per bone.
+        """
+        owner = {b: i for i, n in enumerate(self.joint_names) for b in self.bone_map.get(n, ())}
+        missing = [b for b in bone_labels if b not in owner]
+        if missing:
+            raise ValueError(f"bones without a joint in the {self.name!r} skeleton table: {missing}")
+        return np.array([owner[b] for b in bone_labels], dtype=np.int64)
+
+
+#: The kit's human skeleton (21 joints on Anny's 104 bones, 17 parts, AAOS joint limits).
+HUMAN = Skeleton(
+    name="human",
+    joint_names=tuple(j[0] for j in _JOINTS),
+    parent_names=tuple(j[1] for j in _JOINTS),
+    part_names=_PART_NAMES,
+    joint_part=tuple(_JOINT_PART[j[0]] for j in _JOINTS),
+    limits=tuple(_limit_for(j[0]) for j in _JOINTS),
+    bone_map={n: b for n, _, b in _JOINTS},
+)
+
+#: Every skeleton by name (what a saved character's ``skeleton`` field refers to).
+SKELETONS: dict[str, Skeleton] = {HUMAN.name: HUMAN}
+
+
+def get(name: str) -> Skeleton:
+    """The registered :class:`Skeleton` of a name, with a clear error for unknown ones."""
+    try:
+        return SKELETONS[name]
+    except KeyError:
+        raise ValueError(f"unknown skeleton {name!r}; known: {sorted(SKELETONS)}") from None

@@ -5,9 +5,9 @@ Usage::
     python -m zptlib.train_pose_prior --preset full            # ~100k sampled poses + motion frames
     python -m zptlib.train_pose_prior --preset fast --out /tmp/pp.pt
 
-Training data: poses drawn inside the joint limits by :func:`zptlib.pose.sample_poses` plus, when
-``data_gen/motions.py`` exists, frames of procedural *training* motion clips
-(``data_gen.motions.train_motion_frames``), which are disjoint from the 28 test motions. The
+Training data: poses drawn inside the joint limits by :func:`zptlib.pose.sample_poses` plus the
+frames of the first ``n_motion_clips`` procedural *training* motion clips of the built ``motions``
+set (:func:`zptlib.datasets.load_train_motion_frames`; build it with ``make data SET=motions``), which are disjoint from the 28 test motions. The
 checkpoint stores the config, the final losses, the command, a description and SHA-256 of the
 training arrays, the wall time, and is rewritten every ``checkpoint_every`` steps.
 """
@@ -26,12 +26,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from zptlib import REPO_ROOT, lbs, pose
+from zptlib import datasets, lbs, pose
+from zptlib.body import average_human
+from zptlib.presets import PRESETS, preset_name
 from zptlib.pose_prior import CHECKPOINT, PosePrior, PosePriorConfig, config, save_checkpoint, vae_loss
 
 
-def training_poses(cfg: PosePriorConfig) -> tuple[np.ndarray, dict]:
-    """The training poses and their description.
+def training_poses(cfg: PosePriorConfig, preset: str | None = None) -> tuple[np.ndarray, dict]:
+    """The training poses and their description (motion frames from the ``preset``'s motions set).
 
     Returns
     -------
@@ -40,21 +42,20 @@ def training_poses(cfg: PosePriorConfig) -> tuple[np.ndarray, dict]:
     """
     parts = [pose.sample_poses(cfg.n_sampled_poses, seed=cfg.seed + 1)]
     desc: dict = {"sample_poses": {"n": cfg.n_sampled_poses, "seed": cfg.seed + 1}}
-    motions_py = REPO_ROOT / "data_gen" / "motions.py"
-    if cfg.n_motion_clips > 0 and motions_py.exists():
-        from data_gen import motions
-
-        frames = motions.train_motion_frames(cfg.n_motion_clips, seed=cfg.seed + 2).astype(np.float32)
+    if cfg.n_motion_clips > 0:
+        frames = datasets.load_train_motion_frames(preset, cfg.n_motion_clips).astype(np.float32)
         parts.append(frames)
+        manifest = datasets.load_manifest("motions", preset)
         desc["train_motion_frames"] = {
             "n_clips": cfg.n_motion_clips,
-            "seed": cfg.seed + 2,
             "n_frames": int(len(frames)),
-            "motions_py_sha256": hashlib.sha256(motions_py.read_bytes()).hexdigest()[:16],
+            "motions_manifest_hash": datasets.manifest_hash(manifest),
+            "seed": manifest["seed"],
         }
-        # train_motion_frames already drops frames near a test frame; record the margin.
+        # The motions set already dropped frames near a test frame; record the margin.
+        test = np.concatenate([m.poses for m in datasets.load_motions(preset)])
         desc["train_motion_frames"]["min_pose_distance_to_test_deg"] = float(
-            motions.min_pose_distance(frames, motions.test_frames()).min()
+            pose.min_pose_distance(frames, test).min()
         )
     else:
         desc["train_motion_frames"] = None
@@ -66,16 +67,15 @@ def training_poses(cfg: PosePriorConfig) -> tuple[np.ndarray, dict]:
     return poses_, desc
 
 
-def train(cfg: PosePriorConfig, out: Path, command: str, threads: int = 1, progress: bool = True) -> dict:
+def train(cfg: PosePriorConfig, out: Path, command: str, threads: int = 1, progress: bool = True,
+          preset: str | None = None) -> dict:  # fmt: skip
     """Train a prior with ``cfg`` and save it to ``out``; returns the final losses."""
     from tqdm.auto import tqdm
-
-    from data_gen.anny_body import average_human
 
     torch.set_num_threads(threads)
     torch.manual_seed(cfg.seed)
     t_start, cpu_start = time.time(), time.process_time()
-    data, desc = training_poses(cfg)
+    data, desc = training_poses(cfg, preset)
     rot_all = lbs.axis_angle_to_matrix(torch.as_tensor(data))  # (N, 21, 3, 3), ~80 MB for 100k+
     model = PosePrior(cfg, average_human().joints)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
@@ -144,21 +144,26 @@ def train(cfg: PosePriorConfig, out: Path, command: str, threads: int = 1, progr
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = argparse.ArgumentParser(prog="python -m zptlib.train_pose_prior", description=__doc__.split("\n")[0])
-    parser.add_argument("--preset", choices=("fast", "full"), default=None, help="default: $ZPT_PRESET or fast")
+    parser = argparse.ArgumentParser(
+        prog="python -m zptlib.train_pose_prior", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument("--preset", choices=PRESETS, default=None, help="default: $ZPT_PRESET or fast")
     parser.add_argument("--out", type=Path, default=CHECKPOINT, help="checkpoint path")
     parser.add_argument("--steps", type=int, default=None, help="override the preset's steps")
     parser.add_argument("--kl-weight", type=float, default=None, help="override beta")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (the machine is shared)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
-    cfg = config(args.preset)
+    preset = preset_name(args.preset)
+    cfg = config(preset)
     if args.steps is not None:
         cfg = replace(cfg, steps=args.steps)
     if args.kl_weight is not None:
         cfg = replace(cfg, kl_weight=args.kl_weight)
     command = "python -m zptlib.train_pose_prior " + " ".join(shlex.quote(a) for a in argv)
-    final = train(cfg, args.out, command.strip(), threads=args.threads, progress=not args.no_progress)
+    final = train(
+        cfg, args.out, command.strip(), threads=args.threads, progress=not args.no_progress, preset=preset
+    )
     print("[pose prior] " + ", ".join(f"{k}={v:.4g}" for k, v in final.items() if k != "step"))
     print(f"[pose prior] wrote {args.out}")
     return 0

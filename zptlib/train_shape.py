@@ -6,7 +6,7 @@ Usage::
     python -m zptlib.train_shape --preset full --no-inverse --out checkpoints/shape_wo_inv.pt
 
 Data: the training humans (occupancy and part labels) and ``stylized-train`` (occupancy only,
-like the paper's unrigged RigNet characters), both in the :mod:`data_gen.charset` layout.
+like the paper's unrigged RigNet characters), both read with :mod:`zptlib.datasets`.
 Every step draws ``shapes_per_step`` characters (a fixed share of humans, so the part head, which
 only humans supervise, sees labels in every step) and for each of them ``occ_points`` occupancy
 queries plus ``surface_points`` surface samples:
@@ -28,10 +28,10 @@ label is recomputed. The paper supervises ``P`` on unaugmented SMPL humans; this
 proportions than its stylized test set, and the warps teach ``P`` that a part's place in the
 height varies.
 
-The checkpoint (``torch.save`` dict) holds ``config`` (model + training), ``state_dict``
-(decoder and code table), ``names``, ``data_manifest_hash`` (one per set), ``command``,
-``final_losses``, ``history`` (loss curve) and ``train_seconds``; it is rewritten every
-``checkpoint_every`` steps so an interrupted run leaves a usable file.
+The checkpoint (:mod:`zptlib.checkpoint`, kind ``"shape"``) holds ``config`` (model + training),
+``state_dict`` (decoder and code table), ``names``, ``data_manifest_hash`` (one per set),
+``command``, ``final_losses``, ``history`` (loss curve) and ``train_seconds``; it is rewritten
+atomically every ``checkpoint_every`` steps so an interrupted run leaves a usable file.
 """
 
 from __future__ import annotations
@@ -46,7 +46,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from tqdm.auto import tqdm
+
 from zptlib import REPO_ROOT
+from zptlib import checkpoint as ckpt_io
+from zptlib.datasets import load_character_set, manifest_hash
+from zptlib.evaluate import evaluate_sets
+from zptlib.presets import PRESETS, preset_name, train_overrides
+from zptlib.sampling import SurfaceSamples, occupancy
 from zptlib.shape import (
     ShapeAutoDecoder,
     ShapeConfig,
@@ -62,7 +69,7 @@ from zptlib.shape import (
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Training settings (two presets: :data:`TRAIN_PRESETS`).
+    """Training settings (the presets: :func:`train_config`).
 
     Attributes
     ----------
@@ -115,11 +122,10 @@ class TrainConfig:
     model: ShapeConfig = field(default_factory=lambda: ShapeConfig(local_resolution=16, local_channels=8))
 
 
-TRAIN_PRESETS: dict[str, TrainConfig] = {
-    "fast": TrainConfig(preset="fast", steps=300, shapes_per_step=8, human_shapes_per_step=4, pool_size=20000,
-                        max_minutes=10.0, checkpoint_every=100, log_every=10, far_pool=4096, human_warps=1),
-    "full": TrainConfig(steps=12000, occ_points=640, max_minutes=72.0),  # the committed checkpoints' run
-}  # fmt: skip
+def train_config(preset: str | None = None) -> TrainConfig:
+    """The :class:`TrainConfig` of a preset (default: the one in force; sizes in
+    :data:`zptlib.presets.TRAIN_OVERRIDES`)."""
+    return replace(TrainConfig(), **train_overrides("shape", preset))
 
 
 @dataclass
@@ -177,8 +183,6 @@ def height_band_warp(x: np.ndarray, rng: np.random.Generator, bands: int = 6,
 
 def _far_pool(c, n: int, bounds, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """``n`` uniform points over the normalised grid box and their occupancy."""
-    from zptlib.sampling import occupancy
-
     b = np.asarray(bounds, dtype=np.float64)
     xn = rng.uniform(-b, b, size=(n, 3))
     x = denormalize_points(xn, c.height)
@@ -198,12 +202,6 @@ def load_training_data(preset: str, pool_size: int, seed: int, sets: tuple[str, 
     Row order: the humans, then their ``human_warps`` warped copies each
     (:func:`height_band_warp`), then the other sets.
     """
-    from tqdm.auto import tqdm
-
-    from data_gen.build import manifest_hash
-    from data_gen.charset import load_character_set
-    from zptlib.sampling import SurfaceSamples
-
     rng = np.random.default_rng(seed)
     rows: list[dict] = []
     hashes = {}
@@ -231,9 +229,15 @@ def load_training_data(preset: str, pool_size: int, seed: int, sets: tuple[str, 
         for w in range(human_warps):
             # One seed per copy: the same warp moves its occupancy, surface and far points.
             ws = int(rng.integers(2**31))
-            warp = lambda x: height_band_warp(x, np.random.default_rng(ws), stretch=warp_stretch, widen=warp_widen)  # noqa: E731
-            warped.append(dict(r, name=f"{r['name']}~warp{w}", ox=warp(r["ox"]), sx=warp(r["sx"]), fx=warp(r["fx"])))
+
+            def warp(x, ws=ws):
+                return height_band_warp(x, np.random.default_rng(ws), stretch=warp_stretch, widen=warp_widen)
+
+            warped.append(
+                dict(r, name=f"{r['name']}~warp{w}", ox=warp(r["ox"]), sx=warp(r["sx"]), fx=warp(r["fx"]))
+            )
     rows = rows[:n_base] + warped + rows[n_base:]
+
     # Sets of different presets store different counts: keep the common number of points.
     def st(key):
         m = min(len(r[key]) for r in rows)
@@ -277,7 +281,11 @@ def _batch(data: TrainingData, cfg: TrainConfig, gen: torch.Generator) -> Batch:
     n_h = cfg.human_shapes_per_step if len(others) else cfg.shapes_per_step
     n_h = min(n_h, cfg.shapes_per_step)
     pick_h = humans[torch.randint(len(humans), (n_h,), generator=gen)]
-    pick_o = others[torch.randint(len(others), (cfg.shapes_per_step - n_h,), generator=gen)] if len(others) else others[:0]
+    pick_o = (
+        others[torch.randint(len(others), (cfg.shapes_per_step - n_h,), generator=gen)]
+        if len(others)
+        else others[:0]
+    )
     idx = torch.cat([pick_h, pick_o])
     B = len(idx)
     oq = torch.randint(data.occ_x.shape[1], (B, cfg.occ_points), generator=gen)
@@ -316,7 +324,7 @@ def training_losses(model: ShapeAutoDecoder, batch: Batch, cfg: TrainConfig) -> 
     return losses
 
 
-def _checkpoint(model, cfg, data, history, command, t_train, step, done) -> dict:
+def _save(out, model, cfg, data, history, command, t_train, step, done) -> dict:
     final = {k: v[-1] for k, v in history.items() if v and k != "step"}
     model.update_local_mean()
     state = dict(model.state_dict())
@@ -324,28 +332,28 @@ def _checkpoint(model, cfg, data, history, command, t_train, step, done) -> dict
         # Keep the unaugmented humans' local grids only (the first rows): with all 760 the
         # file would be ~100 MB; the mean grid (the fit's warm start) is kept as `local_mean`.
         state["local_codes.weight"] = state["local_codes.weight"][: data.n_base_humans].clone()
-    return {
-        "config": {"train": {k: v for k, v in asdict(cfg).items() if k != "model"}, "model": asdict(cfg.model)},
-        "state_dict": state,
-        "names": data.names,
-        "is_human": data.is_human.tolist(),
-        "heights": data.heights.tolist(),
-        "data_manifest_hash": data.manifest_hashes,
-        "command": command,
-        "final_losses": final,
-        "history": history,
-        "train_seconds": round(t_train, 1),
-        "steps_done": step,
-        "finished": done,
-        "torch_version": torch.__version__,
-    }
+    return ckpt_io.save_checkpoint(
+        out,
+        kind="shape",
+        config={"train": {k: v for k, v in asdict(cfg).items() if k != "model"}, "model": asdict(cfg.model)},
+        state_dict=state,
+        data_manifest_hash=data.manifest_hashes,
+        command=command,
+        final_losses=final,
+        history=history,
+        names=data.names,
+        is_human=data.is_human.tolist(),
+        heights=data.heights.tolist(),
+        train_seconds=round(t_train, 1),
+        steps_done=step,
+        finished=done,
+        torch_version=torch.__version__,
+    )
 
 
 def train(cfg: TrainConfig, out: Path, *, device: str | torch.device = "cpu", command: str = "",
           data: TrainingData | None = None, progress: bool = True) -> dict:  # fmt: skip
     """Train and save to ``out``; returns the checkpoint dict."""
-    from tqdm.auto import tqdm
-
     if cfg.human_shapes_per_step > cfg.shapes_per_step or cfg.steps < 1:
         raise ValueError("need steps >= 1 and human_shapes_per_step <= shapes_per_step")
     torch.manual_seed(cfg.seed)
@@ -363,7 +371,9 @@ def train(cfg: TrainConfig, out: Path, *, device: str | torch.device = "cpu", co
                             {"params": model.codes.parameters(), "lr": cfg.code_lr}])  # fmt: skip
     opts = [(opt, [cfg.lr, cfg.grid_lr, cfg.code_lr])]
     if model.local_codes is not None:
-        opts.append((torch.optim.SparseAdam(list(model.local_codes.parameters()), lr=cfg.local_lr), [cfg.local_lr]))
+        opts.append(
+            (torch.optim.SparseAdam(list(model.local_codes.parameters()), lr=cfg.local_lr), [cfg.local_lr])
+        )
     history: dict[str, list[float]] = {"step": []}
     acc: dict[str, list[float]] = {}
     t0 = time.time()
@@ -394,7 +404,7 @@ def train(cfg: TrainConfig, out: Path, *, device: str | torch.device = "cpu", co
             bar.set_postfix(occ=f"{history['occ'][-1]:.4f}", part=f"{history['part'][-1]:.3f}", refresh=False)
         timeout = (time.time() - t0) / 60 > cfg.max_minutes
         if (step + 1) % cfg.checkpoint_every == 0 or timeout:
-            torch.save(_checkpoint(model, cfg, data, history, command, time.time() - t0, step + 1, False), out)
+            _save(out, model, cfg, data, history, command, time.time() - t0, step + 1, False)
         if timeout:
             print(f"[shape] wall-time guard: stopping after {step + 1} steps", file=sys.stderr)
             break
@@ -402,99 +412,59 @@ def train(cfg: TrainConfig, out: Path, *, device: str | torch.device = "cpu", co
         history["step"].append(step + 1)
         for k, v in acc.items():
             history.setdefault(k, []).append(float(np.mean(v)))
-    ckpt = _checkpoint(model, cfg, data, history, command, time.time() - t0, step + 1, True)
-    torch.save(ckpt, out)
-    return ckpt
-
-
-@dataclass
-class EvaluationRow:
-    """One line of the part-accuracy table (means over a test set's characters).
-
-    Attributes
-    ----------
-    set : test set name.
-    method : ``"nearest-point"``, ``"w/o inv"`` or ``"full"``.
-    part_accuracy : mean vertex part accuracy (fraction).
-    raw_part_accuracy : the same without mesh smoothing of ``P`` (the baseline: equal).
-    iou : mean volumetric IoU of the fitted reconstruction (NaN for the baseline).
-    fit_seconds : mean fit time (NaN for the baseline).
-    characters : characters evaluated.
-    per_character : per-character accuracy, in set order.
-    evaluations : the per-character :class:`~zptlib.shape.CharacterEvaluation` (empty for the
-        baseline).
-    """
-
-    set: str
-    method: str
-    part_accuracy: float
-    raw_part_accuracy: float
-    iou: float
-    fit_seconds: float
-    characters: int
-    per_character: list[float] = field(repr=False)
-    evaluations: list = field(default_factory=list, repr=False)
-
-
-def evaluate_sets(checkpoints: dict[str, str | Path], sets: tuple[str, ...] = ("stylized-test", "clothed-test"),
-                  preset: str | None = None, *, seed: int = 0, iou_points: int = 100_000,
-                  progress: bool = True) -> list[EvaluationRow]:  # fmt: skip
-    """Part accuracy (and IoU) of the nearest-point baseline and of each checkpoint on test sets.
-
-    Parameters
-    ----------
-    checkpoints : method name -> checkpoint path, e.g. ``{"w/o inv": ..., "full": ...}``.
-    sets : test sets (their ground truth: each character's own rig, ``Character.part_labels()``).
-    preset : data preset of the test sets.
-    seed : seeds every fit and IoU sample: same seed, same table.
-    """
-    from data_gen.charset import load_character_set
-    from zptlib.baselines import nearest_point_parts
-    from zptlib.metrics import part_accuracy
-    from zptlib.shape import evaluate_characters, load_shape_model
-
-    models = {k: load_shape_model(p)[0] for k, p in checkpoints.items()}
-    rows = []
-    for set_name in sets:
-        chars, _, _ = load_character_set(set_name, preset, samples=False)
-        base = [part_accuracy(nearest_point_parts(c).labels, c.part_labels()).accuracy for c in chars]
-        b = float(np.mean(base))
-        rows.append(EvaluationRow(set_name, "nearest-point", b, b, float("nan"), float("nan"), len(chars), base))
-        for method, model in models.items():
-            ev = evaluate_characters(model, chars, seed=seed, iou_points=iou_points, progress=progress)
-            accs = [e.part_accuracy for e in ev]
-            rows.append(EvaluationRow(set_name, method, float(np.mean(accs)), float(np.mean([e.raw_part_accuracy for e in ev])),
-                                      float(np.mean([e.iou for e in ev])),
-                                      float(np.mean([e.fit_seconds for e in ev])), len(chars), accs, ev))  # fmt: skip
-    return rows
+    return _save(out, model, cfg, data, history, command, time.time() - t0, step + 1, True)
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m zptlib.train_shape", description=__doc__.split("\n")[0])
-    p.add_argument("--preset", choices=tuple(TRAIN_PRESETS), default="fast")
-    p.add_argument("--out", default=None, help="checkpoint path (default checkpoints/shape[_wo_inv][_fast].pt)")
+    p.add_argument(
+        "--preset", choices=PRESETS, default=None, help="fast or full (default: $ZPT_PRESET, else fast)"
+    )
+    p.add_argument(
+        "--out", default=None, help="checkpoint path (default checkpoints/shape[_wo_inv][_fast].pt)"
+    )
     p.add_argument("--no-inverse", action="store_true", help='the "w/o inv" ablation: no Q, no L_Q')
     p.add_argument("--steps", type=int, default=None)
     p.add_argument("--max-minutes", type=float, default=None)
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--human-warps", type=int, default=None, help="warped copies of each human (augmentation)")
-    p.add_argument("--warp-range", type=float, nargs=4, default=None, metavar=("S0", "S1", "W0", "W1"),
-                   help="height-band warp ranges: stretch S0 S1, widen W0 W1")
-    p.add_argument("--local-resolution", type=int, default=None, help="local latent grid cells per axis (0: global code only)")
+    p.add_argument(
+        "--warp-range",
+        type=float,
+        nargs=4,
+        default=None,
+        metavar=("S0", "S1", "W0", "W1"),
+        help="height-band warp ranges: stretch S0 S1, widen W0 W1",
+    )
+    p.add_argument(
+        "--local-resolution",
+        type=int,
+        default=None,
+        help="local latent grid cells per axis (0: global code only)",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine is shared)")
     p.add_argument("--device", default="cpu")
-    p.add_argument("--evaluate", action="store_true",
-                   help="evaluate checkpoints/shape.pt and shape_wo_inv.pt on the test sets of --preset instead")
+    p.add_argument(
+        "--evaluate",
+        action="store_true",
+        help="evaluate checkpoints/shape.pt and shape_wo_inv.pt on the test sets of --preset instead",
+    )
     a = p.parse_args(argv)
+    a.preset = preset_name(a.preset)
     torch.set_num_threads(a.threads)
     if a.evaluate:
-        ck = {"w/o inv": REPO_ROOT / "checkpoints" / "shape_wo_inv.pt", "full": REPO_ROOT / "checkpoints" / "shape.pt"}
+        ck = {
+            "w/o inv": REPO_ROOT / "checkpoints" / "shape_wo_inv.pt",
+            "full": REPO_ROOT / "checkpoints" / "shape.pt",
+        }
         rows = evaluate_sets(ck, preset=a.preset, seed=a.seed or 0)
         print(f"{'set':15s} {'method':14s} {'parts %':>8s} {'raw %':>6s} {'IoU':>6s} {'fit s':>6s}")
         for r in rows:
-            print(f"{r.set:15s} {r.method:14s} {100 * r.part_accuracy:8.1f} {100 * r.raw_part_accuracy:6.1f} {r.iou:6.3f} {r.fit_seconds:6.2f}")
+            print(
+                f"{r.set:15s} {r.method:14s} {100 * r.part_accuracy:8.1f} {100 * r.raw_part_accuracy:6.1f} {r.iou:6.3f} {r.fit_seconds:6.2f}"
+            )
         return 0
-    cfg = TRAIN_PRESETS[a.preset]
+    cfg = train_config(a.preset)
     if a.no_inverse:
         cfg = replace(cfg, model=replace(cfg.model, use_inverse=False))
     if a.steps is not None:

@@ -1,0 +1,123 @@
+"""Tests of zptlib/shape_fit.py: code fitting with a frozen decoder, predictions, IoU on analytic cases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from tests.shape_helpers import TINY, box_mesh as _box_mesh, tiny_model as _tiny_model
+from zptlib.shape import ShapeConfig, ShapeOutput
+from zptlib.shape_fit import ShapeFit, fit_shape_code, predict_occupancy, predict_parts, volumetric_iou
+from zptlib.skeleton import HUMAN
+
+
+def test_fit_shape_code_is_deterministic_and_decoder_frozen():
+    m = _tiny_model()
+    before = {k: v.clone() for k, v in m.state_dict().items()}
+    mesh = _box_mesh()
+    a = fit_shape_code(m, mesh, n_queries=2000, points_per_iteration=256, max_iterations=15, seed=7)
+    b = fit_shape_code(m, mesh, n_queries=2000, points_per_iteration=256, max_iterations=15, seed=7)
+    assert isinstance(a, ShapeFit)
+    assert torch.equal(a.code, b.code) and a.losses == b.losses
+    assert a.iterations == len(a.losses) <= 15 and a.stopped in ("plateau", "max_iterations")
+    assert a.height == pytest.approx(1.6)
+    assert not torch.equal(a.code, m.mean_code())  # the code moved
+    for k, v in m.state_dict().items():
+        assert torch.equal(v, before[k]), k  # the decoder did not
+    assert all(p.requires_grad for p in m.parameters())
+    pred = predict_parts(m, mesh, a)
+    assert pred.labels.shape == pred.raw_labels.shape == (8,) and pred.probabilities.shape == (
+        8,
+        HUMAN.num_parts,
+    )
+    assert np.array_equal(predict_parts(m, mesh, a, smooth=0).labels, pred.raw_labels)
+    assert np.array_equal(pred.raw_labels, pred.probabilities.argmax(1))
+    assert np.allclose(pred.probabilities.sum(1), 1, atol=1e-5)
+
+
+def test_local_codes_change_occupancy_and_fit_moves_them():
+    m = _tiny_model(local_resolution=4, n=4)
+    assert m.local_codes.weight.shape == (4, 2 * 4**3) and m.local_codes.sparse
+    assert m.local(torch.tensor([1, 3])).shape == (2, 2, 4, 4, 4)
+    x = torch.rand(2, 9, 3) - 0.5
+    a = m(x, torch.tensor([0, 1])).occupancy_logits
+    with torch.no_grad():
+        m.local_codes.weight[1] += 1.0
+    b = m(x, torch.tensor([0, 1])).occupancy_logits
+    assert torch.equal(a[0], b[0]) and not torch.equal(a[1], b[1])
+    m.update_local_mean()
+    assert torch.allclose(m.local_mean.flatten(), m.local_codes.weight.mean(0))
+    mesh = _box_mesh()
+    fit = fit_shape_code(m, mesh, n_queries=2000, points_per_iteration=256, max_iterations=10, seed=1)
+    assert fit.local is not None and fit.local.shape == (2, 4, 4, 4)
+    assert not torch.equal(fit.local, m.local_mean)
+    pts = np.random.default_rng(0).uniform(-0.3, 1.8, size=(50, 3))
+    # A fit carries its local grid; a bare code decodes with the mean grid unless one is given.
+    with_fit = predict_occupancy(m, pts, fit)
+    assert np.allclose(with_fit, predict_occupancy(m, pts, fit.code, fit.height, local=fit.local), atol=1e-6)
+    assert not np.allclose(with_fit, predict_occupancy(m, pts, fit.code, fit.height))
+
+
+class _AnalyticDecoder(nn.Module):
+    """Stands in for the decoder: occupancy logits of a sphere (or a cube) in the normalised frame."""
+
+    def __init__(self, kind: str, radius: float = 0.5, centre=(0.0, 0.0, 0.0)):
+        super().__init__()
+        self.kind, self.radius, self.centre = kind, radius, torch.tensor(centre)
+
+    def forward(self, x, codes, local=None, *, parts=True, inverse=True):
+        d = x - self.centre
+        r = d.norm(dim=-1) if self.kind == "sphere" else d.abs().max(dim=-1).values
+        logits = self.radius - r
+        return ShapeOutput(x, logits, None, None)
+
+
+class _AnalyticModel(nn.Module):
+    def __init__(self, decoder):
+        super().__init__()
+        self.config = ShapeConfig(code_dim=4)
+        self.decoder = decoder
+
+
+def _cube(side: float = 1.6):
+    # A cube standing on y = 0 and centred on the Y axis: [-0.5, 0.5]^3 once normalised.
+    return _box_mesh_extents(side)
+
+
+def _box_mesh_extents(side: float):
+    import trimesh
+
+    m = trimesh.creation.box(extents=(side, side, side))
+    return np.asarray(m.vertices) + np.array([0.0, side / 2, 0.0]), np.asarray(m.faces)
+
+
+@pytest.mark.parametrize(
+    "decoder, expected",
+    [
+        (_AnalyticDecoder("sphere", 0.5), math.pi / 6),  # the inscribed ball: (4/3) pi 0.5^3 / 1
+        (_AnalyticDecoder("cube", 0.5), 1.0),  # the cube itself
+        (_AnalyticDecoder("sphere", 0.2, centre=(2.0, 0.0, 0.0)), 0.0),  # a ball outside the box
+    ],
+)
+def test_volumetric_iou_on_a_sphere_in_a_box(decoder, expected):
+    fit = ShapeFit(torch.zeros(4), 1.6, [], 0, "max_iterations", 0.0, 0.0)
+    iou = volumetric_iou(_AnalyticModel(decoder), _cube(1.6), fit, n=200_000, seed=0)
+    assert iou == pytest.approx(expected, abs=0.006)
+
+
+def test_bad_input_raises_value_error():
+    m = _tiny_model()
+    with pytest.raises(ValueError):
+        fit_shape_code(m, "not a mesh")
+    with pytest.raises(ValueError):
+        fit_shape_code(m, (np.zeros((3, 3)), np.array([[0, 1, 5]])))
+    with pytest.raises(ValueError):
+        fit_shape_code(m, _box_mesh(), max_iterations=0)
+    with pytest.raises(ValueError):
+        predict_parts(m, np.zeros((4, 2)), torch.zeros(TINY.code_dim), height=1.0)
+    with pytest.raises(ValueError):
+        predict_parts(m, _box_mesh(), torch.zeros(TINY.code_dim + 1))

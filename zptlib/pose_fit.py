@@ -1,0 +1,312 @@
+"""Fitting pose codes: the pose code of the prior whose decoded pose best explains target geometry.
+
+The paper turns every test-motion frame into a pose code by fitting (supplementary, "Pose code
+extraction": joints L2 plus a Chamfer term, optimised in VPoser's latent space). Here the target
+is the source avatar itself, as joints or as a posed mesh, so correspondences are known and the
+Chamfer term becomes a per-vertex L2 (:func:`fit_pose_code`); the warm start is the encoder applied
+to a geometric guess of the pose (:func:`initial_pose`). The prior is :mod:`zptlib.pose_prior`;
+all kinematics come from :mod:`zptlib.lbs`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from zptlib import lbs
+from zptlib.body import average_human
+from zptlib.pose_prior import PosePrior, load_pose_prior
+from zptlib.skeleton import HUMAN
+
+
+@dataclass
+class PoseFit:
+    """Result of :func:`fit_pose_code`.
+
+    Attributes
+    ----------
+    codes : (B, latent_dim) float32 fitted pose codes.
+    poses : (B, 21, 3) float32 decoded axis-angle poses.
+    transl : (B, 3) float32 root translations.
+    joint_error : (B,) float32 mean per-joint position error, metres.
+    vertex_error : (B,) float32 mean per-vertex error, metres (NaN when no vertex target).
+    iterations : optimiser steps taken.
+    """
+
+    codes: np.ndarray
+    poses: np.ndarray
+    transl: np.ndarray
+    joint_error: np.ndarray
+    vertex_error: np.ndarray
+    iterations: int
+
+    @property
+    def mpjpe_cm(self) -> float:
+        """Mean per-joint error over all frames, centimetres."""
+        return float(self.joint_error.mean() * 100)
+
+    @property
+    def mpve_cm(self) -> float:
+        """Mean per-vertex error over all frames, centimetres (NaN without a vertex target)."""
+        return float(self.vertex_error.mean() * 100)
+
+
+def _kabsch(P: np.ndarray, Q: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
+    """Best rotations ``R`` with ``R p ~ q``: P, Q (B, N, 3) centred, optional (N,) weights -> (B, 3, 3)."""
+    if w is not None:
+        P = P * w[None, :, None]
+    H = np.einsum("bni,bnj->bij", P, Q)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.einsum("bij,bjk->bik", U, Vt)))
+    D = np.zeros_like(H)
+    D[:, 0, 0] = D[:, 1, 1] = 1.0
+    D[:, 2, 2] = d
+    return np.einsum("bji,bjk,bkl->bil", Vt, D, np.transpose(U, (0, 2, 1)))
+
+
+def initial_pose(
+    target_joints: np.ndarray, rest_joints: np.ndarray, target_vertices=None, avatar=None
+) -> np.ndarray:
+    """A quick geometric guess of the pose from target geometry, used to warm start the fit.
+
+    With a posed mesh of the avatar, the bones' global rotations come from inverting LBS
+    (:func:`zptlib.lbs.transforms_from_vertices`; exact for LBS targets). With joints only, a bone's
+    global rotation is the Kabsch rotation of its children's offsets (for a single child the
+    shortest swing from the parent's frame: no twist; leaves keep their parent's rotation), which
+    reproduces the target joints exactly.
+
+    Parameters
+    ----------
+    target_joints : (B, 21, 3) posed joint positions.
+    rest_joints : (21, 3) rest joint positions of the avatar.
+    target_vertices : optional (B, V, 3) posed vertices of ``avatar``.
+    avatar : the Character whose posed mesh ``target_vertices`` is.
+
+    Returns
+    -------
+    (B, 21, 3) float32 axis-angle local rotations.
+    """
+    return lbs.global_to_local(
+        _global_rotations(target_joints, rest_joints, target_vertices, avatar), HUMAN.parents
+    )
+
+
+def _global_rotations(target_joints, rest_joints, target_vertices=None, avatar=None) -> np.ndarray:
+    """(B, J, 3, 3) float64 global bone rotations guessed from geometry (see :func:`initial_pose`)."""
+    from scipy.spatial.transform import Rotation
+
+    B, J = target_joints.shape[:2]
+    if target_vertices is not None:
+        return lbs.nearest_rotation(lbs.transforms_from_vertices(target_vertices, avatar)[..., :3])
+    Rg = np.tile(np.eye(3), (B, J, 1, 1))
+    children = [np.flatnonzero(HUMAN.parents == j) for j in range(J)]
+    for j in range(J):
+        P = Q = None
+        if len(children[j]):
+            c = children[j]
+            P = np.broadcast_to(rest_joints[c] - rest_joints[j], (B, len(c), 3))
+            Q = target_joints[:, c] - target_joints[:, j : j + 1]
+            if len(c) == 1:
+                # One direction fixes the swing only: the shortest rotation from the direction the
+                # parent's rotation gives the bone to the target direction (twist inherited).
+                b = Q[:, 0] / np.maximum(np.linalg.norm(Q[:, 0], axis=-1, keepdims=True), 1e-9)
+                Rp = Rg[:, HUMAN.parents[j]] if j > 0 else np.tile(np.eye(3), (B, 1, 1))
+                a_p = np.einsum("bij,bj->bi", Rp, P[:, 0])
+                a_p /= np.linalg.norm(a_p, axis=-1, keepdims=True)
+                axis = np.cross(a_p, b)
+                s = np.linalg.norm(axis, axis=-1, keepdims=True)
+                ang = np.arctan2(s, (a_p * b).sum(-1, keepdims=True))
+                rv = axis / np.maximum(s, 1e-12) * ang
+                Rg[:, j] = Rotation.from_rotvec(rv).as_matrix() @ Rp
+                continue
+        if P is not None:
+            Rg[:, j] = _kabsch(np.asarray(P, dtype=np.float64), np.asarray(Q, dtype=np.float64))
+        elif j > 0:
+            Rg[:, j] = Rg[:, HUMAN.parents[j]]
+    return Rg
+
+
+@contextlib.contextmanager
+def _single_thread():
+    """Run torch on one thread inside the block: the fit is hundreds of small batched ops, where
+    intra-op threads only add synchronisation (measured 6x slower with 2 threads on a busy CPU)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(n)
+
+
+def _check_points(x, name: str, n: int | None) -> np.ndarray:
+    x = np.asarray(x, dtype=np.float32)
+    if x.ndim == 2:
+        x = x[None]
+    if x.ndim != 3 or x.shape[-1] != 3 or (n is not None and x.shape[1] != n):
+        want = f"(B, {n if n is not None else 'N'}, 3)"
+        raise ValueError(f"{name} must be {want}, got {x.shape}")
+    if not np.isfinite(x).all():
+        raise ValueError(f"{name} contains NaN or infinite values")
+    return x
+
+
+def fit_pose_code(
+    target_joints=None,
+    target_vertices=None,
+    *,
+    model: PosePrior | None = None,
+    avatar=None,
+    iterations: int = 100,
+    lr: float = 0.05,
+    marker_radius: float = 0.1,
+    vertex_weight: float = 1.0,
+    n_vertex_samples: int = 256,
+    code_weight: float = 1e-4,
+    restarts: int = 1,
+    seed: int = 0,
+    progress: bool = False,
+) -> PoseFit:
+    """Fit pose codes so that the avatar posed by ``decode(code)`` matches target geometry.
+
+    The paper's fitting (supplementary, "Pose code extraction": joints L2 plus a Chamfer term,
+    optimised in the prior's latent space) with known correspondences -- the target is the source
+    avatar itself, as joints or as a posed mesh, so the Chamfer term becomes a per-vertex L2::
+
+        min_z  mean_j ||J_j(z) - J*_j||^2 + (r^2 / 3) mean_j ||R_j(z) - R*_j||_F^2
+               + w_v mean_v ||V_v(z) - V*_v||^2 + w_z ||z||^2 / d
+
+    ``J`` are joint positions, ``R`` global bone rotations and ``V`` vertices of the avatar posed by
+    the decoded pose. The rotation ("virtual marker") term needs a mesh: ``R*`` are the bone
+    rotations recovered by inverting LBS (:func:`zptlib.lbs.transforms_from_vertices`), which fix the
+    twists and leaf rotations (head, wrists, feet) that joints cannot see, at the cost of a joint
+    term (markers at distance ``r`` on three bone axes); the vertex term runs
+    on ``n_vertex_samples`` fixed random vertices per step (all vertices for the reported error).
+
+    All frames (and restarts) are one batch for Adam. The codes start at
+    ``encode(initial_pose(target))`` -- the encoder applied to a geometric guess of the pose
+    (see :func:`initial_pose`) -- which is already close, so ~100 steps suffice;
+    with ``restarts > 1`` the zero code (the mean pose) and random codes are tried too and the best
+    start per frame is kept. The root translation is exact from the target's root joint (the root
+    is not moved by its own rotation) and is not optimised.
+
+    Parameters
+    ----------
+    target_joints : (B, 21, 3) posed joint positions, metres (optional if ``target_vertices``:
+        then they are recovered from the rigid bone regions of the mesh).
+    target_vertices : (B, V, 3) posed vertices of ``avatar`` (same topology), optional.
+    model : the prior (default: the committed checkpoint).
+    avatar : the Character being posed (default: ``average_human()``).
+    iterations, lr : Adam steps and step size on the codes (cosine decay to ``lr / 20``).
+    marker_radius : ``r`` in metres (0 disables the rotation term).
+    vertex_weight : ``w_v`` (0 disables the vertex term).
+    n_vertex_samples : vertices per step in the vertex term (0 = all).
+    code_weight : ``w_z`` (m^2 per unit code^2), keeps codes in the prior's typical set.
+    restarts : starts per frame (1 = the geometric warm start only).
+    seed : seed of the random restarts and of the vertex subset.
+    progress : show a tqdm bar.
+
+    Returns
+    -------
+    :class:`PoseFit`.
+    """
+    with _single_thread():
+        return _fit_pose_code(
+            target_joints, target_vertices, model, avatar, iterations, lr, marker_radius,
+            vertex_weight, n_vertex_samples, code_weight, restarts, seed, progress,
+        )  # fmt: skip
+
+
+def _fit_pose_code(
+    target_joints, target_vertices, model, avatar, iterations, lr, marker_radius,
+    vertex_weight, n_vertex_samples, code_weight, restarts, seed, progress,
+) -> PoseFit:  # fmt: skip
+    from tqdm.auto import tqdm
+
+    if target_joints is None and target_vertices is None:
+        raise ValueError("give target_joints and/or target_vertices")
+    if iterations < 0 or restarts < 1:
+        raise ValueError(f"iterations must be >= 0 and restarts >= 1, got {iterations}, {restarts}")
+    model = model if model is not None else load_pose_prior()
+    if avatar is None and target_vertices is not None:
+        avatar = average_human()
+    rest_j = avatar.joints if avatar is not None else model.rest_joints.numpy()
+    J = HUMAN.num_joints
+    tv = None
+    if target_vertices is not None:
+        tv = _check_points(target_vertices, "target_vertices", avatar.num_vertices)
+    tj = _check_points(target_joints, "target_joints", J) if target_joints is not None else None
+    if tj is not None and tv is not None and len(tj) != len(tv):
+        raise ValueError(f"target_joints and target_vertices disagree on B: {len(tj)} vs {len(tv)}")
+    if tj is None:
+        A = lbs.transforms_from_vertices(tv, avatar)
+        tj = np.einsum("bjik,jk->bji", A, np.concatenate([rest_j, np.ones((J, 1))], 1)).astype(np.float32)
+    B = len(tj)
+
+    Rg = _global_rotations(tj, rest_j, tv, avatar)
+    with torch.no_grad():
+        z_geo = model.encode(torch.as_tensor(lbs.global_to_local(Rg, HUMAN.parents)))
+    g = torch.Generator().manual_seed(int(seed))
+    starts = [z_geo] + ([torch.zeros_like(z_geo)] if restarts > 1 else [])
+    starts += [0.7 * torch.randn(z_geo.shape, generator=g) for _ in range(restarts - 2)]
+    R = len(starts)
+    z = torch.cat(starts).clone().requires_grad_(True)
+    t = torch.as_tensor(tj[:, 0] - rest_j[0]).repeat(R, 1)
+    joints0 = torch.as_tensor(rest_j)
+    tj_t = torch.as_tensor(tj).repeat(R, 1, 1)
+    use_markers = tv is not None and marker_radius > 0
+    use_verts = tv is not None and vertex_weight > 0
+    if use_markers:
+        Rg_t = torch.as_tensor(Rg, dtype=torch.float32).repeat(R, 1, 1, 1)
+    if tv is not None:
+        n_all = avatar.num_vertices
+        if n_vertex_samples and n_vertex_samples < n_all:
+            sub = np.sort(np.random.default_rng(seed).choice(n_all, n_vertex_samples, replace=False))
+        else:
+            sub = np.arange(n_all)
+        rest_v, weights = torch.as_tensor(avatar.vertices[sub]), torch.as_tensor(avatar.weights[sub])
+        tv_sub = torch.as_tensor(tv[:, sub]).repeat(R, 1, 1)
+
+    def objective(z: torch.Tensor) -> torch.Tensor:
+        pos, rot = lbs.joint_chain(model.decode_rotmats(z), joints0, HUMAN.parents, t)
+        loss = ((pos - tj_t) ** 2).sum(-1).mean(-1)
+        if use_markers:
+            loss = loss + (marker_radius**2 / 3) * ((rot - Rg_t) ** 2).sum((-1, -2)).mean(-1)
+        if use_verts:
+            # Skinning transforms A_j = [R_j | p_j - R_j t_j] straight from the lean FK.
+            A = lbs.skinning_transforms_from_chain(pos, rot, joints0)
+            M = torch.einsum("nj,bjk->bnk", weights, A.reshape(len(z), J, 12)).reshape(len(z), -1, 3, 4)
+            pv = (M[..., :3] @ rest_v[..., None])[..., 0] + M[..., 3]
+            loss = loss + vertex_weight * ((pv - tv_sub) ** 2).sum(-1).mean(-1)
+        return loss + code_weight * (z * z).sum(-1) / model.cfg.latent_dim
+
+    opt = torch.optim.Adam([z], lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(iterations, 1), eta_min=lr / 20)
+    for _ in tqdm(range(iterations), desc="fit pose codes", disable=not progress, leave=False):
+        opt.zero_grad(set_to_none=True)
+        objective(z).sum().backward()
+        opt.step()
+        sched.step()
+
+    with torch.no_grad():
+        best = objective(z).reshape(R, B).argmin(0)
+        pick = best * B + torch.arange(B)
+        zb, tb = z.detach()[pick], t[pick]
+        rot = model.decode_rotmats(zb)
+        G = lbs.forward_kinematics(rot, joints0, HUMAN.parents, tb)
+        jerr = (G[..., :3, 3] - torch.as_tensor(tj)).norm(dim=-1).mean(-1)
+        verr = torch.full((B,), float("nan"))
+        if tv is not None:
+            A = lbs.skinning_transforms(G, joints0)
+            pv = lbs.blend(torch.as_tensor(avatar.vertices), torch.as_tensor(avatar.weights), A)
+            verr = (pv - torch.as_tensor(tv)).norm(dim=-1).mean(-1)
+    return PoseFit(
+        codes=zb.numpy(),
+        poses=lbs.matrix_to_axis_angle(rot).numpy().astype(np.float32),
+        transl=tb.numpy().astype(np.float32),
+        joint_error=jerr.numpy(),
+        vertex_error=verr.numpy(),
+        iterations=iterations,
+    )

@@ -1,0 +1,349 @@
+"""The shape module on an unseen character (paper Sec. 4.1, test time): fit its code with the
+decoder frozen, then read its occupancy, its parts and its surface.
+
+- :func:`fit_shape_code`: ``min_s L_O(s) + w ||s||^2 / sigma^2`` (and the local-grid prior) over
+  winding-number occupancy samples of the character, the decoder frozen -- DeepSDF's
+  "reconstruct" step, a MAP estimate under the same prior the codes were trained with;
+- :func:`predict_parts`: ``argmax_k P(F([x, s]))_k`` per vertex, after averaging the
+  probabilities over one-ring neighbourhoods (parts are contiguous surface patches);
+- :func:`predict_occupancy`, :func:`volumetric_iou`, :func:`reconstruct`: the decoded occupancy,
+  its IoU against the mesh and its marching-cubes surface.
+
+The model and its losses are :mod:`zptlib.shape`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from zptlib import mesh as meshlib
+from zptlib.sampling import OccupancySamplerConfig, bounding_box, occupancy, sample_occupancy_queries
+from zptlib.shape import (
+    ShapeAutoDecoder,
+    code_regularization,
+    denormalize_points,
+    local_regularization,
+    normalize_points,
+    occupancy_loss,
+)
+
+__all__ = ["ShapeFit", "PartPrediction", "Reconstruction", "fit_shape_code", "predict_occupancy", "predict_parts",
+           "volumetric_iou", "reconstruct"]  # fmt: skip
+
+
+@dataclass
+class ShapeFit:
+    """A fitted shape code of one character.
+
+    Attributes
+    ----------
+    code : (d,) float32 tensor, the optimised code.
+    height : rest height ``h`` used to normalise points (metres).
+    losses : per-iteration total loss (BCE + code prior).
+    iterations : iterations run.
+    stopped : ``"plateau"`` or ``"max_iterations"``.
+    seconds : wall time, including the occupancy samples.
+    sample_seconds : of which computing the occupancy samples.
+    local : (C, R, R, R) float32 fitted local latent grid, or None (model without local codes).
+    """
+
+    code: torch.Tensor
+    height: float
+    losses: list[float] = field(repr=False)
+    iterations: int
+    stopped: str
+    seconds: float
+    sample_seconds: float
+    local: torch.Tensor | None = field(default=None, repr=False)
+
+
+def fit_shape_code(
+    model: ShapeAutoDecoder,
+    mesh,
+    *,
+    n_queries: int = 20000,
+    points_per_iteration: int = 2048,
+    max_iterations: int = 200,
+    lr: float = 2e-2,
+    local_lr: float = 5e-2,
+    patience: int = 20,
+    min_improvement: float = 0.01,
+    code_weight: float = 1e-3,
+    local_weight: float = 1e-2,
+    near_fraction: float = 0.6,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+    init: torch.Tensor | None = None,
+) -> ShapeFit:
+    """Optimise the shape code of an unseen character with the decoder frozen (paper Sec. 4.1).
+
+    Loss per iteration: ``L_O`` on ``points_per_iteration`` points drawn from a pool of
+    ``n_queries`` winding-number labelled queries (:func:`zptlib.sampling.sample_occupancy_queries`,
+    ``near_fraction`` of them near the surface, the rest uniform in the padded box) plus
+    ``code_weight * ||s||^2 / sigma^2`` and, for a model with local codes,
+    ``local_weight * L_z`` (:func:`local_regularization`): the same prior weights as in training
+    (``TrainConfig.w_code``, ``w_local``), so the fit is the same MAP estimate the codes were
+    trained as.
+
+    Warm start: the mean training code (and the mean local grid), the centre of the code
+    distribution, so the decoder starts from an "average character" and the fitted code stays in
+    the range the pose module saw. Stopping rule: after ``patience`` iterations without the
+    10-iteration running mean of the loss dropping by a relative ``min_improvement`` below its
+    best, or at ``max_iterations``. Adam with ``lr`` 2e-2 for ``s`` and ``local_lr`` for ``z``
+    (the paper's 1e-4 needs its 2,000 iterations; we use far fewer).
+
+    Parameters
+    ----------
+    model : trained :class:`ShapeAutoDecoder` (not modified).
+    mesh : :class:`~zptlib.character.Character`, ``(vertices, faces)`` or an object with
+        ``.vertices``/``.faces``; rest pose, canonical frame (metres, Y up).
+    seed : seeds the query points and the batches; same seed, same code.
+    device : where to run.
+    init : optional (d,) initial code instead of the mean code.
+
+    Returns
+    -------
+    ShapeFit.
+    """
+    if n_queries < 1 or points_per_iteration < 1 or max_iterations < 1 or patience < 1:
+        raise ValueError("n_queries, points_per_iteration, max_iterations and patience must be >= 1")
+    if not 0.0 <= near_fraction <= 1.0:
+        raise ValueError(f"near_fraction must be in [0, 1], got {near_fraction}")
+    t0 = time.perf_counter()
+    v, f = meshlib.as_mesh(mesh)
+    h = meshlib.height(v)
+    q = sample_occupancy_queries(
+        v, f, n_queries, seed=seed, config=OccupancySamplerConfig(near_fraction=near_fraction)
+    )
+    inside = occupancy(v, f, q)
+    t_sample = time.perf_counter() - t0
+    dev = torch.device(device)
+    xq = torch.as_tensor(normalize_points(q, h), dtype=torch.float32, device=dev)
+    oq = torch.as_tensor(inside, dtype=torch.float32, device=dev)
+    dec = model.decoder
+    was_training = dec.training
+    dec.eval()
+    start = model.mean_code() if init is None else torch.as_tensor(init, dtype=torch.float32)
+    if start.shape != (model.config.code_dim,):
+        raise ValueError(f"init must have shape ({model.config.code_dim},), got {tuple(start.shape)}")
+    code = start.detach().clone().to(dev).requires_grad_(True)
+    groups = [{"params": [code], "lr": lr}]
+    local = None
+    if model.config.local_resolution:
+        local = model.local_mean.detach().clone().to(dev).requires_grad_(True)
+        groups.append({"params": [local], "lr": local_lr})
+    opt = torch.optim.Adam(groups)
+    gen = torch.Generator(device="cpu").manual_seed(seed)
+    params = list(dec.parameters())
+    req = [p.requires_grad for p in params]
+    for p in params:
+        p.requires_grad_(False)  # frozen decoder: no weight gradients, only the code's
+    losses: list[float] = []
+    best, since_best, stopped = float("inf"), 0, "max_iterations"
+    sigma = model.config.code_sigma
+    try:
+        for _ in range(max_iterations):
+            idx = torch.randint(len(xq), (points_per_iteration,), generator=gen).to(dev)
+            out = dec(
+                xq[idx][None], code[None], None if local is None else local[None], parts=False, inverse=False
+            )
+            loss = occupancy_loss(out.occupancy_logits[0], oq[idx]) + code_weight * code_regularization(
+                code, sigma
+            )
+            if local is not None:
+                loss = loss + local_weight * local_regularization(local, sigma)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            losses.append(float(loss.detach()))
+            run = float(np.mean(losses[-10:]))
+            if run < best * (1 - min_improvement):
+                best, since_best = run, 0
+            else:
+                since_best += 1
+                if since_best >= patience:
+                    stopped = "plateau"
+                    break
+    finally:
+        for p, r in zip(params, req):
+            p.requires_grad_(r)
+        dec.train(was_training)
+    return ShapeFit(code.detach().cpu(), h, losses, len(losses), stopped, time.perf_counter() - t0, t_sample,
+                    None if local is None else local.detach().cpu())  # fmt: skip
+
+
+def _local_of(model: ShapeAutoDecoder, fit_or_code, local) -> torch.Tensor | None:
+    """The (C, R, R, R) local grid to decode with: the fit's, the given one, else the mean."""
+    if not model.config.local_resolution:
+        return None
+    if isinstance(fit_or_code, ShapeFit) and fit_or_code.local is not None:
+        return fit_or_code.local
+    if local is not None:
+        z = torch.as_tensor(local, dtype=torch.float32)
+        if z.shape != model.config.local_shape:
+            raise ValueError(f"local must have shape {model.config.local_shape}, got {tuple(z.shape)}")
+        return z
+    return model.local_mean.detach()
+
+
+def _code_and_height(fit_or_code, height, mesh_v) -> tuple[torch.Tensor, float]:
+    if isinstance(fit_or_code, ShapeFit):
+        return fit_or_code.code, fit_or_code.height
+    code = torch.as_tensor(fit_or_code, dtype=torch.float32)
+    return code, (float(height) if height is not None else meshlib.height(mesh_v))
+
+
+@torch.no_grad()
+def predict_occupancy(model: ShapeAutoDecoder, points, fit_or_code, height: float | None = None, *,
+                      local=None, chunk: int = 32768, device: str | torch.device = "cpu") -> np.ndarray:  # fmt: skip
+    """Occupancy logits of canonical-frame points: ``(N, 3) -> (N,) float32`` (inside: > 0).
+
+    ``fit_or_code`` is a :class:`ShapeFit` or a (d,) code; with a bare code ``height`` is needed
+    and, for a model with local codes, ``local`` (C, R, R, R) (default: the mean local grid).
+    """
+    if isinstance(fit_or_code, ShapeFit):
+        code, h = fit_or_code.code, fit_or_code.height
+    else:
+        if height is None:
+            raise ValueError("a bare code needs the character's height")
+        code, h = torch.as_tensor(fit_or_code, dtype=torch.float32), float(height)
+    p = np.asarray(points, dtype=np.float32)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {p.shape}")
+    dev = torch.device(device)
+    x = torch.as_tensor(normalize_points(p, h), device=dev)
+    c = code.to(dev)[None]
+    z = _local_of(model, fit_or_code, local)
+    z = None if z is None else z.to(dev)[None]
+    dec = model.decoder.eval()
+    out = [
+        dec(x[i : i + chunk][None], c, z, parts=False, inverse=False).occupancy_logits[0]
+        for i in range(0, len(x), chunk)
+    ]
+    return torch.cat(out).cpu().numpy() if out else np.zeros(0, np.float32)
+
+
+@dataclass
+class PartPrediction:
+    """Predicted parts of a character's vertices.
+
+    Attributes
+    ----------
+    labels : (V,) int64 part index per vertex (argmax of the smoothed probabilities).
+    probabilities : (V, K) float32 softmax of ``P`` (before smoothing).
+    raw_labels : (V,) int64 per-point argmax of ``P``, without smoothing.
+    """
+
+    labels: np.ndarray
+    probabilities: np.ndarray = field(repr=False)
+    raw_labels: np.ndarray = field(repr=False, default=None)
+
+
+@torch.no_grad()
+def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | None = None, *,
+                  local=None, smooth: int = 10, chunk: int = 32768,
+                  device: str | torch.device = "cpu") -> PartPrediction:  # fmt: skip
+    """Part label of every vertex of a character: ``argmax_k P(F([x, s]))_k``.
+
+    With a mesh (not bare vertices) and ``smooth`` > 0, the probabilities are first averaged over
+    one-ring neighbourhoods ``smooth`` times (:func:`zptlib.mesh.one_ring_average`): parts are contiguous
+    surface patches, while ``P`` is evaluated point by point and flickers near part borders and on
+    thin shapes. ``smooth=0`` gives the plain per-point argmax (``raw_labels`` always holds it).
+
+    Parameters
+    ----------
+    model : trained model.
+    mesh : Character, ``(vertices, faces)`` or mesh object (rest pose, canonical frame); only its
+        vertices are labelled, so a ``(V, 3)`` array is accepted too.
+    fit_or_code : :class:`ShapeFit` from :func:`fit_shape_code`, or a (d,) code.
+    height : needed with a bare code when it is not the mesh's own Y extent.
+    local : (C, R, R, R) local grid with a bare code (default: the mean local grid).
+    device : where to run.
+
+    Returns
+    -------
+    PartPrediction.
+    """
+    faces = None
+    if isinstance(mesh, np.ndarray) or isinstance(mesh, torch.Tensor):
+        v = np.asarray(mesh, dtype=np.float64)
+        if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+            raise ValueError(f"vertices must have shape (V, 3), got {v.shape}")
+    else:
+        v, faces = meshlib.as_mesh(mesh)
+    code, h = _code_and_height(fit_or_code, height, v)
+    if code.shape != (model.config.code_dim,):
+        raise ValueError(f"code must have shape ({model.config.code_dim},), got {tuple(code.shape)}")
+    dev = torch.device(device)
+    x = torch.as_tensor(normalize_points(v.astype(np.float32), h), device=dev)
+    z = _local_of(model, fit_or_code, local)
+    z = None if z is None else z.to(dev)[None]
+    dec = model.decoder.eval()
+    logits = torch.cat([dec(x[i : i + chunk][None], code.to(dev)[None], z, inverse=False).part_logits[0]
+                        for i in range(0, len(x), chunk)])  # fmt: skip
+    prob = torch.softmax(logits, -1).cpu().numpy()
+    raw = prob.argmax(-1).astype(np.int64)
+    labels = (
+        raw
+        if faces is None or smooth <= 0
+        else meshlib.one_ring_average(prob, faces, smooth).argmax(-1).astype(np.int64)
+    )
+    return PartPrediction(labels, prob, raw)
+
+
+def volumetric_iou(model: ShapeAutoDecoder, mesh, fit: ShapeFit, *, n: int = 100_000, padding: float = 0.05,
+                   seed: int = 0, device: str | torch.device = "cpu") -> float:  # fmt: skip
+    """IoU of predicted and winding-number occupancy on ``n`` uniform points in the padded box.
+
+    The box is the mesh's bounding box grown by ``padding`` x height
+    (:func:`zptlib.sampling.bounding_box`).
+    """
+    v, f = meshlib.as_mesh(mesh)
+    lo, hi = bounding_box(v, padding)
+    p = np.random.default_rng(seed).uniform(lo, hi, size=(n, 3)).astype(np.float32)
+    gt = occupancy(v, f, p)
+    pred = predict_occupancy(model, p, fit, device=device) > 0
+    union = np.logical_or(gt, pred).sum()
+    return float(np.logical_and(gt, pred).sum() / union) if union else 1.0
+
+
+@dataclass
+class Reconstruction:
+    """Marching-cubes surface of ``O > 0.5`` in canonical metres.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float32.
+    faces : (F, 3) int64.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
+def reconstruct(model: ShapeAutoDecoder, fit: ShapeFit, *, resolution: int = 96, padding: float = 0.05,
+                device: str | torch.device = "cpu") -> Reconstruction:  # fmt: skip
+    """Extract the surface of the decoded occupancy (skimage marching cubes on a grid).
+
+    The grid spans the normalised box ``[-0.55 - padding, 0.55 + padding]^3`` (unit height,
+    T-pose arm span about one height) with ``resolution`` cells along each axis.
+    """
+    from skimage.measure import marching_cubes
+
+    if resolution < 8:
+        raise ValueError(f"resolution must be >= 8, got {resolution}")
+    r = 0.55 + padding
+    t = np.linspace(-r, r, resolution, dtype=np.float32)
+    grid = np.stack(np.meshgrid(t, t, t, indexing="ij"), -1).reshape(-1, 3)
+    logits = predict_occupancy(model, denormalize_points(grid, fit.height), fit, device=device).reshape(
+        (resolution,) * 3
+    )
+    if logits.max() <= 0 or logits.min() >= 0:
+        return Reconstruction(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int64))
+    verts, faces, _, _ = marching_cubes(logits, level=0.0, spacing=(float(t[1] - t[0]),) * 3)
+    verts = denormalize_points((verts - r).astype(np.float32), fit.height)
+    return Reconstruction(verts.astype(np.float32), faces.astype(np.int64))
