@@ -1,6 +1,7 @@
 # zpt-kit: two commands set everything up on a fresh machine.
 #   make reproduce   data, checkpoints, tables (PRESET=fast by default, PRESET=full for paper scale)
-#   make test        unit tests + every notebook under nbval
+#   make test        lint (ruff), unit tests, every notebook under nbval
+#   make data        one dataset (SET=motions) or all of them, PRESET=fast|full
 #   make lab         JupyterLab on the notebooks
 PRESET ?= fast
 export ZPT_PRESET := $(PRESET)
@@ -31,6 +32,8 @@ reproduce: $(STAMP)
 	$(PY) -m zptlib.reproduce --preset $(PRESET)
 
 test: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
 	$(PY) -m pytest -q tests
 	$(PY) -m pytest -q --nbval-lax --nbval-cell-timeout=900 notebooks
 

@@ -3,10 +3,10 @@
 Usage: ``python benchmarks/bench_shape_fit.py [--checkpoint checkpoints/shape.pt] [--set stylized-test]
 [--preset fast] [--limit 4] [--threads 1]``
 
-For each character of the set: :func:`zptlib.shape.fit_shape_code` (decoder frozen, code from the
-mean training code, occupancy samples computed inside the timed call), then the volumetric IoU on
-100,000 uniform points in the padded bounding box and the part accuracy against the character's
-own rig. Prints one line per character, the median / max fit time and the target (<= 10 s).
+For each character of the set, :func:`zptlib.evaluate.evaluate_characters` (the loop the result
+tables use): :func:`zptlib.shape_fit.fit_shape_code` (decoder frozen, code from the mean training
+code, occupancy samples computed inside the timed call), then the volumetric IoU on 100,000 uniform
+points in the padded bounding box and the part accuracy against the character's own rig. Prints one line per character, the median / max fit time and the target (<= 10 s).
 The paper: 2.35 s for the samples plus 3.41 s for 2,000 iterations on an RTX 3060.
 """
 
@@ -22,11 +22,11 @@ os.environ.setdefault("WARP_LOG_LEVEL", "error")
 def main() -> None:
     import torch
 
-    from data_gen.charset import load_character_set
     from zptlib import REPO_ROOT
-    from zptlib.metrics import part_accuracy
-    from zptlib.shape import fit_shape_code, load_shape_model, predict_parts, volumetric_iou
-    from zptlib.skeleton import HUMAN
+    from zptlib.datasets import load_character_set
+    from zptlib.evaluate import evaluate_characters
+    from zptlib.shape import load_shape_model
+    from zptlib.shape_fit import fit_shape_code
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))
@@ -48,20 +48,15 @@ def main() -> None:
     if args.limit:
         chars = chars[: args.limit]
     fit_shape_code(model, chars[0], max_iterations=3, seed=args.seed)  # warm-up (library loads)
-    times, ious = [], []
     print(
         f"checkpoint {args.checkpoint} ({ckpt['steps_done']} steps); set {args.set}, {len(chars)} characters"
     )
-    for c in chars:
-        fit = fit_shape_code(model, c, seed=args.seed)
-        iou = volumetric_iou(model, c, fit, n=100_000, seed=args.seed)
-        acc = part_accuracy(
-            predict_parts(model, c, fit).labels, c.part_labels(), num_parts=HUMAN.num_parts
-        ).accuracy
-        times.append(fit.seconds)
-        ious.append(iou)
-        print(f"{c.name:28s} fit {fit.seconds:5.2f} s (samples {fit.sample_seconds:4.2f} s, "
-              f"{fit.iterations:3d} it, {fit.stopped}), IoU {iou:.3f}, parts {100 * acc:.1f}%")  # fmt: skip
+    rows = evaluate_characters(model, chars, seed=args.seed, progress=False)
+    for c, e in zip(chars, rows):
+        f = e.fit
+        print(f"{c.name:28s} fit {f.seconds:5.2f} s (samples {f.sample_seconds:4.2f} s, "
+              f"{f.iterations:3d} it, {f.stopped}), IoU {e.iou:.3f}, parts {100 * e.part_accuracy:.1f}%")  # fmt: skip
+    times, ious = [e.fit_seconds for e in rows], [e.iou for e in rows]
     print(f"fit time: median {statistics.median(times):.2f} s, max {max(times):.2f} s "
           f"(target <= 10 s: {'met' if max(times) <= 10 else 'NOT met'})")  # fmt: skip
     print(f"IoU: mean {statistics.mean(ious):.3f}, min {min(ious):.3f} (target >= 0.8: "

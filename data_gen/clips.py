@@ -19,10 +19,13 @@ on the floor.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import torch
 
 from zptlib import lbs
+from zptlib.body import average_human
 from zptlib import pose as zpose
 from zptlib.skeleton import HUMAN as SKELETON
 
@@ -37,24 +40,29 @@ for _j, _n in enumerate(SKELETON.joint_names):
             if _a != "X":
                 MIRROR_SIGN[_j, _i] = -1.0
 
-# Rest joints of zptlib.body.average_human() (metres, canonical frame), used only to keep
-# the feet on the floor when computing root translations; a test checks they still match, so
-# this module needs no Anny model.
-REST_JOINTS = np.array([
-    [0.0, 0.899, 0.0], [0.0, 0.981, -0.038], [0.0, 1.132, -0.022], [0.0, 1.449, -0.005],
-    [0.0, 1.552, 0.033],
-    [0.023, 1.374, 0.010], [0.104, 1.391, 0.015], [0.178, 1.351, 0.009], [0.442, 1.351, 0.009],
-    [0.681, 1.351, 0.009],
-    [-0.023, 1.374, 0.010], [-0.104, 1.391, 0.015], [-0.178, 1.351, 0.009], [-0.442, 1.351, 0.009],
-    [-0.681, 1.351, 0.009],
-    [0.109, 0.891, -0.008], [0.145, 0.504, 0.026], [0.186, 0.076, -0.001],
-    [-0.109, 0.891, -0.008], [-0.145, 0.504, 0.026], [-0.186, 0.076, -0.001],
-], dtype=np.float32)  # fmt: skip
-# Floor contacts of the average human: (joint, rest point) for toe tip, heel and kneecap per side.
-CONTACTS = [
-    ("foot.L", (0.175, 0.005, 0.19)), ("foot.L", (0.189, 0.005, -0.05)), ("lowerleg.L", (0.145, 0.504, 0.082)),
-    ("foot.R", (-0.175, 0.005, 0.19)), ("foot.R", (-0.189, 0.005, -0.05)), ("lowerleg.R", (-0.145, 0.504, 0.082)),
-]  # fmt: skip
+
+@functools.lru_cache(maxsize=1)
+def avatar_contacts() -> tuple[np.ndarray, list[tuple[int, np.ndarray]]]:
+    """The average human's rest joints (J, 3) and its floor contacts: (joint, rest point) for the
+    toe tip, the heel and the kneecap of each side, read off its mesh. The root translation of
+    every clip keeps the lowest of them on the floor."""
+    avatar = average_human()
+    v, lab = avatar.vertices.astype(np.float64), avatar.part_labels()
+    contacts = []
+    for side in ("L", "R"):
+        foot = v[lab == SKELETON.part_index(f"foot.{side}")]
+        sole = foot[foot[:, 1] < foot[:, 1].min() + 0.02]
+        knee = avatar.joints[SKELETON.joint_index(f"lowerleg.{side}")]
+        # The kneecap: the front-most point of the leg at knee height (thigh or shin part).
+        leg = np.isin(lab, [SKELETON.part_index(f"thigh.{side}"), SKELETON.part_index(f"shin.{side}")])
+        shin = v[leg & (np.abs(v[:, 1] - knee[1]) < 0.03) & (np.abs(v[:, 0] - knee[0]) < 0.08)]
+        for joint, p in (
+            (f"foot.{side}", sole[np.argmax(sole[:, 2])]),  # toe tip
+            (f"foot.{side}", sole[np.argmin(sole[:, 2])]),  # heel
+            (f"lowerleg.{side}", shin[np.argmax(shin[:, 2])]),  # kneecap
+        ):
+            contacts.append((SKELETON.joint_index(joint), p))
+    return avatar.joints.astype(np.float32), contacts
 
 
 # ---------------------------------------------------------------------------------------------
@@ -156,9 +164,10 @@ def contact_points(poses: np.ndarray) -> np.ndarray:
     """(T, 6, 3) toe, heel and kneecap points of the average human's skeleton in the given poses."""
     with torch.no_grad():
         R = lbs.axis_angle_to_matrix(torch.as_tensor(poses, dtype=torch.float32))
-        G = lbs.forward_kinematics(R, torch.as_tensor(REST_JOINTS), SKELETON.parents).numpy()
+    rest, contacts = avatar_contacts()
+    with torch.no_grad():
+        G = lbs.forward_kinematics(R, torch.as_tensor(rest), SKELETON.parents).numpy()
     out = []
-    for joint, p in CONTACTS:
-        j = SKELETON.joint_index(joint)
-        out.append(np.einsum("tab,b->ta", G[:, j, :3, :3], np.asarray(p) - REST_JOINTS[j]) + G[:, j, :3, 3])
+    for j, p in contacts:
+        out.append(np.einsum("tab,b->ta", G[:, j, :3, :3], p - rest[j]) + G[:, j, :3, 3])
     return np.stack(out, axis=1)

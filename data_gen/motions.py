@@ -294,10 +294,13 @@ def _jumping_jacks(c: Clip) -> None:
 
 @_motion("clap", 40, "claps the hands four times in front of the chest")
 def _clap(c: Clip) -> None:
-    g = window(c.s, 0.0, 0.2, 0.85, 1.0)
-    k = (1 - np.cos(2 * np.pi * 4 * c.s)) / 2 * window(c.s, 0.1, 0.2, 0.8, 0.9)  # 1: hands apart
-    c.add("upperarm", y=g * (-88 + 15 * k), z=g * (58 + 5 * k), x=-20 * g)
-    c.add("lowerarm", y=g * (-70 + 45 * k))
+    g = window(c.s, 0.0, 0.2, 0.8, 1.0)
+    # k = 1: hands apart; each clap is a hump down to k = 0 (hands together) inside the held part.
+    k = 1 - sum(bump(c.s, t - 0.065, t + 0.065) for t in (0.28, 0.42, 0.56, 0.70))
+    # Together (k = 0) the palms meet at the midline in front of the chest without the forearms
+    # crossing: the average human's hands stop within 1 cm of x = 0 (a test checks it).
+    c.add("upperarm", y=g * (-70 + 12 * k), z=g * (58 + 5 * k), x=-20 * g)
+    c.add("lowerarm", y=g * (-40 + 20 * k))
     c.add("head", x=8 * g)
 
 

@@ -147,11 +147,17 @@ def test_build_motion_set(tmp_path):
         np.testing.assert_array_equal(z["train_poses"][:n0], np.concatenate([m.poses for m in first]))
 
 
-def test_rest_joints_match_the_average_human_and_strip():
+def test_contacts_are_read_off_the_average_human_and_strip():
     from zptlib.body import average_human
 
     human = average_human()
-    np.testing.assert_allclose(clips_lang.REST_JOINTS, human.joints, atol=2e-3)
+    rest, contacts = clips_lang.avatar_contacts()
+    np.testing.assert_array_equal(rest, human.joints)
+    # Toe tips in front of the heels, on the sole; kneecaps in front of the knees.
+    for side in range(2):
+        (_, toe), (_, heel), (kj, knee) = contacts[3 * side : 3 * side + 3]
+        assert toe[2] > heel[2] + 0.15 and max(toe[1], heel[1]) < 0.03
+        assert knee[2] > human.joints[kj, 2] + 0.03
     jump = M.test_motion("jump")
     strip = motion_strip(jump, 3, human)
     assert strip.vertices.shape == (3, human.num_vertices, 3) and len(strip.meshes()) == 3
@@ -169,3 +175,18 @@ def test_rest_joints_match_the_average_human_and_strip():
     assert spread(extreme_frames(dance, 5), dance) > 2 * spread(even, dance)
     with pytest.raises(ValueError):
         motion_strip(jump, 0, human)
+
+
+def test_clap_brings_the_hands_together_without_crossing(avatar):
+    from zptlib.skeleton import HUMAN
+
+    clap = M.test_motion("clap")
+    v = zpose.pose_character(avatar, clap.poses, clap.transl).vertices.numpy()
+    lab = avatar.part_labels()
+    inner_left = v[:, lab == HUMAN.part_index("hand.L"), 0].min(axis=1)  # the left palm's side
+    inner_right = v[:, lab == HUMAN.part_index("hand.R"), 0].max(axis=1)
+    assert inner_left.min() > -0.002 and inner_right.max() < 0.002  # no hand passes the midline
+    assert inner_left.min() < 0.015  # the palms meet
+    # Four claps: four separate times the hands come within 2 cm of each other.
+    close = (inner_left - inner_right) < 0.04
+    assert int(np.sum(close[1:] & ~close[:-1])) == 4

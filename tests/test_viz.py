@@ -109,8 +109,9 @@ def test_label_palette_is_distinct_and_stable():
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_inputs_points_and_float_scalars(backend):
-    torch = pytest.importorskip("torch")
-    trimesh = pytest.importorskip("trimesh")
+    import torch
+    import trimesh
+
     backend = _backend(backend)
     sphere = trimesh.creation.icosphere(subdivisions=2, radius=0.3)
     v, f = tetra()
@@ -213,7 +214,8 @@ def test_gl_window_is_cached():
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_gallery_of_four_14k_vertex_meshes_is_fast(backend):
-    trimesh = pytest.importorskip("trimesh")
+    import trimesh
+
     backend = _backend(backend)
     s = trimesh.creation.uv_sphere(radius=0.3, count=[84, 84])
     assert 13000 < len(s.vertices) < 16000
@@ -336,7 +338,8 @@ def test_widget_size_leaves_room_for_the_toolbar():
 
 
 def test_interactive_widget_shows_toolbar_strip_and_keeps_image_size(monkeypatch):
-    pv = pytest.importorskip("pyvista")
+    import pyvista as pv
+
     _backend("static")  # the widget renders with VTK: needs a GL here
     shown = {}
 

@@ -160,7 +160,11 @@ def pose_prior_table(preset: str, checkpoint: Path | None = None) -> Table:
 SHAPE_MODELS = {"w/o inverse MLP": "shape_wo_inv.pt", "ZPT shape module (full)": "shape.pt"}
 
 
-def shape_table(preset: str, checkpoints: dict[str, Path] | None = None) -> Table:
+def shape_table(
+    preset: str,
+    checkpoints: dict[str, Path] | None = None,
+    sets: tuple[str, ...] = ("stylized-test", "clothed-test"),
+) -> Table:
     """The shape module on the test sets: IoU and part accuracy against the baselines.
 
     ``checkpoints`` (method -> path) defaults to the committed ones; a missing file is an error,
@@ -173,7 +177,7 @@ def shape_table(preset: str, checkpoints: dict[str, Path] | None = None) -> Tabl
     if missing:
         raise FileNotFoundError(f"committed shape checkpoints missing: {missing}")
     rows = []
-    for r in evaluate_sets(found, preset=preset, seed=0, progress=False):
+    for r in evaluate_sets(found, sets=sets, preset=preset, seed=0, progress=False):
         base = r.method == "nearest-point"
         rows.append({
             "set": r.set,

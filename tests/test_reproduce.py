@@ -1,0 +1,56 @@
+"""Tests of zptlib/reproduce.py: the tables are computed from the checkpoints, not copied."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+import torch
+
+from zptlib import REPO_ROOT
+from zptlib.reproduce import Column, Table, shape_table
+
+
+def test_table_writes_markdown_and_csv(tmp_path):
+    t = Table("toy", "Toy", ["intro"], [Column("set", "set"), Column("pmd_cm", "PMD", lambda x: f"{x:.2f}")],
+              [{"set": "a", "pmd_cm": 1.234}, {"set": "b", "pmd_cm": None}], ["outro"])  # fmt: skip
+    md, cs = t.write(tmp_path)
+    assert "| a | 1.23 |" in md.read_text() and "| b | - |" in md.read_text()
+    rows = list(csv.DictReader(cs.open()))
+    assert rows == [{"set": "a", "pmd_cm": "1.234"}, {"set": "b", "pmd_cm": ""}]
+
+
+@pytest.fixture(scope="module")
+def committed_rows():
+    from data_gen.build import build
+
+    for name in ("stylized-test", "clothed-test"):
+        build(name, "fast", quiet=True)
+    with (REPO_ROOT / "results" / "shape.csv").open() as fh:
+        return {(r["set"], r["method"]): r for r in csv.DictReader(fh)}
+
+
+def test_committed_table_is_what_the_checkpoint_gives_and_a_perturbed_one_moves_it(tmp_path, committed_rows):
+    torch.set_num_threads(1)
+    method = "ZPT shape module (full)"
+    ck = torch.load(REPO_ROOT / "checkpoints" / "shape.pt", weights_only=False)
+    fresh = shape_table("fast", {method: REPO_ROOT / "checkpoints" / "shape.pt"}, sets=("stylized-test",))
+    row = next(r for r in fresh.rows if r["method"] == method)
+    ref = committed_rows[("stylized-test", method)]
+    assert f"{row['iou']:.3f}" == f"{float(ref['iou']):.3f}"
+    assert f"{row['part_accuracy']:.3f}" == f"{float(ref['part_accuracy']):.3f}"
+    # Scramble the part head: the table must follow the checkpoint.
+    g = torch.Generator().manual_seed(0)
+    for k, v in ck["state_dict"].items():
+        if k.startswith("decoder.part_head"):
+            ck["state_dict"][k] = v + torch.randn(v.shape, generator=g) * v.std()
+    torch.save(ck, tmp_path / "perturbed.pt")
+    moved = shape_table("fast", {method: tmp_path / "perturbed.pt"}, sets=("stylized-test",))
+    row2 = next(r for r in moved.rows if r["method"] == method)
+    assert row2["iou"] == pytest.approx(row["iou"], abs=1e-9)  # the occupancy path is untouched
+    assert abs(row2["part_accuracy"] - row["part_accuracy"]) > 0.02
+
+
+def test_a_missing_checkpoint_is_an_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="missing"):
+        shape_table("fast", {"x": tmp_path / "nope.pt"})
