@@ -101,6 +101,9 @@ def _box_mesh_extents(side: float):
         (_AnalyticDecoder("sphere", 0.5), math.pi / 6),  # the inscribed ball: (4/3) pi 0.5^3 / 1
         (_AnalyticDecoder("cube", 0.5), 1.0),  # the cube itself
         (_AnalyticDecoder("sphere", 0.2, centre=(2.0, 0.0, 0.0)), 0.0),  # a ball outside the box
+        # The cube shifted by a quarter along x; the sampled box (padded by 0.05) cuts it at 0.55:
+        # intersection 0.75, union 1 + 0.8 - 0.75, IoU 5/7.
+        (_AnalyticDecoder("cube", 0.5, centre=(0.25, 0.0, 0.0)), 5 / 7),
     ],
 )
 def test_volumetric_iou_on_a_sphere_in_a_box(decoder, expected):
