@@ -29,8 +29,22 @@ import torch
 REQUIRED_KEYS = ("config", "state_dict", "data_manifest_hash", "command", "final_losses")
 
 
-def save_checkpoint(
-    path: str | Path,
+def save_checkpoint(path: str | Path, **entries) -> dict:
+    """Write :func:`make_checkpoint` ``(**entries)`` atomically to ``path``; returns the dict written."""
+    return write_checkpoint(path, make_checkpoint(**entries))
+
+
+def write_checkpoint(path: str | Path, ckpt: dict) -> dict:
+    """Write a checkpoint dict atomically: to ``<path>.tmp`` first, then renamed over ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(ckpt, tmp)
+    tmp.replace(path)
+    return ckpt
+
+
+def make_checkpoint(
     *,
     kind: str,
     config: Any,
@@ -41,11 +55,10 @@ def save_checkpoint(
     history: Any = None,
     **extra,
 ) -> dict:
-    """Write a checkpoint atomically; returns the dict written.
+    """A checkpoint dict in the kit's layout (see the module docstring).
 
     Parameters
     ----------
-    path : destination (its folder is created).
     kind : what the file holds, e.g. ``"shape"``.
     config : a config dataclass (stored with :func:`dataclasses.asdict`) or a plain dict.
     state_dict : model weights.
@@ -55,10 +68,8 @@ def save_checkpoint(
     history : loss curve (any picklable value).
     extra : further entries.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     cfg = dataclasses.asdict(config) if dataclasses.is_dataclass(config) else dict(config)
-    ckpt = {
+    return {
         "kind": kind,
         "config": cfg,
         "state_dict": state_dict,
@@ -68,10 +79,6 @@ def save_checkpoint(
         "history": history,
         **extra,
     }
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save(ckpt, tmp)
-    tmp.replace(path)
-    return ckpt
 
 
 def load_checkpoint(

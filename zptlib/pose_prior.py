@@ -191,6 +191,25 @@ class PosePrior(nn.Module):
         """(B, d) codes -> (B, 21, 3, 3) local rotations (differentiable)."""
         return lbs.euler_to_matrix(self.decode_euler(code), HUMAN)
 
+    def forward(
+        self, rotmats: torch.Tensor, eps: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One pass of the VAE (what :func:`vae_loss` differentiates; a module call, so that
+        ``DistributedDataParallel`` can wrap it).
+
+        Parameters
+        ----------
+        rotmats : (B, 21, 3, 3) local rotations.
+        eps : (B, d) standard normal draws of the reparameterisation.
+
+        Returns
+        -------
+        mu, logvar (B, d) and the decoded local rotations (B, 21, 3, 3) of ``mu + sigma eps``.
+        """
+        mu, logvar = self.encode_rotmats(rotmats)
+        z = mu + torch.exp(0.5 * logvar) * eps
+        return mu, logvar, self.decode_rotmats(z)
+
     def fk(self, rotmats: torch.Tensor, transl: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
         """Joint positions (B, 21, 3) metres and global rotations (B, 21, 3, 3) of the avatar."""
         return lbs.joint_chain(rotmats, self.rest_joints, HUMAN.parents, transl)
@@ -293,17 +312,21 @@ def marker_loss(
     return sq.mean() + (radius_cm**2 / 3.0) * rot.mean(), sq.clamp_min(1e-12).sqrt().mean()
 
 
-def vae_loss(model: PosePrior, rotmats: torch.Tensor, kl_weight: float, generator=None) -> PriorLosses:
+def vae_loss(
+    model: PosePrior, rotmats: torch.Tensor, kl_weight: float, generator=None, net=None
+) -> PriorLosses:
     """beta-VAE loss of a batch of local rotations (B, 21, 3, 3).
 
     ``L = L_rec(decode(mu + sigma eps), pose) + beta KL(N(mu, sigma^2) || N(0, I))`` with
     ``KL = mean_b sum_d 0.5 (mu^2 + sigma^2 - 1 - log sigma^2)``. The paper takes the prior from
     VPoser and has no equation for it; this is the standard VAE objective (Kingma & Welling 2014).
+
+    ``net`` is what runs the forward pass: the model itself, or the model wrapped in
+    ``DistributedDataParallel`` (which then averages the gradients over the ranks).
     """
-    mu, logvar = model.encode_rotmats(rotmats)
-    eps = torch.randn(mu.shape, generator=generator)
-    z = mu + torch.exp(0.5 * logvar) * eps
-    pred = model.fk(model.decode_rotmats(z))
+    eps = torch.randn((rotmats.shape[0], model.cfg.latent_dim), generator=generator).to(rotmats.device)
+    mu, logvar, rot_hat = (net or model)(rotmats, eps)
+    pred = model.fk(rot_hat)
     with torch.no_grad():
         target = model.fk(rotmats)
     rec, mpjpe = marker_loss(pred, target, model.cfg.marker_radius_cm)

@@ -4,6 +4,7 @@ Usage::
 
     python -m zptlib.train_pose_prior --preset full            # ~100k sampled poses + motion frames
     python -m zptlib.train_pose_prior --preset fast --out /tmp/pp.pt
+    torchrun --nproc_per_node 2 -m zptlib.train_pose_prior --preset full   # 2 processes (DDP)
 
 Training data: poses drawn inside the joint limits by :func:`zptlib.pose.sample_poses` plus the
 frames of the first ``n_motion_clips`` procedural *training* motion clips of the built ``motions``
@@ -26,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from zptlib import datasets, lbs, pose
+from zptlib import datasets, distributed, lbs, pose
 from zptlib.body import average_human
 from zptlib.presets import PRESETS, preset_name
 from zptlib.pose_prior import CHECKPOINT, PosePrior, PosePriorConfig, config, save_checkpoint, vae_loss
@@ -67,24 +68,49 @@ def training_poses(cfg: PosePriorConfig, preset: str | None = None) -> tuple[np.
     return poses_, desc
 
 
-def train(cfg: PosePriorConfig, out: Path, command: str, threads: int = 1, progress: bool = True,
-          preset: str | None = None) -> dict:  # fmt: skip
-    """Train a prior with ``cfg`` and save it to ``out``; returns the final losses."""
+def train(
+    cfg: PosePriorConfig,
+    out: Path,
+    command: str,
+    threads: int = 1,
+    progress: bool = True,
+    preset: str | None = None,
+    *,
+    device: str = "cpu",
+    data: tuple[np.ndarray, dict] | None = None,
+    model_out: list | None = None,
+) -> dict:
+    """Train a prior with ``cfg`` and save it to ``out``; returns the final losses.
+
+    Runs unchanged under ``torchrun --nproc_per_node N`` (:mod:`zptlib.distributed`): every rank
+    draws its batches (``batch_size / N`` poses) from its own share of the training poses, DDP
+    averages the gradients, rank 0 writes the checkpoint. ``data`` replaces
+    :func:`training_poses` (poses, description), and ``model_out`` (a list) receives the trained
+    model of this rank, for tests.
+    """
+    from torch.nn.parallel import DistributedDataParallel as DDP
     from tqdm.auto import tqdm
 
+    dist = distributed.setup(device)
     torch.set_num_threads(threads)
-    torch.manual_seed(cfg.seed)
+    torch.manual_seed(cfg.seed)  # the same initial weights on every rank
     t_start, cpu_start = time.time(), time.process_time()
-    data, desc = training_poses(cfg, preset)
-    rot_all = lbs.axis_angle_to_matrix(torch.as_tensor(data))  # (N, 21, 3, 3), ~80 MB for 100k+
-    model = PosePrior(cfg, average_human().joints)
+    poses_, desc = data if data is not None else training_poses(cfg, preset)
+    rot_all = lbs.axis_angle_to_matrix(torch.as_tensor(poses_)).to(dist.device)  # (N, 21, 3, 3)
+    model = PosePrior(cfg, average_human().joints).to(dist.device)
+    net = DDP(model, device_ids=[dist.local_rank] if dist.device.type == "cuda" else None)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    g = torch.Generator().manual_seed(cfg.seed)
+    # Each rank its own share and stream; rank 0 of one process draws exactly as a plain run.
+    mine = torch.as_tensor(distributed.shard(len(rot_all), dist))
+    g = torch.Generator().manual_seed(cfg.seed + 7919 * dist.rank)
+    local_batch = distributed.split_batch(cfg.batch_size, dist, "batch_size")
     # Validation on held-out sampled poses (another seed): monitoring only, never selection.
-    val_rot = lbs.axis_angle_to_matrix(torch.as_tensor(pose.sample_poses(1024, seed=cfg.seed + 99)))
+    val_rot = lbs.axis_angle_to_matrix(torch.as_tensor(pose.sample_poses(1024, seed=cfg.seed + 99))).to(
+        dist.device
+    )
     history: list[dict] = []
     ema = None
-    bar = tqdm(range(cfg.steps), desc="pose prior", disable=not progress, mininterval=5.0)
+    bar = tqdm(range(cfg.steps), desc="pose prior", disable=not progress or not dist.is_main, mininterval=5.0)
 
     def snapshot(step: int, final: bool) -> dict:
         model.eval()
@@ -104,13 +130,16 @@ def train(cfg: PosePriorConfig, out: Path, command: str, threads: int = 1, progr
             "val_kl": float(val.kl),
             "val_recon_mpjpe_cm": val_mpjpe,
         }
-        save_checkpoint(
-            model, out,
-            data_manifest_hash=desc["sha256"], data=desc, command=command,
-            final_losses=losses, history=history, wall_time_s=time.time() - t_start,
-            cpu_time_s=time.process_time() - cpu_start,
-            steps_done=step, complete=final, threads=threads,
-        )  # fmt: skip
+        if dist.is_main:
+            save_checkpoint(
+                model, out,
+                data_manifest_hash=desc["sha256"], data=desc, command=command,
+                final_losses=losses, history=history + [losses] if final else history,
+                wall_time_s=time.time() - t_start, cpu_time_s=time.process_time() - cpu_start,
+                steps_done=step, complete=final, threads=threads, world_size=dist.world_size,
+                device=dist.device.type,
+            )  # fmt: skip
+        distributed.barrier()
         return losses
 
     for step in bar:
@@ -119,8 +148,8 @@ def train(cfg: PosePriorConfig, out: Path, command: str, threads: int = 1, progr
         for grp in opt.param_groups:
             grp["lr"] = lr
         beta = cfg.kl_weight * min(1.0, frac / cfg.kl_warmup) if cfg.kl_warmup > 0 else cfg.kl_weight
-        idx = torch.randint(len(rot_all), (cfg.batch_size,), generator=g)
-        L = vae_loss(model, rot_all[idx], beta, generator=g)
+        idx = mine[torch.randint(len(mine), (local_batch,), generator=g)]
+        L = vae_loss(model, rot_all[idx], beta, generator=g, net=net)
         opt.zero_grad(set_to_none=True)
         L.total.backward()
         opt.step()
@@ -132,13 +161,8 @@ def train(cfg: PosePriorConfig, out: Path, command: str, threads: int = 1, progr
             history.append(snapshot(step + 1, final=False))
     final = snapshot(cfg.steps, final=True)
     history.append(final)
-    save_checkpoint(
-        model, out,
-        data_manifest_hash=desc["sha256"], data=desc, command=command,
-        final_losses=final, history=history, wall_time_s=time.time() - t_start,
-        cpu_time_s=time.process_time() - cpu_start,
-        steps_done=cfg.steps, complete=True, threads=threads,
-    )  # fmt: skip
+    if model_out is not None:
+        model_out.append(model)
     return final
 
 
@@ -151,7 +175,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=CHECKPOINT, help="checkpoint path")
     parser.add_argument("--steps", type=int, default=None, help="override the preset's steps")
     parser.add_argument("--kl-weight", type=float, default=None, help="override beta")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (the machine is shared)")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch threads per process (the machine is shared)"
+    )
+    parser.add_argument(
+        "--device", choices=distributed.DEVICES, default="cpu", help="cpu (gloo) or cuda (nccl)"
+    )
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     preset = preset_name(args.preset)
@@ -161,11 +190,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.kl_weight is not None:
         cfg = replace(cfg, kl_weight=args.kl_weight)
     command = "python -m zptlib.train_pose_prior " + " ".join(shlex.quote(a) for a in argv)
-    final = train(
-        cfg, args.out, command.strip(), threads=args.threads, progress=not args.no_progress, preset=preset
-    )
-    print("[pose prior] " + ", ".join(f"{k}={v:.4g}" for k, v in final.items() if k != "step"))
-    print(f"[pose prior] wrote {args.out}")
+    try:
+        final = train(
+            cfg, args.out, command.strip(), threads=args.threads, progress=not args.no_progress, preset=preset,
+            device=args.device,
+        )  # fmt: skip
+        if distributed.setup(args.device).is_main:
+            print("[pose prior] " + ", ".join(f"{k}={v:.4g}" for k, v in final.items() if k != "step"))
+            print(f"[pose prior] wrote {args.out}")
+    finally:
+        distributed.cleanup()
     return 0
 
 

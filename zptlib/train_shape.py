@@ -3,6 +3,7 @@
 Usage::
 
     python -m zptlib.train_shape --preset full --out checkpoints/shape.pt
+    torchrun --nproc_per_node 2 -m zptlib.train_shape --preset full --out /tmp/shape.pt   # 2 processes
     python -m zptlib.train_shape --preset full --no-inverse --out checkpoints/shape_wo_inv.pt
 
 Data: the training humans (occupancy and part labels) and ``stylized-train`` (occupancy only,
@@ -45,11 +46,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch import nn
 
 from tqdm.auto import tqdm
 
 from zptlib import REPO_ROOT
 from zptlib import checkpoint as ckpt_io
+from zptlib import distributed
 from zptlib.datasets import load_character_set, manifest_hash
 from zptlib.evaluate import evaluate_sets
 from zptlib.presets import PRESETS, preset_name, train_overrides
@@ -275,16 +278,25 @@ class Batch:
                        parts=self.parts.to(device))  # fmt: skip
 
 
-def _batch(data: TrainingData, cfg: TrainConfig, gen: torch.Generator) -> Batch:
-    humans = torch.nonzero(data.is_human)[:, 0]
-    others = torch.nonzero(~data.is_human)[:, 0]
-    n_h = cfg.human_shapes_per_step if len(others) else cfg.shapes_per_step
-    n_h = min(n_h, cfg.shapes_per_step)
+def _batch(
+    data: TrainingData,
+    cfg: TrainConfig,
+    gen: torch.Generator,
+    owned: torch.Tensor | None = None,
+    world_size: int = 1,
+) -> Batch:
+    """One step's batch for this rank: ``shapes_per_step / world_size`` of the characters it owns
+    (``owned``, (C,) bool; default all), as many of them humans as its share of
+    ``human_shapes_per_step``."""
+    own = torch.ones(len(data.names), dtype=torch.bool) if owned is None else owned
+    humans = torch.nonzero(data.is_human & own)[:, 0]
+    others = torch.nonzero(~data.is_human & own)[:, 0]
+    n_shapes = cfg.shapes_per_step // world_size
+    n_h = cfg.human_shapes_per_step // world_size if len(others) else n_shapes
+    n_h = min(n_h, n_shapes)
     pick_h = humans[torch.randint(len(humans), (n_h,), generator=gen)]
     pick_o = (
-        others[torch.randint(len(others), (cfg.shapes_per_step - n_h,), generator=gen)]
-        if len(others)
-        else others[:0]
+        others[torch.randint(len(others), (n_shapes - n_h,), generator=gen)] if len(others) else others[:0]
     )
     idx = torch.cat([pick_h, pick_o])
     B = len(idx)
@@ -299,17 +311,39 @@ def _batch(data: TrainingData, cfg: TrainConfig, gen: torch.Generator) -> Batch:
     return Batch(idx, n_h, x, inside, parts, cfg.occ_points, cfg.surface_points)
 
 
-def training_losses(model: ShapeAutoDecoder, batch: Batch, cfg: TrainConfig) -> dict[str, torch.Tensor]:
-    """All loss terms of one batch (see the module docstring); ``"total"`` is the weighted sum."""
+class TrainingStep(nn.Module):
+    """The forward pass of one training step, as one module (so that ``DistributedDataParallel``
+    can wrap it): the shared decoder and the global code table; the local grids come in as an
+    input, because each rank owns and updates (SparseAdam) only its own characters' grids.
+    """
+
+    def __init__(self, model: ShapeAutoDecoder):
+        super().__init__()
+        self.decoder = model.decoder
+        self.codes = model.codes
+
+    def forward(self, x, idx, local, n_labelled: int, n_labelled_points: int):
+        """Codes (B, d), the decoder outputs and the part logits of the first ``n_labelled`` rows."""
+        codes = self.codes(idx)
+        out = self.decoder(x, codes, local, parts=False, inverse=True)
+        return codes, out, self.decoder.part_head(out.embedding[:n_labelled, :n_labelled_points])
+
+
+def training_losses(
+    model: ShapeAutoDecoder, batch: Batch, cfg: TrainConfig, net=None
+) -> dict[str, torch.Tensor]:
+    """All loss terms of one batch (see the module docstring); ``"total"`` is the weighted sum.
+
+    ``net`` runs the forward pass: a :class:`TrainingStep` of ``model`` (default), or one wrapped
+    in ``DistributedDataParallel``."""
     idx, n_h, x = batch.idx, batch.n_h, batch.x
-    codes = model.codes(idx)
     local = model.local(idx)
-    out = model.decoder(x, codes, local, parts=False, inverse=True)
     no, ns = batch.n_occ, batch.n_surf
+    # P only on the humans' rows: stylized characters carry no part labels.
+    codes, out, part_logits = (net or TrainingStep(model))(x, idx, local, n_h, no + ns)
     occ_logits = torch.cat([out.occupancy_logits[:, :no], out.occupancy_logits[:, no + ns :]], dim=1)
     losses = {"occ": occupancy_loss(occ_logits, batch.inside)}
-    # P only on the humans' rows: stylized characters carry no part labels.
-    losses["part"] = part_loss(model.decoder.part_head(out.embedding[:n_h, : no + ns]), batch.parts[:n_h])
+    losses["part"] = part_loss(part_logits, batch.parts[:n_h])
     losses["code"] = code_regularization(codes, model.config.code_sigma)
     total = losses["occ"] + cfg.w_part * losses["part"] + cfg.w_code * losses["code"]
     if local is not None:
@@ -324,16 +358,20 @@ def training_losses(model: ShapeAutoDecoder, batch: Batch, cfg: TrainConfig) -> 
     return losses
 
 
-def _save(out, model, cfg, data, history, command, t_train, step, done) -> dict:
+def _save(out, model, cfg, data, history, command, t_train, step, done, dist, owned) -> dict:
     final = {k: v[-1] for k, v in history.items() if v and k != "step"}
+    if model.local_codes is not None and dist.world_size > 1:
+        # Each rank updated only the grids of the characters it owns: assemble the table.
+        with torch.no_grad():
+            w = model.local_codes.weight
+            w.copy_(distributed.all_sum(w * owned.to(w.device)[:, None].to(w.dtype)))
     model.update_local_mean()
     state = dict(model.state_dict())
     if "local_codes.weight" in state:
         # Keep the unaugmented humans' local grids only (the first rows): with all 760 the
         # file would be ~100 MB; the mean grid (the fit's warm start) is kept as `local_mean`.
         state["local_codes.weight"] = state["local_codes.weight"][: data.n_base_humans].clone()
-    return ckpt_io.save_checkpoint(
-        out,
+    ckpt = ckpt_io.make_checkpoint(
         kind="shape",
         config={"train": {k: v for k, v in asdict(cfg).items() if k != "model"}, "model": asdict(cfg.model)},
         state_dict=state,
@@ -348,22 +386,47 @@ def _save(out, model, cfg, data, history, command, t_train, step, done) -> dict:
         steps_done=step,
         finished=done,
         torch_version=torch.__version__,
+        world_size=dist.world_size,
+        device=dist.device.type,
     )
+    if dist.is_main:  # every rank holds the same weights; one writes them
+        ckpt_io.write_checkpoint(out, ckpt)
+    return ckpt
 
 
-def train(cfg: TrainConfig, out: Path, *, device: str | torch.device = "cpu", command: str = "",
+def train(cfg: TrainConfig, out: Path, *, device: str = "cpu", command: str = "",
           data: TrainingData | None = None, progress: bool = True) -> dict:  # fmt: skip
-    """Train and save to ``out``; returns the checkpoint dict."""
+    """Train and save to ``out``; returns the checkpoint dict (on every rank; rank 0 writes it).
+
+    Runs unchanged under ``torchrun --nproc_per_node N`` (:mod:`zptlib.distributed`): the
+    characters are split over the ranks (character ``i`` belongs to rank ``i mod N``), each rank
+    draws its share of every step's batch from its own characters, DDP averages the gradients of
+    the decoder and of the global code table (a code only receives gradient on its owner rank),
+    and each rank's SparseAdam updates its own characters' local grids, which are assembled
+    before every save. The learning-rate schedule and the wall-time guard use the slowest rank's
+    clock, so every rank takes the same steps.
+    """
+    from torch.nn.parallel import DistributedDataParallel as DDP
+
     if cfg.human_shapes_per_step > cfg.shapes_per_step or cfg.steps < 1:
         raise ValueError("need steps >= 1 and human_shapes_per_step <= shapes_per_step")
+    dist = distributed.setup(str(device))
+    distributed.split_batch(cfg.shapes_per_step, dist, "shapes_per_step")
+    distributed.split_batch(cfg.human_shapes_per_step, dist, "human_shapes_per_step")
     torch.manual_seed(cfg.seed)
     if data is None:
         data = load_training_data(cfg.preset, cfg.pool_size, cfg.seed, far_pool=cfg.far_pool,
                                   bounds=cfg.model.grid_bounds, human_warps=cfg.human_warps,
-                                  warp_stretch=cfg.warp_stretch, warp_widen=cfg.warp_widen, progress=progress)  # fmt: skip
-    dev = torch.device(device)
+                                  warp_stretch=cfg.warp_stretch, warp_widen=cfg.warp_widen,
+                                  progress=progress and dist.is_main)  # fmt: skip
+    dev = dist.device
     gen = torch.Generator().manual_seed(cfg.seed)
     model = ShapeAutoDecoder(len(data.names), cfg.model, names=data.names, generator=gen).to(dev)
+    if dist.rank:  # the same initial weights everywhere, then each rank its own batches
+        gen.manual_seed(cfg.seed + 7919 * dist.rank)
+    owned = torch.zeros(len(data.names), dtype=torch.bool)
+    owned[torch.as_tensor(distributed.shard(len(data.names), dist))] = True
+    net = DDP(TrainingStep(model), device_ids=[dist.local_rank] if dev.type == "cuda" else None)
     grid_ids = {id(p) for p in model.decoder.encoding.grids.parameters()}
     mlp = [p for p in model.decoder.parameters() if id(p) not in grid_ids]
     opt = torch.optim.Adam([{"params": mlp, "lr": cfg.lr},
@@ -379,16 +442,18 @@ def train(cfg: TrainConfig, out: Path, *, device: str | torch.device = "cpu", co
     t0 = time.time()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    bar = tqdm(range(cfg.steps), desc="shape", disable=not progress, mininterval=5.0)
+    bar = tqdm(range(cfg.steps), desc="shape", disable=not progress or not dist.is_main, mininterval=5.0)
     step = 0
     for step in bar:
+        elapsed = (time.time() - t0) if dist.world_size == 1 else distributed.all_max(time.time() - t0)
         # The cosine follows whichever is further along, steps or wall time, so a run stopped by
         # the wall-time guard on a busy machine still ends with a decayed learning rate.
-        frac = min(1.0, max(step / max(cfg.steps - 1, 1), (time.time() - t0) / 60 / cfg.max_minutes))
+        frac = min(1.0, max(step / max(cfg.steps - 1, 1), elapsed / 60 / cfg.max_minutes))
         for o, base in opts:
             for g, lr0 in zip(o.param_groups, base):
                 g["lr"] = lr0 * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * frac)))
-        losses = training_losses(model, _batch(data, cfg, gen).to(dev), cfg)
+        batch = _batch(data, cfg, gen, owned, dist.world_size).to(dev)
+        losses = training_losses(model, batch, cfg, net=net)
         for o, _ in opts:
             o.zero_grad(set_to_none=True)
         losses["total"].backward()
@@ -402,17 +467,20 @@ def train(cfg: TrainConfig, out: Path, *, device: str | torch.device = "cpu", co
                 history.setdefault(k, []).append(float(np.mean(v)))
             acc = {}
             bar.set_postfix(occ=f"{history['occ'][-1]:.4f}", part=f"{history['part'][-1]:.3f}", refresh=False)
-        timeout = (time.time() - t0) / 60 > cfg.max_minutes
+        timeout = elapsed / 60 > cfg.max_minutes
         if (step + 1) % cfg.checkpoint_every == 0 or timeout:
-            _save(out, model, cfg, data, history, command, time.time() - t0, step + 1, False)
+            _save(out, model, cfg, data, history, command, time.time() - t0, step + 1, False, dist, owned)
         if timeout:
-            print(f"[shape] wall-time guard: stopping after {step + 1} steps", file=sys.stderr)
+            if dist.is_main:
+                print(f"[shape] wall-time guard: stopping after {step + 1} steps", file=sys.stderr)
             break
     if acc:  # the last, partial averaging window
         history["step"].append(step + 1)
         for k, v in acc.items():
             history.setdefault(k, []).append(float(np.mean(v)))
-    return _save(out, model, cfg, data, history, command, time.time() - t0, step + 1, True)
+    ckpt = _save(out, model, cfg, data, history, command, time.time() - t0, step + 1, True, dist, owned)
+    distributed.barrier()
+    return ckpt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -443,7 +511,7 @@ def main(argv: list[str] | None = None) -> int:
         help="local latent grid cells per axis (0: global code only)",
     )
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine is shared)")
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", choices=distributed.DEVICES, default="cpu", help="cpu (gloo) or cuda (nccl)")
     p.add_argument(
         "--evaluate",
         action="store_true",
@@ -482,9 +550,13 @@ def main(argv: list[str] | None = None) -> int:
     name = "shape" + ("_wo_inv" if a.no_inverse else "") + ("_fast" if a.preset == "fast" else "")
     out = Path(a.out) if a.out else REPO_ROOT / "checkpoints" / f"{name}.pt"
     command = "python -m zptlib.train_shape " + " ".join(sys.argv[1:] if argv is None else argv)
-    ckpt = train(cfg, out, device=a.device, command=command)
-    print(f"[shape] saved {out} after {ckpt['steps_done']} steps in {ckpt['train_seconds']} s; "
-          f"final losses {ckpt['final_losses']}")  # fmt: skip
+    try:
+        ckpt = train(cfg, out, device=a.device, command=command)
+        if distributed.setup(a.device).is_main:
+            print(f"[shape] saved {out} after {ckpt['steps_done']} steps in {ckpt['train_seconds']} s; "
+                  f"final losses {ckpt['final_losses']}")  # fmt: skip
+    finally:
+        distributed.cleanup()
     return 0
 
 
