@@ -1,7 +1,7 @@
 # zpt-kit: two commands set everything up on a fresh machine.
 #   make reproduce   data, checkpoints, tables (PRESET=fast by default, PRESET=full for paper scale)
 #   make test        lint (ruff), unit tests, every notebook under nbval
-#   make data        one dataset (SET=motions) or all of them, PRESET=fast|full
+#   make data        one dataset (SET=motions) or all of them, PRESET=fast|full, WORKERS=N processes
 #   make lab         JupyterLab on the notebooks
 PRESET ?= fast
 export ZPT_PRESET := $(PRESET)
@@ -9,6 +9,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 SET ?= all
+WORKERS ?= 1
 
 .PHONY: reproduce test lab venv data clean-data
 
@@ -23,9 +24,9 @@ $(STAMP): requirements.txt pyproject.toml
 	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
 	touch $(STAMP)
 
-# One dataset (or all): make data SET=motions PRESET=full
+# One dataset (or all): make data SET=motions PRESET=full [WORKERS=2]
 data: $(STAMP)
-	$(PY) -m data_gen.build $(SET) --preset $(PRESET)
+	$(PY) -m data_gen.build $(SET) --preset $(PRESET) --workers $(WORKERS)
 
 reproduce: $(STAMP)
 	$(PY) -m data_gen.build all --preset $(PRESET)

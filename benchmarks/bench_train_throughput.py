@@ -28,7 +28,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--trainer", choices=("shape", "pose_prior"), required=True)
     ap.add_argument("--steps", type=int, default=40)
-    ap.add_argument("--preset", default="fast")
+    ap.add_argument("--preset", default=None, help="fast or full (default: $ZPT_PRESET, else fast)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     dist = distributed.setup("cpu")

@@ -3,14 +3,20 @@
 Usage::
 
     python -m data_gen.build humans --preset fast
-    python -m data_gen.build all --preset full
+    python -m data_gen.build all --preset full --workers 2
 
 A second run with the same arguments and unchanged generator code is a cache hit and returns in
 seconds: the manifest records the preset, seed, sizes and a hash of the generating source code;
 when all match and the listed files exist, nothing is rebuilt. ``--force`` rebuilds.
 
-Each set registers a builder ``fn(out_dir, preset_name, seed) -> dict`` in :data:`SETS`; the
-builder writes its files into ``out_dir`` and returns the counts to store in the manifest.
+Each set registers a builder ``fn(out_dir, preset_name, seed, workers) -> dict`` in :data:`SETS`;
+the builder writes its files into ``out_dir`` and returns the counts to store in the manifest.
+
+``--workers N`` computes the items of a set (humans, stylized and clothed characters, their
+samples, the posed evaluation characters) in N processes (:mod:`zptlib.parallel`). Every item's
+seeds and parameters are drawn in the main process from the set's seed and the item's index, as
+with one worker, and the results are collected in index order: a set is the same for every N,
+and N is recorded in the manifest only next to the build time, outside its cache key and hash.
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from zptlib import REPO_ROOT
+from zptlib import REPO_ROOT, parallel
 from zptlib.datasets import set_dir
 from zptlib.presets import PRESETS, as_dict, data_preset, preset_name
 
@@ -55,46 +61,47 @@ class SetSpec:
     invalidate (and force a rebuild of) the sets of the others.
     """
 
-    build: Callable[[Path, str, int], dict]
+    build: Callable[[Path, str, int, int], dict]
     needs: tuple[str, ...] = ()
     sources: tuple[str, ...] = ()
 
 
 # Each builder imports its generator only when run, so ``--help`` and a cache hit stay fast.
-def _build_humans(out_dir: Path, preset: str, seed: int) -> dict:
+def _build_humans(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
     from data_gen.humans import build_human_set
 
-    return build_human_set(out_dir, preset, seed)
+    return build_human_set(out_dir, preset, seed, workers)
 
 
-def _build_motions(out_dir: Path, preset: str, seed: int) -> dict:
+def _build_motions(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
+    # One file of procedural clips in about a second: not worth the workers.
     from data_gen.motion_set import build_motion_set
 
     return build_motion_set(out_dir, preset, seed)
 
 
-def _build_stylized_train(out_dir: Path, preset: str, seed: int) -> dict:
+def _build_stylized_train(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
     from data_gen.stylize import build_stylized_train
 
-    return build_stylized_train(out_dir, preset, seed)
+    return build_stylized_train(out_dir, preset, seed, workers)
 
 
-def _build_stylized_test(out_dir: Path, preset: str, seed: int) -> dict:
+def _build_stylized_test(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
     from data_gen.stylize import build_stylized_test
 
-    return build_stylized_test(out_dir, preset, seed)
+    return build_stylized_test(out_dir, preset, seed, workers)
 
 
-def _build_clothed_test(out_dir: Path, preset: str, seed: int) -> dict:
+def _build_clothed_test(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
     from data_gen.clothing import build_clothed_test
 
-    return build_clothed_test(out_dir, preset, seed)
+    return build_clothed_test(out_dir, preset, seed, workers)
 
 
-def _build_eval_pairs(out_dir: Path, preset: str, seed: int) -> dict:
+def _build_eval_pairs(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
     from data_gen.eval_pairs import build_eval_pairs
 
-    return build_eval_pairs(out_dir, preset, seed)
+    return build_eval_pairs(out_dir, preset, seed, workers)
 
 
 _STYLIZE = ("data_gen/stylize.py", "data_gen/accessories.py", "data_gen/remesh.py")
@@ -164,15 +171,21 @@ def _dir_size(path: Path) -> int:
 _checked: set[tuple[str, str]] = set()
 
 
-def build(name: str, preset: str | None = None, *, force: bool = False, quiet: bool = False) -> dict:
-    """Build one set (and the sets it needs) unless cached; returns its manifest."""
+def build(
+    name: str, preset: str | None = None, *, force: bool = False, quiet: bool = False, workers: int = 1
+) -> dict:
+    """Build one set (and the sets it needs) unless cached; returns its manifest.
+
+    ``workers`` processes compute the set's items (1: all in this process); the set is the same
+    for any number, and so is the manifest but for its ``workers`` and timing fields."""
     preset = preset_name(preset)
+    workers = parallel.check_workers(workers)
     if name not in SETS:
         raise ValueError(f"unknown set {name!r}; choose from {sorted(SETS)} or 'all'")
     spec = SETS[name]
     for dep in spec.needs:
         if (dep, preset) not in _checked:
-            build(dep, preset, force=False, quiet=quiet)
+            build(dep, preset, force=False, quiet=quiet, workers=workers)
     out_dir = set_dir(name, preset)
     expect = {
         "set": name,
@@ -190,9 +203,11 @@ def build(name: str, preset: str | None = None, *, force: bool = False, quiet: b
         shutil.rmtree(out_dir)
     out_dir.mkdir(parents=True)
     if not quiet:
-        print(f"[data] building {name} ({preset}) -> {out_dir.relative_to(REPO_ROOT)}")
+        print(f"[data] building {name} ({preset}, {workers} worker{'s' * (workers > 1)}) -> "
+              f"{out_dir.relative_to(REPO_ROOT)}")  # fmt: skip
     t0 = time.time()
-    counts = spec.build(out_dir, preset, SET_SEEDS[name])
+    parallel.start(workers)  # the workers import while the builder draws and builds its inputs
+    counts = spec.build(out_dir, preset, SET_SEEDS[name], workers)
     files = sorted(str(p.relative_to(out_dir)) for p in out_dir.rglob("*") if p.is_file())
     manifest = dict(
         expect,
@@ -200,6 +215,8 @@ def build(name: str, preset: str | None = None, *, force: bool = False, quiet: b
         versions=package_versions(),
         files=files,
         disk_bytes=_dir_size(out_dir),
+        # Not part of the content (excluded from zptlib.datasets.manifest_hash, as the times).
+        workers=workers,
         build_seconds=round(time.time() - t0, 1),
         built_at=time.strftime("%Y-%m-%dT%H:%M:%S"),
     )
@@ -216,10 +233,22 @@ def main(argv: list[str] | None = None) -> int:
         "--preset", choices=PRESETS, default=None, help="fast (default, or $ZPT_PRESET) or full"
     )
     parser.add_argument("--force", action="store_true", help="rebuild even if cached")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="worker processes (default 1: no pool); same data for any N",
+    )
     args = parser.parse_args(argv)
+    if args.workers < 1:
+        parser.error(f"--workers must be a positive integer (1 = no worker processes), got {args.workers}")
     names = list(SETS) if args.set == "all" else [args.set]
-    for n in names:
-        build(n, args.preset, force=args.force)
+    try:
+        for n in names:
+            build(n, args.preset, force=args.force, workers=args.workers)
+    finally:
+        parallel.shutdown()
     return 0
 
 

@@ -38,19 +38,27 @@ def character_samples(
     }
 
 
+def _character_files(character: Character, path: Path, n_surface: int, n_occupancy: int, seed: int) -> dict:
+    """One item of :func:`save_character_set`: write the character, return its samples."""
+    character.save(path)
+    return character_samples(character, n_surface, n_occupancy, seed)
+
+
 def save_character_set(out_dir: Path, characters: list[Character], n_surface: int, n_occupancy: int,
-                       seed: int, desc: str = "characters") -> None:  # fmt: skip
-    """Write ``characters/*.npz`` and ``samples.npz`` for a list of characters."""
-    from tqdm.auto import tqdm
+                       seed: int, desc: str = "characters", workers: int = 1) -> None:  # fmt: skip
+    """Write ``characters/*.npz`` and ``samples.npz`` for a list of characters.
+
+    Character ``i`` takes the ``i``-th sample seed drawn from ``seed``; the seeds are drawn here,
+    before the characters are handed to ``workers`` processes, so the files do not depend on it.
+    """
+    from zptlib.parallel import starmap
 
     out_dir = Path(out_dir)
     (out_dir / "characters").mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    cols: dict[str, list] = {k: [] for k in SAMPLE_KEYS}
-    for c in tqdm(characters, desc=desc, leave=False):
-        c.save(out_dir / "characters" / f"{c.name}.npz")
-        s = character_samples(c, n_surface, n_occupancy, seed=int(rng.integers(2**31)))
-        for k in SAMPLE_KEYS:
-            cols[k].append(s[k])
+    seeds = [int(rng.integers(2**31)) for _ in characters]
+    args = [(c, out_dir / "characters" / f"{c.name}.npz", n_surface, n_occupancy, s)
+            for c, s in zip(characters, seeds)]  # fmt: skip
+    samples = starmap(_character_files, args, workers=workers, desc=desc)
     np.savez_compressed(out_dir / "samples.npz", names=np.array([c.name for c in characters]),
-                        **{k: np.stack(v) for k, v in cols.items()})  # fmt: skip
+                        **{k: np.stack([s[k] for s in samples]) for k in SAMPLE_KEYS})  # fmt: skip

@@ -718,13 +718,23 @@ def _draws(n: int, seed: int) -> tuple[dict[str, np.ndarray], list[int], list[st
     return {k: np.array(v) for k, v in ph.items()}, seeds, [order[i % len(order)] for i in range(n)]
 
 
-def sample_clothed(n: int, seed: int) -> list[Character]:
+def _dress_item(body: Character, seed: int, family: str) -> Character:
+    """One item of :func:`sample_clothed`: a body dressed in an outfit of ``family``."""
+    c = dress(body, sample_outfit(seed, family=family), seed=seed)
+    c.meta["outfit_family"] = family
+    return c
+
+
+def sample_clothed(n: int, seed: int, workers: int = 1) -> list[Character]:
     """``n`` dressed test humans (see :func:`_draws` for the random streams).
 
     Parameters
     ----------
     n : number of characters.
     seed : random seed; same seed, same characters.
+    workers : processes that dress the bodies; the phenotypes and outfit seeds are drawn and
+        the bodies built in this process (a few milliseconds each), so the result does not
+        depend on it.
 
     Returns
     -------
@@ -732,20 +742,16 @@ def sample_clothed(n: int, seed: int) -> list[Character]:
     the outfit family and the seed.
     """
     from zptlib.body import anny_characters
+    from zptlib.parallel import starmap
 
     if n <= 0:
         raise ValueError(f"n must be positive, got {n}")
     ph, seeds, families = _draws(n, seed)
     bodies = anny_characters(ph, names=[f"clothed-{seed}-{i:03d}" for i in range(n)])
-    out = []
-    for b, s, fam in zip(bodies, seeds, families):
-        c = dress(b, sample_outfit(s, family=fam), seed=s)
-        c.meta["outfit_family"] = fam
-        out.append(c)
-    return out
+    return starmap(_dress_item, list(zip(bodies, seeds, families)), workers=workers, desc="dress")
 
 
-def build_clothed_test(out_dir, preset: str, seed: int) -> dict:
+def build_clothed_test(out_dir, preset: str, seed: int, workers: int = 1) -> dict:
     """Write the clothed test set (``python -m data_gen.build clothed-test``).
 
     Files: the :mod:`data_gen.charset` layout (``characters/*.npz``, ``samples.npz``).
@@ -756,8 +762,9 @@ def build_clothed_test(out_dir, preset: str, seed: int) -> dict:
     from zptlib.presets import data_preset
 
     cfg = data_preset(preset)
-    chars = sample_clothed(cfg.n_clothed_test, seed)
-    save_character_set(Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1, desc="clothed")
+    chars = sample_clothed(cfg.n_clothed_test, seed, workers=workers)
+    save_character_set(Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1, desc="clothed",
+                       workers=workers)  # fmt: skip
     hist: dict[str, int] = {}
     for c in chars:
         for k in c.meta["garment_kinds"]:

@@ -118,6 +118,18 @@ def write_source(out_dir: Path, selection: Selection, source: Character) -> dict
     return {"source_vertices": int(source.num_vertices), "source_bytes": int(sv.nbytes)}
 
 
+def _eval_item(character: Character, path: Path, poses: np.ndarray, seed: int, keep: bool):
+    """One item of :func:`write_eval_set`: save the character, pose the stored copy by its rig.
+
+    Returns the checked vertex indices, their posed positions ``(M, F, n, 3)`` and the posed
+    vertices ``(M, F, V, 3)`` when ``keep`` (else None)."""
+    character.save(path)
+    stored = Character.load(path)
+    gt = pose_all(stored, poses)
+    ci = _check_index(stored, seed)
+    return ci, gt[:, :, ci], gt if keep else None
+
+
 def write_eval_set(
     out_dir: Path,
     set_name: str,
@@ -127,17 +139,19 @@ def write_eval_set(
     seed: int,
     budget_bytes: int = STORE_BUDGET_BYTES,
     provenance: dict | None = None,
+    workers: int = 1,
 ) -> dict:
     """Write ``<set_name>.npz`` and ``characters/<set_name>/`` for a list of rest characters.
 
     The characters are saved first and read back, so the ground truth is the LBS of exactly the
-    stored rest character (weights are stored as float16).
+    stored rest character (weights are stored as float16). Character ``i`` takes the ``i``-th
+    check-index seed drawn from ``seed`` (drawn here); ``workers`` processes pose them.
 
     Returns
     -------
     dict of counts: characters, pairs, whether the posed vertices are stored, their bytes.
     """
-    from tqdm.auto import tqdm
+    from zptlib.parallel import starmap
 
     if not characters:
         raise ValueError(f"no characters for {set_name!r}")
@@ -145,26 +159,22 @@ def write_eval_set(
     cdir = out_dir / "characters" / set_name
     cdir.mkdir(parents=True, exist_ok=True)
     M, F = selection.frame_index.shape
-    stored = []
-    for c in characters:
-        c.save(cdir / f"{c.name}.npz")
-        stored.append(Character.load(cdir / f"{c.name}.npz"))
-    gt_bytes = sum(M * F * c.num_vertices * 3 * 4 for c in stored)
+    gt_bytes = sum(M * F * c.num_vertices * 3 * 4 for c in characters)
     keep = gt_bytes <= budget_bytes
     rng = np.random.default_rng(seed)
-    check_index = np.zeros((len(stored), N_CHECK), dtype=np.int64)
-    gt_check = np.zeros((len(stored), M, F, N_CHECK, 3), dtype=np.float32)
+    args = [(c, cdir / f"{c.name}.npz", selection.poses, int(rng.integers(2**31)), keep) for c in characters]
+    posed = starmap(_eval_item, args, workers=workers, desc=f"eval pairs {set_name}")
+    check_index = np.zeros((len(characters), N_CHECK), dtype=np.int64)
+    gt_check = np.zeros((len(characters), M, F, N_CHECK, 3), dtype=np.float32)
     arrays: dict[str, np.ndarray] = {}
-    for i, c in enumerate(tqdm(stored, desc=f"eval pairs {set_name}", leave=False)):
-        gt = pose_all(c, selection.poses)
-        ci = _check_index(c, int(rng.integers(2**31)))
+    for i, (ci, check, gt) in enumerate(posed):
         check_index[i, : len(ci)] = ci
-        gt_check[i, :, :, : len(ci)] = gt[:, :, ci]
+        gt_check[i, :, :, : len(ci)] = check
         if keep:
             arrays[f"gt_vertices_{i}"] = gt
     np.savez(
         out_dir / f"{set_name}.npz",
-        character_names=np.array([c.name for c in stored]),
+        character_names=np.array([c.name for c in characters]),
         check_index=check_index,
         gt_check=gt_check,
         gt_stored=np.array(keep),
@@ -172,11 +182,11 @@ def write_eval_set(
         **selection.arrays(),
         **arrays,
     )
-    return {"characters": len(stored), "pairs": len(stored) * M * F, "gt_stored": bool(keep),
+    return {"characters": len(characters), "pairs": len(characters) * M * F, "gt_stored": bool(keep),
             "gt_bytes": int(gt_bytes)}  # fmt: skip
 
 
-def build_eval_pairs(out_dir, preset: str, seed: int) -> dict:
+def build_eval_pairs(out_dir, preset: str, seed: int, workers: int = 1) -> dict:
     """Builder of the ``eval-pairs`` set (reads the built ``motions``, ``stylized-test`` and
     ``clothed-test`` sets of the same preset)."""
     cfg = data_preset(preset)
@@ -191,5 +201,5 @@ def build_eval_pairs(out_dir, preset: str, seed: int) -> dict:
         prov = {"set": set_name, "manifest_hash": manifest_hash(load_manifest(set_name, preset)),
                 "motions_manifest_hash": manifest_hash(load_manifest("motions", preset))}  # fmt: skip
         counts[set_name] = write_eval_set(out_dir, set_name, chars, selection,
-                                          seed=int(rng.integers(2**31)), provenance=prov)  # fmt: skip
+                                          seed=int(rng.integers(2**31)), provenance=prov, workers=workers)  # fmt: skip
     return counts

@@ -62,7 +62,12 @@ def sample_humans(n: int, seed: int) -> list[Character]:
     return chars
 
 
-def build_human_set(out_dir, preset: str, seed: int) -> dict:
+def _pose_seed(seed: int, i: int) -> int:
+    """Seed of human ``i``'s training poses (one stream per human, apart from the sample stream)."""
+    return seed * 100003 + 7919 * (i + 1)
+
+
+def build_human_set(out_dir, preset: str, seed: int, workers: int = 1) -> dict:
     """Write the training humans of a preset (``python -m data_gen.build humans``).
 
     Files: the character-set layout of :mod:`zptlib.datasets` (``characters/*.npz``, ``samples.npz``) plus
@@ -70,21 +75,25 @@ def build_human_set(out_dir, preset: str, seed: int) -> dict:
     stored: a loader poses a rest mesh by LBS on the fly (well under a millisecond per pose),
     which keeps the full set at tens of MB instead of the ~330 GB that 200,000 posed meshes of
     13,718 float32 vertices and their samples would take.
+
+    The Anny bodies are built here (a few milliseconds each); each human's samples and poses,
+    seeded by its index, are computed by ``workers`` processes.
     """
     from pathlib import Path
 
     from data_gen.charset import save_character_set
+    from zptlib.parallel import starmap
     from zptlib.pose import sample_poses
     from zptlib.presets import data_preset
 
     cfg = data_preset(preset)
     out_dir = Path(out_dir)
     humans = sample_humans(cfg.n_humans, seed)
-    save_character_set(out_dir, humans, cfg.n_surface, cfg.n_occupancy, seed + 1, desc="humans")
-    # One pose stream per human, seeded apart from the sample stream.
-    poses = [
-        sample_poses(cfg.poses_per_human, seed=seed * 100003 + 7919 * (i + 1)) for i in range(len(humans))
-    ]
+    save_character_set(
+        out_dir, humans, cfg.n_surface, cfg.n_occupancy, seed + 1, desc="humans", workers=workers
+    )
+    args = [(cfg.poses_per_human, _pose_seed(seed, i)) for i in range(len(humans))]
+    poses = starmap(sample_poses, args, workers=workers, desc="human poses")
     np.savez_compressed(out_dir / "poses.npz", poses=np.stack(poses))
     return {
         "humans": len(humans),

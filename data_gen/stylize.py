@@ -526,29 +526,52 @@ def base_characters(
     return anny_characters(ph, lc, names=names, batch_size=batch_size)
 
 
-def sample_stylized(family: str, n: int, seed: int, *, progress: bool = True) -> list[Character]:
-    """``n`` stylized characters of a family; character ``i`` uses style seed ``seed * 100000 + i``
-    (so the seeds of two sets with different base seeds are disjoint)."""
-    from tqdm.auto import tqdm
+def _stylize_item(base: Character, style: Style) -> tuple[Character, float]:
+    """One item of :func:`sample_stylized`: the character and its wall time (seconds)."""
+    t0 = time.time()
+    c = stylize_character(base, style, style.seed)
+    return c, round(time.time() - t0, 3)
+
+
+#: Styles whose Anny bodies are built in one go (the bodies' ``meta["local_changes"]`` lists the
+#: local changes used by any style of the chunk, so the chunks are part of the data).
+_BASE_CHUNK = 32
+
+
+def _stylize_args(styles: list[Style], names: list[str]):
+    for s in range(0, len(styles), _BASE_CHUNK):
+        bases = base_characters(styles[s : s + _BASE_CHUNK], names[s : s + _BASE_CHUNK])
+        yield from zip(bases, styles[s : s + _BASE_CHUNK])
+
+
+def stylize_set(
+    family: str, n: int, seed: int, *, progress: bool = True, workers: int = 1
+) -> tuple[list[Character], list[float]]:
+    """:func:`sample_stylized` and the stylization wall time of each character (seconds).
+
+    The styles are drawn and the Anny bodies built (in chunks of 32, a few milliseconds per body)
+    in this process, so a character depends only on ``seed``, its index and its chunk (which
+    local changes its meta lists), never on ``workers``: the stylization of each body is handed
+    to ``workers`` processes, each taking the next body as it finishes one."""
+    from zptlib.parallel import starmap
 
     if n <= 0:
         raise ValueError(f"n must be positive, got {n}")
     seeds = [int(seed) * 100_000 + i for i in range(n)]
     styles = [sample_style(family, s) for s in seeds]
     names = [f"stylized-{family}-{seed}-{i:04d}" for i in range(n)]
-    out = []
-    chunk = 32
-    bar = tqdm(total=n, desc=f"stylize {family}", leave=False, disable=not progress)
-    for s in range(0, n, chunk):
-        bases = base_characters(styles[s : s + chunk], names[s : s + chunk])
-        for b, st in zip(bases, styles[s : s + chunk]):
-            t0 = time.time()
-            c = stylize_character(b, st, st.seed)
-            c.meta["stylize_seconds"] = round(time.time() - t0, 3)
-            out.append(c)
-            bar.update(1)
-    bar.close()
-    return out
+    out = starmap(_stylize_item, _stylize_args(styles, names), workers=workers, total=n,
+                  desc=f"stylize {family}", progress=progress)  # fmt: skip
+    return [c for c, _ in out], [t for _, t in out]
+
+
+def sample_stylized(
+    family: str, n: int, seed: int, *, progress: bool = True, workers: int = 1
+) -> list[Character]:
+    """``n`` stylized characters of a family; character ``i`` uses style seed ``seed * 100000 + i``
+    (so the seeds of two sets with different base seeds are disjoint). ``workers`` processes
+    stylize them; the result does not depend on how many."""
+    return stylize_set(family, n, seed, progress=progress, workers=workers)[0]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -556,8 +579,9 @@ def sample_stylized(family: str, n: int, seed: int, *, progress: bool = True) ->
 # ---------------------------------------------------------------------------------------------
 
 
-def style_counts(chars: list[Character]) -> dict:
-    """Accessory-kind histogram, component and vertex statistics of a list of stylized characters."""
+def style_counts(chars: list[Character], stylize_seconds: list[float] | None = None) -> dict:
+    """Accessory-kind histogram, component and vertex statistics of a list of stylized characters
+    (and their mean stylization time, from :func:`stylize_set`, when given)."""
     kinds = {k: 0 for k in acc_lib.ACCESSORY_KINDS}
     for c in chars:
         for k in c.meta.get("accessory_kinds", []):
@@ -585,38 +609,37 @@ def style_counts(chars: list[Character]) -> dict:
         "archetypes": arch,
         "remesh_modes": modes,
         "factor_ranges": factors,
-        "stylize_seconds_mean": round(float(np.mean([c.meta.get("stylize_seconds", 0.0) for c in chars])), 3),
+        "stylize_seconds_mean": round(float(np.mean(stylize_seconds or [0.0])), 3),
         "seeds": [int(c.meta["style"]["seed"]) for c in chars][:1] + [int(chars[-1].meta["style"]["seed"])],
     }  # fmt: skip
 
 
-def _build(out_dir, preset: str, seed: int, family: str, n: int) -> dict:
+def _build(out_dir, preset: str, seed: int, family: str, n: int, workers: int) -> dict:
     from data_gen.charset import save_character_set
     from zptlib.presets import data_preset
 
     cfg = data_preset(preset)
     t0 = time.time()
-    chars = sample_stylized(family, n, seed)
+    chars, seconds = stylize_set(family, n, seed, workers=workers)
     t1 = time.time()
-    save_character_set(
-        Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1, desc=f"stylized-{family}"
-    )
-    counts = style_counts(chars)
+    save_character_set(Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1,
+                       desc=f"stylized-{family}", workers=workers)  # fmt: skip
+    counts = style_counts(chars, seconds)
     counts.update(family=family, surface_samples=cfg.n_surface, occupancy_points=cfg.n_occupancy,
                   synth_seconds_per_character=round((t1 - t0) / n, 3),
                   total_seconds_per_character=round((time.time() - t0) / n, 3))  # fmt: skip
     return counts
 
 
-def build_stylized_train(out_dir, preset: str, seed: int) -> dict:
+def build_stylized_train(out_dir, preset: str, seed: int, workers: int = 1) -> dict:
     """``stylized-train``: rest-pose stylized characters of the train family (paper: 600 RigNet)."""
     from zptlib.presets import data_preset
 
-    return _build(out_dir, preset, seed, "train", data_preset(preset).n_stylized_train)
+    return _build(out_dir, preset, seed, "train", data_preset(preset).n_stylized_train, workers)
 
 
-def build_stylized_test(out_dir, preset: str, seed: int) -> dict:
+def build_stylized_test(out_dir, preset: str, seed: int, workers: int = 1) -> dict:
     """``stylized-test``: held-out stylized characters of the test family (paper: 19 Mixamo)."""
     from zptlib.presets import data_preset
 
-    return _build(out_dir, preset, seed, "test", data_preset(preset).n_stylized_test)
+    return _build(out_dir, preset, seed, "test", data_preset(preset).n_stylized_test, workers)

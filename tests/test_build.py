@@ -47,3 +47,18 @@ def test_source_hash_is_per_set():
     # Editing one generator must not invalidate the others' caches.
     assert build.source_hash("humans") != build.source_hash(None)
     assert "data_gen/humans.py" in build.SETS["humans"].sources
+
+
+def test_manifest_hash_ignores_workers_and_timing_counts():
+    # A set built by any number of workers has one hash: the worker count and the wall times
+    # (``counts`` keys with "seconds") are not content.
+    m = datasets.load_manifest("humans", "fast")
+    counts = dict(m["counts"], stylize_seconds_mean=0.1, synth_seconds_per_character=0.2)
+    other = dict(m, workers=7, counts=dict(counts, stylize_seconds_mean=9.0, synth_seconds_per_character=3.0))
+    assert datasets.manifest_hash(dict(m, workers=1, counts=counts)) == datasets.manifest_hash(other)
+    assert datasets.manifest_hash(dict(m, counts=dict(m["counts"], humans=99))) != datasets.manifest_hash(m)
+
+
+def test_workers_are_not_part_of_the_cache_key():
+    m = build.build("humans", "fast", quiet=True)
+    assert build.build("humans", "fast", quiet=True, workers=2) == m  # a cache hit, whatever N

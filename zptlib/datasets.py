@@ -69,8 +69,14 @@ def set_dir(name: str, preset: str | None = None) -> Path:
 
 
 def manifest_hash(manifest: dict) -> str:
-    """Content hash of a manifest, without its timing fields: what a checkpoint records."""
-    keep = {k: v for k, v in manifest.items() if k not in ("build_seconds", "built_at")}
+    """Content hash of a manifest, without what varies from build to build: what a checkpoint records.
+
+    Left out: ``build_seconds``, ``built_at``, ``workers`` (the processes that built the set,
+    which do not change its content) and the timing entries of ``counts`` (keys containing
+    ``seconds``, e.g. the stylized sets' ``stylize_seconds_mean``)."""
+    keep = {k: v for k, v in manifest.items() if k not in ("build_seconds", "built_at", "workers")}
+    if isinstance(keep.get("counts"), dict):
+        keep["counts"] = {k: v for k, v in keep["counts"].items() if "seconds" not in k}
     return hashlib.sha256(json.dumps(keep, sort_keys=True).encode()).hexdigest()[:16]
 
 
