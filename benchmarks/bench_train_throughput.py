@@ -5,8 +5,8 @@ Usage::
     python benchmarks/bench_train_throughput.py --trainer shape --steps 40
     torchrun --standalone --nproc_per_node 2 benchmarks/bench_train_throughput.py --trainer shape --steps 40
 
-Loads the fast preset's data first (not timed), then times ``steps`` optimisation steps of the
-trainer (``zptlib.train_shape.train`` / ``zptlib.train_pose_prior.train``, the global batch of the
+Loads the preset's data first (not timed), then times ``steps`` optimisation steps of the trainer
+(``--sizes full`` takes the full preset's batch sizes on the fast data) (``zptlib.train_shape.train`` / ``zptlib.train_pose_prior.train``, the global batch of the
 preset split over the processes) and prints samples per second: for the shape module one sample
 is one query point of one character, for the pose prior one pose. One torch thread per process.
 """
@@ -28,7 +28,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--trainer", choices=("shape", "pose_prior"), required=True)
     ap.add_argument("--steps", type=int, default=40)
-    ap.add_argument("--preset", default=None, help="fast or full (default: $ZPT_PRESET, else fast)")
+    ap.add_argument("--preset", default=None, help="data: fast or full (default: $ZPT_PRESET, else fast)")
+    ap.add_argument(
+        "--sizes", default=None, help="batch sizes of this preset's trainer config (default: --preset)"
+    )
     args = ap.parse_args()
     torch.set_num_threads(1)
     dist = distributed.setup("cpu")
@@ -36,8 +39,10 @@ def main() -> None:
     if args.trainer == "shape":
         from zptlib.train_shape import load_training_data, train, train_config
 
-        cfg = replace(train_config(args.preset), steps=args.steps, checkpoint_every=10**9, log_every=10**9)
-        data = load_training_data(cfg.preset, cfg.pool_size, cfg.seed, far_pool=cfg.far_pool,
+        cfg = replace(
+            train_config(args.sizes or args.preset), steps=args.steps, checkpoint_every=10**9, log_every=10**9
+        )
+        data = load_training_data(args.preset, cfg.pool_size, cfg.seed, far_pool=cfg.far_pool,
                                   bounds=cfg.model.grid_bounds, human_warps=cfg.human_warps, progress=False)  # fmt: skip
         per_step = cfg.shapes_per_step * (cfg.occ_points + cfg.surface_points + cfg.far_points)
         distributed.barrier()
@@ -47,7 +52,7 @@ def main() -> None:
         from zptlib.pose_prior import config
         from zptlib.train_pose_prior import train, training_poses
 
-        cfg = replace(config(args.preset), steps=args.steps, checkpoint_every=10**9)
+        cfg = replace(config(args.sizes or args.preset), steps=args.steps, checkpoint_every=10**9)
         data = training_poses(cfg, args.preset)
         per_step = cfg.batch_size
         distributed.barrier()
