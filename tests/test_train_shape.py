@@ -131,3 +131,23 @@ def test_height_band_warp_is_an_occupancy_preserving_bijection():
     assert inside.any() and (~inside).any()
     agree = occupancy(vw.astype(np.float64), np.asarray(sub.faces), y1) == inside
     assert agree.mean() > 0.99  # the rest: points within a facet's chord of the bent surface
+
+
+def test_part_supervision_switch_uses_the_stylized_labels():
+    from zptlib.shape import ShapeAutoDecoder
+
+    data = _data()
+    model = ShapeAutoDecoder(len(data.names), TINY)
+    b = _batch(data, _cfg(), torch.Generator().manual_seed(0))
+    humans_only = training_losses(model, b, _cfg(part_supervision="humans"))
+    everyone = training_losses(model, b, _cfg(part_supervision="all"))
+    # Scrambling the stylized rows' labels moves L_P only when they supervise it.
+    flipped = replace(b, parts=torch.cat([b.parts[: b.n_h], 1 - b.parts[b.n_h :]]))
+    assert torch.equal(
+        training_losses(model, flipped, _cfg(part_supervision="humans"))["part"], humans_only["part"]
+    )
+    assert not torch.isclose(
+        training_losses(model, flipped, _cfg(part_supervision="all"))["part"], everyone["part"]
+    )
+    with pytest.raises(ValueError, match="part_supervision"):
+        train(_cfg(part_supervision="robots"), "unused.pt", data=data, progress=False)

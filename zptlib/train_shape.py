@@ -15,7 +15,8 @@ queries plus ``surface_points`` surface samples:
 - ``L_O`` on the occupancy queries of every character, plus ``far_points`` uniform queries over
   the whole normalised grid box (outside the character's bounding box they are outside for
   free; inside it they are labelled by winding numbers when the pools are loaded);
-- ``L_P`` on the queries and surface samples of the humans (labels from their rigs);
+- ``L_P`` on the queries and surface samples of the humans (labels from their rigs), or of every
+  character with ``part_supervision="all"`` (the stylized rigs label their points too);
 - ``L_Q`` on all points of every character (if ``use_inverse``);
 - the DeepSDF code prior on the codes of the batch (and the DeepLS prior on their local grids).
 
@@ -86,6 +87,10 @@ class TrainConfig:
         (cosine decay to 5 %).
         Higher than the paper's 1e-4: a few thousand steps instead of its many epochs.
     w_part, w_inverse, w_code : loss weights.
+    part_supervision : which characters supervise ``P``: ``"humans"`` (the paper: labels on the
+        humans only; the stylized characters' rigs are not used, like RigNet's unrigged shapes) or
+        ``"all"`` (the stylized training characters' own rigs label their points too -- possible
+        because our synthetic characters carry exact rigs).
     max_minutes : wall-time guard: stop early (and save) past it.
     checkpoint_every : steps between checkpoint writes.
     log_every : steps averaged into one point of the loss history.
@@ -120,9 +125,14 @@ class TrainConfig:
     local_lr: float = 1e-2
     w_local: float = 1e-2
     human_warps: int = 3
+    part_supervision: str = "humans"
     warp_stretch: tuple[float, float] = (0.6, 1.7)
     warp_widen: tuple[float, float] = (0.75, 1.5)
     model: ShapeConfig = field(default_factory=lambda: ShapeConfig(local_resolution=16, local_channels=8))
+
+
+#: Who supervises the part head (see ``TrainConfig.part_supervision``).
+PART_SUPERVISION = ("humans", "all")
 
 
 def train_config(preset: str | None = None) -> TrainConfig:
@@ -339,11 +349,12 @@ def training_losses(
     idx, n_h, x = batch.idx, batch.n_h, batch.x
     local = model.local(idx)
     no, ns = batch.n_occ, batch.n_surf
-    # P only on the humans' rows: stylized characters carry no part labels.
-    codes, out, part_logits = (net or TrainingStep(model))(x, idx, local, n_h, no + ns)
+    # P on the humans' rows (the paper), or on every row when the stylized rigs supervise it too.
+    n_lab = n_h if cfg.part_supervision == "humans" else len(idx)
+    codes, out, part_logits = (net or TrainingStep(model))(x, idx, local, n_lab, no + ns)
     occ_logits = torch.cat([out.occupancy_logits[:, :no], out.occupancy_logits[:, no + ns :]], dim=1)
     losses = {"occ": occupancy_loss(occ_logits, batch.inside)}
-    losses["part"] = part_loss(part_logits, batch.parts[:n_h])
+    losses["part"] = part_loss(part_logits, batch.parts[:n_lab])
     losses["code"] = code_regularization(codes, model.config.code_sigma)
     total = losses["occ"] + cfg.w_part * losses["part"] + cfg.w_code * losses["code"]
     if local is not None:
@@ -410,6 +421,8 @@ def train(cfg: TrainConfig, out: Path, *, device: str = "cpu", command: str = ""
 
     if cfg.human_shapes_per_step > cfg.shapes_per_step or cfg.steps < 1:
         raise ValueError("need steps >= 1 and human_shapes_per_step <= shapes_per_step")
+    if cfg.part_supervision not in PART_SUPERVISION:
+        raise ValueError(f"part_supervision must be one of {PART_SUPERVISION}, got {cfg.part_supervision!r}")
     dist = distributed.setup(str(device))
     distributed.split_batch(cfg.shapes_per_step, dist, "shapes_per_step")
     distributed.split_batch(cfg.human_shapes_per_step, dist, "human_shapes_per_step")
@@ -492,6 +505,8 @@ def main(argv: list[str] | None = None) -> int:
         "--out", default=None, help="checkpoint path (default checkpoints/shape[_wo_inv][_fast].pt)"
     )
     p.add_argument("--no-inverse", action="store_true", help='the "w/o inv" ablation: no Q, no L_Q')
+    p.add_argument("--part-supervision", choices=PART_SUPERVISION, default=None,
+                   help="P supervised on the humans only (the paper, default) or on the stylized rigs too")  # fmt: skip
     p.add_argument("--steps", type=int, default=None)
     p.add_argument("--max-minutes", type=float, default=None)
     p.add_argument("--seed", type=int, default=None)
@@ -535,6 +550,8 @@ def main(argv: list[str] | None = None) -> int:
     cfg = train_config(a.preset)
     if a.no_inverse:
         cfg = replace(cfg, model=replace(cfg.model, use_inverse=False))
+    if a.part_supervision is not None:
+        cfg = replace(cfg, part_supervision=a.part_supervision)
     if a.steps is not None:
         cfg = replace(cfg, steps=a.steps)
     if a.max_minutes is not None:
