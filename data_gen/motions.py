@@ -1,4 +1,4 @@
-"""The 28 named test motion clips, and the ``motions`` dataset (test clips + training frames).
+"""The 28 named test motion clips (stored with training frames by :mod:`data_gen.motion_set`).
 
 The paper tests on 19 Mixamo characters x 28 Mixamo motions. Here the 28 test motions are
 written by hand as per-joint Euler-angle curves (keyframes with smooth-step easing, and
@@ -7,16 +7,6 @@ converted with :func:`zptlib.pose.euler_to_axis_angle`. Each clip has 30 to 60 f
 every frame inside the joint limits, and a root translation ``(T, 3)`` that keeps the lowest
 foot (or kneeling knee) of the average human on the floor, plus the clip's own travel (walk, run,
 side step) or flight (jump, hop).
-
-Writing angles
---------------
-A clip is written for the LEFT side's anatomical meaning of each angle (see the sign comment in
-:mod:`zptlib.skeleton`): upper arm ``z`` raises the arm (0 = T-pose, -85 = down at the side),
-``y`` swings it forward (negative) or back (positive), ``x`` twists it; elbow flexion is ``-y``;
-hip flexion ``-x``, abduction ``+z``; knee flexion ``+x``; ankle dorsiflexion ``-x``; trunk
-flexion ``+x``, lateral bend to the left ``-z``, turn to the left ``+y``. The same numbers on a
-``.R`` joint mean the mirror-image motion: the right side's ``y`` and ``z`` are negated (the
-mirror through x = 0) before the conversion, so a clip reads the same for both arms.
 
 The clip language (angle conventions, time curves, grounding) is :mod:`data_gen.clips`; the
 training clips, disjoint from these, are :mod:`data_gen.train_motions`. Readers use

@@ -21,3 +21,11 @@ def humans():
     from data_gen.humans import sample_humans
 
     return sample_humans(3, seed=123)
+
+
+@pytest.fixture(scope="session")
+def prior():
+    """The committed pose prior (checkpoints/pose_prior.pt)."""
+    from zptlib.pose_prior import load_pose_prior
+
+    return load_pose_prior()

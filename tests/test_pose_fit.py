@@ -11,22 +11,10 @@ import torch
 from data_gen.motions import test_motion
 from zptlib import lbs, pose
 from zptlib.pose_fit import PoseFit, fit_pose_code, initial_pose
-from zptlib.pose_prior import LATENT_DIM, load_pose_prior
+from zptlib.pose_prior import LATENT_DIM
 from zptlib.skeleton import HUMAN
 
 J = HUMAN.num_joints
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_pose_prior()
-
-
-@pytest.fixture(scope="module")
-def human():
-    from zptlib.body import average_human
-
-    return average_human()
 
 
 def _mpjpe_cm(prior, a: np.ndarray, b: np.ndarray) -> float:
@@ -35,21 +23,21 @@ def _mpjpe_cm(prior, a: np.ndarray, b: np.ndarray) -> float:
     return float((ja - jb).norm(dim=-1).mean()) * 100
 
 
-def test_initial_pose_recovers_pose_from_posed_mesh(prior, human):
+def test_initial_pose_recovers_pose_from_posed_mesh(prior, avatar):
     p = pose.sample_poses(4, seed=7)
-    posed = pose.pose_character(human, p)
-    guess = initial_pose(posed.joints.numpy(), human.joints, posed.vertices.numpy(), human)
+    posed = pose.pose_character(avatar, p)
+    guess = initial_pose(posed.joints.numpy(), avatar.joints, posed.vertices.numpy(), avatar)
     assert _mpjpe_cm(prior, guess, p) < 0.01  # inverting LBS is exact on an LBS target
     # From joints alone the swing of every bone is recovered, so the joints match exactly too.
-    guess_j = initial_pose(posed.joints.numpy(), human.joints)
+    guess_j = initial_pose(posed.joints.numpy(), avatar.joints)
     assert _mpjpe_cm(prior, guess_j, p) < 0.01
 
 
-def test_fit_pose_code_on_one_clip_under_2cm(prior, human):
+def test_fit_pose_code_on_one_clip_under_2cm(prior, avatar):
     clip = test_motion("walk").poses
-    posed = pose.pose_character(human, clip)
+    posed = pose.pose_character(avatar, clip)
     t = time.perf_counter()
-    fit = fit_pose_code(posed.joints.numpy(), posed.vertices.numpy(), model=prior, avatar=human)
+    fit = fit_pose_code(posed.joints.numpy(), posed.vertices.numpy(), model=prior, avatar=avatar)
     assert time.perf_counter() - t < 30.0  # seconds on a shared CPU; a few seconds alone
     assert isinstance(fit, PoseFit) and fit.codes.shape == (len(clip), LATENT_DIM)
     assert fit.mpjpe_cm < 2.0, fit.mpjpe_cm

@@ -10,21 +10,9 @@ import torch
 
 from zptlib import lbs, pose, skeleton
 from data_gen.motions import test_motions
-from zptlib.pose_prior import CHECKPOINT, LATENT_DIM, load_checkpoint, load_pose_prior
+from zptlib.pose_prior import CHECKPOINT, LATENT_DIM, load_checkpoint
 
 J = skeleton.HUMAN.num_joints
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return load_pose_prior()
-
-
-@pytest.fixture(scope="module")
-def human():
-    from zptlib.body import average_human
-
-    return average_human()
 
 
 @pytest.fixture(scope="module")
