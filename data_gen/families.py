@@ -18,6 +18,8 @@ robot       hard-surface robots and mechs: rigid per-bone           :mod:`data_g
             primitives, one-hot skinning, armour plates
 mannequin   blocky mannequins: segmented limbs, ball joints,        :mod:`data_gen.hardsurface`
             paddle hands (**test-only family**)
+costume     Anny humans with long hair, skirts, capes and loose     :mod:`data_gen.costume`
+            sleeves skinned to the head, pelvis, spine or arms
 ==========  ======================================================  ==============================
 
 The test-only family (:data:`TEST_ONLY_FAMILY`) never appears in a training mix, so a test set
@@ -69,6 +71,12 @@ def _cartoon(kind: str) -> Callable[[int, int, str], list[Character]]:
     return sample
 
 
+def _costume(n: int, seed: int, split: str) -> list[Character]:
+    from data_gen.costume import sample_costume
+
+    return sample_costume(n, seed, split)
+
+
 def _hardsurface(kind: str) -> Callable[[int, int, str], list[Character]]:
     def sample(n: int, seed: int, split: str) -> list[Character]:
         from data_gen.hardsurface import sample_hardsurface
@@ -88,6 +96,7 @@ FAMILIES: dict[str, Family] = {
         Family("lowpoly", "bodies decimated to 300-2,000 faces", _cartoon("lowpoly")),
         Family("robot", "hard-surface robots and mechs, rigid pieces", _hardsurface("robot")),
         Family("mannequin", "blocky mannequins with ball joints", _hardsurface("mannequin")),
+        Family("costume", "humans with long hair, skirts, capes, loose sleeves", _costume),
     )
 }
 #: The family kept out of every training mix.

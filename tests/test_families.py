@@ -10,7 +10,7 @@ from data_gen.measure import measure
 
 
 def test_registry_and_counts():
-    assert set(F.FAMILIES) >= {"classic", "chibi", "cartoon", "lowpoly", "robot", "mannequin"}
+    assert set(F.FAMILIES) >= {"classic", "chibi", "cartoon", "lowpoly", "robot", "mannequin", "costume"}
     assert F.TEST_ONLY_FAMILY in F.FAMILIES and F.TEST_ONLY_FAMILY not in F.families_of("train")
     assert set(F.families_of("test")) == set(F.FAMILIES)
     for split in F.SPLITS:
@@ -27,10 +27,10 @@ def test_registry_and_counts():
 
 
 def test_a_small_mix_is_valid_seeded_and_varied():
-    chars = F.sample_mix(6, seed=3, split="test")
+    chars = F.sample_mix(7, seed=3, split="test")
     fams = [c.meta["style_family"] for c in chars]
     assert fams == list(F.families_of("test"))  # one of each, registry order
-    again = F.sample_mix(6, seed=3, split="test")
+    again = F.sample_mix(7, seed=3, split="test")
     assert all(np.array_equal(a.vertices, b.vertices) for a, b in zip(chars, again))
     m = {c.meta["style_family"]: measure(c) for c in chars}
     for c in chars:
@@ -40,3 +40,4 @@ def test_a_small_mix_is_valid_seeded_and_varied():
     assert m["chibi"].head_share >= 0.27 and m["chibi"].head_share > 1.5 * m["robot"].head_share
     assert m["lowpoly"].num_faces <= 2000 < m["classic"].num_faces
     assert m["robot"].num_components > 10 and m["mannequin"].num_components > 10
+    assert m["costume"].num_components > 4  # the Anny body (skin, teeth, two eyes) plus costume pieces
