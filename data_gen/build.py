@@ -45,6 +45,8 @@ SET_SEEDS = {
     "stylized-test": 2000,
     "clothed-test": 3000,
     "eval-pairs": 4000,
+    "families-train": 5000,
+    "families-test": 6000,
 }
 
 # Source files whose content defines every set; editing one invalidates every cached set.
@@ -104,7 +106,21 @@ def _build_eval_pairs(out_dir: Path, preset: str, seed: int, workers: int) -> di
     return build_eval_pairs(out_dir, preset, seed, workers)
 
 
+def _build_families_train(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
+    from data_gen.families import build_families_set
+
+    return build_families_set(out_dir, preset, seed, "train", workers)
+
+
+def _build_families_test(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
+    from data_gen.families import build_families_set
+
+    return build_families_set(out_dir, preset, seed, "test", workers)
+
+
 _STYLIZE = ("data_gen/stylize.py", "data_gen/accessories.py", "data_gen/remesh.py")
+_FAMILIES = _STYLIZE + ("data_gen/families.py", "data_gen/cartoon.py", "data_gen/hardsurface.py",
+                        "data_gen/costume.py", "data_gen/measure.py", "data_gen/clothing.py", "data_gen/humans.py")  # fmt: skip
 _MOTIONS = ("data_gen/motion_set.py", "data_gen/motions.py", "data_gen/clips.py", "data_gen/train_motions.py")
 
 #: Every set, in build order for ``all``; ``sources`` are the files (besides the core ones) whose
@@ -120,6 +136,9 @@ SETS: dict[str, SetSpec] = {
         needs=("motions", "stylized-test", "clothed-test"),
         sources=("data_gen/eval_pairs.py", "zptlib/datasets.py"),
     ),
+    # The game-like style families (data_gen/families.py); the shape module moves onto them next.
+    "families-train": SetSpec(_build_families_train, sources=_FAMILIES),
+    "families-test": SetSpec(_build_families_test, sources=_FAMILIES),
 }
 assert set(SETS) == set(SET_SEEDS), "every set needs a seed in SET_SEEDS"
 

@@ -142,3 +142,40 @@ def sample_mix(n: int, seed: int, split: str = "train") -> list[Character]:
     for name, count in family_counts(n, split).items():
         out += sample_family(name, count, seed * 100 + index[name], split)
     return out
+
+
+def build_families_set(out_dir, preset: str, seed: int, split: str, workers: int = 1) -> dict:
+    """Builder of the ``families-train`` / ``families-test`` sets: a mix of the split's families
+    (:func:`sample_mix`), written with samples in the character-set layout of
+    :mod:`zptlib.datasets`; the counts record the characters per family and their measured head
+    share and face count ranges (:mod:`data_gen.measure`)."""
+    from pathlib import Path
+
+    from data_gen.charset import save_character_set
+    from data_gen.measure import measure
+    from zptlib.presets import data_preset
+
+    cfg = data_preset(preset)
+    n = cfg.n_families_train if split == "train" else cfg.n_families_test
+    chars = sample_mix(n, seed, split)
+    for i, c in enumerate(chars):
+        # One naming scheme for the whole set (the generators name their characters their own way).
+        c.meta["generator_name"] = c.name
+        c.name = f"families-{split}-{seed}-{i:04d}-{c.meta['style_family']}"
+    save_character_set(Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1,
+                       desc=f"families-{split}", workers=workers)  # fmt: skip
+    per: dict[str, dict] = {}
+    for c in chars:
+        m = measure(c)
+        d = per.setdefault(c.meta["style_family"], {"characters": 0, "head_share": [], "faces": []})
+        d["characters"] += 1
+        d["head_share"].append(m.head_share)
+        d["faces"].append(m.num_faces)
+    counts = {"characters": n, "families": len(per), "surface_samples": cfg.n_surface,
+              "occupancy_points": cfg.n_occupancy}  # fmt: skip
+    counts["per_family"] = {
+        f: {"characters": d["characters"], "head_share": [round(min(d["head_share"]), 3), round(max(d["head_share"]), 3)],
+            "faces": [int(min(d["faces"])), int(max(d["faces"]))]}
+        for f, d in per.items()
+    }  # fmt: skip
+    return counts

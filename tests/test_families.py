@@ -41,3 +41,17 @@ def test_a_small_mix_is_valid_seeded_and_varied():
     assert m["lowpoly"].num_faces <= 2000 < m["classic"].num_faces
     assert m["robot"].num_components > 10 and m["mannequin"].num_components > 10
     assert m["costume"].num_components > 4  # the Anny body (skin, teeth, two eyes) plus costume pieces
+
+
+def test_families_test_set_layout(tmp_path):
+    from zptlib.presets import data_preset
+
+    counts = F.build_families_set(tmp_path, "fast", seed=6000, split="test")
+    cfg = data_preset("fast")
+    assert counts["characters"] == cfg.n_families_test and counts["families"] == len(F.FAMILIES)
+    with np.load(tmp_path / "samples.npz") as z:
+        names = [str(n) for n in z["names"]]
+        assert z["occ_points"].shape == (cfg.n_families_test, cfg.n_occupancy, 3)
+        assert z["surface_part"].max() < 17 and 0.02 < z["occ_inside"].mean() < 0.7
+    assert len(set(names)) == len(names) and all(n.startswith("families-test-6000-") for n in names)
+    assert sorted(p.stem for p in (tmp_path / "characters").glob("*.npz")) == sorted(names)
