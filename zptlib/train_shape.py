@@ -532,6 +532,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="evaluate checkpoints/shape.pt and shape_wo_inv.pt on the test sets of --preset instead",
     )
+    p.add_argument(
+        "--sets",
+        nargs="+",
+        default=["stylized-test", "clothed-test"],
+        help="with --evaluate: the test sets (e.g. families-test; per style family where the set has them)",
+    )
     a = p.parse_args(argv)
     a.preset = preset_name(a.preset)
     torch.set_num_threads(a.threads)
@@ -540,12 +546,27 @@ def main(argv: list[str] | None = None) -> int:
             "w/o inv": REPO_ROOT / "checkpoints" / "shape_wo_inv.pt",
             "full": REPO_ROOT / "checkpoints" / "shape.pt",
         }
-        rows = evaluate_sets(ck, preset=a.preset, seed=a.seed or 0)
+        rows = evaluate_sets(ck, sets=tuple(a.sets), preset=a.preset, seed=a.seed or 0)
         print(f"{'set':15s} {'method':14s} {'parts %':>8s} {'raw %':>6s} {'IoU':>6s} {'fit s':>6s}")
         for r in rows:
             print(
                 f"{r.set:15s} {r.method:14s} {100 * r.part_accuracy:8.1f} {100 * r.raw_part_accuracy:6.1f} {r.iou:6.3f} {r.fit_seconds:6.2f}"
             )
+        for set_name in a.sets:
+            families = [
+                c.meta.get("style_family")
+                for c in load_character_set(set_name, a.preset, samples=False).characters
+            ]
+            if not any(families):
+                continue
+            for r in (r for r in rows if r.set == set_name):
+                per: dict[str, list[float]] = {}
+                for f, acc in zip(families, r.per_character):
+                    per.setdefault(f, []).append(acc)
+                print(
+                    f"{set_name} {r.method}: "
+                    + ", ".join(f"{f} {100 * np.mean(v):.1f}%" for f, v in per.items())
+                )
         return 0
     cfg = train_config(a.preset)
     if a.no_inverse:
