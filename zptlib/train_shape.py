@@ -87,6 +87,7 @@ class TrainConfig:
         (cosine decay to 5 %).
         Higher than the paper's 1e-4: a few thousand steps instead of its many epochs.
     w_part, w_inverse, w_code : loss weights.
+    train_sets : the sets read, the labelled humans first (e.g. ``("humans", "families-train")``).
     part_supervision : which characters supervise ``P``: ``"humans"`` (the paper: labels on the
         humans only; the stylized characters' rigs are not used, like RigNet's unrigged shapes) or
         ``"all"`` (the stylized training characters' own rigs label their points too -- possible
@@ -126,6 +127,7 @@ class TrainConfig:
     w_local: float = 1e-2
     human_warps: int = 3
     part_supervision: str = "humans"
+    train_sets: tuple[str, ...] = ("humans", "stylized-train")
     warp_stretch: tuple[float, float] = (0.6, 1.7)
     warp_widen: tuple[float, float] = (0.75, 1.5)
     model: ShapeConfig = field(default_factory=lambda: ShapeConfig(local_resolution=16, local_channels=8))
@@ -428,7 +430,7 @@ def train(cfg: TrainConfig, out: Path, *, device: str = "cpu", command: str = ""
     distributed.split_batch(cfg.human_shapes_per_step, dist, "human_shapes_per_step")
     torch.manual_seed(cfg.seed)
     if data is None:
-        data = load_training_data(cfg.preset, cfg.pool_size, cfg.seed, far_pool=cfg.far_pool,
+        data = load_training_data(cfg.preset, cfg.pool_size, cfg.seed, sets=tuple(cfg.train_sets), far_pool=cfg.far_pool,
                                   bounds=cfg.model.grid_bounds, human_warps=cfg.human_warps,
                                   warp_stretch=cfg.warp_stretch, warp_widen=cfg.warp_widen,
                                   progress=progress and dist.is_main)  # fmt: skip
@@ -505,6 +507,8 @@ def main(argv: list[str] | None = None) -> int:
         "--out", default=None, help="checkpoint path (default checkpoints/shape[_wo_inv][_fast].pt)"
     )
     p.add_argument("--no-inverse", action="store_true", help='the "w/o inv" ablation: no Q, no L_Q')
+    p.add_argument("--train-sets", nargs="+", default=None,
+                   help="sets to train on, the humans first (default: humans stylized-train)")  # fmt: skip
     p.add_argument("--part-supervision", choices=PART_SUPERVISION, default=None,
                    help="P supervised on the humans only (the paper, default) or on the stylized rigs too")  # fmt: skip
     p.add_argument("--steps", type=int, default=None)
@@ -573,6 +577,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = replace(cfg, model=replace(cfg.model, use_inverse=False))
     if a.part_supervision is not None:
         cfg = replace(cfg, part_supervision=a.part_supervision)
+    if a.train_sets is not None:
+        cfg = replace(cfg, train_sets=tuple(a.train_sets))
     if a.steps is not None:
         cfg = replace(cfg, steps=a.steps)
     if a.max_minutes is not None:
