@@ -9,6 +9,7 @@ from data_gen import cartoon as C
 from data_gen.measure import measure
 from zptlib.pose import pose_character, sample_poses
 from zptlib.skeleton import HUMAN
+from tests.character_helpers import assert_same_character
 
 N = 8  # characters per family and split
 CASES = [(f, s) for f in C.FAMILIES for s in C.SPLITS]
@@ -75,11 +76,7 @@ def test_same_seed_same_character_in_any_order(sets, family):
     ref = sets[family, "train"][2]
     alone = C.make_character(family, 7 * 100_000 + 2, "train")
     assert alone.meta["seed"] == ref.meta["seed"] == 700_002
-    np.testing.assert_array_equal(alone.vertices, ref.vertices)
-    np.testing.assert_array_equal(alone.faces, ref.faces)
-    np.testing.assert_array_equal(alone.weights, ref.weights)
-    np.testing.assert_array_equal(alone.joints, ref.joints)
-    assert alone.meta == ref.meta
+    assert_same_character(alone, ref)
     # The splits are different streams.
     assert not np.array_equal(sets[family, "test"][2].joints, ref.joints)
 

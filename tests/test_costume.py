@@ -10,6 +10,7 @@ from data_gen.clothing import garment_mask
 from zptlib.pose import pose_character, sample_poses
 from zptlib.sampling import winding_numbers
 from zptlib.skeleton import HUMAN
+from tests.character_helpers import assert_same_character
 
 N = 4  # characters per split
 J = HUMAN.joint_index
@@ -122,11 +123,7 @@ def test_same_seed_same_character_in_any_order(sets):
     ref = sets["train"][2]
     alone = C.make_character(7 * 100_000 + 2, "train")
     assert alone.meta["seed"] == ref.meta["seed"] == 700_002
-    np.testing.assert_array_equal(alone.vertices, ref.vertices)
-    np.testing.assert_array_equal(alone.faces, ref.faces)
-    np.testing.assert_array_equal(alone.weights, ref.weights)
-    np.testing.assert_array_equal(alone.joints, ref.joints)
-    assert alone.meta == ref.meta
+    assert_same_character(alone, ref)
     # The splits are different streams.
     assert not np.array_equal(sets["test"][2].joints, ref.joints)
 
