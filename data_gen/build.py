@@ -47,6 +47,7 @@ SET_SEEDS = {
     "eval-pairs": 4000,
     "families-train": 5000,
     "families-test": 6000,
+    "families-val": 7000,
 }
 
 # Source files whose content defines every set; editing one invalidates every cached set.
@@ -118,6 +119,12 @@ def _build_families_test(out_dir: Path, preset: str, seed: int, workers: int) ->
     return build_families_set(out_dir, preset, seed, "test", workers)
 
 
+def _build_families_val(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
+    from data_gen.families import build_families_set
+
+    return build_families_set(out_dir, preset, seed, "val", workers)
+
+
 _STYLIZE = ("data_gen/stylize.py", "data_gen/accessories.py", "data_gen/remesh.py")
 _FAMILIES = _STYLIZE + ("data_gen/families.py", "data_gen/cartoon.py", "data_gen/hardsurface.py",
                         "data_gen/costume.py", "data_gen/measure.py", "data_gen/clothing.py", "data_gen/humans.py")  # fmt: skip
@@ -139,6 +146,8 @@ SETS: dict[str, SetSpec] = {
     # The game-like style families (data_gen/families.py); the shape module moves onto them next.
     "families-train": SetSpec(_build_families_train, sources=_FAMILIES),
     "families-test": SetSpec(_build_families_test, sources=_FAMILIES),
+    # Choices (post-processing, recipes) are made here, never on families-test.
+    "families-val": SetSpec(_build_families_val, sources=_FAMILIES),
 }
 assert set(SETS) == set(SET_SEEDS), "every set needs a seed in SET_SEEDS"
 

@@ -37,7 +37,9 @@ from typing import Callable
 
 from zptlib.character import Character
 
-SPLITS = ("train", "test")
+#: ``val`` draws from the training families with their training parameter tables (another seed): the
+#: set on which post-processing and other choices are made, so that no choice is tuned on a test set.
+SPLITS = ("train", "val", "test")
 
 
 @dataclass(frozen=True)
@@ -104,7 +106,7 @@ TEST_ONLY_FAMILY = "mannequin"
 
 
 def families_of(split: str) -> tuple[str, ...]:
-    """The families a split draws from (training leaves :data:`TEST_ONLY_FAMILY` out)."""
+    """The families a split draws from (training and validation leave :data:`TEST_ONLY_FAMILY` out)."""
     if split not in SPLITS:
         raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
     return tuple(f for f in FAMILIES if split == "test" or f != TEST_ONLY_FAMILY)
@@ -126,9 +128,10 @@ def sample_family(name: str, n: int, seed: int, split: str = "train") -> list[Ch
         raise ValueError(f"unknown style family {name!r}; families are {tuple(FAMILIES)}")
     if split not in SPLITS:
         raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
-    if split == "train" and name == TEST_ONLY_FAMILY:
-        raise ValueError(f"{name!r} is the test-only family: it has no training characters")
-    chars = FAMILIES[name].sample(n, seed, split) if n else []
+    if split != "test" and name == TEST_ONLY_FAMILY:
+        raise ValueError(f"{name!r} is the test-only family: it has no {split} characters")
+    # Validation characters come from the training parameter tables (only the seed differs).
+    chars = FAMILIES[name].sample(n, seed, "test" if split == "test" else "train") if n else []
     for c in chars:
         c.meta["style_family"] = name
     return chars
@@ -145,10 +148,13 @@ def sample_mix(n: int, seed: int, split: str = "train") -> list[Character]:
 
 
 def build_families_set(out_dir, preset: str, seed: int, split: str, workers: int = 1) -> dict:
-    """Builder of the ``families-train`` / ``families-test`` sets: a mix of the split's families
-    (:func:`sample_mix`), written with samples in the character-set layout of
+    """Builder of the ``families-train`` / ``families-val`` / ``families-test`` sets: a mix of the
+    split's families (:func:`sample_mix`), written with samples in the character-set layout of
     :mod:`zptlib.datasets`; the counts record the characters per family and their measured head
-    share and face count ranges (:mod:`data_gen.measure`)."""
+    share and face count ranges (:mod:`data_gen.measure`).
+
+    ``families-val`` holds as many characters per family as ``families-test`` (the test-only
+    family left out), drawn with the training parameter tables."""
     from pathlib import Path
 
     from data_gen.charset import save_character_set
@@ -156,7 +162,12 @@ def build_families_set(out_dir, preset: str, seed: int, split: str, workers: int
     from zptlib.presets import data_preset
 
     cfg = data_preset(preset)
-    n = cfg.n_families_train if split == "train" else cfg.n_families_test
+    if split == "train":
+        n = cfg.n_families_train
+    elif split == "test":
+        n = cfg.n_families_test
+    else:
+        n = cfg.n_families_test - family_counts(cfg.n_families_test, "test")[TEST_ONLY_FAMILY]
     chars = sample_mix(n, seed, split)
     for i, c in enumerate(chars):
         # One naming scheme for the whole set (the generators name their characters their own way).

@@ -119,3 +119,36 @@ def test_components_and_compact():
 def test_validate_mesh_names_the_problem(v, f, match):
     with pytest.raises(ValueError, match=match):
         meshlib.validate_mesh(v, f)
+
+
+def test_weld_index_joins_coincident_vertices_only():
+    import trimesh
+
+    s = trimesh.creation.icosphere(subdivisions=1)
+    # Flat shading: every face gets its own three vertices.
+    v = s.vertices[s.faces.reshape(-1)]
+    n, idx = meshlib.weld_index(v, tol=1e-9)
+    assert n == len(s.vertices)
+    assert np.allclose(v, v[np.unique(idx, return_index=True)[1]][idx])
+    f = np.arange(len(v)).reshape(-1, 3)
+    assert meshlib.connected_components(f, len(v))[0] == len(s.faces)
+    assert meshlib.connected_components(idx[f], n)[0] == 1
+    assert meshlib.weld_index(np.zeros((0, 3)))[0] == 0
+
+
+def test_component_vote_against_slow_reference():
+    rng = np.random.default_rng(3)
+    comp = rng.integers(0, 6, size=200)
+    labels = np.where(rng.random(200) < 0.7, comp % 4, rng.integers(0, 4, size=200))
+    for share in (0.0, 0.5, 0.8, 1.0, 2.0):
+        out = meshlib.component_vote(labels, comp, share)
+        ref = labels.copy()
+        for c in np.unique(comp):
+            m = comp == c
+            vals, cnt = np.unique(labels[m], return_counts=True)
+            if cnt.max() / m.sum() >= share:
+                ref[m] = vals[cnt.argmax()]
+        assert np.array_equal(out, ref), share
+    assert np.array_equal(meshlib.component_vote(labels, comp, 2.0), labels)
+    with pytest.raises(ValueError, match="shape"):
+        meshlib.component_vote(labels, comp[:-1], 0.5)

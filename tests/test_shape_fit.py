@@ -124,3 +124,21 @@ def test_bad_input_raises_value_error():
         predict_parts(m, np.zeros((4, 2)), torch.zeros(TINY.code_dim), height=1.0)
     with pytest.raises(ValueError):
         predict_parts(m, _box_mesh(), torch.zeros(TINY.code_dim + 1))
+
+
+def test_predict_parts_post_processing_sees_through_split_vertices_and_votes_per_component():
+    m = _tiny_model()
+    v0, f0 = _box_mesh()
+    code = m.mean_code()
+    whole = predict_parts(m, (v0, f0), code, height=1.6, smooth=3)
+    # The same box with every face on its own vertices (flat shading): welded, the same labels.
+    v1 = v0[f0.reshape(-1)]
+    f1 = np.arange(len(v1)).reshape(-1, 3)
+    split = predict_parts(m, (v1, f1), code, height=1.6, smooth=3)
+    assert np.array_equal(split.labels, whole.labels[f0.reshape(-1)])
+    # A vote with any share <= the top share gives the box one label, its smoothed majority.
+    one = predict_parts(m, (v0, f0), code, height=1.6, smooth=3, component_vote=0.0)
+    vals, cnt = np.unique(whole.labels, return_counts=True)
+    assert np.all(one.labels == vals[cnt.argmax()])
+    assert np.array_equal(predict_parts(m, (v0, f0), code, height=1.6, smooth=3, component_vote=2.0).labels,
+                          whole.labels)  # fmt: skip

@@ -151,3 +151,38 @@ def test_part_supervision_switch_uses_the_stylized_labels():
     )
     with pytest.raises(ValueError, match="part_supervision"):
         train(_cfg(part_supervision="robots"), "unused.pt", data=data, progress=False)
+
+
+def test_load_training_data_orders_rows_and_warps_both_groups(monkeypatch):
+    import zptlib.train_shape as ts
+
+    def fake_set(name, preset, samples=True):
+        chars = [
+            SimpleNamespace(**vars(_box((0.3, 0.2), 1.5 + 0.1 * k)), name=f"{name}{k}") for k in range(2)
+        ]
+        rng = np.random.default_rng(len(name))
+        smp = {
+            "occ_points": rng.uniform(-0.3, 1.5, size=(2, 50, 3)),
+            "occ_inside": rng.random((2, 50)) < 0.5,
+            "occ_part": rng.integers(0, 17, size=(2, 50)),
+            "surface_face": rng.integers(0, 12, size=(2, 20)),
+            "surface_bary": np.full((2, 20, 3), 1 / 3),
+            "surface_part": rng.integers(0, 17, size=(2, 20)),
+        }
+        return chars, smp, {"set": name}
+
+    monkeypatch.setattr(ts, "load_character_set", fake_set)
+    d = ts.load_training_data("fast", 40, 0, sets=("h", "sty"), far_pool=30, bounds=TINY.grid_bounds,
+                              human_warps=2, stylized_warps=1, progress=False)  # fmt: skip
+    assert d.names == ["h0", "h1", "h0~warp0", "h0~warp1", "h1~warp0", "h1~warp1", "sty0", "sty1",
+                       "sty0~warp0", "sty1~warp0"]  # fmt: skip
+    assert d.is_human.tolist() == [True] * 6 + [False] * 4 and d.n_base_humans == 2
+    assert d.occ_x.shape == (10, 40, 3) and d.far_x.shape == (10, 30, 3)
+    # A warped copy keeps its original's labels and occupancy and moves its points.
+    for orig, copy in ((6, 8), (0, 2)):
+        assert torch.equal(d.occ_in[orig], d.occ_in[copy]) and torch.equal(
+            d.surf_part[orig], d.surf_part[copy]
+        )
+        assert not torch.equal(d.occ_x[orig], d.occ_x[copy])
+    assert torch.equal(d.occ_x[7], ts.load_training_data("fast", 40, 0, sets=("h", "sty"), far_pool=30,
+                       bounds=TINY.grid_bounds, human_warps=2, stylized_warps=1, progress=False).occ_x[7])  # fmt: skip

@@ -272,6 +272,54 @@ def one_ring_average(values: np.ndarray, faces: np.ndarray, iterations: int) -> 
 # --------------------------------------------------------------------------------------------------
 
 
+def weld_index(vertices: np.ndarray, tol: float = 1e-6) -> tuple[int, np.ndarray]:
+    """Vertices at the same place (within ``tol``, in the mesh's units) as one: ``(count, (V,) int64)``,
+    the index of each vertex's welded vertex.
+
+    Real meshes split vertices along UV seams and hard edges (flat shading), which cuts the vertex
+    graph into pieces that smoothing and component counts would treat as separate.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    if len(v) == 0:
+        return 0, np.zeros(0, dtype=np.int64)
+    key = np.round(v / max(tol, 1e-12)).astype(np.int64)
+    _, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.reshape(-1).astype(np.int64)
+    return int(inv.max()) + 1, inv
+
+
+def component_vote(labels: np.ndarray, component: np.ndarray, min_share: float) -> np.ndarray:
+    """Give every vertex of a connected component the component's majority label, where that
+    label already holds at least ``min_share`` of the component's vertices.
+
+    A rigid piece of a robot or a separate accessory (skinned to one bone) is one part; a
+    component that spans parts (a body, a shirt) has no dominant label and is left as it is.
+
+    Parameters
+    ----------
+    labels : (V,) int per-vertex labels.
+    component : (V,) int component index of each vertex.
+    min_share : in (0, 1]; above 1 nothing changes.
+
+    Returns
+    -------
+    (V,) int64 labels.
+    """
+    labels = np.asarray(labels, dtype=np.int64)
+    component = np.asarray(component, dtype=np.int64)
+    if labels.shape != component.shape:
+        raise ValueError(f"labels {labels.shape} and component {component.shape} differ in shape")
+    if len(labels) == 0:
+        return labels.copy()
+    k = int(labels.max()) + 1
+    counts = np.zeros((int(component.max()) + 1, k), dtype=np.int64)
+    np.add.at(counts, (component, labels), 1)
+    top = counts.argmax(1)
+    share = counts.max(1) / np.maximum(counts.sum(1), 1)
+    vote = share[component] >= min_share
+    return np.where(vote, top[component], labels)
+
+
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals ``(V, 3)`` (zero-area neighbourhoods give 0)."""
     v = np.asarray(vertices)

@@ -243,16 +243,32 @@ class PartPrediction:
     raw_labels: np.ndarray = field(repr=False, default=None)
 
 
+#: Post-processing of :func:`predict_parts`, chosen on ``families-val`` (never on a test set):
+#: one-ring averaging rounds, and the share a component's majority label needs to take the
+#: whole component (above 1: no vote). See ``checkpoints/README.md``.
+PART_SMOOTHING = 10
+PART_COMPONENT_VOTE = 2.0
+
+
 @torch.no_grad()
 def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | None = None, *,
-                  local=None, smooth: int = 10, chunk: int = 32768,
-                  device: str | torch.device = "cpu") -> PartPrediction:  # fmt: skip
+                  local=None, smooth: int = PART_SMOOTHING, component_vote: float = PART_COMPONENT_VOTE,
+                  chunk: int = 32768, device: str | torch.device = "cpu") -> PartPrediction:  # fmt: skip
     """Part label of every vertex of a character: ``argmax_k P(F([x, s]))_k``.
 
-    With a mesh (not bare vertices) and ``smooth`` > 0, the probabilities are first averaged over
-    one-ring neighbourhoods ``smooth`` times (:func:`zptlib.mesh.one_ring_average`): parts are contiguous
-    surface patches, while ``P`` is evaluated point by point and flickers near part borders and on
-    thin shapes. ``smooth=0`` gives the plain per-point argmax (``raw_labels`` always holds it).
+    With a mesh (not bare vertices), two post-processing steps follow, both on the vertex graph
+    with coincident vertices welded (:func:`zptlib.mesh.weld_index`: UV seams and flat shading
+    split vertices that are one point of the surface):
+
+    - ``smooth`` > 0: the probabilities are averaged over one-ring neighbourhoods ``smooth``
+      times (:func:`zptlib.mesh.one_ring_average`): parts are contiguous surface patches, while
+      ``P`` is evaluated point by point and flickers near part borders and on thin shapes;
+    - ``component_vote`` <= 1: a connected component whose majority label holds at least that
+      share of its vertices takes that label everywhere (:func:`zptlib.mesh.component_vote`):
+      the rigid pieces of a robot and separate accessories belong to one bone each.
+
+    ``smooth=0`` and ``component_vote > 1`` give the plain per-point argmax (``raw_labels`` always
+    holds it).
 
     Parameters
     ----------
@@ -262,6 +278,8 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     fit_or_code : :class:`ShapeFit` from :func:`fit_shape_code`, or a (d,) code.
     height : needed with a bare code when it is not the mesh's own Y extent.
     local : (C, R, R, R) local grid with a bare code (default: the mean local grid).
+    smooth, component_vote : the post-processing above (defaults :data:`PART_SMOOTHING`,
+        :data:`PART_COMPONENT_VOTE`).
     device : where to run.
 
     Returns
@@ -287,12 +305,19 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
                         for i in range(0, len(x), chunk)])  # fmt: skip
     prob = torch.softmax(logits, -1).cpu().numpy()
     raw = prob.argmax(-1).astype(np.int64)
-    labels = (
-        raw
-        if faces is None or smooth <= 0
-        else meshlib.one_ring_average(prob, faces, smooth).argmax(-1).astype(np.int64)
-    )
-    return PartPrediction(labels, prob, raw)
+    if faces is None or (smooth <= 0 and component_vote > 1):
+        return PartPrediction(raw, prob, raw)
+    n_w, weld = meshlib.weld_index(v, tol=1e-6 * h)
+    wfaces = weld[faces]
+    # Mean probability of each welded vertex (its copies share one point of the surface).
+    wprob = np.zeros((n_w, prob.shape[1]))
+    np.add.at(wprob, weld, prob)
+    wprob /= np.bincount(weld, minlength=n_w)[:, None]
+    wlabels = meshlib.one_ring_average(wprob, wfaces, smooth).argmax(-1).astype(np.int64)
+    if component_vote <= 1:
+        _, comp = meshlib.connected_components(wfaces, n_w)
+        wlabels = meshlib.component_vote(wlabels, comp, component_vote)
+    return PartPrediction(wlabels[weld], prob, raw)
 
 
 def volumetric_iou(model: ShapeAutoDecoder, mesh, fit: ShapeFit, *, n: int = 100_000, padding: float = 0.05,

@@ -100,6 +100,9 @@ class TrainConfig:
         pool size per character.
     local_lr, w_local : learning rate (SparseAdam) and prior weight of the local latent grids.
     human_warps : warped copies of each training human (0 = none).
+    stylized_warps : warped copies of each stylized training character (0 = none): with
+        ``part_supervision="all"`` their labels move along, so ``P`` also sees stylized bodies
+        whose parts sit at other heights.
     warp_stretch, warp_widen : ranges of :func:`height_band_warp`.
     model : decoder sizes.
     """
@@ -126,6 +129,7 @@ class TrainConfig:
     local_lr: float = 1e-2
     w_local: float = 1e-2
     human_warps: int = 3
+    stylized_warps: int = 0
     part_supervision: str = "humans"
     train_sets: tuple[str, ...] = ("humans", "stylized-train")
     warp_stretch: tuple[float, float] = (0.6, 1.7)
@@ -211,11 +215,12 @@ def _far_pool(c, n: int, bounds, rng: np.random.Generator) -> tuple[np.ndarray, 
 
 def load_training_data(preset: str, pool_size: int, seed: int, sets: tuple[str, ...] = ("humans", "stylized-train"),
                        *, far_pool: int = 8192, bounds=ShapeConfig().grid_bounds, human_warps: int = 0,
-                       warp_stretch=(0.6, 1.7), warp_widen=(0.75, 1.5), progress: bool = True) -> TrainingData:  # fmt: skip
+                       stylized_warps: int = 0, warp_stretch=(0.6, 1.7), warp_widen=(0.75, 1.5),
+                       progress: bool = True) -> TrainingData:  # fmt: skip
     """Load ``sets`` (the first is the labelled humans) into point pools.
 
     Row order: the humans, then their ``human_warps`` warped copies each
-    (:func:`height_band_warp`), then the other sets.
+    (:func:`height_band_warp`), then the other sets, then their ``stylized_warps`` copies each.
     """
     rng = np.random.default_rng(seed)
     rows: list[dict] = []
@@ -239,19 +244,30 @@ def load_training_data(preset: str, pool_size: int, seed: int, sets: tuple[str, 
                 sp=smp["surface_part"][i].astype(np.int8), fx=fx, fi=fi,
             ))  # fmt: skip
     n_base = sum(r["human"] for r in rows)
-    warped = []
-    for r in rows[:n_base]:
-        for w in range(human_warps):
-            # One seed per copy: the same warp moves its occupancy, surface and far points.
-            ws = int(rng.integers(2**31))
 
-            def warp(x, ws=ws):
-                return height_band_warp(x, np.random.default_rng(ws), stretch=warp_stretch, widen=warp_widen)
+    def warped(group, copies):
+        out = []
+        for r in group:
+            for w in range(copies):
+                # One seed per copy: the same warp moves its occupancy, surface and far points.
+                ws = int(rng.integers(2**31))
 
-            warped.append(
-                dict(r, name=f"{r['name']}~warp{w}", ox=warp(r["ox"]), sx=warp(r["sx"]), fx=warp(r["fx"]))
-            )
-    rows = rows[:n_base] + warped + rows[n_base:]
+                def warp(x, ws=ws):
+                    return height_band_warp(
+                        x, np.random.default_rng(ws), stretch=warp_stretch, widen=warp_widen
+                    )
+
+                out.append(
+                    dict(r, name=f"{r['name']}~warp{w}", ox=warp(r["ox"]), sx=warp(r["sx"]), fx=warp(r["fx"]))
+                )
+        return out
+
+    rows = (
+        rows[:n_base]
+        + warped(rows[:n_base], human_warps)
+        + rows[n_base:]
+        + warped(rows[n_base:], stylized_warps)
+    )
 
     # Sets of different presets store different counts: keep the common number of points.
     def st(key):
@@ -432,7 +448,7 @@ def train(cfg: TrainConfig, out: Path, *, device: str = "cpu", command: str = ""
     if data is None:
         data = load_training_data(cfg.preset, cfg.pool_size, cfg.seed, sets=tuple(cfg.train_sets), far_pool=cfg.far_pool,
                                   bounds=cfg.model.grid_bounds, human_warps=cfg.human_warps,
-                                  warp_stretch=cfg.warp_stretch, warp_widen=cfg.warp_widen,
+                                  stylized_warps=cfg.stylized_warps, warp_stretch=cfg.warp_stretch, warp_widen=cfg.warp_widen,
                                   progress=progress and dist.is_main)  # fmt: skip
     dev = dist.device
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -516,6 +532,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--human-warps", type=int, default=None, help="warped copies of each human (augmentation)")
     p.add_argument(
+        "--stylized-warps", type=int, default=None, help="warped copies of each stylized character"
+    )
+    p.add_argument(
         "--warp-range",
         type=float,
         nargs=4,
@@ -587,6 +606,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = replace(cfg, seed=a.seed)
     if a.human_warps is not None:
         cfg = replace(cfg, human_warps=a.human_warps)
+    if a.stylized_warps is not None:
+        cfg = replace(cfg, stylized_warps=a.stylized_warps)
     if a.warp_range is not None:
         cfg = replace(cfg, warp_stretch=tuple(a.warp_range[:2]), warp_widen=tuple(a.warp_range[2:]))
     if a.local_resolution is not None:

@@ -1,0 +1,68 @@
+"""Choose the part post-processing of :func:`zptlib.shape_fit.predict_parts` on a validation set.
+
+Usage: ``python benchmarks/choose_part_postprocessing.py [--checkpoint checkpoints/shape.pt]
+[--set families-val] [--preset full]``
+
+Fits every character of the set once (:func:`zptlib.shape_fit.fit_shape_code`), then scores each
+combination of one-ring smoothing rounds and component-vote share (:func:`zptlib.mesh.component_vote`)
+by vertex part accuracy against the characters' own rigs: the mean over characters and the worst
+family mean. The defaults in ``zptlib/shape_fit.py`` (``PART_SMOOTHING``, ``PART_COMPONENT_VOTE``) are
+set from this table on ``families-val`` (the training families, another seed), never on a test set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+os.environ.setdefault("WARP_LOG_LEVEL", "error")
+
+SMOOTHING = (0, 5, 10, 20, 40)
+VOTES = (2.0, 0.9, 0.8, 0.7, 0.6, 0.5)
+
+
+def main() -> None:
+    import numpy as np
+    import torch
+    from tqdm.auto import tqdm
+
+    from zptlib import REPO_ROOT
+    from zptlib.datasets import load_character_set
+    from zptlib.metrics import part_accuracy
+    from zptlib.shape import load_shape_model
+    from zptlib.shape_fit import fit_shape_code, predict_parts
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))
+    ap.add_argument("--set", default="families-val")
+    ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    if args.set.endswith("-test"):
+        raise SystemExit(f"{args.set} is a test set: choose post-processing on a validation set")
+    torch.set_num_threads(args.threads)
+    model, _ = load_shape_model(args.checkpoint)
+    chars, _, _ = load_character_set(args.set, args.preset, samples=False)
+    fits = [fit_shape_code(model, c, seed=args.seed) for c in tqdm(chars, desc="fit")]
+    families = [c.meta.get("style_family", "all") for c in chars]
+    print(f"{args.set}: {len(chars)} characters; mean / worst family part accuracy (%)")
+    print("smooth " + " ".join(f"{'off' if v > 1 else f'vote {v}':>14s}" for v in VOTES))
+    for s in SMOOTHING:
+        cells = []
+        for v in VOTES:
+            acc = np.array(
+                [
+                    part_accuracy(
+                        predict_parts(model, c, f, smooth=s, component_vote=v).labels, c.part_labels()
+                    ).accuracy
+                    for c, f in zip(chars, fits)
+                ]
+            )
+            per = {fam: acc[[f == fam for f in families]].mean() for fam in set(families)}
+            cells.append(f"{100 * acc.mean():6.1f} / {100 * min(per.values()):5.1f}")
+        print(f"{s:6d} " + " ".join(f"{c:>14s}" for c in cells))
+
+
+if __name__ == "__main__":
+    main()
