@@ -1,13 +1,13 @@
 """Choose the part post-processing of :func:`zptlib.shape_fit.predict_parts` on a validation set.
 
 Usage: ``python benchmarks/choose_part_postprocessing.py [--checkpoint checkpoints/shape.pt]
-[--set families-val] [--preset full]``
+[--set stylized-val] [--preset full]``
 
 Fits every character of the set once (:func:`zptlib.shape_fit.fit_shape_code`), then scores each
 combination of one-ring smoothing rounds and component-vote share (:func:`zptlib.mesh.component_vote`)
 by vertex part accuracy against the characters' own rigs: the mean over characters and the worst
 family mean. The defaults in ``zptlib/shape_fit.py`` (``PART_SMOOTHING``, ``PART_COMPONENT_VOTE``) are
-set from this table on ``families-val`` (the training families, another seed), never on a test set.
+set from this table on ``stylized-val`` (the training families, another seed), never on a test set.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def main() -> None:
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))
-    ap.add_argument("--set", default="families-val")
+    ap.add_argument("--set", default="stylized-val")
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)

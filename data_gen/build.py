@@ -41,13 +41,13 @@ from zptlib.presets import PRESETS, as_dict, data_preset, preset_name
 SET_SEEDS = {
     "humans": 0,
     "motions": 500,
-    "stylized-train": 1000,
-    "stylized-test": 2000,
+    # The stylized sets are drawn from the style families (data_gen/families.py); the seeds are
+    # those the families sets were first built with, so their characters did not change.
+    "stylized-train": 5000,
+    "stylized-test": 6000,
+    "stylized-val": 7000,
     "clothed-test": 3000,
     "eval-pairs": 4000,
-    "families-train": 5000,
-    "families-test": 6000,
-    "families-val": 7000,
 }
 
 # Source files whose content defines every set; editing one invalidates every cached set.
@@ -83,16 +83,13 @@ def _build_motions(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
     return build_motion_set(out_dir, preset, seed)
 
 
-def _build_stylized_train(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
-    from data_gen.stylize import build_stylized_train
+def _build_stylized(split: str) -> Callable[[Path, str, int, int], dict]:
+    def build_split(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
+        from data_gen.families import build_families_set
 
-    return build_stylized_train(out_dir, preset, seed, workers)
+        return build_families_set(out_dir, preset, seed, split, workers)
 
-
-def _build_stylized_test(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
-    from data_gen.stylize import build_stylized_test
-
-    return build_stylized_test(out_dir, preset, seed, workers)
+    return build_split
 
 
 def _build_clothed_test(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
@@ -107,24 +104,6 @@ def _build_eval_pairs(out_dir: Path, preset: str, seed: int, workers: int) -> di
     return build_eval_pairs(out_dir, preset, seed, workers)
 
 
-def _build_families_train(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
-    from data_gen.families import build_families_set
-
-    return build_families_set(out_dir, preset, seed, "train", workers)
-
-
-def _build_families_test(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
-    from data_gen.families import build_families_set
-
-    return build_families_set(out_dir, preset, seed, "test", workers)
-
-
-def _build_families_val(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
-    from data_gen.families import build_families_set
-
-    return build_families_set(out_dir, preset, seed, "val", workers)
-
-
 _STYLIZE = ("data_gen/stylize.py", "data_gen/accessories.py", "data_gen/remesh.py")
 _FAMILIES = _STYLIZE + ("data_gen/families.py", "data_gen/cartoon.py", "data_gen/hardsurface.py",
                         "data_gen/costume.py", "data_gen/measure.py", "data_gen/clothing.py", "data_gen/humans.py")  # fmt: skip
@@ -135,19 +114,17 @@ _MOTIONS = ("data_gen/motion_set.py", "data_gen/motions.py", "data_gen/clips.py"
 SETS: dict[str, SetSpec] = {
     "humans": SetSpec(_build_humans, sources=("data_gen/humans.py",)),
     "motions": SetSpec(_build_motions, sources=_MOTIONS),
-    "stylized-train": SetSpec(_build_stylized_train, sources=_STYLIZE),
-    "stylized-test": SetSpec(_build_stylized_test, sources=_STYLIZE),
+    # Spread over the style families; choices (post-processing, recipes) are made on
+    # stylized-val, never on stylized-test.
+    "stylized-train": SetSpec(_build_stylized("train"), sources=_FAMILIES),
+    "stylized-test": SetSpec(_build_stylized("test"), sources=_FAMILIES),
+    "stylized-val": SetSpec(_build_stylized("val"), sources=_FAMILIES),
     "clothed-test": SetSpec(_build_clothed_test, sources=("data_gen/clothing.py", "data_gen/humans.py")),
     "eval-pairs": SetSpec(
         _build_eval_pairs,
         needs=("motions", "stylized-test", "clothed-test"),
         sources=("data_gen/eval_pairs.py", "zptlib/datasets.py"),
     ),
-    # The game-like style families (data_gen/families.py); the shape module moves onto them next.
-    "families-train": SetSpec(_build_families_train, sources=_FAMILIES),
-    "families-test": SetSpec(_build_families_test, sources=_FAMILIES),
-    # Choices (post-processing, recipes) are made here, never on families-test.
-    "families-val": SetSpec(_build_families_val, sources=_FAMILIES),
 }
 assert set(SETS) == set(SET_SEEDS), "every set needs a seed in SET_SEEDS"
 

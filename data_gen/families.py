@@ -148,12 +148,12 @@ def sample_mix(n: int, seed: int, split: str = "train") -> list[Character]:
 
 
 def build_families_set(out_dir, preset: str, seed: int, split: str, workers: int = 1) -> dict:
-    """Builder of the ``families-train`` / ``families-val`` / ``families-test`` sets: a mix of the
+    """Builder of the ``stylized-train`` / ``stylized-val`` / ``stylized-test`` sets: a mix of the
     split's families (:func:`sample_mix`), written with samples in the character-set layout of
     :mod:`zptlib.datasets`; the counts record the characters per family and their measured head
     share and face count ranges (:mod:`data_gen.measure`).
 
-    ``families-val`` holds as many characters per family as ``families-test`` (the test-only
+    ``stylized-val`` holds as many characters per family as ``stylized-test`` (the test-only
     family left out), drawn with the training parameter tables."""
     from pathlib import Path
 
@@ -163,18 +163,18 @@ def build_families_set(out_dir, preset: str, seed: int, split: str, workers: int
 
     cfg = data_preset(preset)
     if split == "train":
-        n = cfg.n_families_train
+        n = cfg.n_stylized_train
     elif split == "test":
-        n = cfg.n_families_test
+        n = cfg.n_stylized_test
     else:
-        n = cfg.n_families_test - family_counts(cfg.n_families_test, "test")[TEST_ONLY_FAMILY]
+        n = cfg.n_stylized_test - family_counts(cfg.n_stylized_test, "test")[TEST_ONLY_FAMILY]
     chars = sample_mix(n, seed, split)
     for i, c in enumerate(chars):
         # One naming scheme for the whole set (the generators name their characters their own way).
         c.meta["generator_name"] = c.name
-        c.name = f"families-{split}-{seed}-{i:04d}-{c.meta['style_family']}"
+        c.name = f"stylized-{split}-{seed}-{i:04d}-{c.meta['style_family']}"
     save_character_set(Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1,
-                       desc=f"families-{split}", workers=workers)  # fmt: skip
+                       desc=f"stylized-{split}", workers=workers)  # fmt: skip
     per: dict[str, dict] = {}
     for c in chars:
         m = measure(c)

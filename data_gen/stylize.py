@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
@@ -572,74 +571,3 @@ def sample_stylized(
     (so the seeds of two sets with different base seeds are disjoint). ``workers`` processes
     stylize them; the result does not depend on how many."""
     return stylize_set(family, n, seed, progress=progress, workers=workers)[0]
-
-
-# ---------------------------------------------------------------------------------------------
-# Sets
-# ---------------------------------------------------------------------------------------------
-
-
-def style_counts(chars: list[Character], stylize_seconds: list[float] | None = None) -> dict:
-    """Accessory-kind histogram, component and vertex statistics of a list of stylized characters
-    (and their mean stylization time, from :func:`stylize_set`, when given)."""
-    kinds = {k: 0 for k in acc_lib.ACCESSORY_KINDS}
-    for c in chars:
-        for k in c.meta.get("accessory_kinds", []):
-            kinds[k] += 1
-    comps = np.array([c.meta["components"] for c in chars])
-    nv = np.array([c.num_vertices for c in chars])
-    arch: dict[str, int] = {}
-    modes: dict[str, int] = {}
-    for c in chars:
-        a = c.meta["style"]["archetype"]
-        arch[a] = arch.get(a, 0) + 1
-        m = c.meta["remesh"] + (
-            "+fused" if c.meta["style"]["fuse_accessories"] and c.meta["accessory_kinds"] else ""
-        )
-        modes[m] = modes.get(m, 0) + 1
-    factors = {k: [round(float(min(c.meta["factors"][k] for c in chars)), 3),
-                   round(float(max(c.meta["factors"][k] for c in chars)), 3)] for k in FACTORS}  # fmt: skip
-    return {
-        "characters": len(chars),
-        "accessory_kinds": kinds,
-        "accessories_per_character": round(float(np.mean([len(c.meta["accessory_kinds"]) for c in chars])), 3),
-        "components": {"min": int(comps.min()), "mean": round(float(comps.mean()), 3), "max": int(comps.max()),
-                       "multi_component_fraction": round(float((comps > 1).mean()), 3)},
-        "vertices": {"min": int(nv.min()), "mean": round(float(nv.mean()), 1), "max": int(nv.max())},
-        "archetypes": arch,
-        "remesh_modes": modes,
-        "factor_ranges": factors,
-        "stylize_seconds_mean": round(float(np.mean(stylize_seconds or [0.0])), 3),
-        "seeds": [int(c.meta["style"]["seed"]) for c in chars][:1] + [int(chars[-1].meta["style"]["seed"])],
-    }  # fmt: skip
-
-
-def _build(out_dir, preset: str, seed: int, family: str, n: int, workers: int) -> dict:
-    from data_gen.charset import save_character_set
-    from zptlib.presets import data_preset
-
-    cfg = data_preset(preset)
-    t0 = time.time()
-    chars, seconds = stylize_set(family, n, seed, workers=workers)
-    t1 = time.time()
-    save_character_set(Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1,
-                       desc=f"stylized-{family}", workers=workers)  # fmt: skip
-    counts = style_counts(chars, seconds)
-    counts.update(family=family, surface_samples=cfg.n_surface, occupancy_points=cfg.n_occupancy,
-                  synth_seconds_per_character=round((t1 - t0) / n, 3),
-                  total_seconds_per_character=round((time.time() - t0) / n, 3))  # fmt: skip
-    return counts
-
-
-def build_stylized_train(out_dir, preset: str, seed: int, workers: int = 1) -> dict:
-    """``stylized-train``: rest-pose stylized characters of the train family (paper: 600 RigNet)."""
-    from zptlib.presets import data_preset
-
-    return _build(out_dir, preset, seed, "train", data_preset(preset).n_stylized_train, workers)
-
-
-def build_stylized_test(out_dir, preset: str, seed: int, workers: int = 1) -> dict:
-    """``stylized-test``: held-out stylized characters of the test family (paper: 19 Mixamo)."""
-    from zptlib.presets import data_preset
-
-    return _build(out_dir, preset, seed, "test", data_preset(preset).n_stylized_test, workers)

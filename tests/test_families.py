@@ -48,10 +48,10 @@ def test_families_test_set_layout(tmp_path):
 
     counts = F.build_families_set(tmp_path, "fast", seed=6000, split="test")
     cfg = data_preset("fast")
-    assert counts["characters"] == cfg.n_families_test and counts["families"] == len(F.FAMILIES)
+    assert counts["characters"] == cfg.n_stylized_test and counts["families"] == len(F.FAMILIES)
     with np.load(tmp_path / "samples.npz") as z:
         names = [str(n) for n in z["names"]]
-        assert z["occ_points"].shape == (cfg.n_families_test, cfg.n_occupancy, 3)
+        assert z["occ_points"].shape == (cfg.n_stylized_test, cfg.n_occupancy, 3)
         assert z["surface_part"].max() < 17 and 0.02 < z["occ_inside"].mean() < 0.7
-    assert len(set(names)) == len(names) and all(n.startswith("families-test-6000-") for n in names)
+    assert len(set(names)) == len(names) and all(n.startswith("stylized-test-6000-") for n in names)
     assert sorted(p.stem for p in (tmp_path / "characters").glob("*.npz")) == sorted(names)

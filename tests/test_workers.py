@@ -17,7 +17,8 @@ from data_gen import eval_pairs as E
 from data_gen import motions as M
 from data_gen.charset import save_character_set
 from data_gen.clothing import sample_clothed
-from data_gen.stylize import build_stylized_test, sample_stylized
+from data_gen.families import build_families_set
+from data_gen.stylize import sample_stylized
 from zptlib import datasets, parallel
 
 
@@ -81,14 +82,10 @@ def test_stylized_set_same_for_any_workers(tmp_path):
     counts = {}
 
     def run(d, w):
-        counts[w] = build_stylized_test(d, "fast", build.SET_SEEDS["stylized-test"], workers=w)
+        counts[w] = build_families_set(d, "fast", build.SET_SEEDS["stylized-test"], "test", workers=w)
 
     assert assert_same_files(*_build_twice(tmp_path, run)) > 0
-    timing = [k for k in counts[1] if "seconds" in k]
-    assert timing and "stylize_seconds_mean" in timing
-    assert {k: v for k, v in counts[1].items() if k not in timing} == {
-        k: v for k, v in counts[2].items() if k not in timing
-    }
+    assert counts[1] == counts[2]
     # No wall time inside the characters: their files do not change from build to build.
     with np.load(next((tmp_path / "w1" / "characters").glob("*.npz"))) as z:
         assert "seconds" not in str(z["meta"])

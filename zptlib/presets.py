@@ -35,12 +35,12 @@ class DataPreset:
     n_surface : surface samples per character (face, barycentric).
     n_occupancy : occupancy query points per character.
     n_stylized_train, n_stylized_test, n_clothed_test : characters per set
-        (paper: 600 RigNet, 19 Mixamo, 16 MGN).
+        (paper: 600 RigNet, 19 Mixamo, 16 MGN); the stylized sets are spread over the style
+        families of the generators (test: every family, the test-only one included;
+        ``stylized-val`` holds as many per family as the test set, the test-only family left out).
     eval_motions : test motion clips used for evaluation pairs (0 = all 28).
     eval_frames_per_motion : frames subsampled per clip for evaluation pairs.
     n_train_motion_clips : training motion clips stored in the ``motions`` set.
-    n_families_train, n_families_test : characters of the ``families-train`` / ``families-test``
-        sets, spread over the style families (test: every family, the test-only one included).
     """
 
     n_humans: int
@@ -53,22 +53,18 @@ class DataPreset:
     eval_motions: int
     eval_frames_per_motion: int
     n_train_motion_clips: int
-    n_families_train: int
-    n_families_test: int
 
 
 DATA_PRESETS: dict[str, DataPreset] = {
     "fast": DataPreset(
         n_humans=8, poses_per_human=256, n_surface=8192, n_occupancy=20000,
-        n_stylized_train=16, n_stylized_test=4, n_clothed_test=4,
+        n_stylized_train=12, n_stylized_test=7, n_clothed_test=4,
         eval_motions=6, eval_frames_per_motion=4, n_train_motion_clips=64,
-        n_families_train=12, n_families_test=7,
     ),
     "full": DataPreset(
         n_humans=40, poses_per_human=5000, n_surface=20000, n_occupancy=100000,
-        n_stylized_train=600, n_stylized_test=19, n_clothed_test=16,
+        n_stylized_train=600, n_stylized_test=28, n_clothed_test=16,
         eval_motions=0, eval_frames_per_motion=10, n_train_motion_clips=1024,
-        n_families_train=600, n_families_test=28,
     ),
 }  # fmt: skip
 

@@ -243,7 +243,7 @@ class PartPrediction:
     raw_labels: np.ndarray = field(repr=False, default=None)
 
 
-#: Post-processing of :func:`predict_parts`, chosen on ``families-val`` (never on a test set):
+#: Post-processing of :func:`predict_parts`, chosen on ``stylized-val`` (never on a test set):
 #: one-ring averaging rounds, and the share a component's majority label needs to take the
 #: whole component (above 1: no vote). See ``checkpoints/README.md``.
 PART_SMOOTHING = 10

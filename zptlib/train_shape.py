@@ -87,7 +87,7 @@ class TrainConfig:
         (cosine decay to 5 %).
         Higher than the paper's 1e-4: a few thousand steps instead of its many epochs.
     w_part, w_inverse, w_code : loss weights.
-    train_sets : the sets read, the labelled humans first (e.g. ``("humans", "families-train")``).
+    train_sets : the sets read, the labelled humans first (e.g. ``("humans", "stylized-train")``).
     part_supervision : which characters supervise ``P``: ``"humans"`` (the paper: labels on the
         humans only; the stylized characters' rigs are not used, like RigNet's unrigged shapes) or
         ``"all"`` (the stylized training characters' own rigs label their points too -- possible
@@ -559,7 +559,7 @@ def main(argv: list[str] | None = None) -> int:
         "--sets",
         nargs="+",
         default=["stylized-test", "clothed-test"],
-        help="with --evaluate: the test sets (e.g. families-test; per style family where the set has them)",
+        help="with --evaluate: the test sets (per style family where the set has them)",
     )
     a = p.parse_args(argv)
     a.preset = preset_name(a.preset)
