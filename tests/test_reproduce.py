@@ -54,3 +54,23 @@ def test_committed_table_is_what_the_checkpoint_gives_and_a_perturbed_one_moves_
 def test_a_missing_checkpoint_is_an_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="missing"):
         shape_table("fast", {"x": tmp_path / "nope.pt"})
+
+
+def test_family_table_follows_the_characters_families(committed_rows):
+    from zptlib.datasets import load_character_set
+    from zptlib.reproduce import shape_families_table, shape_table
+
+    torch.set_num_threads(1)
+    method = "ZPT shape module (full)"
+    ck = {method: REPO_ROOT / "checkpoints" / "shape.pt"}
+    fam = shape_families_table("fast", ck)
+    chars = load_character_set("stylized-test", "fast", samples=False).characters
+    families = list(dict.fromkeys(c.meta["style_family"] for c in chars))
+    assert [c.key for c in fam.columns] == ["method", "all", *families, "worst_family"]
+    per = {r["method"]: r for r in fam.rows}
+    assert set(per) == {"nearest-point transfer (NBS-like baseline)", method}
+    # The overall mean is the one of the main table (the same evaluation), and the worst family
+    # is no better than the mean.
+    main = next(r for r in shape_table("fast", ck, sets=("stylized-test",)).rows if r["method"] == method)
+    assert per[method]["all"] == pytest.approx(main["part_accuracy"])
+    assert per[method]["worst_family"] <= per[method]["all"] + 1e-12

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import io
 import json
 import sys
@@ -19,8 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from zptlib import REPO_ROOT
 from zptlib.presets import PRESETS, eval_preset, preset_name
+from zptlib.shape import COMMITTED_CHECKPOINTS
 
 RESULTS = REPO_ROOT / "results"
 CHECKPOINTS = REPO_ROOT / "checkpoints"
@@ -156,8 +160,38 @@ def pose_prior_table(preset: str, checkpoint: Path | None = None) -> Table:
     )
 
 
-#: The shape-module rows: method label -> committed checkpoint file.
-SHAPE_MODELS = {"w/o inverse MLP": "shape_wo_inv.pt", "ZPT shape module (full)": "shape.pt"}
+#: The shape-module rows: method label -> committed checkpoint file. The first is the paper's
+#: recipe (``P`` supervised on the humans only), the reference row; the last is the committed module.
+SHAPE_MODELS = {
+    label: COMMITTED_CHECKPOINTS[short]
+    for label, short in (
+        ("P on humans only (paper's recipe)", "humans-only P"),
+        ("w/o inverse MLP", "w/o inv"),
+        ("ZPT shape module (full)", "full"),
+    )
+}
+NEAREST_POINT = "nearest-point transfer (NBS-like baseline)"
+
+
+def _shape_checkpoints(checkpoints: dict[str, Path] | None) -> dict[str, Path]:
+    found = checkpoints or {k: CHECKPOINTS / f for k, f in SHAPE_MODELS.items()}
+    missing = [str(p) for p in found.values() if not Path(p).exists()]
+    if missing:
+        raise FileNotFoundError(f"committed shape checkpoints missing: {missing}")
+    return found
+
+
+@functools.lru_cache(maxsize=8)
+def _shape_rows(preset: str, checkpoints: tuple[tuple[str, str], ...], set_name: str):
+    """One evaluation per set, shared by the shape tables (the fits are the slow part)."""
+    from zptlib.evaluate import evaluate_sets
+
+    return evaluate_sets(dict(checkpoints), sets=(set_name,), preset=preset, seed=0, progress=False)
+
+
+def _evaluate_shape(preset, checkpoints, sets):
+    found = tuple((k, str(v)) for k, v in _shape_checkpoints(checkpoints).items())
+    return [r for s in sets for r in _shape_rows(preset, found, s)]
 
 
 def shape_table(
@@ -170,20 +204,17 @@ def shape_table(
     ``checkpoints`` (method -> path) defaults to the committed ones; a missing file is an error,
     not a silently shorter table.
     """
-    from zptlib.evaluate import evaluate_sets
-
-    found = checkpoints or {k: CHECKPOINTS / f for k, f in SHAPE_MODELS.items()}
-    missing = [str(p) for p in found.values() if not Path(p).exists()]
-    if missing:
-        raise FileNotFoundError(f"committed shape checkpoints missing: {missing}")
     rows = []
-    for r in evaluate_sets(found, sets=sets, preset=preset, seed=0, progress=False):
+    for r in _evaluate_shape(preset, checkpoints, sets):
         base = r.method == "nearest-point"
         rows.append({
             "set": r.set,
-            "method": "nearest-point transfer (NBS-like baseline)" if base else r.method,
+            "method": NEAREST_POINT if base else r.method,
+            "characters": r.characters,
             "iou": None if base else r.iou,
             "part_accuracy": r.part_accuracy,
+            "part_accuracy_sd": float(np.std(r.per_character)),
+            "part_accuracy_min": float(np.min(r.per_character)),
             "part_accuracy_unsmoothed": None if base else r.raw_part_accuracy,
             "fit_seconds": None if base else r.fit_seconds,
         })  # fmt: skip
@@ -192,18 +223,56 @@ def shape_table(
         f"Shape understanding module on unseen characters ({preset} preset)",
         [
             "Volumetric IoU of the fitted reconstruction (100,000 uniform points in the padded box), vertex part "
-            "accuracy against each character's own rig (`predict_parts`, and its per-point argmax without mesh "
-            "smoothing), and the time of `fit_shape_code` per character. Seed 0.",
+            "accuracy against each character's own rig (`predict_parts`: mean, standard deviation and worst over "
+            "the characters, and the mean of its per-point argmax without post-processing), and the time of "
+            "`fit_shape_code` per character. Seed 0.",
             "Paper, Tab. 2 (Mixamo, other data): NBS 67.8%, SPT 75.6%, ZPT 86.9%.",
         ],  # fmt: skip
         [
             Column("set", "set"),
             Column("method", "method"),
+            Column("characters", "characters"),
             Column("iou", "IoU", _f(3)),
             Column("part_accuracy", "part accuracy", _pct),
-            Column("part_accuracy_unsmoothed", "without smoothing", _pct),
+            Column("part_accuracy_sd", "sd", _pct),
+            Column("part_accuracy_min", "worst", _pct),
+            Column("part_accuracy_unsmoothed", "raw argmax", _pct),
             Column("fit_seconds", "fit s", _f(1)),
         ],  # fmt: skip
+        rows,
+    )
+
+
+def shape_families_table(
+    preset: str, checkpoints: dict[str, Path] | None = None, set_name: str = "stylized-test"
+) -> Table:
+    """Part accuracy on ``set_name`` per style family, one row per method."""
+    from zptlib.datasets import load_character_set
+
+    chars = load_character_set(set_name, preset, samples=False).characters
+    families = [c.meta.get("style_family", "-") for c in chars]
+    order = list(dict.fromkeys(families))
+    rows = []
+    for r in _evaluate_shape(preset, checkpoints, (set_name,)):
+        acc = np.asarray(r.per_character)
+        row = {"method": NEAREST_POINT if r.method == "nearest-point" else r.method, "all": float(acc.mean())}
+        for f in order:
+            row[f] = float(acc[[x == f for x in families]].mean())
+        row["worst_family"] = min(row[f] for f in order)
+        rows.append(row)
+    counts = {f: families.count(f) for f in order}
+    return Table(
+        "shape_families",
+        f"Part accuracy per style family on {set_name} ({preset} preset)",
+        [
+            "Mean vertex part accuracy of `predict_parts` against each character's own rig, per style family "
+            "(`data_gen/families.py`; characters per family: "
+            + ", ".join(f"{f} {n}" for f, n in counts.items())
+            + "). The mannequin family is test-only: no training character is one.",
+        ],
+        [Column("method", "method"), Column("all", "all", _pct)]
+        + [Column(f, f, _pct) for f in order]
+        + [Column("worst_family", "worst family", _pct)],
         rows,
     )
 
@@ -213,6 +282,7 @@ TABLES: dict[str, Callable[[str], Table]] = {
     "data_summary": data_summary,
     "pose_prior": pose_prior_table,
     "shape": shape_table,
+    "shape_families": shape_families_table,
 }
 
 

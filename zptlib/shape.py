@@ -518,6 +518,16 @@ def code_regularization(codes: torch.Tensor, sigma: float = 1.0) -> torch.Tensor
 # --------------------------------------------------------------------------------------------------
 
 
+#: The committed shape checkpoints (files under ``checkpoints/``) by the short names the tables
+#: use: the paper's recipe (``P`` on the humans only), the "w/o inv" ablation of the committed
+#: recipe, and the committed module.
+COMMITTED_CHECKPOINTS = {
+    "humans-only P": "shape_humans_parts.pt",
+    "w/o inv": "shape_wo_inv.pt",
+    "full": "shape.pt",
+}
+
+
 def load_shape_model(path: str | Path, device: str | torch.device = "cpu") -> tuple[ShapeAutoDecoder, dict]:
     """Load a checkpoint written by :mod:`zptlib.train_shape`: ``(model in eval mode, checkpoint dict)``."""
     ckpt = ckpt_io.load_checkpoint(

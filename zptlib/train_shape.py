@@ -5,11 +5,14 @@ Usage::
     python -m zptlib.train_shape --preset full --out checkpoints/shape.pt
     torchrun --nproc_per_node 2 -m zptlib.train_shape --preset full --out /tmp/shape.pt   # 2 processes
     python -m zptlib.train_shape --preset full --no-inverse --out checkpoints/shape_wo_inv.pt
+    python -m zptlib.train_shape --preset full --part-supervision humans --out checkpoints/shape_humans_parts.pt
+    python -m zptlib.train_shape --evaluate --preset full [--sets stylized-val] [--checkpoints NAME=PATH ...]
 
-Data: the training humans (occupancy and part labels) and ``stylized-train`` (occupancy only,
-like the paper's unrigged RigNet characters), both read with :mod:`zptlib.datasets`.
-Every step draws ``shapes_per_step`` characters (a fixed share of humans, so the part head, which
-only humans supervise, sees labels in every step) and for each of them ``occ_points`` occupancy
+Data: the training humans (occupancy and part labels) and ``stylized-train`` (occupancy, and part
+labels from their own rigs with ``part_supervision="all"``; occupancy only with ``"humans"``, like the
+paper's unrigged RigNet characters), both read with :mod:`zptlib.datasets`.
+Every step draws ``shapes_per_step`` characters (a fixed share of humans, so the part head sees
+human labels in every step) and for each of them ``occ_points`` occupancy
 queries plus ``surface_points`` surface samples:
 
 - ``L_O`` on the occupancy queries of every character, plus ``far_points`` uniform queries over
@@ -60,6 +63,7 @@ from zptlib.presets import PRESETS, preset_name, train_overrides
 from zptlib.sampling import SurfaceSamples, occupancy
 from zptlib.shape import (
     ShapeAutoDecoder,
+    COMMITTED_CHECKPOINTS,
     ShapeConfig,
     code_regularization,
     denormalize_points,
@@ -88,10 +92,10 @@ class TrainConfig:
         Higher than the paper's 1e-4: a few thousand steps instead of its many epochs.
     w_part, w_inverse, w_code : loss weights.
     train_sets : the sets read, the labelled humans first (e.g. ``("humans", "stylized-train")``).
-    part_supervision : which characters supervise ``P``: ``"humans"`` (the paper: labels on the
-        humans only; the stylized characters' rigs are not used, like RigNet's unrigged shapes) or
-        ``"all"`` (the stylized training characters' own rigs label their points too -- possible
-        because our synthetic characters carry exact rigs).
+    part_supervision : which characters supervise ``P``: ``"all"`` (the committed recipe: the
+        stylized training characters' own rigs label their points too -- possible because our
+        synthetic characters carry exact rigs) or ``"humans"`` (the paper's recipe, the reference:
+        labels on the humans only, the stylized rigs unused, like RigNet's unrigged shapes).
     max_minutes : wall-time guard: stop early (and save) past it.
     checkpoint_every : steps between checkpoint writes.
     log_every : steps averaged into one point of the loss history.
@@ -130,7 +134,7 @@ class TrainConfig:
     w_local: float = 1e-2
     human_warps: int = 3
     stylized_warps: int = 0
-    part_supervision: str = "humans"
+    part_supervision: str = "all"
     train_sets: tuple[str, ...] = ("humans", "stylized-train")
     warp_stretch: tuple[float, float] = (0.6, 1.7)
     warp_widen: tuple[float, float] = (0.75, 1.5)
@@ -526,7 +530,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-sets", nargs="+", default=None,
                    help="sets to train on, the humans first (default: humans stylized-train)")  # fmt: skip
     p.add_argument("--part-supervision", choices=PART_SUPERVISION, default=None,
-                   help="P supervised on the humans only (the paper, default) or on the stylized rigs too")  # fmt: skip
+                   help="P supervised on the stylized rigs too (all, default) or on the humans only (the paper)")  # fmt: skip
     p.add_argument("--steps", type=int, default=None)
     p.add_argument("--max-minutes", type=float, default=None)
     p.add_argument("--seed", type=int, default=None)
@@ -553,7 +557,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--evaluate",
         action="store_true",
-        help="evaluate checkpoints/shape.pt and shape_wo_inv.pt on the test sets of --preset instead",
+        help="evaluate the committed shape checkpoints (or --checkpoints) on the test sets of --preset instead",
+    )
+    p.add_argument(
+        "--checkpoints",
+        nargs="+",
+        default=None,
+        metavar="NAME=PATH",
+        help="with --evaluate: these checkpoints instead of the committed ones",
     )
     p.add_argument(
         "--sets",
@@ -565,10 +576,17 @@ def main(argv: list[str] | None = None) -> int:
     a.preset = preset_name(a.preset)
     torch.set_num_threads(a.threads)
     if a.evaluate:
-        ck = {
-            "w/o inv": REPO_ROOT / "checkpoints" / "shape_wo_inv.pt",
-            "full": REPO_ROOT / "checkpoints" / "shape.pt",
-        }
+        ck = {k: REPO_ROOT / "checkpoints" / f for k, f in COMMITTED_CHECKPOINTS.items()}
+        for spec in a.checkpoints or []:
+            name, sep, path = spec.partition("=")
+            if not sep or not name or not path:
+                p.error(f"--checkpoints wants NAME=PATH, got {spec!r}")
+            ck[name] = Path(path)
+        if a.checkpoints:
+            ck = {k: v for k, v in ck.items() if k in {s.partition("=")[0] for s in a.checkpoints}}
+        missing = [str(v) for v in ck.values() if not Path(v).exists()]
+        if missing:
+            p.error(f"checkpoints not found: {missing}")
         rows = evaluate_sets(ck, sets=tuple(a.sets), preset=a.preset, seed=a.seed or 0)
         print(f"{'set':15s} {'method':14s} {'parts %':>8s} {'raw %':>6s} {'IoU':>6s} {'fit s':>6s}")
         for r in rows:
@@ -612,7 +630,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = replace(cfg, warp_stretch=tuple(a.warp_range[:2]), warp_widen=tuple(a.warp_range[2:]))
     if a.local_resolution is not None:
         cfg = replace(cfg, model=replace(cfg.model, local_resolution=a.local_resolution))
-    name = "shape" + ("_wo_inv" if a.no_inverse else "") + ("_fast" if a.preset == "fast" else "")
+    name = ("shape" + ("_humans_parts" if cfg.part_supervision == "humans" else "") + ("_wo_inv" if a.no_inverse else "")
+            + ("_fast" if a.preset == "fast" else ""))  # fmt: skip
     out = Path(a.out) if a.out else REPO_ROOT / "checkpoints" / f"{name}.pt"
     command = "python -m zptlib.train_shape " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
