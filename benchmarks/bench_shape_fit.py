@@ -1,12 +1,14 @@
 """Shape-code fitting of unseen characters: time per character and IoU of the reconstruction.
 
 Usage: ``python benchmarks/bench_shape_fit.py [--checkpoint checkpoints/shape.pt] [--set stylized-test]
-[--preset fast] [--limit 4] [--threads 1]``
+[--preset fast] [--limit 4] [--threads 1] [--points-per-iteration N] [--max-iterations N] [--patience N]``
 
 For each character of the set, :func:`zptlib.evaluate.evaluate_characters` (the loop the result
 tables use): :func:`zptlib.shape_fit.fit_shape_code` (decoder frozen, code from the mean training
 code, occupancy samples computed inside the timed call), then the volumetric IoU on 100,000 uniform
-points in the padded bounding box and the part accuracy against the character's own rig. Prints one line per character, the median / max fit time and the target (<= 10 s).
+points in the padded bounding box and the part accuracy against the character's own rig. Prints one line per character, the median / max fit time against the target (median <= 2 s on
+one thread), the IoU against its target (>= 0.85) and the part accuracy. The fit settings can be
+varied to choose them (on ``stylized-val``, not on a test set).
 The paper: 2.35 s for the samples plus 3.41 s for 2,000 iterations on an RTX 3060.
 """
 
@@ -40,7 +42,16 @@ def main() -> None:
         help="torch threads (2 oversubscribe a shared machine: 5-10x slower)",
     )
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--points-per-iteration", type=int, default=None, help="fit_shape_code setting (default: its own)"
+    )
+    ap.add_argument(
+        "--max-iterations", type=int, default=None, help="fit_shape_code setting (default: its own)"
+    )
+    ap.add_argument("--patience", type=int, default=None, help="fit_shape_code setting (default: its own)")
     args = ap.parse_args()
+    fit_kw = {k: getattr(args, k) for k in ("points_per_iteration", "max_iterations", "patience")
+              if getattr(args, k) is not None}  # fmt: skip
     torch.set_num_threads(args.threads)
 
     model, ckpt = load_shape_model(args.checkpoint)
@@ -51,16 +62,20 @@ def main() -> None:
     print(
         f"checkpoint {args.checkpoint} ({ckpt['steps_done']} steps); set {args.set}, {len(chars)} characters"
     )
-    rows = evaluate_characters(model, chars, seed=args.seed, progress=False)
+    rows = evaluate_characters(model, chars, seed=args.seed, progress=False, **fit_kw)
     for c, e in zip(chars, rows):
         f = e.fit
         print(f"{c.name:28s} fit {f.seconds:5.2f} s (samples {f.sample_seconds:4.2f} s, "
               f"{f.iterations:3d} it, {f.stopped}), IoU {e.iou:.3f}, parts {100 * e.part_accuracy:.1f}%")  # fmt: skip
     times, ious = [e.fit_seconds for e in rows], [e.iou for e in rows]
-    print(f"fit time: median {statistics.median(times):.2f} s, max {max(times):.2f} s "
-          f"(target <= 10 s: {'met' if max(times) <= 10 else 'NOT met'})")  # fmt: skip
-    print(f"IoU: mean {statistics.mean(ious):.3f}, min {min(ious):.3f} (target >= 0.8: "
-          f"{'met' if statistics.mean(ious) >= 0.8 else 'NOT met'})")  # fmt: skip
+    med = statistics.median(times)
+    print(
+        f"fit time: median {med:.2f} s (target <= 2 s: {'met' if med <= 2 else 'NOT met'}), max {max(times):.2f} s"
+    )
+    print(f"IoU: mean {statistics.mean(ious):.3f}, min {min(ious):.3f} (target >= 0.85: "
+          f"{'met' if statistics.mean(ious) >= 0.85 else 'NOT met'})")  # fmt: skip
+    accs = [e.part_accuracy for e in rows]
+    print(f"part accuracy: mean {100 * statistics.mean(accs):.1f}%, min {100 * min(accs):.1f}%")
 
 
 if __name__ == "__main__":

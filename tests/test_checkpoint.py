@@ -55,7 +55,13 @@ def test_errors_name_the_problem(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "name, kind", [("shape.pt", "shape"), ("shape_wo_inv.pt", "shape"), ("pose_prior.pt", "pose_prior")]
+    "name, kind",
+    [
+        ("shape.pt", "shape"),
+        ("shape_wo_inv.pt", "shape"),
+        ("shape_humans_parts.pt", "shape"),
+        ("pose_prior.pt", "pose_prior"),
+    ],
 )
 def test_committed_checkpoints_load_through_the_helper(name, kind):
     path = REPO_ROOT / "checkpoints" / name

@@ -10,6 +10,7 @@ import torch
 
 from zptlib import REPO_ROOT
 from zptlib.shape import (
+    COMMITTED_CHECKPOINTS,
     ShapeConfig,
     code_regularization,
     denormalize_points,
@@ -189,18 +190,21 @@ def test_bad_input_raises_value_error():
 # ---------------------------------------------------------------------------------- checkpoints / baseline
 
 
-@pytest.mark.parametrize("name", ["shape.pt", "shape_wo_inv.pt"])
-def test_committed_checkpoint_loads(name):
+@pytest.mark.parametrize("short, name", list(COMMITTED_CHECKPOINTS.items()))
+def test_committed_checkpoint_loads(short, name):
     path = REPO_ROOT / "checkpoints" / name
     assert path.exists(), f"committed checkpoint {name} is missing"
     model, ckpt = load_shape_model(path)
-    assert model.config.use_inverse == (name == "shape.pt")
-    assert (model.decoder.inv_head is None) == (name != "shape.pt")
+    with_inverse = short != "w/o inv"
+    assert model.config.use_inverse == with_inverse
+    assert (model.decoder.inv_head is None) == (not with_inverse)
+    # The paper's recipe supervises P on the humans only; the committed one and its ablation on all.
+    assert ckpt["config"]["train"]["part_supervision"] == ("humans" if short == "humans-only P" else "all")
     assert set(ckpt["config"]) == {"train", "model"}
     assert {"humans", "stylized-train"} <= set(ckpt["data_manifest_hash"])
     assert all(isinstance(h, str) and len(h) == 16 for h in ckpt["data_manifest_hash"].values())
     assert {"occ", "part", "code", "total"} <= set(ckpt["final_losses"])
-    assert ("inverse" in ckpt["final_losses"]) == (name == "shape.pt")
+    assert ("inverse" in ckpt["final_losses"]) == with_inverse
     assert all(np.isfinite(v) for v in ckpt["final_losses"].values())
     assert ckpt["command"].startswith("python -m zptlib.train_shape")
     assert len(ckpt["history"]["step"]) == len(ckpt["history"]["occ"]) > 1
