@@ -266,7 +266,7 @@ def shape_families_table(
         f"Part accuracy per style family on {set_name} ({preset} preset)",
         [
             "Mean vertex part accuracy of `predict_parts` against each character's own rig, per style family "
-            "(`data_gen/families.py`; characters per family: "
+            "(the generators' style families; characters per family: "
             + ", ".join(f"{f} {n}" for f, n in counts.items())
             + "). The mannequin family is test-only: no training character is one.",
         ],
