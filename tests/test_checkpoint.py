@@ -59,7 +59,6 @@ def test_errors_name_the_problem(tmp_path):
     [
         ("shape.pt", "shape"),
         ("shape_wo_inv.pt", "shape"),
-        ("shape_humans_parts.pt", "shape"),
         ("pose_prior.pt", "pose_prior"),
     ],
 )

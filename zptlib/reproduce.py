@@ -160,15 +160,10 @@ def pose_prior_table(preset: str, checkpoint: Path | None = None) -> Table:
     )
 
 
-#: The shape-module rows: method label -> committed checkpoint file. The first is the paper's
-#: recipe (``P`` supervised on the humans only), the reference row; the last is the committed module.
+#: The shape-module rows: method label -> committed checkpoint file; the last is the committed module.
 SHAPE_MODELS = {
     label: COMMITTED_CHECKPOINTS[short]
-    for label, short in (
-        ("P on humans only (paper's recipe)", "humans-only P"),
-        ("w/o inverse MLP", "w/o inv"),
-        ("ZPT shape module (full)", "full"),
-    )
+    for label, short in (("w/o inverse MLP", "w/o inv"), ("ZPT shape module (full)", "full"))
 }
 NEAREST_POINT = "nearest-point transfer (NBS-like baseline)"
 
