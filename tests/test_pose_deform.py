@@ -1,0 +1,226 @@
+"""The pose deformation module M(x, s, m): its invariants, its loss and whole-mesh deformation."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from tests.pose_helpers import TINY_MODEL, box_character, tiny_prior
+from tests.shape_helpers import tiny_model
+from zptlib import lbs
+from zptlib.pose_deform import (
+    PartTransforms,
+    PoseDeformation,
+    PoseDeformConfig,
+    ShapeFeatures,
+    blend_rigid,
+    deform,
+    deformation_loss,
+    rotation_from_6d,
+    shape_features,
+)
+from zptlib.shape import normalize_points
+
+torch.set_num_threads(1)
+
+VARIANTS = {
+    "parts": TINY_MODEL,
+    "parts, pose code only": replace(TINY_MODEL, pose_input="code"),
+    "parts, local rotations": replace(TINY_MODEL, pose_input="code+local"),
+    "mlp": replace(TINY_MODEL, head="mlp"),
+    "parts from the shape module + z + e": replace(
+        TINY_MODEL, part_source="shape", use_local=True, use_embedding=True
+    ),
+}
+
+
+def _model(cfg, seed=0):
+    torch.manual_seed(seed)
+    return PoseDeformation(cfg, tiny_prior() if cfg.needs_pose_prior else None)
+
+
+def _shape():
+    sm = tiny_model(local_resolution=4)  # TINY: code_dim 8, embed 16, local 2 channels
+    with torch.no_grad():
+        sm.local_mean.normal_()
+    return sm
+
+
+def _randomise(model, seed=1, scale=0.1):
+    """Non-zero weights everywhere (a fresh model outputs exactly zero)."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.trainable_parameters():
+            p.add_(scale * torch.randn(p.shape, generator=g))
+    return model
+
+
+def _inputs(B=2, N=50, seed=0, d=TINY_MODEL.code_dim):
+    g = torch.Generator().manual_seed(seed)
+    return (
+        0.3 * torch.randn(B, N, 3, generator=g),
+        torch.randn(B, d, generator=g),
+        torch.randn(B, 32, generator=g),
+    )
+
+
+def _features(cfg, x, s, sm):
+    z = sm.local_mean.expand(len(x), *sm.config.local_shape)
+    return shape_features(sm, x, s, z, cfg)
+
+
+def test_rotation_6d_round_trip_and_orthonormal():
+    R = torch.as_tensor(Rotation.random(64, random_state=0).as_matrix(), dtype=torch.float32)
+    torch.testing.assert_close(rotation_from_6d(lbs.rotation_6d(R)), R, atol=1e-6, rtol=0)
+    Q = rotation_from_6d(torch.randn(64, 6, generator=torch.Generator().manual_seed(0)))
+    torch.testing.assert_close(Q.transpose(-1, -2) @ Q, torch.eye(3).expand(64, 3, 3), atol=1e-5, rtol=0)
+    torch.testing.assert_close(torch.linalg.det(Q), torch.ones(64), atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_a_fresh_module_does_nothing(name):
+    cfg = VARIANTS[name]
+    model = _model(cfg)
+    x, s, m = _inputs()
+    feats = _features(cfg, x, s, _shape()) if cfg.needs_shape_module else None
+    out = model.decompose(x, s, m, features=feats)
+    assert out.offset.shape == (2, 50, 3)
+    assert out.offset.abs().max() < 1e-6
+    if cfg.head == "parts":
+        eye = torch.eye(3).expand_as(out.transforms.rotation)
+        torch.testing.assert_close(out.transforms.rotation, eye, atol=1e-6, rtol=0)
+        assert out.transforms.translation.abs().max() < 1e-6
+        torch.testing.assert_close(out.weights.sum(-1), torch.ones(2, 50), atol=1e-5, rtol=0)
+    # Only the module's own weights are trained: the pose prior copy is frozen.
+    n_frozen = sum(p.numel() for p in model.parameters() if not p.requires_grad)
+    assert n_frozen == (sum(p.numel() for p in model.pose_prior.parameters()) if cfg.needs_pose_prior else 0)
+
+
+def test_identity_transforms_give_zero_offset():
+    model = _randomise(_model(TINY_MODEL))
+    with torch.no_grad():
+        model.residual.out.weight.zero_()
+        model.residual.out.bias.zero_()
+    x, s, m = _inputs()
+    assert model(x, s, m).abs().max() > 1e-3  # the learned transforms move points
+    off = model(x, s, m, transforms=PartTransforms.identity(2, TINY_MODEL.num_parts))
+    assert off.abs().max() < 1e-6
+
+
+def test_blend_rigid_is_rigid_per_part_and_a_partition_of_unity():
+    g = torch.Generator().manual_seed(0)
+    B, N, K = 2, 40, 5
+    x = torch.randn(B, N, 3, generator=g)
+    R = torch.as_tensor(Rotation.random(B * K, random_state=1).as_matrix(), dtype=torch.float32).reshape(
+        B, K, 3, 3
+    )
+    T = PartTransforms(R, torch.randn(B, K, 3, generator=g))
+    label = torch.randint(K, (B, N), generator=g)
+    out = blend_rigid(x, torch.nn.functional.one_hot(label, K).float(), T)
+    b = torch.arange(B)[:, None]
+    ref = (R[b, label] @ x[..., None])[..., 0] + T.translation[b, label]
+    torch.testing.assert_close(out, ref, atol=1e-5, rtol=0)
+    # Any convex weights of K copies of the same transform give that transform.
+    same = PartTransforms(R[:, :1].expand(B, K, 3, 3), T.translation[:, :1].expand(B, K, 3))
+    w = torch.softmax(torch.randn(B, N, K, generator=g), -1)
+    ref = (R[:, :1] @ x[..., None])[..., 0] + T.translation[:, :1]
+    torch.testing.assert_close(blend_rigid(x, w, same), ref, atol=1e-5, rtol=0)
+
+
+def test_part_head_reproduces_the_exact_rigid_motion_of_a_part():
+    """Given the right transform, the points of a part -- near or far from the origin -- move exactly
+    rigidly, whatever their distance: what a plain MLP on x struggles to express."""
+    cfg = replace(TINY_MODEL, part_source="shape")
+    model = _model(cfg)  # residual zero at init
+    g = torch.Generator().manual_seed(0)
+    B, N, K = 1, 200, cfg.num_parts
+    x = torch.rand(B, N, 3, generator=g) - 0.5
+    x[0, :20] *= 0.1  # some points near the origin, the rest up to 0.87 away
+    label = torch.randint(K, (B, N), generator=g)
+    feats = ShapeFeatures(part_logits=60.0 * torch.nn.functional.one_hot(label, K).float())
+    R = torch.as_tensor(Rotation.random(K, random_state=3).as_matrix(), dtype=torch.float32)[None]
+    T = PartTransforms(R, 0.2 * torch.randn(1, K, 3, generator=g))
+    s, m = torch.randn(1, cfg.code_dim), torch.randn(1, 32)
+    off = model(x, s, m, features=feats, transforms=T)
+    ref = (R[0, label[0]] @ x[0, :, :, None])[..., 0] + T.translation[0, label[0]] - x[0]
+    torch.testing.assert_close(off[0], ref, atol=1e-5, rtol=0)
+    # Distances inside each part are kept.
+    for k in label[0].unique():
+        p, q = x[0, label[0] == k], (x + off)[0, label[0] == k]
+        torch.testing.assert_close(torch.cdist(p, p), torch.cdist(q, q), atol=1e-5, rtol=0)
+
+
+def test_part_weights_ignore_the_pose():
+    model = _randomise(_model(TINY_MODEL))
+    x, s, m = _inputs()
+    w1 = model.decompose(x, s, m).weights
+    w2 = model.decompose(x, s, torch.randn(2, 32)).weights
+    torch.testing.assert_close(w1, w2)
+    torch.testing.assert_close(model.part_weights(x, s), w1)
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_chunked_deform_equals_the_unchunked_forward(name):
+    cfg = VARIANTS[name]
+    model = _randomise(_model(cfg))
+    sm = _shape() if cfg.needs_shape_module else None
+    c = box_character("box", 1.5)
+    s = torch.randn(cfg.code_dim, generator=torch.Generator().manual_seed(3))
+    m = torch.randn(3, 32, generator=torch.Generator().manual_seed(4))
+    full = deform(model, c.vertices, s, m, shape_model=sm, chunk=10**6)
+    assert full.shape == (3, c.num_vertices, 3) and isinstance(full, np.ndarray)
+    for chunk in (1, 37, 500):
+        np.testing.assert_allclose(
+            deform(model, c.vertices, s, m, shape_model=sm, chunk=chunk), full, atol=2e-6
+        )
+    # The same numbers as M itself on the normalised vertices, one pose at a time.
+    h = c.height
+    x = torch.as_tensor(normalize_points(c.vertices, h))[None]
+    for t in range(3):
+        feats = _features(cfg, x, s[None], sm) if sm is not None else None
+        ref = c.vertices + h * model(x, s[None], m[t : t + 1], features=feats)[0].detach().numpy()
+        np.testing.assert_allclose(full[t], ref, rtol=1e-5, atol=1e-5)
+    one = deform(model, torch.as_tensor(c.vertices), s, m[0], shape_model=sm, chunk=64)
+    assert one.shape == (c.num_vertices, 3) and isinstance(one, torch.Tensor)
+    np.testing.assert_allclose(one.numpy(), full[0], rtol=1e-5, atol=1e-5)
+
+
+def test_deform_needs_the_shape_module_when_it_reads_it():
+    cfg = VARIANTS["parts from the shape module + z + e"]
+    with pytest.raises(ValueError, match="shape_model"):
+        deform(_model(cfg), box_character().vertices, torch.zeros(cfg.code_dim), torch.zeros(32))
+
+
+def test_deformation_loss_against_a_slow_reference():
+    g = torch.Generator().manual_seed(0)
+    pred, target = torch.randn(3, 17, 3, generator=g), torch.randn(3, 17, 3, generator=g)
+    total = 0.0
+    for b in range(3):
+        for i in range(17):
+            total += sum((float(pred[b, i, k]) - float(target[b, i, k])) ** 2 for k in range(3))
+    assert float(deformation_loss(pred, target, "sum")) == pytest.approx(total, rel=1e-5)
+    assert float(deformation_loss(pred, target)) == pytest.approx(total / 51, rel=1e-5)
+    assert float(deformation_loss(target, target)) == 0.0
+    with pytest.raises(ValueError):
+        deformation_loss(pred, target[:, :5])
+    with pytest.raises(ValueError):
+        deformation_loss(pred, target, "max")
+
+
+def test_config_checks():
+    with pytest.raises(ValueError):
+        PoseDeformConfig(head="linear")
+    with pytest.raises(ValueError):
+        PoseDeformConfig(pose_input="rotations")
+    with pytest.raises(ValueError, match="pose prior"):
+        PoseDeformation(PoseDeformConfig())  # code+global reads the prior's decoder
+    model = _model(VARIANTS["parts from the shape module + z + e"])
+    x, s, m = _inputs()
+    with pytest.raises(ValueError):
+        model(x, s, m)  # the shape module's reads are missing
+    with pytest.raises(ValueError):
+        _model(TINY_MODEL)(x, s[:1], m)

@@ -1,0 +1,199 @@
+"""Training the pose deformation module: exact on-the-fly targets, determinism, interruption and resume."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from tests.pose_helpers import TINY_MODEL, box_character, tiny_config, tiny_inputs
+from tests.shape_helpers import tiny_model
+from zptlib import REPO_ROOT, lbs
+from zptlib import checkpoint as ckpt_io
+from zptlib.pose import pose_character
+from zptlib.pose_deform import deform, load_pose_deform
+from zptlib.presets import PRESETS
+from zptlib.train_pose import (
+    TRAIN_OVERRIDES,
+    PoseTrainConfig,
+    draw_batch,
+    posed_samples,
+    shape_codes,
+    train,
+    train_config,
+)
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def inputs():
+    return tiny_inputs()
+
+
+def _same_state(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+
+
+def test_targets_are_the_exact_offsets_of_the_posed_mesh(inputs):
+    """The batched targets equal posing the whole mesh with ``pose_character`` and reading the
+    samples off the posed triangles (``SurfaceSamples.points``)."""
+    data, prior = inputs.data, inputs.pose_prior
+    rows = torch.tensor([0, 2, 1])
+    idx = torch.randint(data.corners.shape[1], (3, 50), generator=torch.Generator().manual_seed(0))
+    rot = prior.decode_rotmats(torch.randn(3, 32, generator=torch.Generator().manual_seed(1))).detach()
+    rest, posed = posed_samples(data, rows, idx, rot)
+    chars = [box_character(f"box-{i}", 1.2 + 0.2 * i, i) for i in range(3)]  # as tiny_inputs builds them
+    for b, r in enumerate(rows.tolist()):
+        c = chars[r]
+        verts = pose_character(c, lbs.matrix_to_axis_angle(rot[b])).vertices[0]
+        corner = data.corners[r, idx[b]].long() - sum(ch.num_vertices for ch in chars[:r])
+        bary = data.bary[r, idx[b]]
+        ref_rest = (torch.as_tensor(c.vertices)[corner] * bary[..., None]).sum(-2)
+        ref_posed = (verts[corner] * bary[..., None]).sum(-2)
+        torch.testing.assert_close(rest[b], ref_rest, atol=1e-6, rtol=0)
+        torch.testing.assert_close(posed[b], ref_posed, atol=2e-5, rtol=0)
+    assert (posed - rest).norm(dim=-1).mean() > 0.01  # the poses do move the boxes
+
+
+def test_batches_are_deterministic_and_normalised(inputs):
+    data, prior, cfg = inputs.data, inputs.pose_prior, tiny_config()
+    a = draw_batch(data, prior, cfg, torch.Generator().manual_seed(5))
+    b = draw_batch(data, prior, cfg, torch.Generator().manual_seed(5))
+    c = draw_batch(data, prior, cfg, torch.Generator().manual_seed(6))
+    for k in ("rows", "x", "dx", "code", "pose_code"):
+        assert torch.equal(getattr(a, k), getattr(b, k)), k
+    assert not torch.equal(a.x, c.x)
+    # Unit-height frame: every box spans y in [-1/2, 1/2].
+    assert a.x[..., 1].min() >= -0.5 - 1e-5 and a.x[..., 1].max() <= 0.5 + 1e-5
+    # The motion share of the batch comes from the motion pool.
+    n_m = round(cfg.batch_size * cfg.motion_fraction)
+    assert n_m > 0
+    pool = data.motion_codes
+    assert all((pool == m).all(-1).any() for m in a.pose_code[-n_m:])
+    # Code augmentation: off gives the clean codes; dropout 1 gives the mean code.
+    clean = draw_batch(data, prior, cfg, torch.Generator().manual_seed(5), augment=False)
+    assert torch.equal(clean.code, data.codes[clean.rows])
+    assert not torch.equal(a.code, data.codes[a.rows])
+    dropped = draw_batch(data, prior, replace(cfg, code_dropout=1.0), torch.Generator().manual_seed(5))
+    assert torch.equal(dropped.code, data.mean_code.expand_as(dropped.code))
+
+
+def test_all_characters_keep_the_human_share():
+    inp = tiny_inputs(n_humans=2, n_stylized=2)
+    cfg = tiny_config(pose_characters="all", human_fraction=0.5, batch_size=8)
+    batch = draw_batch(inp.data, inp.pose_prior, cfg, torch.Generator().manual_seed(0))
+    assert inp.data.is_human[batch.rows].sum() == 4
+
+
+def test_a_tiny_run_learns_and_repeats_itself(inputs, tmp_path):
+    cfg = tiny_config(steps=60, batch_size=8, points=64)
+    a = train(cfg, tmp_path / "a.pt", inputs=inputs, progress=False)
+    b = train(cfg, tmp_path / "b.pt", inputs=inputs, progress=False)
+    assert a["complete"] and a["steps_done"] == 60
+    h = a["history"]
+    assert h["step"] == list(range(5, 61, 5))
+    assert np.mean(h["loss"][-3:]) < 0.6 * np.mean(h["loss"][:3])
+    assert h["val"][-1]["err_cm"] < h["val"][-1]["rest_cm"]  # better than doing nothing
+    assert h == b["history"]
+    _same_state(a["state_dict"], b["state_dict"])
+    assert a["train_seconds"] > 0 and a["data_sha256"] == inputs.data.sha256
+    # The file is a checkpoint in the kit's layout that loads back into the same module.
+    model, ck = load_pose_deform(tmp_path / "a.pt")
+    assert ck["config"]["model"]["head"] == "parts"
+    _same_state(model.state_dict(), a["state_dict"])
+    c = box_character()
+    out = deform(model, c.vertices, inputs.data.codes[0], inputs.data.prior_codes[:2])
+    assert out.shape == (2, c.num_vertices, 3) and np.isfinite(out).all()
+
+
+def test_interrupted_and_resumed_equals_uninterrupted(inputs, tmp_path):
+    cfg = tiny_config(steps=40)
+    whole = train(cfg, tmp_path / "whole.pt", inputs=inputs, progress=False)
+    part = train(cfg, tmp_path / "part.pt", inputs=inputs, progress=False, stop_at=17)  # mid-window
+    assert not part["complete"] and part["steps_done"] == 17 and part["partial_window"]
+    done = train(cfg, tmp_path / "part.pt", inputs=inputs, progress=False, resume=True)
+    assert done["complete"] and done["steps_done"] == 40
+    _same_state(done["state_dict"], whole["state_dict"])
+    assert done["history"] == whole["history"]
+    assert [s["end_step"] for s in done["sessions"]] == [17, 40]
+    # Resuming a finished run does nothing; resuming with other settings is refused.
+    again = train(cfg, tmp_path / "part.pt", inputs=inputs, progress=False, resume=True)
+    assert again["steps_done"] == 40 and again["sessions"] == done["sessions"]
+    train(cfg, tmp_path / "other.pt", inputs=inputs, progress=False, stop_at=5)
+    with pytest.raises(ValueError, match="lr"):
+        train(replace(cfg, lr=1e-2), tmp_path / "other.pt", inputs=inputs, progress=False, resume=True)
+
+
+def test_a_killed_run_resumes_where_its_last_checkpoint_left_it(inputs, tmp_path):
+    """SIGKILL a training subprocess after a periodic checkpoint, resume from the file: the weights
+    at a later step equal those of a run that was never interrupted."""
+    out = tmp_path / "killed.pt"
+    env = {**os.environ, "PYTHONPATH": str(REPO_ROOT), "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "tests.pose_helpers", str(out)], cwd=REPO_ROOT, env=env)
+    try:
+        deadline = time.time() + 120
+        while not out.exists():
+            assert proc.poll() is None, "the training subprocess ended early"
+            assert time.time() < deadline, "no checkpoint within 120 s"
+            time.sleep(0.01)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    k = ckpt_io.load_checkpoint(out, "pose_deform")["steps_done"]
+    assert k % 5 == 0 and k > 0
+    cfg = tiny_config(steps=1_000_000, checkpoint_every=5)  # the subprocess's settings
+    resumed = train(cfg, out, inputs=inputs, progress=False, resume=True, stop_at=k + 12)
+    ref = train(cfg, tmp_path / "ref.pt", inputs=inputs, progress=False, stop_at=k + 12)
+    assert resumed["steps_done"] == ref["steps_done"] == k + 12
+    _same_state(resumed["state_dict"], ref["state_dict"])
+    assert resumed["history"]["loss"] == ref["history"]["loss"]
+
+
+def test_shape_codes_match_by_name_and_height():
+    sm = tiny_model(n=3, local_resolution=4)
+    chars = [box_character(f"box-{i}", 1.2 + 0.2 * i, i) for i in range(3)]
+    ckpt = {"names": ["box-1", "x", "box-0"], "heights": [chars[1].height, 1.0, chars[0].height + 0.3]}
+    # box-0's stored height differs: another body under the same name.
+    with pytest.raises(ValueError, match="2 characters have no training code"):
+        shape_codes(sm, ckpt, chars)
+    table = shape_codes(sm, ckpt, chars, missing="mean")
+    assert table.source == ["mean", "train", "mean"]
+    assert torch.equal(table.codes[1], sm.codes.weight[0].detach())
+    assert torch.equal(table.codes[0], sm.mean_code())
+    assert table.local.shape == (3, *sm.config.local_shape)
+    assert torch.equal(table.local[0], sm.local_mean)
+
+
+def test_presets_and_config_checks():
+    fields = set(PoseTrainConfig.__dataclass_fields__)
+    for p in PRESETS:
+        assert set(TRAIN_OVERRIDES[p]) <= fields
+        assert train_config(p).preset == p
+    assert train_config("full").batch_size == 128  # the paper's batch
+    with pytest.raises(ValueError):
+        PoseTrainConfig(pose_characters="robots")
+    with pytest.raises(ValueError):
+        PoseTrainConfig(code_dropout=1.5)
+    assert TINY_MODEL.code_dim == tiny_inputs().data.codes.shape[1]
+
+
+def test_training_with_the_shape_module_reads(tmp_path):
+    sm = tiny_model(local_resolution=4)  # code_dim 8 as TINY_MODEL, local grids of 2 channels
+    inp = tiny_inputs(shape_model=sm)
+    model_cfg = replace(TINY_MODEL, part_source="shape", use_local=True, use_embedding=True)
+    cfg = tiny_config(steps=10, model=model_cfg)
+    batch = draw_batch(inp.data, inp.pose_prior, cfg, torch.Generator().manual_seed(0), shape_model=sm)
+    assert batch.features.part_logits.shape == (cfg.batch_size, cfg.points, model_cfg.num_parts)
+    assert batch.features.local.shape[-1] == 2 and batch.features.embedding.shape[-1] == 16
+    ck = train(cfg, tmp_path / "s.pt", inputs=inp, progress=False)
+    assert ck["complete"] and np.isfinite(ck["history"]["loss"]).all()

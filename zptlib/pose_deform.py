@@ -1,0 +1,699 @@
+"""The implicit pose deformation module ``M(x, s, m) -> dx`` (paper Sec. 4.2, Fig. 3) and its loss.
+
+``M`` maps a surface point ``x`` of a character in rest pose, the character's shape code ``s``
+(the 64-d global code of :mod:`zptlib.shape`) and a 32-d pose code ``m`` (the latent of the pose
+prior, :mod:`zptlib.pose_prior`, the kit's VPoser) to the point's offset towards the pose. It
+sees points one by one, so it is agnostic to mesh topology and resolution: a stylized mesh of
+any vertex count is deformed by evaluating ``M`` at its vertices (:func:`deform`).
+
+Frames and units: ``x`` is in the shape module's unit-height frame
+(:func:`zptlib.shape.normalize_points`: ``(x - (0, h/2, 0)) / h``) and so is the offset: the
+offset in metres is ``h dx``, which is the paper's convention of scaling every character to 1 m.
+
+Inputs (:class:`PoseDeformConfig`):
+
+- ``gamma(x)``: ``x`` and ``fourier_octaves`` octaves of Fourier features
+  (:func:`zptlib.shape.fourier_features`);
+- ``s``, and optionally two reads of the frozen shape module at ``x``: the local latent grid
+  ``z(x)`` (``use_local``) and the decoder's point embedding ``e = F([gamma(x), z(x), s])``
+  (``use_embedding``); :func:`shape_features` computes them;
+- ``m``, and optionally features the frozen pose-prior decoder computes from it
+  (``pose_input``): the 6D representation of the decoded local rotations, or of the global bone
+  rotations (the rotations chained down the skeleton, which need no joint positions). They are
+  functions of ``m`` alone, so the module's input stays ``(x, s, m)``; they only make the bone
+  rotations linearly readable instead of asking the MLP to learn the decoder and the chain.
+
+Offset heads (``head``):
+
+- ``"parts"`` (default, part-aware): a transform net ``T(s, m)`` predicts one rigid transform
+  ``(R_k, t_k)`` per part (``num_parts``, the 17 parts of :data:`zptlib.skeleton.HUMAN`;
+  rotations in the continuous 6D representation, Zhou et al. 2019, about a pivot ``c_k(s)``
+  learned from the code), an assignment ``w(x)`` blends them (linear blend skinning of
+  the part transforms), and a small residual MLP on the point features adds what a blend of
+  rigid motions cannot express::
+
+      dx = sum_k w_k(x) (R_k x + t_k) - x + r(gamma(x), s, m)
+
+  ``w`` is the softmax of learned logits ``W(gamma(x), [z(x), e,] s)`` (``part_source="learned"``)
+  or of the shape module's part logits ``P(e)`` at ``x`` (``"shape"``); it never depends on the
+  pose, so a clip re-uses it for every frame. A plain MLP on raw ``x`` has to bend a smooth
+  function of ``x`` into the rigid motion of a forearm 60 cm from the pelvis; here that motion
+  is one matrix, exact for any distance.
+- ``"mlp"``: the paper's plain implicit function, an MLP on ``[gamma(x), (z, e,) s, m]``.
+
+At initialisation every head outputs zero (identity transforms and zero-initialised output layers;
+the blend of identities is exact up to float round-off, ~1e-7): training starts from "do nothing".
+
+The loss :func:`deformation_loss` is the paper's ``L_D``. Training: :mod:`zptlib.train_pose`.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from zptlib import checkpoint as ckpt_io
+from zptlib import lbs
+from zptlib import mesh as meshlib
+from zptlib.pose_prior import PosePrior, PosePriorConfig
+from zptlib.shape import ShapeAutoDecoder, ShapeDecoder, fourier_features, normalize_points
+from zptlib.skeleton import HUMAN
+
+__all__ = [
+    "PoseDeformConfig",
+    "PartTransforms",
+    "ShapeFeatures",
+    "DeformOutput",
+    "PoseDeformation",
+    "rotation_from_6d",
+    "blend_rigid",
+    "deformation_loss",
+    "shape_features",
+    "deform",
+    "load_pose_deform",
+    "CHECKPOINT_KIND",
+]
+
+#: ``kind`` of the checkpoints of this module (:mod:`zptlib.checkpoint`).
+CHECKPOINT_KIND = "pose_deform"
+HEADS = ("parts", "mlp")
+PART_SOURCES = ("learned", "shape")
+POSE_INPUTS = ("code", "code+local", "code+global")
+
+
+@dataclass(frozen=True)
+class PoseDeformConfig:
+    """Sizes and switches of ``M`` (reasons in the module docstring).
+
+    Attributes
+    ----------
+    code_dim : shape code size d (the shape module's, 64).
+    pose_dim : pose code size (the pose prior's latent, 32).
+    head : ``"parts"`` (blended per-part rigid transforms + residual) or ``"mlp"`` (plain MLP).
+    part_source : where the part weights of the ``"parts"`` head come from: ``"learned"`` (an
+        assignment MLP on the point features and ``s``) or ``"shape"`` (softmax of the shape
+        module's part logits at ``x``; needs ``num_parts`` equal to its K).
+    num_parts : rigid transforms K of the ``"parts"`` head (17: the parts of ``HUMAN``).
+    fourier_octaves : octaves L of ``gamma(x)`` (``3 + 6 L`` numbers; 0: raw ``x``).
+    use_local, local_channels : feed the shape module's local grid ``z(x)`` (C channels).
+    use_embedding, embed_dim : feed the shape decoder's point embedding ``e`` (E numbers).
+    pose_input : ``"code"`` (``m`` only, the paper), ``"code+local"`` (``m`` and the 6D of the
+        21 decoded local rotations, 126 numbers) or ``"code+global"`` (``m`` and the 6D of the 21
+        global bone rotations).
+    transform_hidden, transform_layers : the transform net ``T([s, m-features]) -> K x 9``.
+    assign_hidden, assign_layers : the assignment MLP ``W`` (``part_source="learned"``).
+    residual_hidden, residual_layers : the residual MLP ``r`` of the ``"parts"`` head.
+    mlp_hidden, mlp_layers : the ``"mlp"`` head (5 x 256: the prototype's size).
+
+    Trainable parameters with the defaults: 247,968 (``"parts"``: transform net 222 -> 2 x 256
+    -> 153, 162k; pivots 3k; assignment 103 -> 2 x 128 -> 17, 32k; residual 261 -> 2 x 128 -> 3,
+    51k) against 331,011 for the ``"mlp"`` head; per point the ``"parts"`` head costs about 45k
+    multiply-adds (the transforms are computed once per pair), the ``"mlp"`` head about 270k.
+    The frozen pose-prior copy (``pose_input != "code"``) adds 672k untrained parameters.
+    """
+
+    code_dim: int = 64
+    pose_dim: int = 32
+    head: str = "parts"
+    part_source: str = "learned"
+    num_parts: int = HUMAN.num_parts
+    fourier_octaves: int = 6
+    use_local: bool = False
+    local_channels: int = 8
+    use_embedding: bool = False
+    embed_dim: int = 64
+    pose_input: str = "code+global"
+    transform_hidden: int = 256
+    transform_layers: int = 2
+    assign_hidden: int = 128
+    assign_layers: int = 2
+    residual_hidden: int = 128
+    residual_layers: int = 2
+    mlp_hidden: int = 256
+    mlp_layers: int = 5
+
+    def __post_init__(self):
+        for name, allowed in (("head", HEADS), ("part_source", PART_SOURCES), ("pose_input", POSE_INPUTS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(
+                    f"PoseDeformConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}"
+                )
+        for name in ("code_dim", "pose_dim", "num_parts", "transform_hidden", "assign_hidden",
+                     "residual_hidden", "mlp_hidden", "local_channels", "embed_dim"):  # fmt: skip
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"PoseDeformConfig.{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("fourier_octaves", "transform_layers", "assign_layers", "residual_layers", "mlp_layers"):
+            if int(getattr(self, name)) < 0:
+                raise ValueError(f"PoseDeformConfig.{name} must be >= 0, got {getattr(self, name)}")
+
+    @property
+    def point_dim(self) -> int:
+        """Per-point input size: ``gamma(x)`` plus the optional shape reads."""
+        return (
+            3
+            + 6 * self.fourier_octaves
+            + (self.local_channels if self.use_local else 0)
+            + (self.embed_dim if self.use_embedding else 0)
+        )
+
+    @property
+    def pose_feature_dim(self) -> int:
+        """Size of the pose input: ``m`` plus the decoded rotations' 6D (if any)."""
+        return self.pose_dim + (0 if self.pose_input == "code" else 6 * HUMAN.num_joints)
+
+    @property
+    def needs_shape_module(self) -> bool:
+        """Whether the inputs include reads of the shape module (:func:`shape_features`)."""
+        return self.use_local or self.use_embedding or (self.head == "parts" and self.part_source == "shape")
+
+    @property
+    def needs_pose_prior(self) -> bool:
+        """Whether the pose features need the pose prior's decoder."""
+        return self.pose_input != "code"
+
+
+# --------------------------------------------------------------------------------------------------
+# Pure functions
+# --------------------------------------------------------------------------------------------------
+
+
+def rotation_from_6d(d6: torch.Tensor) -> torch.Tensor:
+    """Continuous 6D representation -> rotation matrix (Gram-Schmidt, Zhou et al. CVPR 2019).
+
+    The inverse of :func:`zptlib.lbs.rotation_6d` (which keeps the first two columns).
+
+    Parameters
+    ----------
+    d6 : (..., 6) float, two 3-vectors ``a1, a2`` (need not be orthonormal).
+
+    Returns
+    -------
+    (..., 3, 3) float rotation matrices with columns ``b1 = a1 / |a1|``,
+    ``b2 = normalise(a2 - (b1 . a2) b1)``, ``b3 = b1 x b2``.
+    """
+    a1, a2 = d6[..., :3], d6[..., 3:]
+    b1 = nn.functional.normalize(a1, dim=-1, eps=1e-8)
+    b2 = nn.functional.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1, eps=1e-8)
+    b3 = torch.cross(b1, b2, dim=-1)
+    return torch.stack([b1, b2, b3], dim=-1)
+
+
+@dataclass
+class PartTransforms:
+    """Per-part rigid transforms of B poses: ``x -> R_k x + t_k``.
+
+    Attributes
+    ----------
+    rotation : (B, K, 3, 3) float rotations.
+    translation : (B, K, 3) float translations (normalised frame).
+    """
+
+    rotation: torch.Tensor
+    translation: torch.Tensor
+
+    @staticmethod
+    def identity(batch: int, parts: int, dtype=torch.float32) -> "PartTransforms":
+        """``B x K`` identity transforms."""
+        eye = torch.eye(3, dtype=dtype).expand(batch, parts, 3, 3).clone()
+        return PartTransforms(eye, torch.zeros(batch, parts, 3, dtype=dtype))
+
+
+def blend_rigid(x: torch.Tensor, weights: torch.Tensor, transforms: PartTransforms) -> torch.Tensor:
+    """Linear blend of per-part rigid transforms (LBS with parts as bones):
+
+    ``x' = sum_k w_k (R_k x + t_k)``
+
+    Parameters
+    ----------
+    x : (B, N, 3) float points.
+    weights : (B, N, K) float blend weights (rows summing to 1 for a convex blend).
+    transforms : B x K transforms.
+
+    Returns
+    -------
+    (B, N, 3) float blended positions.
+    """
+    B, K = transforms.translation.shape[:2]
+    if weights.shape[-1] != K or weights.shape[:2] != x.shape[:2]:
+        raise ValueError(f"weights {tuple(weights.shape)} do not match x {tuple(x.shape)} and K = {K}")
+    Rt = torch.cat([transforms.rotation, transforms.translation[..., None]], dim=-1).reshape(B, K, 12)
+    # Blend the 3 x 4 matrices first: K x 12 per point instead of K transformed copies of x.
+    Mx = torch.einsum("bnk,bkc->bnc", weights, Rt).reshape(*x.shape[:2], 3, 4)
+    return (Mx[..., :3] @ x[..., None])[..., 0] + Mx[..., 3]
+
+
+def deformation_loss(pred: torch.Tensor, target: torch.Tensor, reduction: str = "mean") -> torch.Tensor:
+    """The pose deformation loss, paper Sec. 4.2:
+
+    ``L_D = sum_x ||dx^_x - dx_x||^2``
+
+    summed over the points (``reduction="sum"``, the paper's form) or averaged over them
+    (``"mean"``, what training uses so that the learning rate does not depend on the number of
+    points; the squared norm is still summed over the three coordinates). In the normalised
+    frame the mean reads as a squared error in units of the character's height: ``100 sqrt(L)``
+    is the RMS point error in cm of a 1 m tall character.
+
+    Parameters
+    ----------
+    pred : (..., 3) float predicted offsets ``dx^``.
+    target : (..., 3) float ground-truth offsets ``dx``.
+    reduction : ``"mean"`` or ``"sum"`` over the points.
+
+    Returns
+    -------
+    () float.
+    """
+    if pred.shape != target.shape or pred.shape[-1] != 3:
+        raise ValueError(f"pred {tuple(pred.shape)} and target {tuple(target.shape)} must be equal (..., 3)")
+    sq = ((pred - target) ** 2).sum(-1)
+    if reduction == "mean":
+        return sq.mean()
+    if reduction == "sum":
+        return sq.sum()
+    raise ValueError(f"reduction must be 'mean' or 'sum', got {reduction!r}")
+
+
+# --------------------------------------------------------------------------------------------------
+# Reads of the shape module
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class ShapeFeatures:
+    """Reads of the frozen shape module at the query points (each None when not used).
+
+    Attributes
+    ----------
+    local : (B, N, C) float local latent grid ``z(x)``.
+    embedding : (B, N, E) float point embedding ``e``.
+    part_logits : (B, N, K) float part logits ``P(e)``.
+    """
+
+    local: torch.Tensor | None = None
+    embedding: torch.Tensor | None = None
+    part_logits: torch.Tensor | None = None
+
+
+def _as_decoder(shape_model) -> ShapeDecoder:
+    return shape_model.decoder if isinstance(shape_model, ShapeAutoDecoder) else shape_model
+
+
+@torch.no_grad()
+def shape_features(
+    shape_model, x: torch.Tensor, code: torch.Tensor, local: torch.Tensor | None, config: PoseDeformConfig
+) -> ShapeFeatures | None:
+    """What ``config`` reads from the frozen shape module at points ``x`` (None if nothing).
+
+    Parameters
+    ----------
+    shape_model : :class:`~zptlib.shape.ShapeAutoDecoder` or its :class:`~zptlib.shape.ShapeDecoder`.
+    x : (B, N, 3) float normalised points.
+    code : (B, d) float shape codes (the clean codes: the shape module describes the geometry).
+    local : (B, C, R, R, R) float local grids, or None (the shape module's zeros; ignored by
+        models without local codes).
+    config : which reads (``use_local``, ``use_embedding``, ``part_source``).
+
+    Returns
+    -------
+    :class:`ShapeFeatures` or None.
+    """
+    if not config.needs_shape_module:
+        return None
+    if shape_model is None:
+        raise ValueError("this pose module reads the shape module: pass shape_model")
+    dec = _as_decoder(shape_model)
+    out = ShapeFeatures()
+    if config.use_local:
+        if not dec.config.local_resolution:
+            raise ValueError("use_local needs a shape module with local codes")
+        out.local = dec.sample_local(x, local)
+    if config.use_embedding or config.part_source == "shape":
+        e = dec.embed(x, code, local)
+        if config.use_embedding:
+            out.embedding = e
+        if config.head == "parts" and config.part_source == "shape":
+            out.part_logits = dec.part_head(e)
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# The module
+# --------------------------------------------------------------------------------------------------
+
+
+class _SplitMLP(nn.Module):
+    """An MLP on ``[point features, per-pair features]`` whose first layer is split in two.
+
+    The per-pair part (code and pose) is the same for every point of a pair, so it is computed
+    once per pair and broadcast: ``h_1 = W_p f_point + W_q f_pair + b``.
+    """
+
+    def __init__(self, d_point: int, d_pair: int, hidden: int, layers: int, d_out: int):
+        super().__init__()
+        self.point = nn.Linear(d_point, hidden)
+        self.pair = nn.Linear(d_pair, hidden, bias=False) if d_pair else None
+        mods: list[nn.Module] = [nn.SiLU()]
+        for _ in range(max(layers - 1, 0)):
+            mods += [nn.Linear(hidden, hidden), nn.SiLU()]
+        mods.append(nn.Linear(hidden, d_out))
+        self.rest = nn.Sequential(*mods)
+
+    @property
+    def out(self) -> nn.Linear:
+        return self.rest[-1]
+
+    def forward(self, point_h: torch.Tensor, pair: torch.Tensor | None) -> torch.Tensor:
+        """``point_h`` (..., N, H) from :meth:`point`, ``pair`` (..., Dq) -> (..., N, d_out)."""
+        h = point_h if self.pair is None or pair is None else point_h + self.pair(pair)[..., None, :]
+        return self.rest(h)
+
+
+def _mlp(d_in: int, hidden: int, layers: int, d_out: int) -> nn.Sequential:
+    mods: list[nn.Module] = []
+    d = d_in
+    for _ in range(layers):
+        mods += [nn.Linear(d, hidden), nn.SiLU()]
+        d = hidden
+    mods.append(nn.Linear(d, d_out))
+    return nn.Sequential(*mods)
+
+
+def _zero_(layer: nn.Linear, bias=None) -> None:
+    with torch.no_grad():
+        layer.weight.zero_()
+        if bias is None:
+            layer.bias.zero_()
+        else:
+            layer.bias.copy_(bias)
+
+
+@dataclass
+class DeformOutput:
+    """``M``'s offset and, for the ``"parts"`` head, its pieces.
+
+    Attributes
+    ----------
+    offset : (B, N, 3) float predicted offsets (normalised frame).
+    weights : (B, N, K) float part weights, or None (``"mlp"`` head).
+    transforms : B x K :class:`PartTransforms`, or None.
+    residual : (B, N, 3) float residual ``r``, or None.
+    """
+
+    offset: torch.Tensor
+    weights: torch.Tensor | None = None
+    transforms: PartTransforms | None = None
+    residual: torch.Tensor | None = None
+
+
+@dataclass
+class _PointTerms:
+    """The pose-independent part of ``M`` at N points: reused for every pose of a clip."""
+
+    x: torch.Tensor  # (B, N, 3)
+    hidden: torch.Tensor  # (B, N, H): first-layer point term of the residual / mlp net
+    weights: torch.Tensor | None  # (B, N, K)
+
+
+class PoseDeformation(nn.Module):
+    """The pose deformation module ``M(x, s, m) -> dx`` (see the module docstring).
+
+    Parameters
+    ----------
+    config : sizes and switches.
+    pose_prior : the pose prior whose decoder computes the pose features (needed when
+        ``config.pose_input != "code"``); a frozen copy is kept inside, so the checkpoint is
+        self-contained and ``M`` always reads the decoder its codes come from.
+    """
+
+    def __init__(self, config: PoseDeformConfig = PoseDeformConfig(), pose_prior: PosePrior | None = None):
+        super().__init__()
+        c = self.config = config
+        self.pose_prior: PosePrior | None = None
+        if c.needs_pose_prior:
+            if pose_prior is None:
+                raise ValueError(f"pose_input={c.pose_input!r} needs the pose prior")
+            if pose_prior.cfg.latent_dim != c.pose_dim:
+                raise ValueError(f"pose prior latent {pose_prior.cfg.latent_dim} != pose_dim {c.pose_dim}")
+            self.pose_prior = copy.deepcopy(pose_prior).eval()
+            for p in self.pose_prior.parameters():
+                p.requires_grad_(False)
+        d_pair = c.code_dim + c.pose_feature_dim
+        if c.head == "mlp":
+            self.net = _SplitMLP(c.point_dim, d_pair, c.mlp_hidden, c.mlp_layers, 3)
+            _zero_(self.net.out)
+            return
+        K = c.num_parts
+        self.transform_net = _mlp(d_pair, c.transform_hidden, c.transform_layers, K * 9)
+        # Identity rotations (6D = first two columns of I) and zero translations at start.
+        ident = torch.tensor([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]).repeat(K)
+        _zero_(self.transform_net[-1], ident)
+        # Rotations act about a per-part pivot learned from the shape (where the joint sits), so
+        # an error in R_k displaces points by their distance to the pivot, not to the origin.
+        self.pivot = nn.Linear(c.code_dim, K * 3)
+        _zero_(self.pivot)
+        self.assign = (
+            _SplitMLP(c.point_dim, c.code_dim, c.assign_hidden, c.assign_layers, K)
+            if c.part_source == "learned"
+            else None
+        )
+        self.residual = _SplitMLP(c.point_dim, d_pair, c.residual_hidden, c.residual_layers, 3)
+        _zero_(self.residual.out)
+
+    def trainable_parameters(self) -> list[nn.Parameter]:
+        """The parameters to optimise (the pose prior copy is frozen)."""
+        return [p for p in self.parameters() if p.requires_grad]
+
+    # -- inputs ---------------------------------------------------------------------------------
+
+    def point_features(self, x: torch.Tensor, features: ShapeFeatures | None = None) -> torch.Tensor:
+        """``[gamma(x), z(x), e]``: x (B, N, 3) -> (B, N, point_dim)."""
+        c = self.config
+        feats = [fourier_features(x, c.fourier_octaves)]
+        for use, name in ((c.use_local, "local"), (c.use_embedding, "embedding")):
+            if use:
+                f = None if features is None else getattr(features, name)
+                if f is None:
+                    raise ValueError(f"this pose module reads the shape module's {name}: pass features")
+                feats.append(f)
+        return torch.cat(feats, dim=-1)
+
+    def pose_features(self, pose_code: torch.Tensor) -> torch.Tensor:
+        """``m`` and (``pose_input``) the 6D of its decoded rotations: (B, 32) -> (B, pose_feature_dim)."""
+        if self.pose_prior is None:
+            return pose_code
+        # The decoder's weights are frozen, but a gradient still reaches m if m asks for one.
+        rot = self.pose_prior.decode_rotmats(pose_code)
+        if self.config.pose_input == "code+global":
+            zero = rot.new_zeros(HUMAN.num_joints, 3)
+            rot = lbs.joint_chain(rot, zero, HUMAN.parents)[1]
+        return torch.cat([pose_code, lbs.rotation_6d(rot).flatten(1)], dim=-1)
+
+    # -- pieces ---------------------------------------------------------------------------------
+
+    def transforms(self, code: torch.Tensor, pose_code: torch.Tensor) -> PartTransforms:
+        """The per-part rigid transforms ``T(s, m)`` of the ``"parts"`` head: (B, d), (B, 32) -> B x K."""
+        if self.config.head != "parts":
+            raise ValueError("the 'mlp' head has no part transforms")
+        return self._transforms(code, self.pose_features(pose_code))
+
+    def _transforms(self, code: torch.Tensor, pose_feats: torch.Tensor) -> PartTransforms:
+        B, K = code.shape[0], self.config.num_parts
+        out = self.transform_net(torch.cat([code, pose_feats], dim=-1)).reshape(B, K, 9)
+        R = rotation_from_6d(out[..., :6])
+        c = self.pivot(code).reshape(B, K, 3)
+        t = out[..., 6:] + c - (R @ c[..., None])[..., 0]
+        return PartTransforms(R, t)
+
+    def part_weights(
+        self, x: torch.Tensor, code: torch.Tensor, features: ShapeFeatures | None = None
+    ) -> torch.Tensor:
+        """Blend weights ``w(x)`` of the ``"parts"`` head: (B, N, 3), (B, d) -> (B, N, K), rows sum to 1."""
+        return self._point_terms(x, code, features).weights
+
+    def _point_terms(self, x, code, features) -> _PointTerms:
+        c = self.config
+        pf = self.point_features(x, features)
+        net = self.net if c.head == "mlp" else self.residual
+        weights = None
+        if c.head == "parts":
+            if c.part_source == "shape":
+                if features is None or features.part_logits is None:
+                    raise ValueError(
+                        "part_source='shape' needs the shape module's part logits: pass features"
+                    )
+                if features.part_logits.shape[-1] != c.num_parts:
+                    raise ValueError(
+                        f"{features.part_logits.shape[-1]} part logits for num_parts={c.num_parts}"
+                    )
+                weights = torch.softmax(features.part_logits, dim=-1)
+            else:
+                weights = torch.softmax(self.assign(self.assign.point(pf), code), dim=-1)
+        return _PointTerms(x, net.point(pf), weights)
+
+    def _combine(
+        self, terms: _PointTerms, code, pose_feats, transforms: PartTransforms | None
+    ) -> DeformOutput:
+        """Offsets of the points of ``terms`` for B pairs (``terms`` broadcast over them)."""
+        pair = torch.cat([code, pose_feats], dim=-1)
+        if self.config.head == "mlp":
+            return DeformOutput(self.net(terms.hidden, pair))
+        T = self._transforms(code, pose_feats) if transforms is None else transforms
+        B = T.rotation.shape[0]
+        x = terms.x.expand(B, -1, -1)
+        w = terms.weights.expand(B, -1, -1)
+        r = self.residual(terms.hidden, pair)
+        return DeformOutput(blend_rigid(x, w, T) - x + r, w, T, r)
+
+    # -- forward --------------------------------------------------------------------------------
+
+    def decompose(
+        self,
+        x: torch.Tensor,
+        code: torch.Tensor,
+        pose_code: torch.Tensor,
+        *,
+        features: ShapeFeatures | None = None,
+        transforms: PartTransforms | None = None,
+    ) -> DeformOutput:
+        """Like :meth:`forward`, with the ``"parts"`` head's pieces (weights, transforms, residual)."""
+        if x.ndim != 3 or x.shape[-1] != 3:
+            raise ValueError(f"x must have shape (B, N, 3), got {tuple(x.shape)}")
+        B = x.shape[0]
+        if code.shape != (B, self.config.code_dim):
+            raise ValueError(f"code must have shape ({B}, {self.config.code_dim}), got {tuple(code.shape)}")
+        if pose_code.shape != (B, self.config.pose_dim):
+            raise ValueError(
+                f"pose_code must have shape ({B}, {self.config.pose_dim}), got {tuple(pose_code.shape)}"
+            )
+        terms = self._point_terms(x, code, features)
+        return self._combine(terms, code, self.pose_features(pose_code), transforms)
+
+    def forward(
+        self,
+        x: torch.Tensor,
+        code: torch.Tensor,
+        pose_code: torch.Tensor,
+        *,
+        features: ShapeFeatures | None = None,
+        transforms: PartTransforms | None = None,
+    ) -> torch.Tensor:
+        """Offsets of rest-pose surface points towards the pose.
+
+        Parameters
+        ----------
+        x : (B, N, 3) float32 rest points, normalised frame (:func:`zptlib.shape.normalize_points`).
+        code : (B, d) float32 shape codes ``s``.
+        pose_code : (B, 32) float32 pose codes ``m``.
+        features : the shape module's reads at ``x`` (:func:`shape_features`), when the config uses them.
+        transforms : B x K part transforms to use instead of ``T(s, m)`` (``"parts"`` head; for
+            tests and for inspecting the head).
+
+        Returns
+        -------
+        (B, N, 3) float32 offsets ``dx^`` (normalised frame: multiply by the height for metres).
+        """
+        return self.decompose(x, code, pose_code, features=features, transforms=transforms).offset
+
+
+# --------------------------------------------------------------------------------------------------
+# Deforming a whole mesh
+# --------------------------------------------------------------------------------------------------
+
+
+@torch.no_grad()
+def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float | None = None,
+           shape_model=None, local=None, chunk: int = 8192):  # fmt: skip
+    """Deform every vertex of a rest mesh to one or more poses: ``M`` in chunks of vertices.
+
+    The pose-independent work (point features, shape-module reads, part weights) is done once per
+    chunk and shared by all poses; there is no per-vertex Python loop, and the result does not
+    depend on ``chunk`` (up to float round-off).
+
+    Parameters
+    ----------
+    model : the pose deformation module.
+    vertices : (V, 3) float rest vertices in canonical metres (numpy or torch).
+    code : (d,) float shape code ``s``.
+    pose_code : (32,) or (T, 32) float pose code(s) ``m``.
+    height : rest height ``h`` used to normalise (default: the Y extent of ``vertices``, as in
+        training).
+    shape_model : the shape module, when ``model`` reads it (``use_local``, ``use_embedding``,
+        ``part_source="shape"``).
+    local : (C, R, R, R) float local grid of the character (default: the shape module's mean
+        grid ``local_mean``; ignored without local codes).
+    chunk : vertices per chunk (memory: ``chunk x T x hidden`` floats).
+
+    Returns
+    -------
+    (V, 3) or (T, V, 3) float32 deformed vertices in metres (``vertices + h dx^``), numpy if
+    ``vertices`` was numpy.
+    """
+    was_np = not isinstance(vertices, torch.Tensor)
+    v = torch.as_tensor(np.asarray(vertices) if was_np else vertices, dtype=torch.float32)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (V, 3), got {tuple(v.shape)}")
+    if chunk < 1:
+        raise ValueError(f"chunk must be >= 1, got {chunk}")
+    h = float(height) if height is not None else meshlib.height(v.numpy(), strict=False)
+    s = torch.as_tensor(code, dtype=torch.float32).reshape(1, -1)
+    m = torch.as_tensor(pose_code, dtype=torch.float32)
+    single = m.ndim == 1
+    m = m.reshape(-1, model.config.pose_dim)
+    T = m.shape[0]
+    cfg = model.config
+    z = None
+    if shape_model is not None and cfg.needs_shape_module:
+        dec = _as_decoder(shape_model)
+        if dec.config.local_resolution:
+            if local is None:
+                if not isinstance(shape_model, ShapeAutoDecoder):
+                    raise ValueError("pass local (or the ShapeAutoDecoder, whose local_mean is used)")
+                local = shape_model.local_mean
+            z = torch.as_tensor(local, dtype=torch.float32)[None]
+    was_training = model.training
+    model.eval()
+    try:
+        x_all = normalize_points(v, h)[None]  # (1, V, 3)
+        sT = s.expand(T, -1)
+        pose_feats = model.pose_features(m)
+        # Transforms depend on (s, m) only: once per pose, not once per chunk.
+        transforms = model._transforms(sT, pose_feats) if cfg.head == "parts" else None
+        out = torch.empty(T, len(v), 3)
+        for i in range(0, len(v), chunk):
+            x = x_all[:, i : i + chunk]
+            feats = shape_features(shape_model, x, s, z, cfg)
+            terms = model._point_terms(x, s, feats)
+            out[:, i : i + chunk] = model._combine(terms, sT, pose_feats, transforms).offset
+    finally:
+        model.train(was_training)
+    res = v[None] + h * out
+    res = res[0] if single else res
+    return res.numpy() if was_np else res
+
+
+# --------------------------------------------------------------------------------------------------
+# Checkpoints
+# --------------------------------------------------------------------------------------------------
+
+
+def load_pose_deform(path: str | Path, device: str | torch.device = "cpu") -> tuple[PoseDeformation, dict]:
+    """Load a checkpoint written by :mod:`zptlib.train_pose`: ``(model in eval mode, checkpoint dict)``."""
+    ckpt = ckpt_io.load_checkpoint(
+        path, CHECKPOINT_KIND, device=device, hint="train one with `python -m zptlib.train_pose`"
+    )
+    cfg = ckpt_io.config_from_dict(PoseDeformConfig, ckpt["config"]["model"])
+    prior = None
+    if cfg.needs_pose_prior:
+        sd = ckpt["state_dict"]
+        prior = PosePrior(
+            ckpt_io.config_from_dict(PosePriorConfig, ckpt["pose_prior_config"]),
+            sd["pose_prior.rest_joints"].cpu().numpy(),
+        )
+    model = PoseDeformation(cfg, prior)
+    model.load_state_dict(ckpt["state_dict"])
+    return model.to(device).eval(), ckpt
