@@ -17,8 +17,8 @@ import os
 
 os.environ.setdefault("WARP_LOG_LEVEL", "error")
 
-SMOOTHING = (0, 5, 10, 20, 40)
-VOTES = (2.0, 0.9, 0.8, 0.7, 0.6, 0.5)
+SMOOTHING = (0, 10, 20, 40)
+VOTES = (2.0, 0.8, 0.65, 0.5)
 
 
 def main() -> None:

@@ -18,12 +18,14 @@ def test_registry_and_counts():
             counts = F.family_counts(n, split)
             assert sum(counts.values()) == n and max(counts.values()) - min(counts.values()) <= 1
     assert min(F.family_counts(24, "test").values()) >= 3  # every family represented three times
-    with pytest.raises(ValueError, match="test-only"):
-        F.sample_family(F.TEST_ONLY_FAMILY, 1, 0, "train")
+    assert F.families_of("val") == F.families_of("train")  # validation: the training families
+    for split in ("train", "val"):
+        with pytest.raises(ValueError, match="test-only"):
+            F.sample_family(F.TEST_ONLY_FAMILY, 1, 0, split)
     with pytest.raises(ValueError, match="unknown style family"):
         F.sample_family("octopus", 1, 0)
     with pytest.raises(ValueError, match="split"):
-        F.families_of("val")
+        F.families_of("dev")
 
 
 def test_a_small_mix_is_valid_seeded_and_varied():
@@ -55,3 +57,9 @@ def test_families_test_set_layout(tmp_path):
         assert z["surface_part"].max() < 17 and 0.02 < z["occ_inside"].mean() < 0.7
     assert len(set(names)) == len(names) and all(n.startswith("stylized-test-6000-") for n in names)
     assert sorted(p.stem for p in (tmp_path / "characters").glob("*.npz")) == sorted(names)
+
+
+def test_validation_characters_come_from_the_training_tables():
+    # Same seed, same character: "val" differs from "train" only by the seed its set uses.
+    a, b = (F.sample_family("chibi", 1, seed=11, split=s)[0] for s in ("train", "val"))
+    assert np.array_equal(a.vertices, b.vertices) and a.meta["style_family"] == b.meta["style_family"]
