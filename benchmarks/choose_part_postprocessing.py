@@ -4,9 +4,9 @@ Usage: ``python benchmarks/choose_part_postprocessing.py [--checkpoint checkpoin
 [--set stylized-val] [--preset full]``
 
 Fits every character of the set once (:func:`zptlib.shape_fit.fit_shape_code`), then scores each
-combination of one-ring smoothing rounds and component-vote share (:func:`zptlib.mesh.component_vote`)
+combination of smoothing radius (a fraction of the height) and component-vote share (:func:`zptlib.mesh.component_vote`)
 by vertex part accuracy against the characters' own rigs: the mean over characters and the worst
-family mean. The defaults in ``zptlib/shape_fit.py`` (``PART_SMOOTHING``, ``PART_COMPONENT_VOTE``) are
+family mean. The defaults in ``zptlib/shape_fit.py`` (``PART_SMOOTHING_RADIUS``, ``PART_COMPONENT_VOTE``) are
 set from this table on ``stylized-val`` (the training families, another seed), never on a test set.
 """
 
@@ -17,7 +17,7 @@ import os
 
 os.environ.setdefault("WARP_LOG_LEVEL", "error")
 
-SMOOTHING = (0, 10, 20, 40)
+RADII = (0.0, 0.01, 0.02, 0.03, 0.05)
 VOTES = (2.0, 0.8, 0.65, 0.5)
 
 
@@ -47,21 +47,29 @@ def main() -> None:
     fits = [fit_shape_code(model, c, seed=args.seed) for c in tqdm(chars, desc="fit")]
     families = [c.meta.get("style_family", "all") for c in chars]
     print(f"{args.set}: {len(chars)} characters; mean / worst family part accuracy (%)")
-    print("smooth " + " ".join(f"{'off' if v > 1 else f'vote {v}':>14s}" for v in VOTES))
-    for s in SMOOTHING:
+    per_family = {}
+    print("radius " + " ".join(f"{'off' if v > 1 else f'vote {v}':>14s}" for v in VOTES))
+    for s in RADII:
         cells = []
         for v in VOTES:
             acc = np.array(
                 [
                     part_accuracy(
-                        predict_parts(model, c, f, smooth=s, component_vote=v).labels, c.part_labels()
+                        predict_parts(model, c, f, smooth_radius=s, component_vote=v).labels, c.part_labels()
                     ).accuracy
                     for c, f in zip(chars, fits)
                 ]
             )
-            per = {fam: acc[[f == fam for f in families]].mean() for fam in set(families)}
+            per = {fam: acc[[f == fam for f in families]].mean() for fam in dict.fromkeys(families)}
+            per_family[(s, v)] = per
             cells.append(f"{100 * acc.mean():6.1f} / {100 * min(per.values()):5.1f}")
-        print(f"{s:6d} " + " ".join(f"{c:>14s}" for c in cells))
+        print(f"{s:6.3f} " + " ".join(f"{c:>14s}" for c in cells))
+    print("per family (%):")
+    for (s, v), per in per_family.items():
+        print(
+            f"radius {s:.3f} {'off' if v > 1 else f'vote {v}':>9s}: "
+            + ", ".join(f"{k} {100 * a:.1f}" for k, a in per.items())
+        )
 
 
 if __name__ == "__main__":

@@ -142,3 +142,26 @@ def test_predict_parts_post_processing_sees_through_split_vertices_and_votes_per
     assert np.all(one.labels == vals[cnt.argmax()])
     assert np.array_equal(predict_parts(m, (v0, f0), code, height=1.6, smooth=3, component_vote=2.0).labels,
                           whole.labels)  # fmt: skip
+
+
+def test_smoothing_rounds_follow_the_radius_not_the_resolution():
+    import trimesh
+
+    from zptlib.shape_fit import MAX_SMOOTHING_ROUNDS, smoothing_rounds
+
+    coarse = trimesh.creation.icosphere(subdivisions=1)
+    fine = trimesh.creation.icosphere(subdivisions=3)
+    mean_edge = float(coarse.edges_unique_length.mean())
+    assert smoothing_rounds(coarse.vertices, coarse.faces, 3 * mean_edge) == 9
+    assert smoothing_rounds(coarse.vertices, coarse.faces, 0.0) == 0
+    # The same radius takes about 4x the rounds per halving of the edge length (2 subdivisions: 16x).
+    r_c, r_f = (smoothing_rounds(m.vertices, m.faces, 1.5) for m in (coarse, fine))
+    assert 10 < r_f / r_c < 25
+    assert smoothing_rounds(fine.vertices, fine.faces, 100.0) == MAX_SMOOTHING_ROUNDS
+    m = _tiny_model()
+    v, f = _box_mesh()
+    code = m.mean_code()
+    by_radius = predict_parts(m, (v, f), code, height=1.6, smooth_radius=0.5)
+    rounds = smoothing_rounds(v, f, 0.5 * 1.6)
+    assert rounds > 0
+    assert np.array_equal(by_radius.labels, predict_parts(m, (v, f), code, height=1.6, smooth=rounds).labels)

@@ -244,31 +244,54 @@ class PartPrediction:
 
 
 #: Post-processing of :func:`predict_parts`, chosen on ``stylized-val`` (never on a test set):
-#: one-ring averaging rounds, and the share a component's majority label needs to take the
-#: whole component (above 1: no vote). See ``checkpoints/README.md``.
-PART_SMOOTHING = 10
+#: the smoothing radius as a fraction of the character's height, and the share a component's
+#: majority label needs to take the whole component (above 1: no vote). See ``checkpoints/README.md``.
+PART_SMOOTHING_RADIUS = 0.02
 PART_COMPONENT_VOTE = 2.0
+#: Cap on the averaging rounds a radius asks for (a very dense mesh), to bound the cost.
+MAX_SMOOTHING_ROUNDS = 200
+
+
+def smoothing_rounds(vertices: np.ndarray, faces: np.ndarray, radius: float) -> int:
+    """One-ring averaging rounds that spread values over about ``radius`` (a length, same units
+    as ``vertices``): ``round((radius / l)^2)`` with ``l`` the mean edge length, capped at
+    :data:`MAX_SMOOTHING_ROUNDS`.
+
+    ``r`` rounds of averaging diffuse a value over about ``l sqrt(r)`` (a random walk of ``r``
+    one-ring steps), so a fixed number of rounds smooths a 500-face low-poly character over whole
+    limbs and a 100,000-face one over nothing; a fixed radius does the same on both.
+    """
+    if radius <= 0 or len(faces) == 0:
+        return 0
+    e = meshlib.unique_edges(faces, len(vertices))
+    mean_edge = float(np.linalg.norm(vertices[e[:, 0]] - vertices[e[:, 1]], axis=1).mean())
+    if mean_edge <= 0:
+        return 0
+    return int(min(MAX_SMOOTHING_ROUNDS, round((radius / mean_edge) ** 2)))
 
 
 @torch.no_grad()
 def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | None = None, *,
-                  local=None, smooth: int = PART_SMOOTHING, component_vote: float = PART_COMPONENT_VOTE,
-                  chunk: int = 32768, device: str | torch.device = "cpu") -> PartPrediction:  # fmt: skip
+                  local=None, smooth_radius: float = PART_SMOOTHING_RADIUS, smooth: int | None = None,
+                  component_vote: float = PART_COMPONENT_VOTE, chunk: int = 32768,
+                  device: str | torch.device = "cpu") -> PartPrediction:  # fmt: skip
     """Part label of every vertex of a character: ``argmax_k P(F([x, s]))_k``.
 
     With a mesh (not bare vertices), two post-processing steps follow, both on the vertex graph
     with coincident vertices welded (:func:`zptlib.mesh.weld_index`: UV seams and flat shading
     split vertices that are one point of the surface):
 
-    - ``smooth`` > 0: the probabilities are averaged over one-ring neighbourhoods ``smooth``
-      times (:func:`zptlib.mesh.one_ring_average`): parts are contiguous surface patches, while
-      ``P`` is evaluated point by point and flickers near part borders and on thin shapes;
+    - the probabilities are averaged over one-ring neighbourhoods (:func:`zptlib.mesh.one_ring_average`)
+      as many times as spreads them over ``smooth_radius`` times the character's height
+      (:func:`smoothing_rounds`; or exactly ``smooth`` times if given): parts are contiguous surface
+      patches, while ``P`` is evaluated point by point and flickers near part borders and on thin
+      shapes;
     - ``component_vote`` <= 1: a connected component whose majority label holds at least that
       share of its vertices takes that label everywhere (:func:`zptlib.mesh.component_vote`):
       the rigid pieces of a robot and separate accessories belong to one bone each.
 
-    ``smooth=0`` and ``component_vote > 1`` give the plain per-point argmax (``raw_labels`` always
-    holds it).
+    ``smooth=0`` (or ``smooth_radius=0``) and ``component_vote > 1`` give the plain per-point argmax
+    (``raw_labels`` always holds it).
 
     Parameters
     ----------
@@ -278,8 +301,8 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     fit_or_code : :class:`ShapeFit` from :func:`fit_shape_code`, or a (d,) code.
     height : needed with a bare code when it is not the mesh's own Y extent.
     local : (C, R, R, R) local grid with a bare code (default: the mean local grid).
-    smooth, component_vote : the post-processing above (defaults :data:`PART_SMOOTHING`,
-        :data:`PART_COMPONENT_VOTE`).
+    smooth_radius, smooth, component_vote : the post-processing above (defaults
+        :data:`PART_SMOOTHING_RADIUS`, rounds from the radius, :data:`PART_COMPONENT_VOTE`).
     device : where to run.
 
     Returns
@@ -305,15 +328,20 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
                         for i in range(0, len(x), chunk)])  # fmt: skip
     prob = torch.softmax(logits, -1).cpu().numpy()
     raw = prob.argmax(-1).astype(np.int64)
-    if faces is None or (smooth <= 0 and component_vote > 1):
+    if faces is None:
         return PartPrediction(raw, prob, raw)
     n_w, weld = meshlib.weld_index(v, tol=1e-6 * h)
     wfaces = weld[faces]
+    wv = np.zeros((n_w, 3))
+    wv[weld] = v
+    rounds = smoothing_rounds(wv, wfaces, smooth_radius * h) if smooth is None else int(smooth)
+    if rounds <= 0 and component_vote > 1:
+        return PartPrediction(raw, prob, raw)
     # Mean probability of each welded vertex (its copies share one point of the surface).
     wprob = np.zeros((n_w, prob.shape[1]))
     np.add.at(wprob, weld, prob)
     wprob /= np.bincount(weld, minlength=n_w)[:, None]
-    wlabels = meshlib.one_ring_average(wprob, wfaces, smooth).argmax(-1).astype(np.int64)
+    wlabels = meshlib.one_ring_average(wprob, wfaces, rounds).argmax(-1).astype(np.int64)
     if component_vote <= 1:
         _, comp = meshlib.connected_components(wfaces, n_w)
         wlabels = meshlib.component_vote(wlabels, comp, component_vote)
