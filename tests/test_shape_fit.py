@@ -136,10 +136,18 @@ def test_predict_parts_post_processing_sees_through_split_vertices_and_votes_per
     f1 = np.arange(len(v1)).reshape(-1, 3)
     split = predict_parts(m, (v1, f1), code, height=1.6, smooth=3)
     assert np.array_equal(split.labels, whole.labels[f0.reshape(-1)])
-    # A vote with any share <= the top share gives the box one label, its smoothed majority.
-    one = predict_parts(m, (v0, f0), code, height=1.6, smooth=3, component_vote=0.0)
-    vals, cnt = np.unique(whole.labels, return_counts=True)
-    assert np.all(one.labels == vals[cnt.argmax()])
+    # A one-piece body is never voted on; five separate pieces (a fifth of the vertices each) are:
+    # with a share of 0 each piece gets one label, its smoothed majority.
+    assert np.array_equal(predict_parts(m, (v0, f0), code, height=1.6, smooth=3, component_vote=0.0).labels,
+                          whole.labels)  # fmt: skip
+    v5 = np.concatenate([v0 * 0.3 + np.array([0.4 * k - 0.8, 0.5, 0.0]) for k in range(5)])
+    f5 = np.concatenate([f0 + 8 * k for k in range(5)])
+    apart = predict_parts(m, (v5, f5), code, height=1.6, smooth=3, component_vote=2.0)
+    one = predict_parts(m, (v5, f5), code, height=1.6, smooth=3, component_vote=0.0)
+    for k in range(5):
+        piece = slice(8 * k, 8 * k + 8)
+        vals, cnt = np.unique(apart.labels[piece], return_counts=True)
+        assert np.all(one.labels[piece] == vals[cnt.argmax()])
     assert np.array_equal(predict_parts(m, (v0, f0), code, height=1.6, smooth=3, component_vote=2.0).labels,
                           whole.labels)  # fmt: skip
 

@@ -246,8 +246,10 @@ class PartPrediction:
 #: Post-processing of :func:`predict_parts`, chosen on ``stylized-val`` (never on a test set):
 #: the smoothing radius as a fraction of the character's height, and the share a component's
 #: majority label needs to take the whole component (above 1: no vote). See ``checkpoints/README.md``.
-PART_SMOOTHING_RADIUS = 0.02
-PART_COMPONENT_VOTE = 2.0
+PART_SMOOTHING_RADIUS = 0.03
+PART_COMPONENT_VOTE = 0.5
+#: The component vote leaves alone any piece holding more than this share of the vertices.
+PART_VOTE_MAX_COMPONENT = 0.25
 #: Cap on the averaging rounds a radius asks for (a very dense mesh), to bound the cost.
 MAX_SMOOTHING_ROUNDS = 200
 
@@ -288,7 +290,8 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
       shapes;
     - ``component_vote`` <= 1: a connected component whose majority label holds at least that
       share of its vertices takes that label everywhere (:func:`zptlib.mesh.component_vote`):
-      the rigid pieces of a robot and separate accessories belong to one bone each.
+      the rigid pieces of a robot and separate accessories belong to one bone each. Pieces with
+      more than :data:`PART_VOTE_MAX_COMPONENT` of the vertices (a one-piece body) are left alone.
 
     ``smooth=0`` (or ``smooth_radius=0``) and ``component_vote > 1`` give the plain per-point argmax
     (``raw_labels`` always holds it).
@@ -344,7 +347,9 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     wlabels = meshlib.one_ring_average(wprob, wfaces, rounds).argmax(-1).astype(np.int64)
     if component_vote <= 1:
         _, comp = meshlib.connected_components(wfaces, n_w)
-        wlabels = meshlib.component_vote(wlabels, comp, component_vote)
+        voted = meshlib.component_vote(wlabels, comp, component_vote)
+        big = np.bincount(comp)[comp] > PART_VOTE_MAX_COMPONENT * n_w
+        wlabels = np.where(big, wlabels, voted)
     return PartPrediction(wlabels[weld], prob, raw)
 
 
