@@ -247,7 +247,7 @@ class PartPrediction:
 #: the smoothing radius as a fraction of the character's height, and the share a component's
 #: majority label needs to take the whole component (above 1: no vote). See ``checkpoints/README.md``.
 PART_SMOOTHING_RADIUS = 0.03
-PART_COMPONENT_VOTE = 0.5
+PART_COMPONENT_VOTE = 0.8
 #: The component vote leaves alone any piece holding more than this share of the vertices.
 PART_VOTE_MAX_COMPONENT = 0.25
 #: Cap on the averaging rounds a radius asks for (a very dense mesh), to bound the cost.
