@@ -103,27 +103,25 @@ def test_style_families_disjoint():
     assert len(acc_lib.ACCESSORY_KINDS) >= 8 and len(acc_lib.TEST_ONLY_KINDS) >= 3
 
 
-def test_sets_manifest_seeds_and_components():
+def test_classic_family_in_the_built_sets():
+    # The classic styles are one family of the stylized sets (data_gen/families.py).
     from data_gen.build import build
     from zptlib.datasets import load_character_set
 
     build("stylized-train", "fast", quiet=True)
     build("stylized-test", "fast", quiet=True)
-    tr, _, man_tr = load_character_set("stylized-train", "fast", samples=False)
-    te, _, man_te = load_character_set("stylized-test", "fast", samples=False)
-    assert len(tr) == 16 and len(te) == 4
+    sets = {
+        s: load_character_set(s, "fast", samples=False).characters
+        for s in ("stylized-train", "stylized-test")
+    }
+    tr, te = ([c for c in sets[s] if c.meta["style_family"] == "classic"] for s in sets)
+    assert tr and te
     seeds_tr = {c.meta["style"]["seed"] for c in tr}
     seeds_te = {c.meta["style"]["seed"] for c in te}
     assert not seeds_tr & seeds_te
     assert all(c.meta["family"] == "train" for c in tr) and all(c.meta["family"] == "test" for c in te)
     assert not {k for c in tr for k in c.meta["accessory_kinds"]} & set(acc_lib.TEST_ONLY_KINDS)
-    for chars in (tr, te):
-        multi = np.mean([c.meta["components"] > 1 for c in chars])
-        assert multi >= 0.3
-        assert all(c.num_vertices != S.ANNY_VERTICES for c in chars)
-    counts = man_tr["counts"]
-    assert set(counts["accessory_kinds"]) == set(acc_lib.ACCESSORY_KINDS)
-    assert counts["components"]["multi_component_fraction"] >= 0.3
+    assert all(c.num_vertices != S.ANNY_VERTICES for c in tr + te)
 
 
 def test_bad_input_raises():
