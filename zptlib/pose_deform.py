@@ -61,7 +61,7 @@ from zptlib import checkpoint as ckpt_io
 from zptlib import lbs
 from zptlib import mesh as meshlib
 from zptlib.pose_prior import PosePrior, PosePriorConfig
-from zptlib.shape import ShapeAutoDecoder, ShapeDecoder, fourier_features, normalize_points
+from zptlib.shape import ShapeAutoDecoder, ShapeDecoder, fourier_features, mlp, normalize_points
 from zptlib.skeleton import HUMAN
 
 __all__ = [
@@ -373,16 +373,6 @@ class _SplitMLP(nn.Module):
         return self.rest(h)
 
 
-def _mlp(d_in: int, hidden: int, layers: int, d_out: int) -> nn.Sequential:
-    mods: list[nn.Module] = []
-    d = d_in
-    for _ in range(layers):
-        mods += [nn.Linear(d, hidden), nn.SiLU()]
-        d = hidden
-    mods.append(nn.Linear(d, d_out))
-    return nn.Sequential(*mods)
-
-
 def _zero_(layer: nn.Linear, bias=None) -> None:
     with torch.no_grad():
         layer.weight.zero_()
@@ -448,7 +438,7 @@ class PoseDeformation(nn.Module):
             _zero_(self.net.out)
             return
         K = c.num_parts
-        self.transform_net = _mlp(d_pair, c.transform_hidden, c.transform_layers, K * 9)
+        self.transform_net = mlp(d_pair, c.transform_hidden, c.transform_layers, K * 9)
         # Identity rotations (6D = first two columns of I) and zero translations at start.
         ident = torch.tensor([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]).repeat(K)
         _zero_(self.transform_net[-1], ident)

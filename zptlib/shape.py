@@ -234,7 +234,8 @@ class PointEncoding(nn.Module):
         return torch.cat(feats, dim=-1)
 
 
-def _mlp(d_in: int, width: int, layers: int, d_out: int) -> nn.Sequential:
+def mlp(d_in: int, width: int, layers: int, d_out: int) -> nn.Sequential:
+    """``layers`` hidden Linear + SiLU layers of ``width``, then a Linear to ``d_out``."""
     mods: list[nn.Module] = []
     d = d_in
     for _ in range(layers):
@@ -275,11 +276,11 @@ class ShapeDecoder(nn.Module):
         # same for every point of a character, so it is computed once per character.
         self.f_point = nn.Linear(d_x, c.hidden)
         self.f_code = nn.Linear(c.code_dim, c.hidden, bias=False)
-        self.f_rest = nn.Sequential(nn.SiLU(), _mlp(c.hidden, c.hidden, c.f_layers - 1, c.embed_dim))
-        self.occ_head = _mlp(c.embed_dim, c.head_hidden, c.head_layers, 1)
-        self.part_head = _mlp(c.embed_dim, c.head_hidden, c.head_layers, c.num_parts)
+        self.f_rest = nn.Sequential(nn.SiLU(), mlp(c.hidden, c.hidden, c.f_layers - 1, c.embed_dim))
+        self.occ_head = mlp(c.embed_dim, c.head_hidden, c.head_layers, 1)
+        self.part_head = mlp(c.embed_dim, c.head_hidden, c.head_layers, c.num_parts)
         self.inv_head = (
-            _mlp(c.code_dim + c.embed_dim, c.head_hidden, c.head_layers, 3) if c.use_inverse else None
+            mlp(c.code_dim + c.embed_dim, c.head_hidden, c.head_layers, 3) if c.use_inverse else None
         )
 
     def sample_local(self, x: torch.Tensor, local: torch.Tensor | None) -> torch.Tensor:
