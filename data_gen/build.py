@@ -123,7 +123,7 @@ SETS: dict[str, SetSpec] = {
     "eval-pairs": SetSpec(
         _build_eval_pairs,
         needs=("motions", "stylized-test", "clothed-test"),
-        sources=("data_gen/eval_pairs.py", "zptlib/datasets.py"),
+        sources=("data_gen/eval_pairs.py", "zptlib/datasets.py", "data_gen/humans.py"),
     ),
 }
 assert set(SETS) == set(SET_SEEDS), "every set needs a seed in SET_SEEDS"

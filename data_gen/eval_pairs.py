@@ -186,9 +186,25 @@ def write_eval_set(
             "gt_bytes": int(gt_bytes)}  # fmt: skip
 
 
+#: The test set of unseen human identities, drawn here (it has no character set of its own).
+HUMANS_TEST = "humans-test"
+
+
+def held_out_humans(n: int, seed: int) -> list[Character]:
+    """``n`` Anny humans that no module trains on: the identities of seed ``seed + 1``.
+
+    The training humans are those of seed 0 (``humans`` set, names ``human-0-*``) and the
+    clothed-test bodies those of their own set's seed, so the names (``human-<seed+1>-*``) and
+    the phenotypes differ from both.
+    """
+    from data_gen.humans import sample_humans
+
+    return sample_humans(n, seed + 1)
+
+
 def build_eval_pairs(out_dir, preset: str, seed: int, workers: int = 1) -> dict:
     """Builder of the ``eval-pairs`` set (reads the built ``motions``, ``stylized-test`` and
-    ``clothed-test`` sets of the same preset)."""
+    ``clothed-test`` sets of the same preset; draws the unseen humans of ``humans-test``)."""
     cfg = data_preset(preset)
     out_dir = Path(out_dir)
     clips = load_motions(preset)
@@ -197,9 +213,14 @@ def build_eval_pairs(out_dir, preset: str, seed: int, workers: int = 1) -> dict:
     counts.update(write_source(out_dir, selection, average_human()))
     rng = np.random.default_rng(seed)
     for set_name in TEST_SETS:
-        chars, _, _ = load_character_set(set_name, preset, samples=False)
-        prov = {"set": set_name, "manifest_hash": manifest_hash(load_manifest(set_name, preset)),
-                "motions_manifest_hash": manifest_hash(load_manifest("motions", preset))}  # fmt: skip
+        motions_hash = manifest_hash(load_manifest("motions", preset))
+        if set_name == HUMANS_TEST:
+            chars = held_out_humans(cfg.n_clothed_test, seed)
+            prov = {"set": set_name, "humans_seed": seed + 1, "motions_manifest_hash": motions_hash}
+        else:
+            chars, _, _ = load_character_set(set_name, preset, samples=False)
+            prov = {"set": set_name, "manifest_hash": manifest_hash(load_manifest(set_name, preset)),
+                    "motions_manifest_hash": motions_hash}  # fmt: skip
         counts[set_name] = write_eval_set(out_dir, set_name, chars, selection,
                                           seed=int(rng.integers(2**31)), provenance=prov, workers=workers)  # fmt: skip
     return counts

@@ -50,8 +50,9 @@ from zptlib.presets import preset_name
 DATA_ROOT = REPO_ROOT / "data"
 #: Keys of a character set's ``samples.npz`` (besides ``names``).
 SAMPLE_KEYS = ("surface_face", "surface_bary", "surface_part", "occ_points", "occ_inside", "occ_part")
-#: Test sets with evaluation pairs.
-TEST_SETS = ("stylized-test", "clothed-test")
+#: Test sets with evaluation pairs. ``humans-test`` are unseen human identities (drawn for the
+#: eval-pairs set only, as many as ``clothed-test``), posed by the 28 held-out test motions.
+TEST_SETS = ("stylized-test", "clothed-test", "humans-test")
 #: Vertices per character kept in ``gt_check`` of the evaluation pairs.
 N_CHECK = 64
 #: Largest regenerated-vs-stored ground-truth difference accepted on load (metres).
@@ -355,7 +356,7 @@ def read_eval_pairs(directory: Path, set_name: str) -> EvalPairs:
 
 
 def load_eval_pairs(set_name: str, preset: str | None = None) -> EvalPairs:
-    """The evaluation pairs of a test set (``"stylized-test"`` or ``"clothed-test"``)."""
+    """The evaluation pairs of a test set (one of :data:`TEST_SETS`)."""
     if set_name not in TEST_SETS:
         raise ValueError(f"unknown test set {set_name!r}; choose one of {TEST_SETS}")
     load_manifest("eval-pairs", preset)
