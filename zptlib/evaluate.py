@@ -4,7 +4,9 @@
   volumetric IoU of the fitted reconstruction and vertex part accuracy against each character's
   own rig, beside the nearest-point baseline;
 - the pose prior on the 28 test motions (:func:`evaluate_pose_prior`): encode/decode and
-  pose-code fitting errors per clip.
+  pose-code fitting errors per clip;
+- the pose deformation module on the evaluation pairs (:func:`evaluate_pose_deformation`): PMD
+  and ELS against each character's own LBS, beside "do nothing" and skinning transfer.
 
 Every loop takes an explicit ``seed``: same seed, same numbers.
 """
@@ -25,7 +27,8 @@ from zptlib.shape import ShapeAutoDecoder, load_shape_model
 from zptlib.shape_fit import ShapeFit, fit_shape_code, predict_parts, volumetric_iou
 
 __all__ = ["CharacterEvaluation", "evaluate_characters", "EvaluationRow", "evaluate_sets", "MotionRow",
-           "PosePriorEvaluation", "evaluate_pose_prior"]  # fmt: skip
+           "PosePriorEvaluation", "evaluate_pose_prior", "POSE_METHODS", "source_pose_codes",
+           "PoseCharacterResult", "PoseMethodRow", "evaluate_pose_deformation", "character_family"]  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------------
@@ -230,3 +233,171 @@ def evaluate_pose_prior(prior, avatar, motions, *, frame_step: int = 1, seed: in
     m = tot / np.repeat(frames, 2)
     mean = MotionRow("all", int(frames[0]), *(float(x) for x in m), int(frames[1]))
     return PosePriorEvaluation(rows, mean, frame_step, float(avatar.height))
+
+
+# ---------------------------------------------------------------------------------------------
+# Pose deformation module
+# ---------------------------------------------------------------------------------------------
+
+#: Methods of :func:`evaluate_pose_deformation`, in table order: the rest pose as the prediction,
+#: the artist's workaround (:func:`zptlib.baselines.skinning_transfer`), ``M`` with the mean
+#: training code for every character, and ``M`` with the character's fitted code (the paper's).
+POSE_METHODS = ("do nothing", "skinning transfer", "ours, mean code", "ours")
+
+
+def character_family(character, set_name: str = "") -> str:
+    """A character's family for per-family tables: its style family, else ``"clothed"`` or ``"human"``."""
+    fam = character.meta.get("style_family")
+    if fam:
+        return str(fam)
+    return "clothed" if "clothed" in set_name else "human"
+
+
+def source_pose_codes(pairs, prior=None, *, seed: int = 0, iterations: int = 100):
+    """Pose codes of every selected frame, fitted on the posed source avatar (the paper's pose-code
+    extraction, :func:`zptlib.pose_fit.fit_pose_code`): what the pose module is driven by.
+
+    Parameters
+    ----------
+    pairs : :class:`~zptlib.datasets.EvalPairs` (all test sets share the same source frames).
+    prior : the pose prior (default: the committed one).
+
+    Returns
+    -------
+    :class:`~zptlib.pose_fit.PoseFit` over the ``M * F`` frames, motion-major; ``codes`` reshape to
+    ``(M, F, 32)``.
+    """
+    from zptlib.pose import pose_character
+    from zptlib.pose_fit import fit_pose_code
+
+    poses = pairs.poses.reshape(-1, *pairs.poses.shape[2:])
+    with torch.no_grad():
+        target = pose_character(pairs.source, poses)
+    return fit_pose_code(target.joints.numpy(), target.vertices.numpy(), model=prior, avatar=pairs.source,
+                         iterations=iterations, seed=seed)  # fmt: skip
+
+
+@dataclass
+class PoseCharacterResult:
+    """One method on one character over all its evaluation poses.
+
+    Attributes
+    ----------
+    name, family : the character and its family (:func:`character_family`).
+    method : one of :data:`POSE_METHODS`.
+    pmd_cm : mean PMD over the poses (cm, character scaled to 1 m).
+    els : mean ELS over the poses.
+    per_pose_pmd_cm : (M, F) float64 PMD of every pose.
+    """
+
+    name: str
+    family: str
+    method: str
+    pmd_cm: float
+    els: float
+    per_pose_pmd_cm: np.ndarray = field(repr=False)
+
+
+@dataclass
+class PoseMethodRow:
+    """One line of the pose table: a method on a test set, with the spread over characters.
+
+    Attributes
+    ----------
+    set, method : test set and method.
+    pmd_cm, pmd_sd : mean and standard deviation over characters of the per-character mean PMD.
+    els, els_sd : the same for ELS.
+    characters : characters evaluated.
+    per_character : the :class:`PoseCharacterResult` of each, in set order.
+    """
+
+    set: str
+    method: str
+    pmd_cm: float
+    pmd_sd: float
+    els: float
+    els_sd: float
+    characters: int
+    per_character: list[PoseCharacterResult] = field(repr=False)
+
+    def family_means(self) -> dict[str, tuple[float, float]]:
+        """Family -> (mean PMD cm, mean ELS) over its characters, in first-seen order."""
+        fams = list(dict.fromkeys(r.family for r in self.per_character))
+        return {f: (float(np.mean([r.pmd_cm for r in self.per_character if r.family == f])),
+                    float(np.mean([r.els for r in self.per_character if r.family == f]))) for f in fams}  # fmt: skip
+
+
+def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, shape_fits: dict | None = None,
+                              methods: tuple[str, ...] = POSE_METHODS, seed: int = 0, pose_chunk: int = 32,
+                              progress: bool = True) -> list[PoseMethodRow]:  # fmt: skip
+    """PMD and ELS of each method on every (character, pose) pair of a test set.
+
+    The ground truth of a pair is the character posed by its own rig with the frame's pose
+    (:class:`~zptlib.datasets.EvalPairs`, zero root translation); every method sees only the rest
+    mesh and the pose (the code fitted on the source avatar for ``M``, the pose itself for
+    skinning transfer, which borrows the average human's rig). PMD is in cm of a 1 m tall
+    character (:func:`zptlib.metrics.pmd` with the rest mesh's height), ELS on the mesh's edges.
+
+    Parameters
+    ----------
+    pairs : :class:`~zptlib.datasets.EvalPairs` of one test set.
+    pose_model : :class:`~zptlib.pose_deform.PoseDeformation`.
+    shape_model : the :class:`~zptlib.shape.ShapeAutoDecoder` whose codes ``M`` was trained on.
+    pose_codes : (M, F, 32) or (M * F, 32) pose codes of the frames (:func:`source_pose_codes`).
+    shape_fits : character name -> :class:`~zptlib.shape_fit.ShapeFit` already fitted with
+        ``shape_model``; the others are fitted here with ``seed``.
+    methods : a subset of :data:`POSE_METHODS`.
+    pose_chunk : poses deformed per call (memory: chunk x vertices x hidden floats).
+
+    Returns
+    -------
+    list of :class:`PoseMethodRow`, one per method, in ``methods`` order.
+    """
+    from zptlib.baselines import skinning_transfer
+    from zptlib.metrics import els, pmd
+    from zptlib.pose_deform import deform
+
+    unknown = [m for m in methods if m not in POSE_METHODS]
+    if unknown:
+        raise ValueError(f"unknown methods {unknown}; choose from {POSE_METHODS}")
+    M, F = pairs.frame_index.shape
+    codes = torch.as_tensor(np.asarray(pose_codes, dtype=np.float32)).reshape(M * F, -1)
+    poses = pairs.poses.reshape(M * F, *pairs.poses.shape[2:])
+    fits = dict(shape_fits or {})
+    results: dict[str, list[PoseCharacterResult]] = {m: [] for m in methods}
+    for c, ch in enumerate(
+        tqdm(pairs.characters, desc=f"pose {pairs.set_name}", disable=not progress, leave=False)
+    ):
+        gt = pairs.gt_vertices(c).reshape(M * F, ch.num_vertices, 3)
+        rest = ch.vertices
+        h = float(ch.height)
+        fam = character_family(ch, pairs.set_name)
+        for method in methods:
+            if method == "do nothing":
+                pred = np.broadcast_to(rest, gt.shape)
+            elif method == "skinning transfer":
+                pred = skinning_transfer(ch).pose(poses)
+            else:
+                if method == "ours":
+                    if ch.name not in fits:
+                        fits[ch.name] = fit_shape_code(shape_model, ch, seed=seed)
+                    code, local = fits[ch.name].code, fits[ch.name].local
+                else:
+                    code, local = shape_model.mean_code(), None
+                pred = np.concatenate([
+                    deform(pose_model, rest, code, codes[i : i + pose_chunk], height=h, shape_model=shape_model, local=local)
+                    for i in range(0, M * F, pose_chunk)
+                ])  # fmt: skip
+            p = pmd(pred, gt, rest=rest)
+            e = els(pred, gt, ch.faces)
+            per_pose = np.asarray(p.per_item_cm, dtype=np.float64).reshape(M, F)
+            results[method].append(
+                PoseCharacterResult(ch.name, fam, method, float(p.cm), float(e.score), per_pose)
+            )
+    rows = []
+    for method in methods:
+        r = results[method]
+        pm, el = np.array([x.pmd_cm for x in r]), np.array([x.els for x in r])
+        rows.append(PoseMethodRow(pairs.set_name, method, float(pm.mean()), float(pm.std()), float(el.mean()),
+                                  float(el.std()), len(r), r))  # fmt: skip
+    return rows

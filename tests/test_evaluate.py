@@ -1,0 +1,116 @@
+"""Tests of zptlib/evaluate.py: the pose-deformation evaluation on small stand-in pairs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from tests.pose_helpers import TINY_MODEL, box_character, tiny_prior
+from tests.shape_helpers import tiny_model
+from zptlib.datasets import EvalPairs, N_CHECK
+from zptlib.evaluate import POSE_METHODS, character_family, evaluate_pose_deformation
+from zptlib.pose import pose_all
+from zptlib.pose_deform import PoseDeformation
+
+
+def _pairs(characters, poses) -> EvalPairs:
+    """Stand-in pairs with stored ground truth (each character's own LBS of ``poses`` (M, F, 21, 3))."""
+    M, F = poses.shape[:2]
+    gt = {i: pose_all(c, poses) for i, c in enumerate(characters)}
+    src = characters[0]
+    return EvalPairs(
+        set_name="stand-in", characters=characters, source=src, motion_names=tuple(f"m{i}" for i in range(M)),
+        frame_index=np.arange(M * F).reshape(M, F), poses=poses, transl=np.zeros((M, F, 3), np.float32),
+        source_vertices=pose_all(src, poses), check_index=np.zeros((len(characters), N_CHECK), np.int64),
+        gt_check=np.zeros((len(characters), M, F, N_CHECK, 3), np.float32), gt_stored=True, _gt=gt,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def setup():
+    torch.manual_seed(0)
+    chars = [box_character("box-a", 1.4, 0), box_character("box-b", 1.8, 1)]
+    poses = np.random.default_rng(0).normal(0.0, 0.25, (2, 3, 21, 3)).astype(np.float32)
+    shape = tiny_model()
+    model = PoseDeformation(TINY_MODEL, tiny_prior())  # untrained: every head starts at "do nothing"
+    codes = torch.randn(6, 32, generator=torch.Generator().manual_seed(0))
+    fits = {c.name: shape.mean_code() for c in chars}
+    return chars, poses, shape, model, codes, fits
+
+
+class _Fit:
+    def __init__(self, code):
+        self.code, self.local = code, None
+
+
+def test_rest_pose_gives_zero_error_for_every_method(setup):
+    chars, _, shape, model, codes, _ = setup
+    pairs = _pairs(chars, np.zeros((1, 2, 21, 3), np.float32))
+    fits = {c.name: _Fit(shape.mean_code()) for c in chars}
+    rows = evaluate_pose_deformation(pairs, model, shape, codes[:2], shape_fits=fits, progress=False)
+    assert [r.method for r in rows] == list(POSE_METHODS)
+    for r in rows:
+        if (
+            r.method == "skinning transfer"
+        ):  # the human's weights on a box, but the rest pose is the rest pose
+            assert r.pmd_cm < 1e-4 and r.els == pytest.approx(1.0, abs=1e-5)
+        else:
+            assert r.pmd_cm == pytest.approx(0.0, abs=1e-5) and r.els == pytest.approx(1.0, abs=1e-6)
+
+
+def test_untrained_module_is_do_nothing_and_pmd_matches_a_slow_loop(setup):
+    chars, poses, shape, model, codes, _ = setup
+    pairs = _pairs(chars, poses)
+    fits = {c.name: _Fit(shape.mean_code()) for c in chars}
+    rows = {r.method: r for r in evaluate_pose_deformation(pairs, model, shape, codes, shape_fits=fits,
+                                                           pose_chunk=4, progress=False)}  # fmt: skip
+    nothing = rows["do nothing"]
+    assert nothing.pmd_cm > 1.0
+    for m in ("ours", "ours, mean code"):
+        assert rows[m].pmd_cm == pytest.approx(nothing.pmd_cm, rel=1e-5)
+    # Slow reference: PMD of every pair, one by one, in cm of a 1 m tall character.
+    for c, ch in enumerate(chars):
+        gt = pairs.gt_vertices(c)
+        h = ch.vertices[:, 1].max() - ch.vertices[:, 1].min()
+        per = [
+            100 * np.linalg.norm((ch.vertices - gt[m, k]) / h, axis=1).mean()
+            for m in range(2)
+            for k in range(3)
+        ]
+        res = nothing.per_character[c]
+        np.testing.assert_allclose(res.per_pose_pmd_cm.ravel(), per, rtol=1e-5)
+        assert res.pmd_cm == pytest.approx(np.mean(per), rel=1e-5)
+    assert nothing.pmd_cm == pytest.approx(np.mean([r.pmd_cm for r in nothing.per_character]))
+    assert nothing.pmd_sd == pytest.approx(np.std([r.pmd_cm for r in nothing.per_character]))
+    assert set(nothing.family_means()) == {"human"}
+
+
+def test_a_perturbed_module_moves_the_numbers(setup):
+    chars, poses, shape, model, codes, _ = setup
+    pairs = _pairs(chars, poses)
+    fits = {c.name: _Fit(shape.mean_code()) for c in chars}
+    moved = PoseDeformation(TINY_MODEL, tiny_prior())
+    moved.load_state_dict(model.state_dict())
+    with torch.no_grad():
+        for p in moved.parameters():
+            p.add_(0.05 * torch.randn(p.shape, generator=torch.Generator().manual_seed(1)))
+    a = evaluate_pose_deformation(
+        pairs, model, shape, codes, shape_fits=fits, methods=("ours",), progress=False
+    )
+    b = evaluate_pose_deformation(
+        pairs, moved, shape, codes, shape_fits=fits, methods=("ours",), progress=False
+    )
+    assert abs(a[0].pmd_cm - b[0].pmd_cm) > 1e-3
+
+
+def test_bad_method_and_family(setup):
+    chars, poses, shape, model, codes, _ = setup
+    with pytest.raises(ValueError, match="unknown methods"):
+        evaluate_pose_deformation(
+            _pairs(chars, poses), model, shape, codes, methods=("magic",), progress=False
+        )
+    c = box_character()
+    assert character_family(c, "clothed-test") == "clothed"
+    c.meta["style_family"] = "robot"
+    assert character_family(c, "stylized-test") == "robot"
