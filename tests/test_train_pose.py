@@ -197,3 +197,52 @@ def test_training_with_the_shape_module_reads(tmp_path):
     assert batch.features.local.shape[-1] == 2 and batch.features.embedding.shape[-1] == 16
     ck = train(cfg, tmp_path / "s.pt", inputs=inp, progress=False)
     assert ck["complete"] and np.isfinite(ck["history"]["loss"]).all()
+
+
+def test_sample_weights_are_the_mix_of_the_corner_weights(inputs):
+    from zptlib.train_pose import draw_batch, sample_weights
+
+    data = inputs.data
+    rows = torch.tensor([0, 1])
+    idx = torch.tensor([[0, 5, 9], [3, 3, 7]])
+    w = sample_weights(data, rows, idx)
+    assert w.shape == (2, 3, data.weights.shape[1])
+    torch.testing.assert_close(w.sum(-1), torch.ones(2, 3))
+    r, i = 1, 2  # slow reference for one sample
+    corner, b = data.corners[r, idx[r, i]].long(), data.bary[r, idx[r, i]]
+    torch.testing.assert_close(w[r, i], (data.weights[corner] * b[:, None]).sum(0))
+    batch = draw_batch(data, inputs.pose_prior, tiny_config(), torch.Generator().manual_seed(0))
+    assert batch.skin_weights.shape == (*batch.x.shape[:2], data.weights.shape[1])
+
+
+def test_weight_supervision_needs_one_transform_per_joint_and_teaches_the_weights(inputs, tmp_path):
+    from zptlib.skeleton import HUMAN
+
+    with pytest.raises(ValueError, match="one transform per joint"):
+        tiny_config(weight_supervision=1.0)  # 17 part transforms
+    with pytest.raises(ValueError):
+        tiny_config(weight_supervision=-1.0)
+    joints = replace(TINY_MODEL, num_parts=HUMAN.num_joints)
+    cfg = tiny_config(
+        steps=80, batch_size=8, points=64, lr=3e-2, lr_final=3e-3, model=joints, weight_supervision=1.0
+    )
+    ck = train(cfg, tmp_path / "w.pt", inputs=inputs, progress=False)
+    h = ck["history"]
+    assert len(h["weight_ce"]) == len(h["step"])
+    # The cross-entropy cannot fall below the entropy of the true weights; its excess over that
+    # floor shrinks: the weights are learnt.
+    from zptlib.train_pose import draw_batch
+
+    w = draw_batch(inputs.data, inputs.pose_prior, tiny_config(batch_size=64, points=64),
+                   torch.Generator().manual_seed(0)).skin_weights  # fmt: skip
+    floor = float(-(w * w.clamp_min(1e-8).log()).sum(-1).mean())
+    assert np.mean(h["weight_ce"][-3:]) - floor < 0.7 * (np.mean(h["weight_ce"][:3]) - floor)
+    assert "val_weight_ce" in ck["final_losses"]
+    # Off by default: no weight term, and an old checkpoint without the field still resumes.
+    plain = train(tiny_config(steps=10), tmp_path / "p.pt", inputs=inputs, progress=False)
+    assert "weight_ce" not in plain["history"]
+    stored = dict(plain["config"])
+    del stored["weight_supervision"]
+    from zptlib.train_pose import _check_resumable
+
+    _check_resumable(stored, tiny_config(steps=10))

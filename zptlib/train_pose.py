@@ -79,6 +79,8 @@ from zptlib.shape import ShapeAutoDecoder
 from zptlib.skeleton import HUMAN
 
 POSE_CHARACTERS = ("humans", "all")
+#: ``--transforms``: rigid transforms of the ``"parts"`` head, one per part or one per joint.
+TRANSFORMS = {"parts": HUMAN.num_parts, "joints": HUMAN.num_joints}
 MISSING_CODES = ("error", "mean", "fit")
 #: Config fields a resumed run may change (they do not change the batches or the weights).
 RESUMABLE_CHANGES = ("max_minutes",)
@@ -115,6 +117,11 @@ class PoseTrainConfig:
     code_noise : std of the Gaussian noise added to the codes, in units of each dimension's std
         over the training codes.
     code_dropout : probability that a pair's code is replaced by the mean code.
+    weight_supervision : weight ``lambda_w`` of the skinning-weight term (0: off, the paper). With
+        one transform per joint (``model.num_parts`` = 21, ``--transforms joints``) the ``"parts"``
+        head's assignment ``w(x, s)`` is asked to be the sample's own skinning weights, which every
+        training character's rig gives exactly: ``L = L_D + lambda_w L_W``,
+        ``L_W = -mean_x sum_j w*_j(x) log w_j(x)`` (cross-entropy).
     missing_codes : a character without a training code: ``"error"``, ``"mean"`` code, or ``"fit"``.
     shape_checkpoint, pose_prior_checkpoint : the committed modules (relative to the repository).
     val_pairs : pairs of the fixed validation batch (held-out pose codes, training humans).
@@ -140,6 +147,7 @@ class PoseTrainConfig:
     surface_pool: int = 8192
     code_noise: float = 0.1
     code_dropout: float = 0.1
+    weight_supervision: float = 0.0
     missing_codes: str = "error"
     shape_checkpoint: str = "checkpoints/shape.pt"
     pose_prior_checkpoint: str = "checkpoints/pose_prior.pt"
@@ -162,6 +170,17 @@ class PoseTrainConfig:
         for name in ("human_fraction", "motion_fraction", "code_dropout"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.weight_supervision < 0:
+            raise ValueError(f"weight_supervision must be >= 0, got {self.weight_supervision}")
+        m = self.model
+        if self.weight_supervision > 0 and (
+            m.head != "parts" or m.part_source != "learned" or m.num_parts != HUMAN.num_joints
+        ):
+            raise ValueError(
+                "weight_supervision needs the 'parts' head with learned weights and one transform per joint "
+                f"(num_parts={HUMAN.num_joints}); got head={m.head!r}, part_source={m.part_source!r}, "
+                f"num_parts={m.num_parts}"
+            )
 
 
 def train_config(preset: str | None = None) -> PoseTrainConfig:
@@ -456,6 +475,8 @@ class PoseBatch:
     code : (B, d) float32 shape codes as ``M`` sees them (noise and dropout applied).
     pose_code : (B, 32) float32 pose codes.
     features : the shape module's reads at ``x`` (clean codes), or None.
+    skin_weights : (B, N, J) float32 the samples' own skinning weights (the barycentric mix of their
+        triangle's corners).
     """
 
     rows: torch.Tensor
@@ -464,6 +485,7 @@ class PoseBatch:
     code: torch.Tensor
     pose_code: torch.Tensor
     features: ShapeFeatures | None = None
+    skin_weights: torch.Tensor | None = None
 
 
 def posed_samples(
@@ -498,6 +520,14 @@ def posed_samples(
         return (p.reshape(B, N, 3, 3) * b[..., None]).sum(-2)
 
     return mix(v), mix(posed)
+
+
+def sample_weights(data: PoseTrainingData, rows: torch.Tensor, sample_index: torch.Tensor) -> torch.Tensor:
+    """Skinning weights of surface samples, ``(B, N, J) float32``: the barycentric mix of their
+    triangle's corner weights (rows sum to 1, like the corners')."""
+    corner = data.corners[rows[:, None], sample_index].long()  # (B, N, 3)
+    b = data.bary[rows[:, None], sample_index]  # (B, N, 3)
+    return (data.weights[corner] * b[..., None]).sum(-2)
 
 
 def _pick(pool: torch.Tensor, n: int, gen: torch.Generator) -> torch.Tensor:
@@ -553,7 +583,7 @@ def draw_batch(
     if shape_model is not None and cfg.model.needs_shape_module:
         local = None if data.local is None else data.local[rows]
         feats = shape_features(shape_model, x, clean, local, cfg.model)
-    return PoseBatch(rows, x, dx, code, pose_code, feats)
+    return PoseBatch(rows, x, dx, code, pose_code, feats, sample_weights(data, rows, sample_index))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -561,14 +591,28 @@ def draw_batch(
 # --------------------------------------------------------------------------------------------------
 
 
-def batch_losses(model: PoseDeformation, batch: PoseBatch) -> dict[str, torch.Tensor]:
-    """``"loss"`` (``L_D``, mean over points, carries the gradient), ``"err_cm"`` and ``"rest_cm"``
-    (mean point error of the prediction and of doing nothing, cm of a 1 m tall character)."""
-    pred = model(batch.x, batch.code, batch.pose_code, features=batch.features)
+def batch_losses(
+    model: PoseDeformation, batch: PoseBatch, weight_supervision: float = 0.0
+) -> dict[str, torch.Tensor]:
+    """``"loss"`` (``L_D``, mean over points, plus ``weight_supervision * L_W`` when that is > 0;
+    carries the gradient), ``"err_cm"`` and ``"rest_cm"`` (mean point error of the prediction and
+    of doing nothing, cm of a 1 m tall character) and, with ``weight_supervision``, ``"weight_ce"``
+    (``L_W``, see :class:`PoseTrainConfig`)."""
+    out = model.decompose(batch.x, batch.code, batch.pose_code, features=batch.features)
+    pred = out.offset
     with torch.no_grad():
         err = (pred - batch.dx).norm(dim=-1).mean() * 100.0
         rest = batch.dx.norm(dim=-1).mean() * 100.0
-    return {"loss": deformation_loss(pred, batch.dx), "err_cm": err, "rest_cm": rest}
+    losses = {"loss": deformation_loss(pred, batch.dx), "err_cm": err, "rest_cm": rest}
+    if weight_supervision > 0:
+        if out.weights is None or batch.skin_weights is None or out.weights.shape != batch.skin_weights.shape:
+            raise ValueError(
+                "weight supervision needs one blend weight per joint and the samples' skinning weights"
+            )
+        ce = -(batch.skin_weights * out.weights.clamp_min(1e-8).log()).sum(-1).mean()
+        losses["loss"] = losses["loss"] + weight_supervision * ce
+        losses["weight_ce"] = ce.detach()
+    return losses
 
 
 def _lr(cfg: PoseTrainConfig, step: int) -> float:
@@ -578,6 +622,8 @@ def _lr(cfg: PoseTrainConfig, step: int) -> float:
 
 def _check_resumable(stored: dict, cfg: PoseTrainConfig) -> None:
     now = asdict(cfg)
+    # A field added after the run started reads as its default (the run trained without it).
+    stored = {**asdict(PoseTrainConfig()), **stored}
     diff = sorted(
         k for k in set(stored) | set(now) if k not in RESUMABLE_CHANGES and stored.get(k) != now.get(k)
     )
@@ -638,7 +684,7 @@ def train(cfg: PoseTrainConfig, out: str | Path, *, inputs: TrainingInputs | Non
     def save(step: int, complete: bool) -> dict:
         model.eval()
         with torch.no_grad():
-            v = {k: float(t) for k, t in batch_losses(model, val).items()}
+            v = {k: float(t) for k, t in batch_losses(model, val, cfg.weight_supervision).items()}
         model.train()
         # The curve keeps the scheduled points only, so it does not depend on where a run was
         # interrupted.
@@ -673,7 +719,7 @@ def train(cfg: PoseTrainConfig, out: str | Path, *, inputs: TrainingInputs | Non
         for grp in opt.param_groups:
             grp["lr"] = lr
         batch = draw_batch(data, prior, cfg, gen, shape_model=inputs.shape_model)
-        losses = batch_losses(model, batch)
+        losses = batch_losses(model, batch, cfg.weight_supervision)
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         if cfg.grad_clip > 0:
@@ -686,7 +732,7 @@ def train(cfg: PoseTrainConfig, out: str | Path, *, inputs: TrainingInputs | Non
             history["step"].append(done)
             history["lr"].append(lr)
             for k, vals in acc.items():
-                history[k].append(float(np.mean(vals)))
+                history.setdefault(k, []).append(float(np.mean(vals)))
             acc = {}
             bar.set_postfix(err_cm=f"{history['err_cm'][-1]:.2f}", rest_cm=f"{history['rest_cm'][-1]:.1f}",
                             refresh=False)  # fmt: skip
@@ -703,7 +749,7 @@ def train(cfg: PoseTrainConfig, out: str | Path, *, inputs: TrainingInputs | Non
         history["step"].append(done)
         history["lr"].append(_lr(cfg, done - 1))
         for k, vals in acc.items():
-            history[k].append(float(np.mean(vals)))
+            history.setdefault(k, []).append(float(np.mean(vals)))
         acc = {}
     return save(done, complete=True)
 
@@ -750,6 +796,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--pose-input", choices=("code", "code+local", "code+global"), default=None)
     p.add_argument("--use-local", action="store_true", help="feed the shape module's local grid z(x)")
     p.add_argument("--use-embedding", action="store_true", help="feed the shape decoder's embedding e")
+    p.add_argument(
+        "--transforms",
+        choices=tuple(TRANSFORMS),
+        default=None,
+        help="rigid transforms of the parts head: one per part (17, default) or per joint (21)",
+    )
+    p.add_argument(
+        "--weight-supervision",
+        type=float,
+        default=None,
+        metavar="LAMBDA",
+        help="weight of the skinning-weight term L_W (needs --transforms joints; 0: off, the paper)",
+    )
     p.add_argument("--max-minutes", type=float, default=None, help="wall-time guard of this session")
     p.add_argument("--stop-at", type=int, default=None, help="stop (and save) after this many steps")
     p.add_argument("--threads", type=int, default=1, help="torch threads (the machine is shared)")
@@ -760,11 +819,12 @@ def main(argv: list[str] | None = None) -> int:
     out = a.out
     train_flags = {"pose_characters": a.pose_characters, "steps": a.steps, "batch_size": a.batch_size,
                    "points": a.points, "seed": a.seed, "missing_codes": a.missing_codes,
-                   "n_motion_clips": a.n_motion_clips}  # fmt: skip
+                   "n_motion_clips": a.n_motion_clips, "weight_supervision": a.weight_supervision}  # fmt: skip
     model_flags = {"head": a.head, "part_source": a.part_source, "pose_input": a.pose_input,
-                   "use_local": a.use_local or None, "use_embedding": a.use_embedding or None}  # fmt: skip
-    cfg = replace(cfg, **{k: v for k, v in train_flags.items() if v is not None})
-    cfg = replace(cfg, model=replace(cfg.model, **{k: v for k, v in model_flags.items() if v is not None}))
+                   "use_local": a.use_local or None, "use_embedding": a.use_embedding or None,
+                   "num_parts": None if a.transforms is None else TRANSFORMS[a.transforms]}  # fmt: skip
+    model = replace(cfg.model, **{k: v for k, v in model_flags.items() if v is not None})
+    cfg = replace(cfg, model=model, **{k: v for k, v in train_flags.items() if v is not None})
     out = Path(out) if out is not None else default_out(cfg)
     if a.resume and out.exists():
         # The run's own settings, so a resumed command need not repeat them; flags that are
