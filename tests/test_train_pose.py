@@ -246,3 +246,27 @@ def test_weight_supervision_needs_one_transform_per_joint_and_teaches_the_weight
     from zptlib.train_pose import _check_resumable
 
     _check_resumable(stored, tiny_config(steps=10))
+
+
+def test_residual_penalty_keeps_the_residual_small(inputs, tmp_path):
+    with pytest.raises(ValueError, match="parts"):
+        tiny_config(residual_penalty=1.0, model=replace(TINY_MODEL, head="mlp"))
+    with pytest.raises(ValueError):
+        tiny_config(residual_penalty=-0.5)
+    kw = dict(steps=40, batch_size=8, points=64, lr=1e-2, lr_final=1e-3)
+    free = train(tiny_config(**kw), tmp_path / "free.pt", inputs=inputs, progress=False)
+    held = train(
+        tiny_config(residual_penalty=10.0, **kw), tmp_path / "held.pt", inputs=inputs, progress=False
+    )
+    assert "residual_cm" in held["history"] and "residual_cm" not in free["history"]
+    model_free, _ = load_pose_deform(tmp_path / "free.pt")
+    model_held, _ = load_pose_deform(tmp_path / "held.pt")
+    from zptlib.train_pose import draw_batch
+
+    b = draw_batch(
+        inputs.data, inputs.pose_prior, tiny_config(batch_size=16), torch.Generator().manual_seed(3)
+    )
+    with torch.no_grad():
+        r_free = model_free.decompose(b.x, b.code, b.pose_code).residual.norm(dim=-1).mean()
+        r_held = model_held.decompose(b.x, b.code, b.pose_code).residual.norm(dim=-1).mean()
+    assert r_held < 0.5 * r_free

@@ -28,7 +28,7 @@ from zptlib.shape_fit import ShapeFit, fit_shape_code, predict_parts, volumetric
 
 __all__ = ["CharacterEvaluation", "evaluate_characters", "EvaluationRow", "evaluate_sets", "MotionRow",
            "PosePriorEvaluation", "evaluate_pose_prior", "POSE_METHODS", "source_pose_codes",
-           "PoseCharacterResult", "PoseMethodRow", "evaluate_pose_deformation", "character_family"]  # fmt: skip
+           "PoseCharacterResult", "PoseMethodRow", "evaluate_pose_deformation", "character_family", "lbs_pairs"]  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------------
@@ -275,6 +275,42 @@ def source_pose_codes(pairs, prior=None, *, seed: int = 0, iterations: int = 100
         target = pose_character(pairs.source, poses)
     return fit_pose_code(target.joints.numpy(), target.vertices.numpy(), model=prior, avatar=pairs.source,
                          iterations=iterations, seed=seed)  # fmt: skip
+
+
+def lbs_pairs(set_name: str, characters, poses, source=None):
+    """Evaluation pairs of any rigged characters in any poses, the ground truth by their own LBS.
+
+    What :mod:`data_gen.eval_pairs` stores for the test sets, built in memory for a validation set
+    (choices are made there, never on a test set).
+
+    Parameters
+    ----------
+    set_name : a name for the tables.
+    characters : rigged rest characters (human skeleton).
+    poses : (M, F, 21, 3) float32 axis-angle.
+    source : the source avatar (default: the average human), posed by the same poses.
+
+    Returns
+    -------
+    :class:`~zptlib.datasets.EvalPairs` with the ground truth held in memory.
+    """
+    from zptlib.body import average_human
+    from zptlib.datasets import N_CHECK, EvalPairs
+    from zptlib.pose import pose_all
+
+    poses = np.asarray(poses, dtype=np.float32)
+    if poses.ndim != 4 or poses.shape[-1] != 3:
+        raise ValueError(f"poses must have shape (M, F, J, 3), got {poses.shape}")
+    M, F = poses.shape[:2]
+    src = source if source is not None else average_human()
+    C = len(characters)
+    return EvalPairs(
+        set_name=set_name, characters=list(characters), source=src, motion_names=tuple(f"poses-{i}" for i in range(M)),
+        frame_index=np.arange(M * F).reshape(M, F), poses=poses, transl=np.zeros((M, F, 3), np.float32),
+        source_vertices=pose_all(src, poses), check_index=np.zeros((C, N_CHECK), np.int64),
+        gt_check=np.zeros((C, M, F, N_CHECK, 3), np.float32), gt_stored=True,
+        _gt={i: pose_all(c, poses) for i, c in enumerate(characters)},
+    )  # fmt: skip
 
 
 @dataclass

@@ -122,6 +122,11 @@ class PoseTrainConfig:
         head's assignment ``w(x, s)`` is asked to be the sample's own skinning weights, which every
         training character's rig gives exactly: ``L = L_D + lambda_w L_W``,
         ``L_W = -mean_x sum_j w*_j(x) log w_j(x)`` (cross-entropy).
+    residual_penalty : weight ``lambda_r`` of ``L_r = mean_x ||r(x)||^2`` on the ``"parts"`` head's
+        residual (0: off). Unpenalised, the residual MLP learns most of the motion itself (7 cm of
+        the offsets after 2,500 steps, the blend of rigid transforms alone 7.6 cm off) and adds
+        per-point noise that stretches edges (ELS 0.83 against 0.96 for the blend alone); the
+        penalty leaves it only what the rigid blend cannot express.
     missing_codes : a character without a training code: ``"error"``, ``"mean"`` code, or ``"fit"``.
     shape_checkpoint, pose_prior_checkpoint : the committed modules (relative to the repository).
     val_pairs : pairs of the fixed validation batch (held-out pose codes, training humans).
@@ -148,6 +153,7 @@ class PoseTrainConfig:
     code_noise: float = 0.1
     code_dropout: float = 0.1
     weight_supervision: float = 0.0
+    residual_penalty: float = 0.0
     missing_codes: str = "error"
     shape_checkpoint: str = "checkpoints/shape.pt"
     pose_prior_checkpoint: str = "checkpoints/pose_prior.pt"
@@ -170,8 +176,11 @@ class PoseTrainConfig:
         for name in ("human_fraction", "motion_fraction", "code_dropout"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
-        if self.weight_supervision < 0:
-            raise ValueError(f"weight_supervision must be >= 0, got {self.weight_supervision}")
+        for name in ("weight_supervision", "residual_penalty"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.residual_penalty > 0 and self.model.head != "parts":
+            raise ValueError("residual_penalty needs the 'parts' head (the 'mlp' head has no residual)")
         m = self.model
         if self.weight_supervision > 0 and (
             m.head != "parts" or m.part_source != "learned" or m.num_parts != HUMAN.num_joints
@@ -592,12 +601,13 @@ def draw_batch(
 
 
 def batch_losses(
-    model: PoseDeformation, batch: PoseBatch, weight_supervision: float = 0.0
+    model: PoseDeformation, batch: PoseBatch, weight_supervision: float = 0.0, residual_penalty: float = 0.0
 ) -> dict[str, torch.Tensor]:
     """``"loss"`` (``L_D``, mean over points, plus ``weight_supervision * L_W`` when that is > 0;
     carries the gradient), ``"err_cm"`` and ``"rest_cm"`` (mean point error of the prediction and
     of doing nothing, cm of a 1 m tall character) and, with ``weight_supervision``, ``"weight_ce"``
-    (``L_W``, see :class:`PoseTrainConfig`)."""
+    (``L_W``, see :class:`PoseTrainConfig`); with ``residual_penalty``, ``L + lambda_r L_r`` and
+    ``"residual_cm"`` (mean residual, cm of a 1 m tall character)."""
     out = model.decompose(batch.x, batch.code, batch.pose_code, features=batch.features)
     pred = out.offset
     with torch.no_grad():
@@ -612,6 +622,11 @@ def batch_losses(
         ce = -(batch.skin_weights * out.weights.clamp_min(1e-8).log()).sum(-1).mean()
         losses["loss"] = losses["loss"] + weight_supervision * ce
         losses["weight_ce"] = ce.detach()
+    if residual_penalty > 0:
+        if out.residual is None:
+            raise ValueError("residual_penalty needs the 'parts' head")
+        losses["loss"] = losses["loss"] + residual_penalty * (out.residual**2).sum(-1).mean()
+        losses["residual_cm"] = out.residual.detach().norm(dim=-1).mean() * 100.0
     return losses
 
 
@@ -684,7 +699,10 @@ def train(cfg: PoseTrainConfig, out: str | Path, *, inputs: TrainingInputs | Non
     def save(step: int, complete: bool) -> dict:
         model.eval()
         with torch.no_grad():
-            v = {k: float(t) for k, t in batch_losses(model, val, cfg.weight_supervision).items()}
+            v = {
+                k: float(t)
+                for k, t in batch_losses(model, val, cfg.weight_supervision, cfg.residual_penalty).items()
+            }
         model.train()
         # The curve keeps the scheduled points only, so it does not depend on where a run was
         # interrupted.
@@ -719,7 +737,7 @@ def train(cfg: PoseTrainConfig, out: str | Path, *, inputs: TrainingInputs | Non
         for grp in opt.param_groups:
             grp["lr"] = lr
         batch = draw_batch(data, prior, cfg, gen, shape_model=inputs.shape_model)
-        losses = batch_losses(model, batch, cfg.weight_supervision)
+        losses = batch_losses(model, batch, cfg.weight_supervision, cfg.residual_penalty)
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         if cfg.grad_clip > 0:
@@ -803,6 +821,13 @@ def main(argv: list[str] | None = None) -> int:
         help="rigid transforms of the parts head: one per part (17, default) or per joint (21)",
     )
     p.add_argument(
+        "--residual-penalty",
+        type=float,
+        default=None,
+        metavar="LAMBDA",
+        help="weight of the penalty on the parts head's residual (0: off)",
+    )
+    p.add_argument(
         "--weight-supervision",
         type=float,
         default=None,
@@ -819,7 +844,7 @@ def main(argv: list[str] | None = None) -> int:
     out = a.out
     train_flags = {"pose_characters": a.pose_characters, "steps": a.steps, "batch_size": a.batch_size,
                    "points": a.points, "seed": a.seed, "missing_codes": a.missing_codes,
-                   "n_motion_clips": a.n_motion_clips, "weight_supervision": a.weight_supervision}  # fmt: skip
+                   "n_motion_clips": a.n_motion_clips, "weight_supervision": a.weight_supervision, "residual_penalty": a.residual_penalty}  # fmt: skip
     model_flags = {"head": a.head, "part_source": a.part_source, "pose_input": a.pose_input,
                    "use_local": a.use_local or None, "use_embedding": a.use_embedding or None,
                    "num_parts": None if a.transforms is None else TRANSFORMS[a.transforms]}  # fmt: skip

@@ -1,0 +1,85 @@
+"""Choose the pose module's training recipe on a validation set: PMD / ELS per checkpoint.
+
+Usage: ``python benchmarks/choose_pose_recipe.py --checkpoints NAME=PATH [NAME=PATH ...]
+[--set stylized-val] [--preset full] [--poses 16] [--seed 0]``
+
+Every character of the set (``stylized-val``: the training style families, another seed; never a
+test set) is posed by its own rig in ``--poses`` poses decoded from pose-prior draws
+``m ~ N(0, I)`` of a seed no training used, and deformed by each checkpoint from the same pose
+codes with the character's fitted shape code (one fit per character, shared by the checkpoints
+that use the same shape module). Printed: mean PMD (cm, 1 m tall) and ELS per checkpoint, per
+style family, beside skinning transfer and doing nothing. The committed recipe is chosen from this
+table; the test sets only report it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+os.environ.setdefault("WARP_LOG_LEVEL", "error")
+
+#: Seed of the validation poses' codes (the trainer's pools use seed + 11 and seed + 99).
+POSE_SEED = 2024
+
+
+def main() -> None:
+    import torch
+    from tqdm.auto import tqdm
+
+    from zptlib import REPO_ROOT
+    from zptlib.datasets import load_character_set
+    from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs
+    from zptlib.pose_deform import load_pose_deform
+    from zptlib.pose_prior import load_pose_prior
+    from zptlib.shape import load_shape_model
+    from zptlib.shape_fit import fit_shape_code
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--checkpoints", nargs="+", required=True, metavar="NAME=PATH")
+    ap.add_argument("--set", default="stylized-val")
+    ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
+    ap.add_argument("--poses", type=int, default=16)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    if args.set.endswith("-test"):
+        raise SystemExit(f"{args.set} is a test set: choose the recipe on a validation set")
+    if args.poses < 1:
+        ap.error("--poses must be >= 1")
+    ckpts = dict(item.split("=", 1) for item in args.checkpoints)
+    torch.set_num_threads(args.threads)
+
+    chars = load_character_set(args.set, args.preset, samples=False).characters
+    prior = load_pose_prior()
+    g = torch.Generator().manual_seed(POSE_SEED + args.seed)
+    codes = torch.randn(args.poses, prior.cfg.latent_dim, generator=g)
+    with torch.no_grad():
+        poses = prior.decode(codes).numpy()[None]  # (1, P, 21, 3)
+    pairs = lbs_pairs(args.set, chars, poses)
+    fits: dict[str, dict] = {}
+    rows = {}
+    for name, path in ckpts.items():
+        model, ck = load_pose_deform(path)
+        shape_path = str((REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve())
+        shape_model = load_shape_model(shape_path)[0]
+        if shape_path not in fits:
+            fits[shape_path] = {c.name: fit_shape_code(shape_model, c, seed=args.seed)
+                                for c in tqdm(chars, desc="shape fits", leave=False)}  # fmt: skip
+        methods = ("do nothing", "skinning transfer", "ours") if not rows else ("ours",)
+        for r in evaluate_pose_deformation(pairs, model, shape_model, codes, shape_fits=fits[shape_path],
+                                           methods=methods, seed=args.seed):  # fmt: skip
+            rows[name if r.method == "ours" else r.method] = r
+    families = list(rows[next(iter(rows))].family_means())
+    print(f"{args.set} ({len(chars)} characters x {args.poses} poses): PMD cm (1 m tall) / ELS")
+    print(f"{'method':>28} {'all':>13} " + " ".join(f"{f:>13}" for f in families))
+    for name, r in rows.items():
+        fm = r.family_means()
+        cells = [f"{r.pmd_cm:6.2f} / {r.els:.3f}"] + [f"{fm[f][0]:6.2f} / {fm[f][1]:.3f}" for f in families]
+        print(f"{name:>28} " + " ".join(f"{c:>13}" for c in cells))
+    best = min(ckpts, key=lambda n: rows[n].pmd_cm)
+    print(f"lowest PMD: {best} ({rows[best].pmd_cm:.2f} cm, sd {rows[best].pmd_sd:.2f} over characters)")
+
+
+if __name__ == "__main__":
+    main()
