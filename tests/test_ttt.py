@@ -1,0 +1,123 @@
+"""Tests of zptlib/ttt.py: each loss against a known answer, the pair sampler, and the procedure."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from tests.pose_helpers import TINY_MODEL, box_character, tiny_prior
+from zptlib import mesh as meshlib
+from zptlib.pose_deform import PoseDeformation, deform
+from zptlib.ttt import DrivingPair, TTTConfig, edge_loss, same_part_pairs, adapt, volume_loss
+
+
+def _rotation(seed=0):
+    g = torch.Generator().manual_seed(seed)
+    q = torch.linalg.qr(torch.randn(3, 3, generator=g))[0]
+    return q * torch.sign(torch.det(q))
+
+
+def test_rigid_motion_gives_zero_volume_and_edge_loss():
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(50, 3, generator=g)
+    R, t = _rotation(), torch.tensor([0.3, -1.0, 2.0])
+    moved = x @ R.T + t
+    dx = moved - x
+    assert volume_loss(x[:25], x[25:], dx[:25], dx[25:]) < 1e-10
+    edges = torch.tensor([[0, 1], [1, 2], [2, 3], [10, 40]])
+    assert edge_loss(x, moved, edges) < 1e-10
+    assert edge_loss(x, moved[None].expand(3, -1, -1), edges) < 1e-10  # batched poses
+
+
+def test_uniform_scale_gives_the_computed_values():
+    g = torch.Generator().manual_seed(1)
+    x = torch.randn(40, 3, generator=g)
+    s = 2.0
+    dx = (s - 1.0) * x
+    xi, xj, di, dj = x[:20], x[20:], dx[:20], dx[20:]
+    want = ((s - 1.0) ** 2) * ((xi - xj).norm(dim=-1) ** 2).mean()
+    assert volume_loss(xi, xj, di, dj) == pytest.approx(float(want), rel=1e-5)
+    edges = torch.tensor([[0, 1], [2, 3], [4, 5]])
+    assert edge_loss(x, s * x, edges) == pytest.approx(1.0, rel=1e-5)  # (2 - 1)^2
+    # Slow reference for the volume loss: the paper's double sum, one pair at a time, as a mean.
+    ref = np.mean([(np.linalg.norm(a - b) - np.linalg.norm(a + da - b - db)) ** 2
+                   for a, b, da, db in zip(xi.numpy(), xj.numpy(), di.numpy(), dj.numpy())])  # fmt: skip
+    assert volume_loss(xi, xj, di, dj) == pytest.approx(ref, rel=1e-5)
+    with pytest.raises(ValueError):
+        volume_loss(xi, xj[:5], di, dj)
+    with pytest.raises(ValueError):
+        edge_loss(x, x, torch.tensor([0, 1, 2]))
+
+
+def test_same_part_pairs_stay_in_their_part():
+    labels = np.array([0] * 30 + [1] * 5 + [2] * 1 + [3] * 64)
+    g = torch.Generator().manual_seed(0)
+    p = same_part_pairs(labels, 5000, g)
+    assert p.shape == (5000, 2)
+    assert (labels[p[:, 0]] == labels[p[:, 1]]).all() and (p[:, 0] != p[:, 1]).all()
+    assert 2 not in set(labels[p[:, 0]])  # a one-sample part has no pair
+    share = np.bincount(labels[p[:, 0]], minlength=4) / 5000
+    np.testing.assert_allclose(share[[0, 1, 3]], np.array([30, 5, 64]) / 99, atol=0.03)
+    again = same_part_pairs(labels, 5000, torch.Generator().manual_seed(0))
+    assert torch.equal(p, again)
+    with pytest.raises(ValueError):
+        same_part_pairs(np.arange(5), 10, g)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    torch.manual_seed(0)
+    model = PoseDeformation(TINY_MODEL, tiny_prior())
+    # Give M something to correct: random output layers instead of the zero initialisation.
+    with torch.no_grad():
+        for p in model.trainable_parameters():
+            p.add_(0.05 * torch.randn(p.shape))
+    ch = box_character("box", 1.5, 0)
+    src = box_character("src", 1.7, 1)
+    g = torch.Generator().manual_seed(0)
+    codes = torch.randn(2, 32, generator=g)
+    code = torch.randn(TINY_MODEL.code_dim, generator=g)
+    # The driving target: the source's own rig posed by random poses.
+    from zptlib.pose import pose_character
+
+    poses = np.random.default_rng(0).normal(0.0, 0.2, (2, 21, 3)).astype(np.float32)
+    posed = pose_character(src, poses).vertices.numpy()
+    driving = DrivingPair(src.vertices, posed, torch.zeros(TINY_MODEL.code_dim))
+    labels = src.skeleton.part_labels_from_weights(ch.weights)
+    return model, ch, code, codes, labels, driving
+
+
+def test_ttt_lowers_its_loss_and_never_touches_the_checkpoint(setup):
+    model, ch, code, codes, labels, driving = setup
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    cfg = TTTConfig(
+        iterations=15, lr=5e-3, volume_pairs=256, surface_points=1024, edges=512, driving_points=256
+    )
+    res = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg)
+    for k, v in model.state_dict().items():
+        assert torch.equal(v, before[k]), f"{k} changed"
+    h = res.history
+    assert len(h["total"]) == 15 and all(np.isfinite(h[k]).all() for k in h)
+    assert np.mean(h["total"][-3:]) < np.mean(h["total"][:3])
+    # The adapted module deforms the mesh differently, and reproducibly for the same seed.
+    a = deform(res.model, ch.vertices, code, codes)
+    b = deform(adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg).model,
+               ch.vertices, code, codes)  # fmt: skip
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a - deform(model, ch.vertices, code, codes)).max() > 1e-4
+
+
+def test_without_volume_the_volume_term_is_off(setup):
+    model, ch, code, codes, labels, driving = setup
+    cfg = TTTConfig(iterations=3, use_volume=False, surface_points=512, edges=256, driving_points=128)
+    res = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg)
+    assert np.isnan(res.history["volume"]).all() and np.isfinite(res.history["edge"]).all()
+    with pytest.raises(ValueError, match="poses"):
+        bad = DrivingPair(driving.rest, driving.posed[:1], driving.code)
+        adapt(model, ch.vertices, ch.faces, code, codes, labels, bad, config=cfg)
+    with pytest.raises(ValueError, match="part_labels"):
+        adapt(model, ch.vertices, ch.faces, code, codes, labels[:-1], driving, config=cfg)
+    with pytest.raises(ValueError):
+        TTTConfig(iterations=-1)
+    assert meshlib.height(ch.vertices) > 0
