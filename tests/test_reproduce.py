@@ -74,3 +74,35 @@ def test_family_table_follows_the_characters_families(committed_rows):
     main = next(r for r in shape_table("fast", ck, sets=("stylized-test",)).rows if r["method"] == method)
     assert per[method]["all"] == pytest.approx(main["part_accuracy"])
     assert per[method]["worst_family"] <= per[method]["all"] + 1e-12
+
+
+def test_committed_pose_table_is_what_the_checkpoint_gives_and_a_perturbed_one_moves_it(tmp_path):
+    from data_gen.build import build
+    from zptlib.pose_deform import COMMITTED_CHECKPOINT
+    from zptlib.reproduce import pose_table
+
+    torch.set_num_threads(1)
+    build("eval-pairs", "fast", quiet=True)
+    with (REPO_ROOT / "results" / "pose.csv").open() as fh:
+        committed = {(r["set"], r["method"]): r for r in csv.DictReader(fh)}
+    path = REPO_ROOT / "checkpoints" / COMMITTED_CHECKPOINT
+    fresh = {r["method"]: r for r in pose_table("fast", path, sets=("humans-test",)).rows}
+    for method in ("do nothing", "skinning transfer", "ours"):
+        ref = committed[("humans-test", method)]
+        assert f"{fresh[method]['pmd_cm']:.2f}" == f"{float(ref['pmd_cm']):.2f}"
+        assert f"{fresh[method]['els']:.3f}" == f"{float(ref['els']):.3f}"
+    # Scramble the transform net: "ours" must follow the checkpoint, the references must not move.
+    ck = torch.load(path, weights_only=False)
+    g = torch.Generator().manual_seed(0)
+    for k, v in ck["state_dict"].items():
+        if k.startswith("transform") and v.is_floating_point():
+            ck["state_dict"][k] = v + torch.randn(v.shape, generator=g) * v.std()
+    torch.save(ck, tmp_path / "perturbed.pt")
+    moved = {
+        r["method"]: r for r in pose_table("fast", tmp_path / "perturbed.pt", sets=("humans-test",)).rows
+    }
+    assert moved["do nothing"]["pmd_cm"] == pytest.approx(fresh["do nothing"]["pmd_cm"])
+    assert moved["skinning transfer"]["pmd_cm"] == pytest.approx(fresh["skinning transfer"]["pmd_cm"])
+    assert abs(moved["ours"]["pmd_cm"] - fresh["ours"]["pmd_cm"]) > 0.05
+    with pytest.raises(FileNotFoundError, match="missing"):
+        pose_table("fast", tmp_path / "nope.pt")

@@ -671,6 +671,10 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
 # --------------------------------------------------------------------------------------------------
 
 
+#: The committed module under ``checkpoints/`` (what the tables, notebooks and ``transfer`` load).
+COMMITTED_CHECKPOINT = "pose_deform.pt"
+
+
 def load_pose_deform(path: str | Path, device: str | torch.device = "cpu") -> tuple[PoseDeformation, dict]:
     """Load a checkpoint written by :mod:`zptlib.train_pose`: ``(model in eval mode, checkpoint dict)``."""
     ckpt = ckpt_io.load_checkpoint(

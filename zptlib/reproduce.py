@@ -272,12 +272,124 @@ def shape_families_table(
     )
 
 
+#: Test sets of the pose tables (the checkpoint: :data:`zptlib.pose_deform.COMMITTED_CHECKPOINT`).
+POSE_SETS = ("humans-test", "clothed-test", "stylized-test")
+
+
+def _pose_checkpoint(checkpoint: Path | None) -> Path:
+    from zptlib.pose_deform import COMMITTED_CHECKPOINT
+
+    path = Path(checkpoint) if checkpoint is not None else CHECKPOINTS / COMMITTED_CHECKPOINT
+    if not path.exists():
+        raise FileNotFoundError(f"committed pose checkpoint missing: {path}")
+    return path
+
+
+@functools.lru_cache(maxsize=4)
+def _pose_codes(preset: str):
+    """Pose codes of the evaluation frames (shared by every test set: one source avatar)."""
+    from zptlib.datasets import load_eval_pairs
+    from zptlib.evaluate import source_pose_codes
+
+    return source_pose_codes(load_eval_pairs(POSE_SETS[0], preset), seed=0)
+
+
+@functools.lru_cache(maxsize=8)
+def _pose_rows(preset: str, checkpoint: str, set_name: str):
+    """One evaluation per set, shared by the pose tables; the shape fits of the shape tables are
+    re-used where that set has them (same model, same seed)."""
+    from zptlib.datasets import load_eval_pairs
+    from zptlib.evaluate import evaluate_pose_deformation
+    from zptlib.pose_deform import load_pose_deform
+    from zptlib.shape import load_shape_model
+
+    model, ckpt = load_pose_deform(checkpoint)
+    shape_path = REPO_ROOT / ckpt["config"]["shape_checkpoint"]
+    shape_model = load_shape_model(shape_path)[0]
+    fits = {}
+    full = CHECKPOINTS / SHAPE_MODELS["ZPT shape module (full)"]
+    if set_name in ("stylized-test", "clothed-test") and shape_path.resolve() == full.resolve():
+        for r in _evaluate_shape(preset, None, (set_name,)):
+            if r.method == "ZPT shape module (full)":
+                fits = {e.name: e.fit for e in r.evaluations}
+    pairs = load_eval_pairs(set_name, preset)
+    return evaluate_pose_deformation(pairs, model, shape_model, _pose_codes(preset).codes, shape_fits=fits,
+                                     seed=0, progress=False)  # fmt: skip
+
+
+def pose_table(preset: str, checkpoint: Path | None = None, sets: tuple[str, ...] = POSE_SETS) -> Table:
+    """The pose deformation module on the evaluation pairs: PMD and ELS beside the references."""
+    path = _pose_checkpoint(checkpoint)
+    rows = []
+    for set_name in sets:
+        result = _pose_rows(preset, str(path), set_name)
+        nothing = next(r.pmd_cm for r in result if r.method == "do nothing")
+        for r in result:
+            rows.append({"set": r.set, "method": r.method, "characters": r.characters, "pmd_cm": r.pmd_cm,
+                         "pmd_sd": r.pmd_sd, "pmd_share": r.pmd_cm / nothing, "els": r.els, "els_sd": r.els_sd})  # fmt: skip
+    return Table(
+        "pose",
+        f"Pose deformation module on the evaluation pairs ({preset} preset)",
+        [
+            f"Checkpoint `checkpoints/{path.name}`, no test-time training. Every (character, test-motion frame) pair: "
+            "PMD in cm of a character scaled to 1 m tall and ELS, against the character posed by its own rig; mean "
+            "and standard deviation over the characters of each character's mean. `share` is PMD over that of "
+            "doing nothing (the rest pose as the prediction). Pose codes fitted on the posed source avatar; "
+            "'ours' uses each character's fitted shape code, 'ours, mean code' the mean training code. "
+            "Skinning transfer: the average human's nearest-point weights and scaled joints, posed by LBS. Seed 0.",
+            "humans-test are unseen identities; clothed-test and stylized-test as in the shape table.",
+        ],  # fmt: skip
+        [
+            Column("set", "set"),
+            Column("method", "method"),
+            Column("characters", "characters"),
+            Column("pmd_cm", "PMD cm", _f(2)),
+            Column("pmd_sd", "sd", _f(2)),
+            Column("pmd_share", "share", _pct),
+            Column("els", "ELS", _f(3)),
+            Column("els_sd", "sd", _f(3)),
+        ],
+        rows,
+    )
+
+
+def pose_families_table(
+    preset: str, checkpoint: Path | None = None, set_name: str = "stylized-test"
+) -> Table:
+    """PMD (and ELS) of each method on ``set_name`` per style family."""
+    path = _pose_checkpoint(checkpoint)
+    result = _pose_rows(preset, str(path), set_name)
+    order = list(result[0].family_means())
+    rows = []
+    for r in result:
+        fm = r.family_means()
+        row = {"method": r.method, "all": r.pmd_cm, "all_els": r.els}
+        for f in order:
+            row[f], row[f + "_els"] = fm[f]
+        rows.append(row)
+    cols = [Column("method", "method"), Column("all", "all PMD", _f(2)), Column("all_els", "all ELS", _f(3))]
+    for f in order:
+        cols += [Column(f, f"{f} PMD", _f(2)), Column(f + "_els", "ELS", _f(3))]
+    return Table(
+        "pose_families",
+        f"Pose deformation per style family on {set_name} ({preset} preset)",
+        [
+            f"Mean PMD (cm, 1 m tall) and ELS per style family, checkpoint `checkpoints/{path.name}`, no test-time "
+            "training; the pairs and methods of the pose table."
+        ],  # fmt: skip
+        cols,
+        rows,
+    )
+
+
 #: Every table of the main job, in the order written.
 TABLES: dict[str, Callable[[str], Table]] = {
     "data_summary": data_summary,
     "pose_prior": pose_prior_table,
     "shape": shape_table,
     "shape_families": shape_families_table,
+    "pose": pose_table,
+    "pose_families": pose_families_table,
 }
 
 
