@@ -280,7 +280,7 @@ def source_pose_codes(pairs, prior=None, *, seed: int = 0, iterations: int = 100
 def lbs_pairs(set_name: str, characters, poses, source=None):
     """Evaluation pairs of any rigged characters in any poses, the ground truth by their own LBS.
 
-    What :mod:`data_gen.eval_pairs` stores for the test sets, built in memory for a validation set
+    What the eval-pairs set stores for the test sets, built in memory for a validation set
     (choices are made there, never on a test set).
 
     Parameters
