@@ -127,9 +127,8 @@ def edge_loss(
         raise ValueError(f"edges must have shape (E, 2), got {tuple(edges.shape)}")
     e_rest = (rest[..., edges[:, 0], :] - rest[..., edges[:, 1], :]).norm(dim=-1)
     e_pred = (pred[..., edges[:, 0], :] - pred[..., edges[:, 1], :]).norm(dim=-1)
-    ok = (e_rest > eps).expand_as(e_pred) if e_rest.ndim < e_pred.ndim else e_rest > eps
-    ratio = e_pred / e_rest.clamp_min(eps).expand_as(e_pred)
-    return ((ratio - 1.0) ** 2)[ok].mean()
+    ratio = e_pred / e_rest.clamp_min(eps)
+    return ((ratio - 1.0) ** 2)[torch.broadcast_to(e_rest > eps, ratio.shape)].mean()
 
 
 def same_part_pairs(labels, n_pairs: int, generator: torch.Generator) -> torch.Tensor:
