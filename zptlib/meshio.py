@@ -67,6 +67,9 @@ BAND = 0.05
 N_SAMPLES = 20_000
 #: Histogram bins per axis of the symmetry test.
 SYMMETRY_BINS = 16
+#: A mesh whose thinnest extent is below this share of its largest is flat (a sprite, a sheet): no
+#: volume to fit occupancy to. Real characters are at least ~10 % as deep as tall.
+FLAT_SHARE = 0.01
 #: Asymmetry (see :func:`_asymmetry`) under which an axis shows no top-bottom difference. Up axes
 #: of the average human and the validation characters score 0.59 to 0.74, their left-right axes
 #: 0.09 to 0.13, and sampling noise alone gives up to 0.3 on a plain box.
@@ -224,6 +227,12 @@ def _check_geometry(vertices: np.ndarray, faces: np.ndarray, what: str) -> None:
     flat = ext <= 1e-9 * max(float(ext.max()), 1e-300)
     if flat.sum() >= 2:
         raise ValueError(f"{what}: degenerate mesh, zero extent along two axes (extents {ext})")
+    thin = int(np.argmin(ext))
+    if ext[thin] < FLAT_SHARE * float(ext.max()):
+        raise ValueError(
+            f"{what}: a flat mesh (a plane or a sheet: {'xyz'[thin]} extent {ext[thin]:.3g} is under "
+            f"{FLAT_SHARE:.0%} of its largest extent {ext.max():.3g}); a character needs volume"
+        )
     area = _face_areas(vertices, faces)
     if not (area > 1e-12 * float(ext.max()) ** 2).any():
         raise ValueError(f"{what}: degenerate mesh, every face has zero area")

@@ -1,0 +1,250 @@
+"""Tests of zptlib/transfer.py: the one-call pipeline on a person's own mesh.
+
+Frame and unit invariance, vertex order, the input file left alone, every pose source, the shape
+cache, decimation for the fit with a full-resolution output, the checkpoint never modified, and
+bad input turned into clear errors.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+import torch
+
+from zptlib import transfer as T
+from zptlib.ttt import TTTConfig
+
+# A cheap TTT (the procedure, not its quality, is under test here; quality is measured by
+# benchmarks/choose_ttt.py and notebook 06).
+QUICK = T.TransferConfig(ttt_config=TTTConfig(iterations=2, volume_pairs=256, surface_points=1024, edges=256,
+                                              driving_points=256), ttt_batch=2)  # fmt: skip
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _cache_dir(tmp_path_factory):
+    mp = pytest.MonkeyPatch()
+    mp.setenv("ZPT_CACHE", str(tmp_path_factory.mktemp("zpt-cache")))
+    yield
+    mp.undo()
+
+
+@pytest.fixture(scope="module")
+def models():
+    return T.load_models()
+
+
+@pytest.fixture(scope="module")
+def lowpoly():
+    """A low-poly stylized test character (rigged, so its own LBS gives the ground truth)."""
+    from data_gen.cartoon import make_character
+
+    return make_character("lowpoly", 3, "test")
+
+
+@pytest.fixture(scope="module")
+def codes(models):
+    return models.prior.sample(2, seed=5).codes
+
+
+def _zup_cm(v):
+    """Canonical -> Blender-style file frame: Z up, facing -Y, centimetres, moved off the origin."""
+    R = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # canonical (x, y, z) -> (x, -z, y)
+    return 100.0 * v @ R.T + np.array([250.0, -40.0, 12.0]), R
+
+
+def test_estimate_root_ignores_a_tail(avatar):
+    from zptlib.mesh import compact
+
+    v, f = avatar.vertices.astype(np.float64), avatar.faces
+    assert np.abs(T.estimate_root(v, f)).max() < 0.02  # the rig's root is on the Y axis
+    # A long thick tail from the hips to the floor behind the character.
+    t = np.linspace(0, 1, 40)
+    ring = np.stack([np.cos(np.linspace(0, 2 * np.pi, 12, endpoint=False)),
+                     np.sin(np.linspace(0, 2 * np.pi, 12, endpoint=False))], 1) * 0.05  # fmt: skip
+    centre = np.stack([0 * t, 0.9 - 0.85 * t, -0.1 - 0.8 * t], 1)
+    tv = (centre[:, None, :] + np.stack([ring[:, 0], 0 * ring[:, 0], ring[:, 1]], 1)[None]).reshape(-1, 3)
+    tf = [[i * 12 + j, (i + 1) * 12 + j, i * 12 + (j + 1) % 12] for i in range(39) for j in range(12)]
+    tf += [
+        [i * 12 + (j + 1) % 12, (i + 1) * 12 + j, (i + 1) * 12 + (j + 1) % 12]
+        for i in range(39)
+        for j in range(12)
+    ]
+    v2 = np.concatenate([v, tv])
+    f2 = np.concatenate([f, np.asarray(tf) + len(v)])
+    v2, f2 = compact(v2, f2)[:2]
+    bbox_z = 0.5 * (v2[:, 2].min() + v2[:, 2].max())
+    root = T.estimate_root(v2, f2)
+    assert abs(bbox_z) > 0.25  # the bounding box is pulled far back ...
+    assert np.abs(root).max() < 0.05  # ... the hips' median is not
+
+
+def test_frame_and_units_do_not_change_the_result(models, lowpoly, codes):
+    """The same character in Z-up centimetres, moved: the same posed mesh after converting back (1 mm)."""
+    ref = T.transfer((lowpoly.vertices, lowpoly.faces), codes, config=QUICK, models=models, progress=False)
+    v_file, R = _zup_cm(lowpoly.vertices.astype(np.float64))
+    res = T.transfer((v_file, lowpoly.faces), codes, config=QUICK, models=models, progress=False)
+    n = res.character.normalisation
+    assert n.up == "+z" and n.unit == "cm"
+    back = ((res.vertices - np.array([250.0, -40.0, 12.0])) / 100.0) @ R  # file frame -> canonical axes
+    assert res.vertices.shape == (2, lowpoly.num_vertices, 3)
+    assert np.abs(back - ref.vertices).max() < 1e-3
+    # The result lives in the user's frame: the feet stay near the file's floor (z = 12 cm there).
+    assert abs(res.vertices[..., 2].min() - 12.0) < 20.0
+
+
+def test_vertex_order_kept_and_input_file_untouched(models, lowpoly, codes, tmp_path):
+    import trimesh
+
+    path = tmp_path / "me.obj"
+    trimesh.Trimesh(lowpoly.vertices, lowpoly.faces, process=False).export(path)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    mtime = path.stat().st_mtime_ns
+    cfg = T.TransferConfig(ttt=False)
+    res = T.transfer(path, codes[:1], config=cfg, models=models, progress=False)
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == digest and path.stat().st_mtime_ns == mtime
+    np.testing.assert_array_equal(res.faces, lowpoly.faces)
+    # Zero pose code = the prior's mean pose, close to rest for most vertices; order is kept when
+    # the per-vertex displacement field is smooth: neighbours by index stay neighbours.
+    d = np.linalg.norm(res.vertices[0] - lowpoly.vertices, axis=1)
+    assert np.median(d) < 0.5 * lowpoly.height
+    e = lowpoly.faces[:, :2]
+    rest_len = np.linalg.norm(lowpoly.vertices[e[:, 0]] - lowpoly.vertices[e[:, 1]], axis=1)
+    new_len = np.linalg.norm(res.vertices[0][e[:, 0]] - res.vertices[0][e[:, 1]], axis=1)
+    assert np.median(new_len / np.maximum(rest_len, 1e-9)) == pytest.approx(1.0, abs=0.1)
+
+
+def test_ttt_leaves_the_checkpoint_alone_and_changes_the_result(models, lowpoly, codes):
+    before = {k: v.clone() for k, v in models.pose_model.state_dict().items()}
+    ch = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
+    with_ttt = T.transfer(None, codes, character=ch, config=QUICK, models=models, progress=False)
+    no_ttt = T.transfer(
+        None, codes, character=ch, config=T.TransferConfig(ttt=False), models=models, progress=False
+    )
+    for k, v in models.pose_model.state_dict().items():
+        assert torch.equal(v, before[k]), k
+    assert len(with_ttt.ttt_history) == 1 and len(with_ttt.ttt_history[0]["total"]) == 2
+    assert not no_ttt.ttt_history
+    assert np.abs(with_ttt.vertices - no_ttt.vertices).max() > 1e-6
+    # Parts cover the character and name the skeleton's parts.
+    assert ch.parts.shape == (lowpoly.num_vertices,) and ch.parts.max() < len(ch.part_names)
+    assert len(np.unique(ch.parts)) >= 8
+
+
+def test_shape_code_is_cached_by_the_mesh_hash(models, lowpoly):
+    a = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
+    b = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
+    assert b.cached and b.mesh_hash == a.mesh_hash
+    torch.testing.assert_close(a.shape_fit.code, b.shape_fit.code)
+    # A corrupt cache entry is refitted, not trusted.
+    (T.shape_cache_dir() / f"{a.mesh_hash}.pt").write_bytes(b"not a checkpoint")
+    c = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
+    assert not c.cached
+    torch.testing.assert_close(a.shape_fit.code, c.shape_fit.code)
+    # Another mesh, another key.
+    d = T.prepare_character(
+        (lowpoly.vertices * 1.1, lowpoly.faces), models=models, config=T.TransferConfig(cache=False)
+    )
+    assert d.mesh_hash != a.mesh_hash and not d.cached
+
+
+def test_large_mesh_is_decimated_for_the_fit_and_posed_at_full_resolution(models, lowpoly, codes):
+    from zptlib.mesh import subdivide
+
+    S, f2 = subdivide(lowpoly.faces, lowpoly.num_vertices)
+    v2 = np.asarray(S @ lowpoly.vertices)
+    cfg = T.TransferConfig(ttt=False, max_fit_faces=len(lowpoly.faces) // 2)
+    res = T.transfer((v2, f2), codes[:1], config=cfg, models=models, progress=False)
+    assert len(res.character.fit_faces) <= cfg.max_fit_faces < len(f2)
+    assert res.vertices.shape == (1, len(v2), 3)
+    assert any("decimat" in n for n in res.notes)
+
+
+def test_pose_sources(models, avatar, codes, monkeypatch):
+    from data_gen.motions import test_motions
+    from zptlib.pose import pose_character
+
+    src = T.resolve_pose(codes, prior=models.prior)
+    assert (
+        src.kind == "code"
+        and src.codes.shape == (2, 32)
+        and src.avatar_posed.shape == (2, avatar.num_vertices, 3)
+    )
+    one = T.resolve_pose(codes[0], prior=models.prior)
+    assert one.num_frames == 1
+    # A posed source avatar: its fitted code reproduces it.
+    posed = src.avatar_posed + np.array([0.3, 0.0, -0.2], np.float32)  # moved: the translation is recovered
+    fit = T.resolve_pose(posed, prior=models.prior, iterations=60)
+    assert fit.kind == "avatar mesh" and fit.fit_error["vertex cm"] < 2.0
+    np.testing.assert_allclose(fit.transl, np.tile([0.3, 0.0, -0.2], (2, 1)), atol=0.02)
+    # A motion clip by name, with a frame selection (the clips are read from disk in use; here from
+    # the generator, which CI's unit-test stage has without a built data set).
+    clips = {m.name: m for m in test_motions()}
+    monkeypatch.setattr(T, "_find_motion", lambda name: clips[name])
+    walk = T.resolve_pose("walk", frames=slice(0, 6, 2), prior=models.prior, iterations=30)
+    assert walk.kind == "motion" and walk.num_frames == 3 and walk.name == "walk"
+    np.testing.assert_allclose(walk.poses, clips["walk"].poses[0:6:2])
+    with torch.no_grad():
+        exact = pose_character(avatar, clips["walk"].poses[0:6:2]).vertices.numpy()
+    np.testing.assert_allclose(walk.avatar_posed, exact, atol=1e-5)
+    with pytest.raises(ValueError, match="out of range"):
+        T.resolve_pose("walk", frames=[999], prior=models.prior)
+
+
+def test_root_motion_is_scaled_to_the_character(models, lowpoly, monkeypatch):
+    from data_gen.motions import test_motions
+
+    clips = {m.name: m for m in test_motions()}
+    monkeypatch.setattr(T, "_find_motion", lambda name: clips[name])
+    ch = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
+    src = T.resolve_pose("walk", frames=[0, 30], prior=models.prior, iterations=10)
+    on = T.transfer(
+        None, src, character=ch, config=T.TransferConfig(ttt=False), models=models, progress=False
+    )
+    off = T.transfer(None, src, character=ch, config=T.TransferConfig(ttt=False, root_motion=False), models=models,
+                     progress=False)  # fmt: skip
+    moved = (on.canonical - off.canonical).mean(axis=1)
+    np.testing.assert_allclose(moved[0], 0.0, atol=1e-5)  # the first frame stays put
+    from zptlib.mesh import height
+
+    ratio = ch.height / height(T._avatar().vertices)
+    np.testing.assert_allclose(moved[1], ratio * (src.transl[1] - src.transl[0]), atol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda p: p.write_bytes(b""), "empty"),
+        (lambda p: p.write_text("hello, this is not a mesh\n"), "mesh|read|format"),
+        (lambda p: p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n"), "face"),
+        (lambda p: p.write_text("v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n"), "NaN|nan|finite"),
+    ],
+    ids=["empty file", "not a mesh", "point cloud", "NaN"],
+)
+def test_bad_files_give_clear_errors(models, tmp_path, make, match):
+    p = tmp_path / "bad.obj"
+    make(p)
+    before = p.read_bytes()
+    with pytest.raises(ValueError, match=match):
+        T.prepare_character(p, models=models)
+    assert p.read_bytes() == before
+
+
+def test_bad_arrays_and_poses_give_clear_errors(models, lowpoly):
+    flat = lowpoly.vertices.copy()
+    flat[:, 2] = 0.0
+    with pytest.raises(ValueError):
+        T.prepare_character((flat, lowpoly.faces), models=models)
+    bad = lowpoly.vertices.copy()
+    bad[3] = np.inf
+    with pytest.raises(ValueError, match="NaN|finite"):
+        T.prepare_character((bad, lowpoly.faces), models=models)
+    with pytest.raises(ValueError, match="cannot read a pose"):
+        T.resolve_pose(np.zeros((3, 7)), prior=models.prior)
+    with pytest.raises(ValueError, match="NaN"):
+        T.resolve_pose(np.full(32, np.nan), prior=models.prior)
+    with pytest.raises(ValueError, match="unsupported pose"):
+        T.resolve_pose(object(), prior=models.prior)
+    with pytest.raises(ValueError, match="ttt_batch"):
+        T.TransferConfig(ttt_batch=0)

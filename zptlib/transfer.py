@@ -1,0 +1,662 @@
+"""One call from a person's own mesh and a motion to the posed mesh(es): :func:`transfer`.
+
+The whole method of the paper on an arbitrary character, in the order the paper runs it:
+
+1. **Read and normalise** the target (:mod:`zptlib.meshio`): any file format the kit reads, any
+   scale, up axis and placement, into the canonical frame (metres, Y up, facing +Z, feet on
+   ``y = 0``) with the root under the hips (:func:`estimate_root`); large meshes are welded and
+   decimated for the fit, the full-resolution mesh is what gets deformed.
+2. **Shape code** (paper Sec. 4.1, test time): DeepSDF's reconstruct step over the frozen shape
+   decoder (:func:`zptlib.shape_fit.fit_shape_code`), cached on disk by the mesh's hash.
+3. **Parts** (:func:`zptlib.shape_fit.predict_parts`): what the volume loss pairs points within.
+4. **Pose codes** (:func:`resolve_pose`) from a code, a posed source avatar, one of the 28 motion
+   clips, a BVH file or the joints of any biped skeleton (:class:`Joints`).
+5. **Test-time training** (Sec. 4.3, :func:`zptlib.ttt.adapt`) on a copy of ``M``, a few poses at a
+   time, driven by the source avatar in the same poses.
+6. **Deform** every vertex (:func:`zptlib.pose_deform.deform`), add the root motion scaled to the
+   character, and go back to the user's frame and scale, vertex order kept.
+
+The command line (``python -m zptlib transfer``) is :mod:`zptlib.cli`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from zptlib import REPO_ROOT
+from zptlib import mesh as meshlib
+from zptlib.ttt import DrivingPair, TTTConfig
+
+__all__ = ["Joints", "SourcePose", "TransferConfig", "TransferResult", "PreparedCharacter", "Models",
+           "estimate_root", "list_motions", "resolve_pose", "prepare_character", "transfer", "load_models"]  # fmt: skip
+
+#: Height band (fractions of the height) whose surface median is the root's (x, z): the legs and
+#: hips. Measured on stylized-val and stylized-train (60 characters each): 1.1 % of the height
+#: off the rig's root on average (5 % at worst) against 4 % (26 % with a tail or a cape) for the
+#: bounding-box centre.
+ROOT_BAND = (0.05, 0.6)
+
+
+# --------------------------------------------------------------------------------------------------
+# Configuration and results
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TransferConfig:
+    """Settings of :func:`transfer`.
+
+    Attributes
+    ----------
+    ttt : run test-time training (False: ``M`` zero-shot, the "w/o TTT" row).
+    ttt_config : :class:`~zptlib.ttt.TTTConfig` (iterations, weights, ``use_volume``, samples).
+    ttt_batch : poses adapted together in one TTT run (the batched mode); 1 adapts each pose alone.
+    up, forward, units : the target's frame (``"auto"`` detects them, see :func:`zptlib.meshio.to_canonical`).
+    max_fit_faces : the fit mesh is decimated below this many faces; the output keeps every vertex.
+    root_motion : add the clip's root translation, scaled by the character's height over the
+        source avatar's (False: the character stays on the spot, as the benchmarks' ground truth).
+    seed : seeds the shape fit and TTT (same seed, same result).
+    cache : cache fitted shape codes on disk (:func:`shape_cache_dir`), keyed by the mesh's hash.
+    pose_iterations : steps of the pose-code fit for mesh, clip and joint sources.
+    deform_chunk : vertices per chunk when deforming (memory: chunk x poses x hidden floats).
+    """
+
+    ttt: bool = True
+    ttt_config: TTTConfig = TTTConfig()
+    ttt_batch: int = 8
+    up: str = "auto"
+    forward: str = "auto"
+    units: str | float = "auto"
+    max_fit_faces: int = 200_000
+    root_motion: bool = True
+    seed: int = 0
+    cache: bool = True
+    pose_iterations: int = 100
+    deform_chunk: int = 8192
+
+    def __post_init__(self):
+        if self.ttt_batch < 1:
+            raise ValueError(f"ttt_batch must be >= 1, got {self.ttt_batch}")
+        if self.max_fit_faces < 100:
+            raise ValueError(f"max_fit_faces must be >= 100, got {self.max_fit_faces}")
+
+
+@dataclass
+class Joints:
+    """Joint positions of any biped skeleton: a pose source for :func:`transfer`.
+
+    Attributes
+    ----------
+    positions : (J, 3) or (T, J, 3) float joint positions, in the canonical frame's axes (Y up,
+        facing +Z); any scale and proportions (only bone directions are used).
+    names : J joint names, ours (:data:`zptlib.skeleton.HUMAN`) or mapped by ``name_map``.
+    name_map : their joint name -> ours, or the name of a map in
+        :data:`zptlib.skeleton.JOINT_NAME_MAPS` (``"mixamo"``, ``"cmu"``); None for our names.
+    fps : frames per second of a clip.
+    """
+
+    positions: np.ndarray
+    names: tuple[str, ...]
+    name_map: dict[str, str] | str | None = None
+    fps: float = 30.0
+
+
+@dataclass
+class SourcePose:
+    """The target poses as the pose module reads them, and the source avatar in them.
+
+    Attributes
+    ----------
+    codes : (T, 32) float32 pose codes.
+    poses : (T, 21, 3) float32 axis-angle poses (decoded from the codes, or given exactly).
+    transl : (T, 3) float32 root translation of the source avatar (metres; zeros if unknown).
+    avatar_posed : (T, Vs, 3) float32 the source avatar in each pose at zero root translation:
+        ``L_dr``'s supervision.
+    kind : ``"code"``, ``"avatar mesh"``, ``"motion"``, ``"bvh"`` or ``"joints"``.
+    fps : frames per second.
+    fit_error : mean fitting error (``"joint cm"``, ``"vertex cm"`` or ``"bone deg"`` -> value).
+    name : the clip's name, if any.
+    """
+
+    codes: np.ndarray
+    poses: np.ndarray
+    transl: np.ndarray
+    avatar_posed: np.ndarray = field(repr=False)
+    kind: str
+    fps: float = 30.0
+    fit_error: dict[str, float] = field(default_factory=dict)
+    name: str = ""
+
+    @property
+    def num_frames(self) -> int:
+        """T."""
+        return len(self.codes)
+
+
+@dataclass
+class PreparedCharacter:
+    """A target character read, normalised, fitted and segmented: what every pose reuses.
+
+    Attributes
+    ----------
+    vertices, faces : (V, 3) float64 and (F, 3) int64, the full-resolution mesh in the user's frame.
+    canonical : (V, 3) float32 the same vertices in the canonical frame (root under the hips).
+    normalisation : :class:`~zptlib.meshio.Normalisation` user frame -> canonical (its ``invert``
+        goes back).
+    fit_vertices, fit_faces : the welded (and decimated) mesh the code, parts and TTT use.
+    vertex_map : (V,) int64 fit vertex of every vertex.
+    height : canonical rest height (metres).
+    shape_fit : the fitted :class:`~zptlib.shape_fit.ShapeFit`.
+    parts : (V,) int64 predicted part of every vertex; ``fit_parts`` the same on the fit mesh.
+    part_names : the K part names.
+    mesh_hash : hex digest of the canonical fit mesh (the shape-code cache key).
+    cached : the shape code came from the cache.
+    notes : what was detected and fixed.
+    """
+
+    vertices: np.ndarray = field(repr=False)
+    faces: np.ndarray = field(repr=False)
+    canonical: np.ndarray = field(repr=False)
+    normalisation: object
+    fit_vertices: np.ndarray = field(repr=False)
+    fit_faces: np.ndarray = field(repr=False)
+    vertex_map: np.ndarray = field(repr=False)
+    height: float
+    shape_fit: object = field(repr=False)
+    parts: np.ndarray = field(repr=False)
+    fit_parts: np.ndarray = field(repr=False)
+    part_names: tuple[str, ...] = field(repr=False)
+    mesh_hash: str = ""
+    cached: bool = False
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass
+class TransferResult:
+    """Result of :func:`transfer`.
+
+    Attributes
+    ----------
+    vertices : (T, V, 3) float64 posed meshes in the user's frame and units, vertex order kept.
+    faces : (F, 3) int64, as given.
+    canonical : (T, V, 3) float32 the same in the canonical frame (with root motion if asked).
+    character : the :class:`PreparedCharacter` (normalisation, shape fit, parts).
+    pose : the :class:`SourcePose` (codes, poses, fit error).
+    ttt_history : per TTT run, the loss history (:attr:`zptlib.ttt.TTTResult.history`).
+    timings : seconds per stage (``"prepare"``, ``"pose"``, ``"ttt"``, ``"deform"``, ``"total"``).
+    notes : every automatic fix and detection, in order.
+    """
+
+    vertices: np.ndarray = field(repr=False)
+    faces: np.ndarray = field(repr=False)
+    canonical: np.ndarray = field(repr=False)
+    character: PreparedCharacter = field(repr=False)
+    pose: SourcePose = field(repr=False)
+    ttt_history: list[dict] = field(repr=False, default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def num_frames(self) -> int:
+        """T."""
+        return len(self.vertices)
+
+    @property
+    def fps(self) -> float:
+        """Frames per second of the pose source."""
+        return self.pose.fps
+
+
+# --------------------------------------------------------------------------------------------------
+# Models
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Models:
+    """The committed checkpoints :func:`transfer` runs on.
+
+    Attributes
+    ----------
+    pose_model : :class:`~zptlib.pose_deform.PoseDeformation` (never modified: TTT adapts a copy).
+    shape_model : the :class:`~zptlib.shape.ShapeAutoDecoder` its codes come from.
+    prior : the :class:`~zptlib.pose_prior.PosePrior`.
+    shape_checkpoint : path of the shape checkpoint (part of the cache key).
+    """
+
+    pose_model: object = field(repr=False)
+    shape_model: object = field(repr=False)
+    prior: object = field(repr=False)
+    shape_checkpoint: str
+
+
+@lru_cache(maxsize=4)
+def load_models(pose_checkpoint: str | None = None) -> Models:
+    """The pose module, the shape module it was trained with and the pose prior (cached).
+
+    Parameters
+    ----------
+    pose_checkpoint : path of a pose-deformation checkpoint (default: the committed
+        ``checkpoints/pose_deform.pt``); its config names the shape checkpoint.
+    """
+    from zptlib.pose_deform import COMMITTED_CHECKPOINT, load_pose_deform
+    from zptlib.pose_prior import load_pose_prior
+    from zptlib.shape import load_shape_model
+
+    path = Path(pose_checkpoint) if pose_checkpoint else REPO_ROOT / "checkpoints" / COMMITTED_CHECKPOINT
+    pose_model, ck = load_pose_deform(path)
+    shape_path = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
+    shape_model = load_shape_model(shape_path)[0]
+    return Models(pose_model, shape_model, load_pose_prior(), str(shape_path))
+
+
+# --------------------------------------------------------------------------------------------------
+# The character
+# --------------------------------------------------------------------------------------------------
+
+
+def estimate_root(vertices: np.ndarray, faces: np.ndarray, *, n: int = 20_000, seed: int = 0) -> np.ndarray:
+    """Where the root joint of an unrigged canonical character stands: ``(x, z)`` metres.
+
+    The median of surface samples in the :data:`ROOT_BAND` height band (legs and hips): robust to a
+    tail, a cape, a sword or a big belly that pull the bounding-box centre away from the hips.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float canonical vertices (Y up, feet on y = 0).
+    faces : (F, 3) int.
+
+    Returns
+    -------
+    (2,) float64 the root's x and z.
+    """
+    from zptlib.sampling import sample_surface
+
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    s = sample_surface(v, f, n, seed=seed)
+    p = np.asarray(s.points(v, f))
+    h = float(v[:, 1].max() - v[:, 1].min())
+    y = p[:, 1] - v[:, 1].min()
+    band = (y > ROOT_BAND[0] * h) & (y < ROOT_BAND[1] * h)
+    if band.sum() < 10:  # no surface in the band (a floating head?): fall back to all samples
+        band = np.ones(len(p), dtype=bool)
+    return np.median(p[band][:, [0, 2]], axis=0)
+
+
+def shape_cache_dir() -> Path:
+    """Where fitted shape codes are cached: ``$ZPT_CACHE`` or ``~/.cache/zpt-kit``, then ``shape_fits``."""
+    root = os.environ.get("ZPT_CACHE") or Path.home() / ".cache" / "zpt-kit"
+    return Path(root) / "shape_fits"
+
+
+def _mesh_hash(vertices: np.ndarray, faces: np.ndarray, *extra: str) -> str:
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(np.round(vertices, 6), dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(faces, dtype=np.int64).tobytes())
+    for e in extra:
+        h.update(e.encode())
+    return h.hexdigest()[:32]
+
+
+def _fit_cached(models: Models, v: np.ndarray, f: np.ndarray, seed: int, use_cache: bool):
+    from zptlib.shape_fit import ShapeFit, fit_shape_code
+
+    key = _mesh_hash(v, f, models.shape_checkpoint, str(os.path.getmtime(models.shape_checkpoint)), str(seed))
+    path = shape_cache_dir() / f"{key}.pt"
+    if use_cache and path.exists():
+        try:
+            d = torch.load(path, map_location="cpu", weights_only=True)
+            fit = ShapeFit(code=d["code"], height=float(d["height"]), losses=[], iterations=int(d["iterations"]),
+                           stopped=str(d["stopped"]), seconds=0.0, sample_seconds=0.0, local=d.get("local"))  # fmt: skip
+            return fit, key, True
+        except Exception:  # a corrupt cache entry is refitted, never trusted
+            path.unlink(missing_ok=True)
+    fit = fit_shape_code(models.shape_model, (v, f), seed=seed)
+    if use_cache:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        entry = {"code": fit.code, "height": fit.height, "iterations": fit.iterations, "stopped": fit.stopped}
+        if fit.local is not None:
+            entry["local"] = fit.local
+        torch.save(entry, tmp)
+        tmp.replace(path)  # atomic: a reader never sees half a file
+    return fit, key, False
+
+
+def prepare_character(target, *, config: TransferConfig = TransferConfig(), models: Models | None = None,
+                      progress: bool = False) -> PreparedCharacter:  # fmt: skip
+    """Read, normalise, fit and segment a target character (steps 1-3 of :func:`transfer`).
+
+    Parameters
+    ----------
+    target : a path (OBJ, PLY, STL, OFF, GLB, GLTF), a ``trimesh`` mesh or scene, or a
+        ``(vertices, faces)`` pair, in any scale, up axis and placement.
+    config : :class:`TransferConfig` (``up``, ``forward``, ``units``, ``max_fit_faces``, ``seed``, ``cache``).
+    models : :func:`load_models` (default: the committed checkpoints).
+
+    Returns
+    -------
+    :class:`PreparedCharacter`.
+
+    Raises
+    ------
+    ValueError
+        Unreadable, empty or non-mesh input, no faces, NaN or infinite coordinates, a flat mesh
+        (see :mod:`zptlib.meshio`).
+    """
+    from zptlib import meshio
+    from zptlib.shape_fit import predict_parts
+    from zptlib.skeleton import HUMAN
+
+    models = models or load_models()
+    notes: list[str] = []
+    if isinstance(target, tuple) and len(target) == 2:
+        v_in, f_in = (np.asarray(a) for a in target)
+        meshio._check_geometry(np.asarray(v_in, dtype=np.float64), np.asarray(f_in), "mesh")
+        v_in, f_in = np.asarray(v_in, dtype=np.float64), np.asarray(f_in, dtype=np.int64)
+    else:
+        loaded = meshio.load_mesh(target)
+        v_in, f_in = loaded.vertices, loaded.faces
+        notes += loaded.notes
+    canon = meshio.to_canonical(v_in, f_in, up=config.up, forward=config.forward, units=config.units)
+    notes += canon.notes
+    root = estimate_root(canon.vertices, canon.faces, seed=config.seed)
+    shift = np.array([-root[0], 0.0, -root[1]])
+    norm = replace(canon.normalisation, translation=canon.normalisation.translation + shift)
+    vc = canon.vertices + shift
+    fit_mesh = meshio.prepare_for_fit(vc, canon.faces, config.max_fit_faces)
+    notes += fit_mesh.notes
+    fv, ff = fit_mesh.vertices.astype(np.float32), fit_mesh.faces
+    fit, key, cached = _fit_cached(models, fv, ff, config.seed, config.cache)
+    if cached:
+        notes.append(f"shape code read from the cache ({key})")
+    parts = predict_parts(models.shape_model, (fv, ff), fit).labels
+    return PreparedCharacter(
+        vertices=v_in, faces=f_in, canonical=vc.astype(np.float32), normalisation=norm, fit_vertices=fv,
+        fit_faces=ff, vertex_map=fit_mesh.vertex_map, height=meshlib.height(vc), shape_fit=fit,
+        parts=fit_mesh.scatter(parts), fit_parts=parts, part_names=HUMAN.part_names, mesh_hash=key,
+        cached=cached, notes=notes,
+    )  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------------
+# The pose
+# --------------------------------------------------------------------------------------------------
+
+
+def _frames(n: int, frames) -> np.ndarray:
+    if frames is None:
+        return np.arange(n)
+    if isinstance(frames, slice):
+        idx = np.arange(n)[frames]
+    else:
+        idx = np.atleast_1d(np.asarray(frames, dtype=np.int64))
+    if len(idx) == 0:
+        raise ValueError("frames selects no frame")
+    if (idx < -n).any() or (idx >= n).any():
+        raise ValueError(f"frames {idx.tolist()} out of range for a clip of {n} frames")
+    return idx % n
+
+
+@lru_cache(maxsize=1)
+def _avatar():
+    from zptlib.body import average_human
+
+    return average_human()
+
+
+def _find_motion(name: str):
+    from zptlib.datasets import load_motion
+    from zptlib.presets import PRESETS, preset_name
+
+    # The 28 test clips are the same in both presets: use whichever set is built.
+    order = [preset_name()] + [p for p in PRESETS if p != preset_name()]
+    missing = None
+    for preset in order:
+        try:
+            return load_motion(name, preset)
+        except FileNotFoundError as e:
+            missing = e
+    raise FileNotFoundError(f"no motion clips on disk: {missing}") from None
+
+
+def list_motions() -> list[tuple[str, int]]:
+    """The built-in motion clips: ``(name, frames)`` each, in clip order."""
+    from zptlib.datasets import load_motions
+    from zptlib.presets import PRESETS, preset_name
+
+    missing = None
+    for preset in [preset_name()] + [p for p in PRESETS if p != preset_name()]:
+        try:
+            return [(m.name, len(m.poses)) for m in load_motions(preset)]
+        except FileNotFoundError as e:
+            missing = e
+    raise FileNotFoundError(f"no motion clips on disk: {missing}")
+
+
+def _posed_avatar(poses: np.ndarray) -> np.ndarray:
+    from zptlib.pose import pose_character
+
+    with torch.no_grad():
+        return pose_character(_avatar(), poses).vertices.numpy().astype(np.float32)
+
+
+def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: int = 0) -> SourcePose:
+    """Turn any supported pose source into pose codes and the source avatar posed by them.
+
+    Parameters
+    ----------
+    pose : one of
+
+        - a pose code, ``(32,)`` or ``(T, 32)`` float;
+        - a posed source avatar, ``(Vs, 3)`` or ``(T, Vs, 3)`` float vertices of
+          :func:`zptlib.body.average_human` (its pose code is fitted on the vertices);
+        - the name of one of the 28 motion clips (``"walk"``; ``zptlib.datasets.load_motions``);
+        - a path to a ``.bvh`` file (CMU or Mixamo bone names, or ours);
+        - :class:`Joints`, joint positions of any biped skeleton (fitted by bone directions).
+    frames : which frames of a clip (indices or a slice; default all).
+    prior : the pose prior (default: the committed one).
+    iterations : steps of the pose-code fits.
+
+    Returns
+    -------
+    :class:`SourcePose`.
+    """
+    from zptlib.pose_fit import fit_pose_code
+    from zptlib.pose_prior import load_pose_prior
+
+    prior = prior or load_pose_prior()
+    d = prior.cfg.latent_dim
+    avatar = _avatar()
+    if isinstance(pose, (str, Path)) and str(pose).lower().endswith(".bvh"):
+        from zptlib.bvh import read_bvh
+
+        bvh = read_bvh(pose)
+        joints = Joints(bvh.canonical_positions(), tuple(bvh.joint_names), name_map="auto", fps=bvh.fps)
+        out = resolve_pose(joints, frames=frames, prior=prior, iterations=iterations, seed=seed)
+        out.kind, out.name = "bvh", Path(pose).stem
+        return out
+    if isinstance(pose, str):
+        motion = _find_motion(pose)
+        idx = _frames(len(motion.poses), frames)
+        poses = np.asarray(motion.poses, dtype=np.float32)[idx]
+        posed = _posed_avatar(poses)
+        from zptlib.pose import pose_character
+
+        with torch.no_grad():
+            joints = pose_character(avatar, poses).joints.numpy()
+        fit = fit_pose_code(joints, posed, model=prior, avatar=avatar, iterations=iterations, seed=seed)
+        transl = np.asarray(motion.transl, dtype=np.float32)[idx]
+        return SourcePose(fit.codes, poses, transl, posed, "motion", float(getattr(motion, "fps", 30.0)),
+                          {"vertex cm": fit.mpve_cm}, motion.name)  # fmt: skip
+    if isinstance(pose, Joints):
+        from zptlib.pose_fit import fit_bone_directions
+
+        pos = np.asarray(pose.positions, dtype=np.float64)
+        pos = pos[None] if pos.ndim == 2 else pos
+        idx = _frames(len(pos), frames)
+        bf = fit_bone_directions(pos[idx], pose.names, name_map=pose.name_map, model=prior, avatar=avatar,
+                                 seed=seed, progress=False)  # fmt: skip
+        poses = np.asarray(bf.poses, dtype=np.float32)
+        transl = _joint_root_motion(pos[idx], pose, avatar)
+        return SourcePose(np.asarray(bf.codes, np.float32), poses, transl, _posed_avatar(poses), "joints",
+                          pose.fps, {"bone deg": float(np.mean(bf.direction_error_deg))})  # fmt: skip
+    try:
+        arr = np.asarray(getattr(pose, "vertices", pose), dtype=np.float32)
+    except (TypeError, ValueError):
+        raise ValueError(f"unsupported pose source of type {type(pose).__name__}") from None
+    if not np.isfinite(arr).all():
+        raise ValueError("the pose contains NaN or infinite values")
+    if arr.shape[-1] == d and arr.ndim in (1, 2):
+        codes = arr.reshape(-1, d)[_frames(len(arr.reshape(-1, d)), frames)]
+        poses = prior.decode(codes)
+        return SourcePose(codes, poses, np.zeros((len(codes), 3), np.float32), _posed_avatar(poses), "code")
+    nv = avatar.num_vertices
+    if arr.shape[-2:] == (nv, 3) and arr.ndim in (2, 3):
+        arr = arr.reshape(-1, nv, 3)[_frames(len(arr.reshape(-1, nv, 3)), frames)]
+        fit = fit_pose_code(None, arr, model=prior, avatar=avatar, iterations=iterations, seed=seed)
+        transl = np.asarray(fit.transl, dtype=np.float32)
+        return SourcePose(fit.codes, fit.poses, transl, arr - transl[:, None], "avatar mesh", 30.0,
+                          {"vertex cm": fit.mpve_cm})  # fmt: skip
+    raise ValueError(
+        f"cannot read a pose from an array of shape {arr.shape}: give a ({d},) or (T, {d}) pose code, a "
+        f"({nv}, 3) or (T, {nv}, 3) posed source avatar, a motion name, a .bvh path or Joints"
+    )
+
+
+def _joint_root_motion(pos: np.ndarray, joints: Joints, avatar) -> np.ndarray:
+    """Root translation of a joint clip in the avatar's metres: the pelvis's displacement from the
+    first frame, scaled by the avatar's leg length over the skeleton's (proportions differ)."""
+    from zptlib.skeleton import HUMAN, resolve_joint_names
+
+    ours = resolve_joint_names(joints.names, joints.name_map)
+    if "pelvis" not in ours:
+        return np.zeros((len(pos), 3), np.float32)
+    pelvis = pos[:, ours.index("pelvis")]
+    scale = 1.0
+    if "upperleg.L" in ours and "foot.L" in ours:
+        leg = np.linalg.norm(pos[0, ours.index("upperleg.L")] - pos[0, ours.index("foot.L")])
+        aj = avatar.joints
+        a_leg = np.linalg.norm(
+            aj[HUMAN.joint_names.index("upperleg.L")] - aj[HUMAN.joint_names.index("foot.L")]
+        )
+        scale = a_leg / max(leg, 1e-9)
+    d = (pelvis - pelvis[:1]) * scale
+    return d.astype(np.float32)
+
+
+# --------------------------------------------------------------------------------------------------
+# Transfer
+# --------------------------------------------------------------------------------------------------
+
+
+def _driving_code(models: Models, seed: int):
+    """The source avatar's shape fit with the shape module the pose module reads (once per process)."""
+    key = (models.shape_checkpoint, seed)
+    hit = _DRIVING_CODES.get(key)
+    if hit is None:
+        from zptlib.shape_fit import fit_shape_code
+
+        a = _avatar()
+        hit = _DRIVING_CODES[key] = fit_shape_code(models.shape_model, a, seed=seed)
+    return hit
+
+
+_DRIVING_CODES: dict = {}
+
+
+def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConfig(), models: Models | None = None,
+             character: PreparedCharacter | None = None, progress: bool = True) -> TransferResult:  # fmt: skip
+    """Pose a character, given as a mesh in any frame, with a pose or a motion: the whole method.
+
+    Parameters
+    ----------
+    target : a mesh path (OBJ, PLY, STL, OFF, GLB/GLTF: a scene's meshes are merged, a rig is
+        ignored), a ``trimesh`` mesh or scene, or ``(vertices, faces)``; any scale, up axis and
+        placement (:class:`TransferConfig` overrides the detection).
+    pose : a pose code, a posed source avatar, a motion name, a ``.bvh`` path or :class:`Joints`
+        (see :func:`resolve_pose`), or an already resolved :class:`SourcePose`.
+    frames : frames of a clip (indices or a slice; default all).
+    config : :class:`TransferConfig`.
+    models : :func:`load_models` (default: the committed checkpoints).
+    character : a :class:`PreparedCharacter` from an earlier call on the same target (skips
+        steps 1-3; ``target`` is then ignored).
+    progress : show progress bars.
+
+    Returns
+    -------
+    :class:`TransferResult`: the posed meshes ``(T, V, 3)`` in the user's frame and units, vertex
+    order kept, and what was found on the way. The input file is only read.
+
+    Raises
+    ------
+    ValueError
+        A bad mesh (unreadable, empty, no faces, NaN, a point cloud, flat) or a pose source that
+        cannot be read; the message names the problem.
+    """
+    from tqdm.auto import tqdm
+
+    from zptlib.pose_deform import deform
+    from zptlib.ttt import adapt
+
+    t0 = time.perf_counter()
+    models = models or load_models()
+    timings: dict[str, float] = {}
+    if character is None:
+        character = prepare_character(target, config=config, models=models, progress=progress)
+    timings["prepare"] = time.perf_counter() - t0
+    t = time.perf_counter()
+    src = pose if isinstance(pose, SourcePose) else resolve_pose(
+        pose, frames=frames, prior=models.prior, iterations=config.pose_iterations, seed=config.seed
+    )  # fmt: skip
+    timings["pose"] = time.perf_counter() - t
+
+    T = src.num_frames
+    fit = character.shape_fit
+    h = character.height
+    out = np.empty((T, len(character.canonical), 3), dtype=np.float32)
+    histories: list[dict] = []
+    t_ttt = t_def = 0.0
+    chunks = range(0, T, config.ttt_batch if config.ttt else max(T, 1))
+    bar = tqdm(total=T, desc="posing", unit="frame", disable=not progress or T < 2, leave=False)
+    drive = _driving_code(models, config.seed) if config.ttt else None
+    for i in chunks:
+        sl = slice(i, min(i + (config.ttt_batch if config.ttt else T), T))
+        model = models.pose_model
+        t = time.perf_counter()
+        if config.ttt:
+            a = _avatar()
+            res = adapt(
+                models.pose_model, character.fit_vertices, character.fit_faces, fit.code, src.codes[sl],
+                character.fit_parts, DrivingPair(a.vertices, src.avatar_posed[sl], drive.code, drive.local),
+                config=config.ttt_config, shape_model=models.shape_model, local=fit.local, height=h,
+            )  # fmt: skip
+            model = res.model
+            histories.append(res.history)
+        t_ttt += time.perf_counter() - t
+        t = time.perf_counter()
+        with torch.no_grad():
+            out[sl] = deform(model, character.canonical, fit.code, src.codes[sl], height=h,
+                             shape_model=models.shape_model, local=fit.local, chunk=config.deform_chunk)  # fmt: skip
+        t_def += time.perf_counter() - t
+        bar.update(sl.stop - sl.start)
+    bar.close()
+    timings["ttt"], timings["deform"] = t_ttt, t_def
+
+    if config.root_motion and np.abs(src.transl).max() > 0:
+        ratio = h / meshlib.height(_avatar().vertices)
+        out += (ratio * (src.transl - src.transl[:1]))[:, None, :].astype(np.float32)
+    user = character.normalisation.invert(out)
+    timings["total"] = time.perf_counter() - t0
+    return TransferResult(
+        user, character.faces, out, character, src, histories, timings, list(character.notes)
+    )
