@@ -192,24 +192,33 @@ def test_pose_sources(models, avatar, codes, monkeypatch):
         T.resolve_pose("walk", frames=[999], prior=models.prior)
 
 
-def test_root_motion_is_scaled_to_the_character(models, lowpoly, monkeypatch):
+def test_root_motion_walks_with_the_legs_and_stays_grounded(models, lowpoly, monkeypatch):
     from data_gen.motions import test_motions
 
     clips = {m.name: m for m in test_motions()}
     monkeypatch.setattr(T, "_find_motion", lambda name: clips[name])
     ch = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
-    src = T.resolve_pose("walk", frames=[0, 30], prior=models.prior, iterations=10)
+    src = T.resolve_pose("jump", prior=models.prior, iterations=10)
     on = T.transfer(
         None, src, character=ch, config=T.TransferConfig(ttt=False), models=models, progress=False
     )
     off = T.transfer(None, src, character=ch, config=T.TransferConfig(ttt=False, root_motion=False), models=models,
                      progress=False)  # fmt: skip
-    moved = (on.canonical - off.canonical).mean(axis=1)
-    np.testing.assert_allclose(moved[0], 0.0, atol=1e-5)  # the first frame stays put
+    moved = on.canonical - off.canonical
+    assert np.ptp(moved, axis=1).max() < 1e-5  # one translation per frame
+    scale = T.leg_scale(ch.canonical, ch.parts)
+    # The avatar's and the character's hips from the rig's and the predicted parts: legs shorter
+    # than the height says for this character would show as scale < height ratio.
     from zptlib.mesh import height
 
-    ratio = ch.height / height(T._avatar().vertices)
-    np.testing.assert_allclose(moved[1], ratio * (src.transl[1] - src.transl[0]), atol=1e-4)
+    assert 0.3 < scale < 1.5 and abs(scale - ch.height / height(T._avatar().vertices)) < 0.5
+    dxz = moved[:, 0, [0, 2]] - moved[:1, 0, [0, 2]]
+    np.testing.assert_allclose(dxz, scale * (src.transl[:, [0, 2]] - src.transl[:1, [0, 2]]), atol=1e-4)
+    # The lowest point follows the avatar's, scaled: on the floor while the avatar stands, in the
+    # air at the top of the jump.
+    avatar_low = src.avatar_posed[..., 1].min(axis=1) + src.transl[:, 1]
+    np.testing.assert_allclose(on.canonical[..., 1].min(axis=1), scale * avatar_low, atol=1e-4)
+    assert on.canonical[..., 1].min(axis=1).max() > 0.05 and abs(on.canonical[0, :, 1].min()) < 0.02
 
 
 @pytest.mark.parametrize(

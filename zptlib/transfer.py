@@ -36,7 +36,7 @@ from zptlib import mesh as meshlib
 from zptlib.ttt import DrivingPair, TTTConfig
 
 __all__ = ["Joints", "SourcePose", "TransferConfig", "TransferResult", "PreparedCharacter", "Models",
-           "estimate_root", "list_motions", "resolve_pose", "prepare_character", "transfer", "load_models"]  # fmt: skip
+           "estimate_root", "leg_scale", "root_motion", "list_motions", "resolve_pose", "prepare_character", "transfer", "load_models"]  # fmt: skip
 
 #: Height band (fractions of the height) whose surface median is the root's (x, z): the legs and
 #: hips. Measured on stylized-val and stylized-train (60 characters each): 1.1 % of the height
@@ -61,8 +61,8 @@ class TransferConfig:
     ttt_batch : poses adapted together in one TTT run (the batched mode); 1 adapts each pose alone.
     up, forward, units : the target's frame (``"auto"`` detects them, see :func:`zptlib.meshio.to_canonical`).
     max_fit_faces : the fit mesh is decimated below this many faces; the output keeps every vertex.
-    root_motion : add the clip's root translation, scaled by the character's height over the
-        source avatar's (False: the character stays on the spot, as the benchmarks' ground truth).
+    root_motion : move the character with the clip and keep it on the floor (:func:`root_motion`;
+        False: zero root translation, as the benchmarks' ground truth).
     seed : seeds the shape fit and TTT (same seed, same result).
     cache : cache fitted shape codes on disk (:func:`shape_cache_dir`), keyed by the mesh's hash.
     pose_iterations : steps of the pose-code fit for mesh, clip and joint sources.
@@ -555,6 +555,75 @@ def _joint_root_motion(pos: np.ndarray, joints: Joints, avatar) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------------
+# Root motion
+# --------------------------------------------------------------------------------------------------
+
+
+def _hip_height(vertices: np.ndarray, parts: np.ndarray) -> float | None:
+    """Height of the hips: the 90th percentile of the thigh vertices' heights above the feet."""
+    from zptlib.skeleton import HUMAN
+
+    thighs = np.isin(parts, [HUMAN.part_index("thigh.L"), HUMAN.part_index("thigh.R")])
+    if thighs.sum() < 20:
+        return None
+    return float(np.percentile(vertices[thighs, 1], 90) - vertices[:, 1].min())
+
+
+def leg_scale(vertices: np.ndarray, parts: np.ndarray) -> float:
+    """How much shorter or longer the character's legs are than the source avatar's.
+
+    Root motion is walked by the legs: a chibi with legs a quarter of its height makes shorter
+    strides and drops less when it crouches than its height says. The ratio of hip heights (from
+    the predicted parts here, the rig's parts on the avatar) scales it; without thighs in the
+    prediction, the ratio of heights.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float canonical rest vertices of the character.
+    parts : (V,) int its predicted parts.
+
+    Returns
+    -------
+    float, > 0.
+    """
+    a = _avatar()
+    mine = _hip_height(np.asarray(vertices), np.asarray(parts))
+    theirs = _hip_height(a.vertices, a.part_labels())
+    if mine is None or theirs is None or mine <= 0:
+        return meshlib.height(vertices) / meshlib.height(a.vertices)
+    return mine / theirs
+
+
+def root_motion(posed: np.ndarray, source: SourcePose, scale: float) -> np.ndarray:
+    """Per-frame translation that walks the posed character with the source and keeps it grounded.
+
+    Horizontally: the source's root displacement from the first frame, times ``scale``
+    (:func:`leg_scale`). Vertically: the character's lowest point is put at ``scale`` times the
+    source avatar's lowest point in the same frame (its feet on the floor stay on the floor, a jump
+    leaves it), so the character neither sinks nor floats whatever its proportions. Sources without
+    a known floor (pose codes, joint positions) take the clip's lowest frame as touching the floor.
+
+    Parameters
+    ----------
+    posed : (T, V, 3) float canonical posed vertices at zero root translation.
+    source : the :class:`SourcePose` (its ``transl`` and ``avatar_posed``).
+    scale : leg-length ratio character / avatar.
+
+    Returns
+    -------
+    (T, 3) float32 translations to add.
+    """
+    tr = np.asarray(source.transl, dtype=np.float64)
+    avatar_low = source.avatar_posed[..., 1].min(axis=1) + tr[:, 1]
+    if source.kind not in ("motion", "avatar mesh"):
+        avatar_low = avatar_low - avatar_low.min()
+    out = np.zeros((len(posed), 3))
+    out[:, [0, 2]] = scale * (tr[:, [0, 2]] - tr[:1, [0, 2]])
+    out[:, 1] = scale * avatar_low - np.asarray(posed)[..., 1].min(axis=1)
+    return out.astype(np.float32)
+
+
+# --------------------------------------------------------------------------------------------------
 # Transfer
 # --------------------------------------------------------------------------------------------------
 
@@ -652,9 +721,8 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
     bar.close()
     timings["ttt"], timings["deform"] = t_ttt, t_def
 
-    if config.root_motion and np.abs(src.transl).max() > 0:
-        ratio = h / meshlib.height(_avatar().vertices)
-        out += (ratio * (src.transl - src.transl[:1]))[:, None, :].astype(np.float32)
+    if config.root_motion:
+        out += root_motion(out, src, leg_scale(character.canonical, character.parts))[:, None, :]
     user = character.normalisation.invert(out)
     timings["total"] = time.perf_counter() - t0
     return TransferResult(
