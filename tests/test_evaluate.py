@@ -114,3 +114,63 @@ def test_bad_method_and_family(setup):
     assert character_family(c, "clothed-test") == "clothed"
     c.meta["style_family"] = "robot"
     assert character_family(c, "stylized-test") == "robot"
+
+
+def _shape_fit(code, height):
+    from zptlib.shape_fit import ShapeFit
+
+    return ShapeFit(code, float(height), [], 0, "given", 0.0, 0.0)
+
+
+def test_frame_subset_selects_the_same_slots_for_every_method(setup):
+    chars, poses, shape, model, codes, _ = setup
+    pairs = _pairs(chars, poses)
+    fits = {c.name: _Fit(shape.mean_code()) for c in chars}
+    full = evaluate_pose_deformation(pairs, model, shape, codes, shape_fits=fits, methods=("do nothing",),
+                                     progress=False)[0]  # fmt: skip
+    sub = evaluate_pose_deformation(pairs, model, shape, codes, shape_fits=fits, methods=("do nothing",),
+                                    frame_step=2, progress=False)[0]  # fmt: skip
+    for a, b in zip(full.per_character, sub.per_character):
+        assert b.per_pose_pmd_cm.shape == (2, 2)  # slots 0 and 2 of 3
+        np.testing.assert_allclose(b.per_pose_pmd_cm, a.per_pose_pmd_cm[:, ::2], rtol=1e-6)
+        np.testing.assert_allclose(b.per_pose_els, a.per_pose_els[:, ::2], rtol=1e-6)
+        assert b.pmd_cm == pytest.approx(b.per_pose_pmd_cm.mean(), rel=1e-6)
+    with pytest.raises(ValueError, match="frame_step"):
+        evaluate_pose_deformation(
+            pairs, model, shape, codes, methods=("do nothing",), frame_step=0, progress=False
+        )
+
+
+def test_ttt_methods_zero_steps_equal_ours_and_training_moves_them(setup):
+    from zptlib.evaluate import TTT_METHODS
+    from zptlib.ttt import TTTConfig
+
+    chars, poses, shape, _, codes, _ = setup
+    pairs = _pairs(chars, poses)
+    fits = {c.name: _shape_fit(shape.mean_code(), c.height) for c in chars}
+    src_fit = _shape_fit(shape.mean_code(), chars[0].height)
+    # A module with something to correct: random output layers instead of the zero initialisation.
+    moved = PoseDeformation(TINY_MODEL, tiny_prior())
+    with torch.no_grad():
+        for p in moved.trainable_parameters():
+            p.add_(0.05 * torch.randn(p.shape, generator=torch.Generator().manual_seed(2)))
+    small = dict(volume_pairs=64, surface_points=256, edges=128, driving_points=128)
+    kw = dict(shape_fits=fits, source_fit=src_fit, frame_step=2, progress=False)
+    still = evaluate_pose_deformation(pairs, moved, shape, codes, methods=("ours",) + TTT_METHODS,
+                                      ttt_config=TTTConfig(iterations=0, **small), ttt_batch=2, **kw)  # fmt: skip
+    for r in still[1:]:
+        assert r.pmd_cm == pytest.approx(still[0].pmd_cm, rel=1e-6) and r.els == pytest.approx(still[0].els)
+        assert all(c.ttt_seconds > 0 for c in r.per_character)
+    cfg = TTTConfig(iterations=5, lr=1e-2, **small)
+    single = evaluate_pose_deformation(pairs, moved, shape, codes, methods=TTT_METHODS, ttt_config=cfg, **kw)
+    batched = evaluate_pose_deformation(pairs, moved, shape, codes, methods=TTT_METHODS, ttt_config=cfg,
+                                        ttt_batch=3, **kw)  # fmt: skip
+    for rows in (single, batched):
+        assert [r.method for r in rows] == list(TTT_METHODS)
+        assert abs(rows[0].pmd_cm - still[0].pmd_cm) > 1e-4  # TTT changed the predictions
+        assert abs(rows[0].pmd_cm - rows[1].pmd_cm) > 1e-6  # and L_v matters
+        assert all(np.isfinite(c.per_pose_pmd_cm).all() and c.per_pose_pmd_cm.shape == (2, 2)
+                   for c in rows[0].per_character)  # fmt: skip
+    assert abs(single[0].pmd_cm - batched[0].pmd_cm) > 1e-6  # one run per pose is not one per batch
+    with pytest.raises(ValueError, match="ttt_batch"):
+        evaluate_pose_deformation(pairs, moved, shape, codes, methods=TTT_METHODS, ttt_batch=0, **kw)

@@ -9,7 +9,16 @@ import torch
 from tests.pose_helpers import TINY_MODEL, box_character, tiny_prior
 from zptlib import mesh as meshlib
 from zptlib.pose_deform import PoseDeformation, deform
-from zptlib.ttt import DrivingPair, TTTConfig, edge_loss, same_part_pairs, adapt, volume_loss
+from zptlib.ttt import (
+    DrivingPair,
+    TTTConfig,
+    adapt,
+    edge_loss,
+    prepare,
+    same_part_pairs,
+    tuned_parameters,
+    volume_loss,
+)
 
 
 def _rotation(seed=0):
@@ -121,3 +130,87 @@ def test_without_volume_the_volume_term_is_off(setup):
     with pytest.raises(ValueError):
         TTTConfig(iterations=-1)
     assert meshlib.height(ch.vertices) > 0
+
+
+def _small(**kw):
+    base = dict(iterations=4, volume_pairs=128, surface_points=512, edges=256, driving_points=128)
+    return TTTConfig(**{**base, **kw})
+
+
+def test_tuned_parameters_are_what_each_mode_says(setup):
+    model = setup[0]
+    names = {id(p): n for n, p in model.named_parameters()}
+    tr = {names[id(p)].split(".")[0] for p in tuned_parameters(model, "transforms")}
+    assert tr == {"transform_net", "pivot"}
+    pose = {names[id(p)] for p in tuned_parameters(model, "pose")}
+    assert not any(n.startswith(("assign", "residual.point", "pose_prior")) for n in pose)
+    assert any(n.startswith("residual.rest") for n in pose) and any(
+        n.startswith("residual.pair") for n in pose
+    )
+    assert len(tuned_parameters(model, "all")) == len(model.trainable_parameters())
+    with pytest.raises(ValueError, match="tune"):
+        TTTConfig(tune="heads")
+
+
+@pytest.mark.parametrize("tune", ["transforms", "pose"])
+def test_frozen_modes_change_only_their_parameters(setup, tune):
+    model, ch, code, codes, labels, driving = setup
+    res = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small(tune=tune))
+    tuned = {n for n, p in model.named_parameters() if any(p is q for q in tuned_parameters(model, tune))}
+    after = dict(res.model.named_parameters())
+    changed = {n for n, p in model.named_parameters() if not torch.equal(p, after[n])}
+    assert changed and changed <= tuned
+    # The copy is trainable again as a whole, like the checkpoint's module.
+    assert len(res.model.trainable_parameters()) == len(model.trainable_parameters())
+
+
+def test_first_step_loss_is_the_same_in_every_mode_and_matches_a_plain_forward(setup):
+    """Step 0 sees the same samples and the same weights in every mode: the cached point terms of
+    the frozen modes must give the loss the full recomputation gives; and with only L_dr on every
+    source vertex the loss is a plain forward of M (the slow reference)."""
+    model, ch, code, codes, labels, driving = setup
+    first = [adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small(tune=t, iterations=1))
+             .history["total"][0] for t in ("all", "pose", "transforms")]  # fmt: skip
+    np.testing.assert_allclose(first, first[0], rtol=1e-5)
+    n_src = len(driving.rest)
+    cfg = _small(iterations=1, w_volume=0.0, w_edge=0.0, driving_points=n_src)
+    got = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg).history["driving"][0]
+    from zptlib.shape import normalize_points
+
+    hs = meshlib.height(driving.rest)
+    x = normalize_points(torch.as_tensor(driving.rest, dtype=torch.float32), hs)[None].expand(2, -1, -1)
+    with torch.no_grad():
+        d = model(x, driving.code.reshape(1, -1).expand(2, -1), codes)
+    want = ((d - torch.as_tensor((driving.posed - driving.rest[None]) / hs)) ** 2).sum(-1).mean()
+    assert got == pytest.approx(float(want), rel=1e-5)
+
+
+def test_a_prepared_setup_gives_the_same_result_and_is_checked(setup):
+    model, ch, code, codes, labels, driving = setup
+    cfg = _small(tune="pose")
+    st = prepare(model, ch.vertices, ch.faces, code, labels, driving, config=cfg)
+    assert st.surface_samples == 512 and len(st.character.x) == 512 + len(ch.vertices)
+    a = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg, setup=st)
+    b = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg)
+    assert a.history == b.history
+    np.testing.assert_array_equal(
+        deform(a.model, ch.vertices, code, codes), deform(b.model, ch.vertices, code, codes)
+    )
+    with pytest.raises(ValueError, match="another model or config"):
+        adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small(tune="all"), setup=st)
+
+
+def test_batched_mode_and_zero_iterations(setup):
+    model, ch, code, codes, labels, driving = setup
+    res = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small(iterations=0))
+    np.testing.assert_array_equal(
+        deform(res.model, ch.vertices, code, codes), deform(model, ch.vertices, code, codes)
+    )
+    # One pose alone against the same pose inside a batch of two: both adapt, and differently
+    # (the batch averages its poses' losses).
+    one = DrivingPair(driving.rest, driving.posed[:1], driving.code)
+    r1 = adapt(model, ch.vertices, ch.faces, code, codes[:1], labels, one, config=_small())
+    r2 = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small())
+    assert np.mean(r1.history["total"][-2:]) < r1.history["total"][0]
+    d1, d2 = deform(r1.model, ch.vertices, code, codes[0]), deform(r2.model, ch.vertices, code, codes[0])
+    assert np.abs(d1 - d2).max() > 1e-6

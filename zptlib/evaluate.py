@@ -28,7 +28,8 @@ from zptlib.shape_fit import ShapeFit, fit_shape_code, predict_parts, volumetric
 
 __all__ = ["CharacterEvaluation", "evaluate_characters", "EvaluationRow", "evaluate_sets", "MotionRow",
            "PosePriorEvaluation", "evaluate_pose_prior", "POSE_METHODS", "source_pose_codes",
-           "PoseCharacterResult", "PoseMethodRow", "evaluate_pose_deformation", "character_family", "lbs_pairs"]  # fmt: skip
+           "PoseCharacterResult", "PoseMethodRow", "evaluate_pose_deformation", "character_family", "lbs_pairs",
+           "TTT_METHODS"]  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------------
@@ -243,6 +244,10 @@ def evaluate_pose_prior(prior, avatar, motions, *, frame_step: int = 1, seed: in
 #: the artist's workaround (:func:`zptlib.baselines.skinning_transfer`), ``M`` with the mean
 #: training code for every character, and ``M`` with the character's fitted code (the paper's).
 POSE_METHODS = ("do nothing", "skinning transfer", "ours, mean code", "ours")
+#: Test-time training (:func:`zptlib.ttt.adapt`, paper Sec. 4.3) on top of ``"ours"``, with and
+#: without the volume term. Accepted by :func:`evaluate_pose_deformation` but not in its default
+#: methods (TTT is slow, and the tables of ``make reproduce`` are the zero-shot module's).
+TTT_METHODS = ("ours + TTT", "ours + TTT w/o v")
 
 
 def character_family(character, set_name: str = "") -> str:
@@ -323,7 +328,9 @@ class PoseCharacterResult:
     method : one of :data:`POSE_METHODS`.
     pmd_cm : mean PMD over the poses (cm, character scaled to 1 m).
     els : mean ELS over the poses.
-    per_pose_pmd_cm : (M, F) float64 PMD of every pose.
+    per_pose_pmd_cm : (M, F) float64 PMD of every pose (F: the selected frame slots).
+    per_pose_els : (M, F) float64 ELS of every pose (None when not recorded).
+    ttt_seconds : wall time of test-time training over all the poses (TTT methods; else 0).
     """
 
     name: str
@@ -332,6 +339,8 @@ class PoseCharacterResult:
     pmd_cm: float
     els: float
     per_pose_pmd_cm: np.ndarray = field(repr=False)
+    per_pose_els: np.ndarray | None = field(default=None, repr=False)
+    ttt_seconds: float = 0.0
 
 
 @dataclass
@@ -365,6 +374,7 @@ class PoseMethodRow:
 
 def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, shape_fits: dict | None = None,
                               methods: tuple[str, ...] = POSE_METHODS, seed: int = 0, pose_chunk: int = 32,
+                              frame_step: int = 1, ttt_config=None, ttt_batch: int = 1, source_fit=None,
                               progress: bool = True) -> list[PoseMethodRow]:  # fmt: skip
     """PMD and ELS of each method on every (character, pose) pair of a test set.
 
@@ -374,6 +384,12 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
     skinning transfer, which borrows the average human's rig). PMD is in cm of a 1 m tall
     character (:func:`zptlib.metrics.pmd` with the rest mesh's height), ELS on the mesh's edges.
 
+    The TTT methods (:data:`TTT_METHODS`) fine-tune a copy of ``M`` per character and batch of
+    ``ttt_batch`` poses (:func:`zptlib.ttt.adapt`): parts from
+    :func:`~zptlib.shape_fit.predict_parts` with the character's fit, the driving pair the source
+    avatar ``pairs.source`` at rest and posed (``pairs.source_vertices``) with its own code fitted
+    with ``shape_model``; then deform as ``"ours"``.
+
     Parameters
     ----------
     pairs : :class:`~zptlib.datasets.EvalPairs` of one test set.
@@ -382,53 +398,92 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
     pose_codes : (M, F, 32) or (M * F, 32) pose codes of the frames (:func:`source_pose_codes`).
     shape_fits : character name -> :class:`~zptlib.shape_fit.ShapeFit` already fitted with
         ``shape_model``; the others are fitted here with ``seed``.
-    methods : a subset of :data:`POSE_METHODS`.
+    methods : a subset of :data:`POSE_METHODS` + :data:`TTT_METHODS`.
     pose_chunk : poses deformed per call (memory: chunk x vertices x hidden floats).
+    frame_step : evaluate every ``frame_step``-th frame slot of each motion (1: all of them);
+        every method sees the same subset.
+    ttt_config : :class:`~zptlib.ttt.TTTConfig` of the TTT methods (default: its defaults);
+        ``use_volume`` is set by the method.
+    ttt_batch : poses adapted together in one TTT run (1: each pose alone, the paper's mode).
+    source_fit : the source avatar's :class:`~zptlib.shape_fit.ShapeFit` (fitted here if None
+        and a TTT method is asked for).
 
     Returns
     -------
     list of :class:`PoseMethodRow`, one per method, in ``methods`` order.
     """
+    import dataclasses
+
     from zptlib.baselines import skinning_transfer
     from zptlib.metrics import els, pmd
     from zptlib.pose_deform import deform
 
-    unknown = [m for m in methods if m not in POSE_METHODS]
+    unknown = [m for m in methods if m not in POSE_METHODS + TTT_METHODS]
     if unknown:
-        raise ValueError(f"unknown methods {unknown}; choose from {POSE_METHODS}")
-    M, F = pairs.frame_index.shape
-    codes = torch.as_tensor(np.asarray(pose_codes, dtype=np.float32)).reshape(M * F, -1)
-    poses = pairs.poses.reshape(M * F, *pairs.poses.shape[2:])
+        raise ValueError(f"unknown methods {unknown}; choose from {POSE_METHODS + TTT_METHODS}")
+    if frame_step < 1:
+        raise ValueError(f"frame_step must be >= 1, got {frame_step}")
+    if ttt_batch < 1:
+        raise ValueError(f"ttt_batch must be >= 1, got {ttt_batch}")
+    M, F_all = pairs.frame_index.shape
+    slots = np.arange(0, F_all, frame_step)
+    F = len(slots)
+    codes = torch.as_tensor(np.asarray(pose_codes, dtype=np.float32)).reshape(M, F_all, -1)[:, slots]
+    codes = codes.reshape(M * F, -1)
+    poses = pairs.poses[:, slots].reshape(M * F, *pairs.poses.shape[2:])
     fits = dict(shape_fits or {})
+    ttt_methods = [m for m in methods if m in TTT_METHODS]
+    if ttt_methods:
+        from zptlib.ttt import TTTConfig
+
+        base_cfg = ttt_config if ttt_config is not None else TTTConfig()
+        if source_fit is None:
+            source_fit = fit_shape_code(shape_model, pairs.source, seed=seed)
+        src_posed = pairs.source_vertices[:, slots].reshape(M * F, -1, 3)
     results: dict[str, list[PoseCharacterResult]] = {m: [] for m in methods}
     for c, ch in enumerate(
         tqdm(pairs.characters, desc=f"pose {pairs.set_name}", disable=not progress, leave=False)
     ):
-        gt = pairs.gt_vertices(c).reshape(M * F, ch.num_vertices, 3)
+        gt = pairs.gt_vertices(c)[:, slots].reshape(M * F, ch.num_vertices, 3)
         rest = ch.vertices
         h = float(ch.height)
         fam = character_family(ch, pairs.set_name)
+        labels = None
         for method in methods:
+            ttt_s = 0.0
             if method == "do nothing":
                 pred = np.broadcast_to(rest, gt.shape)
             elif method == "skinning transfer":
                 pred = skinning_transfer(ch).pose(poses)
-            else:
-                if method == "ours":
-                    if ch.name not in fits:
-                        fits[ch.name] = fit_shape_code(shape_model, ch, seed=seed)
-                    code, local = fits[ch.name].code, fits[ch.name].local
-                else:
-                    code, local = shape_model.mean_code(), None
+            elif method == "ours, mean code":
                 pred = np.concatenate([
-                    deform(pose_model, rest, code, codes[i : i + pose_chunk], height=h, shape_model=shape_model, local=local)
+                    deform(pose_model, rest, shape_model.mean_code(), codes[i : i + pose_chunk], height=h,
+                           shape_model=shape_model)
                     for i in range(0, M * F, pose_chunk)
                 ])  # fmt: skip
+            else:
+                if ch.name not in fits:
+                    fits[ch.name] = fit_shape_code(shape_model, ch, seed=seed)
+                code, local = fits[ch.name].code, fits[ch.name].local
+                if method == "ours":
+                    pred = np.concatenate([
+                        deform(pose_model, rest, code, codes[i : i + pose_chunk], height=h, shape_model=shape_model, local=local)
+                        for i in range(0, M * F, pose_chunk)
+                    ])  # fmt: skip
+                else:
+                    if labels is None:
+                        labels = predict_parts(shape_model, ch, fits[ch.name]).labels
+                    cfg = dataclasses.replace(base_cfg, use_volume=method == "ours + TTT")
+                    pred, ttt_s = _ttt_predict(pose_model, shape_model, ch, fits[ch.name], labels, codes,
+                                               pairs.source, source_fit, src_posed, cfg, ttt_batch, pose_chunk)  # fmt: skip
             p = pmd(pred, gt, rest=rest)
             e = els(pred, gt, ch.faces)
             per_pose = np.asarray(p.per_item_cm, dtype=np.float64).reshape(M, F)
+            per_els = np.asarray(e.per_item, dtype=np.float64).reshape(M, F)
             results[method].append(
-                PoseCharacterResult(ch.name, fam, method, float(p.cm), float(e.score), per_pose)
+                PoseCharacterResult(
+                    ch.name, fam, method, float(p.cm), float(e.score), per_pose, per_els, ttt_s
+                )
             )
     rows = []
     for method in methods:
@@ -437,3 +492,33 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
         rows.append(PoseMethodRow(pairs.set_name, method, float(pm.mean()), float(pm.std()), float(el.mean()),
                                   float(el.std()), len(r), r))  # fmt: skip
     return rows
+
+
+def _ttt_predict(pose_model, shape_model, ch, fit, labels, codes, source, source_fit, src_posed, cfg, batch: int,
+                 pose_chunk: int) -> tuple[np.ndarray, float]:  # fmt: skip
+    """One character in P poses after TTT, ``batch`` poses per run: (P, V, 3) float32 and the TTT seconds.
+
+    The pose-independent work (:func:`zptlib.ttt.prepare`) is done once for all the runs and
+    counted in the seconds; the final deformation is not.
+    """
+    import time
+
+    from zptlib.pose_deform import deform
+    from zptlib.ttt import DrivingPair, adapt, prepare
+
+    t0 = time.perf_counter()
+    h = float(ch.height)
+    rest = DrivingPair(source.vertices, src_posed[:0], source_fit.code, source_fit.local)
+    setup = prepare(pose_model, ch.vertices, ch.faces, fit.code, labels, rest, config=cfg, shape_model=shape_model,
+                    local=fit.local, height=h)  # fmt: skip
+    out, seconds = [], time.perf_counter() - t0
+    for i in range(0, len(codes), batch):
+        t = time.perf_counter()
+        sub = codes[i : i + batch]
+        drive = DrivingPair(source.vertices, src_posed[i : i + batch], source_fit.code, source_fit.local)
+        res = adapt(pose_model, ch.vertices, ch.faces, fit.code, sub, labels, drive, config=cfg,
+                    shape_model=shape_model, local=fit.local, height=h, setup=setup)  # fmt: skip
+        seconds += time.perf_counter() - t
+        out.extend(deform(res.model, ch.vertices, fit.code, sub[j : j + pose_chunk], height=h,
+                          shape_model=shape_model, local=fit.local) for j in range(0, len(sub), pose_chunk))  # fmt: skip
+    return np.concatenate(out), seconds

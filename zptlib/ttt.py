@@ -25,13 +25,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+from torch import nn
 
 from zptlib import mesh as meshlib
-from zptlib.pose_deform import PoseDeformation, deformation_loss, shape_features
+from zptlib.pose_deform import PoseDeformation, _PointTerms, deformation_loss, shape_features
 from zptlib.shape import normalize_points
 
-__all__ = ["TTTConfig", "volume_loss", "edge_loss", "same_part_pairs", "DrivingPair", "TTTResult",
-           "adapt"]  # fmt: skip
+__all__ = ["TTTConfig", "TUNE_MODES", "volume_loss", "edge_loss", "same_part_pairs", "DrivingPair", "TTTResult",
+           "TTTSetup", "tuned_parameters", "prepare", "adapt"]  # fmt: skip
+
+
+#: What :func:`adapt` fine-tunes (:attr:`TTTConfig.tune`).
+TUNE_MODES = ("all", "pose", "transforms")
 
 
 @dataclass(frozen=True)
@@ -43,10 +48,14 @@ class TTTConfig:
     iterations, lr : Adam steps and learning rate (paper: 20, 5e-3).
     w_volume, w_edge, w_driving : ``lambda_v``, ``lambda_e``, ``lambda_dr`` (paper: 0.05, 0.01, 1).
     use_volume : the volume term (False: the "w/o v" ablation).
-    volume_pairs : same-part point pairs per pose and step.
+    volume_pairs : same-part point pairs per step (shared by the poses of a batch).
     surface_points : surface samples of the character the pairs are drawn from.
-    edges : edges of the character per pose and step for ``L_e`` (0: all of them).
-    driving_points : source-avatar vertices per pose and step for ``L_dr``.
+    edges : edges of the character per step for ``L_e`` (0: all of them).
+    driving_points : source-avatar vertices per step for ``L_dr``.
+    tune : what is fine-tuned: ``"all"`` (every trainable parameter of ``M``, the paper),
+        ``"pose"`` (what sees the pose: the transform net, the pivots and the residual MLP past its
+        point layer; the part weights and point features stay, so they are computed once per
+        character) or ``"transforms"`` (the transform net and the pivots only).
     seed : seeds the samples and the draws (same seed, same result).
     """
 
@@ -60,6 +69,7 @@ class TTTConfig:
     surface_points: int = 8192
     edges: int = 4096
     driving_points: int = 2048
+    tune: str = "all"
     seed: int = 0
 
     def __post_init__(self):
@@ -68,9 +78,13 @@ class TTTConfig:
         for name in ("volume_pairs", "surface_points", "driving_points"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.edges < 0:
+            raise ValueError(f"edges must be >= 0, got {self.edges}")
         for name in ("lr", "w_volume", "w_edge", "w_driving"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.tune not in TUNE_MODES:
+            raise ValueError(f"tune must be one of {TUNE_MODES}, got {self.tune!r}")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -190,7 +204,7 @@ class TTTResult:
     model : the fine-tuned copy of ``M`` (the input module is unchanged).
     history : per step, ``"total"``, ``"volume"``, ``"edge"`` and ``"driving"`` (the weighted total
         and the three unweighted terms).
-    seconds : wall time.
+    seconds : wall time (including :func:`prepare` when no ``setup`` was given).
     """
 
     model: PoseDeformation
@@ -208,6 +222,138 @@ def _points_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, 
     return pts, np.asarray(labels)[corner]
 
 
+def tuned_parameters(model: PoseDeformation, tune: str) -> list[nn.Parameter]:
+    """The parameters :func:`adapt` fine-tunes for ``tune`` (see :class:`TTTConfig`)."""
+    if tune not in TUNE_MODES:
+        raise ValueError(f"tune must be one of {TUNE_MODES}, got {tune!r}")
+    if tune == "all":
+        return model.trainable_parameters()
+    if model.config.head == "mlp":
+        if tune == "transforms":
+            raise ValueError("tune='transforms' needs the 'parts' head (the 'mlp' head has no transforms)")
+        mods = [model.net.rest] + ([model.net.pair] if model.net.pair is not None else [])
+    else:
+        mods = [model.transform_net, model.pivot]
+        if tune == "pose":
+            mods += [model.residual.rest] + ([model.residual.pair] if model.residual.pair is not None else [])
+    return [p for mod in mods for p in mod.parameters() if p.requires_grad]
+
+
+@dataclass
+class _Pool:
+    """Rest points of one term, normalised, with their code; ``terms`` is the pose-independent
+    part of ``M`` at every point when the point side is frozen (computed once, shared by poses)."""
+
+    x: torch.Tensor  # (N, 3)
+    code: torch.Tensor  # (1, d)
+    local: torch.Tensor | None  # (1, C, R, R, R)
+    terms: _PointTerms | None = None
+
+
+@dataclass
+class TTTSetup:
+    """The pose-independent work of :func:`adapt` for one character and one driving avatar (see
+    :func:`prepare`): re-used by every pose (or batch of poses) adapted with the same ``model``
+    and ``config``.
+
+    Attributes
+    ----------
+    model : the module the setup was computed with (``adapt`` refuses another one).
+    config : the :class:`TTTConfig` it was computed for.
+    character : the character's points: its S surface samples, then its V vertices (normalised).
+    surface_samples : S.
+    surface_labels : (S,) int64 part label of each surface sample.
+    edges : (E, 2) int64 unique edges of the character.
+    driving : the source avatar's rest vertices (normalised), with its code.
+    driving_rest : (Vs, 3) float32 the source avatar's rest vertices (metres).
+    driving_height : its height.
+    seconds : wall time of :func:`prepare`.
+    """
+
+    model: PoseDeformation = field(repr=False)
+    config: TTTConfig
+    character: _Pool = field(repr=False)
+    surface_samples: int
+    surface_labels: torch.Tensor = field(repr=False)
+    edges: torch.Tensor = field(repr=False)
+    driving: _Pool = field(repr=False)
+    driving_rest: np.ndarray = field(repr=False)
+    driving_height: float
+    seconds: float
+
+
+def _pool(model, shape_model, x: torch.Tensor, code, local, frozen: bool) -> _Pool:
+    s = torch.as_tensor(code, dtype=torch.float32).reshape(1, -1)
+    if s.shape[1] != model.config.code_dim:
+        raise ValueError(f"shape code must have {model.config.code_dim} numbers, got {s.shape[1]}")
+    z = None if local is None else torch.as_tensor(local, dtype=torch.float32)[None]
+    pool = _Pool(x, s, z)
+    if frozen:
+        with torch.no_grad():
+            pool.terms = _terms(model, shape_model, pool, None)
+    return pool
+
+
+def _terms(model, shape_model, pool: _Pool, idx) -> _PointTerms:
+    """Point terms (1, n, .) at ``pool.x[idx]`` (every point for ``idx=None``)."""
+    if pool.terms is not None:
+        t = pool.terms
+        if idx is None:
+            return t
+        return _PointTerms(t.x[:, idx], t.hidden[:, idx], None if t.weights is None else t.weights[:, idx])
+    x = (pool.x if idx is None else pool.x[idx])[None]
+    feats = shape_features(shape_model, x, pool.code, pool.local, model.config)
+    return model._point_terms(x, pool.code, feats)
+
+
+def prepare(
+    model: PoseDeformation,
+    vertices,
+    faces,
+    code,
+    part_labels,
+    driving: DrivingPair,
+    *,
+    config: TTTConfig = TTTConfig(),
+    shape_model=None,
+    local=None,
+    height: float | None = None,
+) -> TTTSetup:
+    """The pose-independent work of :func:`adapt`: surface samples and their parts, edges,
+    normalised points and, when the point side of ``M`` is frozen (``config.tune != "all"``), its
+    point terms (features, part weights) at every sample -- computed once per character.
+
+    Parameters are those of :func:`adapt` (``driving.posed`` is not read).
+
+    Returns
+    -------
+    :class:`TTTSetup`, to pass to :func:`adapt` as ``setup`` for each pose or batch of poses.
+    """
+    t0 = time.perf_counter()
+    v = np.asarray(vertices, dtype=np.float32)
+    f = np.asarray(faces, dtype=np.int64)
+    meshlib.validate_mesh(v, f, what="character")
+    labels = np.asarray(part_labels)
+    if labels.shape != (len(v),):
+        raise ValueError(f"part_labels must have shape ({len(v)},), got {labels.shape}")
+    src_rest = np.asarray(driving.rest, dtype=np.float32)
+    if src_rest.ndim != 2 or src_rest.shape[1] != 3 or len(src_rest) == 0:
+        raise ValueError(f"driving.rest must have shape (Vs, 3), got {src_rest.shape}")
+    cfg = config
+    tuned_parameters(model, cfg.tune)  # rejects a tune mode the head does not have
+    frozen = cfg.tune != "all"
+    h = float(height) if height is not None else meshlib.height(v)
+    hs = meshlib.height(src_rest)
+    pts, pts_labels = _points_labels(v, f, labels, cfg.surface_points, cfg.seed)
+    edges = torch.as_tensor(meshlib.unique_edges(f, len(v)), dtype=torch.int64)
+    x = normalize_points(torch.as_tensor(np.concatenate([pts, v])), h)
+    character = _pool(model, shape_model, x, code, local, frozen)
+    src = _pool(model, shape_model, normalize_points(torch.as_tensor(src_rest), hs), driving.code,
+                driving.local, frozen)  # fmt: skip
+    return TTTSetup(model, cfg, character, len(pts), torch.as_tensor(pts_labels, dtype=torch.int64), edges,
+                    src, src_rest, hs, time.perf_counter() - t0)  # fmt: skip
+
+
 def adapt(
     model: PoseDeformation,
     vertices,
@@ -221,9 +367,11 @@ def adapt(
     shape_model=None,
     local=None,
     height: float | None = None,
+    setup: TTTSetup | None = None,
     progress: bool = False,
 ) -> TTTResult:
-    """Fine-tune a copy of ``M`` on one character for one or more target poses (the batched mode).
+    """Fine-tune a copy of ``M`` on one character for one or more target poses (the batched mode:
+    one run for B poses, the point samples shared by them).
 
     Parameters
     ----------
@@ -236,6 +384,8 @@ def adapt(
     config : :class:`TTTConfig`.
     shape_model : the shape module, when ``model`` reads it.
     height : the character's rest height (default: its Y extent).
+    setup : :func:`prepare` of the same model, character, driving avatar and config, to re-use over
+        several calls (default: computed here).
     progress : show a tqdm bar.
 
     Returns
@@ -245,69 +395,74 @@ def adapt(
     from tqdm.auto import tqdm
 
     t0 = time.perf_counter()
-    v = np.asarray(vertices, dtype=np.float32)
-    f = np.asarray(faces, dtype=np.int64)
-    meshlib.validate_mesh(v, f, what="character")
-    labels = np.asarray(part_labels)
-    if labels.shape != (len(v),):
-        raise ValueError(f"part_labels must have shape ({len(v)},), got {labels.shape}")
+    cfg = config
+    if setup is None:
+        setup = prepare(model, vertices, faces, code, part_labels, driving, config=cfg,
+                        shape_model=shape_model, local=local, height=height)  # fmt: skip
+    elif setup.model is not model or setup.config != cfg:
+        raise ValueError("setup was prepared for another model or config: call prepare() again")
     m = torch.as_tensor(np.asarray(pose_codes, dtype=np.float32)).reshape(-1, model.config.pose_dim)
     B = m.shape[0]
-    src_rest = np.asarray(driving.rest, dtype=np.float32)
+    src_rest = setup.driving_rest
     src_posed = np.asarray(driving.posed, dtype=np.float32).reshape(-1, *src_rest.shape)
     if src_posed.shape[0] != B:
         raise ValueError(f"driving.posed holds {src_posed.shape[0]} poses for {B} pose codes")
-    cfg = config
-    h = float(height) if height is not None else meshlib.height(v)
-    hs = meshlib.height(src_rest)
+    dx_src = torch.as_tensor((src_posed - src_rest[None]) / setup.driving_height)
     gen = torch.Generator().manual_seed(cfg.seed)
 
     adapted = copy.deepcopy(model)
     adapted.train()
-    params = adapted.trainable_parameters()
+    trainable = {id(p) for p in adapted.trainable_parameters()}
+    params = tuned_parameters(adapted, cfg.tune)
+    keep = {id(p) for p in params}
+    for p in adapted.parameters():
+        p.requires_grad_(id(p) in keep)
     opt = torch.optim.Adam(params, lr=cfg.lr)
+    with torch.no_grad():
+        pose_feats = adapted.pose_features(m)  # the frozen prior's decoding of m: once, not per step
 
-    pts, pts_labels = _points_labels(v, f, labels, cfg.surface_points, cfg.seed)
-    x_pts = normalize_points(torch.as_tensor(pts), h)
-    x_v = normalize_points(torch.as_tensor(v), h)
-    edges = torch.as_tensor(meshlib.unique_edges(f, len(v)), dtype=torch.int64)
-    x_src = normalize_points(torch.as_tensor(src_rest), hs)
-    dx_src = torch.as_tensor((src_posed - src_rest[None]) / hs)
-    s = torch.as_tensor(code, dtype=torch.float32).reshape(1, -1).expand(B, -1)
-    s_src = torch.as_tensor(driving.code, dtype=torch.float32).reshape(1, -1).expand(B, -1)
-    z = None if local is None else torch.as_tensor(local, dtype=torch.float32)[None].expand(B, *local.shape)
-    z_src = None
-    if driving.local is not None:
-        z_src = torch.as_tensor(driving.local, dtype=torch.float32)[None].expand(B, *driving.local.shape)
+    use_volume = cfg.use_volume and cfg.w_volume > 0
 
-    def offsets(x: torch.Tensor, codes: torch.Tensor, grids) -> torch.Tensor:
-        feats = shape_features(shape_model, x, codes, grids, adapted.config)
-        return adapted(x, codes, m, features=feats)
+    def offsets(pool: _Pool, idx) -> torch.Tensor:
+        terms = _terms(adapted, shape_model, pool, idx)
+        return adapted._combine(terms, pool.code.expand(B, -1), pose_feats, None).offset
 
+    S, n_src = setup.surface_samples, len(setup.driving.x)
     history: dict[str, list[float]] = {"total": [], "volume": [], "edge": [], "driving": []}
     for _ in tqdm(range(cfg.iterations), desc="test-time training", disable=not progress, leave=False):
-        terms = {}
-        parts = []
-        if cfg.use_volume and cfg.w_volume > 0:
-            pairs = same_part_pairs(pts_labels, cfg.volume_pairs, gen)
-            xi, xj = x_pts[pairs[:, 0]], x_pts[pairs[:, 1]]
-            d = offsets(torch.cat([xi, xj])[None].expand(B, -1, -1), s, z)
+        # The character's volume samples and edge vertices go through M in one call (one
+        # transform net, one point pass), the source avatar's points in a second (another code).
+        idx, P, E = [], 0, 0
+        if use_volume:
+            pairs = same_part_pairs(setup.surface_labels, cfg.volume_pairs, gen)
             P = len(pairs)
-            terms["volume"] = volume_loss(xi.expand(B, -1, -1), xj.expand(B, -1, -1), d[:, :P], d[:, P:])
-            parts.append(cfg.w_volume * terms["volume"])
+            idx.append(pairs.T.reshape(-1))  # first points, then second points
         if cfg.w_edge > 0:
-            e = edges
-            if cfg.edges and len(edges) > cfg.edges:
-                e = edges[torch.randperm(len(edges), generator=gen)[: cfg.edges]]
+            e = setup.edges
+            if cfg.edges and len(e) > cfg.edges:
+                e = e[torch.randint(len(e), (cfg.edges,), generator=gen)]
             used, inv = torch.unique(e, return_inverse=True)
-            xe = x_v[used]
-            d = offsets(xe[None].expand(B, -1, -1), s, z)
-            terms["edge"] = edge_loss(xe, xe[None] + d, inv.reshape(-1, 2))
-            parts.append(cfg.w_edge * terms["edge"])
+            idx.append(S + used)
+            E = len(used)
+        terms, parts = {}, []
+        if idx:
+            idx = torch.cat(idx)
+            x = setup.character.x[idx]
+            d = offsets(setup.character, idx)
+            if P:
+                xi, xj = x[:P].expand(B, -1, -1), x[P : 2 * P].expand(B, -1, -1)
+                terms["volume"] = volume_loss(xi, xj, d[:, :P], d[:, P : 2 * P])
+                parts.append(cfg.w_volume * terms["volume"])
+            if E:
+                xe = x[2 * P :]
+                terms["edge"] = edge_loss(xe, xe[None] + d[:, 2 * P :], inv.reshape(-1, 2))
+                parts.append(cfg.w_edge * terms["edge"])
         if cfg.w_driving > 0:
-            idx = torch.randint(len(x_src), (cfg.driving_points,), generator=gen)
-            d = offsets(x_src[idx][None].expand(B, -1, -1), s_src, z_src)
-            terms["driving"] = deformation_loss(d, dx_src[:, idx])
+            j = None
+            if cfg.driving_points < n_src:
+                j = torch.randint(n_src, (cfg.driving_points,), generator=gen)
+            d = offsets(setup.driving, j)
+            terms["driving"] = deformation_loss(d, dx_src if j is None else dx_src[:, j])
             parts.append(cfg.w_driving * terms["driving"])
         if not parts:
             break
@@ -319,4 +474,6 @@ def adapt(
         for k in ("volume", "edge", "driving"):
             history[k].append(float(terms[k].detach()) if k in terms else float("nan"))
     adapted.eval()
+    for p in adapted.parameters():
+        p.requires_grad_(id(p) in trainable)
     return TTTResult(adapted, history, time.perf_counter() - t0)

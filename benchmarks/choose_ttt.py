@@ -1,0 +1,131 @@
+"""Choose the test-time-training settings on a validation set: PMD / ELS / seconds per setting.
+
+Usage: ``python benchmarks/choose_ttt.py [--set stylized-val] [--preset full] [--poses 4]
+[--batch 1] [--settings NAME=FIELD:VALUE,FIELD:VALUE ...] [--characters N] [--fits PATH]``
+
+Every character of the set (``stylized-val``: the training style families, another seed; never a
+test set) is posed by its own rig in ``--poses`` poses decoded from pose-prior draws of a seed no
+training used (as ``choose_pose_recipe.py``), the source avatar (the average human) in the same
+poses drives ``L_dr``. Each setting is a :class:`zptlib.ttt.TTTConfig` (the defaults with the
+given fields replaced), evaluated as ``"ours + TTT"`` (and ``"ours + TTT w/o v"`` with ``--wo-v``)
+beside ``"ours"`` without TTT, with the committed pose and shape modules and one shape fit per
+character shared by all settings. Printed: mean PMD (cm, 1 m tall) and ELS, overall and per style
+family, and the TTT wall time per (character, pose) pair. The committed defaults are chosen from
+this table; the test sets only report them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import time
+
+os.environ.setdefault("WARP_LOG_LEVEL", "error")
+
+#: Seed of the validation poses' codes (``choose_pose_recipe.py``'s, + 1: other poses).
+POSE_SEED = 2025
+
+
+def parse_setting(text: str):
+    """``NAME=field:value,field:value`` -> (name, TTTConfig); values parsed as the field's type."""
+    from zptlib.ttt import TTTConfig
+
+    name, _, spec = text.partition("=")
+    types = {f.name: f.type for f in dataclasses.fields(TTTConfig)}
+    kw = {}
+    for item in filter(None, spec.split(",")):
+        key, _, val = item.partition(":")
+        if key not in types:
+            raise SystemExit(f"unknown TTTConfig field {key!r} in {text!r}; fields: {sorted(types)}")
+        t = types[key]
+        kw[key] = val if t == "str" else (val.lower() in ("1", "true", "yes") if t == "bool" else
+                                          (int(val) if t == "int" else float(val)))  # fmt: skip
+    return name, TTTConfig(**kw)
+
+
+def main() -> None:
+    import torch
+    from tqdm.auto import tqdm
+
+    from zptlib import REPO_ROOT
+    from zptlib.datasets import load_character_set
+    from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs
+    from zptlib.pose_deform import COMMITTED_CHECKPOINT, load_pose_deform
+    from zptlib.pose_prior import load_pose_prior
+    from zptlib.shape import load_shape_model
+    from zptlib.shape_fit import fit_shape_code
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / COMMITTED_CHECKPOINT))
+    ap.add_argument("--set", default="stylized-val")
+    ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
+    ap.add_argument("--poses", type=int, default=4)
+    ap.add_argument("--batch", type=int, default=1, help="poses per TTT run (1: each pose alone)")
+    ap.add_argument("--characters", type=int, default=0, help="first N characters only (0: all)")
+    ap.add_argument("--settings", nargs="*", default=["defaults="], metavar="NAME=FIELD:VALUE,...")
+    ap.add_argument("--wo-v", action="store_true", help="also evaluate each setting without L_v")
+    ap.add_argument(
+        "--fits", default=None, help="cache file of the shape fits (read if present, else written)"
+    )
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    if args.set.endswith("-test"):
+        raise SystemExit(f"{args.set} is a test set: choose the TTT settings on a validation set")
+    if args.poses < 1 or args.batch < 1:
+        ap.error("--poses and --batch must be >= 1")
+    settings = dict(parse_setting(s) for s in args.settings)
+    torch.set_num_threads(args.threads)
+
+    chars = load_character_set(args.set, args.preset, samples=False).characters
+    if args.characters:
+        chars = chars[: args.characters]
+    model, ck = load_pose_deform(args.checkpoint)
+    shape_model = load_shape_model(REPO_ROOT / ck["config"]["shape_checkpoint"])[0]
+    prior = load_pose_prior()
+    g = torch.Generator().manual_seed(POSE_SEED + args.seed)
+    codes = torch.randn(args.poses, prior.cfg.latent_dim, generator=g)
+    with torch.no_grad():
+        poses = prior.decode(codes).numpy()[None]  # (1, P, 21, 3)
+    pairs = lbs_pairs(args.set, chars, poses)
+    fits = torch.load(args.fits, weights_only=False) if args.fits and os.path.exists(args.fits) else {}
+    for c in tqdm([c for c in chars if c.name not in fits], desc="shape fits", leave=False):
+        fits[c.name] = fit_shape_code(shape_model, c, seed=args.seed)
+    if "__source__" not in fits:
+        fits["__source__"] = fit_shape_code(shape_model, pairs.source, seed=args.seed)
+    if args.fits:
+        torch.save(fits, args.fits)
+
+    rows = {}
+    for r in evaluate_pose_deformation(pairs, model, shape_model, codes, shape_fits=fits, methods=("ours",),
+                                       seed=args.seed, progress=False):  # fmt: skip
+        rows["no TTT"] = (r, float("nan"))
+    methods = ("ours + TTT", "ours + TTT w/o v") if args.wo_v else ("ours + TTT",)
+    for name, cfg in settings.items():
+        t0 = time.perf_counter()
+        res = evaluate_pose_deformation(pairs, model, shape_model, codes, shape_fits=fits, methods=methods,
+                                        ttt_config=cfg, ttt_batch=args.batch, source_fit=fits["__source__"],
+                                        seed=args.seed, progress=True)  # fmt: skip
+        print(f"[{name}: {cfg}; {time.perf_counter() - t0:.0f} s]", flush=True)
+        for r in res:
+            per_pair = sum(x.ttt_seconds for x in r.per_character) / (len(chars) * args.poses)
+            rows[name + (" w/o v" if r.method.endswith("w/o v") else "")] = (r, per_pair)
+    families = list(rows["no TTT"][0].family_means())
+    print(f"{args.set} ({len(chars)} characters x {args.poses} poses, TTT batch {args.batch}, "
+          f"{args.threads} thread(s)): PMD cm (1 m tall) / ELS; TTT ms per pair")  # fmt: skip
+    print(f"{'setting':>24} {'ms/pair':>8} {'all':>14} " + " ".join(f"{f:>14}" for f in families))
+    for name, (r, per_pair) in rows.items():
+        fm = r.family_means()
+        cells = [f"{r.pmd_cm:6.3f} / {r.els:.4f}"] + [f"{fm[f][0]:6.2f} / {fm[f][1]:.3f}" for f in families]
+        print(f"{name:>24} {1000 * per_pair:8.0f} " + " ".join(f"{c:>14}" for c in cells))
+    base = rows["no TTT"][0]
+    for name, (r, _) in rows.items():
+        if name != "no TTT":
+            print(f"{name:>24}: ELS {r.els - base.els:+.4f}, PMD {100 * (r.pmd_cm / base.pmd_cm - 1):+.2f} % "
+                  f"(over characters: ELS up on {sum(a.els > b.els for a, b in zip(r.per_character, base.per_character))}"
+                  f"/{r.characters})")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
