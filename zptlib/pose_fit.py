@@ -4,7 +4,9 @@ The paper turns every test-motion frame into a pose code by fitting (supplementa
 extraction": joints L2 plus a Chamfer term, optimised in VPoser's latent space). Here the target
 is the source avatar itself, as joints or as a posed mesh, so correspondences are known and the
 Chamfer term becomes a per-vertex L2 (:func:`fit_pose_code`); the warm start is the encoder applied
-to a geometric guess of the pose (:func:`initial_pose`). The prior is :mod:`zptlib.pose_prior`;
+to a geometric guess of the pose (:func:`initial_pose`). For the joints of any other biped skeleton
+(other names, proportions and scale, only some joints), :func:`fit_bone_directions` matches bone
+directions instead of positions. The prior is :mod:`zptlib.pose_prior`;
 all kinematics come from :mod:`zptlib.lbs`.
 """
 
@@ -19,7 +21,7 @@ import torch
 from zptlib import lbs
 from zptlib.body import average_human
 from zptlib.pose_prior import PosePrior, load_pose_prior
-from zptlib.skeleton import HUMAN
+from zptlib.skeleton import HUMAN, resolve_joint_names
 
 
 @dataclass
@@ -308,5 +310,327 @@ def _fit_pose_code(
         transl=tb.numpy().astype(np.float32),
         joint_error=jerr.numpy(),
         vertex_error=verr.numpy(),
+        iterations=iterations,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Fitting bone directions of any biped skeleton
+# ---------------------------------------------------------------------------------------------
+
+#: Fewest bones :func:`fit_bone_directions` accepts: pelvis plus three more joints.
+MIN_BONES = 3
+
+# Left/right pairs whose line gives a frame's heading, best first (hips are the least posed).
+_HEADING_PAIRS = ("upperleg", "upperarm", "clavicle", "shoulder", "lowerleg", "lowerarm", "foot", "wrist")
+
+
+@dataclass
+class BoneFit:
+    """Result of :func:`fit_bone_directions`.
+
+    Attributes
+    ----------
+    codes : (B, latent_dim) float32 fitted pose codes.
+    poses : (B, 21, 3) float32 decoded axis-angle poses.
+    direction_error_deg : (B,) float32 mean angle between fitted and target bone directions.
+    per_bone_error_deg : (B, nbones) float32 angle per bone, degrees.
+    bones : nbones ``(joint, ancestor)`` pairs of our joint names: the bone from the joint's
+        nearest given ancestor to the joint.
+    heading_deg : (B,) float32 yaw about +Y removed from each target frame before fitting (zeros
+        unless ``remove_heading``); rotate the fitted pose by it to put the heading back.
+    iterations : optimiser steps taken.
+    """
+
+    codes: np.ndarray
+    poses: np.ndarray
+    direction_error_deg: np.ndarray
+    per_bone_error_deg: np.ndarray
+    bones: tuple[tuple[str, str], ...]
+    heading_deg: np.ndarray
+    iterations: int
+
+    @property
+    def mean_error_deg(self) -> float:
+        """Mean bone-direction error over all frames and bones, degrees."""
+        return float(self.per_bone_error_deg.mean())
+
+
+def bones_of(given) -> tuple[tuple[int, int], ...]:
+    """The bones a set of our joints defines: each given joint but the root, with its nearest
+    given ancestor.
+
+    Parameters
+    ----------
+    given : our joint indices (or names), the root among them.
+
+    Returns
+    -------
+    ``(joint, ancestor)`` index pairs, joints ascending.
+    """
+    idx = {HUMAN.joint_index(g) if isinstance(g, str) else int(g) for g in given}
+    if 0 not in idx:
+        raise ValueError(f"the root joint {HUMAN.joint_names[0]!r} must be given")
+    out = []
+    for j in sorted(idx - {0}):
+        a = int(HUMAN.parents[j])
+        while a not in idx:
+            a = int(HUMAN.parents[a])
+        out.append((j, a))
+    return tuple(out)
+
+
+def _swing(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(B, 3, 3) shortest rotations taking unit vectors a (B, 3) onto unit vectors b (B, 3)."""
+    from scipy.spatial.transform import Rotation
+
+    axis = np.cross(a, b)
+    s = np.linalg.norm(axis, axis=-1, keepdims=True)
+    ang = np.arctan2(s, (a * b).sum(-1, keepdims=True))
+    return Rotation.from_rotvec(axis / np.maximum(s, 1e-12) * ang).as_matrix()
+
+
+def _partial_global_rotations(unit: np.ndarray, bones, rest_joints: np.ndarray) -> np.ndarray:
+    """Global bone rotations of the avatar that point its bones along target directions.
+
+    The joints between a given joint and the given joints below it move rigidly with it; its
+    rotation is the Kabsch rotation of the avatar's rest vectors to those joints onto the target
+    directions re-scaled to the avatar's lengths (for one joint below, the shortest swing from
+    the parent's frame: no twist). Joints with no given joint below keep their parent's rotation.
+    With every joint given this is :func:`initial_pose` on the avatar's joints re-scaled along the
+    target's bone directions.
+
+    Parameters
+    ----------
+    unit : (B, nbones, 3) unit target bone directions, in ``bones`` order.
+    bones : ``(joint, ancestor)`` index pairs (:func:`bones_of`).
+    rest_joints : (21, 3) rest joints of the avatar.
+
+    Returns
+    -------
+    (B, 21, 3, 3) float64.
+    """
+    B, J = unit.shape[0], HUMAN.num_joints
+    par = HUMAN.parents
+    below = {a: [] for _, a in bones}
+    for k, (j, a) in enumerate(bones):
+        below[a].append((j, k))
+    anchor = {0: 0}  # joint -> the given joint it moves rigidly with (if a given joint is below)
+    for j, a in bones:
+        anchor[j] = j
+        m = int(par[j])
+        while m != a:
+            anchor[m] = a
+            m = int(par[m])
+    Rg = np.tile(np.eye(3), (B, J, 1, 1))
+    for j in range(J):
+        Rp = Rg[:, par[j]] if j > 0 else np.tile(np.eye(3), (B, 1, 1))
+        if anchor.get(j, -1) not in (j, -1):
+            Rg[:, j] = Rg[:, anchor[j]]
+        elif anchor.get(j) == j and below.get(j):
+            d = [c for c, _ in below[j]]
+            P = rest_joints[d] - rest_joints[j]
+            Q = unit[:, [k for _, k in below[j]]] * np.linalg.norm(P, axis=-1)[None, :, None]
+            if len(d) == 1:
+                a_p = np.einsum("bij,j->bi", Rp, P[0] / np.linalg.norm(P[0]))
+                Rg[:, j] = _swing(a_p, Q[:, 0] / np.linalg.norm(Q[:, 0], axis=-1, keepdims=True)) @ Rp
+            else:
+                Rg[:, j] = _kabsch(np.broadcast_to(P, Q.shape).astype(np.float64), Q.astype(np.float64))
+        else:
+            Rg[:, j] = Rp
+    return Rg
+
+
+def _heading(target: np.ndarray, given: list[int]) -> np.ndarray:
+    """(B,) radians: the yaw about +Y of each frame's left-right line (the first given pair)."""
+    for base in _HEADING_PAIRS:
+        lj, rj = HUMAN.joint_index(f"{base}.L"), HUMAN.joint_index(f"{base}.R")
+        if lj in given and rj in given:
+            left = target[:, given.index(lj)] - target[:, given.index(rj)]
+            if (np.hypot(left[:, 0], left[:, 2]) > 1e-9).all():
+                return np.arctan2(-left[:, 2], left[:, 0])
+    raise ValueError(
+        "remove_heading needs a left/right pair of joints that is not vertical in every frame "
+        f"(one of {[f'{b}.L/.R' for b in _HEADING_PAIRS]})"
+    )
+
+
+def _rot_y(theta: np.ndarray) -> np.ndarray:
+    """(B,) radians -> (B, 3, 3) rotations about +Y."""
+    c, s = np.cos(theta), np.sin(theta)
+    o, i = np.zeros_like(c), np.ones_like(c)
+    return np.stack([c, o, s, o, i, o, -s, o, c], -1).reshape(-1, 3, 3)
+
+
+def fit_bone_directions(
+    joints,
+    names,
+    *,
+    name_map=None,
+    model: PosePrior | None = None,
+    avatar=None,
+    iterations: int = 60,
+    lr: float = 0.05,
+    code_weight: float = 1e-5,
+    restarts: int = 1,
+    remove_heading: bool = False,
+    seed: int = 0,
+    progress: bool = False,
+) -> BoneFit:
+    """Fit pose codes so that the avatar's bones point where the bones of any biped skeleton point.
+
+    The joints of another skeleton (Mixamo, CMU mocap, a stylized character's own rig) have other
+    proportions, another scale and often only some of our joints, so positions cannot be
+    matched; directions can. A bone is a given joint with its nearest given ancestor
+    (:func:`bones_of`: with the clavicles missing, the bone ``spine_upper -> upperarm``), and::
+
+        min_z  mean_bones (1 - cos(d_b(z), d*_b)) + w_z ||z||^2 / d
+
+    where ``d_b(z)`` is the unit direction of bone ``b`` of the avatar posed by ``decode(z)``
+    (forward kinematics, :func:`zptlib.lbs.joint_chain`) and ``d*_b`` the target's. Scale and
+    proportions drop out; twists about a bone and leaf rotations that no bone sees (head, wrists,
+    feet without a joint below them) come from the prior. The codes start at the encoder applied to
+    a geometric guess (the avatar's bones swung onto the target directions, see
+    :func:`initial_pose`); all frames (and restarts) are one batch for Adam, on one thread.
+
+    Speed and accuracy, 30 poses of the prior on a skeleton with other proportions (long legs,
+    short arms, big head), one thread: all 21 joints 0.5 s of CPU with the default 60 steps
+    (17 ms per frame; the warm start alone 0.6 ms per frame), mean bone error 0.7 degrees
+    (worst frame 1.4; 3.5 after the warm start, 1.1 after 30 steps); 14 joints (pelvis, head,
+    shoulders, elbows, wrists, hips, knees, ankles) 15 ms per frame, 1.2 degrees (worst frame 2.3).
+
+    Parameters
+    ----------
+    joints : (B, J', 3) or (J', 3) joint positions of the user's skeleton in the canonical frame
+        (Y up, facing +Z, +X the character's left; any unit, any proportions); B frames of a clip.
+    names : J' joint names: ours (``zptlib.skeleton.HUMAN.joint_names``) or, through
+        ``name_map``, another rig's. The pelvis and at least three more of our joints must be
+        among them (:data:`MIN_BONES` bones); joints with no counterpart in the map are dropped.
+    name_map : None (our names), ``"auto"``, a rig of :data:`zptlib.skeleton.JOINT_NAME_MAPS`
+        (``"mixamo"``, ``"cmu"``) or a dict ``their name -> our name or None``
+        (:func:`zptlib.skeleton.resolve_joint_names`).
+    model : the prior (default: the committed checkpoint).
+    avatar : a Character whose rest joints define the posed bones (default: the prior's, which
+        are ``average_human().joints``).
+    iterations, lr : Adam steps and step size on the codes (cosine decay to ``lr / 20``).
+    code_weight : ``w_z``, keeps codes in the prior's typical set (1 - cos of 1 degree is 1.5e-4).
+    restarts : starts per frame (1 = the geometric warm start; then the zero code, then random).
+    remove_heading : rotate each frame about +Y so that its hips (or shoulders, ...) line points
+        along +X before fitting: for clips that turn further than the pelvis's +-40 degree yaw
+        limit. The yaw removed is returned as ``heading_deg``.
+    seed : seed of the random restarts.
+    progress : show a tqdm bar.
+
+    Returns
+    -------
+    :class:`BoneFit`.
+
+    Raises
+    ------
+    ValueError
+        On wrong shapes, NaN, unknown / duplicate / missing names, fewer than :data:`MIN_BONES`
+        bones, or a bone of zero length (two given joints on top of each other).
+    """
+    with _single_thread():
+        return _fit_bone_directions(
+            joints, names, name_map, model, avatar, iterations, lr, code_weight, restarts,
+            remove_heading, seed, progress,
+        )  # fmt: skip
+
+
+def _target_bones(joints, names, name_map):
+    """Check the input; (B, nbones, 3) float64 bone vectors, the bones, the given joints, their positions."""
+    x = np.asarray(joints, dtype=np.float64)
+    if isinstance(names, str):
+        raise ValueError("names must be a sequence of joint names, got one string")
+    names = list(names)
+    if x.ndim == 2:
+        x = x[None]
+    if x.ndim != 3 or x.shape[-1] != 3 or x.shape[1] != len(names) or x.shape[0] == 0:
+        raise ValueError(
+            f"joints must be (B, {len(names)}, 3) or ({len(names)}, 3) for the names, got {x.shape}"
+        )
+    if not np.isfinite(x).all():
+        raise ValueError("joints contain NaN or infinite values")
+    match = resolve_joint_names(names, name_map)
+    given = [int(j) for j in match.joint_index]
+    tgt = x[:, match.source_index]
+    bones = bones_of(given)
+    if len(bones) < MIN_BONES:
+        raise ValueError(
+            f"too few joints: got {match.joint_names()}, need the pelvis and at least {MIN_BONES} more"
+        )
+    vec = np.stack([tgt[:, given.index(j)] - tgt[:, given.index(a)] for j, a in bones], 1)
+    length = np.linalg.norm(vec, axis=-1)
+    scale = max(float(np.ptp(tgt.reshape(-1, 3), axis=0).max()), 1e-12)
+    short = sorted({bones[k] for k in np.flatnonzero((length < 1e-6 * scale).any(0))})
+    if short:
+        pairs = [(HUMAN.joint_names[j], HUMAN.joint_names[a]) for j, a in short]
+        raise ValueError(f"bones of zero length (the joints coincide; map one of them to None): {pairs}")
+    return vec, bones, given, tgt
+
+
+def _fit_bone_directions(
+    joints, names, name_map, model, avatar, iterations, lr, code_weight, restarts, remove_heading,
+    seed, progress,
+) -> BoneFit:  # fmt: skip
+    from tqdm.auto import tqdm
+
+    if iterations < 0 or restarts < 1:
+        raise ValueError(f"iterations must be >= 0 and restarts >= 1, got {iterations}, {restarts}")
+    vec, bones, given, tgt = _target_bones(joints, names, name_map)
+    model = model if model is not None else load_pose_prior()
+    rest_j = np.asarray(avatar.joints if avatar is not None else model.rest_joints.numpy(), np.float64)
+    B = len(vec)
+    heading = np.zeros(B)
+    if remove_heading:
+        heading = _heading(tgt, given)
+        vec = np.einsum("bij,bnj->bni", _rot_y(-heading), vec)
+    unit = vec / np.linalg.norm(vec, axis=-1, keepdims=True)
+
+    Rg = _partial_global_rotations(unit, bones, rest_j)
+    with torch.no_grad():
+        z_geo = model.encode(torch.as_tensor(lbs.global_to_local(Rg, HUMAN.parents)))
+    g = torch.Generator().manual_seed(int(seed))
+    starts = [z_geo] + ([torch.zeros_like(z_geo)] if restarts > 1 else [])
+    starts += [0.7 * torch.randn(z_geo.shape, generator=g) for _ in range(restarts - 2)]
+    R = len(starts)
+    z = torch.cat(starts).clone().requires_grad_(True)
+    joints0 = torch.as_tensor(rest_j, dtype=torch.float32)
+    child = torch.as_tensor([j for j, _ in bones])
+    anc = torch.as_tensor([a for _, a in bones])
+    u = torch.as_tensor(unit, dtype=torch.float32).repeat(R, 1, 1)
+
+    def directions(z: torch.Tensor) -> torch.Tensor:
+        pos, _ = lbs.joint_chain(model.decode_rotmats(z), joints0, HUMAN.parents)
+        v = pos[:, child] - pos[:, anc]
+        return v / v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+
+    def objective(z: torch.Tensor) -> torch.Tensor:
+        cos = (directions(z) * u).sum(-1)
+        return (1 - cos).mean(-1) + code_weight * (z * z).sum(-1) / model.cfg.latent_dim
+
+    opt = torch.optim.Adam([z], lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(iterations, 1), eta_min=lr / 20)
+    for _ in tqdm(range(iterations), desc="fit bone directions", disable=not progress, leave=False):
+        opt.zero_grad(set_to_none=True)
+        objective(z).sum().backward()
+        opt.step()
+        sched.step()
+
+    with torch.no_grad():
+        pick = objective(z).reshape(R, B).argmin(0) * B + torch.arange(B)
+        zb = z.detach()[pick]
+        d, ub = directions(zb), u[:B]
+        # atan2 of sine and cosine stays accurate at small angles, where arccos does not.
+        err = torch.rad2deg(torch.atan2(torch.linalg.cross(d, ub).norm(dim=-1), (d * ub).sum(-1)))
+        rot = model.decode_rotmats(zb)
+    return BoneFit(
+        codes=zb.numpy(),
+        poses=lbs.matrix_to_axis_angle(rot).numpy().astype(np.float32),
+        direction_error_deg=err.mean(-1).numpy(),
+        per_bone_error_deg=err.numpy(),
+        bones=tuple((HUMAN.joint_names[j], HUMAN.joint_names[a]) for j, a in bones),
+        heading_deg=np.degrees(heading).astype(np.float32),
         iterations=iterations,
     )

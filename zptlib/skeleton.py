@@ -353,3 +353,184 @@ def get(name: str) -> Skeleton:
         return SKELETONS[name]
     except KeyError:
         raise ValueError(f"unknown skeleton {name!r}; known: {sorted(SKELETONS)}") from None
+
+
+# ---------------------------------------------------------------------------------------------
+# Joint names of other rigs
+# ---------------------------------------------------------------------------------------------
+# "Left" in these rigs is the character's left, which is our ".L" side (+X in the canonical
+# frame). A name mapped to None is a joint of that rig with no counterpart among ours (fingers,
+# toes, end joints, and joints that sit on top of another joint so that the bone between them
+# has no length); it is known, so it is dropped instead of being reported as unknown.
+
+
+def _sided(table: dict[str, str | None]) -> dict[str, str | None]:
+    # The rigs' tables, written once for the left side, plus their mirror image.
+    out: dict[str, str | None] = {}
+    for k, v in table.items():
+        out[k] = v
+        if "Left" in k or (k[0] == "L" and k[1].isupper()):  # LeftArm, LHipJoint; not LowerBack
+            rk = k.replace("Left", "Right") if "Left" in k else "R" + k[1:]
+            out[rk] = None if v is None else v.replace(".L", ".R")
+    return out
+
+
+_MIXAMO_DIGITS = ("Thumb", "Index", "Middle", "Ring", "Pinky")
+_MIXAMO: dict[str, str | None] = {
+    "Hips": "pelvis", "Spine": "spine_lower", "Spine1": "spine_upper", "Spine2": None,
+    "Neck": "neck", "Head": "head", "HeadTop_End": None,
+    "LeftShoulder": "clavicle.L", "LeftArm": "upperarm.L", "LeftForeArm": "lowerarm.L",
+    "LeftHand": "wrist.L", "LeftUpLeg": "upperleg.L", "LeftLeg": "lowerleg.L", "LeftFoot": "foot.L",
+    "LeftToeBase": None, "LeftToe_End": None,
+    "LeftEye": None,
+}  # fmt: skip
+_MIXAMO.update({f"LeftHand{d}{i}": None for d in _MIXAMO_DIGITS for i in range(1, 5)})
+
+# The CMU mocap database as converted to BVH (cgspeed / Hahne): LowerBack sits on Hips, Neck on
+# Spine1, LeftShoulder on Spine1 and LHipJoint on Hips, so they are dropped.
+_CMU: dict[str, str | None] = {
+    "Hips": "pelvis", "LowerBack": None, "Spine": "spine_lower", "Spine1": "spine_upper",
+    "Neck": None, "Neck1": "neck", "Head": "head",
+    "LeftShoulder": None, "LeftArm": "upperarm.L", "LeftForeArm": "lowerarm.L", "LeftHand": "wrist.L",
+    "LeftFingerBase": None, "LeftHandIndex1": None, "LThumb": None,
+    "LHipJoint": None, "LeftUpLeg": "upperleg.L", "LeftLeg": "lowerleg.L", "LeftFoot": "foot.L",
+    "LeftToeBase": None,
+}  # fmt: skip
+
+#: Joint names of common rigs -> our joint names (None: a joint of that rig that has no
+#: counterpart here and is dropped). Mixamo names are accepted with or without their
+#: ``mixamorig:`` prefix (also ``mixamorig1:`` ..., as Mixamo numbers the rigs of a scene).
+JOINT_NAME_MAPS: dict[str, dict[str, str | None]] = {
+    "mixamo": _sided(_MIXAMO),
+    "cmu": _sided(_CMU),
+}
+
+
+def _strip_mixamo_prefix(name: str) -> str | None:
+    """``mixamorig:Hips`` / ``mixamorig12_Hips`` -> ``Hips``; None when there is no such prefix."""
+    if not name.startswith("mixamorig"):
+        return None
+    rest = name[len("mixamorig") :].lstrip("0123456789")
+    return rest[1:] if rest[:1] in (":", "_") and len(rest) > 1 else None
+
+
+def _map_key(rig: str, name: str) -> str:
+    if rig == "mixamo":
+        stripped = _strip_mixamo_prefix(name)
+        return name if stripped is None else stripped
+    return name
+
+
+@dataclass(frozen=True)
+class JointNameMatch:
+    """A user's joint names resolved onto a skeleton by :func:`resolve_joint_names`.
+
+    Attributes
+    ----------
+    source_index : (K,) int64 position in the user's list of each matched joint.
+    joint_index : (K,) int64 index of that joint in the skeleton, ascending (parents first).
+    ignored : the user's names that the map knows but that have no joint here (dropped).
+    rig : the map used (``"human"`` when the names were the skeleton's own).
+    """
+
+    source_index: np.ndarray
+    joint_index: np.ndarray
+    ignored: tuple[str, ...]
+    rig: str
+
+    def joint_names(self, skeleton: Skeleton | None = None) -> tuple[str, ...]:
+        """The matched joints' names in the skeleton (default :data:`HUMAN`), in ``joint_index`` order."""
+        skel = skeleton if skeleton is not None else HUMAN
+        return tuple(skel.joint_names[j] for j in self.joint_index)
+
+
+def detect_rig(names) -> str:
+    """The rig whose names these are: ``"human"`` (ours), or a key of :data:`JOINT_NAME_MAPS`.
+
+    A ``mixamorig:`` prefix means Mixamo; otherwise the one map that knows every name (when two
+    do and resolve them differently -- Mixamo and CMU share most names -- it is an error: pass
+    the map explicitly).
+
+    Raises
+    ------
+    ValueError
+        When no map knows all the names, or the names are ambiguous.
+    """
+    names = [str(n) for n in names]
+    if names and all(n in HUMAN.joint_names for n in names):
+        return "human"
+    if any(_strip_mixamo_prefix(n) is not None for n in names):
+        return "mixamo"
+    fits = [r for r, m in JOINT_NAME_MAPS.items() if all(_map_key(r, n) in m for n in names)]
+    if not fits:
+        unknown = {r: [n for n in names if _map_key(r, n) not in m] for r, m in JOINT_NAME_MAPS.items()}
+        raise ValueError(f"no known rig has all these joint names; unknown names per rig: {unknown}")
+    resolved = {r: tuple(JOINT_NAME_MAPS[r][_map_key(r, n)] for n in names) for r in fits}
+    if len(set(resolved.values())) > 1:
+        raise ValueError(f"joint names fit several rigs {fits} that read them differently; pass name_map")
+    return fits[0]
+
+
+def resolve_joint_names(
+    names, name_map=None, *, skeleton: Skeleton | None = None, required=("pelvis",)
+) -> JointNameMatch:
+    """Match a user's joint names to a skeleton's joints, through a rig's name map.
+
+    Parameters
+    ----------
+    names : J' joint names of the user's skeleton.
+    name_map : None (the names are the skeleton's own), ``"auto"`` (:func:`detect_rig`), a key of
+        :data:`JOINT_NAME_MAPS` (``"mixamo"``, ``"cmu"``), or a dict ``user name -> our name or
+        None`` (None drops the joint).
+    skeleton : the target skeleton (default :data:`HUMAN`).
+    required : joints (ours) that must be among the matched ones.
+
+    Returns
+    -------
+    :class:`JointNameMatch`.
+
+    Raises
+    ------
+    ValueError
+        Naming every unknown, duplicated or missing joint at once.
+    """
+    skel = skeleton if skeleton is not None else HUMAN
+    names = [str(n) for n in names]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"duplicate joint names: {dup}")
+    if isinstance(name_map, str) and name_map == "auto":
+        name_map = detect_rig(names)
+    if name_map is None or name_map == "human":
+        rig, table, key = "human", {n: n for n in skel.joint_names}, str
+    elif isinstance(name_map, str):
+        if name_map not in JOINT_NAME_MAPS:
+            raise ValueError(f"unknown name map {name_map!r}; known: {sorted(JOINT_NAME_MAPS)}")
+        rig, table = name_map, JOINT_NAME_MAPS[name_map]
+        key = functools.partial(_map_key, rig)
+    elif isinstance(name_map, dict):
+        rig, table, key = "custom", dict(name_map), str
+    else:
+        raise ValueError(f"name_map must be None, a rig name or a dict, got {type(name_map).__name__}")
+    unknown = [n for n in names if key(n) not in table]
+    if unknown:
+        raise ValueError(f"unknown joint names for the {rig!r} map: {unknown}; known: {sorted(table)}")
+    bad_target = sorted({v for v in table.values() if v is not None and v not in skel.joint_names})
+    if bad_target:
+        raise ValueError(f"name map targets joints that {skel.name!r} does not have: {bad_target}")
+    ours = [table[key(n)] for n in names]
+    clash = {
+        o: [n for n, p in zip(names, ours) if p == o] for o in ours if o is not None and ours.count(o) > 1
+    }
+    if clash:
+        raise ValueError(f"several names map to the same joint: {clash}")
+    missing = [r for r in required if r not in ours]
+    if missing:
+        raise ValueError(f"required joints missing: {missing} (given names: {names})")
+    pairs = sorted((skel.joint_names.index(o), i) for i, o in enumerate(ours) if o is not None)
+    return JointNameMatch(
+        source_index=np.array([i for _, i in pairs], dtype=np.int64),
+        joint_index=np.array([j for j, _ in pairs], dtype=np.int64),
+        ignored=tuple(n for n, o in zip(names, ours) if o is None),
+        rig=rig,
+    )
