@@ -257,3 +257,30 @@ def test_bad_arrays_and_poses_give_clear_errors(models, lowpoly):
         T.resolve_pose(object(), prior=models.prior)
     with pytest.raises(ValueError, match="ttt_batch"):
         T.TransferConfig(ttt_batch=0)
+
+
+def test_joints_of_another_skeleton_and_a_bvh_file(models, lowpoly, codes):
+    """A stylized character's own posed joints (other proportions) and the shipped Mixamo BVH."""
+    from zptlib.bvh import EXAMPLE_BVH_MIXAMO
+    from zptlib.pose import pose_character
+    from zptlib.skeleton import HUMAN
+
+    poses = models.prior.decode(codes)
+    with torch.no_grad():
+        joints = pose_character(lowpoly, poses).joints.numpy()
+    src = T.resolve_pose(T.Joints(joints, HUMAN.joint_names), prior=models.prior)
+    assert src.kind == "joints" and src.num_frames == 2
+    assert src.fit_error["bone deg"] < 5.0  # the issue's bar: 5 degrees mean bone-direction error
+    # Only some joints, in Mixamo's names.
+    to_mixamo = {"pelvis": "mixamorig:Hips", "head": "mixamorig:Head", "upperarm.L": "mixamorig:LeftArm",
+                 "lowerarm.L": "mixamorig:LeftForeArm", "wrist.L": "mixamorig:LeftHand",
+                 "upperarm.R": "mixamorig:RightArm", "lowerarm.R": "mixamorig:RightForeArm",
+                 "wrist.R": "mixamorig:RightHand", "upperleg.L": "mixamorig:LeftUpLeg", "lowerleg.L": "mixamorig:LeftLeg",
+                 "foot.L": "mixamorig:LeftFoot", "upperleg.R": "mixamorig:RightUpLeg",
+                 "lowerleg.R": "mixamorig:RightLeg", "foot.R": "mixamorig:RightFoot"}  # fmt: skip
+    idx = [HUMAN.joint_names.index(n) for n in to_mixamo]
+    part = T.resolve_pose(T.Joints(joints[:, idx], tuple(to_mixamo.values()), "mixamo"), prior=models.prior)
+    assert part.fit_error["bone deg"] < 5.0
+    bvh = T.resolve_pose(EXAMPLE_BVH_MIXAMO, frames=slice(0, 30, 10), prior=models.prior)
+    assert bvh.kind == "bvh" and bvh.num_frames == 3 and bvh.fit_error["bone deg"] < 5.0
+    assert np.abs(bvh.transl[:, 2]).max() > 0.05  # the walk moves forward

@@ -478,10 +478,10 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
     d = prior.cfg.latent_dim
     avatar = _avatar()
     if isinstance(pose, (str, Path)) and str(pose).lower().endswith(".bvh"):
-        from zptlib.bvh import read_bvh
+        from zptlib.bvh import canonical_positions, read_bvh
 
         bvh = read_bvh(pose)
-        joints = Joints(bvh.canonical_positions(), tuple(bvh.joint_names), name_map="auto", fps=bvh.fps)
+        joints = Joints(canonical_positions(bvh), tuple(bvh.names), name_map="auto", fps=bvh.fps)
         out = resolve_pose(joints, frames=frames, prior=prior, iterations=iterations, seed=seed)
         out.kind, out.name = "bvh", Path(pose).stem
         return out
@@ -538,20 +538,18 @@ def _joint_root_motion(pos: np.ndarray, joints: Joints, avatar) -> np.ndarray:
     first frame, scaled by the avatar's leg length over the skeleton's (proportions differ)."""
     from zptlib.skeleton import HUMAN, resolve_joint_names
 
-    ours = resolve_joint_names(joints.names, joints.name_map)
-    if "pelvis" not in ours:
-        return np.zeros((len(pos), 3), np.float32)
-    pelvis = pos[:, ours.index("pelvis")]
+    match = resolve_joint_names(joints.names, joints.name_map)
+    col = dict(zip(match.joint_names(), match.source_index.tolist()))
+    pelvis = pos[:, col["pelvis"]]
     scale = 1.0
-    if "upperleg.L" in ours and "foot.L" in ours:
-        leg = np.linalg.norm(pos[0, ours.index("upperleg.L")] - pos[0, ours.index("foot.L")])
+    leg = [n for n in ("upperleg.L", "lowerleg.L", "foot.L") if n in col]
+    if len(leg) >= 2:
+        theirs = sum(np.linalg.norm(pos[0, col[a]] - pos[0, col[b]]) for a, b in zip(leg, leg[1:]))
         aj = avatar.joints
-        a_leg = np.linalg.norm(
-            aj[HUMAN.joint_names.index("upperleg.L")] - aj[HUMAN.joint_names.index("foot.L")]
-        )
-        scale = a_leg / max(leg, 1e-9)
-    d = (pelvis - pelvis[:1]) * scale
-    return d.astype(np.float32)
+        ours = sum(np.linalg.norm(aj[HUMAN.joint_names.index(a)] - aj[HUMAN.joint_names.index(b)])
+                   for a, b in zip(leg, leg[1:]))  # fmt: skip
+        scale = ours / max(theirs, 1e-9)
+    return ((pelvis - pelvis[:1]) * scale).astype(np.float32)
 
 
 # --------------------------------------------------------------------------------------------------
