@@ -367,3 +367,31 @@ def test_bad_labels_raise():
         part_accuracy(np.array([0, 5]), np.array([0, 1]), num_parts=3)
     with pytest.raises(ValueError, match="integer"):
         part_accuracy(np.array([0.0, 1.0]), np.array([0, 1]))
+
+
+def test_jitter_invariants_and_reference():
+    from zptlib.metrics import jitter
+
+    rng = np.random.default_rng(0)
+    rest = rng.normal(size=(50, 3))
+    rest[:, 1] = np.linspace(0.0, 2.0, 50)  # 2 m tall
+    still = np.repeat(rest[None], 6, axis=0)
+    assert jitter(still).cm_per_frame2 == 0.0
+    # Uniform motion (constant velocity) has no acceleration.
+    moving = still + np.arange(6)[:, None, None] * np.array([0.1, 0.0, 0.05])
+    assert jitter(moving).cm_per_frame2 == pytest.approx(0.0, abs=1e-9)
+    # A flicker of +-1 cm every other frame: |x+ - 2x + x-| = 4 cm, i.e. 2 cm of a 1 m tall character.
+    flick = still.copy()
+    flick[1::2, :, 0] += 0.01
+    flick[0::2, :, 0] -= 0.01
+    j = jitter(flick, rest=rest)
+    assert j.height == pytest.approx(2.0) and j.cm_per_frame2 == pytest.approx(2.0)
+    # Slow obvious reference: a loop over frames and vertices.
+    x = still + rng.normal(scale=0.01, size=still.shape)
+    ref = np.mean([[100 * np.linalg.norm(x[t + 1, v] - 2 * x[t, v] + x[t - 1, v]) / 2.0 for v in range(50)]
+                   for t in range(1, 5)])  # fmt: skip
+    assert jitter(x, height=2.0).cm_per_frame2 == pytest.approx(ref)
+    with pytest.raises(ValueError, match="3 frames"):
+        jitter(still[:2])
+    with pytest.raises(ValueError, match="shape"):
+        jitter(rest)

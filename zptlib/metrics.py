@@ -474,3 +474,64 @@ def part_accuracy(pred_labels: Any, gt_labels: Any, *, num_parts: int | None = N
         num_parts=k,
         num_vertices=int(p.size),
     )
+
+
+@dataclass(frozen=True)
+class JitterResult:
+    """Temporal jitter of an animated mesh (1 m tall character).
+
+    Attributes
+    ----------
+    cm_per_frame2 : float
+        Mean over vertices and inner frames of the acceleration's norm, cm / frame^2.
+    per_frame : tuple of float
+        The mean over vertices at each inner frame ``t = 1 .. T-2``.
+    height : float
+        The height scaled to 1 m (input units).
+    """
+
+    cm_per_frame2: float
+    per_frame: tuple[float, ...]
+    height: float
+
+
+def jitter(frames: Any, *, height: Any = None, rest: Any = None) -> JitterResult:
+    """Jitter of a clip: the mean per-vertex acceleration, by second differences,
+
+    .. math:: J = \\frac{100}{(T-2)|V|} \\sum_{t=1}^{T-2} \\sum_v
+              \\left\\| \\frac{x_{t+1,v} - 2 x_{t,v} + x_{t-1,v}}{h} \\right\\|_2
+              \\quad [\\mathrm{cm / frame^2}]
+
+    A still or uniformly moving mesh gives 0; flicker from frame to frame (a per-frame method that
+    decides slightly differently each time) raises it. Compare it against the ground truth's own
+    jitter, which the motion itself has.
+
+    Parameters
+    ----------
+    frames : (T, V, 3) float, T >= 3, the animated vertices (input units).
+    height, rest : the rest height, or a rest mesh whose Y extent is the height (as in :func:`pmd`);
+        default: the Y extent of the first frame.
+
+    Returns
+    -------
+    JitterResult
+    """
+    x = _to_numpy(frames, "frames")
+    if x.ndim != 3 or x.shape[-1] != 3:
+        raise ValueError(f"frames must have shape (T, V, 3), got {x.shape}")
+    if x.shape[0] < 3:
+        raise ValueError(f"jitter needs at least 3 frames, got {x.shape[0]}")
+    if not np.isfinite(x).all():
+        raise ValueError("frames contain NaN or infinite values")
+    if height is not None:
+        h = float(height)
+    elif rest is not None:
+        r = _to_numpy(rest, "rest")
+        h = float(np.ptp(r[..., 1]))
+    else:
+        h = float(np.ptp(x[0, :, 1]))
+    if not h > 0:
+        raise ValueError(f"height must be positive, got {h}")
+    acc = np.linalg.norm(x[2:] - 2.0 * x[1:-1] + x[:-2], axis=-1) / h
+    per = 100.0 * acc.mean(axis=1)
+    return JitterResult(float(per.mean()), tuple(float(a) for a in per), h)
