@@ -38,8 +38,17 @@ test: $(STAMP)
 	$(PY) -m pytest -q tests
 	$(PY) -m pytest -q --nbval-lax --nbval-cell-timeout=900 notebooks
 
+# JupyterLab on the notebooks. Plain `make lab` serves on localhost and opens a browser; for a remote
+# machine (docs/remote_lab.md): `make lab PORT=8888` (an ssh tunnel: no browser, fail if the port is
+# taken rather than silently take the next one), `make lab HOST=0.0.0.0 PORT=8888` (a container's
+# published port), LAB_ARGS='--allow-root' for more jupyter lab options. HOST and PORT count only on
+# make's command line: tcsh exports HOST (the machine's name) and many hosts export PORT.
+LAB_HOST = $(if $(filter command line,$(origin HOST)),$(HOST))
+LAB_PORT = $(if $(filter command line,$(origin PORT)),$(PORT))
 lab: $(STAMP)
-	.venv/bin/jupyter lab notebooks
+	.venv/bin/jupyter lab notebooks $(if $(LAB_HOST),--ip=$(LAB_HOST)) \
+		$(if $(LAB_PORT),--port=$(LAB_PORT) --ServerApp.port_retries=0) \
+		$(if $(LAB_HOST)$(LAB_PORT),--no-browser) $(LAB_ARGS)
 
 clean-data:
 	rm -rf data

@@ -31,6 +31,7 @@ dependencies:
       - pandas==3.1.2
       - tqdm==4.70.1
       - jupyterlab==4.6.7
+      - jupyter-server-proxy==4.6.0
       - ipykernel==7.4.0
       - nbformat==5.11.1
       - nbclient==0.11.0

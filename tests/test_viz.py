@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import os
 import time
 
 import numpy as np
@@ -349,15 +351,143 @@ def test_interactive_widget_shows_toolbar_strip_and_keeps_image_size(monkeypatch
 
     monkeypatch.setattr(viz, "resolve_backend", lambda backend=None: "interactive")
     monkeypatch.setattr(pv.Plotter, "show", fake_show)
+    monkeypatch.setenv("ZPT_JUPYTER_PROXY", "0")
     img = viz.show_meshes(
         [tetra(), tetra()], titles=["left", "right"], window_size=(600, 300), return_image=True
     )
     assert img.shape == (300, 600, 3)  # window_size still sizes the returned image
     w, h = shown["size"]
     assert shown["jupyter_backend"] == "trame"
-    assert shown["jupyter_kwargs"] == {"width": f"{w}px", "height": f"{h}px"} and h >= 450 and w >= 600
+    assert shown["jupyter_kwargs"] == {
+        "width": f"{w}px",
+        "height": f"{h}px",
+        "server_proxy_enabled": False,
+        "server_proxy_prefix": None,
+        "jupyter_extension_enabled": False,
+    }
+    assert h >= 450 and w >= 600
     widget = shown["img"][..., :3]
     strip = viz._TOOLBAR_PX
     assert not _foreground(widget[:strip]).any()  # the toolbar floats over an empty strip
     ink = np.flatnonzero(_ink(widget).any(1))
     assert len(ink) and strip < ink.min() < strip + 40  # the titles start just below it
+
+
+def _server_file(tmp_path, pid=4242, base_url="/", port=8888) -> dict:
+    """A Jupyter runtime directory holding the info file of server ``pid``, as an environment."""
+    info = {"pid": pid, "base_url": base_url, "port": port, "url": f"http://localhost:{port}{base_url}"}
+    (tmp_path / f"jpserver-{pid}.json").write_text(json.dumps(info))
+    return {"JUPYTER_RUNTIME_DIR": str(tmp_path), "JPY_PARENT_PID": str(pid)}
+
+
+def test_widget_route_goes_through_the_jupyter_server_that_started_the_kernel(tmp_path):
+    env = _server_file(tmp_path, base_url="/lab-base", port=9999)
+    route = viz.widget_route(env, proxy_installed=True)
+    assert route.mode == "proxy" and route.prefix == "/lab-base/proxy/" and "9999" in route.reason
+    assert route.show_kwargs() == {
+        "server_proxy_enabled": True,
+        "server_proxy_prefix": "/lab-base/proxy/",
+        "jupyter_extension_enabled": False,
+    }
+    assert viz.widget_route(_server_file(tmp_path, 77), proxy_installed=True).prefix == "/proxy/"
+    # No proxy in the server's environment, another server's kernel, a kernel without a server.
+    assert viz.widget_route(env, proxy_installed=False).mode == "local"
+    assert viz.widget_route({**env, "JPY_PARENT_PID": "4243"}, proxy_installed=True).mode == "local"
+    assert viz.widget_route({"JUPYTER_RUNTIME_DIR": str(tmp_path)}, proxy_installed=True).mode == "local"
+    # A stale info file of a dead server whose pid was reused is not this kernel's server.
+    (tmp_path / "jpserver-55.json").write_text(json.dumps({"pid": 56, "base_url": "/x/"}))
+    assert viz.widget_route({**env, "JPY_PARENT_PID": "55"}, proxy_installed=True).mode == "local"
+    (tmp_path / "jpserver-57.json").write_text("{not json")
+    assert viz.widget_route({**env, "JPY_PARENT_PID": "57"}, proxy_installed=True).mode == "local"
+    assert sorted(p.name for p in tmp_path.iterdir())[0] == "jpserver-4242.json"  # nothing removed
+
+
+def test_widget_route_under_jupyterhub_and_with_explicit_settings(tmp_path):
+    hub = {"JUPYTERHUB_SERVICE_PREFIX": "/user/alice/"}
+    for prefix in ("/user/alice/", "/user/alice", "user/alice"):
+        route = viz.widget_route({"JUPYTERHUB_SERVICE_PREFIX": prefix}, proxy_installed=False)
+        assert (route.mode, route.prefix) == ("proxy", "/user/alice/proxy/")
+    # The hub's prefix beats the base URL of the server file (they agree on a real hub).
+    assert viz.widget_route({**hub, **_server_file(tmp_path, base_url="/x/")}).prefix == "/user/alice/proxy/"
+    # pyvista's own prefix setting is taken as it is.
+    own = {**hub, "PYVISTA_TRAME_SERVER_PROXY_PREFIX": "/custom/proxy"}
+    assert viz.widget_route(own).prefix == "/custom/proxy/"
+    # trame's Jupyter extension, once its front end configured the kernel, is used as it is.
+    ext = viz.widget_route({**hub, "TRAME_JUPYTER_WWW": "/tmp/www"})
+    assert ext.mode == "extension" and ext.prefix is None
+    assert ext.show_kwargs()["jupyter_extension_enabled"] and not ext.show_kwargs()["server_proxy_enabled"]
+    # ZPT_JUPYTER_PROXY overrides everything; "1" without any server info means base URL "/".
+    for on in ("1", "TRUE", " yes ", "on"):
+        forced = viz.widget_route({"ZPT_JUPYTER_PROXY": on, "TRAME_JUPYTER_WWW": "/w"}, proxy_installed=False)
+        assert (forced.mode, forced.prefix) == ("proxy", "/proxy/")
+    for off in ("0", "false", "No", "off"):
+        local = viz.widget_route({**hub, "ZPT_JUPYTER_PROXY": off})
+        assert (local.mode, local.prefix) == ("local", None)
+        assert local.show_kwargs() == {
+            "server_proxy_enabled": False,
+            "server_proxy_prefix": None,
+            "jupyter_extension_enabled": False,
+        }
+    assert viz.widget_route({"ZPT_JUPYTER_PROXY": "auto"}, proxy_installed=True).mode == "local"
+    with pytest.raises(ValueError, match=r"ZPT_JUPYTER_PROXY must be auto, 1 .* or 0 .*got 'maybe'"):
+        viz.widget_route({"ZPT_JUPYTER_PROXY": "maybe"})
+
+
+def test_widget_route_reads_os_environ_and_leaves_it_alone(monkeypatch):
+    for name in ("JUPYTERHUB_SERVICE_PREFIX", "TRAME_JUPYTER_WWW", "PYVISTA_TRAME_SERVER_PROXY_PREFIX"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("ZPT_JUPYTER_PROXY", "1")
+    before = dict(os.environ)
+    assert viz.widget_route().mode == "proxy"
+    assert dict(os.environ) == before
+    # Only the widget looks at the setting: a bad value does not stop a static plot.
+    monkeypatch.setenv("ZPT_JUPYTER_PROXY", "sometimes")
+    assert viz.show_meshes(tetra(), backend="matplotlib", return_image=True).shape == (420, 300, 3)
+
+
+def test_interactive_widget_is_routed_through_the_jupyter_server(monkeypatch, tmp_path):
+    import pyvista as pv
+
+    _backend("static")
+    shown = {}
+
+    def fake_show(self, **kwargs):
+        shown.update(kwargs)
+        self.close()
+
+    monkeypatch.setattr(viz, "resolve_backend", lambda backend=None: "interactive")
+    monkeypatch.setattr(pv.Plotter, "show", fake_show)
+    monkeypatch.delenv("ZPT_JUPYTER_PROXY", raising=False)
+    monkeypatch.setenv("JUPYTERHUB_SERVICE_PREFIX", "/user/bob/")
+    assert viz.show_meshes(tetra()) is None
+    kw = shown["jupyter_kwargs"]
+    assert kw["server_proxy_enabled"] and kw["server_proxy_prefix"] == "/user/bob/proxy/"
+    assert not kw["jupyter_extension_enabled"] and kw["width"].endswith("px")
+    monkeypatch.setenv("ZPT_JUPYTER_PROXY", "sometimes")
+    shown.clear()
+    with pytest.raises(ValueError, match="ZPT_JUPYTER_PROXY"):
+        viz.show_meshes(tetra())
+    assert not shown
+
+
+def test_trame_iframe_url_follows_the_route():
+    # pyvista's own URL builder, given the route's settings: the iframe is served by the Jupyter
+    # server at <base_url>proxy/<port>/ rather than by localhost:<port>.
+    from trame_pyvista.jupyter import build_url
+
+    class FakeServer:
+        port = 40123
+
+    route = viz.WidgetRoute("proxy", "/user/bob/proxy/", "test")
+    kw = route.show_kwargs()
+    src = build_url(
+        FakeServer(),
+        ui="P_1",
+        server_proxy_enabled=kw["server_proxy_enabled"],
+        server_proxy_prefix=kw["server_proxy_prefix"],
+    )
+    assert src == "/user/bob/proxy/40123/index.html?ui=P_1&reconnect=auto"
+    local = viz.WidgetRoute("local", None, "test").show_kwargs()
+    assert build_url(FakeServer(), ui="P_1", server_proxy_enabled=local["server_proxy_enabled"]).startswith(
+        "http://localhost:40123/"
+    )
