@@ -123,6 +123,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--pose-checkpoint", help="a pose-deformation checkpoint (default: the committed one)")
     t.add_argument("--quiet", action="store_true", help="no progress bars")
+    t.add_argument(
+        "--force-biped",
+        action="store_true",
+        help="pose the target even if it does not look like a biped character (zptlib.transfer.check_biped)",
+    )
 
     sub.add_parser(
         "motions", help="list the built-in motion clips", description="List the built-in motion clips."
@@ -156,6 +161,8 @@ def _transfer(args) -> int:
     from zptlib.transfer import TransferConfig, load_models, prepare_character, resolve_pose, transfer
 
     target = Path(args.target)
+    if target.is_dir():
+        raise IsADirectoryError(f"target {str(target)!r} is a directory, not a mesh file")
     if not target.is_file():
         raise FileNotFoundError(f"target {str(target)!r} does not exist or is not a file")
     out = Path(args.out)
@@ -163,7 +170,8 @@ def _transfer(args) -> int:
         raise FileExistsError(f"--out {str(out)!r} exists and is not a directory")
     frames = parse_frames(args.frames)
     cfg = TransferConfig(ttt=not args.no_ttt, up=args.up, forward=args.forward, units=_units(args.units),
-                         root_motion=not args.no_root_motion, seed=args.seed)  # fmt: skip
+                         root_motion=not args.no_root_motion, seed=args.seed,
+                         force_biped=args.force_biped)  # fmt: skip
     quiet = args.quiet
     stages = tqdm(total=4, desc="transfer", unit="stage", disable=quiet, leave=False)
     stages.set_postfix_str("loading checkpoints")

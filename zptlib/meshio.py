@@ -70,6 +70,9 @@ SYMMETRY_BINS = 16
 #: A mesh whose thinnest extent is below this share of its largest is flat (a sprite, a sheet): no
 #: volume to fit occupancy to. Real characters are at least ~10 % as deep as tall.
 FLAT_SHARE = 0.01
+#: Largest |coordinate| (and inverse of the smallest extent) accepted, in file units: far inside
+#: float32's range (3e38), which the models and the GLB output store.
+MAX_COORDINATE = 1e30
 #: Asymmetry (see :func:`_asymmetry`) under which an axis shows no top-bottom difference. Up axes
 #: of the average human and the validation characters score 0.59 to 0.74, their left-right axes
 #: 0.09 to 0.13, and sampling noise alone gives up to 0.3 on a plain box.
@@ -224,6 +227,13 @@ def _check_geometry(vertices: np.ndarray, faces: np.ndarray, what: str) -> None:
     if len(vertices) < 4:
         raise ValueError(f"{what}: only {len(vertices)} vertices; a character needs at least 4")
     ext = np.ptp(vertices, axis=0)
+    big = float(np.abs(vertices).max())
+    if big > MAX_COORDINATE or 0 < float(ext.max()) < 1.0 / MAX_COORDINATE:
+        # The outputs (GLB, and the float32 the models run in) would overflow to inf or round to 0.
+        raise ValueError(
+            f"{what}: coordinates out of range (largest |coordinate| {big:.3g}, largest extent "
+            f"{float(ext.max()):.3g}; supported {1 / MAX_COORDINATE:.0e} to {MAX_COORDINATE:.0e}): rescale the file"
+        )
     flat = ext <= 1e-9 * max(float(ext.max()), 1e-300)
     if flat.sum() >= 2:
         raise ValueError(f"{what}: degenerate mesh, zero extent along two axes (extents {ext})")
@@ -233,8 +243,10 @@ def _check_geometry(vertices: np.ndarray, faces: np.ndarray, what: str) -> None:
             f"{what}: a flat mesh (a plane or a sheet: {'xyz'[thin]} extent {ext[thin]:.3g} is under "
             f"{FLAT_SHARE:.0%} of its largest extent {ext.max():.3g}); a character needs volume"
         )
-    area = _face_areas(vertices, faces)
-    if not (area > 1e-12 * float(ext.max()) ** 2).any():
+    # Areas of the mesh scaled to unit size: raw areas overflow (1e200 units) or underflow (1e-200)
+    # and would call a well-formed mesh degenerate, or crash.
+    area = _face_areas(vertices / float(ext.max()), faces)
+    if not (area > 1e-12).any():
         raise ValueError(f"{what}: degenerate mesh, every face has zero area")
 
 
@@ -422,6 +434,11 @@ def load_mesh(source) -> LoadedMesh:
                     resolver=trimesh.resolvers.FilePathResolver(str(path)),
                 )
         except Exception as exc:  # trimesh raises anything from KeyError to struct.error on junk
+            if fmt == "gltf" and isinstance(exc, FileNotFoundError):
+                raise ValueError(
+                    f"{path}: the GLTF refers to {exc.args[0] if exc.args else 'a file'!s}, which is missing "
+                    "beside it (copy its .bin and textures along, or export a single .glb)"
+                ) from exc
             raise ValueError(f"{path}: could not be read as {fmt.upper()}, not a mesh file? ({exc})") from exc
         v, f, extra = _from_trimesh(loaded, str(path))
     _check_geometry(v, f, str(path))
@@ -452,7 +469,8 @@ def _axis_name(axis: int, sign: float) -> str:
 def _surface_samples(vertices: np.ndarray, faces: np.ndarray, n: int = N_SAMPLES) -> np.ndarray:
     """Area-weighted surface samples ``(n, 3)``: the cues weigh surface, not vertex density (a
     finely meshed head must not outvote the feet)."""
-    area = _face_areas(vertices, faces)
+    # Areas at unit size: scale-safe, see _check_geometry.
+    area = _face_areas(vertices / float(np.ptp(vertices, axis=0).max()), faces)
     rng = np.random.default_rng(0)
     cdf = np.cumsum(area)
     idx = np.minimum(np.searchsorted(cdf, rng.random(n) * cdf[-1], side="right"), len(faces) - 1)
@@ -647,6 +665,15 @@ def to_canonical(vertices, faces, *, up="auto", forward="auto", units="auto") ->
 # --------------------------------------------------------------------------------------------------
 
 
+def _non_manifold_edges(faces: np.ndarray) -> int:
+    """Number of undirected edges shared by more than two of the ``(F, 3)`` faces."""
+    if len(faces) == 0:
+        return 0
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    key = e[:, 0] * (int(faces.max()) + 1) + e[:, 1]
+    return int((np.unique(key, return_counts=True)[1] > 2).sum())
+
+
 def prepare_for_fit(vertices, faces, max_faces: int = 200_000, *, weld_tol: float | None = None) -> FitMesh:
     """The mesh the fitting works on: duplicate vertices welded, decimated when too large.
 
@@ -688,6 +715,10 @@ def prepare_for_fit(vertices, faces, max_faces: int = 200_000, *, weld_tol: floa
     if not keep.all():
         notes.append(f"dropped {int((~keep).sum())} faces collapsed by welding")
         wf = wf[keep]
+    n_nm = _non_manifold_edges(wf)
+    if n_nm:
+        # Occupancy comes from generalised winding numbers, which need no manifold surface.
+        notes.append(f"{n_nm} non-manifold edges (shared by more than two faces): kept as they are")
     n_comp, label = meshlib.connected_components(wf, n_weld)
     size = np.bincount(label, minlength=n_comp)
     small = int((size < 0.01 * n_weld).sum())

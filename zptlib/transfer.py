@@ -36,13 +36,26 @@ from zptlib import mesh as meshlib
 from zptlib.ttt import DrivingPair, TTTConfig
 
 __all__ = ["Joints", "SourcePose", "TransferConfig", "TransferResult", "PreparedCharacter", "Models",
-           "estimate_root", "leg_scale", "root_motion", "list_motions", "resolve_pose", "prepare_character", "transfer", "load_models"]  # fmt: skip
+           "BipedCheck", "check_biped", "estimate_root", "leg_scale", "root_motion", "list_motions", "resolve_pose", "prepare_character", "transfer", "load_models"]  # fmt: skip
 
 #: Height band (fractions of the height) whose surface median is the root's (x, z): the legs and
 #: hips. Measured on stylized-val and stylized-train (60 characters each): 1.1 % of the height
 #: off the rig's root on average (5 % at worst) against 4 % (26 % with a tail or a cape) for the
 #: bounding-box centre.
 ROOT_BAND = (0.05, 0.6)
+
+# Thresholds of :func:`check_biped`, measured on the canonical meshes of stylized-val, -train and
+# -test and the humans (152 bipeds) against a box, a ball, a torus, a capsule, a table, a tree and
+# two box quadrupeds (docs/robustness.md):
+#: top-bottom asymmetry (:func:`zptlib.meshio._asymmetry` along up) below which there is no top
+#: unlike the bottom; bipeds 0.55 to 0.87, the box, ball, torus and capsule 0.15 to 0.17.
+BIPED_MIN_TOP_BOTTOM = 0.35
+#: largest share of the lowest 5 % of the surface within 3 % of the height of the legs' centre
+#: line (the gap between two feet); every biped 0.000, the non-characters 0.09 to 0.29.
+BIPED_MAX_FOOT_CENTRE = 0.02
+#: largest sideways offset (fraction of the height) of the top 10 % of the surface from the legs'
+#: centre; bipeds (a head above the hips) at most 0.016, the quadrupeds 0.095 and 0.66.
+BIPED_MAX_HEAD_OFFSET = 0.05
 
 
 # --------------------------------------------------------------------------------------------------
@@ -65,6 +78,8 @@ class TransferConfig:
         False: zero root translation, as the benchmarks' ground truth).
     seed : seeds the shape fit and TTT (same seed, same result).
     cache : cache fitted shape codes on disk (:func:`shape_cache_dir`), keyed by the mesh's hash.
+    force_biped : pose a target that :func:`check_biped` says is no biped character (a note
+        records it) instead of raising.
     pose_iterations : steps of the pose-code fit for mesh, clip and joint sources.
     deform_chunk : vertices per chunk when deforming (memory: chunk x poses x hidden floats).
     """
@@ -79,6 +94,7 @@ class TransferConfig:
     root_motion: bool = True
     seed: int = 0
     cache: bool = True
+    force_biped: bool = False
     pose_iterations: int = 100
     deform_chunk: int = 8192
 
@@ -292,6 +308,103 @@ def estimate_root(vertices: np.ndarray, faces: np.ndarray, *, n: int = 20_000, s
     return np.median(p[band][:, [0, 2]], axis=0)
 
 
+@dataclass
+class BipedCheck:
+    """Result of :func:`check_biped`: three cues of a standing biped in the canonical frame.
+
+    Attributes
+    ----------
+    top_bottom : asymmetry in [0, 1] of the surface along up (a head is unlike two feet).
+    foot_centre : share of the lowest 5 % of the surface within 3 % of the height of the legs'
+        centre line (0 when two feet stand apart).
+    head_offset : sideways distance of the top 10 % of the surface from the legs' centre, as a
+        fraction of the height (a head is above the hips).
+    problems : why the mesh does not look like a biped (empty if it does).
+    """
+
+    top_bottom: float
+    foot_centre: float
+    head_offset: float
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def is_biped(self) -> bool:
+        """No problem found."""
+        return not self.problems
+
+
+def check_biped(mesh, *, raise_error: bool = True) -> BipedCheck:
+    """Does a canonical mesh look like a standing biped character (T- or A-pose, feet apart)?
+
+    The pose module moves a biped's 17 parts; a box, a ball or a quadruped gets a shape code and
+    parts all the same, and a silent, meaningless result. Three cues, thresholds measured on 152
+    bipeds and 8 non-characters (see the ``BIPED_*`` constants and docs/robustness.md):
+
+    1. a top unlike the bottom (:data:`BIPED_MIN_TOP_BOTTOM`): rejects boxes, balls, rings;
+    2. a gap between two feet (:data:`BIPED_MAX_FOOT_CENTRE`): rejects one base (a pedestal,
+       a trunk, a long robe down to the floor);
+    3. the top above the legs (:data:`BIPED_MAX_HEAD_OFFSET`): rejects horizontal bodies, whose
+       length the frame detection takes for the arm span (a quadruped's head is at one end).
+
+    Parameters
+    ----------
+    mesh : a :class:`PreparedCharacter`, a :class:`~zptlib.meshio.CanonicalMesh` or a
+        ``(vertices (V, 3), faces (F, 3))`` pair in the canonical frame (Y up, X left-right).
+    raise_error : raise when a cue fails (else return the result with its ``problems``).
+
+    Returns
+    -------
+    :class:`BipedCheck`.
+
+    Raises
+    ------
+    ValueError
+        With ``raise_error``, naming the failed cues and the way to go on anyway
+        (``TransferConfig(force_biped=True)``, ``--force-biped``).
+    """
+    from zptlib import meshio
+
+    if isinstance(mesh, PreparedCharacter):
+        v, f = mesh.canonical, mesh.faces
+    elif isinstance(mesh, tuple):
+        v, f = mesh
+    else:
+        v, f = mesh.vertices, mesh.faces
+    v, f = np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)
+    p = meshio._surface_samples(v, f)
+    h = max(float(np.ptp(v[:, 1])), 1e-300)
+    y = (p[:, 1] - v[:, 1].min()) / h
+    legs = p[(y > ROOT_BAND[0]) & (y < ROOT_BAND[1])]
+    centre = float(np.median((legs if len(legs) else p)[:, 0]))
+    feet, top = p[y <= 0.05], p[y >= 0.9]
+    check = BipedCheck(
+        top_bottom=meshio._asymmetry(p, 1),
+        foot_centre=float(np.mean(np.abs(feet[:, 0] - centre) < 0.03 * h)) if len(feet) else 1.0,
+        head_offset=abs(float(np.median(top[:, 0])) - centre) / h if len(top) else 0.0,
+    )
+    if check.top_bottom < BIPED_MIN_TOP_BOTTOM:
+        check.problems.append(
+            f"its top is like its bottom (asymmetry {check.top_bottom:.2f} < {BIPED_MIN_TOP_BOTTOM}): "
+            "a box, a ball or a ring?"
+        )
+    if check.foot_centre > BIPED_MAX_FOOT_CENTRE:
+        check.problems.append(
+            f"no gap between two feet ({check.foot_centre:.0%} of its lowest surface is on the centre "
+            "line): one base, a pedestal or a robe to the floor?"
+        )
+    if check.head_offset > BIPED_MAX_HEAD_OFFSET:
+        check.problems.append(
+            f"its top is {check.head_offset:.2f} heights to the side of its legs, not above them: "
+            "a horizontal body, a quadruped?"
+        )
+    if check.problems and raise_error:
+        raise ValueError(
+            "the mesh does not look like a standing biped character: " + "; ".join(check.problems)
+            + ". Pass --force-biped (TransferConfig(force_biped=True)) to pose it anyway"
+        )  # fmt: skip
+    return check
+
+
 def shape_cache_dir() -> Path:
     """Where fitted shape codes are cached: ``$ZPT_CACHE`` or ``~/.cache/zpt-kit``, then ``shape_fits``."""
     root = os.environ.get("ZPT_CACHE") or Path.home() / ".cache" / "zpt-kit"
@@ -351,7 +464,8 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
     ------
     ValueError
         Unreadable, empty or non-mesh input, no faces, NaN or infinite coordinates, a flat mesh
-        (see :mod:`zptlib.meshio`).
+        (see :mod:`zptlib.meshio`), or a mesh that does not look like a biped character
+        (:func:`check_biped`; ``config.force_biped`` poses it anyway, with a note).
     """
     from zptlib import meshio
     from zptlib.shape_fit import predict_parts
@@ -369,6 +483,12 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
         notes += loaded.notes
     canon = meshio.to_canonical(v_in, f_in, up=config.up, forward=config.forward, units=config.units)
     notes += canon.notes
+    # Before the shape fit, so a box or a quadruped is refused in a second, not after the fit.
+    biped = check_biped(canon, raise_error=not config.force_biped)
+    if biped.problems:
+        notes.append(
+            "does not look like a biped (" + "; ".join(biped.problems) + "): posed anyway (force_biped)"
+        )
     root = estimate_root(canon.vertices, canon.faces, seed=config.seed)
     shift = np.array([-root[0], 0.0, -root[1]])
     norm = replace(canon.normalisation, translation=canon.normalisation.translation + shift)
