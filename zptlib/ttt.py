@@ -14,7 +14,17 @@ it, per character and target pose (or a batch of poses), for a few Adam steps on
 
 The checkpoint's module is never modified (:func:`adapt` works on a deep copy). The
 parts come from the shape module (:func:`zptlib.shape_fit.predict_parts`); ``use_volume=False`` is
-the paper's "w/o v" ablation.
+the paper's "w/o v" ablation. :func:`prepare` does the pose-independent work once per character
+(surface samples, edges, and with ``tune != "all"`` the frozen point side of ``M``), so a clip
+adapted pose by pose pays it once.
+
+Defaults (:class:`TTTConfig`), chosen on ``stylized-val`` with ``benchmarks/choose_ttt.py`` (never
+on a test set): the paper's weights and 20 steps, but **lr 3e-5, not 5e-3**: on the committed
+``M`` the paper's rate wrecks the module in its first Adam step (stylized-val PMD 2.15 -> 7.4 cm,
+ELS 0.950 -> 0.890; Adam moves every weight by about ``lr`` whatever the gradient, and ``M`` starts
+at an L_dr of ~1e-4); 3e-5 raises ELS and lowers PMD. 256 volume pairs, edges and driving points
+per step (4,096 / 4,096 / 2,048 gave no better numbers at 4-7x the time). Numbers in
+``docs/design_notes.md``.
 """
 
 from __future__ import annotations
@@ -45,7 +55,8 @@ class TTTConfig:
 
     Attributes
     ----------
-    iterations, lr : Adam steps and learning rate (paper: 20, 5e-3).
+    iterations, lr : Adam steps and learning rate (paper: 20, 5e-3; lr 3e-5 here, chosen on
+        stylized-val: 5e-3 wrecks the committed ``M``, see the module docstring).
     w_volume, w_edge, w_driving : ``lambda_v``, ``lambda_e``, ``lambda_dr`` (paper: 0.05, 0.01, 1).
     use_volume : the volume term (False: the "w/o v" ablation).
     volume_pairs : same-part point pairs per step (shared by the poses of a batch).
@@ -60,15 +71,15 @@ class TTTConfig:
     """
 
     iterations: int = 20
-    lr: float = 5e-3
+    lr: float = 3e-5
     w_volume: float = 0.05
     w_edge: float = 0.01
     w_driving: float = 1.0
     use_volume: bool = True
-    volume_pairs: int = 4096
-    surface_points: int = 8192
-    edges: int = 4096
-    driving_points: int = 2048
+    volume_pairs: int = 256
+    surface_points: int = 2048
+    edges: int = 256
+    driving_points: int = 256
     tune: str = "all"
     seed: int = 0
 
@@ -417,7 +428,7 @@ def adapt(
     keep = {id(p) for p in params}
     for p in adapted.parameters():
         p.requires_grad_(id(p) in keep)
-    opt = torch.optim.Adam(params, lr=cfg.lr)
+    opt = torch.optim.Adam(params, lr=cfg.lr, foreach=True)  # one kernel per op over all tensors
     with torch.no_grad():
         pose_feats = adapted.pose_features(m)  # the frozen prior's decoding of m: once, not per step
 
