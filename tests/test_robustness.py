@@ -279,6 +279,7 @@ CASES = [
     Case("centimetres, off the origin", _obj(lambda v: 100 * v + [300.0, 0.0, -50.0]), r"read as cm", error=False),
     Case("millimetres", _obj(lambda v: 1000 * v), r"read as mm", error=False),
     Case("kilometres (no plausible unit)", _obj(lambda v: v / 1000), r"rescaled to 1.7 m", error=False),
+    Case("2,000 km from the origin", _obj(lambda v: v + [1e6, 0.0, 2e6]), r"from the origin.*round", error=False),
     Case("disconnected pieces", _disconnected, r"2 disconnected pieces", error=False),
     Case("non-manifold edge", _non_manifold, r"^11 non-manifold edges", error=False),
     Case("duplicate vertices (STL)", lambda d, c: (export(d / "t.stl", *c), 3 * len(c[1])), r"welded 2400 vertices into 402", error=False),

@@ -73,6 +73,9 @@ FLAT_SHARE = 0.01
 #: Largest |coordinate| (and inverse of the smallest extent) accepted, in file units: far inside
 #: float32's range (3e38), which the models and the GLB output store.
 MAX_COORDINATE = 1e30
+#: A note warns when float32 (the output files' precision) rounds the file's coordinates to steps
+#: larger than this share of the mesh's size: 1e-3 is 1.7 mm on a person, from ~15 km off the origin.
+FAR_STEP = 1e-3
 #: Asymmetry (see :func:`_asymmetry`) under which an axis shows no top-bottom difference. Up axes
 #: of the average human and the validation characters score 0.59 to 0.74, their left-right axes
 #: 0.09 to 0.13, and sampling noise alone gives up to 0.3 on a plain box.
@@ -657,6 +660,15 @@ def to_canonical(vertices, faces, *, up="auto", forward="auto", units="auto") ->
     t = np.array([-(lo[0] + hi[0]) / 2, -lo[1], -(lo[2] + hi[2]) / 2])
     norm = Normalisation(scale, rot, t, _axis_name(up_ax, up_sign), _axis_name(fw_ax, fw_sign), unit, reason)
     notes.insert(0, f"up {norm.up}, forward {norm.forward}, {reason}")
+    far = float(np.abs(v).max())
+    step = float(np.spacing(np.float32(far)))
+    if step > FAR_STEP * float(ext.max()):
+        # Results are exact in the canonical frame, but written back in the file's frame as float32.
+        notes.append(
+            f"the mesh lies {far:.3g} file units from the origin, {far / ext.max():.0f} times its size: the "
+            f"float32 outputs (GLB, frames) round its posed vertices to steps of {step:.2g}; move it near "
+            "the origin for exact output"
+        )
     return CanonicalMesh(q + t, f, norm, notes)
 
 
