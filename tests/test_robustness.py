@@ -369,3 +369,29 @@ def test_check_biped_on_bipeds_and_non_characters(character):
     assert not bad.is_biped and bad.head_offset > 0.5 and len(bad.problems) == 1
     with pytest.raises(ValueError, match="--force-biped"):
         T.check_biped(box([0, 0.5, 0], [0.5, 1.0, 0.3]))
+
+
+def test_a_robe_to_the_floor_is_posed_with_a_note(character):
+    """One base alone (a robe or a long dress hides the gap between the feet) is a warning, not an
+    error: a wizard is a character. With another failed cue (a box) it is an error."""
+    v, f = (np.asarray(a) for a in character)
+    h = float(np.ptp(v[:, 1]))
+    # A closed cylinder from the floor to the hips around the legs' centre line.
+    n, k = 24, 8
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    ys = np.linspace(v[:, 1].min(), v[:, 1].min() + 0.45 * h, k)
+    r = 0.12 * h
+    cx = float(np.median(v[:, 0]))
+    ring = np.stack([cx + r * np.cos(ang), np.zeros(n), r * np.sin(ang)], 1)
+    rv = np.concatenate([ring + [0, y, 0] for y in ys] + [[[cx, ys[0], 0]], [[cx, ys[-1], 0]]])
+    rf = [[i * n + j, (i + 1) * n + j, i * n + (j + 1) % n] for i in range(k - 1) for j in range(n)]
+    rf += [
+        [i * n + (j + 1) % n, (i + 1) * n + j, (i + 1) * n + (j + 1) % n]
+        for i in range(k - 1)
+        for j in range(n)
+    ]
+    rf += [[k * n, (j + 1) % n, j] for j in range(n)] + [[k * n + 1, (k - 1) * n + j, (k - 1) * n + (j + 1) % n]
+                                                         for j in range(n)]  # fmt: skip
+    robed = (np.concatenate([v, rv]), np.concatenate([f, np.asarray(rf) + len(v)]))
+    chk = T.check_biped(robed)
+    assert chk.is_biped and chk.foot_centre > T.BIPED_MAX_FOOT_CENTRE and len(chk.warnings) == 1

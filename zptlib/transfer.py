@@ -44,17 +44,18 @@ __all__ = ["Joints", "SourcePose", "TransferConfig", "TransferResult", "Prepared
 #: bounding-box centre.
 ROOT_BAND = (0.05, 0.6)
 
-# Thresholds of :func:`check_biped`, measured on the canonical meshes of stylized-val, -train and
-# -test and the humans (152 bipeds) against a box, a ball, a torus, a capsule, a table, a tree and
-# two box quadrupeds (docs/robustness.md):
+# Thresholds of :func:`check_biped`, measured on the canonical meshes of stylized-val (24),
+# stylized-train (600), stylized-test (28) and the humans (40): 692 bipeds, none rejected, against a
+# box, a ball, a torus, a capsule, a table, a tree and two box quadrupeds, all rejected
+# (docs/robustness.md):
 #: top-bottom asymmetry (:func:`zptlib.meshio._asymmetry` along up) below which there is no top
-#: unlike the bottom; bipeds 0.55 to 0.87, the box, ball, torus and capsule 0.15 to 0.17.
+#: unlike the bottom; bipeds 0.53 and up, the box, ball, torus and capsule 0.15 to 0.17.
 BIPED_MIN_TOP_BOTTOM = 0.35
 #: largest share of the lowest 5 % of the surface within 3 % of the height of the legs' centre
-#: line (the gap between two feet); every biped 0.000, the non-characters 0.09 to 0.29.
+#: line (the gap between two feet); bipeds at most 0.005, the one-base shapes 0.09 to 0.29.
 BIPED_MAX_FOOT_CENTRE = 0.02
 #: largest sideways offset (fraction of the height) of the top 10 % of the surface from the legs'
-#: centre; bipeds (a head above the hips) at most 0.016, the quadrupeds 0.095 and 0.66.
+#: centre; bipeds (a head above the hips) at most 0.021, the quadrupeds 0.095 and 0.66.
 BIPED_MAX_HEAD_OFFSET = 0.05
 
 
@@ -72,6 +73,8 @@ class TransferConfig:
     ttt : run test-time training (False: ``M`` zero-shot, the "w/o TTT" row).
     ttt_config : :class:`~zptlib.ttt.TTTConfig` (iterations, weights, ``use_volume``, samples).
     ttt_batch : poses adapted together in one TTT run (the batched mode); 1 adapts each pose alone.
+    warm_start : each TTT run of a clip starts from the previous run's adapted module instead of
+        the checkpoint (a temporal term: consecutive frames are adapted from nearly the same module).
     up, forward, units : the target's frame (``"auto"`` detects them, see :func:`zptlib.meshio.to_canonical`).
     max_fit_faces : the fit mesh is decimated below this many faces; the output keeps every vertex.
     root_motion : move the character with the clip and keep it on the floor (:func:`root_motion`;
@@ -87,6 +90,7 @@ class TransferConfig:
     ttt: bool = True
     ttt_config: TTTConfig = TTTConfig()
     ttt_batch: int = 8
+    warm_start: bool = False
     up: str = "auto"
     forward: str = "auto"
     units: str | float = "auto"
@@ -326,6 +330,7 @@ class BipedCheck:
     foot_centre: float
     head_offset: float
     problems: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def is_biped(self) -> bool:
@@ -337,12 +342,13 @@ def check_biped(mesh, *, raise_error: bool = True) -> BipedCheck:
     """Does a canonical mesh look like a standing biped character (T- or A-pose, feet apart)?
 
     The pose module moves a biped's 17 parts; a box, a ball or a quadruped gets a shape code and
-    parts all the same, and a silent, meaningless result. Three cues, thresholds measured on 152
+    parts all the same, and a silent, meaningless result. Three cues, thresholds measured on 692
     bipeds and 8 non-characters (see the ``BIPED_*`` constants and docs/robustness.md):
 
     1. a top unlike the bottom (:data:`BIPED_MIN_TOP_BOTTOM`): rejects boxes, balls, rings;
-    2. a gap between two feet (:data:`BIPED_MAX_FOOT_CENTRE`): rejects one base (a pedestal,
-       a trunk, a long robe down to the floor);
+    2. a gap between two feet (:data:`BIPED_MAX_FOOT_CENTRE`): one base (a pedestal, a trunk, or
+       a long robe down to the floor); alone, only a warning (a wizard in a robe is a character),
+       with another cue a problem;
     3. the top above the legs (:data:`BIPED_MAX_HEAD_OFFSET`): rejects horizontal bodies, whose
        length the frame detection takes for the arm span (a quadruped's head is at one end).
 
@@ -387,20 +393,22 @@ def check_biped(mesh, *, raise_error: bool = True) -> BipedCheck:
             f"its top is like its bottom (asymmetry {check.top_bottom:.2f} < {BIPED_MIN_TOP_BOTTOM}): "
             "a box, a ball or a ring?"
         )
-    if check.foot_centre > BIPED_MAX_FOOT_CENTRE:
-        check.problems.append(
-            f"no gap between two feet ({check.foot_centre:.0%} of its lowest surface is on the centre "
-            "line): one base, a pedestal or a robe to the floor?"
-        )
     if check.head_offset > BIPED_MAX_HEAD_OFFSET:
         check.problems.append(
             f"its top is {check.head_offset:.2f} heights to the side of its legs, not above them: "
             "a horizontal body, a quadruped?"
         )
+    if check.foot_centre > BIPED_MAX_FOOT_CENTRE:
+        feet_msg = (
+            f"no gap between two feet ({check.foot_centre:.0%} of its lowest surface is on the centre "
+            "line): one base, a pedestal or a robe to the floor?"
+        )
+        # One base alone is also a long robe or dress: a character to pose, whose legs the robe hides.
+        (check.problems if check.problems else check.warnings).append(feet_msg)
     if check.problems and raise_error:
         raise ValueError(
             "the mesh does not look like a standing biped character: " + "; ".join(check.problems)
-            + ". Pass --force-biped (TransferConfig(force_biped=True)) to pose it anyway"
+            + "; pass --force-biped (TransferConfig(force_biped=True)) to pose it anyway"
         )  # fmt: skip
     return check
 
@@ -485,6 +493,7 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
     notes += canon.notes
     # Before the shape fit, so a box or a quadruped is refused in a second, not after the fit.
     biped = check_biped(canon, raise_error=not config.force_biped)
+    notes += [f"{w}: posed as a biped all the same" for w in biped.warnings]
     if biped.problems:
         notes.append(
             "does not look like a biped (" + "; ".join(biped.problems) + "): posed anyway (force_biped)"
@@ -793,7 +802,7 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
     from tqdm.auto import tqdm
 
     from zptlib.pose_deform import deform
-    from zptlib.ttt import adapt
+    from zptlib.ttt import adapt, prepare
 
     t0 = time.perf_counter()
     models = models or load_models()
@@ -816,19 +825,31 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
     chunks = range(0, T, config.ttt_batch if config.ttt else max(T, 1))
     bar = tqdm(total=T, desc="posing", unit="frame", disable=not progress or T < 2, leave=False)
     drive = _driving_code(models, config.seed) if config.ttt else None
+    setup = None
+    if config.ttt:
+        a = _avatar()
+        # The pose-independent work (samples, edges, frozen point terms) once for all batches.
+        setup = prepare(
+            models.pose_model, character.fit_vertices, character.fit_faces, fit.code, character.fit_parts,
+            DrivingPair(a.vertices, src.avatar_posed[:1], drive.code, drive.local), config=config.ttt_config,
+            shape_model=models.shape_model, local=fit.local, height=h,
+        )  # fmt: skip
+    start = models.pose_model
     for i in chunks:
         sl = slice(i, min(i + (config.ttt_batch if config.ttt else T), T))
         model = models.pose_model
         t = time.perf_counter()
         if config.ttt:
-            a = _avatar()
             res = adapt(
-                models.pose_model, character.fit_vertices, character.fit_faces, fit.code, src.codes[sl],
+                start, character.fit_vertices, character.fit_faces, fit.code, src.codes[sl],
                 character.fit_parts, DrivingPair(a.vertices, src.avatar_posed[sl], drive.code, drive.local),
                 config=config.ttt_config, shape_model=models.shape_model, local=fit.local, height=h,
+                setup=setup if start is models.pose_model else None,
             )  # fmt: skip
             model = res.model
             histories.append(res.history)
+            if config.warm_start:
+                start = res.model  # the next batch continues from this one: no jump between batches
         t_ttt += time.perf_counter() - t
         t = time.perf_counter()
         with torch.no_grad():
