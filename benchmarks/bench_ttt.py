@@ -3,6 +3,7 @@
 Usage:
 
 - timing: ``python benchmarks/bench_ttt.py [--preset full] [--threads 1] [--batch 8] [--repeats 5]``
+- the whole transfer of a 30-frame clip: ``python benchmarks/bench_ttt.py --transfer [--preset full]``
 - evaluation: ``python benchmarks/bench_ttt.py --evaluate stylized-test clothed-test --preset full
   --frame-step 10 --batch 7 --json logs/ttt_eval_full.json``
 
@@ -50,14 +51,38 @@ def _median(fn, repeats: int) -> tuple[float, float]:
     return statistics.median(wall), statistics.median(cpu)
 
 
-def bench_transfer_clip(*_args, **_kwargs):
-    """PLACEHOLDER -- the whole ``zptlib.transfer`` time for one character and a 30-frame clip.
+def bench_transfer_clip(args) -> None:
+    """The whole :func:`zptlib.transfer.transfer` on one character and a 30-frame clip, by stage.
 
-    Left to the owner of ``zptlib/transfer.py`` (out of this benchmark's scope): time
-    ``transfer(character_mesh, motion_clip_of_30_frames)`` end to end, with its ``timings``
-    stages, and print them beside the TTT numbers.
+    The stylized-test character with the vertex count nearest 10,000, given as bare
+    ``(vertices, faces)`` (no rig: the kit sees what a user's file gives), ``walk`` frames 0-29,
+    the committed defaults (TTT in batches of ``TransferConfig.ttt_batch``). Run twice: a cold
+    start (shape code fitted, cache off) and the same character again with its code cached.
+    Target: under a minute for the clip.
     """
-    raise NotImplementedError("the transfer benchmark is left to the owner of zptlib/transfer.py")
+    import tempfile
+
+    from zptlib.datasets import load_character_set
+    from zptlib.transfer import TransferConfig, load_models, transfer
+
+    chars = load_character_set("stylized-test", args.preset, samples=False).characters
+    ch = min(chars, key=lambda c: abs(c.num_vertices - 10_000))
+    models = load_models(args.checkpoint)
+    os.environ["ZPT_CACHE"] = tempfile.mkdtemp(prefix="zpt-bench-")
+    print(
+        f"transfer of {ch.name} ({ch.num_vertices} vertices) with walk frames 0-29, {args.threads} thread(s)"
+    )
+    for label, cache in (("cold (shape fit)", False), ("shape code cached", True)):
+        if cache:  # fill the cache first, untimed
+            transfer((ch.vertices, ch.faces), "walk", frames=[0], config=TransferConfig(ttt=False), models=models,
+                     progress=False)  # fmt: skip
+        t0 = time.perf_counter()
+        res = transfer((ch.vertices, ch.faces), "walk", frames=slice(0, 30), config=TransferConfig(cache=cache),
+                       models=models, progress=False)  # fmt: skip
+        wall = time.perf_counter() - t0
+        stages = ", ".join(f"{k} {v:.1f} s" for k, v in res.timings.items() if k != "total")
+        verdict = "met" if wall < 60 else "missed"
+        print(f"{label:>20}: {wall:5.1f} s for {res.num_frames} frames ({stages}); target < 60 s {verdict}")
 
 
 def _ttt_config(args):
@@ -216,6 +241,9 @@ def main() -> None:
     ap.add_argument("--edges", type=int, default=None)
     ap.add_argument("--driving-points", dest="driving_points", type=int, default=None)
     ap.add_argument("--evaluate", nargs="*", default=None, metavar="SET", help="test sets to evaluate on")
+    ap.add_argument(
+        "--transfer", action="store_true", help="time the whole transfer of a 30-frame clip instead"
+    )
     ap.add_argument("--frame-step", dest="frame_step", type=int, default=10)
     ap.add_argument("--json", default=None)
     ap.add_argument("--quiet", action="store_true")
@@ -224,7 +252,12 @@ def main() -> None:
     args.argv = sys.argv[1:]
     if min(args.threads, args.batch, args.repeats, args.frame_step) < 1:
         ap.error("--threads, --batch, --repeats and --frame-step must be >= 1")
-    if args.evaluate:
+    if args.transfer:
+        import torch
+
+        torch.set_num_threads(args.threads)
+        bench_transfer_clip(args)
+    elif args.evaluate:
         evaluate(args)
     else:
         timing(args)
