@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -191,10 +192,14 @@ def _transfer(args) -> int:
         raise FileExistsError("an output file would overwrite the target mesh; choose another --out")
     stages.update()
     stages.set_postfix_str("shape code and parts")
+    t_prep = time.perf_counter()
     ch = prepare_character(target, config=cfg, models=models)
+    t_prep = time.perf_counter() - t_prep
     stages.update()
     stages.set_postfix_str("posing")
     res = transfer(None, src, config=cfg, models=models, character=ch, progress=not quiet)
+    res.timings["prepare"] = t_prep  # done above, outside transfer(), to report its stage
+    res.timings["total"] += t_prep
     stages.update()
     stages.close()
     out.mkdir(parents=True, exist_ok=True)

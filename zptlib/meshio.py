@@ -538,7 +538,7 @@ def _units(h: float) -> tuple[float, str, str, list[str]]:
             f"height {h:.4g} fits no unit",
             [
                 f"height {h:.4g} file units is no plausible character height in m, cm or mm: "
-                f"rescaled to {DEFAULT_HEIGHT} m (pass units= to override)"
+                f"rescaled to {DEFAULT_HEIGHT} m (pass units= or --units to override)"
             ],
         )
     unit, s = min(cands, key=lambda c: abs(np.log(h * c[1] / DEFAULT_HEIGHT)))
@@ -756,3 +756,7 @@ def prepare_for_fit(vertices, faces, max_faces: int = 200_000, *, weld_tol: floa
         if len(ff) > max_faces:
             raise ValueError(f"decimation left {len(ff)} faces, over max_faces={max_faces}")
     return FitMesh(fv, ff, vertex_map, weld, v, f, decimated, n_comp, notes)
+
+
+#: The shipped example character: a test-only mannequin, Z up, facing -Y, in cm (benchmarks/make_examples.py).
+EXAMPLE_MESH = Path(__file__).resolve().parent / "data" / "examples" / "mannequin.obj"
