@@ -43,6 +43,9 @@ __all__ = ["Joints", "SourcePose", "TransferConfig", "TransferResult", "Prepared
 #: off the rig's root on average (5 % at worst) against 4 % (26 % with a tail or a cape) for the
 #: bounding-box centre.
 ROOT_BAND = (0.05, 0.6)
+#: For pose sources without a floor: rises of the source avatar's lowest point under this share of
+#: its height are still contact with the floor (a fitted walk's feet vary by ~5 cm), above it flight.
+CONTACT_BAND = 0.04
 
 # Thresholds of :func:`check_biped`, measured on the canonical meshes of stylized-val (24),
 # stylized-train (600), stylized-test (28) and the humans (40): 692 bipeds, none rejected, against a
@@ -728,7 +731,9 @@ def root_motion(posed: np.ndarray, source: SourcePose, scale: float) -> np.ndarr
     (:func:`leg_scale`). Vertically: the character's lowest point is put at ``scale`` times the
     source avatar's lowest point in the same frame (its feet on the floor stay on the floor, a jump
     leaves it), so the character neither sinks nor floats whatever its proportions. Sources without
-    a known floor (pose codes, joint positions) take the clip's lowest frame as touching the floor.
+    a known floor (pose codes, joint positions, BVH) take the clip's lowest frame as touching the
+    floor, and the lowest point's rises under :data:`CONTACT_BAND` as contact (foot roll of the
+    avatar fitted by bone directions varies its lowest point by ~5 cm over a walk).
 
     Parameters
     ----------
@@ -743,7 +748,10 @@ def root_motion(posed: np.ndarray, source: SourcePose, scale: float) -> np.ndarr
     tr = np.asarray(source.transl, dtype=np.float64)
     avatar_low = source.avatar_posed[..., 1].min(axis=1) + tr[:, 1]
     if source.kind not in ("motion", "avatar mesh"):
-        avatar_low = avatar_low - avatar_low.min()
+        # No floor is known: the clip's lowest frame stands on it, and rises of the lowest point
+        # smaller than the contact band are foot roll of a fitted avatar, not flight.
+        band = CONTACT_BAND * meshlib.height(_avatar().vertices)
+        avatar_low = np.maximum(avatar_low - avatar_low.min() - band, 0.0)
     out = np.zeros((len(posed), 3))
     out[:, [0, 2]] = scale * (tr[:, [0, 2]] - tr[:1, [0, 2]])
     out[:, 1] = scale * avatar_low - np.asarray(posed)[..., 1].min(axis=1)
