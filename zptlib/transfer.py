@@ -76,6 +76,10 @@ class TransferConfig:
     ttt : run test-time training (False: ``M`` zero-shot, the "w/o TTT" row).
     ttt_config : :class:`~zptlib.ttt.TTTConfig` (iterations, weights, ``use_volume``, samples).
     ttt_batch : poses adapted together in one TTT run (the batched mode); 1 adapts each pose alone.
+        32 keeps a typical clip in one run, one adapted module for all its frames: on stylized-val
+        (docs/temporal.md) that lowered jitter against runs of 8 frames (-0.8 %; the error's jitter
+        at batch boundaries 0.47 -> 0.31 cm/frame^2) at equal PMD (+0.15 %) and in less time;
+        ``warm_start`` raised PMD by 6.8 %.
     warm_start : each TTT run of a clip starts from the previous run's adapted module instead of
         the checkpoint (a temporal term: consecutive frames are adapted from nearly the same module).
     up, forward, units : the target's frame (``"auto"`` detects them, see :func:`zptlib.meshio.to_canonical`).
@@ -92,7 +96,7 @@ class TransferConfig:
 
     ttt: bool = True
     ttt_config: TTTConfig = TTTConfig()
-    ttt_batch: int = 8
+    ttt_batch: int = 32
     warm_start: bool = False
     up: str = "auto"
     forward: str = "auto"
