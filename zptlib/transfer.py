@@ -76,10 +76,10 @@ class TransferConfig:
     ttt : run test-time training (False: ``M`` zero-shot, the "w/o TTT" row).
     ttt_config : :class:`~zptlib.ttt.TTTConfig` (iterations, weights, ``use_volume``, samples).
     ttt_batch : poses adapted together in one TTT run (the batched mode); 1 adapts each pose alone.
-        32 keeps a typical clip in one run, one adapted module for all its frames: on stylized-val
-        (docs/temporal.md) that lowered jitter against runs of 8 frames (-0.8 %; the error's jitter
-        at batch boundaries 0.47 -> 0.31 cm/frame^2) at equal PMD (+0.15 %) and in less time;
-        ``warm_start`` raised PMD by 6.8 %.
+        64 keeps each of the 28 clips (32 to 60 frames) in one run, one adapted module for all its
+        frames: on stylized-val (docs/temporal.md, every frame of the 28 clips) that lowered jitter
+        against runs of 8 frames on 28 of 28 clips (-5.4 %; the error's jitter at batch boundaries
+        0.33 -> 0.10 cm/frame^2) at PMD +0.39 % and in less time; ``warm_start`` raised PMD 19.9 %.
     warm_start : each TTT run of a clip starts from the previous run's adapted module instead of
         the checkpoint (a temporal term: consecutive frames are adapted from nearly the same module).
     up, forward, units : the target's frame (``"auto"`` detects them, see :func:`zptlib.meshio.to_canonical`).
@@ -96,7 +96,7 @@ class TransferConfig:
 
     ttt: bool = True
     ttt_config: TTTConfig = TTTConfig()
-    ttt_batch: int = 32
+    ttt_batch: int = 64
     warm_start: bool = False
     up: str = "auto"
     forward: str = "auto"
