@@ -59,6 +59,7 @@ def test_errors_name_the_problem(tmp_path):
     [
         ("shape.pt", "shape"),
         ("shape_wo_inv.pt", "shape"),
+        ("shape_humans_parts.pt", "shape"),
         ("pose_prior.pt", "pose_prior"),
         ("pose_deform.pt", "pose_deform"),
         ("pose_deform_humans.pt", "pose_deform"),
