@@ -80,8 +80,13 @@ def test_transfer_writes_frames_glb_and_summary_and_refuses_to_overwrite(
     assert cli.main(args) == cli.USAGE_ERROR
     err = capsys.readouterr().err
     assert err.startswith("error:") and "--force" in err and "Traceback" not in err
-    assert cli.main(args + ["--force", "--frames", "0:2", "--no-frames"]) == 0
+    assert cli.main(args + ["--force", "--frames", "0:2", "--no-frames", "--preview"]) == 0
     assert read_animated_glb(out / "three.glb").frames.shape == (2, nv, 3)
+    import matplotlib.image
+
+    img = matplotlib.image.imread(out / "preview.png")  # rest + 2 frames side by side
+    assert img.ndim == 3 and img.shape[1] > img.shape[0] and img[..., :3].std() > 0.01
+    assert "preview.png" in json.loads((out / "transfer.json").read_text())["files"]
 
 
 def test_motion_by_name(character_file, tmp_path, monkeypatch):

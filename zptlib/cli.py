@@ -120,6 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--units", default="auto", help="metres per file unit, e.g. 0.01 for cm (default: detected)"
     )
     t.add_argument("--no-root-motion", action="store_true", help="keep the character on the spot")
+    t.add_argument(
+        "--preview", action="store_true", help="also write preview.png: the rest mesh and six frames"
+    )
     t.add_argument("--fps", type=float, help="frames per second of the GLB (default: the clip's)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--pose-checkpoint", help="a pose-deformation checkpoint (default: the committed one)")
@@ -148,8 +151,8 @@ def _units(text: str):
     return u
 
 
-def _output_paths(out: Path, stem: str, n: int, fmt: str, frames: bool) -> list[Path]:
-    paths = [out / f"{stem}.glb", out / "transfer.json"]
+def _output_paths(out: Path, stem: str, n: int, fmt: str, frames: bool, preview: bool) -> list[Path]:
+    paths = [out / f"{stem}.glb", out / "transfer.json"] + ([out / "preview.png"] if preview else [])
     if frames:
         paths += [out / f"frame_{i:04d}.{fmt}" for i in range(n)]
     return paths
@@ -182,7 +185,7 @@ def _transfer(args) -> int:
     stages.set_postfix_str("reading the pose")
     src = resolve_pose(pose, frames=frames, prior=models.prior, iterations=cfg.pose_iterations, seed=cfg.seed)
     stem = (args.motion or Path(args.pose_file).stem) if (args.motion or args.pose_file) else "pose"
-    paths = _output_paths(out, stem, src.num_frames, args.format, not args.no_frames)
+    paths = _output_paths(out, stem, src.num_frames, args.format, not args.no_frames, args.preview)
     existing = [p for p in paths if p.exists()]
     if existing and not args.force:
         raise FileExistsError(
@@ -209,6 +212,8 @@ def _transfer(args) -> int:
     written = [glb]
     if not args.no_frames:
         written += write_frames(out, res.vertices, res.faces, fmt=args.format, overwrite=args.force)
+    if args.preview:
+        written.append(_preview(out / "preview.png", res, ch))
     summary = {
         "target": str(target), "pose": stem, "pose_kind": res.pose.kind, "frames": res.num_frames, "fps": fps,
         "vertices": int(len(res.character.vertices)), "faces": int(len(res.faces)),
@@ -224,6 +229,19 @@ def _transfer(args) -> int:
         print(f"note: {n}")
     print(f"wrote {len(written)} files to {out} ({res.num_frames} frames, {glb.name})")
     return 0
+
+
+def _preview(path: Path, res, ch) -> Path:
+    """A picture of the clip: the rest mesh and up to six evenly spaced frames, in the canonical frame
+    (Y up, front view), one shared camera; static rendering (off-screen VTK, else matplotlib)."""
+    from zptlib import viz
+
+    idx = np.unique(np.linspace(0, res.num_frames - 1, min(6, res.num_frames)).round().astype(int))
+    meshes = [(ch.canonical, res.faces)] + [(res.canonical[i], res.faces) for i in idx]
+    titles = ["rest"] + [f"frame {i}" for i in idx]
+    viz.show_meshes(meshes, titles=titles, backend="static", filename=path, ncols=len(meshes), frame="shared",
+                     camera="3/4")  # fmt: skip
+    return path
 
 
 def _motions(args) -> int:
