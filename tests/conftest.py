@@ -29,3 +29,12 @@ def prior():
     from zptlib.pose_prior import load_pose_prior
 
     return load_pose_prior()
+
+
+@pytest.fixture(scope="module")
+def private_shape_cache(tmp_path_factory):
+    """Shape codes cached in a fresh directory per test module (``$ZPT_CACHE``), never the user's."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("ZPT_CACHE", str(tmp_path_factory.mktemp("zpt-cache")))
+    yield
+    mp.undo()

@@ -14,12 +14,7 @@ from zptlib import cli
 from zptlib import transfer as T
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _cache_dir(tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    mp.setenv("ZPT_CACHE", str(tmp_path_factory.mktemp("zpt-cache")))
-    yield
-    mp.undo()
+pytestmark = pytest.mark.usefixtures("private_shape_cache")
 
 
 @pytest.fixture(scope="module")

@@ -22,12 +22,7 @@ QUICK = T.TransferConfig(ttt_config=TTTConfig(iterations=2, volume_pairs=256, su
                                               driving_points=256), ttt_batch=2)  # fmt: skip
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _cache_dir(tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    mp.setenv("ZPT_CACHE", str(tmp_path_factory.mktemp("zpt-cache")))
-    yield
-    mp.undo()
+pytestmark = pytest.mark.usefixtures("private_shape_cache")
 
 
 @pytest.fixture(scope="module")

@@ -131,6 +131,20 @@ def _global_rotations(target_joints, rest_joints, target_vertices=None, avatar=N
     return Rg
 
 
+def _minimise(objective, z: torch.Tensor, lr: float, iterations: int, desc: str, progress: bool) -> None:
+    """Adam on the codes ``z`` in place, the learning rate cosine-decayed to ``lr / 20``; ``objective(z)``
+    gives one loss per code (summed: the codes do not interact)."""
+    from tqdm.auto import tqdm
+
+    opt = torch.optim.Adam([z], lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(iterations, 1), eta_min=lr / 20)
+    for _ in tqdm(range(iterations), desc=desc, disable=not progress, leave=False):
+        opt.zero_grad(set_to_none=True)
+        objective(z).sum().backward()
+        opt.step()
+        sched.step()
+
+
 @contextlib.contextmanager
 def _single_thread():
     """Run torch on one thread inside the block: the fit is hundreds of small batched ops, where
@@ -225,8 +239,6 @@ def _fit_pose_code(
     target_joints, target_vertices, model, avatar, iterations, lr, marker_radius,
     vertex_weight, n_vertex_samples, code_weight, restarts, seed, progress,
 ) -> PoseFit:  # fmt: skip
-    from tqdm.auto import tqdm
-
     if target_joints is None and target_vertices is None:
         raise ValueError("give target_joints and/or target_vertices")
     if iterations < 0 or restarts < 1:
@@ -284,13 +296,7 @@ def _fit_pose_code(
             loss = loss + vertex_weight * ((pv - tv_sub) ** 2).sum(-1).mean(-1)
         return loss + code_weight * (z * z).sum(-1) / model.cfg.latent_dim
 
-    opt = torch.optim.Adam([z], lr=lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(iterations, 1), eta_min=lr / 20)
-    for _ in tqdm(range(iterations), desc="fit pose codes", disable=not progress, leave=False):
-        opt.zero_grad(set_to_none=True)
-        objective(z).sum().backward()
-        opt.step()
-        sched.step()
+    _minimise(objective, z, lr, iterations, "fit pose codes", progress)
 
     with torch.no_grad():
         best = objective(z).reshape(R, B).argmin(0)
@@ -574,8 +580,6 @@ def _fit_bone_directions(
     joints, names, name_map, model, avatar, iterations, lr, code_weight, restarts, remove_heading,
     seed, progress,
 ) -> BoneFit:  # fmt: skip
-    from tqdm.auto import tqdm
-
     if iterations < 0 or restarts < 1:
         raise ValueError(f"iterations must be >= 0 and restarts >= 1, got {iterations}, {restarts}")
     vec, bones, given, tgt = _target_bones(joints, names, name_map)
@@ -610,13 +614,7 @@ def _fit_bone_directions(
         cos = (directions(z) * u).sum(-1)
         return (1 - cos).mean(-1) + code_weight * (z * z).sum(-1) / model.cfg.latent_dim
 
-    opt = torch.optim.Adam([z], lr=lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(iterations, 1), eta_min=lr / 20)
-    for _ in tqdm(range(iterations), desc="fit bone directions", disable=not progress, leave=False):
-        opt.zero_grad(set_to_none=True)
-        objective(z).sum().backward()
-        opt.step()
-        sched.step()
+    _minimise(objective, z, lr, iterations, "fit bone directions", progress)
 
     with torch.no_grad():
         pick = objective(z).reshape(R, B).argmin(0) * B + torch.arange(B)

@@ -550,33 +550,31 @@ def _avatar():
     return average_human()
 
 
-def _find_motion(name: str):
-    from zptlib.datasets import load_motion
-    from zptlib.presets import PRESETS, preset_name
-
-    # The 28 test clips are the same in both presets: use whichever set is built.
-    order = [preset_name()] + [p for p in PRESETS if p != preset_name()]
-    missing = None
-    for preset in order:
-        try:
-            return load_motion(name, preset)
-        except FileNotFoundError as e:
-            missing = e
-    raise FileNotFoundError(f"no motion clips on disk: {missing}") from None
-
-
-def list_motions() -> list[tuple[str, int]]:
-    """The built-in motion clips: ``(name, frames)`` each, in clip order."""
+def _motions_on_disk():
+    """The built motion clips of the current preset, else of the other (the 28 test clips are the
+    same in both): a list of :class:`~zptlib.pose.Motion`."""
     from zptlib.datasets import load_motions
     from zptlib.presets import PRESETS, preset_name
 
     missing = None
     for preset in [preset_name()] + [p for p in PRESETS if p != preset_name()]:
         try:
-            return [(m.name, len(m.poses)) for m in load_motions(preset)]
+            return load_motions(preset)
         except FileNotFoundError as e:
             missing = e
     raise FileNotFoundError(f"no motion clips on disk: {missing}")
+
+
+def _find_motion(name: str):
+    clips = {m.name: m for m in _motions_on_disk()}
+    if name not in clips:
+        raise ValueError(f"unknown motion {name!r}; motions are {tuple(clips)}")
+    return clips[name]
+
+
+def list_motions() -> list[tuple[str, int]]:
+    """The built-in motion clips: ``(name, frames)`` each, in clip order."""
+    return [(m.name, len(m.poses)) for m in _motions_on_disk()]
 
 
 def _posed_avatar(poses: np.ndarray) -> np.ndarray:
@@ -625,11 +623,12 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
         motion = _find_motion(pose)
         idx = _frames(len(motion.poses), frames)
         poses = np.asarray(motion.poses, dtype=np.float32)[idx]
-        posed = _posed_avatar(poses)
         from zptlib.pose import pose_character
 
         with torch.no_grad():
-            joints = pose_character(avatar, poses).joints.numpy()
+            posed_avatar = pose_character(avatar, poses)
+        posed = posed_avatar.vertices.numpy().astype(np.float32)
+        joints = posed_avatar.joints.numpy()
         fit = fit_pose_code(joints, posed, model=prior, avatar=avatar, iterations=iterations, seed=seed)
         transl = np.asarray(motion.transl, dtype=np.float32)[idx]
         return SourcePose(fit.codes, poses, transl, posed, "motion", float(getattr(motion, "fps", 30.0)),
