@@ -63,6 +63,8 @@ def test_errors_name_the_problem(tmp_path):
         ("pose_prior.pt", "pose_prior"),
         ("pose_deform.pt", "pose_deform"),
         ("pose_deform_humans.pt", "pose_deform"),
+        ("pose_deform_wo_inv.pt", "pose_deform"),
+        ("part_level.pt", "pose_deform"),
     ],
 )
 def test_committed_checkpoints_load_through_the_helper(name, kind):

@@ -84,6 +84,22 @@ def test_transfer_writes_frames_glb_and_summary_and_refuses_to_overwrite(
     assert "preview.png" in json.loads((out / "transfer.json").read_text())["files"]
 
 
+def test_method_picks_a_baseline_and_is_recorded(character_file, codes_file, tmp_path):
+    mesh, nv = character_file
+    out = {}
+    for method in ("skinning", "part-level"):
+        d = tmp_path / method
+        assert cli.main(["transfer", str(mesh), "--pose-file", str(codes_file), "--out", str(d), "--method", method,
+                         "--quiet", "--no-frames", "--frames", "0:1"]) == 0  # fmt: skip
+        summary = json.loads((d / "transfer.json").read_text())
+        assert summary["method"] == method and summary["ttt"] is False  # the baselines have no TTT
+        out[method] = (d / "three.glb").read_bytes()
+    assert out["skinning"] != out["part-level"]
+    with pytest.raises(SystemExit):
+        cli.main(["transfer", str(mesh), "--pose-file", str(codes_file), "--out", str(tmp_path / "x"),
+                  "--method", "magic"])  # fmt: skip
+
+
 def test_motion_by_name(character_file, tmp_path, monkeypatch):
     from data_gen.motions import test_motions
 

@@ -174,3 +174,59 @@ def test_ttt_methods_zero_steps_equal_ours_and_training_moves_them(setup):
     assert abs(single[0].pmd_cm - batched[0].pmd_cm) > 1e-6  # one run per pose is not one per batch
     with pytest.raises(ValueError, match="ttt_batch"):
         evaluate_pose_deformation(pairs, moved, shape, codes, methods=TTT_METHODS, ttt_batch=0, **kw)
+
+
+def test_frame_slots_rotate_over_the_motions():
+    from zptlib.evaluate import frame_slots
+
+    s = frame_slots(28, 10, 1)
+    assert s.shape == (28, 1) and sorted(set(s[:, 0])) == list(range(10))  # every slot is visited
+    np.testing.assert_array_equal(s[:, 0], np.arange(28) % 10)
+    t = frame_slots(6, 4, 2)
+    assert t.shape == (6, 2) and (np.diff(t, axis=1) == 2).all()  # evenly spaced within a motion
+    assert len({tuple(r) for r in t}) == 2  # and rotated from one motion to the next
+    np.testing.assert_array_equal(frame_slots(3, 4, 4), np.tile(np.arange(4), (3, 1)))
+    with pytest.raises(ValueError, match="per_motion"):
+        frame_slots(3, 4, 5)
+
+
+def test_frames_per_motion_picks_those_slots(setup):
+    from zptlib.evaluate import frame_slots
+
+    chars, poses, shape, model, codes, _ = setup
+    pairs = _pairs(chars, poses)
+    fits = {c.name: _Fit(shape.mean_code()) for c in chars}
+    kw = dict(shape_fits=fits, methods=("do nothing",), progress=False)
+    full = evaluate_pose_deformation(pairs, model, shape, codes, **kw)[0]
+    sub = evaluate_pose_deformation(pairs, model, shape, codes, frames_per_motion=1, **kw)[0]
+    sel = frame_slots(2, 3, 1)
+    for a, b in zip(full.per_character, sub.per_character):
+        np.testing.assert_allclose(
+            b.per_pose_pmd_cm, a.per_pose_pmd_cm[np.arange(2)[:, None], sel], rtol=1e-6
+        )
+
+
+def test_part_level_method_moves_the_given_parts_rigidly(setup):
+    from dataclasses import replace
+
+    from zptlib.evaluate import PART_LEVEL
+
+    chars, poses, shape, model, codes, _ = setup
+    pairs = _pairs(chars, poses)
+    fits = {c.name: _Fit(shape.mean_code()) for c in chars}
+    with pytest.raises(ValueError, match="part_model"):
+        evaluate_pose_deformation(
+            pairs, model, shape, codes, methods=(PART_LEVEL,), shape_fits=fits, progress=False
+        )
+    part = PoseDeformation(replace(TINY_MODEL, part_source="labels", residual=False), tiny_prior())
+    labels = {c.name: c.part_labels() for c in chars}  # the rigs' parts stand in for predicted ones
+    kw = dict(shape_fits=fits, part_labels=labels, part_model=part, progress=False)
+    rows = {r.method: r for r in evaluate_pose_deformation(pairs, model, shape, codes,
+                                                           methods=("do nothing", PART_LEVEL), **kw)}  # fmt: skip
+    # Untrained: identity transforms, so the part-level baseline does nothing, exactly.
+    assert rows[PART_LEVEL].pmd_cm == pytest.approx(rows["do nothing"].pmd_cm, rel=1e-6)
+    with torch.no_grad():
+        for p in part.trainable_parameters():
+            p.add_(0.05 * torch.randn(p.shape, generator=torch.Generator().manual_seed(4)))
+    moved = evaluate_pose_deformation(pairs, model, shape, codes, methods=(PART_LEVEL,), **kw)[0]
+    assert abs(moved.pmd_cm - rows["do nothing"].pmd_cm) > 1e-3

@@ -395,3 +395,31 @@ def test_jitter_invariants_and_reference():
         jitter(still[:2])
     with pytest.raises(ValueError, match="shape"):
         jitter(rest)
+
+
+def test_bootstrap_mean_interval():
+    from zptlib.metrics import bootstrap_mean
+
+    v = np.array([1.0, 2.0, 3.0, 4.0, 10.0])
+    iv = bootstrap_mean(v, resamples=4000, seed=0)
+    assert iv.mean == pytest.approx(4.0) and iv.sd == pytest.approx(np.std(v)) and iv.n == 5
+    assert iv.low < iv.mean < iv.high and v.min() <= iv.low and iv.high <= v.max()
+    assert bootstrap_mean(v, resamples=4000, seed=0) == iv  # same seed, same interval
+    # Slow reference: the same draws, one resample at a time.
+    rng = np.random.default_rng(0)
+    idx = rng.integers(0, 5, size=(4000, 5))
+    means = [v[i].mean() for i in idx]
+    assert iv.low == pytest.approx(np.quantile(means, 0.025)) and iv.high == pytest.approx(
+        np.quantile(means, 0.975)
+    )
+    # Equal values: no spread; a paired gap of one sign excludes 0, a mixed one may not.
+    c = bootstrap_mean(np.full(6, 2.5))
+    assert c.low == c.high == 2.5 and c.excludes(0.0) and not c.excludes(2.5)
+    assert bootstrap_mean([0.5, 0.7, 0.2, 0.9]).excludes(0.0)
+    assert not bootstrap_mean([-1.0, 1.0, -0.5, 0.5]).excludes(0.0)
+    assert bootstrap_mean([3.0]).low == 3.0
+    for bad, msg in (([], "empty"), ([1.0, np.nan], "NaN")):
+        with pytest.raises(ValueError, match=msg):
+            bootstrap_mean(bad)
+    with pytest.raises(ValueError, match="level"):
+        bootstrap_mean(v, level=1.5)

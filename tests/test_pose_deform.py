@@ -224,3 +224,47 @@ def test_config_checks():
         model(x, s, m)  # the shape module's reads are missing
     with pytest.raises(ValueError):
         _model(TINY_MODEL)(x, s[:1], m)
+
+
+def test_part_level_head_moves_each_labelled_part_rigidly_and_has_no_residual():
+    """``part_source="labels"`` without the residual: the part-level baseline. Each point follows
+    its own part's transform exactly, and nothing else moves it."""
+    cfg = replace(TINY_MODEL, part_source="labels", residual=False)
+    model = _randomise(_model(cfg))
+    assert model.residual is None and model.assign is None
+    g = torch.Generator().manual_seed(0)
+    B, N, K = 2, 120, cfg.num_parts
+    x = torch.rand(B, N, 3, generator=g) - 0.5
+    label = torch.randint(K, (B, N), generator=g)
+    s, m = torch.randn(B, cfg.code_dim, generator=g), torch.randn(B, 32, generator=g)
+    out = model.decompose(x, s, m, labels=label)
+    assert out.residual is None
+    T = out.transforms
+    for b in range(B):  # slow reference: one point at a time
+        ref = torch.stack([T.rotation[b, k] @ p + T.translation[b, k] - p for p, k in zip(x[b], label[b])])
+        torch.testing.assert_close(out.offset[b], ref, atol=1e-5, rtol=0)
+    torch.testing.assert_close(out.weights.sum(-1), torch.ones(B, N))
+    # Whole-mesh deformation with per-vertex labels equals the forward pass, in any chunking.
+    v = np.random.default_rng(1).uniform(-0.3, 0.3, (300, 3)) + [0, 0.9, 0]
+    lab = np.random.default_rng(2).integers(0, K, 300)
+    codes = torch.randn(3, 32, generator=g)
+    a = deform(model, v, s[0], codes, labels=lab, chunk=64)
+    b = deform(model, v, s[0], codes, labels=lab, chunk=1000)
+    np.testing.assert_allclose(a, b, atol=1e-6)
+    h = float(v[:, 1].max() - v[:, 1].min())
+    x1 = normalize_points(torch.as_tensor(v, dtype=torch.float32), h)[None].expand(3, -1, -1)
+    ref = model(x1, s[:1].expand(3, -1), codes, labels=torch.as_tensor(lab)[None].expand(3, -1))
+    np.testing.assert_allclose(a, v[None] + h * ref.detach().numpy(), atol=1e-5)
+
+
+def test_part_level_head_checks_its_labels():
+    model = _model(replace(TINY_MODEL, part_source="labels", residual=False))
+    x, s, m = _inputs()
+    with pytest.raises(ValueError, match="pass labels"):
+        model(x, s, m)
+    with pytest.raises(ValueError, match="shape"):
+        model(x, s, m, labels=torch.zeros(2, 7, dtype=torch.long))
+    with pytest.raises(ValueError, match=r"\[0, 17\)"):
+        model(x, s, m, labels=torch.full((2, 50), 17))
+    with pytest.raises(ValueError, match="part_source"):
+        replace(TINY_MODEL, part_source="nope")

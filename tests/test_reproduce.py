@@ -8,16 +8,7 @@ import pytest
 import torch
 
 from zptlib import REPO_ROOT
-from zptlib.reproduce import Column, Table, shape_table
-
-
-def test_table_writes_markdown_and_csv(tmp_path):
-    t = Table("toy", "Toy", ["intro"], [Column("set", "set"), Column("pmd_cm", "PMD", lambda x: f"{x:.2f}")],
-              [{"set": "a", "pmd_cm": 1.234}, {"set": "b", "pmd_cm": None}], ["outro"])  # fmt: skip
-    md, cs = t.write(tmp_path)
-    assert "| a | 1.23 |" in md.read_text() and "| b | - |" in md.read_text()
-    rows = list(csv.DictReader(cs.open()))
-    assert rows == [{"set": "a", "pmd_cm": "1.234"}, {"set": "b", "pmd_cm": ""}]
+from zptlib.reproduce import shape_table
 
 
 @pytest.fixture(scope="module")

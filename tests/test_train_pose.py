@@ -270,3 +270,24 @@ def test_residual_penalty_keeps_the_residual_small(inputs, tmp_path):
         r_free = model_free.decompose(b.x, b.code, b.pose_code).residual.norm(dim=-1).mean()
         r_held = model_held.decompose(b.x, b.code, b.pose_code).residual.norm(dim=-1).mean()
     assert r_held < 0.5 * r_free
+
+
+def test_sample_part_labels_are_the_rig_parts_and_train_the_part_level_head(inputs, tmp_path):
+    from zptlib.skeleton import HUMAN
+    from zptlib.train_pose import draw_batch, sample_part_labels
+
+    batch = draw_batch(inputs.data, inputs.pose_prior, tiny_config(), torch.Generator().manual_seed(0))
+    w = batch.skin_weights
+    ref = HUMAN.part_labels_from_weights(w.reshape(-1, w.shape[-1]).numpy()).reshape(w.shape[:2])
+    np.testing.assert_array_equal(batch.part_labels.numpy(), ref)
+    np.testing.assert_array_equal(sample_part_labels(w).numpy(), ref)
+    # The part-level baseline trains through the same loop and learns.
+    cfg = tiny_config(steps=60, batch_size=8, points=64, lr=3e-2, lr_final=3e-3,
+                      model=replace(TINY_MODEL, part_source="labels", residual=False))  # fmt: skip
+    ck = train(cfg, tmp_path / "pl.pt", inputs=inputs, progress=False)
+    err = ck["history"]["err_cm"]
+    assert np.mean(err[-2:]) < 0.7 * np.mean(err[:2])
+    model, _ = load_pose_deform(tmp_path / "pl.pt")
+    assert model.residual is None and model.config.part_source == "labels"
+    with pytest.raises(ValueError, match="residual"):
+        tiny_config(residual_penalty=1.0, model=replace(TINY_MODEL, residual=False))

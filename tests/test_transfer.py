@@ -279,3 +279,39 @@ def test_joints_of_another_skeleton_and_a_bvh_file(models, lowpoly, codes):
     bvh = T.resolve_pose(EXAMPLE_BVH_MIXAMO, frames=slice(0, 30, 10), prior=models.prior)
     assert bvh.kind == "bvh" and bvh.num_frames == 3 and bvh.fit_error["bone deg"] < 5.0
     assert np.abs(bvh.transl[:, 2]).max() > 0.05  # the walk moves forward
+
+
+def test_every_baseline_runs_behind_the_same_call(models, lowpoly, codes):
+    """Same input handling and output for ours and the results tables' baselines: a Z-up centimetre
+    file goes in, the posed meshes come out in its frame; the part-level baseline moves each
+    predicted part rigidly, skinning transfer is the baselines' LBS of the average human's rig."""
+    from zptlib.baselines import skinning_transfer
+
+    v_file, _ = _zup_cm(lowpoly.vertices.astype(np.float64))
+    ch = T.prepare_character((v_file, lowpoly.faces), models=models)
+    out = {}
+    for method in T.METHODS:
+        cfg = T.TransferConfig(method=method, ttt=False, root_motion=False)
+        res = T.transfer(
+            None, codes, character=ch, config=cfg, models=T.load_models(method=method), progress=False
+        )
+        assert res.vertices.shape == (2, lowpoly.num_vertices, 3) and np.isfinite(res.vertices).all()
+        np.testing.assert_array_equal(res.faces, lowpoly.faces)
+        # Back in the file's frame: the character stays about where the file put it (cm).
+        assert np.abs(res.vertices.mean(axis=(0, 1)) - v_file.mean(0)).max() < 60.0
+        out[method] = res
+    moved = out["part-level"].canonical
+    for k in np.unique(ch.parts):
+        p, q = ch.canonical[ch.parts == k][:200], moved[0][ch.parts == k][:200]
+        d0 = np.linalg.norm(p[:, None] - p[None], axis=-1)
+        d1 = np.linalg.norm(q[:, None] - q[None], axis=-1)
+        assert np.abs(d0 - d1).max() < 1e-4 * ch.height  # rigid inside every part
+    rig = skinning_transfer((ch.canonical, ch.faces))
+    np.testing.assert_allclose(out["skinning"].canonical, rig.pose(out["skinning"].pose.poses), atol=1e-5)
+    for a, b in (("ours", "paper-recipe"), ("ours", "part-level"), ("ours", "skinning")):
+        assert np.abs(out[a].canonical - out[b].canonical).max() > 1e-3, (a, b)
+    with pytest.raises(ValueError, match="method must be one of"):
+        T.TransferConfig(method="magic")
+    with pytest.raises(ValueError, match="part_source='labels'"):
+        T.transfer(None, codes, character=ch, config=T.TransferConfig(method="part-level", ttt=False),
+                   models=models, progress=False)  # fmt: skip

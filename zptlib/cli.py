@@ -88,6 +88,8 @@ def read_pose_file(path: str | Path):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m zptlib``."""
+    from zptlib.transfer import METHODS
+
     parser = argparse.ArgumentParser(
         prog="zpt", description="zpt-kit: zero-shot pose transfer onto unrigged stylized 3D characters."
     )
@@ -109,6 +111,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", required=True, help="output directory")
     t.add_argument("--frames", help="frames of the clip: START:STOP[:STEP] or 0,5,10 (default: all)")
     t.add_argument("--no-ttt", action="store_true", help="skip test-time training (faster, less accurate)")
+    t.add_argument(
+        "--method",
+        choices=tuple(METHODS),
+        default="ours",
+        help="ours (default) or a baseline of the results tables: paper-recipe (pose module trained on humans "
+        "only), part-level (one rigid transform per predicted part), skinning (the average human's weights)",
+    )
     t.add_argument("--force", action="store_true", help="overwrite existing output files")
     t.add_argument("--format", choices=("obj", "ply"), default="obj", help="per-frame mesh format")
     t.add_argument("--no-frames", action="store_true", help="write only the GLB, no per-frame meshes")
@@ -162,7 +171,14 @@ def _transfer(args) -> int:
     from tqdm.auto import tqdm
 
     from zptlib.export import write_animated_glb, write_frames
-    from zptlib.transfer import TransferConfig, load_models, prepare_character, resolve_pose, transfer
+    from zptlib.transfer import (
+        TTT_METHODS,
+        TransferConfig,
+        load_models,
+        prepare_character,
+        resolve_pose,
+        transfer,
+    )
 
     target = Path(args.target)
     if target.is_dir():
@@ -173,13 +189,13 @@ def _transfer(args) -> int:
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"--out {str(out)!r} exists and is not a directory")
     frames = parse_frames(args.frames)
-    cfg = TransferConfig(ttt=not args.no_ttt, up=args.up, forward=args.forward, units=_units(args.units),
+    cfg = TransferConfig(method=args.method, ttt=not args.no_ttt, up=args.up, forward=args.forward, units=_units(args.units),
                          root_motion=not args.no_root_motion, seed=args.seed,
                          force_biped=args.force_biped)  # fmt: skip
     quiet = args.quiet
     stages = tqdm(total=4, desc="transfer", unit="stage", disable=quiet, leave=False)
     stages.set_postfix_str("loading checkpoints")
-    models = load_models(args.pose_checkpoint)
+    models = load_models(args.pose_checkpoint, args.method)
     stages.update()
     pose = args.motion if args.motion else read_pose_file(args.pose_file)
     stages.set_postfix_str("reading the pose")
@@ -217,7 +233,7 @@ def _transfer(args) -> int:
     summary = {
         "target": str(target), "pose": stem, "pose_kind": res.pose.kind, "frames": res.num_frames, "fps": fps,
         "vertices": int(len(res.character.vertices)), "faces": int(len(res.faces)),
-        "ttt": cfg.ttt, "normalisation": {
+        "method": cfg.method, "ttt": cfg.ttt and cfg.method in TTT_METHODS, "normalisation": {
             "scale": res.character.normalisation.scale, "up": res.character.normalisation.up,
             "forward": res.character.normalisation.forward, "unit": res.character.normalisation.unit,
         },

@@ -29,7 +29,7 @@ from zptlib.shape_fit import ShapeFit, fit_shape_code, predict_parts, volumetric
 __all__ = ["CharacterEvaluation", "evaluate_characters", "EvaluationRow", "evaluate_sets", "MotionRow",
            "PosePriorEvaluation", "evaluate_pose_prior", "POSE_METHODS", "source_pose_codes",
            "PoseCharacterResult", "PoseMethodRow", "evaluate_pose_deformation", "character_family", "lbs_pairs",
-           "TTT_METHODS"]  # fmt: skip
+           "TTT_METHODS", "PART_LEVEL", "frame_slots"]  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------------
@@ -51,6 +51,7 @@ class CharacterEvaluation:
     iterations : fitting iterations.
     code_norm : norm of the fitted code (compare with the training codes, ``model.codes``).
     fit : the :class:`ShapeFit` itself (for reconstructions and part plots).
+    labels : (V,) int64 the predicted parts (:func:`predict_parts`), for the methods that use them.
     """
 
     name: str
@@ -61,6 +62,7 @@ class CharacterEvaluation:
     iterations: int
     code_norm: float
     fit: ShapeFit | None = field(default=None, repr=False, compare=False)
+    labels: np.ndarray | None = field(default=None, repr=False, compare=False)
 
 
 def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, iou_points: int = 100_000,
@@ -90,7 +92,7 @@ def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, i
         raw = part_accuracy(pred.raw_labels, gt, num_parts=model.config.num_parts).accuracy
         rows.append(
             CharacterEvaluation(
-                c.name, iou, acc, raw, fit.seconds, fit.iterations, float(fit.code.norm()), fit
+                c.name, iou, acc, raw, fit.seconds, fit.iterations, float(fit.code.norm()), fit, pred.labels
             )
         )
     return rows
@@ -248,6 +250,22 @@ POSE_METHODS = ("do nothing", "skinning transfer", "ours, mean code", "ours")
 #: without the volume term. Accepted by :func:`evaluate_pose_deformation` but not in its default
 #: methods (TTT is slow, and the tables of ``make reproduce`` are the zero-shot module's).
 TTT_METHODS = ("ours + TTT", "ours + TTT w/o v")
+#: The part-level baseline (:data:`zptlib.pose_deform.PoseDeformConfig` with ``part_source="labels"``
+#: and no residual): its per-part rigid transforms move the parts :func:`predict_parts` gives.
+PART_LEVEL = "part-level"
+
+
+def frame_slots(motions: int, frames: int, per_motion: int) -> np.ndarray:
+    """``per_motion`` evaluation frame slots of each motion, evenly spaced and rotated from motion
+    to motion so that a subset still visits every slot: ``(motions, per_motion) int64``.
+
+    With 10 slots and one per motion, motion ``m`` uses slot ``m mod 10``; taking slot 0 of every
+    motion instead would measure only the clips' first selected frames.
+    """
+    if not 1 <= per_motion <= frames:
+        raise ValueError(f"per_motion must be in [1, {frames}], got {per_motion}")
+    base = np.floor(np.arange(per_motion) * frames / per_motion).astype(np.int64)
+    return np.sort((base[None, :] + np.arange(motions)[:, None]) % frames, axis=1)
 
 
 def character_family(character, set_name: str = "") -> str:
@@ -374,7 +392,8 @@ class PoseMethodRow:
 
 def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, shape_fits: dict | None = None,
                               methods: tuple[str, ...] = POSE_METHODS, seed: int = 0, pose_chunk: int = 32,
-                              frame_step: int = 1, ttt_config=None, ttt_batch: int = 1, source_fit=None,
+                              frame_step: int = 1, frames_per_motion: int | None = None, ttt_config=None,
+                              ttt_batch: int = 1, source_fit=None, part_model=None, part_labels: dict | None = None,
                               progress: bool = True) -> list[PoseMethodRow]:  # fmt: skip
     """PMD and ELS of each method on every (character, pose) pair of a test set.
 
@@ -398,15 +417,20 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
     pose_codes : (M, F, 32) or (M * F, 32) pose codes of the frames (:func:`source_pose_codes`).
     shape_fits : character name -> :class:`~zptlib.shape_fit.ShapeFit` already fitted with
         ``shape_model``; the others are fitted here with ``seed``.
-    methods : a subset of :data:`POSE_METHODS` + :data:`TTT_METHODS`.
+    methods : a subset of :data:`POSE_METHODS` + :data:`TTT_METHODS` + ``(PART_LEVEL,)``.
     pose_chunk : poses deformed per call (memory: chunk x vertices x hidden floats).
     frame_step : evaluate every ``frame_step``-th frame slot of each motion (1: all of them);
         every method sees the same subset.
+    frames_per_motion : instead of ``frame_step``, this many slots per motion, rotated across the
+        motions (:func:`frame_slots`).
     ttt_config : :class:`~zptlib.ttt.TTTConfig` of the TTT methods (default: its defaults);
         ``use_volume`` is set by the method.
     ttt_batch : poses adapted together in one TTT run (1: each pose alone, the paper's mode).
     source_fit : the source avatar's :class:`~zptlib.shape_fit.ShapeFit` (fitted here if None
         and a TTT method is asked for).
+    part_model : the part-level baseline's module (needed for :data:`PART_LEVEL`).
+    part_labels : character name -> (V,) predicted part labels already computed with
+        ``shape_model`` and the character's fit (the others are predicted here).
 
     Returns
     -------
@@ -418,20 +442,28 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
     from zptlib.metrics import els, pmd
     from zptlib.pose_deform import deform
 
-    unknown = [m for m in methods if m not in POSE_METHODS + TTT_METHODS]
+    known = POSE_METHODS + TTT_METHODS + (PART_LEVEL,)
+    unknown = [m for m in methods if m not in known]
     if unknown:
-        raise ValueError(f"unknown methods {unknown}; choose from {POSE_METHODS + TTT_METHODS}")
+        raise ValueError(f"unknown methods {unknown}; choose from {known}")
+    if PART_LEVEL in methods and (part_model is None or part_model.config.part_source != "labels"):
+        raise ValueError(f"{PART_LEVEL!r} needs part_model, a pose module with part_source='labels'")
     if frame_step < 1:
         raise ValueError(f"frame_step must be >= 1, got {frame_step}")
     if ttt_batch < 1:
         raise ValueError(f"ttt_batch must be >= 1, got {ttt_batch}")
     M, F_all = pairs.frame_index.shape
-    slots = np.arange(0, F_all, frame_step)
-    F = len(slots)
-    codes = torch.as_tensor(np.asarray(pose_codes, dtype=np.float32)).reshape(M, F_all, -1)[:, slots]
+    if frames_per_motion is None:
+        sel = np.tile(np.arange(0, F_all, frame_step), (M, 1))
+    else:
+        sel = frame_slots(M, F_all, frames_per_motion)
+    F = sel.shape[1]
+    rows_m = np.arange(M)[:, None]
+    codes = torch.as_tensor(np.asarray(pose_codes, dtype=np.float32)).reshape(M, F_all, -1)[rows_m, sel]
     codes = codes.reshape(M * F, -1)
-    poses = pairs.poses[:, slots].reshape(M * F, *pairs.poses.shape[2:])
+    poses = pairs.poses[rows_m, sel].reshape(M * F, *pairs.poses.shape[2:])
     fits = dict(shape_fits or {})
+    part_labels = dict(part_labels or {})
     ttt_methods = [m for m in methods if m in TTT_METHODS]
     if ttt_methods:
         from zptlib.ttt import TTTConfig
@@ -439,16 +471,15 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
         base_cfg = ttt_config if ttt_config is not None else TTTConfig()
         if source_fit is None:
             source_fit = fit_shape_code(shape_model, pairs.source, seed=seed)
-        src_posed = pairs.source_vertices[:, slots].reshape(M * F, -1, 3)
+        src_posed = pairs.source_vertices[rows_m, sel].reshape(M * F, -1, 3)
     results: dict[str, list[PoseCharacterResult]] = {m: [] for m in methods}
     for c, ch in enumerate(
         tqdm(pairs.characters, desc=f"pose {pairs.set_name}", disable=not progress, leave=False)
     ):
-        gt = pairs.gt_vertices(c)[:, slots].reshape(M * F, ch.num_vertices, 3)
+        gt = pairs.gt_vertices(c)[rows_m, sel].reshape(M * F, ch.num_vertices, 3)
         rest = ch.vertices
         h = float(ch.height)
         fam = character_family(ch, pairs.set_name)
-        labels = None
         for method in methods:
             ttt_s = 0.0
             if method == "do nothing":
@@ -465,14 +496,20 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
                 if ch.name not in fits:
                     fits[ch.name] = fit_shape_code(shape_model, ch, seed=seed)
                 code, local = fits[ch.name].code, fits[ch.name].local
+                if method in (PART_LEVEL, *TTT_METHODS) and ch.name not in part_labels:
+                    part_labels[ch.name] = predict_parts(shape_model, ch, fits[ch.name]).labels
+                labels = part_labels.get(ch.name)
                 if method == "ours":
                     pred = np.concatenate([
                         deform(pose_model, rest, code, codes[i : i + pose_chunk], height=h, shape_model=shape_model, local=local)
                         for i in range(0, M * F, pose_chunk)
                     ])  # fmt: skip
+                elif method == PART_LEVEL:
+                    pred = np.concatenate([
+                        deform(part_model, rest, code, codes[i : i + pose_chunk], height=h, labels=labels)
+                        for i in range(0, M * F, pose_chunk)
+                    ])  # fmt: skip
                 else:
-                    if labels is None:
-                        labels = predict_parts(shape_model, ch, fits[ch.name]).labels
                     cfg = dataclasses.replace(base_cfg, use_volume=method == "ours + TTT")
                     pred, ttt_s = _ttt_predict(pose_model, shape_model, ch, fits[ch.name], labels, codes,
                                                pairs.source, source_fit, src_posed, cfg, ttt_batch, pose_chunk)  # fmt: skip

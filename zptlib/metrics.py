@@ -49,6 +49,10 @@ __all__ = [
     "pmd",
     "els",
     "part_accuracy",
+    "JitterResult",
+    "jitter",
+    "MeanInterval",
+    "bootstrap_mean",
 ]
 
 #: Default threshold (input units, metres in the canonical frame) below which a ground-truth edge
@@ -535,3 +539,68 @@ def jitter(frames: Any, *, height: Any = None, rest: Any = None) -> JitterResult
     acc = np.linalg.norm(x[2:] - 2.0 * x[1:-1] + x[:-2], axis=-1) / h
     per = 100.0 * acc.mean(axis=1)
     return JitterResult(float(per.mean()), tuple(float(a) for a in per), h)
+
+
+# ---------------------------------------------------------------------------------------------
+# Spread over characters
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MeanInterval:
+    """The mean of per-character values with its spread.
+
+    Attributes
+    ----------
+    mean : the mean over the n values.
+    sd : their standard deviation (population, ``ddof=0``).
+    low, high : the percentile bootstrap interval of the mean at ``level``.
+    level : the interval's coverage (0.95).
+    n : values.
+    """
+
+    mean: float
+    sd: float
+    low: float
+    high: float
+    level: float
+    n: int
+
+    def excludes(self, value: float = 0.0) -> bool:
+        """Whether ``value`` lies outside the interval (a gap "larger than its spread")."""
+        return not self.low <= value <= self.high
+
+
+def bootstrap_mean(values: Any, *, resamples: int = 2000, level: float = 0.95, seed: int = 0) -> MeanInterval:
+    """Mean of per-character values and a percentile bootstrap interval over the characters.
+
+    The characters are the unit that is resampled (``resamples`` draws of n with replacement):
+    the poses of one character are not independent, so an interval over poses would be too narrow.
+    For a paired comparison of two methods pass the per-character differences (a - b): the
+    interval then excludes 0 when the gap is larger than its spread.
+
+    Parameters
+    ----------
+    values : (n,) float, n >= 1, finite.
+    resamples : bootstrap draws.
+    level : coverage in (0, 1).
+    seed : seeds the draws (same seed, same interval).
+
+    Returns
+    -------
+    MeanInterval (with n = 1 the interval is the value itself).
+    """
+    v = _to_numpy(values, "values").astype(np.float64).reshape(-1)
+    if v.size == 0:
+        raise ValueError("values is empty")
+    if not np.isfinite(v).all():
+        raise ValueError("values contain NaN or infinite numbers")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1), got {level}")
+    if resamples < 1:
+        raise ValueError(f"resamples must be >= 1, got {resamples}")
+    rng = np.random.default_rng(seed)
+    means = v[rng.integers(0, v.size, size=(resamples, v.size))].mean(axis=1)
+    a = (1.0 - level) / 2.0
+    low, high = np.quantile(means, [a, 1.0 - a])
+    return MeanInterval(float(v.mean()), float(v.std()), float(low), float(high), float(level), int(v.size))

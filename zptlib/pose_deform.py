@@ -34,11 +34,15 @@ Offset heads (``head``):
 
       dx = sum_k w_k(x) (R_k x + t_k) - x + r(gamma(x), s, m)
 
-  ``w`` is the softmax of learned logits ``W(gamma(x), [z(x), e,] s)`` (``part_source="learned"``)
-  or of the shape module's part logits ``P(e)`` at ``x`` (``"shape"``); it never depends on the
-  pose, so a clip re-uses it for every frame. A plain MLP on raw ``x`` has to bend a smooth
+  ``w`` is the softmax of learned logits ``W(gamma(x), [z(x), e,] s)`` (``part_source="learned"``),
+  of the shape module's part logits ``P(e)`` at ``x`` (``"shape"``), or the one-hot of a part
+  label given with the points (``"labels"``: the rig's parts in training, the shape module's
+  predicted parts at test); it never depends on the pose, so a clip re-uses it for every frame. A plain MLP on raw ``x`` has to bend a smooth
   function of ``x`` into the rigid motion of a forearm 60 cm from the pelvis; here that motion
   is one matrix, exact for any distance.
+  With ``part_source="labels"`` and ``residual=False`` the head is a *part-level* method: every
+  part moves rigidly by its own transform, the family of the paper's NBS and SPT baselines
+  (``checkpoints/part_level.pt``, row (b) of the results tables).
 - ``"mlp"``: the paper's plain implicit function, an MLP on ``[gamma(x), (z, e,) s, m]``.
 
 At initialisation every head outputs zero (identity transforms and zero-initialised output layers;
@@ -82,7 +86,7 @@ __all__ = [
 #: ``kind`` of the checkpoints of this module (:mod:`zptlib.checkpoint`).
 CHECKPOINT_KIND = "pose_deform"
 HEADS = ("parts", "mlp")
-PART_SOURCES = ("learned", "shape")
+PART_SOURCES = ("learned", "shape", "labels")
 POSE_INPUTS = ("code", "code+local", "code+global")
 
 
@@ -96,8 +100,11 @@ class PoseDeformConfig:
     pose_dim : pose code size (the pose prior's latent, 32).
     head : ``"parts"`` (blended per-part rigid transforms + residual) or ``"mlp"`` (plain MLP).
     part_source : where the part weights of the ``"parts"`` head come from: ``"learned"`` (an
-        assignment MLP on the point features and ``s``) or ``"shape"`` (softmax of the shape
-        module's part logits at ``x``; needs ``num_parts`` equal to its K).
+        assignment MLP on the point features and ``s``), ``"shape"`` (softmax of the shape
+        module's part logits at ``x``; needs ``num_parts`` equal to its K) or ``"labels"`` (one-hot
+        of a part label in ``[0, num_parts)`` passed with every point).
+    residual : whether the ``"parts"`` head adds the residual MLP ``r`` (False: a blend of rigid
+        transforms only).
     num_parts : rigid transforms K of the ``"parts"`` head (17: the parts of ``HUMAN``).
     fourier_octaves : octaves L of ``gamma(x)`` (``3 + 6 L`` numbers; 0: raw ``x``).
     use_local, local_channels : feed the shape module's local grid ``z(x)`` (C channels).
@@ -134,6 +141,7 @@ class PoseDeformConfig:
     assign_layers: int = 2
     residual_hidden: int = 128
     residual_layers: int = 2
+    residual: bool = True
     mlp_hidden: int = 256
     mlp_layers: int = 5
 
@@ -346,6 +354,18 @@ def shape_features(
 # --------------------------------------------------------------------------------------------------
 
 
+def _one_hot_parts(labels, shape: torch.Size, parts: int) -> torch.Tensor:
+    """``(B, N)`` part labels -> ``(B, N, K)`` one-hot blend weights, checked."""
+    if labels is None:
+        raise ValueError("part_source='labels' needs the part label of every point: pass labels")
+    lab = torch.as_tensor(labels).long()
+    if tuple(lab.shape) != tuple(shape):
+        raise ValueError(f"labels must have shape {tuple(shape)}, got {tuple(lab.shape)}")
+    if len(lab.reshape(-1)) and (int(lab.min()) < 0 or int(lab.max()) >= parts):
+        raise ValueError(f"part labels must lie in [0, {parts}), got [{int(lab.min())}, {int(lab.max())}]")
+    return nn.functional.one_hot(lab, parts).float()
+
+
 class _SplitMLP(nn.Module):
     """An MLP on ``[point features, per-pair features]`` whose first layer is split in two.
 
@@ -451,8 +471,10 @@ class PoseDeformation(nn.Module):
             if c.part_source == "learned"
             else None
         )
-        self.residual = _SplitMLP(c.point_dim, d_pair, c.residual_hidden, c.residual_layers, 3)
-        _zero_(self.residual.out)
+        self.residual = None
+        if c.residual:
+            self.residual = _SplitMLP(c.point_dim, d_pair, c.residual_hidden, c.residual_layers, 3)
+            _zero_(self.residual.out)
 
     def trainable_parameters(self) -> list[nn.Parameter]:
         """The parameters to optimise (the pose prior copy is frozen)."""
@@ -500,18 +522,20 @@ class PoseDeformation(nn.Module):
         return PartTransforms(R, t)
 
     def part_weights(
-        self, x: torch.Tensor, code: torch.Tensor, features: ShapeFeatures | None = None
+        self, x: torch.Tensor, code: torch.Tensor, features: ShapeFeatures | None = None, labels=None
     ) -> torch.Tensor:
         """Blend weights ``w(x)`` of the ``"parts"`` head: (B, N, 3), (B, d) -> (B, N, K), rows sum to 1."""
-        return self._point_terms(x, code, features).weights
+        return self._point_terms(x, code, features, labels).weights
 
-    def _point_terms(self, x, code, features) -> _PointTerms:
+    def _point_terms(self, x, code, features, labels=None) -> _PointTerms:
         c = self.config
-        pf = self.point_features(x, features)
         net = self.net if c.head == "mlp" else self.residual
+        pf = self.point_features(x, features) if net is not None or c.part_source == "learned" else None
         weights = None
         if c.head == "parts":
-            if c.part_source == "shape":
+            if c.part_source == "labels":
+                weights = _one_hot_parts(labels, x.shape[:2], c.num_parts)
+            elif c.part_source == "shape":
                 if features is None or features.part_logits is None:
                     raise ValueError(
                         "part_source='shape' needs the shape module's part logits: pass features"
@@ -523,7 +547,7 @@ class PoseDeformation(nn.Module):
                 weights = torch.softmax(features.part_logits, dim=-1)
             else:
                 weights = torch.softmax(self.assign(self.assign.point(pf), code), dim=-1)
-        return _PointTerms(x, net.point(pf), weights)
+        return _PointTerms(x, None if net is None else net.point(pf), weights)
 
     def _combine(
         self, terms: _PointTerms, code, pose_feats, transforms: PartTransforms | None
@@ -536,8 +560,11 @@ class PoseDeformation(nn.Module):
         B = T.rotation.shape[0]
         x = terms.x.expand(B, -1, -1)
         w = terms.weights.expand(B, -1, -1)
+        blended = blend_rigid(x, w, T) - x
+        if self.residual is None:
+            return DeformOutput(blended, w, T, None)
         r = self.residual(terms.hidden, pair)
-        return DeformOutput(blend_rigid(x, w, T) - x + r, w, T, r)
+        return DeformOutput(blended + r, w, T, r)
 
     # -- forward --------------------------------------------------------------------------------
 
@@ -549,6 +576,7 @@ class PoseDeformation(nn.Module):
         *,
         features: ShapeFeatures | None = None,
         transforms: PartTransforms | None = None,
+        labels: torch.Tensor | None = None,
     ) -> DeformOutput:
         """Like :meth:`forward`, with the ``"parts"`` head's pieces (weights, transforms, residual)."""
         if x.ndim != 3 or x.shape[-1] != 3:
@@ -560,7 +588,7 @@ class PoseDeformation(nn.Module):
             raise ValueError(
                 f"pose_code must have shape ({B}, {self.config.pose_dim}), got {tuple(pose_code.shape)}"
             )
-        terms = self._point_terms(x, code, features)
+        terms = self._point_terms(x, code, features, labels)
         return self._combine(terms, code, self.pose_features(pose_code), transforms)
 
     def forward(
@@ -571,6 +599,7 @@ class PoseDeformation(nn.Module):
         *,
         features: ShapeFeatures | None = None,
         transforms: PartTransforms | None = None,
+        labels: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Offsets of rest-pose surface points towards the pose.
 
@@ -582,12 +611,15 @@ class PoseDeformation(nn.Module):
         features : the shape module's reads at ``x`` (:func:`shape_features`), when the config uses them.
         transforms : B x K part transforms to use instead of ``T(s, m)`` (``"parts"`` head; for
             tests and for inspecting the head).
+        labels : (B, N) int64 part label of every point (``part_source="labels"`` only).
 
         Returns
         -------
         (B, N, 3) float32 offsets ``dx^`` (normalised frame: multiply by the height for metres).
         """
-        return self.decompose(x, code, pose_code, features=features, transforms=transforms).offset
+        return self.decompose(
+            x, code, pose_code, features=features, transforms=transforms, labels=labels
+        ).offset
 
 
 # --------------------------------------------------------------------------------------------------
@@ -597,7 +629,7 @@ class PoseDeformation(nn.Module):
 
 @torch.no_grad()
 def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float | None = None,
-           shape_model=None, local=None, chunk: int = 8192):  # fmt: skip
+           shape_model=None, local=None, labels=None, chunk: int = 8192):  # fmt: skip
     """Deform every vertex of a rest mesh to one or more poses: ``M`` in chunks of vertices.
 
     The pose-independent work (point features, shape-module reads, part weights) is done once per
@@ -616,6 +648,8 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
         ``part_source="shape"``).
     local : (C, R, R, R) float local grid of the character (default: the shape module's mean
         grid ``local_mean``; ignored without local codes).
+    labels : (V,) int part label of every vertex (``part_source="labels"``: the part-level
+        baseline; for example :func:`zptlib.shape_fit.predict_parts`'s labels).
     chunk : vertices per chunk (memory: ``chunk x T x hidden`` floats).
 
     Returns
@@ -657,7 +691,8 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
         for i in range(0, len(v), chunk):
             x = x_all[:, i : i + chunk]
             feats = shape_features(shape_model, x, s, z, cfg)
-            terms = model._point_terms(x, s, feats)
+            lab = None if labels is None else torch.as_tensor(np.asarray(labels))[None, i : i + chunk]
+            terms = model._point_terms(x, s, feats, lab)
             out[:, i : i + chunk] = model._combine(terms, sT, pose_feats, transforms).offset
     finally:
         model.train(was_training)

@@ -10,13 +10,10 @@ for comparing runs.
 from __future__ import annotations
 
 import argparse
-import csv
 import functools
-import io
 import json
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -24,73 +21,11 @@ import numpy as np
 
 from zptlib import REPO_ROOT
 from zptlib.presets import PRESETS, eval_preset, preset_name
-from zptlib.shape import COMMITTED_CHECKPOINTS
+from zptlib import paper_tables
+from zptlib.paper_tables import NEAREST_POINT, SHAPE_MODELS, pose_codes, shape_rows
+from zptlib.tables import RESULTS, Column, Table, fixed, percent
 
-RESULTS = REPO_ROOT / "results"
 CHECKPOINTS = REPO_ROOT / "checkpoints"
-
-
-@dataclass(frozen=True)
-class Column:
-    """One table column: the CSV name (with its unit), the Markdown header and the cell format."""
-
-    key: str
-    header: str
-    fmt: Callable[[object], str] = str
-
-
-@dataclass
-class Table:
-    """A result table: rows of values under named columns, with text above and below.
-
-    Attributes
-    ----------
-    name : file stem under ``results/``.
-    title : Markdown heading.
-    intro : lines of text between the heading and the table.
-    columns : the columns, in order.
-    rows : one dict per row, keyed by ``Column.key`` (None prints as ``-``).
-    outro : lines of text after the table.
-    """
-
-    name: str
-    title: str
-    intro: list[str]
-    columns: list[Column]
-    rows: list[dict] = field(default_factory=list)
-    outro: list[str] = field(default_factory=list)
-
-    def markdown(self) -> str:
-        head = [f"# {self.title}", "", *self.intro, ""] if self.intro else [f"# {self.title}", ""]
-        lines = ["| " + " | ".join(c.header for c in self.columns) + " |", "|" + "---|" * len(self.columns)]
-        for r in self.rows:
-            cells = ["-" if r.get(c.key) is None else c.fmt(r[c.key]) for c in self.columns]
-            lines.append("| " + " | ".join(cells) + " |")
-        tail = ["", *self.outro] if self.outro else []
-        return "\n".join(head + lines + tail + [""])
-
-    def csv(self) -> str:
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow([c.key for c in self.columns])
-        for r in self.rows:
-            w.writerow(["" if r.get(c.key) is None else r[c.key] for c in self.columns])
-        return buf.getvalue()
-
-    def write(self, directory: Path = RESULTS) -> list[Path]:
-        directory.mkdir(parents=True, exist_ok=True)
-        out = [directory / f"{self.name}.md", directory / f"{self.name}.csv"]
-        out[0].write_text(self.markdown())
-        out[1].write_text(self.csv())
-        return out
-
-
-def _f(digits: int) -> Callable[[object], str]:
-    return lambda x: f"{x:.{digits}f}"
-
-
-def _pct(x) -> str:
-    return f"{100 * x:.1f}%"
 
 
 def data_summary(preset: str) -> Table:
@@ -150,43 +85,14 @@ def pose_prior_table(preset: str, checkpoint: Path | None = None) -> Table:
         [
             Column("name", "motion"),
             Column("frames", "frames"),
-            Column("recon_mpjpe_cm", "encode/decode MPJPE", _f(2)),
-            Column("recon_mpve_cm", "encode/decode MPVE", _f(2)),
-            Column("fit_mpjpe_cm", "fit MPJPE", _f(2)),
-            Column("fit_mpve_cm", "fit MPVE", _f(2)),
+            Column("recon_mpjpe_cm", "encode/decode MPJPE", fixed(2)),
+            Column("recon_mpve_cm", "encode/decode MPVE", fixed(2)),
+            Column("fit_mpjpe_cm", "fit MPJPE", fixed(2)),
+            Column("fit_mpve_cm", "fit MPVE", fixed(2)),
         ],  # fmt: skip
         rows,
         ["Targets: encode/decode MPJPE < 3 cm, fit MPJPE < 2 cm."],
     )
-
-
-#: The shape-module rows: method label -> committed checkpoint file; the last is the committed module.
-SHAPE_MODELS = {
-    label: COMMITTED_CHECKPOINTS[short]
-    for label, short in (("w/o inverse MLP", "w/o inv"), ("ZPT shape module (full)", "full"))
-}
-NEAREST_POINT = "nearest-point transfer (NBS-like baseline)"
-
-
-def _shape_checkpoints(checkpoints: dict[str, Path] | None) -> dict[str, Path]:
-    found = checkpoints or {k: CHECKPOINTS / f for k, f in SHAPE_MODELS.items()}
-    missing = [str(p) for p in found.values() if not Path(p).exists()]
-    if missing:
-        raise FileNotFoundError(f"committed shape checkpoints missing: {missing}")
-    return found
-
-
-@functools.lru_cache(maxsize=8)
-def _shape_rows(preset: str, checkpoints: tuple[tuple[str, str], ...], set_name: str):
-    """One evaluation per set, shared by the shape tables (the fits are the slow part)."""
-    from zptlib.evaluate import evaluate_sets
-
-    return evaluate_sets(dict(checkpoints), sets=(set_name,), preset=preset, seed=0, progress=False)
-
-
-def _evaluate_shape(preset, checkpoints, sets):
-    found = tuple((k, str(v)) for k, v in _shape_checkpoints(checkpoints).items())
-    return [r for s in sets for r in _shape_rows(preset, found, s)]
 
 
 def shape_table(
@@ -200,7 +106,7 @@ def shape_table(
     not a silently shorter table.
     """
     rows = []
-    for r in _evaluate_shape(preset, checkpoints, sets):
+    for r in shape_rows(preset, checkpoints, sets):
         base = r.method == "nearest-point"
         rows.append({
             "set": r.set,
@@ -227,12 +133,12 @@ def shape_table(
             Column("set", "set"),
             Column("method", "method"),
             Column("characters", "characters"),
-            Column("iou", "IoU", _f(3)),
-            Column("part_accuracy", "part accuracy", _pct),
-            Column("part_accuracy_sd", "sd", _pct),
-            Column("part_accuracy_min", "worst", _pct),
-            Column("part_accuracy_unsmoothed", "raw argmax", _pct),
-            Column("fit_seconds", "fit s", _f(1)),
+            Column("iou", "IoU", fixed(3)),
+            Column("part_accuracy", "part accuracy", percent),
+            Column("part_accuracy_sd", "sd", percent),
+            Column("part_accuracy_min", "worst", percent),
+            Column("part_accuracy_unsmoothed", "raw argmax", percent),
+            Column("fit_seconds", "fit s", fixed(1)),
         ],  # fmt: skip
         rows,
     )
@@ -248,7 +154,7 @@ def shape_families_table(
     families = [c.meta.get("style_family", "-") for c in chars]
     order = list(dict.fromkeys(families))
     rows = []
-    for r in _evaluate_shape(preset, checkpoints, (set_name,)):
+    for r in shape_rows(preset, checkpoints, (set_name,)):
         acc = np.asarray(r.per_character)
         row = {"method": NEAREST_POINT if r.method == "nearest-point" else r.method, "all": float(acc.mean())}
         for f in order:
@@ -265,9 +171,9 @@ def shape_families_table(
             + ", ".join(f"{f} {n}" for f, n in counts.items())
             + "). The mannequin family is test-only: no training character is one.",
         ],
-        [Column("method", "method"), Column("all", "all", _pct)]
-        + [Column(f, f, _pct) for f in order]
-        + [Column("worst_family", "worst family", _pct)],
+        [Column("method", "method"), Column("all", "all", percent)]
+        + [Column(f, f, percent) for f in order]
+        + [Column("worst_family", "worst family", percent)],
         rows,
     )
 
@@ -285,15 +191,6 @@ def _pose_checkpoint(checkpoint: Path | None) -> Path:
     return path
 
 
-@functools.lru_cache(maxsize=4)
-def _pose_codes(preset: str):
-    """Pose codes of the evaluation frames (shared by every test set: one source avatar)."""
-    from zptlib.datasets import load_eval_pairs
-    from zptlib.evaluate import source_pose_codes
-
-    return source_pose_codes(load_eval_pairs(POSE_SETS[0], preset), seed=0)
-
-
 @functools.lru_cache(maxsize=8)
 def _pose_rows(preset: str, checkpoint: str, set_name: str):
     """One evaluation per set, shared by the pose tables; the shape fits of the shape tables are
@@ -309,11 +206,11 @@ def _pose_rows(preset: str, checkpoint: str, set_name: str):
     fits = {}
     full = CHECKPOINTS / SHAPE_MODELS["ZPT shape module (full)"]
     if set_name in ("stylized-test", "clothed-test") and shape_path.resolve() == full.resolve():
-        for r in _evaluate_shape(preset, None, (set_name,)):
+        for r in shape_rows(preset, None, (set_name,)):
             if r.method == "ZPT shape module (full)":
                 fits = {e.name: e.fit for e in r.evaluations}
     pairs = load_eval_pairs(set_name, preset)
-    return evaluate_pose_deformation(pairs, model, shape_model, _pose_codes(preset).codes, shape_fits=fits,
+    return evaluate_pose_deformation(pairs, model, shape_model, pose_codes(preset).codes, shape_fits=fits,
                                      seed=0, progress=False)  # fmt: skip
 
 
@@ -343,11 +240,11 @@ def pose_table(preset: str, checkpoint: Path | None = None, sets: tuple[str, ...
             Column("set", "set"),
             Column("method", "method"),
             Column("characters", "characters"),
-            Column("pmd_cm", "PMD cm", _f(2)),
-            Column("pmd_sd", "sd", _f(2)),
-            Column("pmd_share", "share", _pct),
-            Column("els", "ELS", _f(3)),
-            Column("els_sd", "sd", _f(3)),
+            Column("pmd_cm", "PMD cm", fixed(2)),
+            Column("pmd_sd", "sd", fixed(2)),
+            Column("pmd_share", "share", percent),
+            Column("els", "ELS", fixed(3)),
+            Column("els_sd", "sd", fixed(3)),
         ],
         rows,
     )
@@ -367,9 +264,13 @@ def pose_families_table(
         for f in order:
             row[f], row[f + "_els"] = fm[f]
         rows.append(row)
-    cols = [Column("method", "method"), Column("all", "all PMD", _f(2)), Column("all_els", "all ELS", _f(3))]
+    cols = [
+        Column("method", "method"),
+        Column("all", "all PMD", fixed(2)),
+        Column("all_els", "all ELS", fixed(3)),
+    ]
     for f in order:
-        cols += [Column(f, f"{f} PMD", _f(2)), Column(f + "_els", "ELS", _f(3))]
+        cols += [Column(f, f"{f} PMD", fixed(2)), Column(f + "_els", "ELS", fixed(3))]
     return Table(
         "pose_families",
         f"Pose deformation per style family on {set_name} ({preset} preset)",
@@ -382,7 +283,8 @@ def pose_families_table(
     )
 
 
-#: Every table of the main job, in the order written.
+#: Every table of the main job, in the order written (the paper's tables last: they re-use the
+#: shape fits and pose codes the earlier ones computed).
 TABLES: dict[str, Callable[[str], Table]] = {
     "data_summary": data_summary,
     "pose_prior": pose_prior_table,
@@ -390,7 +292,18 @@ TABLES: dict[str, Callable[[str], Table]] = {
     "shape_families": shape_families_table,
     "pose": pose_table,
     "pose_families": pose_families_table,
+    "tab2_parts": paper_tables.tab2,
+    "tab1_pose_transfer": paper_tables.tab1,
+    "tab1_families": paper_tables.tab1_families,
+    "tab4_ablation": paper_tables.tab4,
+    "per_character": paper_tables.tab1_per_character,
 }
+
+
+def results_dir(preset: str) -> Path:
+    """Where a preset's tables go: ``results/`` for fast (what ``make reproduce`` and the tests
+    compare), ``results/full/`` for full (kept beside it, not over it)."""
+    return RESULTS if preset == "fast" else RESULTS / preset
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -400,14 +313,49 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--preset", choices=PRESETS, default=None, help="fast or full (default: $ZPT_PRESET, else fast)"
     )
+    parser.add_argument(
+        "--only", nargs="+", choices=list(TABLES), default=None, help="write only these tables"
+    )
+    parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="directory (default: results/, results/full/ for full)"
+    )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch threads (default: torch's; 1 when other jobs share the CPU)",
+    )
     args = parser.parse_args(argv)
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
     preset = preset_name(args.preset)
-    written, t0 = [], time.time()
-    for name, make in tqdm(TABLES.items(), desc="tables", total=len(TABLES)):
-        written += make(preset).write()
-    print(f"[reproduce] {preset} preset: {len(TABLES)} tables in {time.time() - t0:.0f} s")
+    out = args.out or results_dir(preset)
+    names = args.only or list(TABLES)
+    written, seconds, made, t0 = [], {}, {}, time.time()
+    bar = tqdm(names, desc="tables", unit="table")
+    for name in bar:
+        bar.set_postfix_str(name)
+        t = time.time()
+        made[name] = TABLES[name](preset)
+        written += made[name].write(out)
+        seconds[name] = time.time() - t
+    if not args.no_figures and args.only is None:
+        t = time.time()
+        written += paper_tables.figures(preset, out)
+        seconds["figures"] = time.time() - t
+    bar.close()
+    print(f"\n[reproduce] {preset} preset: {len(names)} tables in {time.time() - t0:.0f} s")
+    print("[reproduce] seconds per stage: " + ", ".join(f"{k} {v:.0f}" for k, v in seconds.items()))
+    for name in ("tab1_pose_transfer", "tab4_ablation"):
+        if name in made:
+            print(f"[reproduce] {made[name].title}:")
+            for line in made[name].outro:
+                print("[reproduce]   " + line)
     for p in written:
-        print(f"[reproduce] wrote {p.relative_to(REPO_ROOT)}")
+        print(f"[reproduce] wrote {p.relative_to(REPO_ROOT) if p.is_relative_to(REPO_ROOT) else p}")
     return 0
 
 

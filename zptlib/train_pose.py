@@ -66,6 +66,7 @@ from zptlib import checkpoint as ckpt_io
 from zptlib.character import Character
 from zptlib.pose_deform import (
     CHECKPOINT_KIND,
+    PART_SOURCES,
     PoseDeformation,
     PoseDeformConfig,
     ShapeFeatures,
@@ -179,8 +180,12 @@ class PoseTrainConfig:
         for name in ("weight_supervision", "residual_penalty"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.residual_penalty > 0 and self.model.head != "parts":
-            raise ValueError("residual_penalty needs the 'parts' head (the 'mlp' head has no residual)")
+        if self.residual_penalty > 0 and (self.model.head != "parts" or not self.model.residual):
+            raise ValueError("residual_penalty needs the 'parts' head with its residual")
+        if self.model.part_source == "labels" and self.model.num_parts != HUMAN.num_parts:
+            raise ValueError(
+                f"part_source='labels' needs one transform per part (num_parts={HUMAN.num_parts})"
+            )
         m = self.model
         if self.weight_supervision > 0 and (
             m.head != "parts" or m.part_source != "learned" or m.num_parts != HUMAN.num_joints
@@ -486,6 +491,8 @@ class PoseBatch:
     features : the shape module's reads at ``x`` (clean codes), or None.
     skin_weights : (B, N, J) float32 the samples' own skinning weights (the barycentric mix of their
         triangle's corners).
+    part_labels : (B, N) int64 the samples' parts by their rigs (the part of largest summed
+        skinning weight, as :meth:`zptlib.character.Character.part_labels`).
     """
 
     rows: torch.Tensor
@@ -495,6 +502,15 @@ class PoseBatch:
     pose_code: torch.Tensor
     features: ShapeFeatures | None = None
     skin_weights: torch.Tensor | None = None
+    part_labels: torch.Tensor | None = None
+
+
+def sample_part_labels(skin_weights: torch.Tensor) -> torch.Tensor:
+    """``(B, N, J)`` skinning weights -> ``(B, N) int64`` part of the largest part-summed weight."""
+    j2p = torch.as_tensor(HUMAN.joint_to_part)
+    per_part = skin_weights.new_zeros(*skin_weights.shape[:-1], HUMAN.num_parts)
+    per_part.index_add_(-1, j2p, skin_weights)
+    return per_part.argmax(-1)
 
 
 def posed_samples(
@@ -592,7 +608,8 @@ def draw_batch(
     if shape_model is not None and cfg.model.needs_shape_module:
         local = None if data.local is None else data.local[rows]
         feats = shape_features(shape_model, x, clean, local, cfg.model)
-    return PoseBatch(rows, x, dx, code, pose_code, feats, sample_weights(data, rows, sample_index))
+    skin = sample_weights(data, rows, sample_index)
+    return PoseBatch(rows, x, dx, code, pose_code, feats, skin, sample_part_labels(skin))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -608,7 +625,9 @@ def batch_losses(
     of doing nothing, cm of a 1 m tall character) and, with ``weight_supervision``, ``"weight_ce"``
     (``L_W``, see :class:`PoseTrainConfig`); with ``residual_penalty``, ``L + lambda_r L_r`` and
     ``"residual_cm"`` (mean residual, cm of a 1 m tall character)."""
-    out = model.decompose(batch.x, batch.code, batch.pose_code, features=batch.features)
+    out = model.decompose(
+        batch.x, batch.code, batch.pose_code, features=batch.features, labels=batch.part_labels
+    )
     pred = out.offset
     with torch.no_grad():
         err = (pred - batch.dx).norm(dim=-1).mean() * 100.0
@@ -810,7 +829,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--missing-codes", choices=MISSING_CODES, default=None)
     p.add_argument("--n-motion-clips", type=int, default=None)
     p.add_argument("--head", choices=("parts", "mlp"), default=None)
-    p.add_argument("--part-source", choices=("learned", "shape"), default=None)
+    p.add_argument(
+        "--part-source",
+        choices=PART_SOURCES,
+        default=None,
+        help="labels: one-hot of the rig's parts (with --no-residual: the part-level baseline)",
+    )
+    p.add_argument("--no-residual", action="store_true", help="no residual MLP on the parts head")
+    p.add_argument(
+        "--shape-checkpoint",
+        default=None,
+        help="shape module whose codes M reads (default checkpoints/shape.pt; the 'w/o inv' ablation "
+        "uses checkpoints/shape_wo_inv.pt)",
+    )
     p.add_argument("--pose-input", choices=("code", "code+local", "code+global"), default=None)
     p.add_argument("--use-local", action="store_true", help="feed the shape module's local grid z(x)")
     p.add_argument("--use-embedding", action="store_true", help="feed the shape decoder's embedding e")
@@ -844,9 +875,11 @@ def main(argv: list[str] | None = None) -> int:
     out = a.out
     train_flags = {"pose_characters": a.pose_characters, "steps": a.steps, "batch_size": a.batch_size,
                    "points": a.points, "seed": a.seed, "missing_codes": a.missing_codes,
-                   "n_motion_clips": a.n_motion_clips, "weight_supervision": a.weight_supervision, "residual_penalty": a.residual_penalty}  # fmt: skip
+                   "n_motion_clips": a.n_motion_clips, "weight_supervision": a.weight_supervision, "residual_penalty": a.residual_penalty,
+                   "shape_checkpoint": a.shape_checkpoint}  # fmt: skip
     model_flags = {"head": a.head, "part_source": a.part_source, "pose_input": a.pose_input,
                    "use_local": a.use_local or None, "use_embedding": a.use_embedding or None,
+                   "residual": False if a.no_residual else None,
                    "num_parts": None if a.transforms is None else TRANSFORMS[a.transforms]}  # fmt: skip
     model = replace(cfg.model, **{k: v for k, v in model_flags.items() if v is not None})
     cfg = replace(cfg, model=model, **{k: v for k, v in train_flags.items() if v is not None})

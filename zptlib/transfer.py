@@ -61,6 +61,21 @@ BIPED_MAX_FOOT_CENTRE = 0.02
 #: centre; bipeds (a head above the hips) at most 0.021, the quadrupeds 0.095 and 0.66.
 BIPED_MAX_HEAD_OFFSET = 0.05
 
+#: What :func:`transfer` can run, behind the same input handling and output: the method name ->
+#: the pose checkpoint it loads (None: no pose module). ``"ours"`` is the paper's method with the
+#: committed modules (``TransferConfig.ttt=False`` gives the "w/o TTT" row); ``"paper-recipe"`` the
+#: same with the pose module trained on humans only; ``"part-level"`` one rigid transform per
+#: predicted part (the NBS/SPT family); ``"skinning"`` the artist's workaround, the average human's
+#: skinning weights and skeleton (:func:`zptlib.baselines.skinning_transfer`).
+METHODS = {
+    "ours": "pose_deform.pt",
+    "paper-recipe": "pose_deform_humans.pt",
+    "part-level": "part_level.pt",
+    "skinning": None,
+}
+#: The methods that run test-time training when ``TransferConfig.ttt`` is on.
+TTT_METHODS = ("ours", "paper-recipe")
+
 
 # --------------------------------------------------------------------------------------------------
 # Configuration and results
@@ -73,7 +88,9 @@ class TransferConfig:
 
     Attributes
     ----------
-    ttt : run test-time training (False: ``M`` zero-shot, the "w/o TTT" row).
+    method : one of :data:`METHODS` (``"ours"``; the others are the results tables' baselines).
+    ttt : run test-time training (False: ``M`` zero-shot, the "w/o TTT" row; only the methods of
+        :data:`TTT_METHODS` have it).
     ttt_config : :class:`~zptlib.ttt.TTTConfig` (iterations, weights, ``use_volume``, samples).
     ttt_batch : poses adapted together in one TTT run (the batched mode); 1 adapts each pose alone.
         64 keeps each of the 28 clips (32 to 60 frames) in one run, one adapted module for all its
@@ -94,6 +111,7 @@ class TransferConfig:
     deform_chunk : vertices per chunk when deforming (memory: chunk x poses x hidden floats).
     """
 
+    method: str = "ours"
     ttt: bool = True
     ttt_config: TTTConfig = TTTConfig()
     ttt_batch: int = 64
@@ -110,6 +128,8 @@ class TransferConfig:
     deform_chunk: int = 8192
 
     def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {tuple(METHODS)}, got {self.method!r}")
         if self.ttt_batch < 1:
             raise ValueError(f"ttt_batch must be >= 1, got {self.ttt_batch}")
         if self.max_fit_faces < 100:
@@ -266,19 +286,26 @@ class Models:
 
 
 @lru_cache(maxsize=4)
-def load_models(pose_checkpoint: str | None = None) -> Models:
+def load_models(pose_checkpoint: str | None = None, method: str = "ours") -> Models:
     """The pose module, the shape module it was trained with and the pose prior (cached).
 
     Parameters
     ----------
-    pose_checkpoint : path of a pose-deformation checkpoint (default: the committed
-        ``checkpoints/pose_deform.pt``); its config names the shape checkpoint.
+    pose_checkpoint : path of a pose-deformation checkpoint (default: the one of ``method``,
+        :data:`METHODS`); its config names the shape checkpoint.
+    method : a key of :data:`METHODS` (``"skinning"`` loads the committed modules: it still needs
+        the pose prior and, for the parts, the shape module).
     """
     from zptlib.pose_deform import COMMITTED_CHECKPOINT, load_pose_deform
     from zptlib.pose_prior import load_pose_prior
     from zptlib.shape import load_shape_model
 
-    path = Path(pose_checkpoint) if pose_checkpoint else REPO_ROOT / "checkpoints" / COMMITTED_CHECKPOINT
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {tuple(METHODS)}, got {method!r}")
+    file = METHODS[method] or COMMITTED_CHECKPOINT
+    path = Path(pose_checkpoint) if pose_checkpoint else REPO_ROOT / "checkpoints" / file
+    if not path.exists():
+        raise ValueError(f"the {method!r} pose checkpoint is missing: {path}")
     pose_model, ck = load_pose_deform(path)
     shape_path = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
     shape_model = load_shape_model(shape_path)[0]
@@ -793,8 +820,8 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
     pose : a pose code, a posed source avatar, a motion name, a ``.bvh`` path or :class:`Joints`
         (see :func:`resolve_pose`), or an already resolved :class:`SourcePose`.
     frames : frames of a clip (indices or a slice; default all).
-    config : :class:`TransferConfig`.
-    models : :func:`load_models` (default: the committed checkpoints).
+    config : :class:`TransferConfig` (``config.method`` picks ours or a baseline).
+    models : :func:`load_models` (default: the committed checkpoints of ``config.method``).
     character : a :class:`PreparedCharacter` from an earlier call on the same target (skips
         steps 1-3; ``target`` is then ignored).
     progress : show progress bars.
@@ -816,7 +843,7 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
     from zptlib.ttt import adapt, prepare
 
     t0 = time.perf_counter()
-    models = models or load_models()
+    models = models or load_models(method=config.method)
     timings: dict[str, float] = {}
     if character is None:
         character = prepare_character(target, config=config, models=models, progress=progress)
@@ -833,11 +860,28 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
     out = np.empty((T, len(character.canonical), 3), dtype=np.float32)
     histories: list[dict] = []
     t_ttt = t_def = 0.0
-    chunks = range(0, T, config.ttt_batch if config.ttt else max(T, 1))
-    bar = tqdm(total=T, desc="posing", unit="frame", disable=not progress or T < 2, leave=False)
-    drive = _driving_code(models, config.seed) if config.ttt else None
+    ttt = config.ttt and config.method in TTT_METHODS
+    labels = character.parts if config.method == "part-level" else None
+    if config.method == "part-level" and models.pose_model.config.part_source != "labels":
+        raise ValueError(
+            "method 'part-level' needs a pose checkpoint with part_source='labels' (part_level.pt)"
+        )
+    chunks = range(0, T, config.ttt_batch if ttt else max(T, 1))
+    if config.method == "skinning":
+        chunks = range(0)
+        t = time.perf_counter()
+        from zptlib.baselines import skinning_transfer
+
+        rig = skinning_transfer((character.canonical, character.faces))
+        for i in range(0, T, 64):
+            out[i : i + 64] = rig.pose(src.poses[i : i + 64])
+        t_def = time.perf_counter() - t
+    bar = tqdm(
+        total=T, desc="posing", unit="frame", disable=not progress or T < 2 or not len(chunks), leave=False
+    )
+    drive = _driving_code(models, config.seed) if ttt else None
     setup = None
-    if config.ttt:
+    if ttt:
         a = _avatar()
         # The pose-independent work (samples, edges, frozen point terms) once for all batches.
         setup = prepare(
@@ -847,10 +891,10 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
         )  # fmt: skip
     start = models.pose_model
     for i in chunks:
-        sl = slice(i, min(i + (config.ttt_batch if config.ttt else T), T))
+        sl = slice(i, min(i + (config.ttt_batch if ttt else T), T))
         model = models.pose_model
         t = time.perf_counter()
-        if config.ttt:
+        if ttt:
             res = adapt(
                 start, character.fit_vertices, character.fit_faces, fit.code, src.codes[sl],
                 character.fit_parts, DrivingPair(a.vertices, src.avatar_posed[sl], drive.code, drive.local),
@@ -865,7 +909,8 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
         t = time.perf_counter()
         with torch.no_grad():
             out[sl] = deform(model, character.canonical, fit.code, src.codes[sl], height=h,
-                             shape_model=models.shape_model, local=fit.local, chunk=config.deform_chunk)  # fmt: skip
+                             shape_model=models.shape_model, local=fit.local, labels=labels,
+                             chunk=config.deform_chunk)  # fmt: skip
         t_def += time.perf_counter() - t
         bar.update(sl.stop - sl.start)
     bar.close()
