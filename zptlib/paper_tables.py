@@ -615,7 +615,7 @@ def figures(
             np.arange(len(fams)) + i * width,
             [fm[f][0] for f in fams],
             width,
-            label=POSE_ROWS[k].label.strip("*"),
+            label=POSE_ROWS[k].label.replace("**", ""),
         )
     ax.set(xticks=np.arange(len(fams)) + 0.4 - width / 2, xticklabels=fams, ylabel="PMD (cm, 1 m tall)",
            yscale="log", title="Tab. 1 on stylized-test per family")  # fmt: skip
@@ -631,9 +631,12 @@ def figures(
             for i, k in enumerate(TAB4_ROWS):
                 iv = _interval([getattr(c, metric) for c in res[s][k].per_character], config)
                 ax.errorbar(j + 0.25 * (i - 1), iv.mean, yerr=[[iv.mean - iv.low], [iv.high - iv.mean]], fmt="o",
-                            capsize=4, color=f"C{i}", label=POSE_ROWS[k].label.strip("*") if j == 0 else None)  # fmt: skip
+                            capsize=4, color=f"C{i}", label=POSE_ROWS[k].label.replace("**", "") if j == 0 else None)  # fmt: skip
         ax.set(
-            xticks=range(len(PAPER_SETS)), xticklabels=list(PAPER_SETS), ylabel=name, title=f"Tab. 4: {name}"
+            xticks=range(len(PAPER_SETS)),
+            xticklabels=list(PAPER_SETS),
+            ylabel=name,
+            title=f"Tab. 4: {name} (mean, 95 % interval)",
         )
     axes[0].legend(fontsize=7)
     fig.tight_layout()
