@@ -31,7 +31,9 @@ import numpy as np
 
 from zptlib import REPO_ROOT
 from zptlib.metrics import MeanInterval, bootstrap_mean
+from zptlib.pose_deform import COMMITTED_CHECKPOINTS
 from zptlib.presets import preset_name
+from zptlib.shape import COMMITTED_CHECKPOINTS as SHAPE_CHECKPOINTS
 from zptlib.tables import RESULTS, Column, Table, fixed, percent
 
 __all__ = ["PaperTablesConfig", "CONFIGS", "paper_config", "PoseRowSpec", "POSE_ROWS", "TAB1_ROWS", "TAB4_ROWS",
@@ -81,9 +83,12 @@ def paper_config(preset: str | None = None, config: PaperTablesConfig | None = N
 
 #: The shape-module rows: label -> committed checkpoint file; the last is the committed module.
 SHAPE_MODELS = {
-    "P on humans only (paper's recipe)": "shape_humans_parts.pt",
-    "w/o inverse MLP": "shape_wo_inv.pt",
-    "ZPT shape module (full)": "shape.pt",
+    label: SHAPE_CHECKPOINTS[short]
+    for label, short in (
+        ("P on humans only (paper's recipe)", "humans-only P"),
+        ("w/o inverse MLP", "w/o inv"),
+        ("ZPT shape module (full)", "full"),
+    )
 }
 NEAREST_POINT = "nearest-point transfer (NBS-like baseline)"
 _OURS_SHAPE = "ZPT shape module (full)"
@@ -141,12 +146,7 @@ def pose_codes(preset: str, seed: int = 0):
 # --------------------------------------------------------------------------------------------------
 
 #: The pose modules of the rows: name -> committed file.
-POSE_CHECKPOINTS = {
-    "ours": "pose_deform.pt",
-    "paper recipe": "pose_deform_humans.pt",
-    "w/o inv": "pose_deform_wo_inv.pt",
-    "part-level": "part_level.pt",
-}
+POSE_CHECKPOINTS = COMMITTED_CHECKPOINTS
 
 
 @dataclass(frozen=True)

@@ -81,6 +81,8 @@ __all__ = [
     "deform",
     "load_pose_deform",
     "CHECKPOINT_KIND",
+    "COMMITTED_CHECKPOINT",
+    "COMMITTED_CHECKPOINTS",
 ]
 
 #: ``kind`` of the checkpoints of this module (:mod:`zptlib.checkpoint`).
@@ -708,6 +710,15 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
 
 #: The committed module under ``checkpoints/`` (what the tables, notebooks and ``transfer`` load).
 COMMITTED_CHECKPOINT = "pose_deform.pt"
+#: Every committed pose checkpoint by the short names of the results tables and ``transfer``: ours,
+#: the paper's recipe (humans only), the pose module of the "w/o inv" ablation (trained on
+#: ``shape_wo_inv.pt``'s codes) and the part-level baseline (``part_source="labels"``, no residual).
+COMMITTED_CHECKPOINTS = {
+    "ours": COMMITTED_CHECKPOINT,
+    "paper recipe": "pose_deform_humans.pt",
+    "w/o inv": "pose_deform_wo_inv.pt",
+    "part-level": "part_level.pt",
+}
 
 
 def load_pose_deform(path: str | Path, device: str | torch.device = "cpu") -> tuple[PoseDeformation, dict]:

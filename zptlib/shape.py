@@ -520,10 +520,10 @@ def code_regularization(codes: torch.Tensor, sigma: float = 1.0) -> torch.Tensor
 
 
 #: The committed shape checkpoints (files under ``checkpoints/``) by the short names the tables
-#: use: the "w/o inv" ablation of the committed recipe, and the committed module. (The paper's
-#: recipe, ``P`` on the humans only, is trained with ``--part-supervision humans``; its
-#: measurements are in ``checkpoints/README.md``.)
+#: use: the paper's recipe (``P`` supervised on the humans only, ``--part-supervision humans``),
+#: the "w/o inv" ablation of the committed recipe, and the committed module.
 COMMITTED_CHECKPOINTS = {
+    "humans-only P": "shape_humans_parts.pt",
     "w/o inv": "shape_wo_inv.pt",
     "full": "shape.pt",
 }

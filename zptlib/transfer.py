@@ -33,6 +33,7 @@ import torch
 
 from zptlib import REPO_ROOT
 from zptlib import mesh as meshlib
+from zptlib.pose_deform import COMMITTED_CHECKPOINTS
 from zptlib.ttt import DrivingPair, TTTConfig
 
 __all__ = ["Joints", "SourcePose", "TransferConfig", "TransferResult", "PreparedCharacter", "Models",
@@ -68,9 +69,9 @@ BIPED_MAX_HEAD_OFFSET = 0.05
 #: predicted part (the NBS/SPT family); ``"skinning"`` the artist's workaround, the average human's
 #: skinning weights and skeleton (:func:`zptlib.baselines.skinning_transfer`).
 METHODS = {
-    "ours": "pose_deform.pt",
-    "paper-recipe": "pose_deform_humans.pt",
-    "part-level": "part_level.pt",
+    "ours": COMMITTED_CHECKPOINTS["ours"],
+    "paper-recipe": COMMITTED_CHECKPOINTS["paper recipe"],
+    "part-level": COMMITTED_CHECKPOINTS["part-level"],
     "skinning": None,
 }
 #: The methods that run test-time training when ``TransferConfig.ttt`` is on.
