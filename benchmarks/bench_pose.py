@@ -1,7 +1,7 @@
 """Deforming a mesh with the pose deformation module: time for one pose and for a 30-frame clip.
 
 Usage: ``python benchmarks/bench_pose.py [--checkpoint checkpoints/pose_deform.pt] [--vertices 10000]
-[--frames 30] [--threads 2] [--repeats 20] [--chunk 8192]``
+[--frames 30] [--threads 2] [--repeats 20] [--chunk 2048]``
 
 The mesh is an unseen character of ``stylized-test`` (its rest vertices resampled to ``--vertices``
 points on its surface, so the count is exact), its shape code is the shape module's mean code (the
@@ -71,7 +71,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=20)
-    ap.add_argument("--chunk", type=int, default=8192, help="vertices per chunk of deform")
+    ap.add_argument("--chunk", type=int, default=2048, help="vertices per chunk of deform")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     if min(args.vertices, args.frames, args.threads, args.repeats, args.chunk) < 1:

@@ -1,12 +1,17 @@
 """Choose the test-time-training settings on a validation set: PMD / ELS / seconds per setting.
 
 Usage: ``python benchmarks/choose_ttt.py [--set stylized-val] [--preset full] [--poses 4]
-[--batch 1] [--settings NAME=FIELD:VALUE,FIELD:VALUE ...] [--characters N] [--fits PATH]``
+[--poses-from prior|train-motions] [--batch 1] [--settings NAME=FIELD:VALUE,FIELD:VALUE ...]
+[--characters N] [--fits PATH]``
 
 Every character of the set (``stylized-val``: the training style families, another seed; never a
-test set) is posed by its own rig in ``--poses`` poses decoded from pose-prior draws of a seed no
-training used (as ``choose_pose_recipe.py``), the source avatar (the average human) in the same
-poses drives ``L_dr``. Each setting is a :class:`zptlib.ttt.TTTConfig` (the defaults with the
+test set) is posed by its own rig in ``--poses`` poses, the source avatar (the average human) in the
+same poses drives ``L_dr``. The poses are either decoded from pose-prior draws of a seed no training
+used (``--poses-from prior``, as ``choose_pose_recipe.py``: the pose code is exact), or
+(``--poses-from train-motions``, the test tables' protocol without their motions) frames of the
+stored *training* clips -- disjoint from the 28 test motions -- spread evenly over the clips, with
+the pose codes fitted on the posed source avatar as :func:`zptlib.evaluate.source_pose_codes` fits
+them for the test sets (so the code carries the same fitting error the test rows see). Each setting is a :class:`zptlib.ttt.TTTConfig` (the defaults with the
 given fields replaced), evaluated as ``"ours + TTT"`` (and ``"ours + TTT w/o v"`` with ``--wo-v``)
 beside ``"ours"`` without TTT, with the committed pose and shape modules and one shape fit per
 character shared by all settings. Printed: mean PMD (cm, 1 m tall) and ELS, overall and per style
@@ -45,12 +50,13 @@ def parse_setting(text: str):
 
 
 def main() -> None:
+    import numpy as np
     import torch
     from tqdm.auto import tqdm
 
     from zptlib import REPO_ROOT
-    from zptlib.datasets import load_character_set
-    from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs
+    from zptlib.datasets import load_character_set, load_train_motion_frames
+    from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs, source_pose_codes
     from zptlib.pose_deform import COMMITTED_CHECKPOINT, load_pose_deform
     from zptlib.pose_prior import load_pose_prior
     from zptlib.shape import load_shape_model
@@ -61,6 +67,8 @@ def main() -> None:
     ap.add_argument("--set", default="stylized-val")
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--poses", type=int, default=4)
+    ap.add_argument("--poses-from", choices=("prior", "train-motions"), default="prior",
+                    help="pose-prior draws (exact codes) or training-clip frames (fitted codes)")  # fmt: skip
     ap.add_argument("--batch", type=int, default=1, help="poses per TTT run (1: each pose alone)")
     ap.add_argument("--characters", type=int, default=0, help="first N characters only (0: all)")
     ap.add_argument("--settings", nargs="*", default=["defaults="], metavar="NAME=FIELD:VALUE,...")
@@ -84,11 +92,17 @@ def main() -> None:
     model, ck = load_pose_deform(args.checkpoint)
     shape_model = load_shape_model(REPO_ROOT / ck["config"]["shape_checkpoint"])[0]
     prior = load_pose_prior()
-    g = torch.Generator().manual_seed(POSE_SEED + args.seed)
-    codes = torch.randn(args.poses, prior.cfg.latent_dim, generator=g)
-    with torch.no_grad():
-        poses = prior.decode(codes).numpy()[None]  # (1, P, 21, 3)
-    pairs = lbs_pairs(args.set, chars, poses)
+    if args.poses_from == "prior":
+        g = torch.Generator().manual_seed(POSE_SEED + args.seed)
+        codes = torch.randn(args.poses, prior.cfg.latent_dim, generator=g)
+        with torch.no_grad():
+            poses = prior.decode(codes).numpy()[None]  # (1, P, 21, 3)
+        pairs = lbs_pairs(args.set, chars, poses)
+    else:
+        frames = load_train_motion_frames(args.preset)
+        pick = np.linspace(0, len(frames) - 1, args.poses).round().astype(np.int64)
+        pairs = lbs_pairs(args.set, chars, frames[pick][None])
+        codes = source_pose_codes(pairs, prior, seed=args.seed).codes
     fits = torch.load(args.fits, weights_only=False) if args.fits and os.path.exists(args.fits) else {}
     for c in tqdm([c for c in chars if c.name not in fits], desc="shape fits", leave=False):
         fits[c.name] = fit_shape_code(shape_model, c, seed=args.seed)
@@ -112,7 +126,7 @@ def main() -> None:
             per_pair = sum(x.ttt_seconds for x in r.per_character) / (len(chars) * args.poses)
             rows[name + (" w/o v" if r.method.endswith("w/o v") else "")] = (r, per_pair)
     families = list(rows["no TTT"][0].family_means())
-    print(f"{args.set} ({len(chars)} characters x {args.poses} poses, TTT batch {args.batch}, "
+    print(f"{args.set} ({len(chars)} characters x {args.poses} {args.poses_from} poses, TTT batch {args.batch}, "
           f"{args.threads} thread(s)): PMD cm (1 m tall) / ELS; TTT ms per pair")  # fmt: skip
     print(f"{'setting':>24} {'ms/pair':>8} {'all':>14} " + " ".join(f"{f:>14}" for f in families))
     for name, (r, per_pair) in rows.items():

@@ -17,6 +17,7 @@ from zptlib.pose_deform import (
     PoseDeformation,
     PoseDeformConfig,
     ShapeFeatures,
+    _SplitMLP,
     blend_rigid,
     deform,
     deformation_loss,
@@ -187,6 +188,29 @@ def test_chunked_deform_equals_the_unchunked_forward(name):
     one = deform(model, torch.as_tensor(c.vertices), s, m[0], shape_model=sm, chunk=64)
     assert one.shape == (c.num_vertices, 3) and isinstance(one, torch.Tensor)
     np.testing.assert_allclose(one.numpy(), full[0], rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("pairs", [0, 1, 4])
+def test_inference_path_of_the_split_mlp_equals_autograd_and_leaves_its_input(pairs):
+    # deform's fast path (in-place SiLUs, the pair term folded into the bias) against the plain
+    # nn.Sequential forward that training uses.
+    torch.manual_seed(0)
+    net = _SplitMLP(d_point=7, d_pair=5 if pairs else 0, hidden=16, layers=3, d_out=3)
+    with torch.no_grad():
+        net.out.weight.normal_()
+    g = torch.Generator().manual_seed(1)
+    f = torch.randn(40, 7, generator=g)
+    pair = torch.randn(pairs, 5, generator=g) if pairs else None
+    point_h = net.point(f)
+    ref = net(point_h, pair).detach()  # autograd on
+    kept = point_h.detach().clone()
+    with torch.no_grad():
+        no_grad = net(point_h, pair)
+    torch.testing.assert_close(no_grad, ref, atol=1e-6, rtol=0)
+    torch.testing.assert_close(point_h.detach(), kept, atol=0, rtol=0)  # not overwritten in place
+    infer = net.infer(f, pair)
+    assert infer.shape == (max(pairs, 1), 40, 3)
+    torch.testing.assert_close(infer, ref.expand(max(pairs, 1), -1, -1), atol=1e-5, rtol=0)
 
 
 def test_deform_needs_the_shape_module_when_it_reads_it():

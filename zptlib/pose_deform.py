@@ -392,7 +392,54 @@ class _SplitMLP(nn.Module):
     def forward(self, point_h: torch.Tensor, pair: torch.Tensor | None) -> torch.Tensor:
         """``point_h`` (..., N, H) from :meth:`point`, ``pair`` (..., Dq) -> (..., N, d_out)."""
         h = point_h if self.pair is None or pair is None else point_h + self.pair(pair)[..., None, :]
-        return self.rest(h)
+        if torch.is_grad_enabled():
+            return self.rest(h)
+        return _infer_rest(self.rest, h, owned=h is not point_h)
+
+    @torch.no_grad()
+    def infer(self, point_features: torch.Tensor, pair: torch.Tensor | None) -> torch.Tensor:
+        """The same numbers as ``self(self.point(f), pair)`` for T pairs, without autograd.
+
+        The pair term is folded into the first layer's bias (one ``addmm`` per pair instead of a
+        GEMM plus a broadcast add), and the SiLUs run in place (:func:`_infer_rest`).
+
+        Parameters
+        ----------
+        point_features : (N, d_point) float32 point features, shared by the pairs.
+        pair : (T, d_pair) float32 per-pair features, or None.
+
+        Returns
+        -------
+        (T, N, d_out) float32 (T = 1 without ``pair``).
+        """
+        w = self.point.weight.t()
+        if self.pair is None or pair is None:
+            h = torch.addmm(self.point.bias, point_features, w)[None]
+        else:
+            bias = self.point.bias + self.pair(pair)  # (T, H)
+            h = point_features.new_empty(len(bias), len(point_features), len(self.point.bias))
+            for t, b in enumerate(bias):
+                torch.addmm(b, point_features, w, out=h[t])
+        return _infer_rest(self.rest, h, owned=True)
+
+
+def _infer_rest(rest: nn.Sequential, h: torch.Tensor, owned: bool) -> torch.Tensor:
+    """``rest(h)`` for inference: each Linear one ``addmm`` over the flattened points, each SiLU in
+    place on a buffer this call owns (``owned``: ``h`` itself may be overwritten).
+
+    These layers are narrow (128 wide), so the activations and the bias copies, not the GEMMs,
+    bounded ``deform``; this path is about 15-30 % faster (``benchmarks/bench_pose.py``), with the
+    same numbers as ``rest(h)`` up to float round-off (tested).
+    """
+    for mod in rest:
+        if isinstance(mod, nn.Linear):
+            flat = torch.addmm(mod.bias, h.reshape(-1, h.shape[-1]), mod.weight.t())
+            h, owned = flat.reshape(*h.shape[:-1], -1), True
+        elif isinstance(mod, nn.SiLU):
+            h, owned = nn.functional.silu(h, inplace=owned), True
+        else:
+            h, owned = mod(h), True
+    return h
 
 
 def _zero_(layer: nn.Linear, bias=None) -> None:
@@ -529,27 +576,52 @@ class PoseDeformation(nn.Module):
         """Blend weights ``w(x)`` of the ``"parts"`` head: (B, N, 3), (B, d) -> (B, N, K), rows sum to 1."""
         return self._point_terms(x, code, features, labels).weights
 
-    def _point_terms(self, x, code, features, labels=None) -> _PointTerms:
+    def _point_net(self) -> _SplitMLP | None:
+        """The net run at every point for every pose: the ``"mlp"`` head or the residual."""
+        return self.net if self.config.head == "mlp" else self.residual
+
+    def _needs_point_features(self) -> bool:
+        return self._point_net() is not None or self.config.part_source == "learned"
+
+    def _weights(self, x, code, features, labels, pf) -> torch.Tensor | None:
+        """Part weights (B, N, K) of the ``"parts"`` head (None for ``"mlp"``); ``pf`` the point features."""
         c = self.config
-        net = self.net if c.head == "mlp" else self.residual
-        pf = self.point_features(x, features) if net is not None or c.part_source == "learned" else None
-        weights = None
-        if c.head == "parts":
-            if c.part_source == "labels":
-                weights = _one_hot_parts(labels, x.shape[:2], c.num_parts)
-            elif c.part_source == "shape":
-                if features is None or features.part_logits is None:
-                    raise ValueError(
-                        "part_source='shape' needs the shape module's part logits: pass features"
-                    )
-                if features.part_logits.shape[-1] != c.num_parts:
-                    raise ValueError(
-                        f"{features.part_logits.shape[-1]} part logits for num_parts={c.num_parts}"
-                    )
-                weights = torch.softmax(features.part_logits, dim=-1)
-            else:
-                weights = torch.softmax(self.assign(self.assign.point(pf), code), dim=-1)
+        if c.head != "parts":
+            return None
+        if c.part_source == "labels":
+            return _one_hot_parts(labels, x.shape[:2], c.num_parts)
+        if c.part_source == "shape":
+            if features is None or features.part_logits is None:
+                raise ValueError("part_source='shape' needs the shape module's part logits: pass features")
+            if features.part_logits.shape[-1] != c.num_parts:
+                raise ValueError(f"{features.part_logits.shape[-1]} part logits for num_parts={c.num_parts}")
+            return torch.softmax(features.part_logits, dim=-1)
+        return torch.softmax(self.assign(self.assign.point(pf), code), dim=-1)
+
+    def _point_terms(self, x, code, features, labels=None) -> _PointTerms:
+        net = self._point_net()
+        pf = self.point_features(x, features) if self._needs_point_features() else None
+        weights = self._weights(x, code, features, labels, pf)
         return _PointTerms(x, None if net is None else net.point(pf), weights)
+
+    @torch.no_grad()
+    def _infer(
+        self, x, code, features, labels, pose_feats, transforms: PartTransforms | None
+    ) -> torch.Tensor:
+        """:func:`deform`'s chunk: offsets (T, N, 3) of the points ``x`` (1, N, 3) of one character
+        (``code`` (1, d)) for T poses -- the numbers of :meth:`_combine` on :meth:`_point_terms`,
+        through :meth:`_SplitMLP.infer`."""
+        c, net, T = self.config, self._point_net(), pose_feats.shape[0]
+        pf = self.point_features(x, features)[0] if self._needs_point_features() else None
+        pair = torch.cat([code.expand(T, -1), pose_feats], dim=-1)
+        if c.head == "mlp":
+            return net.infer(pf, pair)
+        if c.part_source == "learned":
+            w = torch.softmax(self.assign.infer(pf, code), dim=-1)
+        else:
+            w = self._weights(x, code, features, labels, None)
+        offset = blend_rigid(x.expand(T, -1, -1), w.expand(T, -1, -1), transforms) - x
+        return offset if net is None else offset.add_(net.infer(pf, pair))
 
     def _combine(
         self, terms: _PointTerms, code, pose_feats, transforms: PartTransforms | None
@@ -631,7 +703,7 @@ class PoseDeformation(nn.Module):
 
 @torch.no_grad()
 def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float | None = None,
-           shape_model=None, local=None, labels=None, chunk: int = 8192):  # fmt: skip
+           shape_model=None, local=None, labels=None, chunk: int = 2048):  # fmt: skip
     """Deform every vertex of a rest mesh to one or more poses: ``M`` in chunks of vertices.
 
     The pose-independent work (point features, shape-module reads, part weights) is done once per
@@ -652,7 +724,9 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
         grid ``local_mean``; ignored without local codes).
     labels : (V,) int part label of every vertex (``part_source="labels"``: the part-level
         baseline; for example :func:`zptlib.shape_fit.predict_parts`'s labels).
-    chunk : vertices per chunk (memory: ``chunk x T x hidden`` floats).
+    chunk : vertices per chunk (memory: ``chunk x T x hidden`` floats). 2,048 keeps a chunk's
+        activations in the cache: 10,000 vertices in about 24 ms against 52 ms with 8,192 (two
+        threads, ``benchmarks/bench_pose.py``).
 
     Returns
     -------
@@ -694,8 +768,7 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
             x = x_all[:, i : i + chunk]
             feats = shape_features(shape_model, x, s, z, cfg)
             lab = None if labels is None else torch.as_tensor(np.asarray(labels))[None, i : i + chunk]
-            terms = model._point_terms(x, s, feats, lab)
-            out[:, i : i + chunk] = model._combine(terms, sT, pose_feats, transforms).offset
+            out[:, i : i + chunk] = model._infer(x, s, feats, lab, pose_feats, transforms)
     finally:
         model.train(was_training)
     res = v[None] + h * out

@@ -126,7 +126,7 @@ class TransferConfig:
     cache: bool = True
     force_biped: bool = False
     pose_iterations: int = 100
-    deform_chunk: int = 8192
+    deform_chunk: int = 2048
 
     def __post_init__(self):
         if self.method not in METHODS:
