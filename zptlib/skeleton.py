@@ -35,6 +35,22 @@ the American Academy of Orthopaedic Surgeons (Greene & Heckman, "The Clinical Me
 Joint Motion", AAOS 1994), rounded to 5 degrees; the spine's range is split over two joints, the
 shoulder girdle's over clavicle and ``shoulder01``. Limits are written for the left side; the
 right side is the mirror image through the x = 0 plane (x-angles kept, y- and z-angles negated).
+
+Quadruped
+---------
+:data:`QUADRUPED` (``"quadruped"``) is the rig of four-legged animals, in the quadruped canonical
+frame (y up, the animal facing +z with its spine along z, x = the animal's left; rest pose standing
+with the legs straight down, rest orientations the identity). 24 joints: pelvis (root), a spine
+chain ``spine_1`` .. ``spine_3`` (``spine_3`` above the shoulders), ``neck_1``, ``neck_2``, ``head``,
+``jaw``, a tail chain ``tail_1`` .. ``tail_4`` on the pelvis, and per leg upper / lower / foot
+(``front_upper.L``, ``front_lower.L``, ``front_foot.L``, ``back_upper.L`` ... on ``spine_3`` and the
+pelvis): the upper joint is the shoulder (hip), the lower one the elbow (stifle), the foot one the
+carpus (hock). There are no separate scapula / hip-bone joints: a straight-legged rest pose has
+the upper joint where the limb leaves the trunk, and a joint between it and the spine would be a
+second, nearly coincident pivot that only splits the shoulder's range in two. K = 17 parts: head
+(jaw included), neck, front torso (``spine_2``, ``spine_3``), back torso (pelvis, ``spine_1``),
+tail, and per leg upper, lower, foot. Limits are set by hand (leg ranges from canine goniometry,
+see ``_QUAD_LIMITS_LEFT``), written for the left side and mirrored as above. ``bone_map`` is empty.
 """
 
 from __future__ import annotations
@@ -343,8 +359,105 @@ HUMAN = Skeleton(
     bone_map={n: b for n, _, b in _JOINTS},
 )
 
+# ---------------------------------------------------------------------------------------------
+# The quadruped skeleton (see the module docstring's "Quadruped" section)
+# ---------------------------------------------------------------------------------------------
+
+# (joint name, parent joint name); parents before children.
+_QUAD_JOINTS: list[tuple[str, str | None]] = [
+    ("pelvis", None),
+    ("spine_1", "pelvis"), ("spine_2", "spine_1"), ("spine_3", "spine_2"),
+    ("neck_1", "spine_3"), ("neck_2", "neck_1"), ("head", "neck_2"), ("jaw", "head"),
+    ("tail_1", "pelvis"), ("tail_2", "tail_1"), ("tail_3", "tail_2"), ("tail_4", "tail_3"),
+]  # fmt: skip
+for _end, _root in (("front", "spine_3"), ("back", "pelvis")):
+    for _s in ("L", "R"):
+        _QUAD_JOINTS += [
+            (f"{_end}_upper.{_s}", _root),
+            (f"{_end}_lower.{_s}", f"{_end}_upper.{_s}"),
+            (f"{_end}_foot.{_s}", f"{_end}_lower.{_s}"),
+        ]
+
+_QUAD_PART_NAMES: tuple[str, ...] = (
+    "head", "neck", "front_torso", "back_torso", "tail",
+    "front_upper.L", "front_lower.L", "front_foot.L", "back_upper.L", "back_lower.L", "back_foot.L",
+    "front_upper.R", "front_lower.R", "front_foot.R", "back_upper.R", "back_lower.R", "back_foot.R",
+)  # fmt: skip
+_QUAD_JOINT_PART = {
+    "pelvis": "back_torso", "spine_1": "back_torso", "spine_2": "front_torso", "spine_3": "front_torso",
+    "neck_1": "neck", "neck_2": "neck", "head": "head", "jaw": "head",
+    "tail_1": "tail", "tail_2": "tail", "tail_3": "tail", "tail_4": "tail",
+}  # fmt: skip
+for _j, _p in _QUAD_JOINTS[12:]:
+    _QUAD_JOINT_PART[_j] = _j  # each leg segment is its own part
+
+# Sign conventions (canonical axes, left side; the spine, neck and head point +z, the tail -z,
+# the legs -y). About x: +x bends a forward-pointing chain down (ventroflexion: head and neck
+# lowered, back arched up), lifts a backward-pointing tail and swings a downward-pointing leg
+# segment backwards. About y: +y turns a +z chain to the animal's left, a -z tail to its right.
+# About z: +z swings a left leg outwards (abduction). So: shoulder / hip flexion (limb forward) =
+# -x, elbow flexion = -x, carpus flexion = +x, stifle flexion = +x, tarsus (hock) flexion = -x.
+#
+# Ranges are set by hand, rounded to 5 degrees. The leg ranges start from canine goniometry
+# (Jaegger, Marcellin-Little & Levine, "Reliability of goniometry in Labrador Retrievers", Am. J.
+# Vet. Res. 63(7), 2002: joint angles shoulder 57-165, elbow 36-165, carpus 32-196, hip 50-162,
+# stifle 42-162, tarsus 39-164 degrees, 180 = straight), re-expressed from our straight-legged
+# rest pose (0 = straight) and widened a little for horses' and cats' ranges; the spine, neck,
+# tail and jaw ranges are judgement. Straight legs are at or near the extension limit, so the
+# rest pose (all zeros) is inside every box.
+_QUAD_LIMITS_LEFT: dict[str, JointLimit] = {
+    # Whole-body pitch / yaw / roll on top of the legs; small, as the human pelvis.
+    "pelvis": JointLimit("XYZ", (-20, -30, -15), (20, 30, 15)),
+    # Thoraco-lumbar spine: the back's flexion, extension and lateral bend split over three joints.
+    "spine_1": JointLimit("XYZ", (-15, -20, -10), (20, 20, 10)),
+    "spine_2": JointLimit("XYZ", (-15, -20, -10), (20, 20, 10)),
+    "spine_3": JointLimit("XYZ", (-15, -20, -10), (20, 20, 10)),
+    # Cervical spine: lowering (+x) and raising the neck, looking sideways, over two joints.
+    "neck_1": JointLimit("XYZ", (-35, -40, -20), (45, 40, 20)),
+    "neck_2": JointLimit("XYZ", (-35, -40, -20), (45, 40, 20)),
+    # Atlanto-occipital nod and atlanto-axial roll.
+    "head": JointLimit("XYZ", (-30, -20, -35), (45, 20, 35)),
+    # Mouth opening (+x) from closed; a little sideways chewing play.
+    "jaw": JointLimit("XYZ", (0, -5, -5), (40, 5, 5)),
+    # Tail: lowered (-x) / raised (+x), wagged (y), a little roll; per joint, four joints.
+    "tail_1": JointLimit("XYZ", (-35, -40, -10), (45, 40, 10)),
+    "tail_2": JointLimit("XYZ", (-35, -40, -10), (45, 40, 10)),
+    "tail_3": JointLimit("XYZ", (-35, -40, -10), (45, 40, 10)),
+    "tail_4": JointLimit("XYZ", (-35, -40, -10), (45, 40, 10)),
+    # Shoulder (scapula included): limb forward (-x) 90, back 60; abduction 30, adduction 15.
+    "front_upper": JointLimit("XZY", (-90, -15, -25), (60, 30, 25)),
+    # Elbow: flexion (forearm forward, -x) 0..140, a little axial play.
+    "front_lower": JointLimit("XZY", (-140, -5, -20), (5, 5, 20)),
+    # Carpus: flexion (paw back, +x) 0..145, hyperextension 15.
+    "front_foot": JointLimit("XZY", (-15, -10, -10), (145, 10, 10)),
+    # Hip: flexion (limb forward, -x) 90, extension 45; abduction 40, adduction 15.
+    "back_upper": JointLimit("XZY", (-90, -15, -25), (45, 40, 25)),
+    # Stifle: flexion (shin back, +x) 0..130.
+    "back_lower": JointLimit("XZY", (-5, -5, -10), (130, 5, 10)),
+    # Tarsus (hock): flexion (metatarsus forward, -x) 0..130, extension 10.
+    "back_foot": JointLimit("XZY", (-130, -10, -10), (10, 10, 10)),
+}
+
+
+def _quad_limit_for(name: str) -> JointLimit:
+    base, _, side = name.partition(".")
+    lim = _QUAD_LIMITS_LEFT[base]
+    return _mirror(lim) if side == "R" else lim
+
+
+#: The quadruped skeleton (24 joints, 17 parts, hand-set limits); its characters come from a
+#: generator outside ``zptlib``, so there is no source rig and ``bone_map`` is empty.
+QUADRUPED = Skeleton(
+    name="quadruped",
+    joint_names=tuple(j[0] for j in _QUAD_JOINTS),
+    parent_names=tuple(j[1] for j in _QUAD_JOINTS),
+    part_names=_QUAD_PART_NAMES,
+    joint_part=tuple(_QUAD_JOINT_PART[j[0]] for j in _QUAD_JOINTS),
+    limits=tuple(_quad_limit_for(j[0]) for j in _QUAD_JOINTS),
+)
+
 #: Every skeleton by name (what a saved character's ``skeleton`` field refers to).
-SKELETONS: dict[str, Skeleton] = {HUMAN.name: HUMAN}
+SKELETONS: dict[str, Skeleton] = {HUMAN.name: HUMAN, QUADRUPED.name: QUADRUPED}
 
 
 def get(name: str) -> Skeleton:
