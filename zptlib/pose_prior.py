@@ -3,7 +3,9 @@
 The paper conditions its pose deformation module on a pose code ``m in R^32`` from VPoser's
 latent space and turns every test-motion frame into a code by fitting (optimise the code until
 the body's joints match the target, plus a Chamfer term; supplementary, "Pose code extraction").
-This module is that prior, trained on poses inside the joint limits instead of AMASS.
+This module is that prior, trained on poses inside the joint limits instead of AMASS. The same
+VAE runs over any :class:`~zptlib.skeleton.Skeleton` (``PosePriorConfig.skeleton``: the
+quadruped's 24 joints for issue (H)); below, "21" is the human skeleton's joint count.
 
 Representation
 --------------
@@ -46,7 +48,8 @@ from torch import nn
 from zptlib import REPO_ROOT, lbs
 from zptlib import checkpoint as ckpt_io
 from zptlib.presets import train_overrides
-from zptlib.skeleton import HUMAN
+from zptlib.skeleton import HUMAN, Skeleton
+from zptlib.skeleton import get as get_skeleton
 
 LATENT_DIM = 32
 #: Where the committed checkpoint lives.
@@ -76,6 +79,8 @@ class PosePriorConfig:
     steps, batch_size, lr, lr_final : Adam schedule (cosine from ``lr`` to ``lr_final``).
     seed : seed of the data, the initialisation and the batches.
     checkpoint_every : steps between periodic checkpoints.
+    skeleton : name (:data:`zptlib.skeleton.SKELETONS`) of the rig the prior is over: its joints,
+        parents and joint limits (``"human"``, the committed prior; ``"quadruped"`` for animals).
     """
 
     latent_dim: int = LATENT_DIM
@@ -92,6 +97,10 @@ class PosePriorConfig:
     lr_final: float = 2e-5
     seed: int = 0
     checkpoint_every: int = 2_000
+    skeleton: str = HUMAN.name
+
+    def __post_init__(self):
+        get_skeleton(self.skeleton)  # a clear error for an unknown skeleton
 
 
 def config(preset: str | None = None) -> PosePriorConfig:
@@ -115,11 +124,13 @@ def _mlp(n_in: int, hidden: int, n_layers: int, n_out: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-def _check_pose(pose: torch.Tensor) -> torch.Tensor:
+def _check_pose(pose: torch.Tensor, skel: Skeleton) -> torch.Tensor:
     if pose.dim() == 2:
         pose = pose[None]
-    if pose.dim() != 3 or pose.shape[1:] != (HUMAN.num_joints, 3):
-        raise ValueError(f"pose must be (B, {HUMAN.num_joints}, 3) axis-angle, got {tuple(pose.shape)}")
+    if pose.dim() != 3 or pose.shape[1:] != (skel.num_joints, 3):
+        raise ValueError(
+            f"pose must be (B, {skel.num_joints}, 3) axis-angle ({skel.name} skeleton), got {tuple(pose.shape)}"
+        )
     if not torch.isfinite(pose).all():
         raise ValueError("pose contains NaN or infinite values")
     return pose
@@ -139,7 +150,7 @@ class PoseSamples:
     Attributes
     ----------
     codes : (n, latent_dim) float32 pose codes ``z ~ N(0, temperature^2 I)``.
-    poses : (n, 21, 3) float32 decoded axis-angle poses.
+    poses : (n, J, 3) float32 decoded axis-angle poses (J = 21 for the human skeleton).
     """
 
     codes: np.ndarray
@@ -147,28 +158,33 @@ class PoseSamples:
 
 
 class PosePrior(nn.Module):
-    """VAE over the 21 body-bone rotations with a ``latent_dim`` (32) code.
+    """VAE over the J joint rotations of a skeleton (the human's 21 body bones) with a ``latent_dim``
+    (32) code.
 
     Parameters
     ----------
-    cfg : the architecture (``latent_dim``, ``hidden``, ``n_layers``).
-    rest_joints : (21, 3) rest joint positions of the avatar the losses and fits are measured on
-        (``average_human().joints``); kept as a buffer so that decoding and fitting joint targets
-        need no Anny.
+    cfg : the architecture (``latent_dim``, ``hidden``, ``n_layers``) and ``skeleton``.
+    rest_joints : (J, 3) rest joint positions of the avatar the losses and fits are measured on
+        (``average_human().joints`` for the human prior); kept as a buffer so that decoding and
+        fitting joint targets need no Anny.
     """
 
     def __init__(self, cfg: PosePriorConfig, rest_joints):
         super().__init__()
         self.cfg = cfg
-        J = HUMAN.num_joints
+        skel = self.skeleton = get_skeleton(cfg.skeleton)
+        J = skel.num_joints
+        rest = np.asarray(rest_joints, dtype=np.float32)
+        if rest.shape != (J, 3):
+            raise ValueError(f"rest_joints must be ({J}, 3) for the {skel.name} skeleton, got {rest.shape}")
         self.encoder = _mlp(J * 6, cfg.hidden, cfg.n_layers, 2 * cfg.latent_dim)
         self.decoder = _mlp(cfg.latent_dim, cfg.hidden, cfg.n_layers, J * 3)
-        lo, hi = HUMAN.limits_lo.astype(np.float32), HUMAN.limits_hi.astype(np.float32)
+        lo, hi = skel.limits_lo.astype(np.float32), skel.limits_hi.astype(np.float32)
         self.register_buffer("lo", torch.as_tensor(np.radians(lo)))
         self.register_buffer("hi", torch.as_tensor(np.radians(hi)))
-        self.register_buffer("rest_joints", torch.as_tensor(np.asarray(rest_joints, dtype=np.float32)))
+        self.register_buffer("rest_joints", torch.as_tensor(rest))
         # Start the decoder at the relaxed posture (sigmoid^-1 of the neutral angle's position).
-        neutral = HUMAN.limits_neutral.astype(np.float32)
+        neutral = skel.limits_neutral.astype(np.float32)
         u = np.clip((np.clip(neutral, lo, hi) - lo) / (hi - lo), 0.02, 0.98)
         with torch.no_grad():
             self.decoder[-1].bias.copy_(torch.as_tensor(np.log(u / (1 - u)).ravel(), dtype=torch.float32))
@@ -177,19 +193,19 @@ class PosePrior(nn.Module):
     # -- core maps (torch in, torch out, differentiable) --------------------------------------
 
     def encode_rotmats(self, rotmats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(B, 21, 3, 3) local rotations -> posterior mean and log-variance, (B, d) each."""
+        """(B, J, 3, 3) local rotations -> posterior mean and log-variance, (B, d) each."""
         h = self.encoder(lbs.rotation_6d(rotmats).reshape(rotmats.shape[0], -1))
         mu, logvar = h.chunk(2, dim=-1)
         return mu, logvar.clamp(-12.0, 6.0)
 
     def decode_euler(self, code: torch.Tensor) -> torch.Tensor:
-        """(B, d) codes -> (B, 21, 3) Euler angles (radians) inside the limit box."""
-        y = self.decoder(code).reshape(code.shape[0], HUMAN.num_joints, 3)
+        """(B, d) codes -> (B, J, 3) Euler angles (radians) inside the limit box."""
+        y = self.decoder(code).reshape(code.shape[0], self.skeleton.num_joints, 3)
         return self.lo + (self.hi - self.lo) * torch.sigmoid(y)
 
     def decode_rotmats(self, code: torch.Tensor) -> torch.Tensor:
-        """(B, d) codes -> (B, 21, 3, 3) local rotations (differentiable)."""
-        return lbs.euler_to_matrix(self.decode_euler(code), HUMAN)
+        """(B, d) codes -> (B, J, 3, 3) local rotations (differentiable)."""
+        return lbs.euler_to_matrix(self.decode_euler(code), self.skeleton)
 
     def forward(
         self, rotmats: torch.Tensor, eps: torch.Tensor
@@ -199,20 +215,20 @@ class PosePrior(nn.Module):
 
         Parameters
         ----------
-        rotmats : (B, 21, 3, 3) local rotations.
+        rotmats : (B, J, 3, 3) local rotations.
         eps : (B, d) standard normal draws of the reparameterisation.
 
         Returns
         -------
-        mu, logvar (B, d) and the decoded local rotations (B, 21, 3, 3) of ``mu + sigma eps``.
+        mu, logvar (B, d) and the decoded local rotations (B, J, 3, 3) of ``mu + sigma eps``.
         """
         mu, logvar = self.encode_rotmats(rotmats)
         z = mu + torch.exp(0.5 * logvar) * eps
         return mu, logvar, self.decode_rotmats(z)
 
     def fk(self, rotmats: torch.Tensor, transl: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
-        """Joint positions (B, 21, 3) metres and global rotations (B, 21, 3, 3) of the avatar."""
-        return lbs.joint_chain(rotmats, self.rest_joints, HUMAN.parents, transl)
+        """Joint positions (B, J, 3) metres and global rotations (B, J, 3, 3) of the avatar."""
+        return lbs.joint_chain(rotmats, self.rest_joints, self.skeleton.parents, transl)
 
     # -- user API (numpy or torch, axis-angle poses) -------------------------------------------
 
@@ -221,14 +237,14 @@ class PosePrior(nn.Module):
 
         Parameters
         ----------
-        pose : (B, 21, 3) or (21, 3) axis-angle, numpy or torch.
+        pose : (B, J, 3) or (J, 3) axis-angle, numpy or torch.
 
         Returns
         -------
         (B, latent_dim) float32 codes, numpy if ``pose`` was numpy.
         """
         p, was_np = _as_float_tensor(pose)
-        p = _check_pose(p)
+        p = _check_pose(p, self.skeleton)
         with torch.no_grad():
             mu, _ = self.encode_rotmats(lbs.axis_angle_to_matrix(p))
         return mu.numpy() if was_np else mu
@@ -242,7 +258,7 @@ class PosePrior(nn.Module):
 
         Returns
         -------
-        (B, 21, 3) float32 axis-angle poses inside the joint limits, numpy if ``code`` was numpy.
+        (B, J, 3) float32 axis-angle poses inside the joint limits, numpy if ``code`` was numpy.
         """
         c, was_np = _as_float_tensor(code)
         c = self._check_code(c)
@@ -255,7 +271,7 @@ class PosePrior(nn.Module):
 
         Returns
         -------
-        :class:`PoseSamples` with ``codes (n, d)`` and ``poses (n, 21, 3)`` float32 numpy.
+        :class:`PoseSamples` with ``codes (n, d)`` and ``poses (n, J, 3)`` float32 numpy.
         """
         if int(n) != n or n < 0:
             raise ValueError(f"n must be a non-negative integer, got {n!r}")
@@ -315,7 +331,7 @@ def marker_loss(
 def vae_loss(
     model: PosePrior, rotmats: torch.Tensor, kl_weight: float, generator=None, net=None
 ) -> PriorLosses:
-    """beta-VAE loss of a batch of local rotations (B, 21, 3, 3).
+    """beta-VAE loss of a batch of local rotations (B, J, 3, 3).
 
     ``L = L_rec(decode(mu + sigma eps), pose) + beta KL(N(mu, sigma^2) || N(0, I))`` with
     ``KL = mean_b sum_d 0.5 (mu^2 + sigma^2 - 1 - log sigma^2)``. The paper takes the prior from

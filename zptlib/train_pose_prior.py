@@ -11,6 +11,12 @@ frames of the first ``n_motion_clips`` procedural *training* motion clips of the
 set (:func:`zptlib.datasets.load_train_motion_frames`; build it with ``make data SET=motions``), which are disjoint from the 28 test motions. The
 checkpoint stores the config, the final losses, the command, a description and SHA-256 of the
 training arrays, the wall time, and is rewritten every ``checkpoint_every`` steps.
+
+Another skeleton (``--skeleton quadruped``) trains the same VAE over that rig's joints and limits:
+its poses are sampled inside its limits (the motion clips are the human's, so ``n_motion_clips``
+must be 0 there), and the losses are measured on the joints of ``--avatar``, a saved rest
+:class:`~zptlib.character.Character` of that skeleton (``Character.save``), as the average human
+is the human prior's avatar.
 """
 
 from __future__ import annotations
@@ -29,6 +35,9 @@ import torch
 
 from zptlib import datasets, distributed, lbs, pose
 from zptlib.body import average_human
+from zptlib.character import Character
+from zptlib.skeleton import HUMAN, SKELETONS
+from zptlib.skeleton import get as get_skeleton
 from zptlib.presets import PRESETS, preset_name
 from zptlib.pose_prior import CHECKPOINT, PosePrior, PosePriorConfig, config, save_checkpoint, vae_loss
 
@@ -38,11 +47,16 @@ def training_poses(cfg: PosePriorConfig, preset: str | None = None) -> tuple[np.
 
     Returns
     -------
-    poses : (N, 21, 3) float32 axis-angle.
+    poses : (N, J, 3) float32 axis-angle (J: the joints of ``cfg.skeleton``).
     description : JSON-serialisable dict (sources, counts, seeds, SHA-256 of the array).
     """
-    parts = [pose.sample_poses(cfg.n_sampled_poses, seed=cfg.seed + 1)]
-    desc: dict = {"sample_poses": {"n": cfg.n_sampled_poses, "seed": cfg.seed + 1}}
+    skel = get_skeleton(cfg.skeleton)
+    if cfg.n_motion_clips > 0 and skel is not HUMAN:
+        raise ValueError(
+            f"the training motion clips are human clips: a {skel.name} prior needs n_motion_clips=0"
+        )
+    parts = [pose.sample_poses(cfg.n_sampled_poses, seed=cfg.seed + 1, skel=skel)]
+    desc: dict = {"sample_poses": {"n": cfg.n_sampled_poses, "seed": cfg.seed + 1}, "skeleton": skel.name}
     if cfg.n_motion_clips > 0:
         frames = datasets.load_train_motion_frames(preset, cfg.n_motion_clips).astype(np.float32)
         parts.append(frames)
@@ -79,6 +93,7 @@ def train(
     device: str = "cpu",
     data: tuple[np.ndarray, dict] | None = None,
     model_out: list | None = None,
+    rest_joints: np.ndarray | None = None,
 ) -> dict:
     """Train a prior with ``cfg`` and save it to ``out``; returns the final losses.
 
@@ -86,7 +101,8 @@ def train(
     draws its batches (``batch_size / N`` poses) from its own share of the training poses, DDP
     averages the gradients, rank 0 writes the checkpoint. ``data`` replaces
     :func:`training_poses` (poses, description), and ``model_out`` (a list) receives the trained
-    model of this rank, for tests.
+    model of this rank, for tests. ``rest_joints`` (J, 3): the avatar's rest joints (default: the
+    average human's, which only the human skeleton may use).
     """
     from torch.nn.parallel import DistributedDataParallel as DDP
     from tqdm.auto import tqdm
@@ -97,7 +113,12 @@ def train(
     t_start, cpu_start = time.time(), time.process_time()
     poses_, desc = data if data is not None else training_poses(cfg, preset)
     rot_all = lbs.axis_angle_to_matrix(torch.as_tensor(poses_)).to(dist.device)  # (N, 21, 3, 3)
-    model = PosePrior(cfg, average_human().joints).to(dist.device)
+    skel = get_skeleton(cfg.skeleton)
+    if rest_joints is None:
+        if skel is not HUMAN:
+            raise ValueError(f"a {skel.name} prior needs the rest joints of a {skel.name} avatar (--avatar)")
+        rest_joints = average_human().joints
+    model = PosePrior(cfg, rest_joints).to(dist.device)
     net = DDP(model, device_ids=[dist.local_rank] if dist.device.type == "cuda" else None)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     # Each rank its own share and stream; rank 0 of one process draws exactly as a plain run.
@@ -105,9 +126,9 @@ def train(
     g = torch.Generator().manual_seed(cfg.seed + 7919 * dist.rank)
     local_batch = distributed.split_batch(cfg.batch_size, dist, "batch_size")
     # Validation on held-out sampled poses (another seed): monitoring only, never selection.
-    val_rot = lbs.axis_angle_to_matrix(torch.as_tensor(pose.sample_poses(1024, seed=cfg.seed + 99))).to(
-        dist.device
-    )
+    val_rot = lbs.axis_angle_to_matrix(
+        torch.as_tensor(pose.sample_poses(1024, seed=cfg.seed + 99, skel=skel))
+    ).to(dist.device)
     history: list[dict] = []
     ema = None
     bar = tqdm(range(cfg.steps), desc="pose prior", disable=not progress or not dist.is_main, mininterval=5.0)
@@ -181,10 +202,28 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--device", choices=distributed.DEVICES, default="cpu", help="cpu (gloo) or cuda (nccl)"
     )
+    parser.add_argument(
+        "--skeleton", choices=sorted(SKELETONS), default=HUMAN.name, help="the rig the prior is over"
+    )
+    parser.add_argument(
+        "--avatar", type=Path, default=None,
+        help="saved rest Character (.npz) whose joints the losses use (required for a non-human skeleton)",
+    )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     preset = preset_name(args.preset)
     cfg = config(preset)
+    rest_joints = None
+    if args.skeleton != HUMAN.name:
+        if args.avatar is None:
+            parser.error(
+                f"--skeleton {args.skeleton} needs --avatar (a saved rest character of that skeleton)"
+            )
+        avatar = Character.load(args.avatar)
+        if avatar.skeleton.name != args.skeleton:
+            parser.error(f"--avatar {args.avatar} is a {avatar.skeleton.name} character, not {args.skeleton}")
+        rest_joints = avatar.joints
+        cfg = replace(cfg, skeleton=args.skeleton, n_motion_clips=0)
     if args.steps is not None:
         cfg = replace(cfg, steps=args.steps)
     if args.kl_weight is not None:
@@ -193,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         final = train(
             cfg, args.out, command.strip(), threads=args.threads, progress=not args.no_progress, preset=preset,
-            device=args.device,
+            device=args.device, rest_joints=rest_joints,
         )  # fmt: skip
         if distributed.setup(args.device).is_main:
             print("[pose prior] " + ", ".join(f"{k}={v:.4g}" for k, v in final.items() if k != "step"))
