@@ -756,3 +756,32 @@ def clip_strip(path: str | Path, character: Character | None = None, frames: int
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m data_gen.quadruped_motions --train-poses PATH.npz [--n N] [--seed S]
+    [--gait-fraction F]``: write :func:`quadruped_train_poses` as an ``.npz`` with a ``poses`` array,
+    what ``python -m zptlib.train_pose_prior --skeleton quadruped --extra-poses PATH.npz`` reads."""
+    import argparse
+
+    ap = argparse.ArgumentParser(
+        prog="python -m data_gen.quadruped_motions", description=main.__doc__.split("\n")[0]
+    )
+    ap.add_argument("--train-poses", type=Path, required=True, help="output .npz (refused if it exists)")
+    ap.add_argument("--n", type=int, default=50_000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--gait-fraction", type=float, default=1.0, help="share of gait frames (the rest sampled)"
+    )
+    args = ap.parse_args(argv)
+    if args.train_poses.exists():
+        ap.error(f"{args.train_poses} exists; remove it first")
+    poses = quadruped_train_poses(args.n, args.seed, gait_fraction=args.gait_fraction)
+    args.train_poses.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(args.train_poses, poses=poses)
+    print(f"wrote {args.train_poses}: {poses.shape}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

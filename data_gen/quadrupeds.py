@@ -741,6 +741,41 @@ def training_shapes(seed: int = 0) -> list[Character]:
     return out
 
 
+def average_quadruped() -> Character:
+    """The quadruped pose prior's avatar, as the average human is the human prior's: every
+    parameter at the mean of the four training families' range midpoints (:data:`TRAIN_RANGES`),
+    dog-like paws and ears; split ``"train"``, named ``"average-quadruped"``.
+
+    The prior's losses and pose-code fits are measured on this animal's joints (in cm of a 1 m
+    body length), so it must not be a test animal: hippos take no part in it.
+    """
+    p: dict = {"family": "dog", "split": "train", "seed": 0}
+    for k in TRAIN_RANGES[FAMILIES[0]]:
+        p[k] = float(np.mean([np.mean(TRAIN_RANGES[f][k]) for f in FAMILIES]))
+    return build_quadruped(p, name="average-quadruped")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m data_gen.quadrupeds [--avatar PATH.npz] [--gallery PATH.png]``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m data_gen.quadrupeds", description=__doc__.split("\n")[0])
+    ap.add_argument("--avatar", type=Path, help="write average_quadruped() here (Character.save, .npz)")
+    ap.add_argument("--gallery", type=Path, help="write the gallery PNG here")
+    args = ap.parse_args(argv)
+    if args.avatar is None and args.gallery is None:
+        ap.error("nothing to do: give --avatar and/or --gallery")
+    if args.avatar is not None:
+        if args.avatar.exists():
+            ap.error(f"{args.avatar} exists; remove it first")
+        args.avatar.parent.mkdir(parents=True, exist_ok=True)
+        average_quadruped().save(args.avatar)
+        print(f"wrote {args.avatar}")
+    if args.gallery is not None:
+        print(f"wrote {gallery(args.gallery)}")
+    return 0
+
+
 # ---------------------------------------------------------------------------------------------
 # Gallery
 # ---------------------------------------------------------------------------------------------
@@ -811,3 +846,7 @@ def gallery(path: str | Path, seed: int = 0) -> Path:
     fig.savefig(path, dpi=70)
     plt.close(fig)
     return path
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from data_gen.quadrupeds import make_quadruped
+from data_gen.quadrupeds import average_quadruped, measure
 from zptlib import lbs, pose
 from zptlib.pose_prior import PosePrior, PosePriorConfig
 from zptlib.skeleton import HUMAN, QUADRUPED
@@ -20,7 +20,15 @@ TINY = PosePriorConfig(hidden=64, n_layers=1, n_sampled_poses=512, n_motion_clip
 
 @pytest.fixture(scope="module")
 def dog():
-    return make_quadruped("dog", seed=0)
+    """The quadruped prior's avatar (a dog-like mean of the training families)."""
+    return average_quadruped()
+
+
+def test_the_average_quadruped_is_in_the_quadruped_frame(dog):
+    m = measure(dog)
+    assert dog.skeleton is QUADRUPED and dog.name == "average-quadruped" and m.closed
+    assert abs(m.body_length - 1.0) < 1e-4 and abs(float(dog.vertices[:, 1].min())) < 1e-3
+    assert dog.joints[QUADRUPED.joint_index("head"), 2] > dog.joints[QUADRUPED.joint_index("tail_1"), 2]
 
 
 def test_unknown_skeleton_is_a_clear_error():
@@ -67,6 +75,22 @@ def test_a_quadruped_prior_trains_and_reconstructs_better_than_at_start(dog, tmp
     assert float(err[1]) < 0.6 * float(err[0])  # training halves (at least) the joint error
     with pytest.raises(ValueError, match="avatar"):
         train(TINY, tmp_path / "x.pt", "test", progress=False)  # no rest joints for a quadruped
+
+
+def test_extra_poses_are_added_and_checked(tmp_path):
+    gaits = pose.sample_poses(40, seed=5, skel=QUADRUPED)
+    np.savez(tmp_path / "g.npz", poses=gaits)
+    poses, desc = training_poses(TINY, extra=tmp_path / "g.npz")
+    assert len(poses) == TINY.n_sampled_poses + 40 and desc["extra_poses"]["n"] == 40
+    np.testing.assert_array_equal(poses[-40:], gaits)
+    bad = gaits.copy()
+    bad[:, QUADRUPED.joint_index("front_lower.L")] = [0.0, 0.0, 3.0]  # a knee turned 170 degrees sideways
+    np.savez(tmp_path / "bad.npz", poses=bad)
+    with pytest.raises(ValueError, match="outside"):
+        training_poses(TINY, extra=tmp_path / "bad.npz")
+    np.savez(tmp_path / "human.npz", poses=pose.sample_poses(4, seed=0))
+    with pytest.raises(ValueError, match="must be"):
+        training_poses(TINY, extra=tmp_path / "human.npz")
 
 
 def test_cli_needs_a_quadruped_avatar(dog, tmp_path):

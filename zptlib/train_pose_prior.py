@@ -42,8 +42,13 @@ from zptlib.presets import PRESETS, preset_name
 from zptlib.pose_prior import CHECKPOINT, PosePrior, PosePriorConfig, config, save_checkpoint, vae_loss
 
 
-def training_poses(cfg: PosePriorConfig, preset: str | None = None) -> tuple[np.ndarray, dict]:
+def training_poses(
+    cfg: PosePriorConfig, preset: str | None = None, extra: Path | None = None
+) -> tuple[np.ndarray, dict]:
     """The training poses and their description (motion frames from the ``preset``'s motions set).
+
+    ``extra``: an ``.npz`` whose ``poses`` array (N, J, 3) axis-angle is added (training clips of
+    another skeleton, written by ``data_gen``); every pose must lie inside the skeleton's limits.
 
     Returns
     -------
@@ -74,6 +79,20 @@ def training_poses(cfg: PosePriorConfig, preset: str | None = None) -> tuple[np.
         )
     else:
         desc["train_motion_frames"] = None
+    if extra is not None:
+        with np.load(extra) as z:
+            if "poses" not in z.files:
+                raise ValueError(f"{extra} has no 'poses' array")
+            more = np.asarray(z["poses"], dtype=np.float32)
+        if more.ndim != 3 or more.shape[1:] != (skel.num_joints, 3):
+            raise ValueError(f"{extra}: poses must be (N, {skel.num_joints}, 3), got {more.shape}")
+        if not pose.within_limits(more, tol_deg=0.5, skel=skel).all():
+            raise ValueError(f"{extra}: some poses lie outside the {skel.name} joint limits")
+        parts.append(more)
+        desc["extra_poses"] = {
+            "file": Path(extra).name, "n": int(len(more)),
+            "sha256": hashlib.sha256(np.ascontiguousarray(more).tobytes()).hexdigest()[:16],
+        }  # fmt: skip
     poses_ = np.concatenate(parts).astype(np.float32)
     if not np.isfinite(poses_).all():
         raise ValueError("training poses contain NaN")
@@ -209,6 +228,10 @@ def main(argv: list[str] | None = None) -> int:
         "--avatar", type=Path, default=None,
         help="saved rest Character (.npz) whose joints the losses use (required for a non-human skeleton)",
     )  # fmt: skip
+    parser.add_argument(
+        "--extra-poses", type=Path, default=None,
+        help="an .npz with a 'poses' (N, J, 3) array of more training poses (a skeleton's training clips)",
+    )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     preset = preset_name(args.preset)
@@ -233,6 +256,7 @@ def main(argv: list[str] | None = None) -> int:
         final = train(
             cfg, args.out, command.strip(), threads=args.threads, progress=not args.no_progress, preset=preset,
             device=args.device, rest_joints=rest_joints,
+            data=training_poses(cfg, preset, args.extra_poses) if args.extra_poses is not None else None,
         )  # fmt: skip
         if distributed.setup(args.device).is_main:
             print("[pose prior] " + ", ".join(f"{k}={v:.4g}" for k, v in final.items() if k != "step"))
