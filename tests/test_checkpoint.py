@@ -61,6 +61,7 @@ def test_errors_name_the_problem(tmp_path):
         ("shape_wo_inv.pt", "shape"),
         ("shape_humans_parts.pt", "shape"),
         ("pose_prior.pt", "pose_prior"),
+        ("pose_prior_quadruped.pt", "pose_prior"),
         ("pose_deform.pt", "pose_deform"),
         ("pose_deform_humans.pt", "pose_deform"),
         ("pose_deform_wo_inv.pt", "pose_deform"),

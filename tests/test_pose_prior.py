@@ -10,7 +10,7 @@ import torch
 
 from zptlib import lbs, pose, skeleton
 from data_gen.motions import test_motions
-from zptlib.pose_prior import CHECKPOINT, LATENT_DIM, load_checkpoint
+from zptlib.pose_prior import CHECKPOINT, LATENT_DIM, QUADRUPED_CHECKPOINT, load_checkpoint, load_pose_prior
 
 J = skeleton.HUMAN.num_joints
 
@@ -110,6 +110,39 @@ def test_test_motion_frames_reconstruct_under_3cm(prior, test_clips):
     frames = np.concatenate([_clip_poses(test_clips, k)[::8] for k in range(0, len(test_clips), 4)])
     err = _mpjpe_cm(prior, prior.decode(prior.encode(frames)), frames)
     assert err < 3.0, err
+
+
+# ------------------------------------------------------------------------------------------------
+# The committed quadruped prior (issue (H))
+# ------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def quadruped_prior():
+    return load_pose_prior(QUADRUPED_CHECKPOINT)
+
+
+def test_quadruped_checkpoint_is_over_the_quadruped_skeleton(quadruped_prior):
+    ck = load_checkpoint(QUADRUPED_CHECKPOINT)
+    assert QUADRUPED_CHECKPOINT.stat().st_size < 5e6 and ck["complete"]
+    assert ck["config"]["skeleton"] == "quadruped" and ck["config"]["n_motion_clips"] == 0
+    assert "--skeleton quadruped" in ck["command"] and ck["data"]["extra_poses"]["n"] >= 34 * 1000
+    assert quadruped_prior.skeleton is skeleton.QUADRUPED
+    s = quadruped_prior.sample(2000, seed=11)
+    assert s.poses.shape == (2000, skeleton.QUADRUPED.num_joints, 3)
+    assert pose.within_limits(s.poses, skel=skeleton.QUADRUPED).mean() >= 0.99
+    # The human prior is untouched by the second skeleton.
+    assert load_pose_prior().skeleton is skeleton.HUMAN
+
+
+def test_quadruped_prior_reconstructs_held_out_poses_and_the_hippo_clips(quadruped_prior):
+    from data_gen.quadruped_motions import quadruped_test_clips
+
+    q = quadruped_prior
+    held = pose.sample_poses(256, seed=12345, skel=skeleton.QUADRUPED)
+    assert _mpjpe_cm(q, q.decode(q.encode(held)), held) < 3.0
+    frames = np.concatenate([m.poses[::6] for m in quadruped_test_clips()])  # never seen in training
+    assert _mpjpe_cm(q, q.decode(q.encode(frames)), frames) < 3.0
 
 
 # ------------------------------------------------------------------------------------------------

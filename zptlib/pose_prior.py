@@ -54,6 +54,8 @@ from zptlib.skeleton import get as get_skeleton
 LATENT_DIM = 32
 #: Where the committed checkpoint lives.
 CHECKPOINT = REPO_ROOT / "checkpoints" / "pose_prior.pt"
+#: The committed quadruped prior (issue (H); ``PosePriorConfig.skeleton == "quadruped"``).
+QUADRUPED_CHECKPOINT = REPO_ROOT / "checkpoints" / "pose_prior_quadruped.pt"
 
 
 # ---------------------------------------------------------------------------------------------
