@@ -48,7 +48,7 @@ def training_poses(
     """The training poses and their description (motion frames from the ``preset``'s motions set).
 
     ``extra``: an ``.npz`` whose ``poses`` array (N, J, 3) axis-angle is added (training clips of
-    another skeleton, written by ``data_gen``); every pose must lie inside the skeleton's limits.
+    another skeleton, written by the data generators); every pose must lie inside the skeleton's limits.
 
     Returns
     -------
