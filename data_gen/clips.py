@@ -32,13 +32,8 @@ from zptlib.skeleton import HUMAN as SKELETON
 _J = SKELETON.num_joints
 _SLOT = [{a: i for i, a in enumerate(lim.seq)} for lim in SKELETON.limits]  # axis -> Euler slot
 _LO, _HI = SKELETON.limits_lo, SKELETON.limits_hi
-# Right joints: the anatomical (left-side) y- and z-angles are negated, as in skeleton._mirror.
-MIRROR_SIGN = np.ones((_J, 3))
-for _j, _n in enumerate(SKELETON.joint_names):
-    if _n.endswith(".R"):
-        for _a, _i in _SLOT[_j].items():
-            if _a != "X":
-                MIRROR_SIGN[_j, _i] = -1.0
+# Right joints: their y- and z-angles negated (Skeleton.euler_mirror_sign).
+MIRROR_SIGN = SKELETON.euler_mirror_sign
 
 
 @functools.lru_cache(maxsize=1)

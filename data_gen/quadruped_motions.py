@@ -61,13 +61,8 @@ from zptlib.skeleton import QUADRUPED as SK
 _J = SK.num_joints
 _SLOT = [{a: i for i, a in enumerate(lim.seq)} for lim in SK.limits]  # axis -> Euler slot
 _LO, _HI = SK.limits_lo, SK.limits_hi
-#: Right joints: the anatomical (left-side) y- and z-angles are negated, as in skeleton._mirror.
-MIRROR_SIGN = np.ones((_J, 3))
-for _j, _n in enumerate(SK.joint_names):
-    if _n.endswith(".R"):
-        for _a, _i in _SLOT[_j].items():
-            if _a != "X":
-                MIRROR_SIGN[_j, _i] = -1.0
+#: Right joints: their y- and z-angles negated (Skeleton.euler_mirror_sign).
+MIRROR_SIGN = SK.euler_mirror_sign
 
 #: The training / test disjointness rule for quadruped poses: the human constant (8 degrees of
 #: mean geodesic joint-rotation distance). The metric is a per-joint mean, so it does not grow

@@ -11,21 +11,10 @@ import pytest
 from scipy.spatial import ConvexHull, Delaunay
 from scipy.spatial.transform import Rotation
 
+from tests.mesh_helpers import axis_rotations, box, box_quadruped, concat
 from zptlib import body_plan as bp
 
 ZUP = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # canonical (x, y, z) -> Blender (x, -z, y)
-
-
-def axis_rotations() -> list[np.ndarray]:
-    """The 24 proper signed axis permutations."""
-    out = []
-    for perm in itertools.permutations(range(3)):
-        for signs in itertools.product((1.0, -1.0), repeat=3):
-            r = np.zeros((3, 3))
-            r[range(3), perm] = signs
-            if np.linalg.det(r) > 0:
-                out.append(r)
-    return out
 
 
 def axis_name(d) -> str:
@@ -52,22 +41,6 @@ def animals():
         kind: (c.vertices.astype(np.float64), c.faces.astype(np.int64))
         for kind, c in ((k, make_quadruped(k, 77, "test")) for k in ("dog", "horse", "hippo"))
     }
-
-
-def box(centre, size):
-    import trimesh
-
-    b = trimesh.creation.box(extents=size)
-    return np.asarray(b.vertices) + centre, np.asarray(b.faces)
-
-
-def concat(*parts):
-    vs, fs, n = [], [], 0
-    for v, f in parts:
-        vs.append(np.asarray(v, dtype=np.float64))
-        fs.append(np.asarray(f) + n)
-        n += len(v)
-    return np.concatenate(vs), np.concatenate(fs)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -153,8 +126,7 @@ def test_boxes_balls_rings_and_a_table_are_not_quadrupeds():
 
 def test_the_box_quadruped_of_the_robustness_tests_is_a_quadruped_facing_its_head():
     """tests/test_robustness.py's horizontal body on four legs, head box at +z."""
-    legs = [box([x, 0.32, z], [0.12, 0.64, 0.12]) for x in (-0.14, 0.14) for z in (-0.5, 0.5)]
-    v, f = concat(box([0, 0.8, 0], [0.4, 0.35, 1.2]), *legs, box([0, 1.0, 0.75], [0.25, 0.25, 0.35]))
+    v, f = box_quadruped()
     res = bp.detect_body_plan(v @ ZUP.T, f)
     assert res.kind == "quadruped" and res.up_axis == "+z" and res.forward_axis == "-y"  # ZUP: +z -> -y
 

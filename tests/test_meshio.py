@@ -1,32 +1,20 @@
 """Reading user meshes (zptlib.meshio): formats, scenes, bad input, frame detection, fitting copy."""
 
 import hashlib
-import itertools
 import struct
 
 import numpy as np
 import pytest
 import trimesh
 
+from tests.mesh_helpers import axis_rotations
 from zptlib import meshio
 from zptlib.meshio import load_mesh, prepare_for_fit, to_canonical
 
 FORMATS = ("obj", "ply", "stl", "off", "glb", "gltf")
 
 
-def _proper_rotations() -> list[np.ndarray]:
-    """The 24 signed axis permutations with det +1."""
-    out = []
-    for perm in itertools.permutations(range(3)):
-        for signs in itertools.product((1.0, -1.0), repeat=3):
-            r = np.zeros((3, 3))
-            r[range(3), perm] = signs
-            if np.linalg.det(r) > 0:
-                out.append(r)
-    return out
-
-
-ROTATIONS = _proper_rotations()
+ROTATIONS = axis_rotations()
 #: Z up, facing -Y (Blender's front view): canonical (x, y, z) -> file (x, -z, y).
 Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 #: X up, facing -Z: canonical up +Y -> file +X, forward +Z -> file -Z.

@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 import pytest
 
+from tests.mesh_helpers import box, box_quadruped, concat
 from zptlib import cli, meshio
 from zptlib import transfer as T
 
@@ -67,29 +68,6 @@ def write_obj(path: Path, v, f, polygons=()) -> Path:
     lines += ["f " + " ".join(str(i + 1) for i in poly) for poly in polygons]
     path.write_text("\n".join(lines) + "\n")
     return path
-
-
-def box(centre, size):
-    import trimesh
-
-    b = trimesh.creation.box(extents=size)
-    b.apply_translation(centre)
-    return np.asarray(b.vertices), np.asarray(b.faces)
-
-
-def concat(*parts):
-    vs, fs, n = [], [], 0
-    for v, f in parts:
-        vs.append(np.asarray(v, dtype=np.float64))
-        fs.append(np.asarray(f) + n)
-        n += len(v)
-    return np.concatenate(vs), np.concatenate(fs)
-
-
-def quadruped():
-    """A horizontal body on four legs with a head at one end, made of boxes (1.1 m tall, 1.5 m long)."""
-    legs = [box([x, 0.32, z], [0.12, 0.64, 0.12]) for x in (-0.14, 0.14) for z in (-0.5, 0.5)]
-    return concat(box([0, 0.8, 0], [0.4, 0.35, 1.2]), *legs, box([0, 1.0, 0.75], [0.25, 0.25, 0.35]))
 
 
 def as_quads(f):
@@ -269,7 +247,7 @@ CASES = [
     Case("missing file", lambda d, c: (d / "nowhere.obj", None), r"does not exist"),
     Case("GLTF without its .bin", _gltf_without_buffer, r"missing beside it"),
     Case("truncated GLB", _truncated_glb, r"could not be read as GLB"),
-    Case("quadruped (boxes)", _shape(quadruped), r"not look like a standing biped.*side of its legs.*--force-biped"),
+    Case("quadruped (boxes)", _shape(box_quadruped), r"not look like a standing biped.*side of its legs.*--force-biped"),
     Case("box", _shape(lambda: box([0, 0.5, 0], [0.5, 1.0, 0.3])), r"not look like a standing biped.*top is like its bottom"),
     Case("ball", _trimesh_shape("icosphere", 3), r"not look like a standing biped.*top is like its bottom"),
     Case("torus", _trimesh_shape("torus", 1.0, 0.3), r"not look like a standing biped.*top is like its bottom"),
@@ -287,7 +265,7 @@ CASES = [
     Case("wrong extension (PLY saved as .stl)", _ply_as_stl, r"content is PLY although the extension is \.stl", error=False),
     Case("polygons (quads)", _quads, r"polygons with more than 3 corners fan-triangulated", error=False),
     Case("GLB scene of two meshes", _glb_two_meshes, r"merged 2 scene meshes", error=False),
-    Case("quadruped with --force-biped", lambda d, c: (write_obj(d / "t.obj", *quadruped()), 48), r"posed anyway", error=False, args=("--force-biped",)),
+    Case("quadruped with --force-biped", lambda d, c: (write_obj(d / "t.obj", *box_quadruped()), 48), r"posed anyway", error=False, args=("--force-biped",)),
 ]  # fmt: skip
 
 
@@ -363,7 +341,7 @@ def test_check_biped_on_bipeds_and_non_characters(character):
     # A quadruped as the frame detection sees it: its length taken for the arm span, its head at
     # one end of it (in its own frame, length along z, nothing is to the side: the check needs the
     # canonical frame).
-    canon = meshio.to_canonical(*quadruped())
+    canon = meshio.to_canonical(*box_quadruped())
     assert canon.normalisation.up == "+y" and canon.normalisation.forward in ("+x", "-x")
     bad = T.check_biped(canon, raise_error=False)
     assert not bad.is_biped and bad.head_offset > 0.5 and len(bad.problems) == 1

@@ -110,3 +110,19 @@ def test_character_round_trip_keeps_its_skeleton(tmp_path, avatar):
     avatar.save(tmp_path / "a.npz")
     back = Character.load(tmp_path / "a.npz")
     assert back.skeleton is skeleton.HUMAN and np.array_equal(back.faces, avatar.faces)
+
+
+@pytest.mark.parametrize("skel", [skeleton.HUMAN, skeleton.QUADRUPED], ids=lambda s: s.name)
+def test_euler_mirror_sign_maps_the_left_limits_onto_the_right(skel):
+    # A left joint's limit box times the sign (lo and hi swapped where negated) is its right twin's.
+    sign = skel.euler_mirror_sign
+    assert sign.shape == (skel.num_joints, 3) and set(np.unique(sign)) <= {-1.0, 1.0}
+    for j, name in enumerate(skel.joint_names):
+        if not name.endswith(".R"):
+            assert (sign[j] == 1).all(), name
+            continue
+        left = skel.joint_index(name.replace(".R", ".L"))
+        lo = np.where(sign[j] > 0, skel.limits_lo[left], -skel.limits_hi[left])
+        hi = np.where(sign[j] > 0, skel.limits_hi[left], -skel.limits_lo[left])
+        np.testing.assert_allclose(lo, skel.limits_lo[j])
+        np.testing.assert_allclose(hi, skel.limits_hi[j])

@@ -180,9 +180,10 @@ def _mirror(limit: JointLimit) -> JointLimit:
     return JointLimit(limit.seq, tuple(lo2), tuple(hi2), tuple(neu * flip))
 
 
-def _limit_for(name: str) -> JointLimit:
+def _limit_for(name: str, left: dict[str, JointLimit] = _LIMITS_LEFT) -> JointLimit:
+    """The limit of a joint from a table written for the left side (a ``.R`` joint mirrored)."""
     base, _, side = name.partition(".")
-    lim = _LIMITS_LEFT[base]
+    lim = left[base]
     return _mirror(lim) if side == "R" else lim
 
 
@@ -268,6 +269,17 @@ class Skeleton:
     def mirror_part(self) -> np.ndarray:
         """(K,) int64 index of the mirrored part (left <-> right)."""
         return np.array([self.part_names.index(_mirror_name(p)) for p in self.part_names], dtype=np.int64)
+
+    @functools.cached_property
+    def euler_mirror_sign(self) -> np.ndarray:
+        """(J, 3) float64 sign of each Euler angle (in the joint's ``seq`` order) of the right side's
+        anatomical convention: limits and clips are written for the left side, and the mirror
+        through x = 0 (:func:`_mirror`) negates a right joint's y- and z-angles."""
+        sign = np.ones((self.num_joints, 3))
+        for j, (name, lim) in enumerate(zip(self.joint_names, self.limits)):
+            if name.endswith(".R"):
+                sign[j] = [1.0 if a == "X" else -1.0 for a in lim.seq]
+        return sign
 
     def joint_index(self, name: str) -> int:
         """Index of a joint by name, with a clear error for unknown names."""
@@ -439,12 +451,6 @@ _QUAD_LIMITS_LEFT: dict[str, JointLimit] = {
 }
 
 
-def _quad_limit_for(name: str) -> JointLimit:
-    base, _, side = name.partition(".")
-    lim = _QUAD_LIMITS_LEFT[base]
-    return _mirror(lim) if side == "R" else lim
-
-
 #: The quadruped skeleton (24 joints, 17 parts, hand-set limits); its characters come from a
 #: generator outside ``zptlib``, so there is no source rig and ``bone_map`` is empty.
 QUADRUPED = Skeleton(
@@ -453,7 +459,7 @@ QUADRUPED = Skeleton(
     parent_names=tuple(j[1] for j in _QUAD_JOINTS),
     part_names=_QUAD_PART_NAMES,
     joint_part=tuple(_QUAD_JOINT_PART[j[0]] for j in _QUAD_JOINTS),
-    limits=tuple(_quad_limit_for(j[0]) for j in _QUAD_JOINTS),
+    limits=tuple(_limit_for(j[0], _QUAD_LIMITS_LEFT) for j in _QUAD_JOINTS),
 )
 
 #: Every skeleton by name (what a saved character's ``skeleton`` field refers to).
