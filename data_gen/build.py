@@ -48,6 +48,10 @@ SET_SEEDS = {
     "stylized-val": 7000,
     "clothed-test": 3000,
     "eval-pairs": 4000,
+    # Quadrupeds (issue (H)): the seed also draws the animals (``make_quadruped(kind, seed * 100_000 + i)``).
+    "quadrupeds": 8000,
+    "quadruped-val": 8100,
+    "hippo-test": 8200,
 }
 
 # Source files whose content defines every set; editing one invalidates every cached set.
@@ -104,9 +108,98 @@ def _build_eval_pairs(out_dir: Path, preset: str, seed: int, workers: int) -> di
     return build_eval_pairs(out_dir, preset, seed, workers)
 
 
+def quadruped_family_counts(n: int, weights: dict[str, int]) -> dict[str, int]:
+    """``n`` animals spread over the families in proportion to ``weights`` (largest remainder, ties
+    to the earlier family): ``TRAINING_COUNTS`` itself for n = 34, two of each for n = 8."""
+    if n < 0:
+        raise ValueError(f"n must be >= 0, got {n}")
+    total = sum(weights.values())
+    exact = {f: n * w / total for f, w in weights.items()}
+    out = {f: int(x) for f, x in exact.items()}
+    order = sorted(weights, key=lambda f: (-(exact[f] - out[f]), list(weights).index(f)))
+    for f in order[: n - sum(out.values())]:
+        out[f] += 1
+    return out
+
+
+def quadruped_set_characters(
+    name: str, preset: str, seed: int, workers: int = 1, n: int | None = None
+) -> list:
+    """The animals of a quadruped set (``quadrupeds``, ``quadruped-val``, ``hippo-test``), renamed
+    ``<set>-<i>-<family>`` (the generator's name kept in ``meta["generator_name"]``).
+
+    ``quadrupeds``: the first animals of each family of ``training_shapes(seed)`` (split ``train``;
+    the full preset's 34 are all of them, the fast preset's a subset); ``quadruped-val``: as many
+    per family from ``sample_quadrupeds(family, k, seed, "train")`` with the set's own seed, so
+    never a training animal; ``hippo-test``: ``sample_hippos(n, seed)``. ``n`` overrides the
+    preset's count (tests)."""
+    from data_gen import quadrupeds as quads
+
+    cfg = data_preset(preset)
+    if name == "quadrupeds":
+        counts = quadruped_family_counts(cfg.n_quadrupeds if n is None else n, quads.TRAINING_COUNTS)
+        kinds = [(f, k, "train") for f, k in counts.items()]
+    elif name == "quadruped-val":
+        counts = quadruped_family_counts(
+            cfg.n_quadruped_val if n is None else n, dict.fromkeys(quads.FAMILIES, 1)
+        )
+        kinds = [(f, k, "train") for f, k in counts.items()]
+    elif name == "hippo-test":
+        kinds = [("hippo", cfg.n_hippo_test if n is None else n, "test")]
+    else:
+        raise ValueError(f"{name!r} is not a quadruped set")
+    # Item i of a family is make_quadruped(kind, seed * 100_000 + i, split): sample_quadrupeds' and
+    # sample_hippos' numbering, drawn here so that workers build them in any order.
+    args = [(kind, seed * 100_000 + i, split) for kind, k, split in kinds for i in range(k)]
+    chars = parallel.starmap(quads.make_quadruped, args, workers=workers, desc=f"{name} animals")
+    for i, c in enumerate(chars):
+        c.meta["generator_name"] = c.name
+        c.name = f"{name}-{i:04d}-{c.meta['family']}"
+    return chars
+
+
+def build_quadruped_set(out_dir: Path, preset: str, seed: int, name: str, workers: int = 1,
+                        n: int | None = None) -> dict:  # fmt: skip
+    """Builder of the quadruped sets: :func:`quadruped_set_characters` written with surface and
+    occupancy samples in the character-set layout (``data_gen.charset``, like ``stylized-train``);
+    the counts record the animals per family and their measured ranges (``quadrupeds.measure``)."""
+    from data_gen.charset import save_character_set
+
+    cfg = data_preset(preset)
+    chars = quadruped_set_characters(name, preset, seed, workers, n)
+    save_character_set(Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1, desc=name,
+                       workers=workers)  # fmt: skip
+    per: dict[str, dict] = {}
+    for c in chars:
+        m = c.meta["measurements"]
+        d = per.setdefault(
+            c.meta["family"], {"characters": 0, "length_height": [], "leg_ratio": [], "faces": []}
+        )
+        d["characters"] += 1
+        for k in ("length_height", "leg_ratio"):
+            d[k].append(m[k])
+        d["faces"].append(m["num_faces"])
+    counts = {"characters": len(chars), "skeleton": "quadruped", "surface_samples": cfg.n_surface,
+              "occupancy_points": cfg.n_occupancy}  # fmt: skip
+    counts["per_family"] = {
+        f: {"characters": d["characters"], "faces": [int(min(d["faces"])), int(max(d["faces"]))],
+            **{k: [round(min(d[k]), 3), round(max(d[k]), 3)] for k in ("length_height", "leg_ratio")}}
+        for f, d in per.items()
+    }  # fmt: skip
+    return counts
+
+
+def _build_quadrupeds(name: str) -> Callable[[Path, str, int, int], dict]:
+    def build_set(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
+        return build_quadruped_set(out_dir, preset, seed, name, workers)
+
+    return build_set
+
+
 _STYLIZE = ("data_gen/stylize.py", "data_gen/accessories.py", "data_gen/remesh.py")
 _FAMILIES = _STYLIZE + ("data_gen/families.py", "data_gen/cartoon.py", "data_gen/hardsurface.py",
                         "data_gen/costume.py", "data_gen/measure.py", "data_gen/clothing.py", "data_gen/humans.py")  # fmt: skip
+_QUADRUPEDS = ("data_gen/quadrupeds.py", "data_gen/remesh.py", "data_gen/build.py")
 _MOTIONS = ("data_gen/motion_set.py", "data_gen/motions.py", "data_gen/clips.py", "data_gen/train_motions.py")
 
 #: Every set, in build order for ``all``; ``sources`` are the files (besides the core ones) whose
@@ -125,6 +218,11 @@ SETS: dict[str, SetSpec] = {
         needs=("motions", "stylized-test", "clothed-test"),
         sources=("data_gen/eval_pairs.py", "zptlib/datasets.py", "data_gen/humans.py"),
     ),
+    # Quadrupeds (issue (H)): rigged procedural animals on the QUADRUPED skeleton. Settings are
+    # chosen on quadruped-val; hippo-test is test-only (no hippo in any training set).
+    "quadrupeds": SetSpec(_build_quadrupeds("quadrupeds"), sources=_QUADRUPEDS),
+    "quadruped-val": SetSpec(_build_quadrupeds("quadruped-val"), sources=_QUADRUPEDS),
+    "hippo-test": SetSpec(_build_quadrupeds("hippo-test"), sources=_QUADRUPEDS),
 }
 assert set(SETS) == set(SET_SEEDS), "every set needs a seed in SET_SEEDS"
 

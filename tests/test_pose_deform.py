@@ -292,3 +292,60 @@ def test_part_level_head_checks_its_labels():
         model(x, s, m, labels=torch.full((2, 50), 17))
     with pytest.raises(ValueError, match="part_source"):
         replace(TINY_MODEL, part_source="nope")
+
+
+# --------------------------------------------------------------------------------------------------
+# The skeleton of the pose codes (issue (H))
+# --------------------------------------------------------------------------------------------------
+
+
+def test_committed_checkpoints_have_no_skeleton_field_and_load_as_human():
+    from zptlib import REPO_ROOT
+    from zptlib import checkpoint as ckpt_io
+    from zptlib.pose_deform import CHECKPOINT_KIND, COMMITTED_CHECKPOINTS, load_pose_deform
+    from zptlib.skeleton import HUMAN
+
+    for name in COMMITTED_CHECKPOINTS.values():
+        raw = ckpt_io.load_checkpoint(REPO_ROOT / "checkpoints" / name, CHECKPOINT_KIND)
+        assert "skeleton" not in raw["config"]["model"]  # written before the field existed
+        model, _ = load_pose_deform(REPO_ROOT / "checkpoints" / name)
+        assert model.config.skeleton == "human" and model.config.skel is HUMAN
+        if model.pose_prior is not None:
+            assert model.config.pose_feature_dim == 32 + 6 * 21
+
+
+def test_quadruped_config_sizes_the_pose_input_and_chains_its_parents():
+    from zptlib.pose_prior import PosePrior, PosePriorConfig
+    from zptlib.skeleton import QUADRUPED
+
+    cfg = replace(TINY_MODEL, skeleton="quadruped")
+    assert cfg.skel is QUADRUPED and cfg.pose_feature_dim == 32 + 6 * 24
+    assert replace(cfg, pose_input="code").pose_feature_dim == 32
+    with pytest.raises(ValueError, match="unknown skeleton"):
+        replace(TINY_MODEL, skeleton="biped")
+    torch.manual_seed(0)
+    prior = PosePrior(
+        PosePriorConfig(hidden=32, n_layers=1, skeleton="quadruped"), np.zeros((24, 3), np.float32)
+    )
+    m = PoseDeformation(cfg, prior)
+    z = torch.randn(3, 32, generator=torch.Generator().manual_seed(1))
+    feats = m.pose_features(z)
+    assert feats.shape == (3, cfg.pose_feature_dim)
+    # "code+global": the 6D of the global rotations chained down the quadruped's parents.
+    rot = prior.decode_rotmats(z)
+    glob = lbs.joint_chain(rot, torch.zeros(24, 3), QUADRUPED.parents)[1]
+    torch.testing.assert_close(feats[:, 32:], lbs.rotation_6d(glob).flatten(1))
+    # The tail's global rotation is pelvis x tail_1 x ... x tail_4, not a human chain.
+    t4 = QUADRUPED.joint_index("tail_4")
+    ref = rot[:, 0]
+    for j in ("tail_1", "tail_2", "tail_3", "tail_4"):
+        ref = ref @ rot[:, QUADRUPED.joint_index(j)]
+    torch.testing.assert_close(glob[:, t4], ref, atol=1e-5, rtol=0)
+    # A human prior for a quadruped module (or the other way round) is refused.
+    with pytest.raises(ValueError, match="skeleton"):
+        PoseDeformation(cfg, tiny_prior())
+    with pytest.raises(ValueError, match="skeleton"):
+        PoseDeformation(TINY_MODEL, prior)
+    with torch.no_grad():
+        out = m(torch.rand(3, 10, 3) - 0.5, torch.zeros(3, cfg.code_dim), z)
+    assert out.shape == (3, 10, 3) and float(out.abs().max()) < 1e-5  # starts from "do nothing"

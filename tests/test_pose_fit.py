@@ -240,3 +240,64 @@ def test_fit_bone_directions_bad_input(prior, other_posed):
         fit_bone_directions(joints, names, name_map="bvh-of-the-week", model=prior)
     with pytest.raises(ValueError, match="left/right"):
         fit_bone_directions(joints[:, :5], names[:5], model=prior, remove_heading=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# Quadrupeds (issue (H)): the skeleton is the prior's, the avatar the average quadruped
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def quad_prior():
+    from zptlib.pose_prior import QUADRUPED_CHECKPOINT, load_pose_prior
+
+    return load_pose_prior(QUADRUPED_CHECKPOINT)
+
+
+@pytest.fixture(scope="module")
+def quad_avatar():
+    from data_gen.quadrupeds import average_quadruped
+
+    return average_quadruped()
+
+
+def test_fit_pose_code_recovers_a_quadruped_pose_code(quad_prior, quad_avatar, tmp_path):
+    from zptlib.skeleton import QUADRUPED
+
+    assert quad_prior.skeleton is QUADRUPED
+    # The committed prior's losses were measured on this avatar's joints.
+    np.testing.assert_allclose(quad_avatar.joints, quad_prior.rest_joints.numpy(), atol=1e-6)
+    s = quad_prior.sample(6, seed=3)
+    posed = pose.pose_character(quad_avatar, s.poses)
+    path = tmp_path / "average_quadruped.npz"
+    quad_avatar.save(path)
+    before = path.read_bytes()
+    fit = fit_pose_code(target_vertices=posed.vertices.numpy(), model=quad_prior, avatar=path)
+    assert path.read_bytes() == before  # the avatar file is read, never written
+    assert fit.poses.shape == (6, QUADRUPED.num_joints, 3) and fit.codes.shape == (6, LATENT_DIM)
+    # Joint and vertex errors in cm of a 1 m long animal (measured: 0.06-0.09 / 0.07-0.11).
+    assert fit.joint_error.max() < 0.005 and fit.vertex_error.max() < 0.005
+    # The decoded pose is the sampled one: its joints (FK on the avatar) within half a centimetre.
+    fk = lambda p: quad_prior.fk(lbs.axis_angle_to_matrix(torch.as_tensor(p)))[0]  # noqa: E731
+    assert float((fk(fit.poses) - fk(s.poses)).norm(dim=-1).mean(-1).max()) < 0.005
+    # From joints alone (no mesh, the prior's rest joints): still within a centimetre.
+    fj = fit_pose_code(target_joints=posed.joints.numpy(), model=quad_prior)
+    assert fj.joint_error.max() < 0.01
+    # The geometric warm start uses the quadruped parents: exact from the posed mesh.
+    guess = initial_pose(posed.joints.numpy(), quad_avatar.joints, posed.vertices.numpy(), quad_avatar)
+    assert _mpjpe_cm(quad_prior, guess, s.poses) < 0.01
+
+
+def test_quadruped_fit_needs_a_quadruped_avatar(quad_prior, quad_avatar, avatar):
+    s = quad_prior.sample(1, seed=0)
+    posed = pose.pose_character(quad_avatar, s.poses)
+    with pytest.raises(ValueError, match="no default avatar"):
+        fit_pose_code(target_vertices=posed.vertices.numpy(), model=quad_prior, iterations=0)
+    with pytest.raises(ValueError, match="'human' skeleton, the prior on 'quadruped'"):
+        fit_pose_code(target_vertices=posed.vertices.numpy(), model=quad_prior, avatar=avatar, iterations=0)
+    with pytest.raises(FileNotFoundError, match="--avatar"):
+        fit_pose_code(target_vertices=posed.vertices.numpy(), model=quad_prior, avatar="/nonexistent.npz")
+    with pytest.raises(ValueError, match="target_joints must be"):
+        fit_pose_code(target_joints=np.zeros((1, J, 3)), model=quad_prior)  # human joint count
+    with pytest.raises(ValueError, match="use fit_pose_code"):
+        fit_bone_directions(np.zeros((1, 4, 3)), ["pelvis", "spine_1", "neck_1", "head"], model=quad_prior)

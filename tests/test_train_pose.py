@@ -291,3 +291,92 @@ def test_sample_part_labels_are_the_rig_parts_and_train_the_part_level_head(inpu
     assert model.residual is None and model.config.part_source == "labels"
     with pytest.raises(ValueError, match="residual"):
         tiny_config(residual_penalty=1.0, model=replace(TINY_MODEL, residual=False))
+
+
+# --------------------------------------------------------------------------------------------------
+# Quadrupeds (issue (H)): the same trainer on the animals, the quadruped prior and its training poses
+# --------------------------------------------------------------------------------------------------
+
+
+def test_quadruped_config_picks_the_quadruped_modules_and_refuses_mixes():
+    from zptlib.train_pose import default_out, transform_counts
+
+    q = train_config("fast", "quadruped")
+    assert q.model.skeleton == "quadruped" and q.skeleton.num_joints == 24
+    assert q.pose_characters == "quadrupeds" and q.n_motion_clips == 0
+    assert q.pose_prior_checkpoint == "checkpoints/pose_prior_quadruped.pt"
+    assert q.shape_checkpoint == "checkpoints/shape_quadruped.pt"
+    assert q.motion_poses == "data/quadruped_train_gaits.npz"
+    assert default_out(q).name == "pose_deform_quadruped_fast.pt"
+    assert default_out(train_config("full", "quadruped")).name == "pose_deform_quadruped.pt"
+    # The human config is what it was: no skeleton-specific field moved.
+    assert train_config("fast") == replace(PoseTrainConfig(), **TRAIN_OVERRIDES["fast"])
+    assert transform_counts("quadruped") == {"parts": 17, "joints": 24}
+    assert transform_counts("human") == {"parts": 17, "joints": 21}
+    with pytest.raises(ValueError, match="skeleton"):
+        replace(q, pose_characters="humans")
+    with pytest.raises(ValueError, match="human clips"):
+        replace(q, n_motion_clips=4)
+    with pytest.raises(ValueError, match="num_parts=24"):
+        replace(q, weight_supervision=0.1)
+    # Old checkpoints' configs (no skeleton field) still resume as human runs.
+    from dataclasses import asdict
+
+    from zptlib.train_pose import _check_resumable
+
+    old = asdict(train_config("fast"))
+    del old["model"]["skeleton"], old["motion_poses"]
+    _check_resumable(old, train_config("fast"))
+    with pytest.raises(ValueError, match="cannot resume"):
+        _check_resumable(old, q)
+
+
+def test_tiny_quadruped_pose_training_runs_saves_the_skeleton_and_learns(monkeypatch, tmp_path):
+    from tests.pose_helpers import tiny_config
+    from tests.quadruped_helpers import N_ANIMALS, tiny_shape_checkpoint, training_poses_file, use_root
+    from zptlib.datasets import load_character_set
+    from zptlib.pose_prior import load_pose_prior
+    from zptlib.train_pose import load_training_data
+
+    use_root(monkeypatch)
+    poses = training_poses_file()
+    cfg = replace(
+        tiny_config(steps=60, checkpoint_every=20, log_every=10, lr=1e-2),
+        **{k: v for k, v in vars(train_config("fast", "quadruped")).items()
+           if k in ("pose_characters", "pose_prior_checkpoint")},
+        model=replace(TINY_MODEL, skeleton="quadruped"), shape_checkpoint=str(tiny_shape_checkpoint()),
+        motion_poses=str(poses), missing_codes="error", batch_size=6, points=64,
+    )  # fmt: skip
+    inputs = load_training_data(cfg, progress=False)
+    data = inputs.data
+    assert data.skeleton.name == "quadruped" and len(data.names) == N_ANIMALS and bool(data.is_human.all())
+    assert data.joints.shape[1:] == (24, 3) and data.weights.shape[1] == 24
+    assert data.description["code_sources"] == {"train": N_ANIMALS}  # the shape module's own codes
+    assert data.description["motion_poses"]["n"] == 256 and len(data.motion_codes) == 256
+    prior = load_pose_prior(REPO_ROOT / cfg.pose_prior_checkpoint)
+    assert prior.cfg.skeleton == "quadruped"
+    # The targets are the animals' LBS: the batch's part labels are quadruped parts.
+    b = draw_batch(data, inputs.pose_prior, cfg, torch.Generator().manual_seed(0))
+    assert (
+        b.skin_weights.shape[-1] == 24 and int(b.part_labels.max()) < 17 and b.dx.norm(dim=-1).mean() > 0.01
+    )
+
+    out = tmp_path / "pd_quad.pt"
+    ck = train(cfg, out, inputs=inputs, progress=False)
+    assert ck["complete"] and ck["config"]["model"]["skeleton"] == "quadruped"
+    h = ck["history"]
+    assert h["loss"][-1] < 0.6 * h["loss"][0]
+    assert h["val"][-1]["err_cm"] < h["val"][-1]["rest_cm"]  # better than doing nothing on held-out codes
+    model, ck2 = load_pose_deform(out)
+    assert model.config.skeleton == "quadruped" and model.pose_prior.cfg.skeleton == "quadruped"
+    assert model.config.pose_feature_dim == 32 + 6 * 24
+    c = load_character_set("quadrupeds", "fast", samples=False).characters[0]
+    code = torch.as_tensor(ck2["mean_code"])
+    v = deform(model, c.vertices, code, torch.zeros(2, 32))
+    assert v.shape == (2, c.num_vertices, 3) and np.isfinite(v).all()
+    # A human prior cannot drive a quadruped module.
+    from tests.pose_helpers import tiny_prior
+    from zptlib.pose_deform import PoseDeformation
+
+    with pytest.raises(ValueError, match="skeleton"):
+        PoseDeformation(cfg.model, tiny_prior())

@@ -12,6 +12,7 @@ import torch
 from tests.shape_helpers import box_mesh as _box_mesh
 from zptlib.sampling import occupancy, sample_occupancy_queries
 from zptlib.shape import ShapeConfig, load_shape_model, normalize_points
+from zptlib.skeleton import HUMAN
 from zptlib.train_shape import (
     height_band_warp,
     TrainConfig,
@@ -158,7 +159,8 @@ def test_load_training_data_orders_rows_and_warps_both_groups(monkeypatch):
 
     def fake_set(name, preset, samples=True):
         chars = [
-            SimpleNamespace(**vars(_box((0.3, 0.2), 1.5 + 0.1 * k)), name=f"{name}{k}") for k in range(2)
+            SimpleNamespace(**vars(_box((0.3, 0.2), 1.5 + 0.1 * k)), name=f"{name}{k}", skeleton=HUMAN)
+            for k in range(2)
         ]
         rng = np.random.default_rng(len(name))
         smp = {
@@ -186,3 +188,56 @@ def test_load_training_data_orders_rows_and_warps_both_groups(monkeypatch):
         assert not torch.equal(d.occ_x[orig], d.occ_x[copy])
     assert torch.equal(d.occ_x[7], ts.load_training_data("fast", 40, 0, sets=("h", "sty"), far_pool=30,
                        bounds=TINY.grid_bounds, human_warps=2, stylized_warps=1, progress=False).occ_x[7])  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------------
+# Quadrupeds (issue (H)): the same trainer on the animals, with the quadruped's 17 parts
+# --------------------------------------------------------------------------------------------------
+
+
+def test_quadruped_train_config_and_skeleton_checks(monkeypatch):
+    from tests.quadruped_helpers import use_root
+    from zptlib.skeleton import QUADRUPED
+    from zptlib.train_shape import QUADRUPED_GRID_BOUNDS, load_training_data, set_skeleton, train_config
+
+    human, quad = train_config("fast"), train_config("fast", "quadruped")
+    assert human.skeleton == "human" and human.train_sets == ("humans", "stylized-train")
+    assert quad.skeleton == "quadruped" and quad.train_sets == ("quadrupeds",)
+    assert quad.model.num_parts == QUADRUPED.num_parts and quad.model.grid_bounds == QUADRUPED_GRID_BOUNDS
+    assert quad.steps == human.steps  # the preset's sizes apply to both
+    with pytest.raises(ValueError, match="unknown skeleton"):
+        train_config("fast", "spider")
+    use_root(monkeypatch)
+    assert set_skeleton("quadrupeds", "fast") == "quadruped"
+    # The animals on the human trainer: a clear error naming the rig, not a silent mislabelling.
+    with pytest.raises(ValueError, match="not on the human skeleton"):
+        load_training_data("fast", 100, 0, sets=("quadrupeds",), far_pool=8, progress=False)
+
+
+def test_tiny_quadruped_shape_training_runs_saves_the_skeleton_and_learns(monkeypatch):
+    from tests.quadruped_helpers import N_ANIMALS, tiny_shape_checkpoint, tiny_shape_config, use_root
+    from zptlib.datasets import load_character_set
+
+    use_root(monkeypatch)
+    path = tiny_shape_checkpoint()
+    model, ck = load_shape_model(path)
+    assert ck["config"]["train"]["skeleton"] == "quadruped"
+    assert tuple(ck["config"]["train"]["train_sets"]) == ("quadrupeds",)
+    assert model.config.num_parts == 17 and len(model.names) == N_ANIMALS
+    chars, smp, _ = load_character_set("quadrupeds", "fast")
+    assert model.names == [c.name for c in chars] and all(c.skeleton.name == "quadruped" for c in chars)
+    np.testing.assert_allclose(ck["heights"], [c.height for c in chars], rtol=1e-6)
+    h = ck["history"]
+    # Occupancy and the part head (17 quadruped parts, labels from the rigs) both learn.
+    assert h["occ"][-1] < 0.8 * h["occ"][0] and h["part"][-1] < 0.5 * h["part"][0]
+    assert h["step"][-1] == tiny_shape_config().steps
+    # The part head reads the animals' own labels above chance (1/17) on stored surface samples.
+    from zptlib.sampling import SurfaceSamples
+
+    c = chars[0]
+    s = SurfaceSamples(smp["surface_face"][0].astype(np.int64), smp["surface_bary"][0])
+    x = torch.as_tensor(normalize_points(s.points(c.vertices, c.faces).astype(np.float32), c.height))[None]
+    with torch.no_grad():
+        logits = model(x, torch.tensor([0])).part_logits[0]
+    acc = float((logits.argmax(-1).numpy() == smp["surface_part"][0]).mean())
+    assert acc > 0.3

@@ -26,7 +26,7 @@ Inputs (:class:`PoseDeformConfig`):
 Offset heads (``head``):
 
 - ``"parts"`` (default, part-aware): a transform net ``T(s, m)`` predicts one rigid transform
-  ``(R_k, t_k)`` per part (``num_parts``, the 17 parts of :data:`zptlib.skeleton.HUMAN`;
+  ``(R_k, t_k)`` per part (``num_parts``, the 17 parts of the config's skeleton, human or quadruped;
   rotations in the continuous 6D representation, Zhou et al. 2019, about a pivot ``c_k(s)``
   learned from the code), an assignment ``w(x)`` blends them (linear blend skinning of
   the part transforms), and a small residual MLP on the point features adds what a blend of
@@ -66,7 +66,8 @@ from zptlib import lbs
 from zptlib import mesh as meshlib
 from zptlib.pose_prior import PosePrior, PosePriorConfig
 from zptlib.shape import ShapeAutoDecoder, ShapeDecoder, fourier_features, mlp, normalize_points
-from zptlib.skeleton import HUMAN
+from zptlib.skeleton import HUMAN, Skeleton
+from zptlib.skeleton import get as get_skeleton
 
 __all__ = [
     "PoseDeformConfig",
@@ -107,17 +108,21 @@ class PoseDeformConfig:
         of a part label in ``[0, num_parts)`` passed with every point).
     residual : whether the ``"parts"`` head adds the residual MLP ``r`` (False: a blend of rigid
         transforms only).
-    num_parts : rigid transforms K of the ``"parts"`` head (17: the parts of ``HUMAN``).
+    num_parts : rigid transforms K of the ``"parts"`` head (17: the parts of the skeleton; its joint
+        count for one transform per joint).
     fourier_octaves : octaves L of ``gamma(x)`` (``3 + 6 L`` numbers; 0: raw ``x``).
     use_local, local_channels : feed the shape module's local grid ``z(x)`` (C channels).
     use_embedding, embed_dim : feed the shape decoder's point embedding ``e`` (E numbers).
     pose_input : ``"code"`` (``m`` only, the paper), ``"code+local"`` (``m`` and the 6D of the
-        21 decoded local rotations, 126 numbers) or ``"code+global"`` (``m`` and the 6D of the 21
-        global bone rotations).
+        J decoded local rotations: 126 numbers for the human's 21 joints, 144 for the quadruped's
+        24) or ``"code+global"`` (``m`` and the 6D of the J global bone rotations).
     transform_hidden, transform_layers : the transform net ``T([s, m-features]) -> K x 9``.
     assign_hidden, assign_layers : the assignment MLP ``W`` (``part_source="learned"``).
     residual_hidden, residual_layers : the residual MLP ``r`` of the ``"parts"`` head.
     mlp_hidden, mlp_layers : the ``"mlp"`` head (5 x 256: the prototype's size).
+    skeleton : name of the rig the pose codes are over (:func:`zptlib.skeleton.get`: ``"human"``, the
+        committed modules, or ``"quadruped"``): its joint count sizes the decoded-rotation input and
+        its parents chain the global rotations. Checkpoints written before the field load as human.
 
     Trainable parameters with the defaults: 247,968 (``"parts"``: transform net 222 -> 2 x 256
     -> 153, 162k; pivots 3k; assignment 103 -> 2 x 128 -> 17, 32k; residual 261 -> 2 x 128 -> 3,
@@ -146,8 +151,10 @@ class PoseDeformConfig:
     residual: bool = True
     mlp_hidden: int = 256
     mlp_layers: int = 5
+    skeleton: str = HUMAN.name
 
     def __post_init__(self):
+        get_skeleton(self.skeleton)  # a clear error for an unknown skeleton
         for name, allowed in (("head", HEADS), ("part_source", PART_SOURCES), ("pose_input", POSE_INPUTS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(
@@ -162,6 +169,11 @@ class PoseDeformConfig:
                 raise ValueError(f"PoseDeformConfig.{name} must be >= 0, got {getattr(self, name)}")
 
     @property
+    def skel(self) -> Skeleton:
+        """The :class:`~zptlib.skeleton.Skeleton` named by ``skeleton``."""
+        return get_skeleton(self.skeleton)
+
+    @property
     def point_dim(self) -> int:
         """Per-point input size: ``gamma(x)`` plus the optional shape reads."""
         return (
@@ -174,7 +186,7 @@ class PoseDeformConfig:
     @property
     def pose_feature_dim(self) -> int:
         """Size of the pose input: ``m`` plus the decoded rotations' 6D (if any)."""
-        return self.pose_dim + (0 if self.pose_input == "code" else 6 * HUMAN.num_joints)
+        return self.pose_dim + (0 if self.pose_input == "code" else 6 * self.skel.num_joints)
 
     @property
     def needs_shape_module(self) -> bool:
@@ -498,6 +510,11 @@ class PoseDeformation(nn.Module):
                 raise ValueError(f"pose_input={c.pose_input!r} needs the pose prior")
             if pose_prior.cfg.latent_dim != c.pose_dim:
                 raise ValueError(f"pose prior latent {pose_prior.cfg.latent_dim} != pose_dim {c.pose_dim}")
+            if pose_prior.cfg.skeleton != c.skeleton:
+                raise ValueError(
+                    f"the pose prior is over the {pose_prior.cfg.skeleton!r} skeleton, the module's config "
+                    f"over {c.skeleton!r}"
+                )
             self.pose_prior = copy.deepcopy(pose_prior).eval()
             for p in self.pose_prior.parameters():
                 p.requires_grad_(False)
@@ -550,8 +567,9 @@ class PoseDeformation(nn.Module):
         # The decoder's weights are frozen, but a gradient still reaches m if m asks for one.
         rot = self.pose_prior.decode_rotmats(pose_code)
         if self.config.pose_input == "code+global":
-            zero = rot.new_zeros(HUMAN.num_joints, 3)
-            rot = lbs.joint_chain(rot, zero, HUMAN.parents)[1]
+            skel = self.config.skel
+            zero = rot.new_zeros(skel.num_joints, 3)
+            rot = lbs.joint_chain(rot, zero, skel.parents)[1]
         return torch.cat([pose_code, lbs.rotation_6d(rot).flatten(1)], dim=-1)
 
     # -- pieces ---------------------------------------------------------------------------------

@@ -8,12 +8,19 @@ to a geometric guess of the pose (:func:`initial_pose`). For the joints of any o
 (other names, proportions and scale, only some joints), :func:`fit_bone_directions` matches bone
 directions instead of positions. The prior is :mod:`zptlib.pose_prior`;
 all kinematics come from :mod:`zptlib.lbs`.
+
+The skeleton is the prior's (``PosePrior.skeleton``): :func:`fit_pose_code` fits a quadruped
+prior's codes on the quadruped avatar (the generator's ``average_quadruped()``, saved as
+``data/average_quadruped.npz`` by its ``--avatar`` command, ``docs/quadrupeds.md``; pass it, or its
+path, as ``avatar``) exactly as the human prior's on the average human. :func:`fit_bone_directions` reads
+biped joint names and stays human-only.
 """
 
 from __future__ import annotations
 
 import contextlib
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -21,7 +28,8 @@ import torch
 from zptlib import lbs
 from zptlib.body import average_human
 from zptlib.pose_prior import PosePrior, load_pose_prior
-from zptlib.skeleton import HUMAN, resolve_joint_names
+from zptlib.character import Character
+from zptlib.skeleton import HUMAN, Skeleton, resolve_joint_names
 
 
 @dataclass
@@ -31,7 +39,7 @@ class PoseFit:
     Attributes
     ----------
     codes : (B, latent_dim) float32 fitted pose codes.
-    poses : (B, 21, 3) float32 decoded axis-angle poses.
+    poses : (B, J, 3) float32 decoded axis-angle poses (J: the prior's joints, 21 for the human).
     transl : (B, 3) float32 root translations.
     joint_error : (B,) float32 mean per-joint position error, metres.
     vertex_error : (B,) float32 mean per-vertex error, metres (NaN when no vertex target).
@@ -70,7 +78,11 @@ def _kabsch(P: np.ndarray, Q: np.ndarray, w: np.ndarray | None = None) -> np.nda
 
 
 def initial_pose(
-    target_joints: np.ndarray, rest_joints: np.ndarray, target_vertices=None, avatar=None
+    target_joints: np.ndarray,
+    rest_joints: np.ndarray,
+    target_vertices=None,
+    avatar=None,
+    skeleton: Skeleton | None = None,
 ) -> np.ndarray:
     """A quick geometric guess of the pose from target geometry, used to warm start the fit.
 
@@ -82,29 +94,35 @@ def initial_pose(
 
     Parameters
     ----------
-    target_joints : (B, 21, 3) posed joint positions.
-    rest_joints : (21, 3) rest joint positions of the avatar.
+    target_joints : (B, J, 3) posed joint positions.
+    rest_joints : (J, 3) rest joint positions of the avatar.
     target_vertices : optional (B, V, 3) posed vertices of ``avatar``.
     avatar : the Character whose posed mesh ``target_vertices`` is.
+    skeleton : the rig (default: the avatar's, else the human one; J = its joints).
 
     Returns
     -------
-    (B, 21, 3) float32 axis-angle local rotations.
+    (B, J, 3) float32 axis-angle local rotations.
     """
+    skel = skeleton or (avatar.skeleton if avatar is not None else HUMAN)
     return lbs.global_to_local(
-        _global_rotations(target_joints, rest_joints, target_vertices, avatar), HUMAN.parents
+        _global_rotations(target_joints, rest_joints, target_vertices, avatar, skel.parents), skel.parents
     )
 
 
-def _global_rotations(target_joints, rest_joints, target_vertices=None, avatar=None) -> np.ndarray:
+def _global_rotations(
+    target_joints, rest_joints, target_vertices=None, avatar=None, parents=HUMAN.parents
+) -> np.ndarray:
     """(B, J, 3, 3) float64 global bone rotations guessed from geometry (see :func:`initial_pose`)."""
     from scipy.spatial.transform import Rotation
 
     B, J = target_joints.shape[:2]
+    if len(parents) != J:
+        raise ValueError(f"{J} target joints for a skeleton of {len(parents)} joints")
     if target_vertices is not None:
         return lbs.nearest_rotation(lbs.transforms_from_vertices(target_vertices, avatar)[..., :3])
     Rg = np.tile(np.eye(3), (B, J, 1, 1))
-    children = [np.flatnonzero(HUMAN.parents == j) for j in range(J)]
+    children = [np.flatnonzero(parents == j) for j in range(J)]
     for j in range(J):
         P = Q = None
         if len(children[j]):
@@ -115,7 +133,7 @@ def _global_rotations(target_joints, rest_joints, target_vertices=None, avatar=N
                 # One direction fixes the swing only: the shortest rotation from the direction the
                 # parent's rotation gives the bone to the target direction (twist inherited).
                 b = Q[:, 0] / np.maximum(np.linalg.norm(Q[:, 0], axis=-1, keepdims=True), 1e-9)
-                Rp = Rg[:, HUMAN.parents[j]] if j > 0 else np.tile(np.eye(3), (B, 1, 1))
+                Rp = Rg[:, parents[j]] if j > 0 else np.tile(np.eye(3), (B, 1, 1))
                 a_p = np.einsum("bij,bj->bi", Rp, P[:, 0])
                 a_p /= np.linalg.norm(a_p, axis=-1, keepdims=True)
                 axis = np.cross(a_p, b)
@@ -127,8 +145,37 @@ def _global_rotations(target_joints, rest_joints, target_vertices=None, avatar=N
         if P is not None:
             Rg[:, j] = _kabsch(np.asarray(P, dtype=np.float64), np.asarray(Q, dtype=np.float64))
         elif j > 0:
-            Rg[:, j] = Rg[:, HUMAN.parents[j]]
+            Rg[:, j] = Rg[:, parents[j]]
     return Rg
+
+
+def _resolve_avatar(avatar, skel: Skeleton, needed: bool):
+    """The avatar of a fit: a Character, loaded from a path, or the default of the skeleton."""
+    if isinstance(avatar, (str, Path)):
+        if not Path(avatar).exists():
+            raise FileNotFoundError(
+                f"no avatar at {avatar}"
+                + (
+                    ": write it with the quadruped generator's `--avatar PATH` (docs/quadrupeds.md)"
+                    if skel is not HUMAN
+                    else ""
+                )
+            )
+        avatar = Character.load(avatar)
+    if avatar is None:
+        if not needed:
+            return None
+        if skel is not HUMAN:
+            raise ValueError(
+                f"a {skel.name} prior has no default avatar: pass avatar= (the Character or its .npz, e.g. "
+                "data/average_quadruped.npz, see docs/quadrupeds.md)"
+            )
+        return average_human()
+    if avatar.skeleton.name != skel.name:
+        raise ValueError(
+            f"the avatar {avatar.name!r} is on the {avatar.skeleton.name!r} skeleton, the prior on {skel.name!r}"
+        )
+    return avatar
 
 
 def _minimise(objective, z: torch.Tensor, lr: float, iterations: int, desc: str, progress: bool) -> None:
@@ -210,11 +257,14 @@ def fit_pose_code(
 
     Parameters
     ----------
-    target_joints : (B, 21, 3) posed joint positions, metres (optional if ``target_vertices``:
-        then they are recovered from the rigid bone regions of the mesh).
+    target_joints : (B, J, 3) posed joint positions, metres, J the prior's joints (optional if
+        ``target_vertices``: then they are recovered from the rigid bone regions of the mesh).
     target_vertices : (B, V, 3) posed vertices of ``avatar`` (same topology), optional.
-    model : the prior (default: the committed checkpoint).
-    avatar : the Character being posed (default: ``average_human()``).
+    model : the prior (default: the committed human checkpoint); its skeleton is the fit's.
+    avatar : the Character being posed, on the prior's skeleton, or the path of its ``.npz``
+        (:meth:`~zptlib.character.Character.save`). Default: ``average_human()`` for the human prior;
+        a quadruped prior needs its avatar when a mesh is given (``data/average_quadruped.npz``), and
+        without one poses the prior's own rest joints.
     iterations, lr : Adam steps and step size on the codes (cosine decay to ``lr / 20``).
     marker_radius : ``r`` in metres (0 disables the rotation term).
     vertex_weight : ``w_v`` (0 disables the vertex term).
@@ -244,10 +294,10 @@ def _fit_pose_code(
     if iterations < 0 or restarts < 1:
         raise ValueError(f"iterations must be >= 0 and restarts >= 1, got {iterations}, {restarts}")
     model = model if model is not None else load_pose_prior()
-    if avatar is None and target_vertices is not None:
-        avatar = average_human()
+    skel = model.skeleton
+    avatar = _resolve_avatar(avatar, skel, needed=target_vertices is not None)
     rest_j = avatar.joints if avatar is not None else model.rest_joints.numpy()
-    J = HUMAN.num_joints
+    J, parents = skel.num_joints, skel.parents
     tv = None
     if target_vertices is not None:
         tv = _check_points(target_vertices, "target_vertices", avatar.num_vertices)
@@ -259,9 +309,9 @@ def _fit_pose_code(
         tj = np.einsum("bjik,jk->bji", A, np.concatenate([rest_j, np.ones((J, 1))], 1)).astype(np.float32)
     B = len(tj)
 
-    Rg = _global_rotations(tj, rest_j, tv, avatar)
+    Rg = _global_rotations(tj, rest_j, tv, avatar, parents)
     with torch.no_grad():
-        z_geo = model.encode(torch.as_tensor(lbs.global_to_local(Rg, HUMAN.parents)))
+        z_geo = model.encode(torch.as_tensor(lbs.global_to_local(Rg, parents)))
     g = torch.Generator().manual_seed(int(seed))
     starts = [z_geo] + ([torch.zeros_like(z_geo)] if restarts > 1 else [])
     starts += [0.7 * torch.randn(z_geo.shape, generator=g) for _ in range(restarts - 2)]
@@ -284,7 +334,7 @@ def _fit_pose_code(
         tv_sub = torch.as_tensor(tv[:, sub]).repeat(R, 1, 1)
 
     def objective(z: torch.Tensor) -> torch.Tensor:
-        pos, rot = lbs.joint_chain(model.decode_rotmats(z), joints0, HUMAN.parents, t)
+        pos, rot = lbs.joint_chain(model.decode_rotmats(z), joints0, parents, t)
         loss = ((pos - tj_t) ** 2).sum(-1).mean(-1)
         if use_markers:
             loss = loss + (marker_radius**2 / 3) * ((rot - Rg_t) ** 2).sum((-1, -2)).mean(-1)
@@ -303,7 +353,7 @@ def _fit_pose_code(
         pick = best * B + torch.arange(B)
         zb, tb = z.detach()[pick], t[pick]
         rot = model.decode_rotmats(zb)
-        G = lbs.forward_kinematics(rot, joints0, HUMAN.parents, tb)
+        G = lbs.forward_kinematics(rot, joints0, parents, tb)
         jerr = (G[..., :3, 3] - torch.as_tensor(tj)).norm(dim=-1).mean(-1)
         verr = torch.full((B,), float("nan"))
         if tv is not None:
@@ -582,8 +632,13 @@ def _fit_bone_directions(
 ) -> BoneFit:  # fmt: skip
     if iterations < 0 or restarts < 1:
         raise ValueError(f"iterations must be >= 0 and restarts >= 1, got {iterations}, {restarts}")
-    vec, bones, given, tgt = _target_bones(joints, names, name_map)
     model = model if model is not None else load_pose_prior()
+    if model.skeleton is not HUMAN:
+        raise ValueError(
+            f"fit_bone_directions reads biped (human) joint names; this prior is over the "
+            f"{model.skeleton.name!r} skeleton: use fit_pose_code"
+        )
+    vec, bones, given, tgt = _target_bones(joints, names, name_map)
     rest_j = np.asarray(avatar.joints if avatar is not None else model.rest_joints.numpy(), np.float64)
     B = len(vec)
     heading = np.zeros(B)

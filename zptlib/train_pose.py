@@ -6,17 +6,24 @@ Usage::
     python -m zptlib.train_pose --preset full --resume                 # continue an interrupted run
     python -m zptlib.train_pose --preset full --pose-characters all    # checkpoints/pose_deform_all.pt
     python -m zptlib.train_pose --preset fast --out /tmp/pd.pt --steps 200
+    python -m zptlib.train_pose --preset full --skeleton quadruped    # checkpoints/pose_deform_quadruped.pt
 
 Training pairs are generated on the fly, deterministically by seed, never stored:
 
 - characters: the training humans (``humans`` set; the paper's recipe) and, with
   ``pose_characters="all"``, the ``stylized-train`` characters too, posed by their own rigs (a
-  ``human_fraction`` share of every batch stays human);
+  ``human_fraction`` share of every batch stays human); with ``model.skeleton="quadruped"``
+  (``--skeleton quadruped``, ``pose_characters="quadrupeds"``) the training animals of the
+  ``quadrupeds`` set instead, on the quadruped pose prior (:func:`train_config` sets both, the
+  quadruped shape module and the training gaits);
 - pose codes: a pool of ``n_prior_codes`` draws ``m ~ N(0, T^2 I)`` of the pose prior
   (:mod:`zptlib.pose_prior`) plus the codes of the frames of the first ``n_motion_clips``
   *training* motion clips (:func:`zptlib.datasets.load_train_motion_frames`, disjoint from the
-  28 test motions), encoded by the prior; a ``motion_fraction`` share of every batch comes from
-  the motion codes. The target pose of a code is its decoded pose (``decode(m)``, a function of
+  28 test motions), encoded by the prior, and of the poses of ``motion_poses`` (an ``.npz`` of
+  training poses: for quadrupeds the training gaits that the quadruped motion generator's
+  ``--train-poses`` writes (``docs/quadrupeds.md``), disjoint from the hippo test clips; the human
+  clips do not apply); a
+  ``motion_fraction`` share of every batch comes from the motion codes. The target pose of a code is its decoded pose (``decode(m)``, a function of
   ``m``: what ``M`` can learn), posed by linear blend skinning (:func:`zptlib.lbs.joint_chain`,
   the kit's one forward kinematics, and :func:`zptlib.lbs.blend`);
 - points: ``points`` surface samples per pair from a pool of ``surface_pool`` stored samples
@@ -77,11 +84,29 @@ from zptlib.pose_prior import PosePrior
 from zptlib.presets import PRESETS, preset_name
 from zptlib.sampling import SurfaceSamples
 from zptlib.shape import ShapeAutoDecoder
-from zptlib.skeleton import HUMAN
+from zptlib.skeleton import HUMAN, QUADRUPED, Skeleton
+from zptlib.skeleton import get as get_skeleton
 
-POSE_CHARACTERS = ("humans", "all")
-#: ``--transforms``: rigid transforms of the ``"parts"`` head, one per part or one per joint.
-TRANSFORMS = {"parts": HUMAN.num_parts, "joints": HUMAN.num_joints}
+#: The character sets of each ``pose_characters`` choice (the first one is the base set, whose
+#: characters the validation batch and ``human_fraction`` count as "humans").
+POSE_SETS: dict[str, tuple[str, ...]] = {
+    "humans": ("humans",),
+    "all": ("humans", "stylized-train"),
+    "quadrupeds": ("quadrupeds",),
+}
+POSE_CHARACTERS = tuple(POSE_SETS)
+#: The skeleton each ``pose_characters`` choice is on.
+POSE_CHARACTERS_SKELETON = {"humans": HUMAN.name, "all": HUMAN.name, "quadrupeds": QUADRUPED.name}
+
+
+def transform_counts(skeleton: str = HUMAN.name) -> dict[str, int]:
+    """``--transforms`` of a skeleton: rigid transforms of the ``"parts"`` head, one per part or per joint."""
+    skel = get_skeleton(skeleton)
+    return {"parts": skel.num_parts, "joints": skel.num_joints}
+
+
+#: ``--transforms`` of the human skeleton (17 parts, 21 joints).
+TRANSFORMS = transform_counts(HUMAN.name)
 MISSING_CODES = ("error", "mean", "fit")
 #: Config fields a resumed run may change (they do not change the batches or the weights).
 RESUMABLE_CHANGES = ("max_minutes",)
@@ -93,6 +118,16 @@ TRAIN_OVERRIDES: dict[str, dict] = {
     "fast": dict(preset="fast", steps=300, batch_size=16, points=256, n_prior_codes=20_000, n_motion_clips=64,
                  missing_codes="fit", checkpoint_every=100, log_every=10, val_pairs=16, max_minutes=15.0),
     "full": dict(preset="full"),
+}  # fmt: skip
+#: Per skeleton, the fields :func:`train_config` sets besides the model's ``skeleton``: its
+#: characters, its shape module and pose prior, and its training motions.
+SKELETON_OVERRIDES: dict[str, dict] = {
+    HUMAN.name: dict(),
+    QUADRUPED.name: dict(
+        pose_characters="quadrupeds", shape_checkpoint="checkpoints/shape_quadruped.pt",
+        pose_prior_checkpoint="checkpoints/pose_prior_quadruped.pt", n_motion_clips=0,
+        motion_poses="data/quadruped_train_gaits.npz",
+    ),
 }  # fmt: skip
 
 
@@ -109,10 +144,14 @@ class PoseTrainConfig:
     lr, lr_final : Adam learning rate, cosine-decayed to ``lr_final`` (paper: 3e-4 throughout;
         a higher start for the few thousand steps a CPU affords).
     grad_clip : largest gradient norm (0: no clipping).
-    pose_characters : ``"humans"`` (the paper) or ``"all"`` (also ``stylized-train``, by their rigs).
+    pose_characters : ``"humans"`` (the paper), ``"all"`` (also ``stylized-train``, by their rigs) or
+        ``"quadrupeds"`` (the ``quadrupeds`` set; needs ``model.skeleton="quadruped"``).
     human_fraction : share of humans in every batch with ``pose_characters="all"``.
     n_prior_codes, prior_temperature : pool of pose codes drawn from ``N(0, T^2 I)``.
-    n_motion_clips : training motion clips whose frames' codes join the pool (0: none).
+    n_motion_clips : human training motion clips whose frames' codes join the pool (0: none; must be 0
+        for another skeleton).
+    motion_poses : an ``.npz`` whose ``poses`` array (N, J, 3) axis-angle (the model's skeleton, inside
+        its limits) joins the motion pool, relative to the repository (``""``: none).
     motion_fraction : share of every batch drawn from the motion codes.
     surface_pool : stored surface samples kept per character (a seeded subset).
     code_noise : std of the Gaussian noise added to the codes, in units of each dimension's std
@@ -134,7 +173,8 @@ class PoseTrainConfig:
     seed : seeds the pools, the initial weights and the batches.
     checkpoint_every, log_every : steps between checkpoints and between history points.
     max_minutes : wall-time guard of one session: stop, save, and say how to resume.
-    model : the module's sizes.
+    model : the module's sizes and its ``skeleton`` (which decides the characters accepted, the
+        pose prior's rig, the parents of the forward kinematics and the parts of the labels).
     """
 
     preset: str = "full"
@@ -149,6 +189,7 @@ class PoseTrainConfig:
     n_prior_codes: int = 200_000
     prior_temperature: float = 1.0
     n_motion_clips: int = 1024
+    motion_poses: str = ""
     motion_fraction: float = 0.25
     surface_pool: int = 8192
     code_noise: float = 0.1
@@ -182,24 +223,49 @@ class PoseTrainConfig:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.residual_penalty > 0 and (self.model.head != "parts" or not self.model.residual):
             raise ValueError("residual_penalty needs the 'parts' head with its residual")
-        if self.model.part_source == "labels" and self.model.num_parts != HUMAN.num_parts:
+        skel = self.skeleton
+        if POSE_CHARACTERS_SKELETON[self.pose_characters] != skel.name:
             raise ValueError(
-                f"part_source='labels' needs one transform per part (num_parts={HUMAN.num_parts})"
+                f"pose_characters={self.pose_characters!r} are on the "
+                f"{POSE_CHARACTERS_SKELETON[self.pose_characters]!r} skeleton, the model on {skel.name!r}"
+            )
+        if self.n_motion_clips > 0 and skel.name != HUMAN.name:
+            raise ValueError(
+                f"the training motion clips are human clips: a {skel.name} run needs n_motion_clips=0 "
+                "(its training poses come from motion_poses)"
+            )
+        if self.model.part_source == "labels" and self.model.num_parts != skel.num_parts:
+            raise ValueError(
+                f"part_source='labels' needs one transform per part (num_parts={skel.num_parts})"
             )
         m = self.model
         if self.weight_supervision > 0 and (
-            m.head != "parts" or m.part_source != "learned" or m.num_parts != HUMAN.num_joints
+            m.head != "parts" or m.part_source != "learned" or m.num_parts != skel.num_joints
         ):
             raise ValueError(
                 "weight_supervision needs the 'parts' head with learned weights and one transform per joint "
-                f"(num_parts={HUMAN.num_joints}); got head={m.head!r}, part_source={m.part_source!r}, "
+                f"(num_parts={skel.num_joints}); got head={m.head!r}, part_source={m.part_source!r}, "
                 f"num_parts={m.num_parts}"
             )
 
+    @property
+    def skeleton(self) -> Skeleton:
+        """The skeleton of the run (``model.skeleton``)."""
+        return self.model.skel
 
-def train_config(preset: str | None = None) -> PoseTrainConfig:
-    """The :class:`PoseTrainConfig` of a preset (default: the one in force; :data:`TRAIN_OVERRIDES`)."""
-    return replace(PoseTrainConfig(), **TRAIN_OVERRIDES[preset_name(preset)])
+
+def train_config(preset: str | None = None, skeleton: str = HUMAN.name) -> PoseTrainConfig:
+    """The :class:`PoseTrainConfig` of a preset (default: the one in force; :data:`TRAIN_OVERRIDES`)
+    and a skeleton (:data:`SKELETON_OVERRIDES`; ``"human"``: the committed modules' settings)."""
+    if skeleton not in SKELETON_OVERRIDES:
+        raise ValueError(f"unknown skeleton {skeleton!r}; choose one of {sorted(SKELETON_OVERRIDES)}")
+    base = PoseTrainConfig(
+        model=replace(PoseDeformConfig(), skeleton=skeleton), **SKELETON_OVERRIDES[skeleton]
+    )
+    over = dict(TRAIN_OVERRIDES[preset_name(preset)])
+    if skeleton != HUMAN.name:
+        over.pop("n_motion_clips", None)  # human clips: another skeleton has none
+    return replace(base, **over)
 
 
 def _repo_path(p: str | Path) -> Path:
@@ -232,6 +298,7 @@ class PoseTrainingData:
     prior_codes : (Np, 32) float32 pose codes drawn from the prior.
     motion_codes : (Nm, 32) float32 codes of training motion frames (Nm may be 0).
     description : JSON-serialisable provenance (sets, hashes, counts, code sources, SHA-256).
+    skeleton : the rig of every character (the pose codes' skeleton).
     """
 
     names: list[str]
@@ -249,6 +316,7 @@ class PoseTrainingData:
     prior_codes: torch.Tensor
     motion_codes: torch.Tensor
     description: dict
+    skeleton: Skeleton = HUMAN
 
     @functools.cached_property
     def sha256(self) -> str:
@@ -275,12 +343,13 @@ def assemble_training_data(
     surface_pool: int | None = None,
     seed: int = 0,
     description: dict | None = None,
+    skeleton: Skeleton = HUMAN,
 ) -> PoseTrainingData:
     """Pack characters, their surface samples and codes into :class:`PoseTrainingData`.
 
     Parameters
     ----------
-    characters : C rigged rest characters (all on the human skeleton: the pose codes are human poses).
+    characters : C rigged rest characters, all on ``skeleton`` (the pose codes are its poses).
     samples : their surface samples (each keeps ``surface_pool`` of them, a subset drawn with
         ``seed``; all characters keep the same number).
     codes : (C, d) shape codes.
@@ -288,12 +357,15 @@ def assemble_training_data(
     prior_codes, motion_codes : the pose-code pools.
     mean_code, code_std : (d,) statistics of the code table (default: of ``codes``).
     local : (C, Cl, R, R, R) local grids, or None.
+    skeleton : the rig of the characters and of the pose codes (default: the human one).
     """
     if len(characters) != len(samples) or len(characters) != len(codes) or not characters:
         raise ValueError("need one sample set and one code per character, and at least one character")
     for c in characters:
-        if c.skeleton.num_joints != HUMAN.num_joints:
-            raise ValueError(f"{c.name!r} is not on the human skeleton: it cannot take human pose codes")
+        if c.skeleton.name != skeleton.name:
+            raise ValueError(
+                f"{c.name!r} is not on the {skeleton.name} skeleton: it cannot take {skeleton.name} pose codes"
+            )
     rng = np.random.default_rng(seed)
     n_keep = min(len(s) for s in samples)
     if surface_pool is not None:
@@ -329,6 +401,7 @@ def assemble_training_data(
         prior_codes=torch.as_tensor(prior_codes, dtype=torch.float32),
         motion_codes=torch.as_tensor(motion, dtype=torch.float32),
         description=dict(description or {}),
+        skeleton=skeleton,
     )
 
 
@@ -400,6 +473,37 @@ def shape_codes(shape_model: ShapeAutoDecoder, shape_ckpt: dict, characters: lis
     return CodeTable(torch.stack(codes).float(), grids, source)
 
 
+def load_motion_poses(path: str | Path, skeleton: Skeleton) -> tuple[np.ndarray, dict]:
+    """Training poses of a file for the motion pool: ``(poses (N, J, 3) float32, description)``.
+
+    The file is an ``.npz`` with a ``poses`` array of axis-angle poses of ``skeleton`` (what
+    the quadruped motion generator's ``--train-poses`` writes (``docs/quadrupeds.md``): procedural training gaits and
+    sampled poses, kept away from the test clips by the generator); every pose must lie inside the
+    skeleton's limits. The description names the file, the count and a SHA-256 of the array.
+    """
+    from zptlib import pose as zpose
+
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(
+            f"no training poses at {path}: write them with the quadruped motion generator's "
+            f"`--train-poses {path}` (docs/quadrupeds.md)"
+        )
+    with np.load(path) as z:
+        if "poses" not in z.files:
+            raise ValueError(f"{path} has no 'poses' array")
+        poses = np.asarray(z["poses"], dtype=np.float32)
+    if poses.ndim != 3 or poses.shape[1:] != (skeleton.num_joints, 3) or not len(poses):
+        raise ValueError(f"{path}: poses must be (N, {skeleton.num_joints}, 3) with N > 0, got {poses.shape}")
+    if not np.isfinite(poses).all():
+        raise ValueError(f"{path}: poses contain NaN or infinite values")
+    if not zpose.within_limits(poses, tol_deg=0.5, skel=skeleton).all():
+        raise ValueError(f"{path}: some poses lie outside the {skeleton.name} joint limits")
+    desc = {"file": path.name, "n": int(len(poses)),
+            "sha256": hashlib.sha256(np.ascontiguousarray(poses).tobytes()).hexdigest()[:16]}  # fmt: skip
+    return poses, desc
+
+
 def pose_code_pools(
     prior: PosePrior, cfg: PoseTrainConfig, motion_frames: np.ndarray | None
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -428,9 +532,20 @@ def load_training_data(cfg: PoseTrainConfig, progress: bool = True) -> TrainingI
     from zptlib.pose_prior import load_pose_prior
     from zptlib.shape import load_shape_model
 
+    skel = cfg.skeleton
     prior = load_pose_prior(_repo_path(cfg.pose_prior_checkpoint))
+    if prior.cfg.skeleton != skel.name:
+        raise ValueError(
+            f"{cfg.pose_prior_checkpoint} is a prior over the {prior.cfg.skeleton!r} skeleton, the run is "
+            f"on {skel.name!r}"
+        )
     shape_model, shape_ckpt = load_shape_model(_repo_path(cfg.shape_checkpoint))
-    sets = ["humans"] + (["stylized-train"] if cfg.pose_characters == "all" else [])
+    shape_skel = shape_ckpt["config"].get("train", {}).get("skeleton", HUMAN.name)
+    if shape_skel != skel.name:
+        raise ValueError(
+            f"{cfg.shape_checkpoint} was trained on {shape_skel!r} characters, the run is on {skel.name!r}"
+        )
+    sets = list(POSE_SETS[cfg.pose_characters])
     chars, samples, is_human, hashes = [], [], [], {}
     for k, name in enumerate(sets):
         cs, smp, manifest = datasets.load_character_set(name, cfg.preset)
@@ -438,16 +553,22 @@ def load_training_data(cfg: PoseTrainConfig, progress: bool = True) -> TrainingI
             raise ValueError(f"set {name!r} ({cfg.preset}) has no samples.npz")
         hashes[name] = datasets.manifest_hash(manifest)
         for i, c in enumerate(cs):
-            if c.skeleton.num_joints != HUMAN.num_joints:
-                continue  # another kind of skeleton: human pose codes do not apply
+            if c.skeleton.name != skel.name:
+                continue  # another kind of skeleton: these pose codes do not apply
             chars.append(c)
             samples.append(SurfaceSamples(smp["surface_face"][i].astype(np.int64), smp["surface_bary"][i]))
             is_human.append(k == 0)
+    if not chars:
+        raise ValueError(f"the sets {sets} ({cfg.preset}) hold no character on the {skel.name} skeleton")
     table = shape_codes(shape_model, shape_ckpt, chars, cfg.missing_codes, seed=cfg.seed, progress=progress)
     frames = None
     if cfg.n_motion_clips > 0:
         frames = datasets.load_train_motion_frames(cfg.preset, cfg.n_motion_clips)
         hashes["motions"] = datasets.manifest_hash(datasets.load_manifest("motions", cfg.preset))
+    extra = None
+    if cfg.motion_poses:
+        more, extra = load_motion_poses(_repo_path(cfg.motion_poses), skel)
+        frames = more if frames is None else np.concatenate([frames, more])
     prior_codes, motion_codes = pose_code_pools(prior, cfg, frames)
     all_codes = shape_model.codes.weight.detach()
     description = {
@@ -463,11 +584,14 @@ def load_training_data(cfg: PoseTrainConfig, progress: bool = True) -> TrainingI
         "n_motion_clips": cfg.n_motion_clips,
         "n_motion_frames": 0 if frames is None else int(len(frames)),
     }
+    if extra is not None:  # only then: the human runs' description is unchanged
+        description["motion_poses"] = extra
+        description["skeleton"] = skel.name
     data = assemble_training_data(
         chars, samples, table.codes, is_human=is_human, prior_codes=prior_codes, motion_codes=motion_codes,
         mean_code=shape_model.mean_code(), code_std=all_codes.std(0),
         local=table.local if cfg.model.needs_shape_module else None,
-        surface_pool=cfg.surface_pool, seed=cfg.seed, description=description,
+        surface_pool=cfg.surface_pool, seed=cfg.seed, description=description, skeleton=skel,
     )  # fmt: skip
     return TrainingInputs(data, prior, shape_model if cfg.model.needs_shape_module else None)
 
@@ -505,10 +629,16 @@ class PoseBatch:
     part_labels: torch.Tensor | None = None
 
 
-def sample_part_labels(skin_weights: torch.Tensor) -> torch.Tensor:
-    """``(B, N, J)`` skinning weights -> ``(B, N) int64`` part of the largest part-summed weight."""
-    j2p = torch.as_tensor(HUMAN.joint_to_part)
-    per_part = skin_weights.new_zeros(*skin_weights.shape[:-1], HUMAN.num_parts)
+def sample_part_labels(skin_weights: torch.Tensor, skeleton: Skeleton = HUMAN) -> torch.Tensor:
+    """``(B, N, J)`` skinning weights -> ``(B, N) int64`` part of the largest part-summed weight
+    (the parts table of ``skeleton``)."""
+    if skin_weights.shape[-1] != skeleton.num_joints:
+        raise ValueError(
+            f"{skin_weights.shape[-1]} skinning weights per sample for the {skeleton.num_joints} joints of "
+            f"the {skeleton.name} skeleton"
+        )
+    j2p = torch.as_tensor(skeleton.joint_to_part)
+    per_part = skin_weights.new_zeros(*skin_weights.shape[:-1], skeleton.num_parts)
     per_part.index_add_(-1, j2p, skin_weights)
     return per_part.argmax(-1)
 
@@ -538,7 +668,7 @@ def posed_samples(
     v = data.vertices[corner].reshape(B, 3 * N, 3)
     w = data.weights[corner].reshape(B, 3 * N, -1)
     joints = data.joints[rows]
-    pos, rot = lbs.joint_chain(rotmats, joints, HUMAN.parents)
+    pos, rot = lbs.joint_chain(rotmats, joints, data.skeleton.parents)
     posed = lbs.blend(v, w, lbs.skinning_transforms_from_chain(pos, rot, joints))
 
     def mix(p: torch.Tensor) -> torch.Tensor:
@@ -609,7 +739,7 @@ def draw_batch(
         local = None if data.local is None else data.local[rows]
         feats = shape_features(shape_model, x, clean, local, cfg.model)
     skin = sample_weights(data, rows, sample_index)
-    return PoseBatch(rows, x, dx, code, pose_code, feats, skin, sample_part_labels(skin))
+    return PoseBatch(rows, x, dx, code, pose_code, feats, skin, sample_part_labels(skin, data.skeleton))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -658,6 +788,7 @@ def _check_resumable(stored: dict, cfg: PoseTrainConfig) -> None:
     now = asdict(cfg)
     # A field added after the run started reads as its default (the run trained without it).
     stored = {**asdict(PoseTrainConfig()), **stored}
+    stored["model"] = {**asdict(PoseDeformConfig()), **stored["model"]}
     diff = sorted(
         k for k in set(stored) | set(now) if k not in RESUMABLE_CHANGES and stored.get(k) != now.get(k)
     )
@@ -797,9 +928,10 @@ def train(cfg: PoseTrainConfig, out: str | Path, *, inputs: TrainingInputs | Non
 
 
 def default_out(cfg: PoseTrainConfig) -> Path:
-    """``checkpoints/pose_deform[_all][_fast].pt``."""
+    """``checkpoints/pose_deform[_quadruped][_all][_fast].pt``."""
     name = (
         "pose_deform"
+        + ("" if cfg.skeleton.name == HUMAN.name else f"_{cfg.skeleton.name}")
         + ("_all" if cfg.pose_characters == "all" else "")
         + ("_fast" if cfg.preset == "fast" else "")
     )
@@ -811,7 +943,17 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m zptlib.train_pose", description=__doc__.split("\n")[0])
     p.add_argument("--preset", choices=PRESETS, default=None, help="default: $ZPT_PRESET, else fast")
     p.add_argument(
-        "--out", type=Path, default=None, help="checkpoint (default checkpoints/pose_deform[_all][_fast].pt)"
+        "--out",
+        type=Path,
+        default=None,
+        help="checkpoint (default checkpoints/pose_deform[_quadruped][_all][_fast].pt)",
+    )
+    p.add_argument(
+        "--skeleton",
+        choices=sorted(SKELETON_OVERRIDES),
+        default=None,
+        help="the rig: human (default) or quadruped (the quadrupeds set, its shape module, pose prior and "
+        "training gaits)",
     )
     p.add_argument(
         "--resume", action="store_true", help="continue the unfinished run in --out with its own settings"
@@ -820,7 +962,15 @@ def main(argv: list[str] | None = None) -> int:
         "--pose-characters",
         choices=POSE_CHARACTERS,
         default=None,
-        help="humans (the paper) or all (stylized-train too, posed by their rigs)",
+        help="humans (the paper), all (stylized-train too, posed by their rigs) or quadrupeds "
+        "(with --skeleton quadruped, the default there)",
+    )
+    p.add_argument(
+        "--motion-poses",
+        default=None,
+        metavar="FILE.npz",
+        help="training poses of the skeleton whose codes join the motion pool (quadruped default: "
+        "data/quadruped_train_gaits.npz; '' for none)",
     )
     p.add_argument("--steps", type=int, default=None)
     p.add_argument("--batch-size", type=int, default=None)
@@ -849,7 +999,8 @@ def main(argv: list[str] | None = None) -> int:
         "--transforms",
         choices=tuple(TRANSFORMS),
         default=None,
-        help="rigid transforms of the parts head: one per part (17, default) or per joint (21)",
+        help="rigid transforms of the parts head: one per part (17, default) or per joint (21 human, "
+        "24 quadruped)",
     )
     p.add_argument(
         "--residual-penalty",
@@ -871,16 +1022,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
-    cfg = train_config(a.preset)
+    cfg = train_config(a.preset, a.skeleton or HUMAN.name)
     out = a.out
-    train_flags = {"pose_characters": a.pose_characters, "steps": a.steps, "batch_size": a.batch_size,
+    train_flags = {"pose_characters": a.pose_characters, "motion_poses": a.motion_poses,
+                   "steps": a.steps, "batch_size": a.batch_size,
                    "points": a.points, "seed": a.seed, "missing_codes": a.missing_codes,
                    "n_motion_clips": a.n_motion_clips, "weight_supervision": a.weight_supervision, "residual_penalty": a.residual_penalty,
                    "shape_checkpoint": a.shape_checkpoint}  # fmt: skip
     model_flags = {"head": a.head, "part_source": a.part_source, "pose_input": a.pose_input,
                    "use_local": a.use_local or None, "use_embedding": a.use_embedding or None,
                    "residual": False if a.no_residual else None,
-                   "num_parts": None if a.transforms is None else TRANSFORMS[a.transforms]}  # fmt: skip
+                   "skeleton": a.skeleton,
+                   "num_parts": None if a.transforms is None else transform_counts(a.skeleton or HUMAN.name)[a.transforms]}  # fmt: skip
     model = replace(cfg.model, **{k: v for k, v in model_flags.items() if v is not None})
     cfg = replace(cfg, model=model, **{k: v for k, v in train_flags.items() if v is not None})
     out = Path(out) if out is not None else default_out(cfg)

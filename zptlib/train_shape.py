@@ -7,6 +7,13 @@ Usage::
     python -m zptlib.train_shape --preset full --no-inverse --out checkpoints/shape_wo_inv.pt
     python -m zptlib.train_shape --preset full --part-supervision humans --out checkpoints/shape_humans_parts.pt
     python -m zptlib.train_shape --evaluate --preset full [--sets stylized-val] [--checkpoints NAME=PATH ...]
+    python -m zptlib.train_shape --preset full --train-sets quadrupeds   # checkpoints/shape_quadruped.pt
+
+Quadrupeds (issue (H)): ``--train-sets quadrupeds`` trains the same module on the training animals
+(``--skeleton quadruped``, read from the set's characters when not given): ``P`` learns the 17 parts
+of :data:`zptlib.skeleton.QUADRUPED` from the animals' rigs (every animal is labelled, the set
+being the first, "human" group of the sampler), and the grid box is :data:`QUADRUPED_GRID_BOUNDS`
+(points stay normalised by the rest height, so a 1 m long animal is 1.1 to 2.3 heights long).
 
 Data: the training humans (occupancy and part labels) and ``stylized-train`` (occupancy, and part
 labels from their own rigs with ``part_supervision="all"``; occupancy only with ``"humans"``, like the
@@ -61,6 +68,8 @@ from zptlib.datasets import load_character_set, manifest_hash
 from zptlib.evaluate import evaluate_sets
 from zptlib.presets import PRESETS, preset_name, train_overrides
 from zptlib.sampling import SurfaceSamples, occupancy
+from zptlib.skeleton import HUMAN, QUADRUPED
+from zptlib.skeleton import get as get_skeleton
 from zptlib.shape import (
     ShapeAutoDecoder,
     COMMITTED_CHECKPOINTS,
@@ -108,7 +117,9 @@ class TrainConfig:
         ``part_supervision="all"`` their labels move along, so ``P`` also sees stylized bodies
         whose parts sit at other heights.
     warp_stretch, warp_widen : ranges of :func:`height_band_warp`.
-    model : decoder sizes.
+    model : decoder sizes (``model.num_parts`` is the skeleton's part count).
+    skeleton : the rig of every training character (``"human"`` or ``"quadruped"``): its parts table
+        labels ``P``'s targets; a character on another rig is an error.
     """
 
     preset: str = "full"
@@ -139,16 +150,49 @@ class TrainConfig:
     warp_stretch: tuple[float, float] = (0.6, 1.7)
     warp_widen: tuple[float, float] = (0.75, 1.5)
     model: ShapeConfig = field(default_factory=lambda: ShapeConfig(local_resolution=16, local_channels=8))
+    skeleton: str = HUMAN.name
+
+
+#: Half extents (x, y, z) of the quadruped module's grid box in the unit-height frame: the training
+#: animals reach z = -1.02 (a cat's tail) to 0.83 (a cow's nose), the hippos (test only, short legs)
+#: -1.22 to 1.15, and x = +-0.5; y is +-0.5 for every character.
+QUADRUPED_GRID_BOUNDS = (0.6, 0.55, 1.3)
+#: Per skeleton, the fields :func:`train_config` sets (the model's changes apart).
+SKELETON_OVERRIDES: dict[str, dict] = {
+    HUMAN.name: dict(),
+    QUADRUPED.name: dict(train_sets=("quadrupeds",), skeleton=QUADRUPED.name),
+}
 
 
 #: Who supervises the part head (see ``TrainConfig.part_supervision``).
 PART_SUPERVISION = ("humans", "all")
 
 
-def train_config(preset: str | None = None) -> TrainConfig:
+def train_config(preset: str | None = None, skeleton: str = HUMAN.name) -> TrainConfig:
     """The :class:`TrainConfig` of a preset (default: the one in force; sizes in
-    :data:`zptlib.presets.TRAIN_OVERRIDES`)."""
-    return replace(TrainConfig(), **train_overrides("shape", preset))
+    :data:`zptlib.presets.TRAIN_OVERRIDES`) and a skeleton (:data:`SKELETON_OVERRIDES`; for the
+    quadruped also the grid box :data:`QUADRUPED_GRID_BOUNDS` and its part count)."""
+    if skeleton not in SKELETON_OVERRIDES:
+        raise ValueError(f"unknown skeleton {skeleton!r}; choose one of {sorted(SKELETON_OVERRIDES)}")
+    cfg = replace(TrainConfig(), **SKELETON_OVERRIDES[skeleton], **train_overrides("shape", preset))
+    if skeleton != HUMAN.name:
+        model = replace(
+            cfg.model, num_parts=get_skeleton(skeleton).num_parts, grid_bounds=QUADRUPED_GRID_BOUNDS
+        )
+        cfg = replace(cfg, model=model)
+    return cfg
+
+
+def set_skeleton(name: str, preset: str | None = None) -> str:
+    """The skeleton of a built character set (that of its first character file)."""
+    from zptlib.character import Character
+    from zptlib.datasets import load_manifest, set_dir
+
+    load_manifest(name, preset)  # a clear error when the set is not built
+    files = sorted((set_dir(name, preset) / "characters").glob("*.npz"))
+    if not files:
+        raise ValueError(f"set {name!r} ({preset_name(preset)}) holds no characters")
+    return Character.load(files[0]).skeleton.name
 
 
 @dataclass
@@ -220,8 +264,10 @@ def _far_pool(c, n: int, bounds, rng: np.random.Generator) -> tuple[np.ndarray, 
 def load_training_data(preset: str, pool_size: int, seed: int, sets: tuple[str, ...] = ("humans", "stylized-train"),
                        *, far_pool: int = 8192, bounds=ShapeConfig().grid_bounds, human_warps: int = 0,
                        stylized_warps: int = 0, warp_stretch=(0.6, 1.7), warp_widen=(0.75, 1.5),
-                       progress: bool = True) -> TrainingData:  # fmt: skip
-    """Load ``sets`` (the first is the labelled humans) into point pools.
+                       progress: bool = True, skeleton: str = HUMAN.name) -> TrainingData:  # fmt: skip
+    """Load ``sets`` (the first is the labelled humans, or the animals) into point pools.
+
+    Every character must be on ``skeleton`` (its part labels are that rig's parts).
 
     Row order: the humans, then their ``human_warps`` warped copies each
     (:func:`height_band_warp`), then the other sets, then their ``stylized_warps`` copies each.
@@ -234,6 +280,13 @@ def load_training_data(preset: str, pool_size: int, seed: int, sets: tuple[str, 
         if smp is None:
             raise ValueError(f"set {set_name!r} ({preset}) has no samples.npz")
         hashes[set_name] = manifest_hash(manifest)
+        wrong = [c.name for c in chars if c.skeleton.name != skeleton]
+        if wrong:
+            raise ValueError(
+                f"set {set_name!r} holds {len(wrong)} characters not on the {skeleton} skeleton (e.g. "
+                f"{wrong[0]!r} on {chars[[c.name for c in chars].index(wrong[0])].skeleton.name!r}): "
+                "train each skeleton on its own sets (--skeleton)"
+            )
         for i, c in enumerate(tqdm(chars, desc=f"pools {set_name}", disable=not progress, leave=False)):
             h = c.height
             m = smp["occ_points"].shape[1]
@@ -445,6 +498,11 @@ def train(cfg: TrainConfig, out: Path, *, device: str = "cpu", command: str = ""
         raise ValueError("need steps >= 1 and human_shapes_per_step <= shapes_per_step")
     if cfg.part_supervision not in PART_SUPERVISION:
         raise ValueError(f"part_supervision must be one of {PART_SUPERVISION}, got {cfg.part_supervision!r}")
+    skel = get_skeleton(cfg.skeleton)
+    if cfg.model.num_parts != skel.num_parts:
+        raise ValueError(
+            f"model.num_parts={cfg.model.num_parts} but the {skel.name} skeleton has {skel.num_parts} parts"
+        )
     dist = distributed.setup(str(device))
     distributed.split_batch(cfg.shapes_per_step, dist, "shapes_per_step")
     distributed.split_batch(cfg.human_shapes_per_step, dist, "human_shapes_per_step")
@@ -453,7 +511,7 @@ def train(cfg: TrainConfig, out: Path, *, device: str = "cpu", command: str = ""
         data = load_training_data(cfg.preset, cfg.pool_size, cfg.seed, sets=tuple(cfg.train_sets), far_pool=cfg.far_pool,
                                   bounds=cfg.model.grid_bounds, human_warps=cfg.human_warps,
                                   stylized_warps=cfg.stylized_warps, warp_stretch=cfg.warp_stretch, warp_widen=cfg.warp_widen,
-                                  progress=progress and dist.is_main)  # fmt: skip
+                                  progress=progress and dist.is_main, skeleton=skel.name)  # fmt: skip
     dev = dist.device
     gen = torch.Generator().manual_seed(cfg.seed)
     model = ShapeAutoDecoder(len(data.names), cfg.model, names=data.names, generator=gen).to(dev)
@@ -528,7 +586,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--no-inverse", action="store_true", help='the "w/o inv" ablation: no Q, no L_Q')
     p.add_argument("--train-sets", nargs="+", default=None,
-                   help="sets to train on, the humans first (default: humans stylized-train)")  # fmt: skip
+                   help="sets to train on, the humans first (default: humans stylized-train; quadrupeds for animals)")  # fmt: skip
+    p.add_argument("--skeleton", choices=sorted(SKELETON_OVERRIDES), default=None,
+                   help="the rig of the training characters (default: that of the first --train-sets set, else human)")  # fmt: skip
     p.add_argument("--part-supervision", choices=PART_SUPERVISION, default=None,
                    help="P supervised on the stylized rigs too (all, default) or on the humans only (the paper)")  # fmt: skip
     p.add_argument("--steps", type=int, default=None)
@@ -609,7 +669,10 @@ def main(argv: list[str] | None = None) -> int:
                     + ", ".join(f"{f} {100 * np.mean(v):.1f}%" for f, v in per.items())
                 )
         return 0
-    cfg = train_config(a.preset)
+    skeleton = a.skeleton
+    if skeleton is None:
+        skeleton = set_skeleton(a.train_sets[0], a.preset) if a.train_sets else HUMAN.name
+    cfg = train_config(a.preset, skeleton)
     if a.no_inverse:
         cfg = replace(cfg, model=replace(cfg.model, use_inverse=False))
     if a.part_supervision is not None:
@@ -630,7 +693,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = replace(cfg, warp_stretch=tuple(a.warp_range[:2]), warp_widen=tuple(a.warp_range[2:]))
     if a.local_resolution is not None:
         cfg = replace(cfg, model=replace(cfg.model, local_resolution=a.local_resolution))
-    name = ("shape" + ("_humans_parts" if cfg.part_supervision == "humans" else "") + ("_wo_inv" if a.no_inverse else "")
+    name = ("shape" + ("" if skeleton == HUMAN.name else f"_{skeleton}")
+            + ("_humans_parts" if cfg.part_supervision == "humans" else "") + ("_wo_inv" if a.no_inverse else "")
             + ("_fast" if a.preset == "fast" else ""))  # fmt: skip
     out = Path(a.out) if a.out else REPO_ROOT / "checkpoints" / f"{name}.pt"
     command = "python -m zptlib.train_shape " + " ".join(sys.argv[1:] if argv is None else argv)
