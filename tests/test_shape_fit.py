@@ -34,7 +34,8 @@ def test_fit_shape_code_is_deterministic_and_decoder_frozen():
         8,
         HUMAN.num_parts,
     )
-    assert np.array_equal(predict_parts(m, mesh, a, smooth=0).labels, pred.raw_labels)
+    assert np.array_equal(predict_parts(m, mesh, a, smooth=0, refine=False).labels, pred.raw_labels)
+    assert np.array_equal(predict_parts(m, mesh, a, refine=False).labels, pred.head_labels)
     assert np.array_equal(pred.raw_labels, pred.probabilities.argmax(1))
     assert np.allclose(pred.probabilities.sum(1), 1, atol=1e-5)
 
@@ -155,7 +156,7 @@ def test_predict_parts_post_processing_sees_through_split_vertices_and_votes_per
 def test_smoothing_rounds_follow_the_radius_not_the_resolution():
     import trimesh
 
-    from zptlib.shape_fit import MAX_SMOOTHING_ROUNDS, smoothing_rounds
+    from zptlib.mesh import MAX_SMOOTHING_ROUNDS, smoothing_rounds
 
     coarse = trimesh.creation.icosphere(subdivisions=1)
     fine = trimesh.creation.icosphere(subdivisions=3)
@@ -173,3 +174,16 @@ def test_smoothing_rounds_follow_the_radius_not_the_resolution():
     rounds = smoothing_rounds(v, f, 0.5 * 1.6)
     assert rounds > 0
     assert np.array_equal(by_radius.labels, predict_parts(m, (v, f), code, height=1.6, smooth=rounds).labels)
+
+
+def test_predict_parts_refines_with_the_reference_and_keeps_the_head_alone():
+    from zptlib.baselines import reference_human
+
+    m = _tiny_model()
+    ref = reference_human()
+    mesh = (ref.vertices * 1.1, ref.faces)  # the reference itself, taller: human-like
+    pred = predict_parts(m, mesh, m.mean_code(), height=1.1 * float(np.ptp(ref.vertices[:, 1])))
+    assert pred.refinement is not None and pred.refinement.method == "nearest-point"
+    assert (pred.labels == ref.part_labels()).mean() > 0.999  # the untrained head could not do this
+    alone = predict_parts(m, mesh, m.mean_code(), refine=False)
+    assert alone.refinement is None and np.array_equal(alone.labels, pred.head_labels)

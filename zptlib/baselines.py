@@ -18,6 +18,18 @@ character's surface (:data:`SKINNING_SMOOTHING_RADIUS` of its height, coincident
 take the scaled human's joints as the character's skeleton, and pose the result by linear blend
 skinning. Right where the character is shaped like the human; a chibi's head, a robot's gap
 between two boxes or a cartoon's long arms get the human's weights and joints all the same.
+
+Quadrupeds
+----------
+With a reference on another skeleton than the human (the average quadruped of issue (H)), both
+baselines align it by **body length** instead of height: a uniform scale taking the reference's
+nose-to-rump extent along z (tail excluded: the vertices whose summed tail weight is below 0.5,
+docs/quadrupeds.md) to the character's, about the floor and the middle of that extent. Scaling by
+height about the feet is wrong for animals: their legs differ by a factor of three (a hippo's
+against a horse's), so a hippo, short for its length, would get a reference shrunk to half its
+length. The character has no tail weights of its own: a nearest-point pass, scaled by the whole z
+extents, gives it the reference's, a second pass aligned by the length so found refines them, and
+its body length is measured with those (:func:`quadruped_alignment`).
 """
 
 from __future__ import annotations
@@ -29,7 +41,7 @@ from zptlib import mesh as meshlib
 from zptlib.body import average_human
 
 __all__ = ["NearestPartTransfer", "nearest_point_parts", "reference_human", "SKINNING_SMOOTHING_RADIUS",
-           "SkinningTransfer", "skinning_transfer"]  # fmt: skip
+           "SkinningTransfer", "skinning_transfer", "LengthAlignment", "quadruped_alignment"]  # fmt: skip
 
 #: Radius (fraction of the character's height) over which :func:`skinning_transfer` smooths the
 #: nearest-point weights: about the width of a wrist, enough to remove the staircase that
@@ -94,11 +106,81 @@ def _check_vertices(vertices) -> np.ndarray:
 def _align_reference(v: np.ndarray, ref):
     """The uniform scale taking the reference to the character's height about its feet, and the
     map applying it: the reference's lowest point lands on the character's ground level (canonical
-    frames share the vertical axis through the pelvis)."""
+    frames share the vertical axis through the pelvis). A reference on another skeleton than the
+    human is aligned by body length instead (:func:`quadruped_alignment`)."""
+    if ref.skeleton.name != "human":
+        a = quadruped_alignment(v, ref)
+        return a.scale, a.apply
     scale = meshlib.height(v) / meshlib.height(ref.vertices)
     base = np.array([0.0, float(np.asarray(ref.vertices)[:, 1].min()), 0.0])
     ground = np.array([0.0, float(v[:, 1].min()), 0.0])
     return scale, lambda p: (np.asarray(p, dtype=np.float64) - base) * scale + ground
+
+
+@dataclass
+class LengthAlignment:
+    """The body-length alignment of a reference animal onto a character (:func:`quadruped_alignment`).
+
+    Attributes
+    ----------
+    scale : character body length / reference body length.
+    reference_length, character_length : the two body lengths (metres, tail excluded).
+    reference_centre, character_centre : (3,) float64 the point of each about which it is scaled:
+        x = the middle of the left-right extent (the plane of symmetry), y = the lowest vertex (the
+        floor), z = the middle of the nose-to-rump extent.
+    """
+
+    scale: float
+    reference_length: float
+    character_length: float
+    reference_centre: np.ndarray
+    character_centre: np.ndarray
+
+    def apply(self, points) -> np.ndarray:
+        """Reference points ``(..., 3)`` -> the character's frame, ``float64``."""
+        p = np.asarray(points, dtype=np.float64)
+        return (p - self.reference_centre) * self.scale + self.character_centre
+
+
+def _length_and_centre(v: np.ndarray, body: np.ndarray) -> tuple[float, np.ndarray]:
+    z = v[body, 2] if body.any() else v[:, 2]
+    x_mid = 0.5 * float(v[:, 0].min() + v[:, 0].max())
+    return float(np.ptp(z)), np.array([x_mid, float(v[:, 1].min()), 0.5 * float(z.min() + z.max())])
+
+
+def quadruped_alignment(vertices, reference) -> LengthAlignment:
+    """Align a rigged animal to a canonical quadruped mesh by body length (see the module docstring).
+
+    Parameters
+    ----------
+    vertices : (V, 3) float rest vertices of the character in the quadruped frame (Y up, head at +z,
+        feet on y = 0).
+    reference : rigged :class:`~zptlib.character.Character` whose skeleton has a ``"tail"`` part.
+
+    Returns
+    -------
+    :class:`LengthAlignment`.
+    """
+    from scipy.spatial import cKDTree
+
+    v = _check_vertices(vertices)
+    skel = reference.skeleton
+    rv = np.asarray(reference.vertices, dtype=np.float64)
+    tail_joints = skel.joint_to_part == skel.part_index("tail")
+    ref_tail = np.asarray(reference.weights, dtype=np.float64)[:, tail_joints].sum(1) >= 0.5
+    ref_len, ref_c = _length_and_centre(rv, ~ref_tail)
+    # First pass: whole z extents, to lend the character the reference's tail.
+    s0 = float(np.ptp(v[:, 2])) / max(float(np.ptp(rv[:, 2])), 1e-12)
+    c0, g0 = (0.5 * (p.min(0) + p.max(0)) for p in (rv, v))
+    c0[1], g0[1] = rv[:, 1].min(), v[:, 1].min()
+    if ref_len <= 0 or np.ptp(v[:, 2]) <= 0:
+        raise ValueError("cannot measure a body length: the mesh has no extent along z")
+    _, j = cKDTree((rv - c0) * s0 + g0).query(v)
+    char_len, char_c = _length_and_centre(v, ~ref_tail[j])
+    # Second pass, length-aligned: a short tail (a hippo's) is no longer half covered by the body.
+    _, j = cKDTree((rv - ref_c) * (char_len / ref_len) + char_c).query(v)
+    char_len, char_c = _length_and_centre(v, ~ref_tail[j])
+    return LengthAlignment(char_len / ref_len, ref_len, char_len, ref_c, char_c)
 
 
 @dataclass
@@ -136,7 +218,9 @@ def skinning_transfer(mesh, reference=None, *, smooth_radius: float = SKINNING_S
     mesh : :class:`~zptlib.character.Character`, ``(vertices, faces)`` or mesh object in the
         canonical frame (metres, Y up, feet on y = 0); only its geometry is read (a rig it has is
         ignored).
-    reference : rigged Character to transfer from (default: :func:`reference_human`).
+    reference : rigged Character to transfer from (default: :func:`reference_human`); on another
+        skeleton than the human (the average quadruped) it is aligned by body length, not height
+        (:func:`quadruped_alignment`; ``scale`` is then the ratio of body lengths).
     smooth_radius : weight smoothing radius as a fraction of the height (0: none).
     name : name of the rigged character (default: the mesh's name, else ``"skinning-transfer"``).
 
@@ -147,7 +231,6 @@ def skinning_transfer(mesh, reference=None, *, smooth_radius: float = SKINNING_S
     from scipy.spatial import cKDTree
 
     from zptlib.character import Character
-    from zptlib.shape_fit import smoothing_rounds
 
     v, f = meshlib.as_mesh(mesh)
     v = _check_vertices(v)
@@ -159,20 +242,23 @@ def skinning_transfer(mesh, reference=None, *, smooth_radius: float = SKINNING_S
     n_w, weld = meshlib.weld_index(v, tol=1e-6 * h)
     wv = np.zeros((n_w, 3))
     wv[weld] = v
-    rounds = smoothing_rounds(wv, weld[f], smooth_radius * h) if smooth_radius > 0 else 0
+    rounds = meshlib.smoothing_rounds(wv, weld[f], smooth_radius * h) if smooth_radius > 0 else 0
     if rounds:
         ww = np.zeros((n_w, w.shape[1]))
         np.add.at(ww, weld, w)
         ww /= np.bincount(weld, minlength=n_w)[:, None]
         w = meshlib.one_ring_average(ww, weld[f], rounds)[weld]
     w /= w.sum(1, keepdims=True)
+    rig_text = "skinning transfer from the average human"
+    if ref.skeleton.name != "human":
+        rig_text = f"skinning transfer from {ref.name!r} (aligned by body length)"
     rig = Character(
         vertices=v.astype(np.float32),
         faces=np.asarray(f, dtype=np.int64),
         weights=w.astype(np.float32),
         joints=align(ref.joints).astype(np.float32),
         name=name or getattr(mesh, "name", None) or "skinning-transfer",
-        meta={"rig": "skinning transfer from the average human", "scale": float(scale)},
+        meta={"rig": rig_text, "scale": float(scale)},
         skeleton=ref.skeleton,
     )
     return SkinningTransfer(rig, float(scale), int(rounds))

@@ -45,8 +45,10 @@ class CharacterEvaluation:
     ----------
     name : character name.
     iou : volumetric IoU of the fitted reconstruction (100,000 uniform points, padded box).
-    part_accuracy : vertex part accuracy of :func:`predict_parts` against the character's own rig.
+    part_accuracy : vertex part accuracy of :func:`predict_parts` against the character's own rig
+        (refined by the registered reference, :mod:`zptlib.part_registration`).
     raw_part_accuracy : the same for the per-point argmax, without mesh smoothing.
+    head_part_accuracy : the same for ``P`` alone (smoothed, no registration: the paper's module).
     fit_seconds : wall time of :func:`fit_shape_code`.
     iterations : fitting iterations.
     code_norm : norm of the fitted code (compare with the training codes, ``model.codes``).
@@ -63,6 +65,7 @@ class CharacterEvaluation:
     code_norm: float
     fit: ShapeFit | None = field(default=None, repr=False, compare=False)
     labels: np.ndarray | None = field(default=None, repr=False, compare=False)
+    head_part_accuracy: float = float("nan")
 
 
 def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, iou_points: int = 100_000,
@@ -90,9 +93,19 @@ def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, i
         gt = c.part_labels()
         acc = part_accuracy(pred.labels, gt, num_parts=model.config.num_parts).accuracy
         raw = part_accuracy(pred.raw_labels, gt, num_parts=model.config.num_parts).accuracy
+        head = part_accuracy(pred.head_labels, gt, num_parts=model.config.num_parts).accuracy
         rows.append(
             CharacterEvaluation(
-                c.name, iou, acc, raw, fit.seconds, fit.iterations, float(fit.code.norm()), fit, pred.labels
+                c.name,
+                iou,
+                acc,
+                raw,
+                fit.seconds,
+                fit.iterations,
+                float(fit.code.norm()),
+                fit,
+                pred.labels,
+                head,
             )
         )
     return rows

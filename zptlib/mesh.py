@@ -28,6 +28,8 @@ __all__ = [
     "vertex_adjacency",
     "laplacian_smooth",
     "one_ring_average",
+    "smoothing_rounds",
+    "MAX_SMOOTHING_ROUNDS",
     "vertex_normals",
     "connected_components",
     "compact",
@@ -410,3 +412,25 @@ def subdivide(faces: np.ndarray, n_vertices: int) -> tuple[sp.csr_matrix, np.nda
     vals = np.concatenate([np.ones(n), np.full(2 * len(e), 0.5)])
     S = sp.csr_matrix((vals, (rows, cols)), shape=(n + len(e), n))
     return S, nf
+
+
+#: Cap on the averaging rounds a radius asks for (a very dense mesh), to bound the cost.
+MAX_SMOOTHING_ROUNDS = 200
+
+
+def smoothing_rounds(vertices: np.ndarray, faces: np.ndarray, radius: float) -> int:
+    """One-ring averaging rounds that spread values over about ``radius`` (a length, same units
+    as ``vertices``): ``round((radius / l)^2)`` with ``l`` the mean edge length, capped at
+    :data:`MAX_SMOOTHING_ROUNDS`.
+
+    ``r`` rounds of averaging diffuse a value over about ``l sqrt(r)`` (a random walk of ``r``
+    one-ring steps), so a fixed number of rounds smooths a 500-face low-poly character over whole
+    limbs and a 100,000-face one over nothing; a fixed radius does the same on both.
+    """
+    if radius <= 0 or len(faces) == 0:
+        return 0
+    e = unique_edges(faces, len(vertices))
+    mean_edge = float(np.linalg.norm(vertices[e[:, 0]] - vertices[e[:, 1]], axis=1).mean())
+    if mean_edge <= 0:
+        return 0
+    return int(min(MAX_SMOOTHING_ROUNDS, round((radius / mean_edge) ** 2)))

@@ -91,7 +91,9 @@ SHAPE_MODELS = {
     )
 }
 NEAREST_POINT = "nearest-point transfer (NBS-like baseline)"
-_OURS_SHAPE = "ZPT shape module (full)"
+OURS_SHAPE = "ZPT shape module (full)"
+#: Tab. 2's row of the committed module's part head alone, without the registration refinement.
+OURS_HEAD_ALONE = "ZPT shape module, P alone (no registration)"
 
 
 def _shape_checkpoints(checkpoints: dict[str, Path] | None) -> dict[str, Path]:
@@ -515,19 +517,23 @@ def tab2(
 ) -> Table:
     """Tab. 2: vertex part accuracy of nearest-point labels, P on humans only, w/o inv and ours."""
     config = paper_config(preset, config)
-    paper = {NEAREST_POINT: "NBS 67.8%", _OURS_SHAPE: "ZPT 86.9%"}
+    paper = {NEAREST_POINT: "NBS 67.8%", OURS_SHAPE: "ZPT 86.9%"}
     rows = []
     for set_name in sets:
         res = shape_rows(config.preset, checkpoints, (set_name,), config.seed)
         label = lambda r: NEAREST_POINT if r.method == "nearest-point" else r.method  # noqa: E731
-        ours = next((r for r in res if r.method == _OURS_SHAPE), None)
-        for r in res:
-            acc = np.asarray(r.per_character, dtype=np.float64)
+        ours = next((r for r in res if r.method == OURS_SHAPE), None)
+        entries = [(label(r), r.characters, r.per_character, r is ours) for r in res]
+        if ours is not None and ours.evaluations:
+            head = [e.head_part_accuracy for e in ours.evaluations]
+            entries.insert(len(entries) - 1, (OURS_HEAD_ALONE, ours.characters, head, False))
+        for method, characters, per_character, is_ours in entries:
+            acc = np.asarray(per_character, dtype=np.float64)
             iv = _interval(acc, config)
-            row = {"set": set_name, "method": label(r), "characters": r.characters, "part_accuracy": iv.mean,
+            row = {"set": set_name, "method": method, "characters": characters, "part_accuracy": iv.mean,
                    "sd": iv.sd, "low": iv.low, "high": iv.high, "ci": _ci(iv, 1, 100.0), "worst": float(acc.min()),
-                   "paper": paper.get(label(r)) if set_name == "stylized-test" else None}  # fmt: skip
-            if ours is not None and r is not ours:
+                   "paper": paper.get(method) if set_name == "stylized-test" else None}  # fmt: skip
+            if ours is not None and not is_ours:
                 g = _interval(acc - np.asarray(ours.per_character), config)
                 row.update(d=g.mean, d_low=g.low, d_high=g.high, d_text=_gap(g, 1, 100.0))
             rows.append(row)
@@ -540,7 +546,9 @@ def tab2(
             "the gap to ours (in percentage points) paired per character. Nearest-point: the height-scaled average "
             "human's labels (`zptlib.baselines.nearest_point_parts`). P on humans only: `checkpoints/"
             "shape_humans_parts.pt`, the paper's recipe (its RigNet characters had no part labels); ours: "
-            "`checkpoints/shape.pt`, P also supervised by the stylized-train rigs.",
+            "`checkpoints/shape.pt`, P also supervised by the stylized-train rigs. Every shape-module row refines P's "
+            "parts with the average human registered onto them (`zptlib.part_registration`; a character shaped like "
+            "the average human takes its nearest-point parts), except 'P alone', the committed module without it.",
             "The paper's column is its Tab. 2 on Mixamo (other data); its SPT reaches 75.6 %.",
         ],
         [

@@ -21,7 +21,7 @@ import numpy as np
 
 from zptlib import REPO_ROOT
 from zptlib.presets import PRESETS, eval_preset, preset_name
-from zptlib import paper_tables
+from zptlib import paper_tables, quadruped_tables
 from zptlib.paper_tables import NEAREST_POINT, SHAPE_MODELS, pose_codes, shape_rows
 from zptlib.tables import RESULTS, Column, Table, fixed, percent
 
@@ -117,6 +117,7 @@ def shape_table(
             "part_accuracy_sd": float(np.std(r.per_character)),
             "part_accuracy_min": float(np.min(r.per_character)),
             "part_accuracy_unsmoothed": None if base else r.raw_part_accuracy,
+            "part_accuracy_head": None if base else float(np.mean([e.head_part_accuracy for e in r.evaluations])),
             "fit_seconds": None if base else r.fit_seconds,
         })  # fmt: skip
     return Table(
@@ -125,8 +126,9 @@ def shape_table(
         [
             "Volumetric IoU of the fitted reconstruction (100,000 uniform points in the padded box), vertex part "
             "accuracy against each character's own rig (`predict_parts`: mean, standard deviation and worst over "
-            "the characters, and the mean of its per-point argmax without post-processing), and the time of "
-            "`fit_shape_code` per character. Seed 0.",
+            "the characters, the mean of its per-point argmax without post-processing, and the mean of P alone: "
+            "smoothed but not refined by the registered average human, `zptlib.part_registration`), and the time "
+            "of `fit_shape_code` per character. Seed 0.",
             "Paper, Tab. 2 (Mixamo, other data): NBS 67.8%, SPT 75.6%, ZPT 86.9%.",
         ],  # fmt: skip
         [
@@ -138,6 +140,7 @@ def shape_table(
             Column("part_accuracy_sd", "sd", percent),
             Column("part_accuracy_min", "worst", percent),
             Column("part_accuracy_unsmoothed", "raw argmax", percent),
+            Column("part_accuracy_head", "P alone", percent),
             Column("fit_seconds", "fit s", fixed(1)),
         ],  # fmt: skip
         rows,
@@ -154,9 +157,14 @@ def shape_families_table(
     families = [c.meta.get("style_family", "-") for c in chars]
     order = list(dict.fromkeys(families))
     rows = []
+    entries = []
     for r in shape_rows(preset, checkpoints, (set_name,)):
-        acc = np.asarray(r.per_character)
-        row = {"method": NEAREST_POINT if r.method == "nearest-point" else r.method, "all": float(acc.mean())}
+        if r.method == paper_tables.OURS_SHAPE and r.evaluations:
+            entries.append((paper_tables.OURS_HEAD_ALONE, [e.head_part_accuracy for e in r.evaluations]))
+        entries.append((NEAREST_POINT if r.method == "nearest-point" else r.method, r.per_character))
+    for method, per_character in entries:
+        acc = np.asarray(per_character)
+        row = {"method": method, "all": float(acc.mean())}
         for f in order:
             row[f] = float(acc[[x == f for x in families]].mean())
         row["worst_family"] = min(row[f] for f in order)
@@ -166,7 +174,8 @@ def shape_families_table(
         "shape_families",
         f"Part accuracy per style family on {set_name} ({preset} preset)",
         [
-            "Mean vertex part accuracy of `predict_parts` against each character's own rig, per style family "
+            "Mean vertex part accuracy of `predict_parts` (refined by the registered average human; 'P alone': "
+            "without it) against each character's own rig, per style family "
             "(the generators' style families; characters per family: "
             + ", ".join(f"{f} {n}" for f, n in counts.items())
             + "). The mannequin family is test-only: no training character is one.",
@@ -297,6 +306,8 @@ TABLES: dict[str, Callable[[str], Table]] = {
     "tab1_families": paper_tables.tab1_families,
     "tab4_ablation": paper_tables.tab4,
     "per_character": paper_tables.tab1_per_character,
+    # Issue (H): the quadruped modules on the unseen hippos (results/tab3_hippos.*).
+    "tab3": quadruped_tables.tab3,
 }
 
 
@@ -349,7 +360,7 @@ def main(argv: list[str] | None = None) -> int:
     bar.close()
     print(f"\n[reproduce] {preset} preset: {len(names)} tables in {time.time() - t0:.0f} s")
     print("[reproduce] seconds per stage: " + ", ".join(f"{k} {v:.0f}" for k, v in seconds.items()))
-    for name in ("tab1_pose_transfer", "tab4_ablation"):
+    for name in ("tab1_pose_transfer", "tab4_ablation", "tab3"):
         if name in made:
             print(f"[reproduce] {made[name].title}:")
             for line in made[name].outro:

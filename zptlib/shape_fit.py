@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from zptlib import mesh as meshlib
+from zptlib.mesh import MAX_SMOOTHING_ROUNDS, smoothing_rounds  # noqa: F401 (their home was here)
 from zptlib.sampling import OccupancySamplerConfig, bounding_box, occupancy, sample_occupancy_queries
 from zptlib.shape import (
     ShapeAutoDecoder,
@@ -233,14 +234,20 @@ class PartPrediction:
 
     Attributes
     ----------
-    labels : (V,) int64 part index per vertex (argmax of the smoothed probabilities).
+    labels : (V,) int64 part index per vertex: with ``refine`` the registration-refined labels
+        (:func:`zptlib.part_registration.refine_parts`), else ``head_labels``.
     probabilities : (V, K) float32 softmax of ``P`` (before smoothing).
     raw_labels : (V,) int64 per-point argmax of ``P``, without smoothing.
+    head_labels : (V,) int64 ``P`` alone: the argmax of the smoothed probabilities after the
+        component vote.
+    refinement : the :class:`~zptlib.part_registration.PartRefinement`, or None without ``refine``.
     """
 
     labels: np.ndarray
     probabilities: np.ndarray = field(repr=False)
     raw_labels: np.ndarray = field(repr=False, default=None)
+    head_labels: np.ndarray = field(repr=False, default=None)
+    refinement: object = field(repr=False, default=None)
 
 
 #: Post-processing of :func:`predict_parts`, chosen on ``stylized-val`` (never on a test set):
@@ -250,34 +257,16 @@ PART_SMOOTHING_RADIUS = 0.03
 PART_COMPONENT_VOTE = 0.8
 #: The component vote leaves alone any piece holding more than this share of the vertices.
 PART_VOTE_MAX_COMPONENT = 0.25
-#: Cap on the averaging rounds a radius asks for (a very dense mesh), to bound the cost.
-MAX_SMOOTHING_ROUNDS = 200
-
-
-def smoothing_rounds(vertices: np.ndarray, faces: np.ndarray, radius: float) -> int:
-    """One-ring averaging rounds that spread values over about ``radius`` (a length, same units
-    as ``vertices``): ``round((radius / l)^2)`` with ``l`` the mean edge length, capped at
-    :data:`MAX_SMOOTHING_ROUNDS`.
-
-    ``r`` rounds of averaging diffuse a value over about ``l sqrt(r)`` (a random walk of ``r``
-    one-ring steps), so a fixed number of rounds smooths a 500-face low-poly character over whole
-    limbs and a 100,000-face one over nothing; a fixed radius does the same on both.
-    """
-    if radius <= 0 or len(faces) == 0:
-        return 0
-    e = meshlib.unique_edges(faces, len(vertices))
-    mean_edge = float(np.linalg.norm(vertices[e[:, 0]] - vertices[e[:, 1]], axis=1).mean())
-    if mean_edge <= 0:
-        return 0
-    return int(min(MAX_SMOOTHING_ROUNDS, round((radius / mean_edge) ** 2)))
 
 
 @torch.no_grad()
 def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | None = None, *,
                   local=None, smooth_radius: float = PART_SMOOTHING_RADIUS, smooth: int | None = None,
-                  component_vote: float = PART_COMPONENT_VOTE, chunk: int = 32768,
+                  component_vote: float = PART_COMPONENT_VOTE, refine: bool = True, reference=None,
+                  registration=None, chunk: int = 32768,
                   device: str | torch.device = "cpu") -> PartPrediction:  # fmt: skip
-    """Part label of every vertex of a character: ``argmax_k P(F([x, s]))_k``.
+    """Part label of every vertex of a character: ``argmax_k P(F([x, s]))_k``, refined by the
+    registered reference body.
 
     With a mesh (not bare vertices), two post-processing steps follow, both on the vertex graph
     with coincident vertices welded (:func:`zptlib.mesh.weld_index`: UV seams and flat shading
@@ -296,6 +285,11 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     ``smooth=0`` (or ``smooth_radius=0``) and ``component_vote > 1`` give the plain per-point argmax
     (``raw_labels`` always holds it).
 
+    Then, with ``refine`` (default), :func:`zptlib.part_registration.refine_parts`: a character
+    shaped like the reference takes the reference's nearest-point parts; any other character has the
+    reference registered onto ``P``'s parts, and the registered reference's parts are fused with
+    ``P``'s probabilities before the same smoothing and vote (``head_labels`` keeps ``P`` alone).
+
     Parameters
     ----------
     model : trained model.
@@ -306,6 +300,10 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     local : (C, R, R, R) local grid with a bare code (default: the mean local grid).
     smooth_radius, smooth, component_vote : the post-processing above (defaults
         :data:`PART_SMOOTHING_RADIUS`, rounds from the radius, :data:`PART_COMPONENT_VOTE`).
+    refine : refine with the registered reference (``False``: ``P`` alone, the paper's module).
+    reference : rigged Character whose parts are the model's (default: the average human; a model
+        trained on another skeleton needs that skeleton's reference, or ``refine=False``).
+    registration : :class:`~zptlib.part_registration.PartRegistrationConfig` (default: the validated one).
     device : where to run.
 
     Returns
@@ -331,26 +329,46 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
                         for i in range(0, len(x), chunk)])  # fmt: skip
     prob = torch.softmax(logits, -1).cpu().numpy()
     raw = prob.argmax(-1).astype(np.int64)
+    post = _part_postprocess(v, faces, h, smooth_radius, smooth, component_vote)
+    head = post(prob) if post is not None else raw
+    refined = None
+    if refine:
+        from zptlib.part_registration import refine_parts
+
+        refined = refine_parts(v, prob, head, h, reference=reference, config=registration, postprocess=post)
+    return PartPrediction(head if refined is None else refined.labels, prob, raw, head, refined)
+
+
+def _part_postprocess(v: np.ndarray, faces, h: float, smooth_radius: float, smooth: int | None,
+                      component_vote: float):  # fmt: skip
+    """``predict_parts``'s smoothing and component vote as ``fn((V, K) probabilities) -> (V,) labels``,
+    or None when there is nothing to do (bare vertices, no smoothing and no vote)."""
     if faces is None:
-        return PartPrediction(raw, prob, raw)
+        return None
     n_w, weld = meshlib.weld_index(v, tol=1e-6 * h)
     wfaces = weld[faces]
     wv = np.zeros((n_w, 3))
     wv[weld] = v
     rounds = smoothing_rounds(wv, wfaces, smooth_radius * h) if smooth is None else int(smooth)
     if rounds <= 0 and component_vote > 1:
-        return PartPrediction(raw, prob, raw)
-    # Mean probability of each welded vertex (its copies share one point of the surface).
-    wprob = np.zeros((n_w, prob.shape[1]))
-    np.add.at(wprob, weld, prob)
-    wprob /= np.bincount(weld, minlength=n_w)[:, None]
-    wlabels = meshlib.one_ring_average(wprob, wfaces, rounds).argmax(-1).astype(np.int64)
+        return None
+    counts = np.bincount(weld, minlength=n_w)[:, None]
     if component_vote <= 1:
         _, comp = meshlib.connected_components(wfaces, n_w)
-        voted = meshlib.component_vote(wlabels, comp, component_vote)
         big = np.bincount(comp)[comp] > PART_VOTE_MAX_COMPONENT * n_w
-        wlabels = np.where(big, wlabels, voted)
-    return PartPrediction(wlabels[weld], prob, raw)
+
+    def post(prob: np.ndarray) -> np.ndarray:
+        # Mean probability of each welded vertex (its copies share one point of the surface).
+        wprob = np.zeros((n_w, prob.shape[1]))
+        np.add.at(wprob, weld, prob)
+        wprob /= counts
+        wlabels = meshlib.one_ring_average(wprob, wfaces, rounds).argmax(-1).astype(np.int64)
+        if component_vote <= 1:
+            voted = meshlib.component_vote(wlabels, comp, component_vote)
+            wlabels = np.where(big, wlabels, voted)
+        return wlabels[weld]
+
+    return post
 
 
 def volumetric_iou(model: ShapeAutoDecoder, mesh, fit: ShapeFit, *, n: int = 100_000, padding: float = 0.05,
