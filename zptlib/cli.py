@@ -6,7 +6,10 @@ Commands
     pose a character mesh with a motion clip, a BVH file, pose codes or joint positions; writes
     one mesh per frame and one animated GLB (morph targets, plays in Blender and three.js);
 ``motions``
-    list the built-in motion clips.
+    list the built-in motion clips (``--skeleton quadruped``: the hippo test clips).
+
+``transfer TARGET --skeleton quadruped --motion walk`` poses an animal with the quadruped modules
+(``--skeleton auto`` decides by :func:`zptlib.body_plan.detect_body_plan`).
 
 Errors a user can cause (a bad mesh, a missing file, an existing output) are printed as one line
 starting with ``error:`` and exit with status 2; no traceback reaches the user.
@@ -88,7 +91,7 @@ def read_pose_file(path: str | Path):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m zptlib``."""
-    from zptlib.transfer import METHODS
+    from zptlib.transfer import METHODS, SKELETONS
 
     parser = argparse.ArgumentParser(
         prog="zpt", description="zpt-kit: zero-shot pose transfer onto unrigged stylized 3D characters."
@@ -135,6 +138,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--fps", type=float, help="frames per second of the GLB (default: the clip's)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--pose-checkpoint", help="a pose-deformation checkpoint (default: the committed one)")
+    t.add_argument(
+        "--skeleton",
+        choices=SKELETONS,
+        default="human",
+        help="the modules' rig: human (default), quadruped (an animal: the quadruped modules, the hippo test clips "
+        "as --motion) or auto (detected from the mesh, zptlib.body_plan)",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress bars")
     t.add_argument(
         "--force-biped",
@@ -142,8 +152,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="pose the target even if it does not look like a biped character (zptlib.transfer.check_biped)",
     )
 
-    sub.add_parser(
+    m = sub.add_parser(
         "motions", help="list the built-in motion clips", description="List the built-in motion clips."
+    )
+    m.add_argument(
+        "--skeleton", choices=("human", "quadruped"), default="human", help="human or quadruped clips"
     )
     return parser
 
@@ -174,6 +187,7 @@ def _transfer(args) -> int:
     from zptlib.transfer import (
         TTT_METHODS,
         TransferConfig,
+        detect_skeleton,
         load_models,
         prepare_character,
         resolve_pose,
@@ -189,13 +203,19 @@ def _transfer(args) -> int:
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"--out {str(out)!r} exists and is not a directory")
     frames = parse_frames(args.frames)
+    skeleton = getattr(args, "skeleton", "human")
+    if skeleton == "auto":
+        skeleton = detect_skeleton(target)
     cfg = TransferConfig(method=args.method, ttt=not args.no_ttt, up=args.up, forward=args.forward, units=_units(args.units),
                          root_motion=not args.no_root_motion, seed=args.seed,
-                         force_biped=args.force_biped)  # fmt: skip
+                         force_biped=args.force_biped, skeleton=skeleton)  # fmt: skip
     quiet = args.quiet
     stages = tqdm(total=4, desc="transfer", unit="stage", disable=quiet, leave=False)
     stages.set_postfix_str("loading checkpoints")
-    models = load_models(args.pose_checkpoint, args.method)
+    if skeleton == "human":
+        models = load_models(args.pose_checkpoint, args.method)
+    else:
+        models = load_models(args.pose_checkpoint, args.method, skeleton)
     stages.update()
     pose = args.motion if args.motion else read_pose_file(args.pose_file)
     stages.set_postfix_str("reading the pose")
@@ -233,7 +253,7 @@ def _transfer(args) -> int:
     summary = {
         "target": str(target), "pose": stem, "pose_kind": res.pose.kind, "frames": res.num_frames, "fps": fps,
         "vertices": int(len(res.character.vertices)), "faces": int(len(res.faces)),
-        "method": cfg.method, "ttt": cfg.ttt and cfg.method in TTT_METHODS, "normalisation": {
+        "method": cfg.method, "skeleton": skeleton, "ttt": cfg.ttt and cfg.method in TTT_METHODS, "normalisation": {
             "scale": res.character.normalisation.scale, "up": res.character.normalisation.up,
             "forward": res.character.normalisation.forward, "unit": res.character.normalisation.unit,
         },
@@ -263,6 +283,12 @@ def _preview(path: Path, res, ch) -> Path:
 def _motions(args) -> int:
     from zptlib.transfer import list_motions
 
+    if getattr(args, "skeleton", "human") == "quadruped":
+        from zptlib.quadruped import CLIPS, clip_poses
+
+        for name in CLIPS:
+            print(f"{name:16s} {len(clip_poses(name)):4d} frames")
+        return 0
     for name, n in list_motions():
         print(f"{name:16s} {n:4d} frames")
     return 0

@@ -16,6 +16,18 @@ The whole method of the paper on an arbitrary character, in the order the paper 
 6. **Deform** every vertex (:func:`zptlib.pose_deform.deform`), add the root motion scaled to the
    character, and go back to the user's frame and scale, vertex order kept.
 
+**Quadrupeds** (issue (H), ``skeleton="quadruped"``, or ``"auto"``: :func:`detect_skeleton`): the
+same steps with the quadruped modules (``checkpoints/shape_quadruped.pt``,
+``checkpoints/pose_deform_quadruped.pt``, :mod:`zptlib.quadruped`) and the quadruped frame of
+docs/quadrupeds.md: the up and head directions come from :func:`zptlib.body_plan.detect_body_plan`
+(or ``up`` / ``forward``), the scale sets the body length (nose to rump, tail excluded) to 1 m and
+the root sits on the middle of the body (:func:`quadruped_canonical`); parts come from the quadruped
+shape module without the human refinement; pose sources are the hippo test clips
+(:data:`zptlib.quadruped.CLIPS`), quadruped pose codes or the average quadruped posed; the driving
+avatar of test-time training is the average quadruped; root motion only keeps the lowest point on
+the floor (the clips' travel is not stored). Methods: ``"ours"`` and ``"skinning"`` (from the
+average quadruped, aligned by body length).
+
 The command line (``python -m zptlib transfer``) is :mod:`zptlib.cli`.
 """
 
@@ -37,7 +49,8 @@ from zptlib.pose_deform import COMMITTED_CHECKPOINTS
 from zptlib.ttt import DrivingPair, TTTConfig
 
 __all__ = ["Joints", "SourcePose", "TransferConfig", "TransferResult", "PreparedCharacter", "Models",
-           "BipedCheck", "check_biped", "estimate_root", "leg_scale", "root_motion", "list_motions", "resolve_pose", "prepare_character", "transfer", "load_models"]  # fmt: skip
+           "BipedCheck", "check_biped", "estimate_root", "leg_scale", "root_motion", "list_motions", "resolve_pose", "prepare_character", "transfer", "load_models",
+           "SKELETONS", "QUADRUPED_METHODS", "detect_skeleton", "quadruped_canonical"]  # fmt: skip
 
 #: Height band (fractions of the height) whose surface median is the root's (x, z): the legs and
 #: hips. Measured on stylized-val and stylized-train (60 characters each): 1.1 % of the height
@@ -76,6 +89,10 @@ METHODS = {
 }
 #: The methods that run test-time training when ``TransferConfig.ttt`` is on.
 TTT_METHODS = ("ours", "paper-recipe")
+#: What ``TransferConfig.skeleton`` takes: the rig of the modules (``"auto"``: :func:`detect_skeleton`).
+SKELETONS = ("human", "quadruped", "auto")
+#: The methods with quadruped modules (no paper-recipe or part-level module is trained on animals).
+QUADRUPED_METHODS = ("ours", "skinning")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -110,6 +127,8 @@ class TransferConfig:
         records it) instead of raising.
     pose_iterations : steps of the pose-code fit for mesh, clip and joint sources.
     deform_chunk : vertices per chunk when deforming (memory: chunk x poses x hidden floats).
+    skeleton : ``"human"`` (default), ``"quadruped"`` (the quadruped modules and frame, see the module
+        docstring) or ``"auto"`` (:func:`detect_skeleton` on the target).
     """
 
     method: str = "ours"
@@ -127,10 +146,17 @@ class TransferConfig:
     force_biped: bool = False
     pose_iterations: int = 100
     deform_chunk: int = 2048
+    skeleton: str = "human"
 
     def __post_init__(self):
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {tuple(METHODS)}, got {self.method!r}")
+        if self.skeleton not in SKELETONS:
+            raise ValueError(f"skeleton must be one of {SKELETONS}, got {self.skeleton!r}")
+        if self.skeleton == "quadruped" and self.method not in QUADRUPED_METHODS:
+            raise ValueError(
+                f"method {self.method!r} has no quadruped module; use one of {QUADRUPED_METHODS}"
+            )
         if self.ttt_batch < 1:
             raise ValueError(f"ttt_batch must be >= 1, got {self.ttt_batch}")
         if self.max_fit_faces < 100:
@@ -278,16 +304,20 @@ class Models:
     shape_model : the :class:`~zptlib.shape.ShapeAutoDecoder` its codes come from.
     prior : the :class:`~zptlib.pose_prior.PosePrior`.
     shape_checkpoint : path of the shape checkpoint (part of the cache key).
+    skeleton : ``"human"`` or ``"quadruped"``, the rig the modules are for.
+    avatar : the source avatar (None: the average human; the average quadruped for quadrupeds).
     """
 
     pose_model: object = field(repr=False)
     shape_model: object = field(repr=False)
     prior: object = field(repr=False)
     shape_checkpoint: str
+    skeleton: str = "human"
+    avatar: object = field(default=None, repr=False)
 
 
 @lru_cache(maxsize=4)
-def load_models(pose_checkpoint: str | None = None, method: str = "ours") -> Models:
+def load_models(pose_checkpoint: str | None = None, method: str = "ours", skeleton: str = "human") -> Models:
     """The pose module, the shape module it was trained with and the pose prior (cached).
 
     Parameters
@@ -296,6 +326,9 @@ def load_models(pose_checkpoint: str | None = None, method: str = "ours") -> Mod
         :data:`METHODS`); its config names the shape checkpoint.
     method : a key of :data:`METHODS` (``"skinning"`` loads the committed modules: it still needs
         the pose prior and, for the parts, the shape module).
+    skeleton : ``"human"`` or ``"quadruped"``: the quadruped modules
+        (:func:`zptlib.quadruped.pose_checkpoint`; a missing one is an error naming the training
+        commands), their prior and the average quadruped.
     """
     from zptlib.pose_deform import COMMITTED_CHECKPOINT, load_pose_deform
     from zptlib.pose_prior import load_pose_prior
@@ -303,6 +336,12 @@ def load_models(pose_checkpoint: str | None = None, method: str = "ours") -> Mod
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {tuple(METHODS)}, got {method!r}")
+    if skeleton == "quadruped":
+        return _load_quadruped_models(pose_checkpoint, method)
+    if skeleton != "human":
+        raise ValueError(
+            f"skeleton must be 'human' or 'quadruped' here (detect 'auto' first), got {skeleton!r}"
+        )
     file = METHODS[method] or COMMITTED_CHECKPOINT
     path = Path(pose_checkpoint) if pose_checkpoint else REPO_ROOT / "checkpoints" / file
     if not path.exists():
@@ -311,6 +350,48 @@ def load_models(pose_checkpoint: str | None = None, method: str = "ours") -> Mod
     shape_path = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
     shape_model = load_shape_model(shape_path)[0]
     return Models(pose_model, shape_model, load_pose_prior(), str(shape_path))
+
+
+def _load_quadruped_models(pose_checkpoint: str | None, method: str) -> Models:
+    from zptlib.pose_deform import load_pose_deform
+    from zptlib.quadruped import average_quadruped, pose_checkpoint as quadruped_checkpoint
+    from zptlib.shape import load_shape_model
+
+    if method not in QUADRUPED_METHODS:
+        raise ValueError(f"method {method!r} has no quadruped module; use one of {QUADRUPED_METHODS}")
+    path = quadruped_checkpoint(pose_checkpoint)
+    pose_model, ck = load_pose_deform(path)
+    shape_path = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
+    shape_model = load_shape_model(shape_path)[0]
+    return Models(
+        pose_model, shape_model, pose_model.pose_prior, str(shape_path), "quadruped", average_quadruped()
+    )
+
+
+def _source_avatar(models: Models):
+    """The models' source avatar: the average human unless the models name another."""
+    return models.avatar if models.avatar is not None else _avatar()
+
+
+def detect_skeleton(target) -> str:
+    """``"quadruped"`` if :func:`zptlib.body_plan.detect_body_plan` calls the target mesh (a path, a
+    mesh object or ``(vertices, faces)``) a quadruped, else ``"human"`` (bipeds and the unknown go
+    the human way, whose input checks explain a refusal)."""
+    from zptlib.body_plan import detect_body_plan
+
+    v, f = _read_target(target)[:2]
+    return "quadruped" if detect_body_plan(v, f).kind == "quadruped" else "human"
+
+
+def _read_target(target) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    from zptlib import meshio
+
+    if isinstance(target, tuple) and len(target) == 2:
+        v_in, f_in = (np.asarray(a) for a in target)
+        meshio._check_geometry(np.asarray(v_in, dtype=np.float64), np.asarray(f_in), "mesh")
+        return np.asarray(v_in, dtype=np.float64), np.asarray(f_in, dtype=np.int64), []
+    loaded = meshio.load_mesh(target)
+    return loaded.vertices, loaded.faces, list(loaded.notes)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -514,7 +595,11 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
     from zptlib.shape_fit import predict_parts
     from zptlib.skeleton import HUMAN
 
-    models = models or load_models()
+    if models is None:
+        sk = _skeleton_for(config, target)
+        models = load_models() if sk == "human" else load_models(method=config.method, skeleton=sk)
+    if models.skeleton == "quadruped":
+        return _prepare_quadruped(target, config, models)
     notes: list[str] = []
     if isinstance(target, tuple) and len(target) == 2:
         v_in, f_in = (np.asarray(a) for a in target)
@@ -548,6 +633,122 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
         vertices=v_in, faces=f_in, canonical=vc.astype(np.float32), normalisation=norm, fit_vertices=fv,
         fit_faces=ff, vertex_map=fit_mesh.vertex_map, height=meshlib.height(vc), shape_fit=fit,
         parts=fit_mesh.scatter(parts), fit_parts=parts, part_names=HUMAN.part_names, mesh_hash=key,
+        cached=cached, notes=notes,
+    )  # fmt: skip
+
+
+def _skeleton_for(config: TransferConfig, target) -> str:
+    return detect_skeleton(target) if config.skeleton == "auto" else config.skeleton
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    return v / max(float(np.linalg.norm(v)), 1e-300)
+
+
+def quadruped_canonical(vertices, faces, *, up: str = "auto", forward: str = "auto", seed: int = 0):
+    """Rotate, scale and move an animal into the quadruped frame of docs/quadrupeds.md.
+
+    Up and the head's direction are :func:`zptlib.body_plan.detect_body_plan`'s (a mesh in any
+    orientation; its signed file axis when within 5 degrees of one), or the file axes given; the scale makes the body length 1 m (nose to rump along
+    the head direction, tail excluded: the tail is the average quadruped's, lent by nearest point,
+    :func:`zptlib.baselines.quadruped_alignment`), whatever the file's units; the feet stand on
+    y = 0, x = 0 is the middle of the left-right extent and z = 0 the middle of the body.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float in the file's frame and units; faces : (F, 3) int.
+    up, forward : ``"auto"`` or the file axis (``"+z"``, ``"-y"``) pointing up / towards the head.
+    seed : seeds the body-plan detection's samples.
+
+    Returns
+    -------
+    :class:`~zptlib.meshio.CanonicalMesh` (``unit`` ``"rescaled"``: body length 1 m).
+
+    Raises
+    ------
+    ValueError
+        With an ``"auto"`` axis, a mesh the body-plan check does not call a quadruped (its reasons
+        named; pass ``up`` and ``forward`` to pose it anyway).
+    """
+    from zptlib import meshio
+    from zptlib.baselines import quadruped_alignment
+    from zptlib.body_plan import detect_body_plan
+    from zptlib.quadruped import average_quadruped
+
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    meshio._check_geometry(v, f, "mesh")
+    f = f.astype(np.int64)
+    notes: list[str] = []
+    axes = {}
+    for name, arg in (("up", up), ("forward", forward)):
+        if arg != "auto":
+            ax, sign = meshio._parse_axis(arg, name)
+            axes[name] = np.eye(3)[ax] * sign
+    if len(axes) < 2:
+        plan = detect_body_plan(v, f, seed=seed)
+        if plan.kind != "quadruped":
+            raise ValueError(
+                f"the mesh does not look like a standing quadruped (body plan: {plan.kind}; "
+                + "; ".join(plan.reasons) + "): pass --up and --forward (up=, forward=) to pose it anyway"
+            )  # fmt: skip
+        notes.append(f"body plan: quadruped (confidence {plan.confidence:.2f})")
+        # A detected direction within a few degrees of a file axis is that axis (files are drawn
+        # on their axes; the resting hull facet of rounded feet tilts by a degree or two).
+        for key, vec, ax in (("up", plan.up, plan.up_axis), ("forward", plan.forward, plan.forward_axis)):
+            if ax is not None:
+                k, sign = meshio._parse_axis(ax, key)
+                vec = np.eye(3)[k] * sign
+            axes.setdefault(key, vec)
+    up_dir = _unit(axes["up"])
+    fw_dir = _unit(axes["forward"] - np.dot(axes["forward"], up_dir) * up_dir)
+    if not np.isfinite(fw_dir).all() or np.linalg.norm(fw_dir) < 0.5:
+        raise ValueError(f"up {up!r} and forward {forward!r} lie on the same axis")
+    rot = np.stack([np.cross(up_dir, fw_dir), up_dir, fw_dir])
+    q = v @ rot.T
+    align = quadruped_alignment(q - [0.0, q[:, 1].min(), 0.0], average_quadruped())
+    scale = 1.0 / align.character_length
+    q = scale * q
+    lo, hi = q.min(0), q.max(0)
+    t = np.array([-(lo[0] + hi[0]) / 2, -lo[1], -scale * align.character_centre[2]])
+
+    def name(d):
+        k = int(np.argmax(np.abs(d)))
+        return (
+            meshio._axis_name(k, d[k]) if abs(d[k]) > 0.9996 else "(" + ", ".join(f"{x:.3f}" for x in d) + ")"
+        )
+
+    reason = f"body length {align.character_length:.4g} file units scaled to 1 m (the quadruped frame)"
+    norm = meshio.Normalisation(scale, rot, t, name(up_dir), name(fw_dir), "rescaled", reason)
+    notes.insert(0, f"up {norm.up}, forward (head) {norm.forward}, {reason}")
+    return meshio.CanonicalMesh(q + t, f, norm, notes)
+
+
+def _prepare_quadruped(target, config: TransferConfig, models: Models) -> PreparedCharacter:
+    """:func:`prepare_character` for an animal: the quadruped frame, the quadruped shape module's
+    code and parts (no human refinement); the root is the frame's origin (the middle of the body)."""
+    from zptlib import meshio
+    from zptlib.quadruped import quadruped_parts
+    from zptlib.skeleton import QUADRUPED
+
+    v_in, f_in, notes = _read_target(target)
+    if config.units != "auto":
+        notes.append("units ignored: a quadruped is scaled to a 1 m body length")
+    canon = quadruped_canonical(v_in, f_in, up=config.up, forward=config.forward, seed=config.seed)
+    notes += canon.notes
+    vc = canon.vertices
+    fit_mesh = meshio.prepare_for_fit(vc, canon.faces, config.max_fit_faces)
+    notes += fit_mesh.notes
+    fv, ff = fit_mesh.vertices.astype(np.float32), fit_mesh.faces
+    fit, key, cached = _fit_cached(models, fv, ff, config.seed, config.cache)
+    if cached:
+        notes.append(f"shape code read from the cache ({key})")
+    parts = quadruped_parts(models.shape_model, (fv, ff), fit)
+    return PreparedCharacter(
+        vertices=v_in, faces=f_in, canonical=vc.astype(np.float32), normalisation=canon.normalisation,
+        fit_vertices=fv, fit_faces=ff, vertex_map=fit_mesh.vertex_map, height=meshlib.height(vc), shape_fit=fit,
+        parts=fit_mesh.scatter(parts), fit_parts=parts, part_names=QUADRUPED.part_names, mesh_hash=key,
         cached=cached, notes=notes,
     )  # fmt: skip
 
@@ -637,6 +838,8 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
     from zptlib.pose_prior import load_pose_prior
 
     prior = prior or load_pose_prior()
+    if getattr(prior.cfg, "skeleton", "human") == "quadruped":
+        return _resolve_quadruped_pose(pose, frames, prior, iterations, seed)
     d = prior.cfg.latent_dim
     avatar = _avatar()
     if isinstance(pose, (str, Path)) and str(pose).lower().endswith(".bvh"):
@@ -693,6 +896,56 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
     raise ValueError(
         f"cannot read a pose from an array of shape {arr.shape}: give a ({d},) or (T, {d}) pose code, a "
         f"({nv}, 3) or (T, {nv}, 3) posed source avatar, a motion name, a .bvh path or Joints"
+    )
+
+
+def _resolve_quadruped_pose(pose, frames, prior, iterations: int, seed: int) -> SourcePose:
+    """:func:`resolve_pose` with a quadruped prior: a hippo test clip's name, quadruped pose codes or
+    the average quadruped posed (``(Vs, 3)`` / ``(T, Vs, 3)``); no BVH or joints (no animal rig maps)."""
+    from zptlib.pose import FPS, pose_character
+    from zptlib.pose_fit import fit_pose_code
+    from zptlib.quadruped import CLIPS, average_quadruped, body_length, clip_poses
+
+    avatar = average_quadruped()
+    d, nv = prior.cfg.latent_dim, avatar.num_vertices
+    cm = 100.0 / body_length(avatar)
+    if isinstance(pose, (Joints, Path)) or (isinstance(pose, str) and pose.lower().endswith(".bvh")):
+        raise ValueError(
+            f"a quadruped is posed by a quadruped clip {CLIPS}, quadruped pose codes ({d},) / (T, {d}) or the "
+            f"average quadruped posed ({nv}, 3) / (T, {nv}, 3); BVH files and joints are human skeletons"
+        )
+    if isinstance(pose, str):
+        all_poses = clip_poses(pose)  # names the clips when unknown
+        poses = all_poses[_frames(len(all_poses), frames)]
+        with torch.no_grad():
+            posed = pose_character(avatar, poses)
+        verts = posed.vertices.numpy().astype(np.float32)
+        fit = fit_pose_code(
+            posed.joints.numpy(), verts, model=prior, avatar=avatar, iterations=iterations, seed=seed
+        )
+        return SourcePose(fit.codes, poses, np.zeros((len(poses), 3), np.float32), verts, "motion", FPS,
+                          {"vertex cm": float(np.mean(fit.vertex_error)) * cm}, pose)  # fmt: skip
+    try:
+        arr = np.asarray(getattr(pose, "vertices", pose), dtype=np.float32)
+    except (TypeError, ValueError):
+        raise ValueError(f"unsupported pose source of type {type(pose).__name__}") from None
+    if not np.isfinite(arr).all():
+        raise ValueError("the pose contains NaN or infinite values")
+    if arr.shape[-1] == d and arr.ndim in (1, 2):
+        codes = arr.reshape(-1, d)[_frames(len(arr.reshape(-1, d)), frames)]
+        poses = np.asarray(prior.decode(codes), dtype=np.float32)
+        with torch.no_grad():
+            verts = pose_character(avatar, poses).vertices.numpy().astype(np.float32)
+        return SourcePose(codes, poses, np.zeros((len(codes), 3), np.float32), verts, "code")
+    if arr.shape[-2:] == (nv, 3) and arr.ndim in (2, 3):
+        arr = arr.reshape(-1, nv, 3)[_frames(len(arr.reshape(-1, nv, 3)), frames)]
+        fit = fit_pose_code(None, arr, model=prior, avatar=avatar, iterations=iterations, seed=seed)
+        transl = np.asarray(fit.transl, dtype=np.float32)
+        return SourcePose(fit.codes, fit.poses, transl, arr - transl[:, None], "avatar mesh", 30.0,
+                          {"vertex cm": float(np.mean(fit.vertex_error)) * cm})  # fmt: skip
+    raise ValueError(
+        f"cannot read a quadruped pose from an array of shape {arr.shape}: give a ({d},) or (T, {d}) pose code, "
+        f"a ({nv}, 3) or (T, {nv}, 3) posed average quadruped or a clip name {CLIPS}"
     )
 
 
@@ -801,7 +1054,7 @@ def _driving_code(models: Models, seed: int):
     if hit is None:
         from zptlib.shape_fit import fit_shape_code
 
-        a = _avatar()
+        a = _source_avatar(models)
         hit = _DRIVING_CODES[key] = fit_shape_code(models.shape_model, a, seed=seed)
     return hit
 
@@ -810,7 +1063,8 @@ _DRIVING_CODES: dict = {}
 
 
 def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConfig(), models: Models | None = None,
-             character: PreparedCharacter | None = None, progress: bool = True) -> TransferResult:  # fmt: skip
+             character: PreparedCharacter | None = None, progress: bool = True,
+             skeleton: str | None = None) -> TransferResult:  # fmt: skip
     """Pose a character, given as a mesh in any frame, with a pose or a motion: the whole method.
 
     Parameters
@@ -826,6 +1080,8 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
     character : a :class:`PreparedCharacter` from an earlier call on the same target (skips
         steps 1-3; ``target`` is then ignored).
     progress : show progress bars.
+    skeleton : overrides ``config.skeleton``: ``"human"``, ``"quadruped"`` (the quadruped modules,
+        see the module docstring) or ``"auto"`` (:func:`detect_skeleton`).
 
     Returns
     -------
@@ -844,7 +1100,14 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
     from zptlib.ttt import adapt, prepare
 
     t0 = time.perf_counter()
-    models = models or load_models(method=config.method)
+    if skeleton is not None:
+        config = replace(config, skeleton=skeleton)
+    if models is None:
+        sk = config.skeleton
+        if sk == "auto":
+            q = character is not None and "tail" in character.part_names
+            sk = ("quadruped" if q else "human") if character is not None else detect_skeleton(target)
+        models = load_models(method=config.method, skeleton=sk)
     timings: dict[str, float] = {}
     if character is None:
         character = prepare_character(target, config=config, models=models, progress=progress)
@@ -873,7 +1136,7 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
         t = time.perf_counter()
         from zptlib.baselines import skinning_transfer
 
-        rig = skinning_transfer((character.canonical, character.faces))
+        rig = skinning_transfer((character.canonical, character.faces), reference=models.avatar)
         for i in range(0, T, 64):
             out[i : i + 64] = rig.pose(src.poses[i : i + 64])
         t_def = time.perf_counter() - t
@@ -883,7 +1146,7 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
     drive = _driving_code(models, config.seed) if ttt else None
     setup = None
     if ttt:
-        a = _avatar()
+        a = _source_avatar(models)
         # The pose-independent work (samples, edges, frozen point terms) once for all batches.
         setup = prepare(
             models.pose_model, character.fit_vertices, character.fit_faces, fit.code, character.fit_parts,
@@ -917,7 +1180,9 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
     bar.close()
     timings["ttt"], timings["deform"] = t_ttt, t_def
 
-    if config.root_motion:
+    if config.root_motion and models.skeleton == "quadruped":
+        out[..., 1] -= out[..., 1].min(axis=1, keepdims=True)  # no travel stored: keep it on the floor
+    elif config.root_motion:
         out += root_motion(out, src, leg_scale(character.canonical, character.parts))[:, None, :]
     user = character.normalisation.invert(out)
     timings["total"] = time.perf_counter() - t0
