@@ -111,8 +111,11 @@ def test_tab2_has_the_paper_recipe_rows_and_the_gap_to_ours():
     build("stylized-test", "fast", quiet=True)
     table = pt.tab2(sets=("stylized-test",), config=FAST)
     methods = [r["method"] for r in table.rows]
-    assert methods == [pt.NEAREST_POINT, *pt.SHAPE_MODELS]
+    assert methods == [pt.NEAREST_POINT, *list(pt.SHAPE_MODELS)[:-1], pt.OURS_HEAD_ALONE, pt.OURS_SHAPE]
     ours = table.rows[-1]
+    # P alone is the committed module without the registration: the refinement lifts it on this set.
+    alone = next(r for r in table.rows if r["method"] == pt.OURS_HEAD_ALONE)
+    assert alone["part_accuracy"] < ours["part_accuracy"] and alone["d"] < 0
     assert "d" not in ours and ours["paper"] == "ZPT 86.9%"
     for r in table.rows[:-1]:
         assert r["d_low"] <= r["d"] <= r["d_high"] and r["low"] <= r["part_accuracy"] <= r["high"]
