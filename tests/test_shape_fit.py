@@ -187,3 +187,16 @@ def test_predict_parts_refines_with_the_reference_and_keeps_the_head_alone():
     assert (pred.labels == ref.part_labels()).mean() > 0.999  # the untrained head could not do this
     alone = predict_parts(m, mesh, m.mean_code(), refine=False)
     assert alone.refinement is None and np.array_equal(alone.labels, pred.head_labels)
+
+
+def test_a_quadruped_shape_module_is_refined_only_with_its_own_reference():
+    from zptlib.baselines import reference_human
+
+    m = _tiny_model()
+    m.skeleton = "quadruped"
+    mesh = _box_mesh()
+    assert predict_parts(m, mesh, m.mean_code(), height=1.6).refinement is None  # P alone by default
+    with pytest.raises(ValueError, match="quadruped reference"):
+        predict_parts(m, mesh, m.mean_code(), height=1.6, refine=True)
+    with pytest.raises(ValueError, match="reference is a human"):
+        predict_parts(m, mesh, m.mean_code(), height=1.6, reference=reference_human())

@@ -354,6 +354,8 @@ class ShapeAutoDecoder(nn.Module):
     generator : seeds the code initialisation ``N(0, code_init_std^2)``.
     num_local : rows of the local-code table (default ``num_shapes``; a checkpoint keeps only the
         humans' local grids, the first rows, to stay small).
+    skeleton : name of the rig whose parts ``P`` predicts (:func:`zptlib.skeleton.get`; a checkpoint
+        records it as ``config["train"]["skeleton"]``, older ones are human).
 
     With ``config.local_resolution`` > 0 every character also owns a local latent grid
     ``z`` (C, R, R, R) (DeepLS, Chabra et al. 2020: local codes decoded by the same network),
@@ -362,8 +364,10 @@ class ShapeAutoDecoder(nn.Module):
     """
 
     def __init__(self, num_shapes: int, config: ShapeConfig = ShapeConfig(), names: list[str] | None = None,
-                 generator: torch.Generator | None = None, num_local: int | None = None):  # fmt: skip
+                 generator: torch.Generator | None = None, num_local: int | None = None,
+                 skeleton: str = HUMAN.name):  # fmt: skip
         super().__init__()
+        self.skeleton = str(skeleton)
         if num_shapes < 1:
             raise ValueError(f"num_shapes must be >= 1, got {num_shapes}")
         if names is not None and len(names) != num_shapes:
@@ -541,7 +545,8 @@ def load_shape_model(path: str | Path, device: str | torch.device = "cpu") -> tu
         if "local_codes.weight" in ckpt["state_dict"]
         else None
     )
-    model = ShapeAutoDecoder(n, cfg, names=ckpt.get("names"), num_local=n_local)
+    skeleton = (ckpt["config"].get("train") or {}).get("skeleton", HUMAN.name)
+    model = ShapeAutoDecoder(n, cfg, names=ckpt.get("names"), num_local=n_local, skeleton=skeleton)
     model.load_state_dict(ckpt["state_dict"])
     return model.to(device).eval(), ckpt
 

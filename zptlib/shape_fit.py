@@ -262,7 +262,7 @@ PART_VOTE_MAX_COMPONENT = 0.25
 @torch.no_grad()
 def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | None = None, *,
                   local=None, smooth_radius: float = PART_SMOOTHING_RADIUS, smooth: int | None = None,
-                  component_vote: float = PART_COMPONENT_VOTE, refine: bool = True, reference=None,
+                  component_vote: float = PART_COMPONENT_VOTE, refine: bool | None = None, reference=None,
                   registration=None, chunk: int = 32768,
                   device: str | torch.device = "cpu") -> PartPrediction:  # fmt: skip
     """Part label of every vertex of a character: ``argmax_k P(F([x, s]))_k``, refined by the
@@ -285,7 +285,8 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     ``smooth=0`` (or ``smooth_radius=0``) and ``component_vote > 1`` give the plain per-point argmax
     (``raw_labels`` always holds it).
 
-    Then, with ``refine`` (default), :func:`zptlib.part_registration.refine_parts`: a character
+    Then, with ``refine`` (the default for a model of the human skeleton, or with a ``reference``),
+    :func:`zptlib.part_registration.refine_parts`: a character
     shaped like the reference takes the reference's nearest-point parts; any other character has the
     reference registered onto ``P``'s parts, and the registered reference's parts are fused with
     ``P``'s probabilities before the same smoothing and vote (``head_labels`` keeps ``P`` alone).
@@ -300,9 +301,10 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     local : (C, R, R, R) local grid with a bare code (default: the mean local grid).
     smooth_radius, smooth, component_vote : the post-processing above (defaults
         :data:`PART_SMOOTHING_RADIUS`, rounds from the radius, :data:`PART_COMPONENT_VOTE`).
-    refine : refine with the registered reference (``False``: ``P`` alone, the paper's module).
-    reference : rigged Character whose parts are the model's (default: the average human; a model
-        trained on another skeleton needs that skeleton's reference, or ``refine=False``).
+    refine : refine with the registered reference (``False``: ``P`` alone, the paper's module;
+        default None: refine when the model's skeleton is the human one or ``reference`` is given).
+    reference : rigged Character on the model's skeleton (default: the average human; a model trained
+        on another skeleton is refined only with its own reference).
     registration : :class:`~zptlib.part_registration.PartRegistrationConfig` (default: the validated one).
     device : where to run.
 
@@ -331,6 +333,17 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     raw = prob.argmax(-1).astype(np.int64)
     post = _part_postprocess(v, faces, h, smooth_radius, smooth, component_vote)
     head = post(prob) if post is not None else raw
+    skeleton = getattr(model, "skeleton", "human")
+    if refine is None:
+        refine = reference is not None or skeleton == "human"
+    if refine and reference is None and skeleton != "human":
+        raise ValueError(
+            f"a {skeleton} shape module is refined only with a {skeleton} reference: pass reference="
+        )
+    if refine and reference is not None and reference.skeleton.name != skeleton:
+        raise ValueError(
+            f"the reference is a {reference.skeleton.name}, the shape module's parts are {skeleton}'s"
+        )
     refined = None
     if refine:
         from zptlib.part_registration import refine_parts
