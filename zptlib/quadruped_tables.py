@@ -19,7 +19,10 @@ the committed test poses, :mod:`zptlib.quadruped`); the ground truth is the hipp
   quadruped prior and ``avatar=``), deformed by :func:`zptlib.pose_deform.deform`;
 - **ours**: the same after test-time training (:func:`zptlib.ttt.adapt`, the human tables'
   settings) with parts from the quadruped shape module (:func:`zptlib.shape_fit.predict_parts`
-  without the human reference refinement) and the average quadruped as the driving avatar.
+  refined by registering the average quadruped instead of its default average human: on the 8
+  ``quadruped-val`` animals of the full preset 83.7 % vertex part accuracy against 80.6 % without
+  refinement, better on all 8; chosen there, never on the hippos) and the average quadruped as the
+  driving avatar.
 
 The part-level row of the paper's SPT needs a part-level network trained on the animals; it is not
 trained, so the row is absent and the paper's SPT number is quoted in the text only.
@@ -286,7 +289,7 @@ def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shap
             else:
                 labels = out.parts.get(ch.name)
                 if labels is None:
-                    labels = out.parts[ch.name] = quadruped_parts(shape_model, ch, fit)
+                    labels = out.parts[ch.name] = quadruped_parts(shape_model, ch, fit, reference=src)
                 pred = _ttt(pose_model, shape_model, ch, fit, labels, codes, src, source_fit, src_posed, ttt_batch,
                             ttt_iterations, seed)  # fmt: skip
             seconds = time.perf_counter() - t0
@@ -463,7 +466,8 @@ def tab3(
             "quadruped in the same poses (quadruped prior; mean vertex error "
             + ("-" if ev.pose_fit_cm is None else f"{ev.pose_fit_cm:.2f} cm")
             + f"), then test-time training ({config.ttt_iterations} iterations, the Tab. 1 weights) with the "
-            "quadruped shape module's parts and the average quadruped as the driving avatar.",
+            "quadruped shape module's parts (refined by the registered average quadruped) and the average quadruped "
+            "as the driving avatar.",
             "The paper's column is its Tab. 3 (trained on SMAL animals, tested on hippos): reference numbers on other "
             f"data, to compare orderings, not values; its part-level SPT ({PAPER_SPT}) has no row here (no "
             "part-level network is trained on the animals).",

@@ -22,7 +22,7 @@ same steps with the quadruped modules (``checkpoints/shape_quadruped.pt``,
 docs/quadrupeds.md: the up and head directions come from :func:`zptlib.body_plan.detect_body_plan`
 (or ``up`` / ``forward``), the scale sets the body length (nose to rump, tail excluded) to 1 m and
 the root sits on the middle of the body (:func:`quadruped_canonical`); parts come from the quadruped
-shape module without the human refinement; pose sources are the hippo test clips
+shape module refined by the average quadruped (not the human); pose sources are the hippo test clips
 (:data:`zptlib.quadruped.CLIPS`), quadruped pose codes or the average quadruped posed; the driving
 avatar of test-time training is the average quadruped; root motion only keeps the lowest point on
 the floor (the clips' travel is not stored). Methods: ``"ours"`` and ``"skinning"`` (from the
@@ -727,7 +727,8 @@ def quadruped_canonical(vertices, faces, *, up: str = "auto", forward: str = "au
 
 def _prepare_quadruped(target, config: TransferConfig, models: Models) -> PreparedCharacter:
     """:func:`prepare_character` for an animal: the quadruped frame, the quadruped shape module's
-    code and parts (no human refinement); the root is the frame's origin (the middle of the body)."""
+    code and parts (refined by the registered average quadruped, not the average human); the root is
+    the frame's origin (the middle of the body)."""
     from zptlib import meshio
     from zptlib.quadruped import quadruped_parts
     from zptlib.skeleton import QUADRUPED
@@ -744,7 +745,7 @@ def _prepare_quadruped(target, config: TransferConfig, models: Models) -> Prepar
     fit, key, cached = _fit_cached(models, fv, ff, config.seed, config.cache)
     if cached:
         notes.append(f"shape code read from the cache ({key})")
-    parts = quadruped_parts(models.shape_model, (fv, ff), fit)
+    parts = quadruped_parts(models.shape_model, (fv, ff), fit, reference=models.avatar)
     return PreparedCharacter(
         vertices=v_in, faces=f_in, canonical=vc.astype(np.float32), normalisation=canon.normalisation,
         fit_vertices=fv, fit_faces=ff, vertex_map=fit_mesh.vertex_map, height=meshlib.height(vc), shape_fit=fit,
