@@ -107,6 +107,8 @@ def test_rows_carry_spread_intervals_and_paired_gaps(animals, poses):
 def test_bad_input_is_refused(animals, poses):
     with pytest.raises(ValueError, match="unknown methods"):
         T3.evaluate_quadrupeds(animals, poses, methods=("spt",))
+    with pytest.raises(ValueError, match="'part_level' needs part_model"):
+        T3.evaluate_quadrupeds(animals, poses, methods=("part_level",))
     with pytest.raises(ValueError, match="need pose_model and shape_model"):
         T3.evaluate_quadrupeds(animals, poses, methods=("ours",))
     from tests.pose_helpers import box_character
@@ -130,8 +132,12 @@ def test_learned_rows_and_the_table_on_a_tiny_module(animals, monkeypatch):
     poses = T3.evaluation_poses(1, 0).subset([0, 3])
     ev = T3.evaluate_quadrupeds(animals[:2], poses, model, shape, ttt_iterations=2, pose_iterations=10,
                                 keep_predictions=True)  # fmt: skip
-    assert set(ev.results) == set(T3.ROWS) and ev.pose_fit_cm is not None and ev.pose_fit_cm < 5.0
-    for m in T3.ROWS:
+    assert (
+        set(ev.results) == set(T3.ROWS) - {"part_level"}
+        and ev.pose_fit_cm is not None
+        and ev.pose_fit_cm < 5.0
+    )
+    for m in ev.results:
         for r in ev.results[m]:
             assert (
                 np.isfinite(r.pmd_cm)
@@ -144,9 +150,17 @@ def test_learned_rows_and_the_table_on_a_tiny_module(animals, monkeypatch):
     # The table through the reproduce stage's function, on this evaluation.
     monkeypatch.setattr(T3, "hippo_evaluation", lambda config, checkpoint=None: ev)
     table = T3.tab3("fast", config=T3.Tab3Config(preset="fast", frames_per_clip=1, sampled=0, resamples=100))
-    assert table.name == "tab3_hippos" and [r["method_key"] for r in table.rows] == list(T3.ROWS)
+    assert table.name == "tab3_hippos" and [r["method_key"] for r in table.rows] == [
+        k for k in T3.ROWS if k != "part_level"
+    ]
     md = table.markdown()
-    assert "1 m body length" in md and "SPT 10.28 / 0.28" in md and "hippo-test" in md and "{" not in md
+    assert (
+        "1 m body length" in md
+        and "No part-level row" in md
+        and "SPT 10.28 / 0.28" in md
+        and "hippo-test" in md
+        and "{" not in md
+    )
     assert table.outro and all(line.startswith("- ") for line in table.outro)
 
 

@@ -24,8 +24,9 @@ the committed test poses, :mod:`zptlib.quadruped`); the ground truth is the hipp
   refinement, better on all 8; chosen there, never on the hippos) and the average quadruped as the
   driving avatar.
 
-The part-level row of the paper's SPT needs a part-level network trained on the animals; it is not
-trained, so the row is absent and the paper's SPT number is quoted in the text only.
+- **part-level network** (the paper's SPT family), when ``checkpoints/part_level_quadruped.pt``
+  exists: one rigid transform per predicted part from the pose and shape codes (a pose module with
+  ``part_source="labels"`` and no residual, trained on the animals), moving the same parts as ours.
 
 PMD is in cm of the hippo scaled to a **1 m body length** (:func:`zptlib.quadruped.body_length` of its
 rig: nose-to-rump along z, tail excluded; the hippos are built at 1 m, so this is their own scale,
@@ -50,19 +51,23 @@ from zptlib.quadruped import (CLIPS, QuadrupedPoses, average_quadruped, body_len
                               quadruped_test_poses)  # fmt: skip
 from zptlib.tables import Column, Table, fixed
 
-__all__ = ["Tab3Config", "CONFIGS", "tab3_config", "ROWS", "ROW_LABELS", "PAPER", "evaluation_poses", "HippoResult",
+__all__ = ["Tab3Config", "CONFIGS", "tab3_config", "ROWS", "ROW_LABELS", "PAPER", "PART_LEVEL_CHECKPOINT", "evaluation_poses", "HippoResult",
            "QuadrupedEvaluation", "evaluate_quadrupeds", "cached_shape_fits", "hippo_evaluation", "tab3_rows", "tab3"]  # fmt: skip
 
 #: The rows of Tab. 3, in order: key -> the method's label.
 ROW_LABELS = {
     "nothing": "do nothing (rest pose)",
     "skinning": "skinning transfer (average quadruped, aligned by body length)",
+    "part_level": "part-level network (SPT family)",
     "ours_no_ttt": "ours w/o test-time training",
     "ours": "**ours** (+ TTT)",
 }
 ROWS = tuple(ROW_LABELS)
 #: The paper's Tab. 3 (trained on SMAL animals, tested on hippos; other data): row -> PMD cm / ELS.
-PAPER = {"ours": "ZPT 8.28 / 0.86"}
+PAPER = {"part_level": "SPT 10.28 / 0.28", "ours": "ZPT 8.28 / 0.86"}
+#: The part-level module of the "part_level" row (trained like ``checkpoints/part_level.pt``, on the
+#: animals); the row is left out, and the text says so, when the file is absent.
+PART_LEVEL_CHECKPOINT = "part_level_quadruped.pt"
 PAPER_SPT = "SPT 10.28 / 0.28"
 
 
@@ -205,7 +210,8 @@ def _check_inputs(characters, poses: QuadrupedPoses) -> None:
 
 
 def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shape_model=None, *, avatar=None,
-                        methods: tuple[str, ...] = ROWS, ttt_batch: int = 64, ttt_iterations: int = 20,
+                        methods: tuple[str, ...] | None = None, part_model=None, ttt_batch: int = 64,
+                        ttt_iterations: int = 20,
                         pose_iterations: int = 100, seed: int = 0, keep_predictions: bool = False,
                         shape_fits: dict | None = None, set_name: str = "hippo-test",
                         progress: bool = False) -> QuadrupedEvaluation:  # fmt: skip
@@ -220,7 +226,8 @@ def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shap
         for ``"ours_no_ttt"`` and ``"ours"``).
     avatar : the source animal (default: :func:`zptlib.quadruped.average_quadruped`): the skinning
         transfer's reference, the pose codes' fit target and TTT's driving avatar.
-    methods : a subset of :data:`ROWS`.
+    methods : a subset of :data:`ROWS` (default: all of them, ``"part_level"`` only with ``part_model``).
+    part_model : the part-level module (``part_source="labels"``), needed for ``"part_level"``.
     ttt_batch, ttt_iterations : test-time training poses per run and Adam steps.
     pose_iterations : steps of the pose-code fit.
     seed : seeds the fits and TTT.
@@ -237,12 +244,17 @@ def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shap
     from zptlib.baselines import skinning_transfer
     from zptlib.metrics import els, pmd
     from zptlib.pose import pose_character
+    from zptlib.pose_deform import deform
 
+    if methods is None:
+        methods = tuple(m for m in ROWS if m != "part_level" or part_model is not None)
     unknown = [m for m in methods if m not in ROWS]
     if unknown:
         raise ValueError(f"unknown methods {unknown}; choose from {ROWS}")
     _check_inputs(characters, poses)
-    learned = [m for m in methods if m in ("ours_no_ttt", "ours")]
+    if "part_level" in methods and (part_model is None or part_model.config.part_source != "labels"):
+        raise ValueError("'part_level' needs part_model, a quadruped pose module with part_source='labels'")
+    learned = [m for m in methods if m in ("ours_no_ttt", "ours", "part_level")]
     if learned and (pose_model is None or shape_model is None):
         raise ValueError(f"methods {learned} need pose_model and shape_model (the quadruped modules)")
     if learned and pose_model.config.skeleton != "quadruped":
@@ -290,6 +302,13 @@ def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shap
                 labels = out.parts.get(ch.name)
                 if labels is None:
                     labels = out.parts[ch.name] = quadruped_parts(shape_model, ch, fit, reference=src)
+            if method == "part_level":
+                with torch.no_grad():
+                    pred = np.concatenate([
+                        deform(part_model, ch.vertices, fit.code, codes[i : i + 32], height=float(ch.height),
+                               labels=labels) for i in range(0, len(codes), 32)
+                    ])  # fmt: skip
+            elif method == "ours":
                 pred = _ttt(pose_model, shape_model, ch, fit, labels, codes, src, source_fit, src_posed, ttt_batch,
                             ttt_iterations, seed)  # fmt: skip
             seconds = time.perf_counter() - t0
@@ -358,7 +377,15 @@ def hippo_evaluation(config: Tab3Config, checkpoint: str | None = None) -> Quadr
     shape_model = load_shape_model(shape_path)[0]
     chars = load_character_set("hippo-test", config.preset, samples=False).characters
     poses = evaluation_poses(config.frames_per_clip, config.sampled)
-    ev = evaluate_quadrupeds(chars, poses, model, shape_model, ttt_batch=config.ttt_batch,
+    part_path = REPO_ROOT / "checkpoints" / PART_LEVEL_CHECKPOINT
+    part_model = None
+    if part_path.exists():
+        part_model, pck = load_pose_deform(part_path)
+        if (REPO_ROOT / pck["config"]["shape_checkpoint"]).resolve() != shape_path:
+            raise ValueError(
+                f"{part_path} reads another shape module than {path.name}: retrain it on {shape_path}"
+            )
+    ev = evaluate_quadrupeds(chars, poses, model, shape_model, part_model=part_model, ttt_batch=config.ttt_batch,
                              ttt_iterations=config.ttt_iterations, pose_iterations=config.pose_iterations,
                              seed=config.seed, shape_fits=cached_shape_fits(shape_path, [*chars, average_quadruped()],
                                                                             config.seed), progress=True)  # fmt: skip
@@ -449,6 +476,17 @@ def tab3(
     ev = hippo_evaluation(config, None if checkpoint is None else str(checkpoint))
     rows = tab3_rows(ev, config.resamples, config.seed)
     n_clip = config.frames_per_clip * len(CLIPS)
+    if "part_level" in ev.results:
+        part_text = (
+            f"Part-level network (the paper's SPT family): `checkpoints/{PART_LEVEL_CHECKPOINT}`, one rigid transform "
+            "per predicted part from the pose and shape codes (`part_source='labels'`, no residual, trained on the "
+            "animals), moving the parts ours uses."
+        )
+    else:
+        part_text = (
+            f"No part-level row: `checkpoints/{PART_LEVEL_CHECKPOINT}` (the paper's SPT family) is not there; the "
+            f"paper's SPT is {PAPER_SPT}."
+        )
     return Table(
         "tab3_hippos",
         f"Tab. 3: pose transfer to unseen hippos ({config.preset} preset)",
@@ -468,16 +506,16 @@ def tab3(
             + f"), then test-time training ({config.ttt_iterations} iterations, the Tab. 1 weights) with the "
             "quadruped shape module's parts (refined by the registered average quadruped) and the average quadruped "
             "as the driving avatar.",
+            part_text,
             "The paper's column is its Tab. 3 (trained on SMAL animals, tested on hippos): reference numbers on other "
-            f"data, to compare orderings, not values; its part-level SPT ({PAPER_SPT}) has no row here (no "
-            "part-level network is trained on the animals).",
+            "data, to compare orderings, not values.",
         ],
         _columns(),
         rows,
         ordering(
             rows,
-            alternatives=("nothing", "skinning", "ours_no_ttt"),
+            alternatives=("nothing", "skinning", "part_level", "ours_no_ttt"),
             sets=(ev.set,),
-            among="do nothing, skinning transfer and ours w/o TTT",
+            among="the other rows",
         ),  # fmt: skip
     )
