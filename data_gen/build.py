@@ -52,6 +52,8 @@ SET_SEEDS = {
     "quadrupeds": 8000,
     "quadruped-val": 8100,
     "hippo-test": 8200,
+    # Stylized quadrupeds: item i is make_stylized_quadruped(seed * 100_000 + i, "train").
+    "quadruped-stylized": 8300,
 }
 
 # Source files whose content defines every set; editing one invalidates every cached set.
@@ -125,17 +127,32 @@ def quadruped_family_counts(n: int, weights: dict[str, int]) -> dict[str, int]:
 def quadruped_set_characters(
     name: str, preset: str, seed: int, workers: int = 1, n: int | None = None
 ) -> list:
-    """The animals of a quadruped set (``quadrupeds``, ``quadruped-val``, ``hippo-test``), renamed
+    """The animals of a quadruped set (``quadrupeds``, ``quadruped-val``, ``hippo-test``,
+    ``quadruped-stylized``), renamed
     ``<set>-<i>-<family>`` (the generator's name kept in ``meta["generator_name"]``).
 
     ``quadrupeds``: the first animals of each family of ``training_shapes(seed)`` (split ``train``;
     the full preset's 34 are all of them, the fast preset's a subset); ``quadruped-val``: as many
     per family from ``sample_quadrupeds(family, k, seed, "train")`` with the set's own seed, so
-    never a training animal; ``hippo-test``: ``sample_hippos(n, seed)``. ``n`` overrides the
-    preset's count (tests)."""
+    never a training animal; ``hippo-test``: ``sample_hippos(n, seed)``; ``quadruped-stylized``:
+    ``sample_stylized_quadrupeds(n, seed, "train")`` (``data_gen.quadruped_styles``: train-split
+    accessories only, the test-only kinds stay out). ``n`` overrides the preset's count (tests)."""
     from data_gen import quadrupeds as quads
 
     cfg = data_preset(preset)
+    if name == "quadruped-stylized":
+        from data_gen import quadruped_styles as styles
+
+        k = cfg.n_quadruped_stylized if n is None else n
+        # Item i is make_stylized_quadruped(seed * 100_000 + i): sample_stylized_quadrupeds' numbering.
+        args = [(seed * 100_000 + i, "train") for i in range(k)]
+        chars = parallel.starmap(
+            styles.make_stylized_quadruped, args, workers=workers, desc=f"{name} animals"
+        )
+        for i, c in enumerate(chars):
+            c.meta["generator_name"] = c.name
+            c.name = f"{name}-{i:04d}-{c.meta['family']}"
+        return chars
     if name == "quadrupeds":
         counts = quadruped_family_counts(cfg.n_quadrupeds if n is None else n, quads.TRAINING_COUNTS)
         kinds = [(f, k, "train") for f, k in counts.items()]
@@ -162,7 +179,8 @@ def build_quadruped_set(out_dir: Path, preset: str, seed: int, name: str, worker
                         n: int | None = None) -> dict:  # fmt: skip
     """Builder of the quadruped sets: :func:`quadruped_set_characters` written with surface and
     occupancy samples in the character-set layout (``data_gen.charset``, like ``stylized-train``);
-    the counts record the animals per family and their measured ranges (``quadrupeds.measure``)."""
+    the counts record the animals per family and their measured ranges (``quadrupeds.measure``),
+    and for ``quadruped-stylized`` the characters per accessory kind and per look."""
     from data_gen.charset import save_character_set
 
     cfg = data_preset(preset)
@@ -186,6 +204,15 @@ def build_quadruped_set(out_dir: Path, preset: str, seed: int, name: str, worker
             **{k: [round(min(d[k]), 3), round(max(d[k]), 3)] for k in ("length_height", "leg_ratio")}}
         for f, d in per.items()
     }  # fmt: skip
+    if name == "quadruped-stylized":
+        from data_gen import quadruped_styles as styles
+
+        kinds = [k for c in chars for k in c.meta["accessory_kinds"]]
+        looks = [k for c in chars for k in c.meta["looks"]]
+        counts["per_accessory"] = {k: kinds.count(k) for k in styles.ACCESSORY_KINDS}
+        counts["per_look"] = {k: looks.count(k) for k in styles.LOOKS}
+        counts["components"] = [min(c.meta["measurements"]["num_components"] for c in chars),
+                                max(c.meta["measurements"]["num_components"] for c in chars)]  # fmt: skip
     return counts
 
 
@@ -200,6 +227,7 @@ _STYLIZE = ("data_gen/stylize.py", "data_gen/accessories.py", "data_gen/remesh.p
 _FAMILIES = _STYLIZE + ("data_gen/families.py", "data_gen/cartoon.py", "data_gen/hardsurface.py",
                         "data_gen/costume.py", "data_gen/measure.py", "data_gen/clothing.py", "data_gen/humans.py")  # fmt: skip
 _QUADRUPEDS = ("data_gen/quadrupeds.py", "data_gen/remesh.py", "data_gen/build.py")
+_QUADRUPED_STYLES = _QUADRUPEDS + ("data_gen/quadruped_styles.py", "data_gen/accessories.py")
 _MOTIONS = ("data_gen/motion_set.py", "data_gen/motions.py", "data_gen/clips.py", "data_gen/train_motions.py")
 
 #: Every set, in build order for ``all``; ``sources`` are the files (besides the core ones) whose
@@ -223,6 +251,9 @@ SETS: dict[str, SetSpec] = {
     "quadrupeds": SetSpec(_build_quadrupeds("quadrupeds"), sources=_QUADRUPEDS),
     "quadruped-val": SetSpec(_build_quadrupeds("quadruped-val"), sources=_QUADRUPEDS),
     "hippo-test": SetSpec(_build_quadrupeds("hippo-test"), sources=_QUADRUPEDS),
+    # Rest-pose stylized quadrupeds (exaggerated training-family animals with accessories) for the
+    # quadruped shape module; the test-only accessory kinds are in no set yet.
+    "quadruped-stylized": SetSpec(_build_quadrupeds("quadruped-stylized"), sources=_QUADRUPED_STYLES),
 }
 assert set(SETS) == set(SET_SEEDS), "every set needs a seed in SET_SEEDS"
 
