@@ -54,6 +54,8 @@ SET_SEEDS = {
     "hippo-test": 8200,
     # Stylized quadrupeds: item i is make_stylized_quadruped(seed * 100_000 + i, "train").
     "quadruped-stylized": 8300,
+    # Its test split: item i is make_stylized_quadruped(seed * 100_000 + i, "test").
+    "quadruped-stylized-test": 8400,
 }
 
 # Source files whose content defines every set; editing one invalidates every cached set.
@@ -136,16 +138,19 @@ def quadruped_set_characters(
     per family from ``sample_quadrupeds(family, k, seed, "train")`` with the set's own seed, so
     never a training animal; ``hippo-test``: ``sample_hippos(n, seed)``; ``quadruped-stylized``:
     ``sample_stylized_quadrupeds(n, seed, "train")`` (``data_gen.quadruped_styles``: train-split
-    accessories only, the test-only kinds stay out). ``n`` overrides the preset's count (tests)."""
+    accessories only, the test-only kinds stay out); ``quadruped-stylized-test``: the same generator's
+    ``"test"`` split with the set's own seed (wings and antlers possible, never trained on). ``n``
+    overrides the preset's count (tests)."""
     from data_gen import quadrupeds as quads
 
     cfg = data_preset(preset)
-    if name == "quadruped-stylized":
+    if name in ("quadruped-stylized", "quadruped-stylized-test"):
         from data_gen import quadruped_styles as styles
 
-        k = cfg.n_quadruped_stylized if n is None else n
+        test = name.endswith("-test")
+        k = (cfg.n_quadruped_stylized_test if test else cfg.n_quadruped_stylized) if n is None else n
         # Item i is make_stylized_quadruped(seed * 100_000 + i): sample_stylized_quadrupeds' numbering.
-        args = [(seed * 100_000 + i, "train") for i in range(k)]
+        args = [(seed * 100_000 + i, "test" if test else "train") for i in range(k)]
         chars = parallel.starmap(
             styles.make_stylized_quadruped, args, workers=workers, desc=f"{name} animals"
         )
@@ -204,7 +209,7 @@ def build_quadruped_set(out_dir: Path, preset: str, seed: int, name: str, worker
             **{k: [round(min(d[k]), 3), round(max(d[k]), 3)] for k in ("length_height", "leg_ratio")}}
         for f, d in per.items()
     }  # fmt: skip
-    if name == "quadruped-stylized":
+    if name in ("quadruped-stylized", "quadruped-stylized-test"):
         from data_gen import quadruped_styles as styles
 
         kinds = [k for c in chars for k in c.meta["accessory_kinds"]]
@@ -254,6 +259,10 @@ SETS: dict[str, SetSpec] = {
     # Rest-pose stylized quadrupeds (exaggerated training-family animals with accessories) for the
     # quadruped shape module; the test-only accessory kinds are in no set yet.
     "quadruped-stylized": SetSpec(_build_quadrupeds("quadruped-stylized"), sources=_QUADRUPED_STYLES),
+    # Their test split (test-only: wings and antlers possible), for the shape module's parts.
+    "quadruped-stylized-test": SetSpec(
+        _build_quadrupeds("quadruped-stylized-test"), sources=_QUADRUPED_STYLES
+    ),
 }
 assert set(SETS) == set(SET_SEEDS), "every set needs a seed in SET_SEEDS"
 

@@ -351,3 +351,18 @@ def test_quadruped_stylized_set_registers_builds_and_loads(tmp_path, monkeypatch
     assert sum(d["characters"] for d in counts["per_family"].values()) == 2
     assert counts["components"][0] >= 2
     assert build.build(name, "fast", quiet=True) == m  # a cache hit
+
+
+def test_the_stylized_test_set_is_the_test_split_with_its_own_seed():
+    name = "quadruped-stylized-test"
+    assert name in build.SETS and build.SETS[name].sources == build.SETS["quadruped-stylized"].sources
+    assert (
+        data_preset("fast").n_quadruped_stylized_test == 4
+        and data_preset("full").n_quadruped_stylized_test == 16
+    )
+    chars = build.quadruped_set_characters(name, "fast", build.SET_SEEDS[name], n=2)
+    for i, c in enumerate(chars):
+        ref = qs.make_stylized_quadruped(build.SET_SEEDS[name] * 100_000 + i, "test")
+        assert c.meta["split"] == "test" and c.meta["generator_name"] == ref.name
+        # Every test-split character wears one test-only kind, which no training character has.
+        assert set(c.meta["accessory_kinds"]) & set(qs.TEST_ONLY_KINDS)

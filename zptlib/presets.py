@@ -49,6 +49,8 @@ class DataPreset:
     n_quadruped_stylized : rest-pose stylized quadrupeds of ``quadruped-stylized`` (training-family
         animals with exaggerated proportions and accessories, for the quadruped shape module;
         paper: about 80 stylized quadrupeds).
+    n_quadruped_stylized_test : stylized quadrupeds of the generator's test split
+        (``quadruped-stylized-test``: test-only accessory kinds possible), for part accuracy.
     """
 
     n_humans: int
@@ -65,6 +67,7 @@ class DataPreset:
     n_quadruped_val: int
     n_hippo_test: int
     n_quadruped_stylized: int
+    n_quadruped_stylized_test: int
 
 
 DATA_PRESETS: dict[str, DataPreset] = {
@@ -73,12 +76,14 @@ DATA_PRESETS: dict[str, DataPreset] = {
         n_stylized_train=12, n_stylized_test=7, n_clothed_test=4,
         eval_motions=6, eval_frames_per_motion=4, n_train_motion_clips=64,
         n_quadrupeds=8, n_quadruped_val=4, n_hippo_test=4, n_quadruped_stylized=8,
+        n_quadruped_stylized_test=4,
     ),
     "full": DataPreset(
         n_humans=40, poses_per_human=5000, n_surface=20000, n_occupancy=100000,
         n_stylized_train=600, n_stylized_test=28, n_clothed_test=16,
         eval_motions=0, eval_frames_per_motion=10, n_train_motion_clips=1024,
         n_quadrupeds=34, n_quadruped_val=8, n_hippo_test=12, n_quadruped_stylized=80,
+        n_quadruped_stylized_test=16,
     ),
 }  # fmt: skip
 
