@@ -214,3 +214,25 @@ def test_batched_mode_and_zero_iterations(setup):
     assert np.mean(r1.history["total"][-2:]) < r1.history["total"][0]
     d1, d2 = deform(r1.model, ch.vertices, code, codes[0]), deform(r2.model, ch.vertices, code, codes[0])
     assert np.abs(d1 - d2).max() > 1e-6
+
+
+def test_pose_codes_are_kept_when_off_and_fitted_by_the_driving_term_alone(setup):
+    model, ch, code, codes, labels, driving = setup
+    res = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small(pose_code_lr=0.0))
+    torch.testing.assert_close(res.pose_codes, codes, rtol=0, atol=0)  # off (the paper): the given codes
+    on = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small())
+    assert (on.pose_codes - codes).abs().max() > 1e-4  # on by default
+    # Codes only (no weight moves): the driving loss falls, the module is the checkpoint's, and
+    # the codes moved; the character's terms do not reach them (their gradient is cut).
+    cfg = _small(lr=0.0, pose_code_lr=5e-2, iterations=12, w_volume=0.0, w_edge=0.0)
+    r = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg)
+    assert r.history["driving"][-1] < r.history["driving"][0]
+    for (k, a), b in zip(model.state_dict().items(), r.model.state_dict().values()):
+        assert torch.equal(a, b), f"{k} changed at lr 0"
+    assert (r.pose_codes - codes).abs().max() > 1e-3
+    assert r.pose_codes.shape == codes.shape and not r.pose_codes.requires_grad
+    only_char = _small(lr=0.0, pose_code_lr=5e-2, iterations=5, w_driving=0.0)
+    r = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=only_char)
+    torch.testing.assert_close(r.pose_codes, codes, rtol=0, atol=0)
+    with pytest.raises(ValueError, match="pose_code_lr"):
+        TTTConfig(pose_code_lr=-1.0)

@@ -569,6 +569,7 @@ def _ttt_predict(pose_model, shape_model, ch, fit, labels, codes, source, source
         res = adapt(pose_model, ch.vertices, ch.faces, fit.code, sub, labels, drive, config=cfg,
                     shape_model=shape_model, local=fit.local, height=h, setup=setup)  # fmt: skip
         seconds += time.perf_counter() - t
+        sub = res.pose_codes  # the given codes, or those TTT fitted (pose_code_lr)
         out.extend(deform(res.model, ch.vertices, fit.code, sub[j : j + pose_chunk], height=h,
                           shape_model=shape_model, local=fit.local) for j in range(0, len(sub), pose_chunk))  # fmt: skip
     return np.concatenate(out), seconds

@@ -376,7 +376,7 @@ def tab1(
             "`predict_parts`); (c) `checkpoints/pose_deform.pt` without test-time training; (d) "
             "`checkpoints/pose_deform_humans.pt` (the paper's data: humans only) with test-time training; ours: "
             "`checkpoints/pose_deform.pt` with test-time training (`zptlib.ttt`, 20 iterations, L_T = 0.05 L_v + "
-            "0.01 L_e + L_dr).",
+            "0.01 L_e + L_dr, lr 3e-5, the pose codes fitted by L_dr beside the weights).",
             "The paper's column is its Tab. 1 on MGN (for clothed-test) and Mixamo (for stylized-test): reference "
             "numbers on other data, to compare orderings, not values. Its supervised SPT*(full): MGN 1.62 / 0.86, "
             "Mixamo 3.05 / 0.61.",

@@ -349,7 +349,7 @@ def _ttt(model, shape_model, ch, fit, labels, codes, src, source_fit, src_posed,
         drive = DrivingPair(src.vertices, src_posed[i : i + batch], source_fit.code, source_fit.local)
         res = adapt(model, ch.vertices, ch.faces, fit.code, sub, labels, drive, config=cfg, shape_model=shape_model,
                     local=fit.local, height=h, setup=setup)  # fmt: skip
-        out.append(_deform(res.model, shape_model, ch, fit, sub))
+        out.append(_deform(res.model, shape_model, ch, fit, res.pose_codes))
     return np.concatenate(out)
 
 

@@ -1157,7 +1157,7 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
     start = models.pose_model
     for i in chunks:
         sl = slice(i, min(i + (config.ttt_batch if ttt else T), T))
-        model = models.pose_model
+        model, codes = models.pose_model, src.codes[sl]
         t = time.perf_counter()
         if ttt:
             res = adapt(
@@ -1166,14 +1166,14 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
                 config=config.ttt_config, shape_model=models.shape_model, local=fit.local, height=h,
                 setup=setup if start is models.pose_model else None,
             )  # fmt: skip
-            model = res.model
+            model, codes = res.model, res.pose_codes  # the codes TTT fitted, with pose_code_lr
             histories.append(res.history)
             if config.warm_start:
                 start = res.model  # the next batch continues from this one: no jump between batches
         t_ttt += time.perf_counter() - t
         t = time.perf_counter()
         with torch.no_grad():
-            out[sl] = deform(model, character.canonical, fit.code, src.codes[sl], height=h,
+            out[sl] = deform(model, character.canonical, fit.code, codes, height=h,
                              shape_model=models.shape_model, local=fit.local, labels=labels,
                              chunk=config.deform_chunk)  # fmt: skip
         t_def += time.perf_counter() - t

@@ -23,7 +23,9 @@ on a test set): the paper's weights and 20 steps, but **lr 3e-5, not 5e-3**: on 
 ``M`` the paper's rate wrecks the module in its first Adam step (stylized-val PMD 2.15 -> 7.4 cm,
 ELS 0.950 -> 0.890; Adam moves every weight by about ``lr`` whatever the gradient, and ``M`` starts
 at an L_dr of ~1e-4); 3e-5 raises ELS and lowers PMD. 256 volume pairs, edges and driving points
-per step (4,096 / 4,096 / 2,048 gave no better numbers at 4-7x the time). Numbers in
+per step (4,096 / 4,096 / 2,048 gave no better numbers at 4-7x the time). Beyond the paper, the
+target pose codes are fitted by ``L_dr`` beside the weights (``pose_code_lr`` 1e-2; 0 is the
+paper's TTT): stylized-val PMD -6.0 % against -5.3 % without, ELS equal. Numbers in
 ``docs/design_notes.md``.
 """
 
@@ -67,6 +69,13 @@ class TTTConfig:
         ``"pose"`` (what sees the pose: the transform net, the pivots and the residual MLP past its
         point layer; the part weights and point features stay, so they are computed once per
         character) or ``"transforms"`` (the transform net and the pivots only).
+    pose_code_lr : Adam rate of the target pose codes ``m``, fitted by ``L_dr`` alone (through
+        ``M`` and the frozen prior decoder) beside the weights; 0 keeps the codes as given (the
+        paper). The codes come from a fit of the prior's joints to the source avatar, which is not
+        what ``M`` reads off them; moving ``m`` (one code per pose, shared by the avatar and the
+        character) corrects that in the code rather than in weights shared by both shapes.
+        Default 1e-2, chosen on stylized-val (module docstring).
+        :attr:`TTTResult.pose_codes` holds the codes to deform with.
     seed : seeds the samples and the draws (same seed, same result).
     """
 
@@ -81,6 +90,7 @@ class TTTConfig:
     edges: int = 256
     driving_points: int = 256
     tune: str = "all"
+    pose_code_lr: float = 1e-2
     seed: int = 0
 
     def __post_init__(self):
@@ -91,7 +101,7 @@ class TTTConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.edges < 0:
             raise ValueError(f"edges must be >= 0, got {self.edges}")
-        for name in ("lr", "w_volume", "w_edge", "w_driving"):
+        for name in ("lr", "w_volume", "w_edge", "w_driving", "pose_code_lr"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.tune not in TUNE_MODES:
@@ -216,11 +226,14 @@ class TTTResult:
     history : per step, ``"total"``, ``"volume"``, ``"edge"`` and ``"driving"`` (the weighted total
         and the three unweighted terms).
     seconds : wall time (including :func:`prepare` when no ``setup`` was given).
+    pose_codes : (B, 32) float32 the pose codes to deform with: the given ones, or with
+        ``pose_code_lr > 0`` the ones fitted beside the weights.
     """
 
     model: PoseDeformation
     history: dict[str, list[float]] = field(repr=False)
     seconds: float
+    pose_codes: torch.Tensor = field(repr=False, default=None)
 
 
 def _points_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, n: int, seed: int):
@@ -401,7 +414,7 @@ def adapt(
 
     Returns
     -------
-    :class:`TTTResult`; deform with ``zptlib.pose_deform.deform(result.model, ...)``.
+    :class:`TTTResult`; deform with ``zptlib.pose_deform.deform(result.model, ..., result.pose_codes)``.
     """
     from tqdm.auto import tqdm
 
@@ -428,15 +441,20 @@ def adapt(
     keep = {id(p) for p in params}
     for p in adapted.parameters():
         p.requires_grad_(id(p) in keep)
-    opt = torch.optim.Adam(params, lr=cfg.lr, foreach=True)  # one kernel per op over all tensors
+    groups = [{"params": params, "lr": cfg.lr}]
+    tune_code = cfg.pose_code_lr > 0
+    if tune_code:
+        m = m.clone().requires_grad_(True)
+        groups.append({"params": [m], "lr": cfg.pose_code_lr})
+    opt = torch.optim.Adam(groups, foreach=True)  # one kernel per op over all tensors
     with torch.no_grad():
         pose_feats = adapted.pose_features(m)  # the frozen prior's decoding of m: once, not per step
 
     use_volume = cfg.use_volume and cfg.w_volume > 0
 
-    def offsets(pool: _Pool, idx) -> torch.Tensor:
+    def offsets(pool: _Pool, idx, feats) -> torch.Tensor:
         terms = _terms(adapted, shape_model, pool, idx)
-        return adapted._combine(terms, pool.code.expand(B, -1), pose_feats, None).offset
+        return adapted._combine(terms, pool.code.expand(B, -1), feats, None).offset
 
     S, n_src = setup.surface_samples, len(setup.driving.x)
     history: dict[str, list[float]] = {"total": [], "volume": [], "edge": [], "driving": []}
@@ -459,7 +477,9 @@ def adapt(
         if idx:
             idx = torch.cat(idx)
             x = setup.character.x[idx]
-            d = offsets(setup.character, idx)
+            # The character's terms see m as a constant: only L_dr moves the codes (L_v and L_e
+            # would pull them towards the rest pose, which keeps every length).
+            d = offsets(setup.character, idx, pose_feats)
             if P:
                 xi, xj = x[:P].expand(B, -1, -1), x[P : 2 * P].expand(B, -1, -1)
                 terms["volume"] = volume_loss(xi, xj, d[:, :P], d[:, P : 2 * P])
@@ -472,7 +492,7 @@ def adapt(
             j = None
             if cfg.driving_points < n_src:
                 j = torch.randint(n_src, (cfg.driving_points,), generator=gen)
-            d = offsets(setup.driving, j)
+            d = offsets(setup.driving, j, adapted.pose_features(m) if tune_code else pose_feats)
             terms["driving"] = deformation_loss(d, dx_src if j is None else dx_src[:, j])
             parts.append(cfg.w_driving * terms["driving"])
         if not parts:
@@ -481,10 +501,13 @@ def adapt(
         opt.zero_grad(set_to_none=True)
         total.backward()
         opt.step()
+        if tune_code:
+            with torch.no_grad():
+                pose_feats = adapted.pose_features(m)
         history["total"].append(float(total.detach()))
         for k in ("volume", "edge", "driving"):
             history[k].append(float(terms[k].detach()) if k in terms else float("nan"))
     adapted.eval()
     for p in adapted.parameters():
         p.requires_grad_(id(p) in trainable)
-    return TTTResult(adapted, history, time.perf_counter() - t0)
+    return TTTResult(adapted, history, time.perf_counter() - t0, m.detach().clone())
