@@ -315,6 +315,11 @@ def test_quadruped_config_picks_the_quadruped_modules_and_refuses_mixes():
     assert transform_counts("human") == {"parts": 17, "joints": 21}
     with pytest.raises(ValueError, match="skeleton"):
         replace(q, pose_characters="humans")
+    # The stylized quadrupeds join with "quadrupeds-all" (the quadruped "all"), on the quadruped rig only.
+    qa = replace(q, pose_characters="quadrupeds-all")
+    assert default_out(qa).name == "pose_deform_quadruped_all_fast.pt"
+    with pytest.raises(ValueError, match="skeleton"):
+        replace(train_config("fast"), pose_characters="quadrupeds-all")
     with pytest.raises(ValueError, match="human clips"):
         replace(q, n_motion_clips=4)
     with pytest.raises(ValueError, match="num_parts=24"):

@@ -19,7 +19,6 @@ Frame and scale are docs/quadrupeds.md's: metres, Y up, head at +z, feet on y = 
 from __future__ import annotations
 
 import functools
-import inspect
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -177,12 +176,5 @@ def quadruped_parts(shape_model, character, fit, reference=None) -> np.ndarray:
     quadruped Character), refined by that instead, where ``predict_parts`` can."""
     from zptlib.shape_fit import predict_parts
 
-    params = inspect.signature(predict_parts).parameters
-    kw = {}
-    if "refine" in params:
-        kw = (
-            {"refine": reference is not None, "reference": reference}
-            if "reference" in params
-            else {"refine": False}
-        )
-    return np.asarray(predict_parts(shape_model, character, fit, **kw).labels, dtype=np.int64)
+    pred = predict_parts(shape_model, character, fit, refine=reference is not None, reference=reference)
+    return np.asarray(pred.labels, dtype=np.int64)

@@ -93,10 +93,12 @@ POSE_SETS: dict[str, tuple[str, ...]] = {
     "humans": ("humans",),
     "all": ("humans", "stylized-train"),
     "quadrupeds": ("quadrupeds",),
+    "quadrupeds-all": ("quadrupeds", "quadruped-stylized"),
 }
 POSE_CHARACTERS = tuple(POSE_SETS)
 #: The skeleton each ``pose_characters`` choice is on.
-POSE_CHARACTERS_SKELETON = {"humans": HUMAN.name, "all": HUMAN.name, "quadrupeds": QUADRUPED.name}
+POSE_CHARACTERS_SKELETON = {"humans": HUMAN.name, "all": HUMAN.name, "quadrupeds": QUADRUPED.name,
+                            "quadrupeds-all": QUADRUPED.name}  # fmt: skip
 
 
 def transform_counts(skeleton: str = HUMAN.name) -> dict[str, int]:
@@ -145,8 +147,10 @@ class PoseTrainConfig:
         a higher start for the few thousand steps a CPU affords).
     grad_clip : largest gradient norm (0: no clipping).
     pose_characters : ``"humans"`` (the paper), ``"all"`` (also ``stylized-train``, by their rigs) or
-        ``"quadrupeds"`` (the ``quadrupeds`` set; needs ``model.skeleton="quadruped"``).
-    human_fraction : share of humans in every batch with ``pose_characters="all"``.
+        ``"quadrupeds"`` (the ``quadrupeds`` set; needs ``model.skeleton="quadruped"``) or
+        ``"quadrupeds-all"`` (also ``quadruped-stylized``, by their rigs: the quadruped ``"all"``).
+    human_fraction : share of the base set (humans; the ``quadrupeds`` animals) in every batch with
+        ``pose_characters="all"`` or ``"quadrupeds-all"``.
     n_prior_codes, prior_temperature : pool of pose codes drawn from ``N(0, T^2 I)``.
     n_motion_clips : human training motion clips whose frames' codes join the pool (0: none; must be 0
         for another skeleton).
@@ -932,7 +936,7 @@ def default_out(cfg: PoseTrainConfig) -> Path:
     name = (
         "pose_deform"
         + ("" if cfg.skeleton.name == HUMAN.name else f"_{cfg.skeleton.name}")
-        + ("_all" if cfg.pose_characters == "all" else "")
+        + ("_all" if cfg.pose_characters in ("all", "quadrupeds-all") else "")
         + ("_fast" if cfg.preset == "fast" else "")
     )
     return REPO_ROOT / "checkpoints" / f"{name}.pt"
@@ -962,8 +966,8 @@ def main(argv: list[str] | None = None) -> int:
         "--pose-characters",
         choices=POSE_CHARACTERS,
         default=None,
-        help="humans (the paper), all (stylized-train too, posed by their rigs) or quadrupeds "
-        "(with --skeleton quadruped, the default there)",
+        help="humans (the paper), all (stylized-train too, posed by their rigs), quadrupeds "
+        "(with --skeleton quadruped, the default there) or quadrupeds-all (quadruped-stylized too)",
     )
     p.add_argument(
         "--motion-poses",
