@@ -200,3 +200,10 @@ def test_a_quadruped_shape_module_is_refined_only_with_its_own_reference():
         predict_parts(m, mesh, m.mean_code(), height=1.6, refine=True)
     with pytest.raises(ValueError, match="reference is a human"):
         predict_parts(m, mesh, m.mean_code(), height=1.6, reference=reference_human())
+
+
+def test_fit_recipe_names_the_defaults():
+    from zptlib.shape_fit import fit_recipe
+
+    recipe = fit_recipe()
+    assert "points_per_iteration=1024" in recipe and "patience=20" in recipe and "seed" not in recipe

@@ -137,6 +137,14 @@ def test_shape_code_is_cached_by_the_mesh_hash(models, lowpoly):
     c = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
     assert not c.cached
     torch.testing.assert_close(a.shape_fit.code, c.shape_fit.code)
+    # Another fit recipe (a changed default of fit_shape_code), another key: a refit, not stale codes.
+    import zptlib.shape_fit as sf
+
+    recipe = sf.fit_recipe()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(sf, "fit_recipe", lambda: recipe + ",changed")
+        e = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
+    assert not e.cached and e.mesh_hash != a.mesh_hash
     # Another mesh, another key.
     d = T.prepare_character(
         (lowpoly.vertices * 1.1, lowpoly.faces), models=models, config=T.TransferConfig(cache=False)

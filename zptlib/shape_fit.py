@@ -14,6 +14,7 @@ The model and its losses are :mod:`zptlib.shape`.
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass, field
 
@@ -32,7 +33,7 @@ from zptlib.shape import (
     occupancy_loss,
 )
 
-__all__ = ["ShapeFit", "PartPrediction", "Reconstruction", "fit_shape_code", "predict_occupancy", "predict_parts",
+__all__ = ["ShapeFit", "PartPrediction", "Reconstruction", "fit_shape_code", "fit_recipe", "predict_occupancy", "predict_parts",
            "volumetric_iou", "reconstruct"]  # fmt: skip
 
 
@@ -67,7 +68,7 @@ def fit_shape_code(
     mesh,
     *,
     n_queries: int = 20000,
-    points_per_iteration: int = 2048,
+    points_per_iteration: int = 1024,
     max_iterations: int = 200,
     lr: float = 2e-2,
     local_lr: float = 5e-2,
@@ -96,6 +97,11 @@ def fit_shape_code(
     10-iteration running mean of the loss dropping by a relative ``min_improvement`` below its
     best, or at ``max_iterations``. Adam with ``lr`` 2e-2 for ``s`` and ``local_lr`` for ``z``
     (the paper's 1e-4 needs its 2,000 iterations; we use far fewer).
+
+    ``points_per_iteration`` 1,024 (was 2,048), chosen on ``stylized-val`` (24 characters, full preset,
+    ``benchmarks/bench_shape_fit.py --set stylized-val --points-per-iteration N``): 2,048 gave a median
+    3.33 s, IoU 0.892 and parts 87.8 %; 1,024 gave 1.86 s, 0.882 and 88.3 %; 1,024 with ``patience``
+    10 gave 1.28 s, 0.861 and 86.9 % (one thread, the other core busy).
 
     Parameters
     ----------
@@ -175,6 +181,15 @@ def fit_shape_code(
         dec.train(was_training)
     return ShapeFit(code.detach().cpu(), h, losses, len(losses), stopped, time.perf_counter() - t0, t_sample,
                     None if local is None else local.detach().cpu())  # fmt: skip
+
+
+def fit_recipe() -> str:
+    """The settings :func:`fit_shape_code` runs with by default, as ``"name=value,..."``: part of
+    the key of every on-disk cache of fitted codes, so that a changed default refits instead of
+    returning codes of the old recipe."""
+    skip = ("mesh", "model", "seed", "device", "init")
+    params = inspect.signature(fit_shape_code).parameters.values()
+    return ",".join(f"{p.name}={p.default}" for p in params if p.name not in skip)
 
 
 def _local_of(model: ShapeAutoDecoder, fit_or_code, local) -> torch.Tensor | None:

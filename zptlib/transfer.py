@@ -545,9 +545,10 @@ def _mesh_hash(vertices: np.ndarray, faces: np.ndarray, *extra: str) -> str:
 
 
 def _fit_cached(models: Models, v: np.ndarray, f: np.ndarray, seed: int, use_cache: bool):
-    from zptlib.shape_fit import ShapeFit, fit_shape_code
+    from zptlib.shape_fit import ShapeFit, fit_recipe, fit_shape_code
 
-    key = _mesh_hash(v, f, models.shape_checkpoint, str(os.path.getmtime(models.shape_checkpoint)), str(seed))
+    key = _mesh_hash(v, f, models.shape_checkpoint, str(os.path.getmtime(models.shape_checkpoint)), str(seed),
+                     fit_recipe())  # fmt: skip
     path = shape_cache_dir() / f"{key}.pt"
     if use_cache and path.exists():
         try:
