@@ -206,4 +206,4 @@ def test_fit_recipe_names_the_defaults():
     from zptlib.shape_fit import fit_recipe
 
     recipe = fit_recipe()
-    assert "points_per_iteration=1024" in recipe and "patience=20" in recipe and "seed" not in recipe
+    assert "points_per_iteration=2048" in recipe and "patience=20" in recipe and "seed" not in recipe

@@ -68,7 +68,7 @@ def fit_shape_code(
     mesh,
     *,
     n_queries: int = 20000,
-    points_per_iteration: int = 1024,
+    points_per_iteration: int = 2048,
     max_iterations: int = 200,
     lr: float = 2e-2,
     local_lr: float = 5e-2,
@@ -98,10 +98,11 @@ def fit_shape_code(
     best, or at ``max_iterations``. Adam with ``lr`` 2e-2 for ``s`` and ``local_lr`` for ``z``
     (the paper's 1e-4 needs its 2,000 iterations; we use far fewer).
 
-    ``points_per_iteration`` 1,024 (was 2,048), chosen on ``stylized-val`` (24 characters, full preset,
-    ``benchmarks/bench_shape_fit.py --set stylized-val --points-per-iteration N``): 2,048 gave a median
-    3.33 s, IoU 0.892 and parts 87.8 %; 1,024 gave 1.86 s, 0.882 and 88.3 %; 1,024 with ``patience``
-    10 gave 1.28 s, 0.861 and 86.9 % (one thread, the other core busy).
+    ``points_per_iteration`` 2,048, checked against 1,024 on ``stylized-val`` (24 characters, full
+    preset, one thread, the other core busy; ``benchmarks/bench_shape_fit.py --set stylized-val
+    --points-per-iteration N`` and ``benchmarks/choose_ttt.py``): 1,024 halves the fit (median 3.33 ->
+    1.86 s) at equal parts (87.8 -> 88.3 %) and IoU 0.892 -> 0.882, but the pose module reads the
+    noisier codes worse (PMD without TTT 2.447 -> 2.494 cm, with TTT 2.301 -> 2.381), so 2,048 stays.
 
     Parameters
     ----------
