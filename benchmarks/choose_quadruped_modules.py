@@ -36,7 +36,7 @@ def main() -> None:
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--set", default="quadruped-val")
     ap.add_argument("--pairs", nargs="+", metavar="NAME=SHAPE.pt,POSE.pt",
-                    default=[f"committed={ck / 'shape_quadruped.pt'},{ck / 'pose_deform_quadruped.pt'}"])  # fmt: skip
+                    default=[f"committed={ck / 'shape_quadruped_stylized.pt'},{ck / 'pose_deform_quadruped_stylized.pt'}"])  # fmt: skip
     ap.add_argument("--poses", type=int, default=16)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)

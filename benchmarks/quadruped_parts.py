@@ -33,7 +33,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--checkpoints", nargs="+", metavar="NAME=PATH",
-                    default=[f"committed={REPO_ROOT / 'checkpoints' / 'shape_quadruped.pt'}"])  # fmt: skip
+                    default=[f"committed={REPO_ROOT / 'checkpoints' / 'shape_quadruped_stylized.pt'}"])  # fmt: skip
     ap.add_argument("--sets", nargs="+", default=["quadruped-val", "hippo-test", "quadruped-stylized-test"])
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)

@@ -62,7 +62,8 @@ def tiny_shape_config(steps: int = 150):
         num_parts=QUADRUPED.num_parts, local_resolution=0,
     )  # fmt: skip
     return replace(
-        train_config("fast", "quadruped"), steps=steps, shapes_per_step=3, human_shapes_per_step=3,
+        train_config("fast", "quadruped"), train_sets=("quadrupeds",),  # the tiny root's only set
+        steps=steps, shapes_per_step=3, human_shapes_per_step=3,
         occ_points=256, surface_points=64, far_points=32, pool_size=4096, far_pool=512, human_warps=0,
         lr=1e-2, grid_lr=2e-2, code_lr=2e-2, checkpoint_every=1000, log_every=10, max_minutes=5.0, model=model,
     )  # fmt: skip

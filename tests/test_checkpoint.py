@@ -66,9 +66,9 @@ def test_errors_name_the_problem(tmp_path):
         ("pose_deform_humans.pt", "pose_deform"),
         ("pose_deform_wo_inv.pt", "pose_deform"),
         ("part_level.pt", "pose_deform"),
-        ("shape_quadruped.pt", "shape"),
-        ("pose_deform_quadruped.pt", "pose_deform"),
-        ("part_level_quadruped.pt", "pose_deform"),
+        ("shape_quadruped_stylized.pt", "shape"),
+        ("pose_deform_quadruped_stylized.pt", "pose_deform"),
+        ("part_level_quadruped_stylized.pt", "pose_deform"),
     ],
 )
 def test_committed_checkpoints_load_through_the_helper(name, kind):

@@ -303,12 +303,13 @@ def test_quadruped_config_picks_the_quadruped_modules_and_refuses_mixes():
 
     q = train_config("fast", "quadruped")
     assert q.model.skeleton == "quadruped" and q.skeleton.num_joints == 24
-    assert q.pose_characters == "quadrupeds" and q.n_motion_clips == 0
+    assert q.pose_characters == "quadrupeds-all" and q.n_motion_clips == 0
     assert q.pose_prior_checkpoint == "checkpoints/pose_prior_quadruped.pt"
-    assert q.shape_checkpoint == "checkpoints/shape_quadruped.pt"
+    assert q.shape_checkpoint == "checkpoints/shape_quadruped_stylized.pt"
     assert q.motion_poses == "data/quadruped_train_gaits.npz"
-    assert default_out(q).name == "pose_deform_quadruped_fast.pt"
-    assert default_out(train_config("full", "quadruped")).name == "pose_deform_quadruped.pt"
+    assert default_out(q).name == "pose_deform_quadruped_stylized_fast.pt"
+    assert default_out(train_config("full", "quadruped")).name == "pose_deform_quadruped_stylized.pt"
+    assert default_out(replace(q, pose_characters="quadrupeds")).name == "pose_deform_quadruped_fast.pt"
     # The human config is what it was: no skeleton-specific field moved.
     assert train_config("fast") == replace(PoseTrainConfig(), **TRAIN_OVERRIDES["fast"])
     assert transform_counts("quadruped") == {"parts": 17, "joints": 24}
@@ -316,8 +317,6 @@ def test_quadruped_config_picks_the_quadruped_modules_and_refuses_mixes():
     with pytest.raises(ValueError, match="skeleton"):
         replace(q, pose_characters="humans")
     # The stylized quadrupeds join with "quadrupeds-all" (the quadruped "all"), on the quadruped rig only.
-    qa = replace(q, pose_characters="quadrupeds-all")
-    assert default_out(qa).name == "pose_deform_quadruped_all_fast.pt"
     with pytest.raises(ValueError, match="skeleton"):
         replace(train_config("fast"), pose_characters="quadrupeds-all")
     with pytest.raises(ValueError, match="human clips"):
@@ -347,8 +346,8 @@ def test_tiny_quadruped_pose_training_runs_saves_the_skeleton_and_learns(monkeyp
     poses = training_poses_file()
     cfg = replace(
         tiny_config(steps=60, checkpoint_every=20, log_every=10, lr=1e-2),
-        **{k: v for k, v in vars(train_config("fast", "quadruped")).items()
-           if k in ("pose_characters", "pose_prior_checkpoint")},
+        pose_prior_checkpoint=train_config("fast", "quadruped").pose_prior_checkpoint,
+        pose_characters="quadrupeds",  # the tiny root holds the plain animals only
         model=replace(TINY_MODEL, skeleton="quadruped"), shape_checkpoint=str(tiny_shape_checkpoint()),
         motion_poses=str(poses), missing_codes="error", batch_size=6, points=64,
     )  # fmt: skip

@@ -202,7 +202,7 @@ def test_quadruped_train_config_and_skeleton_checks(monkeypatch):
 
     human, quad = train_config("fast"), train_config("fast", "quadruped")
     assert human.skeleton == "human" and human.train_sets == ("humans", "stylized-train")
-    assert quad.skeleton == "quadruped" and quad.train_sets == ("quadrupeds",)
+    assert quad.skeleton == "quadruped" and quad.train_sets == ("quadrupeds", "quadruped-stylized")
     assert quad.model.num_parts == QUADRUPED.num_parts and quad.model.grid_bounds == QUADRUPED_GRID_BOUNDS
     assert quad.steps == human.steps  # the preset's sizes apply to both
     with pytest.raises(ValueError, match="unknown skeleton"):

@@ -23,7 +23,7 @@ def tiny_pose_checkpoint() -> Path:
         q = train_config("fast", "quadruped")
         cfg = replace(
             tiny_config(steps=40, checkpoint_every=1000, log_every=20, lr=1e-2),
-            pose_characters=q.pose_characters, pose_prior_checkpoint=q.pose_prior_checkpoint,
+            pose_characters="quadrupeds", pose_prior_checkpoint=q.pose_prior_checkpoint,  # the tiny root: animals only
             model=replace(TINY_MODEL, skeleton="quadruped"), shape_checkpoint=str(tiny_shape_checkpoint()),
             motion_poses=str(training_poses_file()), missing_codes="error", batch_size=4, points=32,
         )  # fmt: skip

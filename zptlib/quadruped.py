@@ -39,17 +39,20 @@ TEST_POSES_FILE = _DATA / "quadruped_test_poses.npz"
 #: The named hippo test clips, in the order of the test poses.
 CLIPS = ("walk", "trot", "gallop", "sit", "lie_down", "head_turn", "tail_wag")
 #: The quadruped modules under ``checkpoints/`` (trained by :data:`TRAIN_COMMANDS`).
-POSE_CHECKPOINT = "pose_deform_quadruped.pt"
-SHAPE_CHECKPOINT = "shape_quadruped.pt"
+POSE_CHECKPOINT = "pose_deform_quadruped_stylized.pt"
+SHAPE_CHECKPOINT = "shape_quadruped_stylized.pt"
 #: An environment variable naming another quadruped pose checkpoint (its config names its shape
 #: module): for trying a tiny module before the full one is trained; unset for the real tables.
 CHECKPOINT_ENV = "ZPT_QUADRUPED_POSE_CHECKPOINT"
 #: How the quadruped checkpoints are made (docs/quadrupeds.md, "Data sets and training").
 TRAIN_COMMANDS = (
     "make data SET=quadrupeds PRESET=full",
-    "python -m zptlib.train_shape --preset full --skeleton quadruped --out checkpoints/shape_quadruped.pt "
-    "--max-minutes 55 --threads 1",
-    "python -m zptlib.train_pose --preset full --skeleton quadruped --steps 8000 --max-minutes 58 --threads 1",
+    "make data SET=quadruped-stylized PRESET=full",
+    "python -m zptlib.train_shape --preset full --skeleton quadruped --out checkpoints/shape_quadruped_stylized.pt "
+    "--max-minutes 45 --threads 1",
+    "python -m zptlib.train_pose --preset full --skeleton quadruped --steps 6500 --max-minutes 55 --threads 1",
+    "python -m zptlib.train_pose --preset full --skeleton quadruped --steps 4000 --part-source labels --no-residual "
+    "--transforms parts --out checkpoints/part_level_quadruped_stylized.pt --max-minutes 25 --threads 1",
 )
 
 
@@ -142,7 +145,7 @@ def body_length(character) -> float:
 
 def pose_checkpoint(path: str | Path | None = None) -> Path:
     """The quadruped pose checkpoint: ``path``, else ``$ZPT_QUADRUPED_POSE_CHECKPOINT``, else
-    ``checkpoints/pose_deform_quadruped.pt``.
+    ``checkpoints/pose_deform_quadruped_stylized.pt``.
 
     Raises
     ------

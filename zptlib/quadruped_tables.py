@@ -1,8 +1,8 @@
 """The paper's Tab. 3 re-made on our animals: pose transfer to unseen hippos (issue (H)).
 
 The paper (Sec. 5, Tab. 3) trains on SMAL animals and tests on hippos: SPT 10.28 cm / 0.28 ELS,
-ZPT 8.28 cm / 0.86. Here the modules are the quadruped ones (``checkpoints/shape_quadruped.pt``,
-``checkpoints/pose_deform_quadruped.pt``, trained on the procedural cats, dogs, horses and cows of
+ZPT 8.28 cm / 0.86. Here the modules are the quadruped ones (``checkpoints/shape_quadruped_stylized.pt``,
+``checkpoints/pose_deform_quadruped_stylized.pt``, trained on the procedural cats, dogs, horses and cows of
 ``quadrupeds``) and the test animals the procedural hippos of ``hippo-test`` (never in training).
 
 Every hippo is posed in the same evaluation poses (:func:`evaluation_poses`: evenly spaced frames of
@@ -24,7 +24,7 @@ the committed test poses, :mod:`zptlib.quadruped`); the ground truth is the hipp
   refinement, better on all 8; chosen there, never on the hippos) and the average quadruped as the
   driving avatar.
 
-- **part-level network** (the paper's SPT family), when ``checkpoints/part_level_quadruped.pt``
+- **part-level network** (the paper's SPT family), when ``checkpoints/part_level_quadruped_stylized.pt``
   exists: one rigid transform per predicted part from the pose and shape codes (a pose module with
   ``part_source="labels"`` and no residual, trained on the animals), moving the same parts as ours.
 
@@ -67,7 +67,7 @@ ROWS = tuple(ROW_LABELS)
 PAPER = {"part_level": "SPT 10.28 / 0.28", "ours": "ZPT 8.28 / 0.86"}
 #: The part-level module of the "part_level" row (trained like ``checkpoints/part_level.pt``, on the
 #: animals); the row is left out, and the text says so, when the file is absent.
-PART_LEVEL_CHECKPOINT = "part_level_quadruped.pt"
+PART_LEVEL_CHECKPOINT = "part_level_quadruped_stylized.pt"
 PAPER_SPT = "SPT 10.28 / 0.28"
 
 
@@ -187,7 +187,10 @@ class QuadrupedEvaluation:
     pose_fit_cm: float | None = None
     ground_truth: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     parts: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    checkpoints: tuple[str, str] = ("checkpoints/pose_deform_quadruped.pt", "checkpoints/shape_quadruped.pt")
+    checkpoints: tuple[str, str] = (
+        "checkpoints/pose_deform_quadruped_stylized.pt",
+        "checkpoints/shape_quadruped_stylized.pt",
+    )
 
     def values(self, method: str, metric: str = "pmd_cm") -> np.ndarray:
         """(n,) float64 per-animal ``metric`` (``"pmd_cm"`` or ``"els"``) of ``method``."""

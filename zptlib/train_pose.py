@@ -6,7 +6,7 @@ Usage::
     python -m zptlib.train_pose --preset full --resume                 # continue an interrupted run
     python -m zptlib.train_pose --preset full --pose-characters all    # checkpoints/pose_deform_all.pt
     python -m zptlib.train_pose --preset fast --out /tmp/pd.pt --steps 200
-    python -m zptlib.train_pose --preset full --skeleton quadruped    # checkpoints/pose_deform_quadruped.pt
+    python -m zptlib.train_pose --preset full --skeleton quadruped    # checkpoints/pose_deform_quadruped_stylized.pt
 
 Training pairs are generated on the fly, deterministically by seed, never stored:
 
@@ -126,7 +126,7 @@ TRAIN_OVERRIDES: dict[str, dict] = {
 SKELETON_OVERRIDES: dict[str, dict] = {
     HUMAN.name: dict(),
     QUADRUPED.name: dict(
-        pose_characters="quadrupeds", shape_checkpoint="checkpoints/shape_quadruped.pt",
+        pose_characters="quadrupeds-all", shape_checkpoint="checkpoints/shape_quadruped_stylized.pt",
         pose_prior_checkpoint="checkpoints/pose_prior_quadruped.pt", n_motion_clips=0,
         motion_poses="data/quadruped_train_gaits.npz",
     ),
@@ -932,11 +932,12 @@ def train(cfg: PoseTrainConfig, out: str | Path, *, inputs: TrainingInputs | Non
 
 
 def default_out(cfg: PoseTrainConfig) -> Path:
-    """``checkpoints/pose_deform[_quadruped][_all][_fast].pt``."""
+    """``checkpoints/pose_deform[_quadruped][_all|_stylized][_fast].pt``."""
     name = (
         "pose_deform"
         + ("" if cfg.skeleton.name == HUMAN.name else f"_{cfg.skeleton.name}")
-        + ("_all" if cfg.pose_characters in ("all", "quadrupeds-all") else "")
+        + ("_all" if cfg.pose_characters == "all" else "")
+        + ("_stylized" if cfg.pose_characters == "quadrupeds-all" else "")
         + ("_fast" if cfg.preset == "fast" else "")
     )
     return REPO_ROOT / "checkpoints" / f"{name}.pt"

@@ -7,7 +7,7 @@ Usage::
     python -m zptlib.train_shape --preset full --no-inverse --out checkpoints/shape_wo_inv.pt
     python -m zptlib.train_shape --preset full --part-supervision humans --out checkpoints/shape_humans_parts.pt
     python -m zptlib.train_shape --evaluate --preset full [--sets stylized-val] [--checkpoints NAME=PATH ...]
-    python -m zptlib.train_shape --preset full --train-sets quadrupeds   # checkpoints/shape_quadruped.pt
+    python -m zptlib.train_shape --preset full --skeleton quadruped --out checkpoints/shape_quadruped_stylized.pt
 
 Quadrupeds (issue (H)): ``--train-sets quadrupeds`` trains the same module on the training animals
 (``--skeleton quadruped``, read from the set's characters when not given): ``P`` learns the 17 parts
@@ -160,7 +160,7 @@ QUADRUPED_GRID_BOUNDS = (0.6, 0.55, 1.3)
 #: Per skeleton, the fields :func:`train_config` sets (the model's changes apart).
 SKELETON_OVERRIDES: dict[str, dict] = {
     HUMAN.name: dict(),
-    QUADRUPED.name: dict(train_sets=("quadrupeds",), skeleton=QUADRUPED.name),
+    QUADRUPED.name: dict(train_sets=("quadrupeds", "quadruped-stylized"), skeleton=QUADRUPED.name),
 }
 
 

@@ -17,8 +17,8 @@ The whole method of the paper on an arbitrary character, in the order the paper 
    character, and go back to the user's frame and scale, vertex order kept.
 
 **Quadrupeds** (issue (H), ``skeleton="quadruped"``, or ``"auto"``: :func:`detect_skeleton`): the
-same steps with the quadruped modules (``checkpoints/shape_quadruped.pt``,
-``checkpoints/pose_deform_quadruped.pt``, :mod:`zptlib.quadruped`) and the quadruped frame of
+same steps with the quadruped modules (``checkpoints/shape_quadruped_stylized.pt``,
+``checkpoints/pose_deform_quadruped_stylized.pt``, :mod:`zptlib.quadruped`) and the quadruped frame of
 docs/quadrupeds.md: the up and head directions come from :func:`zptlib.body_plan.detect_body_plan`
 (or ``up`` / ``forward``), the scale sets the body length (nose to rump, tail excluded) to 1 m and
 the root sits on the middle of the body (:func:`quadruped_canonical`); parts come from the quadruped
