@@ -1,7 +1,8 @@
 """Shape-code fitting of unseen characters: time per character and IoU of the reconstruction.
 
 Usage: ``python benchmarks/bench_shape_fit.py [--checkpoint checkpoints/shape.pt] [--set stylized-test]
-[--preset fast] [--limit 4] [--threads 1] [--points-per-iteration N] [--max-iterations N] [--patience N]``
+[--preset fast] [--limit 4] [--threads 1] [--points-per-iteration N] [--max-iterations N] [--patience N]
+[--schedule plateau|cosine] [--average-last N]``
 
 For each character of the set, :func:`zptlib.evaluate.evaluate_characters` (the loop the result
 tables use): :func:`zptlib.shape_fit.fit_shape_code` (decoder frozen, code from the mean training
@@ -49,9 +50,13 @@ def main() -> None:
         "--max-iterations", type=int, default=None, help="fit_shape_code setting (default: its own)"
     )
     ap.add_argument("--patience", type=int, default=None, help="fit_shape_code setting (default: its own)")
+    ap.add_argument("--schedule", choices=("plateau", "cosine"), default=None, help="fit_shape_code setting")
+    ap.add_argument(
+        "--average-last", type=int, default=None, help="fit_shape_code setting (default: its own)"
+    )
     args = ap.parse_args()
-    fit_kw = {k: getattr(args, k) for k in ("points_per_iteration", "max_iterations", "patience")
-              if getattr(args, k) is not None}  # fmt: skip
+    keys = ("points_per_iteration", "max_iterations", "patience", "schedule", "average_last")
+    fit_kw = {k: getattr(args, k) for k in keys if getattr(args, k) is not None}
     torch.set_num_threads(args.threads)
 
     model, ckpt = load_shape_model(args.checkpoint)

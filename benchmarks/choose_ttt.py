@@ -1,7 +1,7 @@
 """Choose the test-time-training settings on a validation set: PMD / ELS / seconds per setting.
 
 Usage: ``python benchmarks/choose_ttt.py [--set stylized-val] [--preset full] [--poses 4]
-[--poses-from prior|train-motions] [--batch 1] [--settings NAME=FIELD:VALUE,FIELD:VALUE ...]
+[--poses-from prior|train-motions|val-motions] [--batch 1] [--settings NAME=FIELD:VALUE,FIELD:VALUE ...]
 [--characters N] [--fits PATH]``
 
 Every character of the set (``stylized-val``: the training style families, another seed; never a
@@ -11,7 +11,11 @@ used (``--poses-from prior``, as ``choose_pose_recipe.py``: the pose code is exa
 (``--poses-from train-motions``, the test tables' protocol without their motions) frames of the
 stored *training* clips -- disjoint from the 28 test motions -- spread evenly over the clips, with
 the pose codes fitted on the posed source avatar as :func:`zptlib.evaluate.source_pose_codes` fits
-them for the test sets (so the code carries the same fitting error the test rows see). Each setting is a :class:`zptlib.ttt.TTTConfig` (the defaults with the
+them for the test sets (so the code carries the same fitting error the test rows see), or
+(``--poses-from val-motions``) frames of clips drawn by the training-clip generator with a seed
+no training used (:data:`VAL_MOTION_SEED`): the same protocol on poses ``M`` never saw, since the
+pose module trains on the stored training clips' frames and the test motions are new to it too.
+Each setting is a :class:`zptlib.ttt.TTTConfig` (the defaults with the
 given fields replaced), evaluated as ``"ours + TTT"`` (and ``"ours + TTT w/o v"`` with ``--wo-v``)
 beside ``"ours"`` without TTT, with the committed pose and shape modules and one shape fit per
 character shared by all settings. Printed: mean PMD (cm, 1 m tall) and ELS, overall and per style
@@ -30,6 +34,11 @@ os.environ.setdefault("WARP_LOG_LEVEL", "error")
 
 #: Seed of the validation poses' codes (``choose_pose_recipe.py``'s, + 1: other poses).
 POSE_SEED = 2025
+#: Seed of the validation clips (``--poses-from val-motions``): :func:`data_gen.train_motions.train_motions`
+#: with a seed the ``motions`` set (500) does not use, so no frame is a training frame.
+VAL_MOTION_SEED = 9500
+#: Clips drawn for ``--poses-from val-motions`` (the poses are spread evenly over their frames).
+VAL_MOTION_CLIPS = 64
 
 
 def parse_setting(text: str):
@@ -67,8 +76,9 @@ def main() -> None:
     ap.add_argument("--set", default="stylized-val")
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--poses", type=int, default=4)
-    ap.add_argument("--poses-from", choices=("prior", "train-motions"), default="prior",
-                    help="pose-prior draws (exact codes) or training-clip frames (fitted codes)")  # fmt: skip
+    ap.add_argument("--poses-from", choices=("prior", "train-motions", "val-motions"),
+                    default="prior", help="pose-prior draws (exact codes), stored training-clip "
+                    "frames or unseen clips of the training generator (fitted codes)")  # fmt: skip
     ap.add_argument("--batch", type=int, default=1, help="poses per TTT run (1: each pose alone)")
     ap.add_argument("--characters", type=int, default=0, help="first N characters only (0: all)")
     ap.add_argument("--settings", nargs="*", default=["defaults="], metavar="NAME=FIELD:VALUE,...")
@@ -99,7 +109,12 @@ def main() -> None:
             poses = prior.decode(codes).numpy()[None]  # (1, P, 21, 3)
         pairs = lbs_pairs(args.set, chars, poses)
     else:
-        frames = load_train_motion_frames(args.preset)
+        if args.poses_from == "val-motions":
+            from data_gen.train_motions import train_motion_frames
+
+            frames = train_motion_frames(VAL_MOTION_CLIPS, VAL_MOTION_SEED)
+        else:
+            frames = load_train_motion_frames(args.preset)
         pick = np.linspace(0, len(frames) - 1, args.poses).round().astype(np.int64)
         pairs = lbs_pairs(args.set, chars, frames[pick][None])
         codes = source_pose_codes(pairs, prior, seed=args.seed).codes

@@ -207,3 +207,40 @@ def test_fit_recipe_names_the_defaults():
 
     recipe = fit_recipe()
     assert "points_per_iteration=2048" in recipe and "patience=20" in recipe and "seed" not in recipe
+
+
+def test_average_last_returns_the_mean_of_the_last_iterates():
+    m = _tiny_model(local_resolution=4, n=4)  # with a local grid: it is averaged too
+    mesh = _box_mesh()
+    kw = dict(n_queries=2000, points_per_iteration=256, patience=100, seed=3)
+    steps = [fit_shape_code(m, mesh, max_iterations=k, **kw) for k in (1, 2, 3)]
+    one = fit_shape_code(m, mesh, max_iterations=3, average_last=1, **kw)
+    assert torch.equal(one.code, steps[-1].code)  # averaging one iterate is the plain fit
+    avg = fit_shape_code(m, mesh, max_iterations=3, average_last=2, **kw)
+    # The slow reference: the fits stopped after 2 and 3 steps are the run's last two iterates.
+    assert torch.allclose(avg.code, (steps[1].code + steps[2].code) / 2, atol=1e-7)
+    assert torch.allclose(avg.local, (steps[1].local + steps[2].local) / 2, atol=1e-7)
+    assert avg.losses == steps[-1].losses  # the run itself is unchanged
+    every = fit_shape_code(m, mesh, max_iterations=3, average_last=50, **kw)
+    assert torch.allclose(every.code, sum(s.code for s in steps) / 3, atol=1e-7)
+
+
+def test_cosine_schedule_runs_the_whole_budget_and_settles():
+    m = _tiny_model()
+    mesh = _box_mesh()
+    kw = dict(n_queries=2000, points_per_iteration=256, seed=3, schedule="cosine", max_iterations=40)
+    # patience=1 would stop a plateau run at once: the cosine schedule has a fixed budget.
+    fit = fit_shape_code(m, mesh, patience=1, **kw)
+    assert fit.iterations == 40 and fit.stopped == "max_iterations"
+    # The mean of the last two iterates gives the last step: c40 - c39 = 2 (c40 - mean).
+    pair = fit_shape_code(m, mesh, patience=1, average_last=2, **kw)
+    last = 2 * (fit.code - pair.code).abs().max()
+    # Adam's first step moves a coordinate by about lr (2e-2); the last is taken at
+    # lr * (1 + cos(pi * 39 / 40)) / 2, about 0.15 % of it.
+    first = (fit_shape_code(m, mesh, max_iterations=1, schedule="cosine").code - m.mean_code()).abs().max()
+    assert first == pytest.approx(2e-2, rel=0.05)
+    assert 0 < last < 0.01 * first
+    with pytest.raises(ValueError, match="schedule"):
+        fit_shape_code(m, mesh, schedule="linear")
+    with pytest.raises(ValueError, match="average_last"):
+        fit_shape_code(m, mesh, average_last=-1)

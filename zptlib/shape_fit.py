@@ -77,6 +77,8 @@ def fit_shape_code(
     code_weight: float = 1e-3,
     local_weight: float = 1e-2,
     near_fraction: float = 0.6,
+    schedule: str = "plateau",
+    average_last: int = 0,
     seed: int = 0,
     device: str | torch.device = "cpu",
     init: torch.Tensor | None = None,
@@ -103,6 +105,17 @@ def fit_shape_code(
     --points-per-iteration N`` and ``benchmarks/choose_ttt.py``): 1,024 halves the fit (median 3.33 ->
     1.86 s) at equal parts (87.8 -> 88.3 %) and IoU 0.892 -> 0.882, but the pose module reads the
     noisier codes worse (PMD without TTT 2.447 -> 2.494 cm, with TTT 2.301 -> 2.381), so 2,048 stays.
+    Two ways to take the noise out of a cheaper fit were measured the same way and lost too
+    (``bench_shape_fit.py --schedule/--average-last``; a refit of the default with another seed moves
+    the PMDs by 0.02-0.03 cm, 2.471 / 2.327): ``average_last=20`` at 1,024 points (the mean of the
+    plateau's iterates) IoU 0.891, parts 88.1 %, but PMD 2.518 / 2.395; ``schedule="cosine"`` (a fixed
+    budget, the rate decayed to 0) at 1,024 points and 150 iterations, median 1.71 s, IoU 0.861, parts
+    86.4 %, PMD 2.734 / 2.578 (100 iterations: 1.21 s, IoU 0.828; 2,048 points x 80: 1.57 s, IoU
+    0.804): a decayed rate stops short of the optimum the plateau rule reaches.
+
+    ``schedule`` : ``"plateau"`` (a constant rate, the stopping rule above) or ``"cosine"`` (the rate
+    decayed to 0 over ``max_iterations``, which all run). ``average_last`` : return the mean of the
+    last ``average_last`` iterates (code and local grid) instead of the last one (0: the last one).
 
     Parameters
     ----------
@@ -121,6 +134,10 @@ def fit_shape_code(
         raise ValueError("n_queries, points_per_iteration, max_iterations and patience must be >= 1")
     if not 0.0 <= near_fraction <= 1.0:
         raise ValueError(f"near_fraction must be in [0, 1], got {near_fraction}")
+    if average_last < 0:
+        raise ValueError(f"average_last must be >= 0, got {average_last}")
+    if schedule not in FIT_SCHEDULES:
+        raise ValueError(f"schedule must be one of {FIT_SCHEDULES}, got {schedule!r}")
     t0 = time.perf_counter()
     v, f = meshlib.as_mesh(mesh)
     h = meshlib.height(v)
@@ -145,16 +162,24 @@ def fit_shape_code(
         local = model.local_mean.detach().clone().to(dev).requires_grad_(True)
         groups.append({"params": [local], "lr": local_lr})
     opt = torch.optim.Adam(groups)
+    base_lrs = [g["lr"] for g in opt.param_groups]
     gen = torch.Generator(device="cpu").manual_seed(seed)
     params = list(dec.parameters())
     req = [p.requires_grad for p in params]
     for p in params:
         p.requires_grad_(False)  # frozen decoder: no weight gradients, only the code's
     losses: list[float] = []
+    recent: list[tuple[torch.Tensor, torch.Tensor | None]] = []  # the last iterates, to average
     best, since_best, stopped = float("inf"), 0, "max_iterations"
     sigma = model.config.code_sigma
     try:
-        for _ in range(max_iterations):
+        for it in range(max_iterations):
+            if schedule == "cosine":
+                # Decaying to 0 averages the batch noise out of the final code: the last iterate
+                # is no longer one noisy step of a constant-rate walk around the optimum.
+                scale = 0.5 * (1 + np.cos(np.pi * it / max_iterations))
+                for g, base in zip(opt.param_groups, base_lrs):
+                    g["lr"] = base * scale
             idx = torch.randint(len(xq), (points_per_iteration,), generator=gen).to(dev)
             out = dec(
                 xq[idx][None], code[None], None if local is None else local[None], parts=False, inverse=False
@@ -167,8 +192,13 @@ def fit_shape_code(
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            if average_last:
+                recent.append((code.detach().clone(), None if local is None else local.detach().clone()))
+                del recent[:-average_last]
             losses.append(float(loss.detach()))
             run = float(np.mean(losses[-10:]))
+            if schedule == "cosine":
+                continue
             if run < best * (1 - min_improvement):
                 best, since_best = run, 0
             else:
@@ -180,8 +210,19 @@ def fit_shape_code(
         for p, r in zip(params, req):
             p.requires_grad_(r)
         dec.train(was_training)
-    return ShapeFit(code.detach().cpu(), h, losses, len(losses), stopped, time.perf_counter() - t0, t_sample,
-                    None if local is None else local.detach().cpu())  # fmt: skip
+    code_out, local_out = code.detach(), None if local is None else local.detach()
+    if recent:
+        # The mean of the plateau's iterates: a constant-rate walk's last step carries the batch
+        # noise, the average of its last steps much less (Polyak-Ruppert averaging).
+        code_out = torch.stack([c for c, _ in recent]).mean(0)
+        if local is not None:
+            local_out = torch.stack([z for _, z in recent]).mean(0)
+    return ShapeFit(code_out.cpu(), h, losses, len(losses), stopped, time.perf_counter() - t0, t_sample,
+                    None if local_out is None else local_out.cpu())  # fmt: skip
+
+
+#: Learning-rate schedules of :func:`fit_shape_code`.
+FIT_SCHEDULES = ("plateau", "cosine")
 
 
 def fit_recipe() -> str:
