@@ -28,6 +28,7 @@ def main() -> None:
     from tqdm.auto import tqdm
 
     from zptlib import REPO_ROOT
+    from zptlib.cli import name_value
     from zptlib.datasets import load_character_set
     from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs
     from zptlib.pose_deform import load_pose_deform
@@ -36,7 +37,7 @@ def main() -> None:
     from zptlib.shape_fit import fit_shape_code
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--checkpoints", nargs="+", required=True, metavar="NAME=PATH")
+    ap.add_argument("--checkpoints", nargs="+", required=True, metavar="NAME=PATH", type=name_value)
     ap.add_argument("--set", default="stylized-val")
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--poses", type=int, default=16)
@@ -47,7 +48,7 @@ def main() -> None:
         raise SystemExit(f"{args.set} is a test set: choose the recipe on a validation set")
     if args.poses < 1:
         ap.error("--poses must be >= 1")
-    ckpts = dict(item.split("=", 1) for item in args.checkpoints)
+    ckpts = dict(args.checkpoints)
     torch.set_num_threads(args.threads)
 
     chars = load_character_set(args.set, args.preset, samples=False).characters

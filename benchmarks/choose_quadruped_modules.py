@@ -24,6 +24,7 @@ def main() -> None:
     import torch
 
     from zptlib import REPO_ROOT
+    from zptlib.cli import name_value
     from zptlib.datasets import load_character_set
     from zptlib.pose_deform import load_pose_deform
     from zptlib.pose_prior import load_pose_prior
@@ -35,8 +36,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--set", default="quadruped-val")
-    ap.add_argument("--pairs", nargs="+", metavar="NAME=SHAPE.pt,POSE.pt",
-                    default=[f"committed={ck / 'shape_quadruped_stylized.pt'},{ck / 'pose_deform_quadruped_stylized.pt'}"])  # fmt: skip
+    ap.add_argument("--pairs", nargs="+", metavar="NAME=SHAPE.pt,POSE.pt", type=name_value,
+                    default=[("committed", f"{ck / 'shape_quadruped_stylized.pt'},{ck / 'pose_deform_quadruped_stylized.pt'}")])  # fmt: skip
     ap.add_argument("--poses", type=int, default=16)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
@@ -46,11 +47,10 @@ def main() -> None:
     if args.poses < 1:
         ap.error("--poses must be >= 1")
     pairs = {}
-    for item in args.pairs:
-        name, sep, paths = item.partition("=")
+    for name, paths in args.pairs:
         shape, comma, pose = paths.partition(",")
-        if not (sep and comma and name and shape and pose):
-            ap.error(f"--pairs takes NAME=SHAPE.pt,POSE.pt, got {item!r}")
+        if not (comma and shape and pose):
+            ap.error(f"--pairs takes NAME=SHAPE.pt,POSE.pt, got {name}={paths!r}")
         pairs[name] = (shape, pose)
     torch.set_num_threads(args.threads)
 

@@ -24,6 +24,7 @@ def main() -> None:
     from tqdm.auto import tqdm
 
     from zptlib import REPO_ROOT
+    from zptlib.cli import name_value
     from zptlib.datasets import load_character_set
     from zptlib.quadruped import average_quadruped, quadruped_parts
     from zptlib.quadruped_tables import cached_shape_fits
@@ -32,19 +33,14 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
-    ap.add_argument("--checkpoints", nargs="+", metavar="NAME=PATH",
-                    default=[f"committed={REPO_ROOT / 'checkpoints' / 'shape_quadruped_stylized.pt'}"])  # fmt: skip
+    ap.add_argument("--checkpoints", nargs="+", metavar="NAME=PATH", type=name_value,
+                    default=[("committed", str(REPO_ROOT / "checkpoints" / "shape_quadruped_stylized.pt"))])  # fmt: skip
     ap.add_argument("--sets", nargs="+", default=["quadruped-val", "hippo-test", "quadruped-stylized-test"])
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    ckpts = {}
-    for item in args.checkpoints:
-        name, sep, path = item.partition("=")
-        if not sep or not name or not path:
-            ap.error(f"--checkpoints takes NAME=PATH, got {item!r}")
-        ckpts[name] = path
+    ckpts = dict(args.checkpoints)
     reference = average_quadruped()
 
     rows = []

@@ -182,3 +182,16 @@ def test_read_pose_file(tmp_path):
         cli.read_pose_file(tmp_path / "p.txt")
     with pytest.raises(FileNotFoundError):
         cli.read_pose_file(tmp_path / "missing.npy")
+
+
+def test_name_value_splits_at_the_first_equals_and_refuses_empty_sides():
+    import argparse
+
+    assert cli.name_value("ours=checkpoints/shape.pt") == ("ours", "checkpoints/shape.pt")
+    assert cli.name_value("a=b=c") == ("a", "b=c")  # a value may hold "="
+    for bad in ("no-equals", "=path", "name=", ""):
+        with pytest.raises(argparse.ArgumentTypeError, match="NAME=VALUE"):
+            cli.name_value(bad)
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--checkpoints", nargs="+", type=cli.name_value)
+    assert dict(ap.parse_args(["--checkpoints", "a=1", "b=2"]).checkpoints) == {"a": "1", "b": "2"}

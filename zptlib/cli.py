@@ -25,10 +25,19 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "build_parser", "parse_frames", "read_pose_file"]
+__all__ = ["main", "build_parser", "parse_frames", "read_pose_file", "name_value"]
 
 #: Exit status for errors the user can fix (bad input, existing output).
 USAGE_ERROR = 2
+
+
+def name_value(text: str) -> tuple[str, str]:
+    """``argparse`` type of a ``NAME=VALUE`` argument (``--checkpoints NAME=PATH`` of the trainers
+    and benchmarks): ``(name, value)``, both non-empty; the value may itself hold ``=``."""
+    name, sep, value = text.partition("=")
+    if not (sep and name and value):
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    return name, value
 
 
 def parse_frames(text: str | None):

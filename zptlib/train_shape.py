@@ -63,6 +63,7 @@ from tqdm.auto import tqdm
 
 from zptlib import REPO_ROOT
 from zptlib import checkpoint as ckpt_io
+from zptlib.cli import name_value
 from zptlib import distributed
 from zptlib.datasets import load_character_set, manifest_hash
 from zptlib.evaluate import evaluate_sets
@@ -624,6 +625,7 @@ def main(argv: list[str] | None = None) -> int:
         nargs="+",
         default=None,
         metavar="NAME=PATH",
+        type=name_value,
         help="with --evaluate: these checkpoints instead of the committed ones",
     )
     p.add_argument(
@@ -637,13 +639,10 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(a.threads)
     if a.evaluate:
         ck = {k: REPO_ROOT / "checkpoints" / f for k, f in COMMITTED_CHECKPOINTS.items()}
-        for spec in a.checkpoints or []:
-            name, sep, path = spec.partition("=")
-            if not sep or not name or not path:
-                p.error(f"--checkpoints wants NAME=PATH, got {spec!r}")
+        for name, path in a.checkpoints or []:
             ck[name] = Path(path)
         if a.checkpoints:
-            ck = {k: v for k, v in ck.items() if k in {s.partition("=")[0] for s in a.checkpoints}}
+            ck = {k: v for k, v in ck.items() if k in dict(a.checkpoints)}
         missing = [str(v) for v in ck.values() if not Path(v).exists()]
         if missing:
             p.error(f"checkpoints not found: {missing}")
