@@ -1,7 +1,7 @@
 """Choose the test-time-training settings on a validation set: PMD / ELS / seconds per setting.
 
 Usage: ``python benchmarks/choose_ttt.py [--set stylized-val] [--preset full] [--poses 4]
-[--poses-from prior|train-motions|val-motions] [--batch 1] [--settings NAME=FIELD:VALUE,FIELD:VALUE ...]
+[--poses-from prior|train-motions|val-motions|val-clips] [--batch 1] [--settings NAME=FIELD:VALUE,FIELD:VALUE ...]
 [--characters N] [--fits PATH]``
 
 Every character of the set (``stylized-val``: the training style families, another seed; never a
@@ -14,7 +14,11 @@ the pose codes fitted on the posed source avatar as :func:`zptlib.evaluate.sourc
 them for the test sets (so the code carries the same fitting error the test rows see), or
 (``--poses-from val-motions``) frames of clips drawn by the training-clip generator with a seed
 no training used (:data:`VAL_MOTION_SEED`): the same protocol on poses ``M`` never saw, since the
-pose module trains on the stored training clips' frames and the test motions are new to it too.
+pose module trains on the stored training clips' frames and the test motions are new to it too;
+or (``--poses-from val-clips``) frames of the hand-written everyday clips of
+:mod:`data_gen.val_motions`, none of them a test motion: the procedural clips lie much further
+from the rest pose (mean joint rotation 29 degrees against the test clips' 16 and these clips' 12),
+and settings for natural motion are chosen on these.
 Each setting is a :class:`zptlib.ttt.TTTConfig` (the defaults with the
 given fields replaced), evaluated as ``"ours + TTT"`` (and ``"ours + TTT w/o v"`` with ``--wo-v``)
 beside ``"ours"`` without TTT, with the committed pose and shape modules and one shape fit per
@@ -76,9 +80,10 @@ def main() -> None:
     ap.add_argument("--set", default="stylized-val")
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--poses", type=int, default=4)
-    ap.add_argument("--poses-from", choices=("prior", "train-motions", "val-motions"),
+    ap.add_argument("--poses-from", choices=("prior", "train-motions", "val-motions", "val-clips"),
                     default="prior", help="pose-prior draws (exact codes), stored training-clip "
-                    "frames or unseen clips of the training generator (fitted codes)")  # fmt: skip
+                    "frames, unseen clips of the training generator or the hand-written validation "
+                    "clips (fitted codes)")  # fmt: skip
     ap.add_argument("--batch", type=int, default=1, help="poses per TTT run (1: each pose alone)")
     ap.add_argument("--characters", type=int, default=0, help="first N characters only (0: all)")
     ap.add_argument("--settings", nargs="*", default=["defaults="], metavar="NAME=FIELD:VALUE,...")
@@ -113,6 +118,10 @@ def main() -> None:
             from data_gen.train_motions import train_motion_frames
 
             frames = train_motion_frames(VAL_MOTION_CLIPS, VAL_MOTION_SEED)
+        elif args.poses_from == "val-clips":
+            from data_gen.val_motions import val_motion_frames
+
+            frames = val_motion_frames()
         else:
             frames = load_train_motion_frames(args.preset)
         pick = np.linspace(0, len(frames) - 1, args.poses).round().astype(np.int64)
