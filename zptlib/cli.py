@@ -160,6 +160,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="pose the target even if it does not look like a biped character (zptlib.transfer.check_biped)",
     )
+    t.add_argument(
+        "--rest-pose",
+        choices=("auto", "as-is"),
+        default="auto",
+        help="auto (default): raise an A-pose rest (both arms >= 25 degrees down) to the T-pose the "
+        "method works from before posing; as-is: take the rest as it is (zptlib.rest_pose)",
+    )
 
     m = sub.add_parser(
         "motions", help="list the built-in motion clips", description="List the built-in motion clips."
@@ -217,7 +224,7 @@ def _transfer(args) -> int:
         skeleton = detect_skeleton(target)
     cfg = TransferConfig(method=args.method, ttt=not args.no_ttt, up=args.up, forward=args.forward, units=_units(args.units),
                          root_motion=not args.no_root_motion, seed=args.seed,
-                         force_biped=args.force_biped, skeleton=skeleton)  # fmt: skip
+                         force_biped=args.force_biped, skeleton=skeleton, rest_pose=args.rest_pose)  # fmt: skip
     quiet = args.quiet
     stages = tqdm(total=4, desc="transfer", unit="stage", disable=quiet, leave=False)
     stages.set_postfix_str("loading checkpoints")

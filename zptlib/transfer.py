@@ -89,6 +89,8 @@ METHODS = {
 }
 #: The methods that run test-time training when ``TransferConfig.ttt`` is on.
 TTT_METHODS = ("ours", "paper-recipe")
+#: What ``TransferConfig.rest_pose`` takes: raise an A-pose rest to a T-pose first, or not.
+REST_POSES = ("auto", "as-is")
 #: What ``TransferConfig.skeleton`` takes: the rig of the modules (``"auto"``: :func:`detect_skeleton`).
 SKELETONS = ("human", "quadruped", "auto")
 #: The methods with quadruped modules (no paper-recipe or part-level module is trained on animals).
@@ -129,6 +131,11 @@ class TransferConfig:
     deform_chunk : vertices per chunk when deforming (memory: chunk x poses x hidden floats).
     skeleton : ``"human"`` (default), ``"quadruped"`` (the quadruped modules and frame, see the module
         docstring) or ``"auto"`` (:func:`detect_skeleton` on the target).
+    rest_pose : ``"auto"`` (default): a human target whose arms both hang at least
+        :data:`zptlib.rest_pose.A_POSE_MIN_DEG` below the horizontal (an A-pose) is first raised to
+        the T-pose the method works from, by the pose module itself, and then fitted and posed (a
+        note says so; :mod:`zptlib.rest_pose` has the measurements); ``"as-is"``: the rest is taken
+        as it is.
     """
 
     method: str = "ours"
@@ -147,6 +154,7 @@ class TransferConfig:
     pose_iterations: int = 100
     deform_chunk: int = 2048
     skeleton: str = "human"
+    rest_pose: str = "auto"
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -161,6 +169,8 @@ class TransferConfig:
             raise ValueError(f"ttt_batch must be >= 1, got {self.ttt_batch}")
         if self.max_fit_faces < 100:
             raise ValueError(f"max_fit_faces must be >= 100, got {self.max_fit_faces}")
+        if self.rest_pose not in REST_POSES:
+            raise ValueError(f"rest_pose must be one of {REST_POSES}, got {self.rest_pose!r}")
 
 
 @dataclass
@@ -222,7 +232,8 @@ class PreparedCharacter:
     Attributes
     ----------
     vertices, faces : (V, 3) float64 and (F, 3) int64, the full-resolution mesh in the user's frame.
-    canonical : (V, 3) float32 the same vertices in the canonical frame (root under the hips).
+    canonical : (V, 3) float32 the same vertices in the canonical frame (root under the hips); after
+        a rest-pose correction (``arm_lift``), the rest with its arms raised to a T-pose.
     normalisation : :class:`~zptlib.meshio.Normalisation` user frame -> canonical (its ``invert``
         goes back).
     fit_vertices, fit_faces : the welded (and decimated) mesh the code, parts and TTT use.
@@ -234,6 +245,8 @@ class PreparedCharacter:
     mesh_hash : hex digest of the canonical fit mesh (the shape-code cache key).
     cached : the shape code came from the cache.
     notes : what was detected and fixed.
+    arm_lift : (left, right) degrees the arms were raised from an A-pose rest
+        (``TransferConfig.rest_pose``), or None (the rest was used as it is).
     """
 
     vertices: np.ndarray = field(repr=False)
@@ -251,6 +264,7 @@ class PreparedCharacter:
     mesh_hash: str = ""
     cached: bool = False
     notes: list[str] = field(default_factory=list)
+    arm_lift: tuple[float, float] | None = None
 
 
 @dataclass
@@ -630,11 +644,32 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
     if cached:
         notes.append(f"shape code read from the cache ({key})")
     parts = predict_parts(models.shape_model, (fv, ff), fit).labels
+    lift = None
+    if config.rest_pose == "auto" and models.pose_model.config.part_source != "labels":
+        from zptlib.pose_deform import deform
+        from zptlib.rest_pose import A_POSE_MIN_DEG, T_POSE_ARM_DEG, arm_angles, raise_arms_pose
+
+        angles = arm_angles(fv, parts)
+        if min(angles) >= A_POSE_MIN_DEG:  # False for a NaN side (no arm found)
+            lift = (angles[0] - T_POSE_ARM_DEG, angles[1] - T_POSE_ARM_DEG)
+            src = resolve_pose(_posed_avatar(raise_arms_pose(*lift)), prior=models.prior, seed=config.seed)
+            vc = np.asarray(deform(models.pose_model, vc.astype(np.float32), fit.code, src.codes[0],
+                                   shape_model=models.shape_model, local=fit.local, chunk=config.deform_chunk),
+                            dtype=np.float64)  # fmt: skip
+            fit_mesh = meshio.prepare_for_fit(vc, canon.faces, config.max_fit_faces)
+            fv, ff = fit_mesh.vertices.astype(np.float32), fit_mesh.faces
+            fit, key, cached = _fit_cached(models, fv, ff, config.seed, config.cache)
+            parts = predict_parts(models.shape_model, (fv, ff), fit).labels
+            notes.append(
+                f"the arms hang {angles[0]:.0f} and {angles[1]:.0f} degrees below the horizontal (an "
+                "A-pose rest): raised to the T-pose the method works from, by the pose module, before "
+                "the fit (rest_pose='as-is' keeps the rest as it is)"
+            )
     return PreparedCharacter(
         vertices=v_in, faces=f_in, canonical=vc.astype(np.float32), normalisation=norm, fit_vertices=fv,
         fit_faces=ff, vertex_map=fit_mesh.vertex_map, height=meshlib.height(vc), shape_fit=fit,
         parts=fit_mesh.scatter(parts), fit_parts=parts, part_names=HUMAN.part_names, mesh_hash=key,
-        cached=cached, notes=notes,
+        cached=cached, notes=notes, arm_lift=lift,
     )  # fmt: skip
 
 
