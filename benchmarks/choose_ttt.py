@@ -67,6 +67,8 @@ def main() -> None:
     import torch
     from tqdm.auto import tqdm
 
+    from data_gen.train_motions import train_motion_frames
+    from data_gen.val_motions import val_motion_frames
     from zptlib import REPO_ROOT
     from zptlib.datasets import load_character_set, load_train_motion_frames
     from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs, source_pose_codes
@@ -114,16 +116,11 @@ def main() -> None:
             poses = prior.decode(codes).numpy()[None]  # (1, P, 21, 3)
         pairs = lbs_pairs(args.set, chars, poses)
     else:
-        if args.poses_from == "val-motions":
-            from data_gen.train_motions import train_motion_frames
-
-            frames = train_motion_frames(VAL_MOTION_CLIPS, VAL_MOTION_SEED)
-        elif args.poses_from == "val-clips":
-            from data_gen.val_motions import val_motion_frames
-
-            frames = val_motion_frames()
-        else:
-            frames = load_train_motion_frames(args.preset)
+        frames = {
+            "train-motions": lambda: load_train_motion_frames(args.preset),
+            "val-motions": lambda: train_motion_frames(VAL_MOTION_CLIPS, VAL_MOTION_SEED),
+            "val-clips": val_motion_frames,
+        }[args.poses_from]()
         pick = np.linspace(0, len(frames) - 1, args.poses).round().astype(np.int64)
         pairs = lbs_pairs(args.set, chars, frames[pick][None])
         codes = source_pose_codes(pairs, prior, seed=args.seed).codes

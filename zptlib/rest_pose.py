@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from zptlib.pose import euler_to_axis_angle
 from zptlib.skeleton import HUMAN
 
 __all__ = ["A_POSE_MIN_DEG", "T_POSE_ARM_DEG", "arm_angles", "raise_arms_pose"]
@@ -84,8 +85,6 @@ def raise_arms_pose(left_deg: float, right_deg: float) -> np.ndarray:
     A positive angle raises the arm (a T-pose arm rises above the horizontal), a negative one
     lowers it; the right arm mirrors the left (:attr:`zptlib.skeleton.Skeleton.euler_mirror_sign`).
     """
-    from zptlib.pose import euler_to_axis_angle
-
     e = np.zeros((1, HUMAN.num_joints, 3))
     for side, deg in (("L", left_deg), ("R", right_deg)):
         if not np.isfinite(deg):

@@ -607,7 +607,6 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
         (:func:`check_biped`; ``config.force_biped`` poses it anyway, with a note).
     """
     from zptlib import meshio
-    from zptlib.shape_fit import predict_parts
     from zptlib.skeleton import HUMAN
 
     if models is None:
@@ -637,40 +636,57 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
     shift = np.array([-root[0], 0.0, -root[1]])
     norm = replace(canon.normalisation, translation=canon.normalisation.translation + shift)
     vc = canon.vertices + shift
-    fit_mesh = meshio.prepare_for_fit(vc, canon.faces, config.max_fit_faces)
+    fit_mesh, fit, key, cached, parts = _fit_and_segment(models, vc, canon.faces, config)
     notes += fit_mesh.notes
-    fv, ff = fit_mesh.vertices.astype(np.float32), fit_mesh.faces
-    fit, key, cached = _fit_cached(models, fv, ff, config.seed, config.cache)
     if cached:
         notes.append(f"shape code read from the cache ({key})")
-    parts = predict_parts(models.shape_model, (fv, ff), fit).labels
     lift = None
     if config.rest_pose == "auto" and models.pose_model.config.part_source != "labels":
-        from zptlib.pose_deform import deform
-        from zptlib.rest_pose import A_POSE_MIN_DEG, T_POSE_ARM_DEG, arm_angles, raise_arms_pose
+        from zptlib.rest_pose import A_POSE_MIN_DEG, T_POSE_ARM_DEG, arm_angles
 
-        angles = arm_angles(fv, parts)
+        angles = arm_angles(fit_mesh.vertices.astype(np.float32), parts)
         if min(angles) >= A_POSE_MIN_DEG:  # False for a NaN side (no arm found)
             lift = (angles[0] - T_POSE_ARM_DEG, angles[1] - T_POSE_ARM_DEG)
-            src = resolve_pose(_posed_avatar(raise_arms_pose(*lift)), prior=models.prior, seed=config.seed)
-            vc = np.asarray(deform(models.pose_model, vc.astype(np.float32), fit.code, src.codes[0],
-                                   shape_model=models.shape_model, local=fit.local, chunk=config.deform_chunk),
-                            dtype=np.float64)  # fmt: skip
-            fit_mesh = meshio.prepare_for_fit(vc, canon.faces, config.max_fit_faces)
-            fv, ff = fit_mesh.vertices.astype(np.float32), fit_mesh.faces
-            fit, key, cached = _fit_cached(models, fv, ff, config.seed, config.cache)
-            parts = predict_parts(models.shape_model, (fv, ff), fit).labels
+            vc = _raise_arms(models, vc, fit, lift, config)
+            fit_mesh, fit, key, cached, parts = _fit_and_segment(models, vc, canon.faces, config)
             notes.append(
                 f"the arms hang {angles[0]:.0f} and {angles[1]:.0f} degrees below the horizontal (an "
                 "A-pose rest): raised to the T-pose the method works from, by the pose module, before "
                 "the fit (rest_pose='as-is' keeps the rest as it is)"
             )
+    fv, ff = fit_mesh.vertices.astype(np.float32), fit_mesh.faces
     return PreparedCharacter(
         vertices=v_in, faces=f_in, canonical=vc.astype(np.float32), normalisation=norm, fit_vertices=fv,
         fit_faces=ff, vertex_map=fit_mesh.vertex_map, height=meshlib.height(vc), shape_fit=fit,
         parts=fit_mesh.scatter(parts), fit_parts=parts, part_names=HUMAN.part_names, mesh_hash=key,
         cached=cached, notes=notes, arm_lift=lift,
     )  # fmt: skip
+
+
+def _fit_and_segment(models: Models, vc: np.ndarray, faces: np.ndarray, config: TransferConfig):
+    """The fit mesh of canonical vertices, its (cached) shape fit and its predicted parts:
+    ``(fit_mesh, fit, cache key, cached, parts)``."""
+    from zptlib import meshio
+    from zptlib.shape_fit import predict_parts
+
+    fit_mesh = meshio.prepare_for_fit(vc, faces, config.max_fit_faces)
+    fv, ff = fit_mesh.vertices.astype(np.float32), fit_mesh.faces
+    fit, key, cached = _fit_cached(models, fv, ff, config.seed, config.cache)
+    return fit_mesh, fit, key, cached, predict_parts(models.shape_model, (fv, ff), fit).labels
+
+
+def _raise_arms(
+    models: Models, vc: np.ndarray, fit, lift: tuple[float, float], config: TransferConfig
+) -> np.ndarray:
+    """The canonical rest with its upper arms raised by ``lift`` degrees, by the pose module
+    (:func:`zptlib.rest_pose.raise_arms_pose` as a prior code, the character's own shape fit)."""
+    from zptlib.pose_deform import deform
+    from zptlib.rest_pose import raise_arms_pose
+
+    src = resolve_pose(_posed_avatar(raise_arms_pose(*lift)), prior=models.prior, seed=config.seed)
+    raised = deform(models.pose_model, vc.astype(np.float32), fit.code, src.codes[0], shape_model=models.shape_model,
+                    local=fit.local, chunk=config.deform_chunk)  # fmt: skip
+    return np.asarray(raised, dtype=np.float64)
 
 
 def _skeleton_for(config: TransferConfig, target) -> str:
