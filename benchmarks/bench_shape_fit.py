@@ -1,7 +1,7 @@
 """Shape-code fitting of unseen characters: time per character and IoU of the reconstruction.
 
 Usage: ``python benchmarks/bench_shape_fit.py [--checkpoint checkpoints/shape.pt] [--set stylized-test]
-[--preset fast] [--limit 4] [--threads 1] [--points-per-iteration N] [--max-iterations N] [--patience N]
+[--preset fast] [--limit 4] [--threads 1] [--points-per-iteration N [N ...]] [--max-iterations N] [--patience N]
 [--schedule plateau|cosine] [--average-last N]``
 
 For each character of the set, :func:`zptlib.evaluate.evaluate_characters` (the loop the result
@@ -44,7 +44,11 @@ def main() -> None:
     )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
-        "--points-per-iteration", type=int, default=None, help="fit_shape_code setting (default: its own)"
+        "--points-per-iteration",
+        type=int,
+        nargs="+",
+        default=None,
+        help="fit_shape_code setting (default: its own); several sizes: a batch grown at each plateau",
     )
     ap.add_argument(
         "--max-iterations", type=int, default=None, help="fit_shape_code setting (default: its own)"
@@ -57,6 +61,8 @@ def main() -> None:
     args = ap.parse_args()
     keys = ("points_per_iteration", "max_iterations", "patience", "schedule", "average_last")
     fit_kw = {k: getattr(args, k) for k in keys if getattr(args, k) is not None}
+    if "points_per_iteration" in fit_kw:
+        fit_kw["points_per_iteration"] = tuple(fit_kw["points_per_iteration"])
     torch.set_num_threads(args.threads)
 
     model, ckpt = load_shape_model(args.checkpoint)

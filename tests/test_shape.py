@@ -127,6 +127,23 @@ def test_local_grid_read_matches_trilinear_reference():
         dec.sample_local(x, torch.zeros(1, 2, 4, 4, 4))
 
 
+def test_embedding_from_a_precomputed_point_term_matches_the_first_layer_on_the_concatenation():
+    m = _tiny_model(local_resolution=3)
+    dec = m.decoder
+    gen = torch.Generator().manual_seed(2)
+    x = torch.rand(2, 9, 3, generator=gen) - 0.5
+    codes, z = torch.randn(2, TINY.code_dim, generator=gen), torch.randn(2, 2, 3, 3, 3, generator=gen)
+    # The slow reference: F's first layer as one Linear on [gamma(x), z(x)], as the paper writes it.
+    feats = torch.cat([dec.encoding(x), dec.sample_local(x, z)], dim=-1)
+    ref = dec.f_rest(dec.f_point(feats) + dec.f_code(codes)[:, None, :])
+    assert torch.allclose(dec.embed(x, codes, z), ref, atol=1e-6)
+    pre = dec.point_term(x)
+    assert pre.shape == (2, 9, dec.f_point.out_features)
+    got = dec(x, codes, z, point_term=pre)
+    assert torch.allclose(got.embedding, ref, atol=1e-6)
+    assert torch.allclose(got.occupancy_logits, dec(x, codes, z).occupancy_logits, atol=1e-6)
+
+
 def test_forward_shapes_and_inverse_switch():
     m = _tiny_model()
     x = torch.rand(2, 11, 3) - 0.5

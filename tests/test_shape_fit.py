@@ -206,7 +206,7 @@ def test_fit_recipe_names_the_defaults():
     from zptlib.shape_fit import fit_recipe
 
     recipe = fit_recipe()
-    assert "points_per_iteration=2048" in recipe and "patience=20" in recipe and "seed" not in recipe
+    assert "points_per_iteration=(1024, 2048)" in recipe and "patience=20" in recipe and "seed" not in recipe
 
 
 def test_average_last_returns_the_mean_of_the_last_iterates():
@@ -244,3 +244,35 @@ def test_cosine_schedule_runs_the_whole_budget_and_settles():
         fit_shape_code(m, mesh, schedule="linear")
     with pytest.raises(ValueError, match="average_last"):
         fit_shape_code(m, mesh, average_last=-1)
+
+
+def test_a_growing_batch_moves_on_at_each_plateau_and_stops_at_the_last():
+    m = _tiny_model()
+    mesh = _box_mesh()
+    # min_improvement 0.99 and patience 1: every stage plateaus on its second iteration.
+    kw = dict(n_queries=2000, patience=1, min_improvement=0.99, seed=3)
+    grown = fit_shape_code(m, mesh, points_per_iteration=(64, 128, 256), **kw)
+    assert grown.points == [64, 64, 128, 128, 256, 256] and grown.stopped == "plateau"
+    assert grown.iterations == len(grown.losses) == 6
+    # The slow reference: until its first plateau the run is the plain fit at the first size.
+    plain = fit_shape_code(
+        m, mesh, n_queries=2000, points_per_iteration=64, max_iterations=2, patience=100, seed=3
+    )
+    assert grown.losses[:2] == plain.losses and plain.points == [64, 64]
+    # One size is the plain fit, as an int or a tuple.
+    one = fit_shape_code(m, mesh, points_per_iteration=(256,), max_iterations=5, seed=3)
+    assert torch.equal(
+        one.code, fit_shape_code(m, mesh, points_per_iteration=256, max_iterations=5, seed=3).code
+    )
+    # max_iterations bounds the whole run, whatever stage it is in.
+    assert fit_shape_code(m, mesh, points_per_iteration=(64, 128, 256), max_iterations=3, **kw).points == [
+        64,
+        64,
+        128,
+    ]
+    for bad in ((256, 128), (0, 64), (), (64.5, 128)):
+        with pytest.raises(ValueError, match="points_per_iteration|batch schedule"):
+            fit_shape_code(m, mesh, points_per_iteration=bad)
+    # Without plateaus (the cosine schedule) the sizes share the budget.
+    cos = fit_shape_code(m, mesh, points_per_iteration=(64, 128), schedule="cosine", max_iterations=5, seed=3)
+    assert cos.points == [64, 64, 64, 128, 128]

@@ -302,17 +302,32 @@ class ShapeDecoder(nn.Module):
         f = nnf.grid_sample(local, g, mode="bilinear", padding_mode="zeros", align_corners=True)
         return f.reshape(B, C, N).transpose(1, 2)
 
-    def embed(self, x: torch.Tensor, codes: torch.Tensor, local: torch.Tensor | None = None) -> torch.Tensor:
+    def point_term(self, x: torch.Tensor) -> torch.Tensor:
+        """``W_gamma gamma(x) + b``, the part of F's first layer that depends on the point alone:
+        x (B, N, 3) normalised points -> (B, N, hidden).
+
+        It is the same for every character, so a code fit over a fixed pool of points computes it
+        once (:func:`zptlib.shape_fit.fit_shape_code`) and passes it to :meth:`embed`.
+        """
+        d = self.encoding.dim
+        return nnf.linear(self.encoding(x), self.f_point.weight[:, :d], self.f_point.bias)
+
+    def embed(self, x: torch.Tensor, codes: torch.Tensor, local: torch.Tensor | None = None, *,
+              point_term: torch.Tensor | None = None) -> torch.Tensor:  # fmt: skip
         """``e = F([gamma(x), z(x), s])``: x (B, N, 3) normalised points, codes (B, d), local
-        (B, C, R, R, R) or None (models with local codes) -> (B, N, E)."""
-        feats = self.encoding(x)
+        (B, C, R, R, R) or None (models with local codes) -> (B, N, E).
+
+        ``point_term`` : (B, N, hidden) :meth:`point_term` of these x, if already computed.
+        """
+        h = self.point_term(x) if point_term is None else point_term
         if self.config.local_resolution:
-            feats = torch.cat([feats, self.sample_local(x, local)], dim=-1)
-        h = self.f_point(feats) + self.f_code(codes)[:, None, :]
-        return self.f_rest(h)
+            # F's first layer on [gamma(x), z(x)] is the sum of its two column blocks' products.
+            h = h + nnf.linear(self.sample_local(x, local), self.f_point.weight[:, self.encoding.dim :])
+        return self.f_rest(h + self.f_code(codes)[:, None, :])
 
     def forward(self, x: torch.Tensor, codes: torch.Tensor, local: torch.Tensor | None = None, *,
-                parts: bool = True, inverse: bool = True) -> ShapeOutput:  # fmt: skip
+                parts: bool = True, inverse: bool = True,
+                point_term: torch.Tensor | None = None) -> ShapeOutput:  # fmt: skip
         """Run ``F`` and the heads.
 
         Parameters
@@ -322,6 +337,7 @@ class ShapeDecoder(nn.Module):
         local : (B, C, R, R, R) float local latent grids, or None (zeros; ignored by models
             without local codes).
         parts, inverse : evaluate ``P`` / ``Q`` (skip them when only occupancy is needed).
+        point_term : (B, N, hidden) :meth:`point_term` of x, if already computed.
 
         Returns
         -------
@@ -333,7 +349,7 @@ class ShapeDecoder(nn.Module):
             raise ValueError(
                 f"codes must have shape ({x.shape[0]}, {self.config.code_dim}), got {tuple(codes.shape)}"
             )
-        e = self.embed(x, codes, local)
+        e = self.embed(x, codes, local, point_term=point_term)
         occ = self.occ_head(e)[..., 0]
         part = self.part_head(e) if parts else None
         inv = None

@@ -51,6 +51,7 @@ class ShapeFit:
     seconds : wall time, including the occupancy samples.
     sample_seconds : of which computing the occupancy samples.
     local : (C, R, R, R) float32 fitted local latent grid, or None (model without local codes).
+    points : query points drawn at each iteration (the batch size; it grows with a batch schedule).
     """
 
     code: torch.Tensor
@@ -61,6 +62,7 @@ class ShapeFit:
     seconds: float
     sample_seconds: float
     local: torch.Tensor | None = field(default=None, repr=False)
+    points: list[int] = field(default_factory=list, repr=False)
 
 
 def fit_shape_code(
@@ -68,7 +70,7 @@ def fit_shape_code(
     mesh,
     *,
     n_queries: int = 20000,
-    points_per_iteration: int = 2048,
+    points_per_iteration: int | tuple[int, ...] = (1024, 2048),
     max_iterations: int = 200,
     lr: float = 2e-2,
     local_lr: float = 5e-2,
@@ -100,21 +102,36 @@ def fit_shape_code(
     best, or at ``max_iterations``. Adam with ``lr`` 2e-2 for ``s`` and ``local_lr`` for ``z``
     (the paper's 1e-4 needs its 2,000 iterations; we use far fewer).
 
-    ``points_per_iteration`` 2,048, checked against 1,024 on ``stylized-val`` (24 characters, full
-    preset, one thread, the other core busy; ``benchmarks/bench_shape_fit.py --set stylized-val
-    --points-per-iteration N`` and ``benchmarks/choose_ttt.py``): 1,024 halves the fit (median 3.33 ->
-    1.86 s) at equal parts (87.8 -> 88.3 %) and IoU 0.892 -> 0.882, but the pose module reads the
-    noisier codes worse (PMD without TTT 2.447 -> 2.494 cm, with TTT 2.301 -> 2.381), so 2,048 stays.
-    Two ways to take the noise out of a cheaper fit were measured the same way and lost too
-    (``bench_shape_fit.py --schedule/--average-last``; a refit of the default with another seed moves
-    the PMDs by 0.02-0.03 cm, 2.471 / 2.327): ``average_last=20`` at 1,024 points (the mean of the
+    ``points_per_iteration`` : the points drawn per iteration, or a growing schedule of them: 1,024
+    until the first plateau, then 2,048 until the second (the batch grows instead of the rate
+    decaying: Smith et al. 2018, "Don't decay the learning rate, increase the batch size"). Chosen on
+    ``stylized-val`` (24 characters, full preset, one thread; ``benchmarks/bench_shape_fit.py --set
+    stylized-val --points-per-iteration N [N ...]`` and ``benchmarks/choose_ttt.py --poses 16 --batch
+    16``; nothing on a test set):
+
+    ======================  ===========  =====  =====  ====================
+    points per iteration    median fit   IoU    parts  PMD no TTT / TTT cm
+    ======================  ===========  =====  =====  ====================
+    2,048 (until 2026-12)   2.98 s       0.892  87.8   2.447 / 2.301
+    1,024 -> 2,048          **1.97 s**   0.893  88.3   2.457 / 2.323
+    512 -> 1,024 -> 2,048   (1.9 s)      0.891  88.1   2.479 / 2.358
+    1,024                   1.86 s       0.882  88.3   2.494 / 2.381
+    ======================  ===========  =====  =====  ====================
+
+    A refit of the 2,048 fit with another seed moves the PMDs by 0.024 / 0.026 cm (2.471 / 2.327), so
+    the first two rows agree; the timings of the last two rows come from other, busier runs. A fixed
+    1,024 is as fast but the pose module reads its noisier codes worse; growing to 2,048 at the
+    plateau takes that noise out of the last iterations. Two other ways to take the noise out of a
+    cheaper fit were measured the same way and lost (``bench_shape_fit.py
+    --schedule/--average-last``): ``average_last=20`` at 1,024 points (the mean of the
     plateau's iterates) IoU 0.891, parts 88.1 %, but PMD 2.518 / 2.395; ``schedule="cosine"`` (a fixed
     budget, the rate decayed to 0) at 1,024 points and 150 iterations, median 1.71 s, IoU 0.861, parts
     86.4 %, PMD 2.734 / 2.578 (100 iterations: 1.21 s, IoU 0.828; 2,048 points x 80: 1.57 s, IoU
     0.804): a decayed rate stops short of the optimum the plateau rule reaches.
 
     ``schedule`` : ``"plateau"`` (a constant rate, the stopping rule above) or ``"cosine"`` (the rate
-    decayed to 0 over ``max_iterations``, which all run). ``average_last`` : return the mean of the
+    decayed to 0 over ``max_iterations``, which all run; a batch schedule's sizes take equal shares
+    of them). ``average_last`` : return the mean of the
     last ``average_last`` iterates (code and local grid) instead of the last one (0: the last one).
 
     Parameters
@@ -130,8 +147,9 @@ def fit_shape_code(
     -------
     ShapeFit.
     """
-    if n_queries < 1 or points_per_iteration < 1 or max_iterations < 1 or patience < 1:
-        raise ValueError("n_queries, points_per_iteration, max_iterations and patience must be >= 1")
+    sizes = _batch_sizes(points_per_iteration)
+    if n_queries < 1 or max_iterations < 1 or patience < 1:
+        raise ValueError("n_queries, max_iterations and patience must be >= 1")
     if not 0.0 <= near_fraction <= 1.0:
         raise ValueError(f"near_fraction must be in [0, 1], got {near_fraction}")
     if average_last < 0:
@@ -168,22 +186,28 @@ def fit_shape_code(
     req = [p.requires_grad for p in params]
     for p in params:
         p.requires_grad_(False)  # frozen decoder: no weight gradients, only the code's
+    with torch.no_grad():
+        # The encoding and its first-layer product depend on the point alone: once per pool point
+        # instead of once per draw (about an eighth of an iteration's time).
+        pool_term = dec.point_term(xq[None])
     losses: list[float] = []
+    points: list[int] = []
     recent: list[tuple[torch.Tensor, torch.Tensor | None]] = []  # the last iterates, to average
     best, since_best, stopped = float("inf"), 0, "max_iterations"
+    stage, stage_start = 0, 0  # index into sizes; first iteration of the stage's running mean
     sigma = model.config.code_sigma
     try:
         for it in range(max_iterations):
             if schedule == "cosine":
+                stage = it * len(sizes) // max_iterations  # no plateaus: the sizes share the budget
                 # Decaying to 0 averages the batch noise out of the final code: the last iterate
                 # is no longer one noisy step of a constant-rate walk around the optimum.
                 scale = 0.5 * (1 + np.cos(np.pi * it / max_iterations))
                 for g, base in zip(opt.param_groups, base_lrs):
                     g["lr"] = base * scale
-            idx = torch.randint(len(xq), (points_per_iteration,), generator=gen).to(dev)
-            out = dec(
-                xq[idx][None], code[None], None if local is None else local[None], parts=False, inverse=False
-            )
+            idx = torch.randint(len(xq), (sizes[stage],), generator=gen).to(dev)
+            out = dec(xq[idx][None], code[None], None if local is None else local[None], parts=False,
+                      inverse=False, point_term=pool_term.index_select(1, idx))  # fmt: skip
             loss = occupancy_loss(out.occupancy_logits[0], oq[idx]) + code_weight * code_regularization(
                 code, sigma
             )
@@ -196,7 +220,8 @@ def fit_shape_code(
                 recent.append((code.detach().clone(), None if local is None else local.detach().clone()))
                 del recent[:-average_last]
             losses.append(float(loss.detach()))
-            run = float(np.mean(losses[-10:]))
+            points.append(sizes[stage])
+            run = float(np.mean(losses[max(stage_start, it - 9) :]))
             if schedule == "cosine":
                 continue
             if run < best * (1 - min_improvement):
@@ -204,8 +229,12 @@ def fit_shape_code(
             else:
                 since_best += 1
                 if since_best >= patience:
-                    stopped = "plateau"
-                    break
+                    if stage + 1 == len(sizes):
+                        stopped = "plateau"
+                        break
+                    # A plateau of a small batch is its gradient noise, not the optimum: a bigger
+                    # batch walks on at the same rate with less noise.
+                    stage, stage_start, best, since_best = stage + 1, it + 1, float("inf"), 0
     finally:
         for p, r in zip(params, req):
             p.requires_grad_(r)
@@ -218,11 +247,21 @@ def fit_shape_code(
         if local is not None:
             local_out = torch.stack([z for _, z in recent]).mean(0)
     return ShapeFit(code_out.cpu(), h, losses, len(losses), stopped, time.perf_counter() - t0, t_sample,
-                    None if local_out is None else local_out.cpu())  # fmt: skip
+                    None if local_out is None else local_out.cpu(), points)  # fmt: skip
 
 
 #: Learning-rate schedules of :func:`fit_shape_code`.
 FIT_SCHEDULES = ("plateau", "cosine")
+
+
+def _batch_sizes(points_per_iteration) -> tuple[int, ...]:
+    """``points_per_iteration`` of :func:`fit_shape_code` as a tuple of growing batch sizes."""
+    sizes = (points_per_iteration,) if np.ndim(points_per_iteration) == 0 else tuple(points_per_iteration)
+    if not sizes or any(int(n) != n or n < 1 for n in sizes):
+        raise ValueError(f"points_per_iteration must be positive integers, got {points_per_iteration!r}")
+    if any(b <= a for a, b in zip(sizes, sizes[1:])):
+        raise ValueError(f"a batch schedule must grow, got {points_per_iteration!r}")
+    return tuple(int(n) for n in sizes)
 
 
 def fit_recipe() -> str:
