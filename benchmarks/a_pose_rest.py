@@ -30,7 +30,7 @@ def main() -> None:
     from zptlib.datasets import load_character_set
     from zptlib.pose import pose_character
     from zptlib.rest_pose import raise_arms_pose
-    from zptlib.transfer import TransferConfig, load_models, resolve_pose, transfer
+    from zptlib.transfer import TransferConfig, load_models, posed_avatar, resolve_pose, transfer
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--angles", type=float, nargs="+", default=[0.0, 30.0, 45.0, 60.0])
@@ -46,7 +46,7 @@ def main() -> None:
     frames = val_motion_frames()
     frames = frames[np.linspace(0, len(frames) - 1, args.poses).round().astype(np.int64)]
     models = load_models()
-    source = resolve_pose(_posed_avatar(frames), prior=models.prior)
+    source = resolve_pose(posed_avatar(frames), prior=models.prior)
 
     def pmd(pred: np.ndarray, gt: np.ndarray, h: float) -> float:
         d = (pred - pred.mean(-2, keepdims=True)) - (gt - gt.mean(-2, keepdims=True))
@@ -72,16 +72,6 @@ def main() -> None:
         print(f"A-pose {down:.0f} deg (TTT {'on' if args.ttt else 'off'}): as-is {np.mean(rows['as-is']):.2f} cm, "
               f"auto {np.mean(rows['auto']):.2f} cm, raised {raised}/{len(chars)}; per character "
               f"as-is {np.round(rows['as-is'], 2).tolist()} auto {np.round(rows['auto'], 2).tolist()}", flush=True)  # fmt: skip
-
-
-def _posed_avatar(poses):
-    import torch
-
-    from zptlib.body import average_human
-    from zptlib.pose import pose_character
-
-    with torch.no_grad():
-        return pose_character(average_human(), poses).vertices.numpy()
 
 
 if __name__ == "__main__":

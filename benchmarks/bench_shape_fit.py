@@ -2,14 +2,16 @@
 
 Usage: ``python benchmarks/bench_shape_fit.py [--checkpoint checkpoints/shape.pt] [--set stylized-test]
 [--preset fast] [--limit 4] [--threads 1] [--points-per-iteration N [N ...]] [--max-iterations N] [--patience N]
-[--schedule plateau|cosine] [--average-last N]``
+[--schedule plateau|cosine] [--average-last N] [--against N [N ...]]``
 
 For each character of the set, :func:`zptlib.evaluate.evaluate_characters` (the loop the result
 tables use): :func:`zptlib.shape_fit.fit_shape_code` (decoder frozen, code from the mean training
 code, occupancy samples computed inside the timed call), then the volumetric IoU on 100,000 uniform
 points in the padded bounding box and the part accuracy against the character's own rig. Prints one line per character, the median / max fit time against the target (median <= 2 s on
 one thread), the IoU against its target (>= 0.85) and the part accuracy. The fit settings can be
-varied to choose them (on ``stylized-val``, not on a test set).
+varied to choose them (on ``stylized-val``, not on a test set); ``--against N [N ...]`` times a second
+setting in alternation with the first, character by character, so that the comparison does not
+depend on how busy the machine was during each run.
 The paper: 2.35 s for the samples plus 3.41 s for 2,000 iterations on an RTX 3060.
 """
 
@@ -58,6 +60,15 @@ def main() -> None:
     ap.add_argument(
         "--average-last", type=int, default=None, help="fit_shape_code setting (default: its own)"
     )
+    ap.add_argument(
+        "--against",
+        type=int,
+        nargs="+",
+        default=None,
+        metavar="N",
+        help="also time fits with this points_per_iteration (schedule), alternating with the fit "
+        "above character by character: a machine whose speed drifts slows both alike",
+    )
     args = ap.parse_args()
     keys = ("points_per_iteration", "max_iterations", "patience", "schedule", "average_last")
     fit_kw = {k: getattr(args, k) for k in keys if getattr(args, k) is not None}
@@ -87,6 +98,17 @@ def main() -> None:
           f"{'met' if statistics.mean(ious) >= 0.85 else 'NOT met'})")  # fmt: skip
     accs = [e.part_accuracy for e in rows]
     print(f"part accuracy: mean {100 * statistics.mean(accs):.1f}%, min {100 * min(accs):.1f}%")
+    if args.against:
+        other = dict(fit_kw, points_per_iteration=tuple(args.against))
+        pairs = []
+        for c in chars:  # alternate: each pair of fits sees the same machine
+            a = fit_shape_code(model, c, seed=args.seed, **fit_kw)
+            b = fit_shape_code(model, c, seed=args.seed, **other)
+            pairs.append((a.seconds, b.seconds, a.iterations, b.iterations))
+        ta, tb, ia, ib = zip(*pairs)
+        print(f"interleaved: median {statistics.median(ta):.2f} s ({sum(ia) / len(ia):.0f} it) with "
+              f"{fit_kw.get('points_per_iteration', 'the default')}, {statistics.median(tb):.2f} s "
+              f"({sum(ib) / len(ib):.0f} it) with {other['points_per_iteration']}")  # fmt: skip
 
 
 if __name__ == "__main__":

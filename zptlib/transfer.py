@@ -49,7 +49,7 @@ from zptlib.pose_deform import COMMITTED_CHECKPOINTS
 from zptlib.ttt import DrivingPair, TTTConfig
 
 __all__ = ["Joints", "SourcePose", "TransferConfig", "TransferResult", "PreparedCharacter", "Models",
-           "BipedCheck", "check_biped", "estimate_root", "leg_scale", "root_motion", "list_motions", "resolve_pose", "prepare_character", "transfer", "load_models",
+           "BipedCheck", "check_biped", "estimate_root", "leg_scale", "root_motion", "list_motions", "posed_avatar", "resolve_pose", "prepare_character", "transfer", "load_models",
            "SKELETONS", "QUADRUPED_METHODS", "detect_skeleton", "quadruped_canonical"]  # fmt: skip
 
 #: Height band (fractions of the height) whose surface median is the root's (x, z): the legs and
@@ -683,7 +683,7 @@ def _raise_arms(
     from zptlib.pose_deform import deform
     from zptlib.rest_pose import raise_arms_pose
 
-    src = resolve_pose(_posed_avatar(raise_arms_pose(*lift)), prior=models.prior, seed=config.seed)
+    src = resolve_pose(posed_avatar(raise_arms_pose(*lift)), prior=models.prior, seed=config.seed)
     raised = deform(models.pose_model, vc.astype(np.float32), fit.code, src.codes[0], shape_model=models.shape_model,
                     local=fit.local, chunk=config.deform_chunk)  # fmt: skip
     return np.asarray(raised, dtype=np.float64)
@@ -859,7 +859,10 @@ def list_motions() -> list[tuple[str, int]]:
     return [(m.name, len(m.poses)) for m in _motions_on_disk()]
 
 
-def _posed_avatar(poses: np.ndarray) -> np.ndarray:
+def posed_avatar(poses: np.ndarray) -> np.ndarray:
+    """The source avatar (:func:`zptlib.body.average_human`) posed by its skeleton: poses
+    ``(J, 3)`` or ``(T, J, 3)`` float axis-angles -> ``(T, Vs, 3)`` float32 vertices, a pose source
+    :func:`resolve_pose` takes."""
     from zptlib.pose import pose_character
 
     with torch.no_grad():
@@ -910,9 +913,9 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
         from zptlib.pose import pose_character
 
         with torch.no_grad():
-            posed_avatar = pose_character(avatar, poses)
-        posed = posed_avatar.vertices.numpy().astype(np.float32)
-        joints = posed_avatar.joints.numpy()
+            body = pose_character(avatar, poses)
+        posed = body.vertices.numpy().astype(np.float32)
+        joints = body.joints.numpy()
         fit = fit_pose_code(joints, posed, model=prior, avatar=avatar, iterations=iterations, seed=seed)
         transl = np.asarray(motion.transl, dtype=np.float32)[idx]
         return SourcePose(fit.codes, poses, transl, posed, "motion", float(getattr(motion, "fps", 30.0)),
@@ -927,7 +930,7 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
                                  seed=seed, progress=False)  # fmt: skip
         poses = np.asarray(bf.poses, dtype=np.float32)
         transl = _joint_root_motion(pos[idx], pose, avatar)
-        return SourcePose(np.asarray(bf.codes, np.float32), poses, transl, _posed_avatar(poses), "joints",
+        return SourcePose(np.asarray(bf.codes, np.float32), poses, transl, posed_avatar(poses), "joints",
                           pose.fps, {"bone deg": float(np.mean(bf.direction_error_deg))})  # fmt: skip
     try:
         arr = np.asarray(getattr(pose, "vertices", pose), dtype=np.float32)
@@ -938,7 +941,7 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
     if arr.shape[-1] == d and arr.ndim in (1, 2):
         codes = arr.reshape(-1, d)[_frames(len(arr.reshape(-1, d)), frames)]
         poses = prior.decode(codes)
-        return SourcePose(codes, poses, np.zeros((len(codes), 3), np.float32), _posed_avatar(poses), "code")
+        return SourcePose(codes, poses, np.zeros((len(codes), 3), np.float32), posed_avatar(poses), "code")
     nv = avatar.num_vertices
     if arr.shape[-2:] == (nv, 3) and arr.ndim in (2, 3):
         arr = arr.reshape(-1, nv, 3)[_frames(len(arr.reshape(-1, nv, 3)), frames)]
