@@ -207,6 +207,25 @@ def test_fit_recipe_names_the_defaults():
 
     recipe = fit_recipe()
     assert "points_per_iteration=(1024, 2048)" in recipe and "patience=20" in recipe and "seed" not in recipe
+    assert "local_weight=1.0" in recipe and "None" not in recipe
+    quad = fit_recipe("quadruped")
+    assert "points_per_iteration=2048" in quad and "local_weight=0.01" in quad and quad != recipe
+
+
+def test_the_fit_defaults_follow_the_skeleton_of_the_shape_module():
+    m = _tiny_model(local_resolution=4, n=4)
+    mesh = _box_mesh()
+    kw = dict(n_queries=2000, max_iterations=4, seed=1)
+    human = fit_shape_code(m, mesh, **kw)
+    assert human.points == [1024] * 4  # the human module's growing batch starts at 1,024
+    explicit = fit_shape_code(m, mesh, points_per_iteration=(1024, 2048), local_weight=1.0, **kw)
+    assert torch.equal(human.code, explicit.code) and torch.equal(human.local, explicit.local)
+    m.skeleton = "quadruped"
+    quad = fit_shape_code(m, mesh, **kw)
+    assert quad.points == [2048] * 4
+    assert torch.equal(
+        quad.local, fit_shape_code(m, mesh, points_per_iteration=2048, local_weight=1e-2, **kw).local
+    )
 
 
 def test_average_last_returns_the_mean_of_the_last_iterates():

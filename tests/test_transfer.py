@@ -142,7 +142,7 @@ def test_shape_code_is_cached_by_the_mesh_hash(models, lowpoly):
 
     recipe = sf.fit_recipe()
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(sf, "fit_recipe", lambda: recipe + ",changed")
+        mp.setattr(sf, "fit_recipe", lambda skeleton="human": recipe + ",changed")
         e = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
     assert not e.cached and e.mesh_hash != a.mesh_hash
     # Another mesh, another key.

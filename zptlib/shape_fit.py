@@ -70,14 +70,14 @@ def fit_shape_code(
     mesh,
     *,
     n_queries: int = 20000,
-    points_per_iteration: int | tuple[int, ...] = (1024, 2048),
+    points_per_iteration: int | tuple[int, ...] | None = None,
     max_iterations: int = 200,
     lr: float = 2e-2,
     local_lr: float = 5e-2,
     patience: int = 20,
     min_improvement: float = 0.01,
     code_weight: float = 1e-3,
-    local_weight: float = 1e-2,
+    local_weight: float | None = None,
     near_fraction: float = 0.6,
     schedule: str = "plateau",
     average_last: int = 0,
@@ -91,9 +91,24 @@ def fit_shape_code(
     ``n_queries`` winding-number labelled queries (:func:`zptlib.sampling.sample_occupancy_queries`,
     ``near_fraction`` of them near the surface, the rest uniform in the padded box) plus
     ``code_weight * ||s||^2 / sigma^2`` and, for a model with local codes,
-    ``local_weight * L_z`` (:func:`local_regularization`): the same prior weights as in training
-    (``TrainConfig.w_code``, ``w_local``), so the fit is the same MAP estimate the codes were
-    trained as.
+    ``local_weight * L_z`` (:func:`local_regularization`). The code's weight is training's
+    (``TrainConfig.w_code``); the local grid's is 100 times training's ``w_local`` (1e-2): occupancy
+    alone does not say how much of a shape the global code should carry and how much the 16^3 x 8
+    grid, and at the training weight the grid takes up what ``s`` should carry, while ``P`` and the
+    pose module read the character mostly from ``s`` (``benchmarks/probe_shape_fit.py``: training
+    characters' parts 84.7 % fitted against 90.6 % with their trained ``s``). Chosen on
+    ``stylized-val`` (24 characters, full preset, this function's other defaults; parts refined;
+    PMD from ``benchmarks/choose_ttt.py --poses 16 --batch 16 --poses-from train-motions``):
+
+    ============  =====  =====  =======================
+    local_weight  IoU    parts  PMD no TTT / TTT (cm)
+    ============  =====  =====  =======================
+    1e-2          0.893  88.3   2.457 / 2.323
+    1e-1          0.892  88.5   2.408 / 2.278
+    **1**         0.882  89.1   **2.280 / 2.178**
+    3             0.868  89.2   2.367 / 2.282
+    10            0.837  89.6   3.039 / 3.005
+    ============  =====  =====  =======================
 
     Warm start: the mean training code (and the mean local grid), the centre of the code
     distribution, so the decoder starts from an "average character" and the fitted code stays in
@@ -134,6 +149,12 @@ def fit_shape_code(
     of them). ``average_last`` : return the mean of the
     last ``average_last`` iterates (code and local grid) instead of the last one (0: the last one).
 
+    ``points_per_iteration`` and ``local_weight`` left at None take the model's skeleton's values
+    from :data:`FIT_DEFAULTS`: the settings above are the human module's; the quadruped module keeps
+    2,048 points and the training prior 1e-2, which measured best on ``quadruped-val``
+    (``benchmarks/choose_quadruped_modules.py --preset full``, PMD without / with TTT: 1.970 / 1.925
+    cm, against 2.081 / 2.033 for the growing batch and 2.143 / 2.013 for the local prior 1).
+
     Parameters
     ----------
     model : trained :class:`ShapeAutoDecoder` (not modified).
@@ -147,6 +168,11 @@ def fit_shape_code(
     -------
     ShapeFit.
     """
+    defaults = fit_defaults(getattr(model, "skeleton", "human"))
+    points_per_iteration = (
+        defaults["points_per_iteration"] if points_per_iteration is None else points_per_iteration
+    )
+    local_weight = defaults["local_weight"] if local_weight is None else local_weight
     sizes = _batch_sizes(points_per_iteration)
     if n_queries < 1 or max_iterations < 1 or patience < 1:
         raise ValueError("n_queries, max_iterations and patience must be >= 1")
@@ -264,13 +290,27 @@ def _batch_sizes(points_per_iteration) -> tuple[int, ...]:
     return tuple(int(n) for n in sizes)
 
 
-def fit_recipe() -> str:
-    """The settings :func:`fit_shape_code` runs with by default, as ``"name=value,..."``: part of
-    the key of every on-disk cache of fitted codes, so that a changed default refits instead of
-    returning codes of the old recipe."""
+#: The settings of :func:`fit_shape_code` that depend on the shape module's skeleton, each chosen on
+#: that skeleton's validation set (its docstring gives the measurements).
+FIT_DEFAULTS: dict[str, dict] = {
+    "human": {"points_per_iteration": (1024, 2048), "local_weight": 1.0},
+    "quadruped": {"points_per_iteration": 2048, "local_weight": 1e-2},
+}
+
+
+def fit_defaults(skeleton: str = "human") -> dict:
+    """:data:`FIT_DEFAULTS` of a skeleton (a skeleton without its own entry takes the human one's)."""
+    return dict(FIT_DEFAULTS.get(str(skeleton), FIT_DEFAULTS["human"]))
+
+
+def fit_recipe(skeleton: str = "human") -> str:
+    """The settings :func:`fit_shape_code` runs with by default for a shape module of ``skeleton``,
+    as ``"name=value,..."``: part of the key of every on-disk cache of fitted codes, so that a
+    changed default refits instead of returning codes of the old recipe."""
     skip = ("mesh", "model", "seed", "device", "init")
     params = inspect.signature(fit_shape_code).parameters.values()
-    return ",".join(f"{p.name}={p.default}" for p in params if p.name not in skip)
+    values = {p.name: p.default for p in params if p.name not in skip} | fit_defaults(skeleton)
+    return ",".join(f"{k}={v}" for k, v in values.items())
 
 
 def _local_of(model: ShapeAutoDecoder, fit_or_code, local) -> torch.Tensor | None:

@@ -562,7 +562,7 @@ def _fit_cached(models: Models, v: np.ndarray, f: np.ndarray, seed: int, use_cac
     from zptlib.shape_fit import ShapeFit, fit_recipe, fit_shape_code
 
     key = _mesh_hash(v, f, models.shape_checkpoint, str(os.path.getmtime(models.shape_checkpoint)), str(seed),
-                     fit_recipe())  # fmt: skip
+                     fit_recipe(getattr(models.shape_model, "skeleton", "human")))  # fmt: skip
     path = shape_cache_dir() / f"{key}.pt"
     if use_cache and path.exists():
         try:
