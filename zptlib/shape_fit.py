@@ -127,14 +127,17 @@ def fit_shape_code(
     ======================  ===========  =====  =====  ====================
     points per iteration    median fit   IoU    parts  PMD no TTT / TTT cm
     ======================  ===========  =====  =====  ====================
-    2,048 (until 2026-12)   2.98 s       0.892  87.8   2.447 / 2.301
-    1,024 -> 2,048          **1.97 s**   0.893  88.3   2.457 / 2.323
+    2,048 (until 2026-12)   2.49 s       0.892  87.8   2.447 / 2.301
+    1,024 -> 2,048          **1.76 s**   0.893  88.3   2.457 / 2.323
     512 -> 1,024 -> 2,048   (1.9 s)      0.891  88.1   2.479 / 2.358
     1,024                   1.86 s       0.882  88.3   2.494 / 2.381
     ======================  ===========  =====  =====  ====================
 
     A refit of the 2,048 fit with another seed moves the PMDs by 0.024 / 0.026 cm (2.471 / 2.327), so
-    the first two rows agree; the timings of the last two rows come from other, busier runs. A fixed
+    the first two rows agree. The first two timings alternate the two fits character by character
+    (``bench_shape_fit.py --against 2048``), at the training prior ``local_weight`` 1e-2; the strong
+    prior below ends the first stage sooner (stylized-test median 2.37 s). The last two come from
+    other, busier runs. A fixed
     1,024 is as fast but the pose module reads its noisier codes worse; growing to 2,048 at the
     plateau takes that noise out of the last iterations. Two other ways to take the noise out of a
     cheaper fit were measured the same way and lost (``bench_shape_fit.py
