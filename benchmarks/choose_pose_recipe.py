@@ -1,13 +1,15 @@
 """Choose the pose module's training recipe on a validation set: PMD / ELS per checkpoint.
 
 Usage: ``python benchmarks/choose_pose_recipe.py --checkpoints NAME=PATH [NAME=PATH ...]
-[--set stylized-val] [--preset full] [--poses 16] [--seed 0]``
+[--set stylized-val|clothed-val] [--clothed 8] [--preset full] [--poses 16] [--seed 0]``
 
 Every character of the set (``stylized-val``: the training style families, another seed; never a
 test set) is posed by its own rig in ``--poses`` poses decoded from pose-prior draws
 ``m ~ N(0, I)`` of a seed no training used, and deformed by each checkpoint from the same pose
 codes with the character's fitted shape code (one fit per character, shared by the checkpoints
-that use the same shape module). Printed: mean PMD (cm, 1 m tall) and ELS per checkpoint, per
+that use the same shape module). ``--set clothed-val`` takes ``--clothed`` clothed humans drawn with
+a seed of their own (:func:`data_gen.clothing.sample_clothed`, seed 3517; clothed-test uses
+another), the validation humans of ``benchmarks/choose_part_registration.py``. Printed: mean PMD (cm, 1 m tall) and ELS per checkpoint, per
 style family, beside skinning transfer and doing nothing. The committed recipe is chosen from this
 table; the test sets only report it.
 """
@@ -21,6 +23,8 @@ os.environ.setdefault("WARP_LOG_LEVEL", "error")
 
 #: Seed of the validation poses' codes (the trainer's pools use seed + 11 and seed + 99).
 POSE_SEED = 2024
+#: Seed of the clothed validation humans (``benchmarks/choose_part_registration.py``'s).
+CLOTHED_VAL_SEED = 3517
 
 
 def main() -> None:
@@ -38,7 +42,8 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoints", nargs="+", required=True, metavar="NAME=PATH", type=name_value)
-    ap.add_argument("--set", default="stylized-val")
+    ap.add_argument("--set", default="stylized-val", help="a built validation set, or clothed-val")
+    ap.add_argument("--clothed", type=int, default=8, help="clothed validation humans of --set clothed-val")
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--poses", type=int, default=16)
     ap.add_argument("--threads", type=int, default=1)
@@ -51,7 +56,12 @@ def main() -> None:
     ckpts = dict(args.checkpoints)
     torch.set_num_threads(args.threads)
 
-    chars = load_character_set(args.set, args.preset, samples=False).characters
+    if args.set == "clothed-val":
+        from data_gen.clothing import sample_clothed
+
+        chars = sample_clothed(args.clothed, CLOTHED_VAL_SEED)
+    else:
+        chars = load_character_set(args.set, args.preset, samples=False).characters
     prior = load_pose_prior()
     g = torch.Generator().manual_seed(POSE_SEED + args.seed)
     codes = torch.randn(args.poses, prior.cfg.latent_dim, generator=g)

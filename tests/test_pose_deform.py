@@ -349,3 +349,86 @@ def test_quadruped_config_sizes_the_pose_input_and_chains_its_parents():
     with torch.no_grad():
         out = m(torch.rand(3, 10, 3) - 0.5, torch.zeros(3, cfg.code_dim), z)
     assert out.shape == (3, 10, 3) and float(out.abs().max()) < 1e-5  # starts from "do nothing"
+
+
+def test_kinematic_transforms_are_the_skinning_transforms_of_the_rig():
+    from zptlib.pose import sample_poses
+    from zptlib.pose_deform import kinematic_transforms
+
+    ch = box_character()
+    J = torch.as_tensor(ch.joints, dtype=torch.float32)
+    parents = ch.skeleton.parents
+    rot = lbs.axis_angle_to_matrix(torch.as_tensor(sample_poses(4, seed=3), dtype=torch.float32))
+    A = lbs.skinning_transforms(lbs.forward_kinematics(rot, J, parents), J)
+    Rg = lbs.joint_chain(rot, torch.zeros_like(J), parents)[1]
+    T = kinematic_transforms(J.expand(4, -1, -1), Rg, parents)
+    assert torch.allclose(T.rotation, A[..., :3, :3], atol=1e-6)
+    assert torch.allclose(T.translation, A[..., :3, 3], atol=1e-6)
+    # The root stays where it is; every joint lands where forward kinematics puts it.
+    posed = lbs.joint_chain(rot, J, parents)[0]
+    moved = (T.rotation @ J[None, ..., None])[..., 0] + T.translation
+    assert torch.allclose(moved, posed, atol=1e-6)
+    with pytest.raises(ValueError, match="do not match"):
+        kinematic_transforms(J[None], Rg[:, :3], parents)
+
+
+def test_kinematic_head_with_the_rig_joints_and_weights_is_linear_blend_skinning():
+    from zptlib.skeleton import HUMAN
+
+    ch = box_character()
+    cfg = replace(TINY_MODEL, kinematic=True, num_parts=HUMAN.num_joints, residual=False)
+    model = _model(cfg)
+    assert model.transform_net is None and model.pivot is None and model.transform_modules() == []
+    h = ch.height
+    Jn = torch.as_tensor(normalize_points(ch.joints.astype(np.float32), h))
+    x, s, m = _inputs(B=3, N=1)
+    xv = torch.as_tensor(normalize_points(ch.vertices.astype(np.float32), h))[None].expand(3, -1, -1)
+    with torch.no_grad():
+        T = model.transforms(s, m, Jn)
+        pred = blend_rigid(xv, torch.as_tensor(ch.weights)[None].expand(3, -1, -1), T)
+        rot = model.pose_prior.decode_rotmats(m)
+    A = lbs.skinning_transforms(lbs.forward_kinematics(rot, Jn, HUMAN.parents), Jn)
+    truth = lbs.blend(xv[0], torch.as_tensor(ch.weights), A)
+    assert torch.allclose(pred, truth, atol=1e-5)
+    with pytest.raises(ValueError, match="rest joints"):
+        model.transforms(s, m)
+
+
+def test_kinematic_deform_estimates_the_joints_from_its_weights_or_takes_them():
+    from zptlib.joints import centroid_features, point_masses
+    from zptlib.skeleton import HUMAN
+
+    ch = box_character()
+    cfg = replace(TINY_MODEL, kinematic=True, num_parts=HUMAN.num_joints)
+    model = _randomise(_model(cfg))
+    h = ch.height
+    x = torch.as_tensor(normalize_points(ch.vertices.astype(np.float32), h))
+    s = torch.randn(cfg.code_dim, generator=torch.Generator().manual_seed(2))
+    m = torch.randn(2, 32, generator=torch.Generator().manual_seed(3))
+    # A regressor that returns the rig's joints whatever the weights: deform with estimated
+    # joints equals deform with the joints given.
+    Jn = normalize_points(ch.joints.astype(np.float64), h)
+    with torch.no_grad():
+        model.joint_regressor.zero_()
+        model.joint_regressor[-1] = torch.as_tensor(Jn.ravel())
+    est = model.estimate_joints(x, point_masses(ch.vertices, ch.faces), s)
+    assert torch.allclose(est, torch.as_tensor(Jn, dtype=torch.float32), atol=1e-6)
+    a = deform(model, ch.vertices, s, m, faces=ch.faces, chunk=97)
+    b = deform(model, ch.vertices, s, m, joints=ch.joints)
+    assert np.allclose(a, b, atol=1e-5)
+    # The features the regressor reads: chunked weights give the unchunked features.
+    with torch.no_grad():
+        w = model.part_weights(x[None], s[None])[0]
+    f = centroid_features(x, w, torch.as_tensor(point_masses(ch.vertices, ch.faces)), HUMAN.parents)
+    assert f.shape == (3 * (2 * HUMAN.num_joints - 1),) and torch.isfinite(f).all()
+    with pytest.raises(ValueError, match="only a kinematic"):
+        _model(TINY_MODEL).estimate_joints(x, point_masses(ch.vertices), s)
+
+
+def test_kinematic_head_config_checks():
+    from zptlib.skeleton import HUMAN
+
+    with pytest.raises(ValueError, match="one transform per joint"):
+        PoseDeformConfig(kinematic=True)  # 17 part transforms
+    with pytest.raises(ValueError, match="code\\+global"):
+        PoseDeformConfig(kinematic=True, num_parts=HUMAN.num_joints, pose_input="code+local")

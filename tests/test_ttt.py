@@ -236,3 +236,36 @@ def test_pose_codes_are_kept_when_off_and_fitted_by_the_driving_term_alone(setup
     torch.testing.assert_close(r.pose_codes, codes, rtol=0, atol=0)
     with pytest.raises(ValueError, match="pose_code_lr"):
         TTTConfig(pose_code_lr=-1.0)
+
+
+def test_ttt_of_a_kinematic_module_keeps_its_joints_and_tunes_its_weights(setup):
+    from dataclasses import replace
+
+    from zptlib.joints import point_masses
+    from zptlib.skeleton import HUMAN
+    from zptlib.ttt import prepare
+
+    _, ch, code, codes, labels, driving = setup
+    torch.manual_seed(0)
+    cfg = replace(TINY_MODEL, kinematic=True, num_parts=HUMAN.num_joints, residual=False)
+    model = PoseDeformation(cfg, tiny_prior())
+    with torch.no_grad():
+        for p in model.trainable_parameters():
+            p.add_(0.05 * torch.randn(p.shape))
+        model.joint_regressor[-1] = torch.linspace(-0.3, 0.3, 3 * HUMAN.num_joints, dtype=torch.float64)
+    for tune in ("transforms", "pose"):
+        with pytest.raises(ValueError, match="nothing to tune"):
+            tuned_parameters(model, tune)
+    conf = _small()
+    s = prepare(model, ch.vertices, ch.faces, code, labels, driving, config=conf)
+    x = s.character.x[s.surface_samples :]
+    assert torch.allclose(
+        s.character.joints, model.estimate_joints(x, point_masses(ch.vertices, ch.faces), code)
+    )
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    res = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=conf, setup=s)
+    assert np.isfinite(res.history["total"]).all() and min(res.history["total"]) <= res.history["total"][0]
+    assert all(torch.equal(v, before[k]) for k, v in model.state_dict().items())
+    assert not torch.equal(res.model.assign.point.weight, model.assign.point.weight)
+    out = deform(res.model, ch.vertices, code, res.pose_codes, faces=ch.faces)
+    assert out.shape == (2, *ch.vertices.shape) and np.isfinite(out).all()

@@ -502,7 +502,7 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
             elif method == "ours, mean code":
                 pred = np.concatenate([
                     deform(pose_model, rest, shape_model.mean_code(), codes[i : i + pose_chunk], height=h,
-                           shape_model=shape_model)
+                           shape_model=shape_model, faces=ch.faces)
                     for i in range(0, M * F, pose_chunk)
                 ])  # fmt: skip
             else:
@@ -514,7 +514,8 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
                 labels = part_labels.get(ch.name)
                 if method == "ours":
                     pred = np.concatenate([
-                        deform(pose_model, rest, code, codes[i : i + pose_chunk], height=h, shape_model=shape_model, local=local)
+                        deform(pose_model, rest, code, codes[i : i + pose_chunk], height=h, shape_model=shape_model,
+                               local=local, faces=ch.faces)
                         for i in range(0, M * F, pose_chunk)
                     ])  # fmt: skip
                 elif method == PART_LEVEL:
@@ -571,5 +572,6 @@ def _ttt_predict(pose_model, shape_model, ch, fit, labels, codes, source, source
         seconds += time.perf_counter() - t
         sub = res.pose_codes  # the given codes, or those TTT fitted (pose_code_lr)
         out.extend(deform(res.model, ch.vertices, fit.code, sub[j : j + pose_chunk], height=h,
-                          shape_model=shape_model, local=fit.local) for j in range(0, len(sub), pose_chunk))  # fmt: skip
+                          shape_model=shape_model, local=fit.local, faces=ch.faces)
+                   for j in range(0, len(sub), pose_chunk))  # fmt: skip
     return np.concatenate(out), seconds

@@ -64,8 +64,16 @@ from torch import nn
 from zptlib import checkpoint as ckpt_io
 from zptlib import lbs
 from zptlib import mesh as meshlib
+from zptlib.joints import centroid_features, feature_dim, point_masses, predict_joints
 from zptlib.pose_prior import PosePrior, PosePriorConfig
-from zptlib.shape import ShapeAutoDecoder, ShapeDecoder, fourier_features, mlp, normalize_points
+from zptlib.shape import (
+    ShapeAutoDecoder,
+    ShapeDecoder,
+    denormalize_points,
+    fourier_features,
+    mlp,
+    normalize_points,
+)
 from zptlib.skeleton import HUMAN, Skeleton
 from zptlib.skeleton import get as get_skeleton
 
@@ -77,9 +85,11 @@ __all__ = [
     "PoseDeformation",
     "rotation_from_6d",
     "blend_rigid",
+    "kinematic_transforms",
     "deformation_loss",
     "shape_features",
     "deform",
+    "rest_joints",
     "load_pose_deform",
     "CHECKPOINT_KIND",
     "COMMITTED_CHECKPOINT",
@@ -108,6 +118,11 @@ class PoseDeformConfig:
         of a part label in ``[0, num_parts)`` passed with every point).
     residual : whether the ``"parts"`` head adds the residual MLP ``r`` (False: a blend of rigid
         transforms only).
+    kinematic : the ``"parts"`` head's transforms by forward kinematics instead of the transform
+        net: the pose's own decoded bone rotations about the character's rest joints
+        (:func:`kinematic_transforms`), the joints read from ``M``'s blend weights over the
+        character's surface by a linear regressor (:mod:`zptlib.joints`, the buffer
+        ``joint_regressor``); needs one transform per joint and ``pose_input="code+global"``.
     num_parts : rigid transforms K of the ``"parts"`` head (17: the parts of the skeleton; its joint
         count for one transform per joint).
     fourier_octaves : octaves L of ``gamma(x)`` (``3 + 6 L`` numbers; 0: raw ``x``).
@@ -149,6 +164,7 @@ class PoseDeformConfig:
     residual_hidden: int = 128
     residual_layers: int = 2
     residual: bool = True
+    kinematic: bool = False
     mlp_hidden: int = 256
     mlp_layers: int = 5
     skeleton: str = HUMAN.name
@@ -167,6 +183,14 @@ class PoseDeformConfig:
         for name in ("fourier_octaves", "transform_layers", "assign_layers", "residual_layers", "mlp_layers"):
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"PoseDeformConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if self.kinematic and (
+            self.head != "parts" or self.num_parts != self.skel.num_joints or self.pose_input != "code+global"
+        ):
+            raise ValueError(
+                "kinematic transforms need the 'parts' head, one transform per joint "
+                f"(num_parts={self.skel.num_joints}) and pose_input='code+global'; got head={self.head!r}, "
+                f"num_parts={self.num_parts}, pose_input={self.pose_input!r}"
+            )
 
     @property
     def skel(self) -> Skeleton:
@@ -267,6 +291,37 @@ def blend_rigid(x: torch.Tensor, weights: torch.Tensor, transforms: PartTransfor
     # Blend the 3 x 4 matrices first: K x 12 per point instead of K transformed copies of x.
     Mx = torch.einsum("bnk,bkc->bnc", weights, Rt).reshape(*x.shape[:2], 3, 4)
     return (Mx[..., :3] @ x[..., None])[..., 0] + Mx[..., 3]
+
+
+def kinematic_transforms(
+    joints: torch.Tensor, rotations: torch.Tensor, parents: np.ndarray
+) -> PartTransforms:
+    """Per-joint rigid transforms of a skeleton posed by global bone rotations (linear blend
+    skinning's ``A_k``, the root kept in place):
+
+    ``p_0 = J_0``,  ``p_k = p_parent(k) + R_parent(k) (J_k - J_parent(k))``,  ``x -> R_k x + (p_k - R_k J_k)``
+
+    Parameters
+    ----------
+    joints : (B, K, 3) float rest joint positions (any frame; the transforms act in it).
+    rotations : (B, K, 3, 3) float global bone rotations ``R_k`` (the local rotations chained down
+        the skeleton, :func:`zptlib.lbs.joint_chain`).
+    parents : (K,) int parent indices, -1 for the root; parents precede children.
+
+    Returns
+    -------
+    B x K :class:`PartTransforms`.
+    """
+    if joints.ndim != 3 or joints.shape[-1] != 3 or rotations.shape != (*joints.shape, 3):
+        raise ValueError(f"joints {tuple(joints.shape)} and rotations {tuple(rotations.shape)} do not match")
+    if len(parents) != joints.shape[1]:
+        raise ValueError(f"{len(parents)} parents for {joints.shape[1]} joints")
+    pos = [joints[:, 0]]
+    for k in range(1, joints.shape[1]):
+        p = int(parents[k])
+        pos.append(pos[p] + (rotations[:, p] @ (joints[:, k] - joints[:, p])[..., None])[..., 0])
+    posed = torch.stack(pos, 1)
+    return PartTransforms(rotations, posed - (rotations @ joints[..., None])[..., 0])
 
 
 def deformation_loss(pred: torch.Tensor, target: torch.Tensor, reduction: str = "mean") -> torch.Tensor:
@@ -524,14 +579,23 @@ class PoseDeformation(nn.Module):
             _zero_(self.net.out)
             return
         K = c.num_parts
-        self.transform_net = mlp(d_pair, c.transform_hidden, c.transform_layers, K * 9)
-        # Identity rotations (6D = first two columns of I) and zero translations at start.
-        ident = torch.tensor([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]).repeat(K)
-        _zero_(self.transform_net[-1], ident)
-        # Rotations act about a per-part pivot learned from the shape (where the joint sits), so
-        # an error in R_k displaces points by their distance to the pivot, not to the origin.
-        self.pivot = nn.Linear(c.code_dim, K * 3)
-        _zero_(self.pivot)
+        self.transform_net = self.pivot = None
+        if c.kinematic:
+            # The rotations are the pose's own, exact; only where the joints sit is estimated, from
+            # the blend weights over the character's surface (zptlib.joints). Zero until fitted
+            # (zptlib.joints' command line): every joint at the origin.
+            self.register_buffer(
+                "joint_regressor", torch.zeros(feature_dim(K) + 1, 3 * K, dtype=torch.float64)
+            )
+        else:
+            self.transform_net = mlp(d_pair, c.transform_hidden, c.transform_layers, K * 9)
+            # Identity rotations (6D = first two columns of I) and zero translations at start.
+            ident = torch.tensor([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]).repeat(K)
+            _zero_(self.transform_net[-1], ident)
+            # Rotations act about a per-part pivot learned from the shape (where the joint sits), so
+            # an error in R_k displaces points by their distance to the pivot, not to the origin.
+            self.pivot = nn.Linear(c.code_dim, K * 3)
+            _zero_(self.pivot)
         self.assign = (
             _SplitMLP(c.point_dim, c.code_dim, c.assign_hidden, c.assign_layers, K)
             if c.part_source == "learned"
@@ -574,14 +638,57 @@ class PoseDeformation(nn.Module):
 
     # -- pieces ---------------------------------------------------------------------------------
 
-    def transforms(self, code: torch.Tensor, pose_code: torch.Tensor) -> PartTransforms:
-        """The per-part rigid transforms ``T(s, m)`` of the ``"parts"`` head: (B, d), (B, 32) -> B x K."""
+    def transforms(self, code: torch.Tensor, pose_code: torch.Tensor, joints=None) -> PartTransforms:
+        """The per-part rigid transforms ``T(s, m)`` of the ``"parts"`` head: (B, d), (B, 32) -> B x K
+        (``kinematic``: about the rest ``joints``, (K, 3) or (B, K, 3), unit-height frame)."""
         if self.config.head != "parts":
             raise ValueError("the 'mlp' head has no part transforms")
-        return self._transforms(code, self.pose_features(pose_code))
+        return self._transforms(code, self.pose_features(pose_code), joints)
 
-    def _transforms(self, code: torch.Tensor, pose_feats: torch.Tensor) -> PartTransforms:
+    def transform_modules(self) -> list[nn.Module]:
+        """The sub-nets that make the ``"parts"`` head's transforms: the transform net and the
+        pivots, or (``kinematic``) the joint net."""
+        if self.config.head != "parts" or self.config.kinematic:
+            return []  # the kinematic head's transforms have no parameters
+        return [self.transform_net, self.pivot]
+
+    @torch.no_grad()
+    def estimate_joints(
+        self, x: torch.Tensor, masses, code: torch.Tensor, features: ShapeFeatures | None = None
+    ) -> torch.Tensor:
+        """Rest joints of one character from the blend weights over its surface (:mod:`zptlib.joints`).
+
+        Parameters
+        ----------
+        x : (N, 3) float32 surface points (the mesh's vertices or uniform samples), unit-height frame.
+        masses : (N,) float area of every point (:func:`zptlib.joints.point_masses`; equal for
+            uniform samples).
+        code : (d,) float32 shape code.
+        features : the shape module's reads at ``x`` (batch of one), when the config uses them.
+
+        Returns
+        -------
+        (K, 3) float32 joints, unit-height frame.
+        """
+        if not self.config.kinematic:
+            raise ValueError("only a kinematic pose module estimates joints")
+        w = self.part_weights(x[None], code.reshape(1, -1), features)[0]
+        f = centroid_features(x, w, torch.as_tensor(masses), self.config.skel.parents)
+        return predict_joints(self.joint_regressor, f).float()
+
+    def _transforms(self, code: torch.Tensor, pose_feats: torch.Tensor, joints=None) -> PartTransforms:
         B, K = code.shape[0], self.config.num_parts
+        if self.config.kinematic:
+            if joints is None:
+                raise ValueError(
+                    "a kinematic pose module needs the character's rest joints: pass joints "
+                    "(PoseDeformation.estimate_joints), or faces to deform"
+                )
+            J = torch.as_tensor(joints, dtype=code.dtype)
+            J = J.expand(B, K, 3) if J.ndim == 2 else J
+            # pose_feats = [m, 6D of the global rotations] ("code+global"): the rotations back.
+            R = rotation_from_6d(pose_feats[:, self.config.pose_dim :].reshape(B, K, 6))
+            return kinematic_transforms(J, R, self.config.skel.parents)
         out = self.transform_net(torch.cat([code, pose_feats], dim=-1)).reshape(B, K, 9)
         R = rotation_from_6d(out[..., :6])
         c = self.pivot(code).reshape(B, K, 3)
@@ -642,13 +749,13 @@ class PoseDeformation(nn.Module):
         return offset if net is None else offset.add_(net.infer(pf, pair))
 
     def _combine(
-        self, terms: _PointTerms, code, pose_feats, transforms: PartTransforms | None
+        self, terms: _PointTerms, code, pose_feats, transforms: PartTransforms | None, joints=None
     ) -> DeformOutput:
         """Offsets of the points of ``terms`` for B pairs (``terms`` broadcast over them)."""
         pair = torch.cat([code, pose_feats], dim=-1)
         if self.config.head == "mlp":
             return DeformOutput(self.net(terms.hidden, pair))
-        T = self._transforms(code, pose_feats) if transforms is None else transforms
+        T = self._transforms(code, pose_feats, joints) if transforms is None else transforms
         B = T.rotation.shape[0]
         x = terms.x.expand(B, -1, -1)
         w = terms.weights.expand(B, -1, -1)
@@ -669,6 +776,7 @@ class PoseDeformation(nn.Module):
         features: ShapeFeatures | None = None,
         transforms: PartTransforms | None = None,
         labels: torch.Tensor | None = None,
+        joints: torch.Tensor | None = None,
     ) -> DeformOutput:
         """Like :meth:`forward`, with the ``"parts"`` head's pieces (weights, transforms, residual)."""
         if x.ndim != 3 or x.shape[-1] != 3:
@@ -681,7 +789,7 @@ class PoseDeformation(nn.Module):
                 f"pose_code must have shape ({B}, {self.config.pose_dim}), got {tuple(pose_code.shape)}"
             )
         terms = self._point_terms(x, code, features, labels)
-        return self._combine(terms, code, self.pose_features(pose_code), transforms)
+        return self._combine(terms, code, self.pose_features(pose_code), transforms, joints)
 
     def forward(
         self,
@@ -692,6 +800,7 @@ class PoseDeformation(nn.Module):
         features: ShapeFeatures | None = None,
         transforms: PartTransforms | None = None,
         labels: torch.Tensor | None = None,
+        joints: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Offsets of rest-pose surface points towards the pose.
 
@@ -704,13 +813,15 @@ class PoseDeformation(nn.Module):
         transforms : B x K part transforms to use instead of ``T(s, m)`` (``"parts"`` head; for
             tests and for inspecting the head).
         labels : (B, N) int64 part label of every point (``part_source="labels"`` only).
+        joints : (K, 3) or (B, K, 3) float32 rest joints, unit-height frame (``kinematic`` only:
+            :meth:`estimate_joints` of the character).
 
         Returns
         -------
         (B, N, 3) float32 offsets ``dx^`` (normalised frame: multiply by the height for metres).
         """
         return self.decompose(
-            x, code, pose_code, features=features, transforms=transforms, labels=labels
+            x, code, pose_code, features=features, transforms=transforms, labels=labels, joints=joints
         ).offset
 
 
@@ -721,7 +832,7 @@ class PoseDeformation(nn.Module):
 
 @torch.no_grad()
 def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float | None = None,
-           shape_model=None, local=None, labels=None, chunk: int = 2048):  # fmt: skip
+           shape_model=None, local=None, labels=None, faces=None, joints=None, chunk: int = 2048):  # fmt: skip
     """Deform every vertex of a rest mesh to one or more poses: ``M`` in chunks of vertices.
 
     The pose-independent work (point features, shape-module reads, part weights) is done once per
@@ -742,6 +853,11 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
         grid ``local_mean``; ignored without local codes).
     labels : (V,) int part label of every vertex (``part_source="labels"``: the part-level
         baseline; for example :func:`zptlib.shape_fit.predict_parts`'s labels).
+    faces : (F, 3) int triangles of the mesh: a ``kinematic`` module weighs every vertex by its
+        area when it estimates the rest joints (:meth:`PoseDeformation.estimate_joints`); without
+        them every vertex counts the same, which a mesh of very uneven density biases.
+    joints : (K, 3) float rest joints in canonical metres, to use instead of estimating them
+        (``kinematic`` only).
     chunk : vertices per chunk (memory: ``chunk x T x hidden`` floats). 2,048 keeps a chunk's
         activations in the cache: 10,000 vertices in about 24 ms against 52 ms with 8,192 (two
         threads, ``benchmarks/bench_pose.py``).
@@ -780,7 +896,15 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
         sT = s.expand(T, -1)
         pose_feats = model.pose_features(m)
         # Transforms depend on (s, m) only: once per pose, not once per chunk.
-        transforms = model._transforms(sT, pose_feats) if cfg.head == "parts" else None
+        J = None
+        if cfg.kinematic:
+            if joints is not None:
+                J = normalize_points(torch.as_tensor(np.asarray(joints), dtype=torch.float32), h)
+            else:
+                J = _estimate_joints_chunked(
+                    model, x_all[0], point_masses(v.numpy(), faces), s, shape_model, z, chunk
+                )
+        transforms = model._transforms(sT, pose_feats, J) if cfg.head == "parts" else None
         out = torch.empty(T, len(v), 3)
         for i in range(0, len(v), chunk):
             x = x_all[:, i : i + chunk]
@@ -792,6 +916,47 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
     res = v[None] + h * out
     res = res[0] if single else res
     return res.numpy() if was_np else res
+
+
+@torch.no_grad()
+def rest_joints(model: PoseDeformation, vertices, code, *, faces=None, height: float | None = None,
+                shape_model=None, local=None, chunk: int = 2048) -> np.ndarray:  # fmt: skip
+    """The rest joints a ``kinematic`` module moves a character about, in canonical metres:
+    :meth:`PoseDeformation.estimate_joints` over its vertices (weighted by their areas with
+    ``faces``). :func:`deform` computes them itself; a caller deforming one character many times
+    computes them once and passes them as ``joints``.
+
+    Parameters are :func:`deform`'s. Returns ``(K, 3) float32``.
+    """
+    if not model.config.kinematic:
+        raise ValueError("only a kinematic pose module has rest joints")
+    v = torch.as_tensor(np.asarray(vertices), dtype=torch.float32)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (V, 3), got {tuple(v.shape)}")
+    h = float(height) if height is not None else meshlib.height(v.numpy(), strict=False)
+    s = torch.as_tensor(code, dtype=torch.float32).reshape(1, -1)
+    z = None
+    if (
+        shape_model is not None
+        and model.config.needs_shape_module
+        and _as_decoder(shape_model).config.local_resolution
+    ):
+        z = torch.as_tensor(shape_model.local_mean if local is None else local, dtype=torch.float32)[None]
+    J = _estimate_joints_chunked(
+        model, normalize_points(v, h), point_masses(v.numpy(), faces), s, shape_model, z, chunk
+    )
+    return denormalize_points(J, h).numpy()
+
+
+def _estimate_joints_chunked(model, x, masses, s, shape_model, z, chunk: int) -> torch.Tensor:
+    """:meth:`PoseDeformation.estimate_joints` with the blend weights computed in chunks of points."""
+    w = torch.cat([
+        model.part_weights(x[None, i : i + chunk], s, shape_features(shape_model, x[None, i : i + chunk], s, z,
+                                                                     model.config))[0]
+        for i in range(0, len(x), chunk)
+    ])  # fmt: skip
+    f = centroid_features(x, w, torch.as_tensor(masses), model.config.skel.parents)
+    return predict_joints(model.joint_regressor, f).float()
 
 
 # --------------------------------------------------------------------------------------------------

@@ -647,7 +647,7 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
         angles = arm_angles(fit_mesh.vertices.astype(np.float32), parts)
         if min(angles) >= A_POSE_MIN_DEG:  # False for a NaN side (no arm found)
             lift = (angles[0] - T_POSE_ARM_DEG, angles[1] - T_POSE_ARM_DEG)
-            vc = _raise_arms(models, vc, fit, lift, config)
+            vc = _raise_arms(models, vc, fit, lift, config, faces=canon.faces)
             fit_mesh, fit, key, cached, parts = _fit_and_segment(models, vc, canon.faces, config)
             notes.append(
                 f"the arms hang {angles[0]:.0f} and {angles[1]:.0f} degrees below the horizontal (an "
@@ -676,7 +676,7 @@ def _fit_and_segment(models: Models, vc: np.ndarray, faces: np.ndarray, config: 
 
 
 def _raise_arms(
-    models: Models, vc: np.ndarray, fit, lift: tuple[float, float], config: TransferConfig
+    models: Models, vc: np.ndarray, fit, lift: tuple[float, float], config: TransferConfig, faces=None
 ) -> np.ndarray:
     """The canonical rest with its upper arms raised by ``lift`` degrees, by the pose module
     (:func:`zptlib.rest_pose.raise_arms_pose` as a prior code, the character's own shape fit)."""
@@ -685,7 +685,7 @@ def _raise_arms(
 
     src = resolve_pose(posed_avatar(raise_arms_pose(*lift)), prior=models.prior, seed=config.seed)
     raised = deform(models.pose_model, vc.astype(np.float32), fit.code, src.codes[0], shape_model=models.shape_model,
-                    local=fit.local, chunk=config.deform_chunk)  # fmt: skip
+                    local=fit.local, faces=faces, chunk=config.deform_chunk)  # fmt: skip
     return np.asarray(raised, dtype=np.float64)
 
 
@@ -1230,7 +1230,7 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
         with torch.no_grad():
             out[sl] = deform(model, character.canonical, fit.code, codes, height=h,
                              shape_model=models.shape_model, local=fit.local, labels=labels,
-                             chunk=config.deform_chunk)  # fmt: skip
+                             faces=character.faces, chunk=config.deform_chunk)  # fmt: skip
         t_def += time.perf_counter() - t
         bar.update(sl.stop - sl.start)
     bar.close()

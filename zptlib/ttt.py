@@ -40,6 +40,7 @@ import torch
 from torch import nn
 
 from zptlib import mesh as meshlib
+from zptlib.joints import point_masses
 from zptlib.pose_deform import PoseDeformation, _PointTerms, deformation_loss, shape_features
 from zptlib.shape import normalize_points
 
@@ -257,7 +258,12 @@ def tuned_parameters(model: PoseDeformation, tune: str) -> list[nn.Parameter]:
             raise ValueError("tune='transforms' needs the 'parts' head (the 'mlp' head has no transforms)")
         mods = [model.net.rest] + ([model.net.pair] if model.net.pair is not None else [])
     else:
-        mods = [model.transform_net, model.pivot]
+        if model.config.kinematic and (tune == "transforms" or model.residual is None):
+            raise ValueError(
+                f"tune={tune!r} has nothing to tune in a kinematic module: its transforms are the pose's "
+                "own rotations about the character's joints (tune='all' tunes its blend weights)"
+            )
+        mods = model.transform_modules()
         if tune == "pose":
             mods += [model.residual.rest] + ([model.residual.pair] if model.residual.pair is not None else [])
     return [p for mod in mods for p in mod.parameters() if p.requires_grad]
@@ -272,6 +278,7 @@ class _Pool:
     code: torch.Tensor  # (1, d)
     local: torch.Tensor | None  # (1, C, R, R, R)
     terms: _PointTerms | None = None
+    joints: torch.Tensor | None = None  # (K, 3) rest joints of a kinematic module, normalised
 
 
 @dataclass
@@ -330,6 +337,13 @@ def _terms(model, shape_model, pool: _Pool, idx) -> _PointTerms:
     return model._point_terms(x, pool.code, feats)
 
 
+def _pool_features(model, shape_model, pool: _Pool, start: int):
+    """The shape module's reads at ``pool.x[start:]`` (batch of one), when the module uses them."""
+    if shape_model is None or not model.config.needs_shape_module:
+        return None
+    return shape_features(shape_model, pool.x[None, start:], pool.code, pool.local, model.config)
+
+
 def prepare(
     model: PoseDeformation,
     vertices,
@@ -374,6 +388,13 @@ def prepare(
     character = _pool(model, shape_model, x, code, local, frozen)
     src = _pool(model, shape_model, normalize_points(torch.as_tensor(src_rest), hs), driving.code,
                 driving.local, frozen)  # fmt: skip
+    if model.config.kinematic:
+        # The joints the kinematic head moves each mesh about, read once from the weights of the
+        # module as given (the character's vertices weighted by area; the avatar's vertices alike).
+        character.joints = model.estimate_joints(x[len(pts) :], point_masses(v, f), character.code[0],
+                                                 _pool_features(model, shape_model, character, len(pts)))  # fmt: skip
+        src.joints = model.estimate_joints(src.x, point_masses(src_rest), src.code[0],
+                                           _pool_features(model, shape_model, src, 0))  # fmt: skip
     return TTTSetup(model, cfg, character, len(pts), torch.as_tensor(pts_labels, dtype=torch.int64), edges,
                     src, src_rest, hs, time.perf_counter() - t0)  # fmt: skip
 
@@ -454,7 +475,7 @@ def adapt(
 
     def offsets(pool: _Pool, idx, feats) -> torch.Tensor:
         terms = _terms(adapted, shape_model, pool, idx)
-        return adapted._combine(terms, pool.code.expand(B, -1), feats, None).offset
+        return adapted._combine(terms, pool.code.expand(B, -1), feats, None, pool.joints).offset
 
     S, n_src = setup.surface_samples, len(setup.driving.x)
     history: dict[str, list[float]] = {"total": [], "volume": [], "edge": [], "driving": []}

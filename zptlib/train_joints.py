@@ -1,0 +1,213 @@
+"""Build the kinematic pose module: a trained ``M``'s blend weights, the pose's own rotations, and a
+joint regressor fitted on the training characters' rigs.
+
+Usage::
+
+    python -m zptlib.train_joints --preset full [--from checkpoints/pose_deform.pt] [--ridge 1e-3]
+        [--codes fit|train] [--residual] [--out checkpoints/pose_deform_kinematic.pt]
+
+``M``'s ``"parts"`` head with one transform per joint blends 21 rigid transforms that its transform
+net ``T(s, m)`` predicts. On clothed validation humans, with every other piece kept, swapping the
+character's own rig joints and the pose's exact rotations in for ``T`` took the error from 0.91 to
+0.21 cm (``docs/design_notes.md``): the error sits in ``T``, not in the weights. The kinematic
+module (:class:`zptlib.pose_deform.PoseDeformConfig` ``kinematic``) keeps the trained module's
+blend-weight net ``w(x, s)`` (and, with ``--residual``, its residual), drops ``T`` and moves the
+joints' regions by forward kinematics of the decoded pose about rest joints read from ``w`` over
+the character's surface (:mod:`zptlib.joints`). Nothing is trained by gradient: the regressor is a
+ridge least-squares fit, on the characters the pose module was trained on (its config's
+``pose_characters`` sets and shape codes), of their rigs' joints from the centroid features of the
+module's own weights on their meshes. The weights are read with each character's code as
+:func:`zptlib.shape_fit.fit_shape_code` finds it (``--codes fit``, the default), the code ``M``
+is given for an unseen character, rather than its training code (``--codes train``): on validation
+characters the regressor then misses the joints by 0.70 / 1.10 % of the height (clothed humans /
+``stylized-val``) against 1.08 / 1.37 % (the same 302 training characters;
+``docs/design_notes.md``). The fits take about 2 s a character and are cached under
+``data/<preset>/shape_fits/``; the regression itself takes seconds. Deterministic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from zptlib import REPO_ROOT
+from zptlib import checkpoint as ckpt_io
+from zptlib import mesh as meshlib
+from zptlib.joints import centroid_features, fit_joint_regressor, point_masses, predict_joints
+from zptlib.pose_deform import CHECKPOINT_KIND, PoseDeformation, load_pose_deform, shape_features
+from zptlib.presets import PRESETS
+from zptlib.shape import normalize_points
+
+#: Tikhonov weight of the regressor, chosen on validation characters (``docs/design_notes.md``).
+RIDGE = 1e-3
+#: Share of the training characters held out to report the regressor's error before the final fit.
+HELD_OUT = 0.1
+#: Where the codes the weights are read with come from (module docstring).
+CODE_SOURCES = ("fit", "train")
+
+
+def fitted_codes(shape_model, shape_path: str | Path, characters, *, seed: int = 0,
+                 cache_dir: str | Path | None = None, progress: bool = False):  # fmt: skip
+    """Every character's code (and local grid) as :func:`zptlib.shape_fit.fit_shape_code` finds it
+    with ``seed``: a :class:`zptlib.train_pose.CodeTable` whose sources are all ``"fit"``.
+
+    The fits are cached in ``cache_dir`` (default: none), one file per shape checkpoint (its
+    content hash), fit recipe and seed; an entry is re-used only for a character of the same name
+    and rest height. The file is re-written every 25 fits, so an interrupted run keeps its fits.
+    """
+    import hashlib
+
+    from tqdm.auto import tqdm
+
+    from zptlib.shape_fit import fit_recipe, fit_shape_code
+    from zptlib.train_pose import CodeTable
+
+    cache: dict = {}
+    path = None
+    if cache_dir is not None:
+        digest = hashlib.sha256(Path(shape_path).read_bytes()).hexdigest()[:16]
+        recipe = fit_recipe(getattr(shape_model, "skeleton", "human"))
+        path = (
+            Path(cache_dir)
+            / f"{digest}-{hashlib.sha256(f'{recipe};seed={seed}'.encode()).hexdigest()[:8]}.pt"
+        )
+        if path.exists():
+            cache = torch.load(path, weights_only=False)
+    codes, local, fresh = [], [], 0
+    for c in tqdm(characters, desc="fitting shape codes", disable=not progress, mininterval=5.0):
+        hit = cache.get(c.name)
+        if hit is None or abs(hit["height"] - float(c.height)) > 1e-4:
+            fit = fit_shape_code(shape_model, c, seed=seed)
+            hit = cache[c.name] = {"height": float(c.height), "code": fit.code.detach().clone(),
+                                   "local": None if fit.local is None else fit.local.detach().clone()}  # fmt: skip
+            fresh += 1
+            if path is not None and fresh % 25 == 0:
+                ckpt_io.write_checkpoint(path, cache)
+        codes.append(hit["code"])
+        local.append(hit["local"])
+    if path is not None and fresh:
+        ckpt_io.write_checkpoint(path, cache)
+    stacked = None if any(z is None for z in local) else torch.stack(local)
+    return CodeTable(torch.stack(codes), stacked, ["fit"] * len(characters))
+
+
+def kinematic_module(base: PoseDeformation, residual: bool = False) -> PoseDeformation:
+    """A kinematic module with ``base``'s blend weights (and residual), its regressor still zero."""
+    c = base.config
+    if c.head != "parts" or c.num_parts != c.skel.num_joints or c.part_source != "learned":
+        raise ValueError(
+            "the kinematic module takes a 'parts' head with learned weights and one transform per joint "
+            f"(num_parts={c.skel.num_joints}); got head={c.head!r}, num_parts={c.num_parts}, "
+            f"part_source={c.part_source!r}"
+        )
+    if residual and base.residual is None:
+        raise ValueError("the base module has no residual to keep")
+    model = PoseDeformation(replace(c, kinematic=True, residual=residual), base.pose_prior)
+    own = model.state_dict()
+    model.load_state_dict({**own, **{k: v for k, v in base.state_dict().items() if k in own}})
+    return model.eval()
+
+
+@torch.no_grad()
+def character_features(model: PoseDeformation, character, code: torch.Tensor, shape_model=None,
+                       local=None, chunk: int = 8192) -> torch.Tensor:  # fmt: skip
+    """:func:`zptlib.joints.centroid_features` of ``model``'s weights over a character's mesh."""
+    v, f = meshlib.as_mesh(character)
+    h = meshlib.height(v)
+    x = torch.as_tensor(normalize_points(np.asarray(v, dtype=np.float32), h))
+    s = torch.as_tensor(code, dtype=torch.float32).reshape(1, -1)
+    z = None if local is None else torch.as_tensor(local, dtype=torch.float32)[None]
+    w = torch.cat([
+        model.part_weights(x[None, i : i + chunk], s, shape_features(shape_model, x[None, i : i + chunk], s, z,
+                                                                     model.config))[0]
+        for i in range(0, len(x), chunk)
+    ])  # fmt: skip
+    return centroid_features(x, w, torch.as_tensor(point_masses(v, f)), model.config.skel.parents)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from tqdm.auto import tqdm
+
+    from zptlib import datasets
+    from zptlib.shape import load_shape_model
+    from zptlib.train_pose import POSE_SETS, shape_codes
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--preset", choices=PRESETS, default="full")
+    p.add_argument("--from", dest="base", default=str(REPO_ROOT / "checkpoints" / "pose_deform.pt"))
+    p.add_argument("--ridge", type=float, default=RIDGE)
+    p.add_argument("--codes", choices=CODE_SOURCES, default="fit",
+                   help="read the weights with fitted codes (as at test time) or the training codes")  # fmt: skip
+    p.add_argument("--residual", action="store_true", help="keep the base module's residual MLP")
+    p.add_argument("--out", default=str(REPO_ROOT / "checkpoints" / "pose_deform_kinematic.pt"))
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    t0 = time.time()
+    base, base_ck = load_pose_deform(a.base)
+    model = kinematic_module(base, residual=a.residual)
+    cfg = dict(base_ck["config"])
+    shape_model, shape_ckpt = load_shape_model(REPO_ROOT / cfg["shape_checkpoint"])
+    skel = model.config.skel
+    chars, hashes = [], {}
+    for name in POSE_SETS[cfg["pose_characters"]]:
+        cs, _, manifest = datasets.load_character_set(name, a.preset, samples=False)
+        hashes[name] = datasets.manifest_hash(manifest)
+        chars += [c for c in cs if c.skeleton.name == skel.name]
+    if a.codes == "fit":
+        table = fitted_codes(shape_model, REPO_ROOT / cfg["shape_checkpoint"], chars, seed=cfg["seed"],
+                             cache_dir=REPO_ROOT / "data" / a.preset / "shape_fits", progress=not a.no_progress)  # fmt: skip
+    else:  # the codes the base module was trained with
+        table = shape_codes(
+            shape_model, shape_ckpt, chars, cfg.get("missing_codes", "error"), seed=cfg["seed"]
+        )
+    feats, joints = [], []
+    for i, c in enumerate(tqdm(chars, desc="joint features", disable=a.no_progress, mininterval=5.0)):
+        local = None if table.local is None or not model.config.needs_shape_module else table.local[i]
+        feats.append(character_features(model, c, table.codes[i], shape_model, local).numpy())
+        joints.append(normalize_points(np.asarray(c.joints, dtype=np.float64), meshlib.height(c.vertices)))
+    F, J = np.stack(feats), np.stack(joints)
+    # A held-out error first (a seeded tenth of the characters), then the fit on all of them.
+    order = np.random.default_rng(0).permutation(len(F))
+    n_out = max(1, round(HELD_OUT * len(F)))
+    out_rows, in_rows = order[:n_out], order[n_out:]
+
+    def err_cm(A, rows) -> float:
+        pred = torch.stack([predict_joints(torch.as_tensor(A), torch.as_tensor(F[r])) for r in rows]).numpy()
+        return float(np.linalg.norm(pred - J[rows], axis=-1)[:, 1:].mean() * 100)
+
+    held = err_cm(fit_joint_regressor(F[in_rows], J[in_rows], a.ridge), out_rows)
+    A = fit_joint_regressor(F, J, a.ridge)
+    with torch.no_grad():
+        model.joint_regressor.copy_(torch.as_tensor(A))
+    final = {"joint_err_cm": err_cm(A, np.arange(len(F))), "held_out_joint_err_cm": held}
+    train_cfg = {**cfg, "model": {**cfg["model"], "kinematic": True, "residual": a.residual}}
+    command = "python -m zptlib.train_joints " + " ".join(sys.argv[1:] if argv is None else argv)
+    ck = ckpt_io.make_checkpoint(
+        kind=CHECKPOINT_KIND, config=train_cfg, state_dict=model.state_dict(),
+        data_manifest_hash=hashes, command=command.strip(), final_losses=final,
+        # The curve of the run that trained the weights this module keeps (nothing else is trained).
+        history=base_ck.get("history"), base_final_losses=base_ck.get("final_losses"),
+        steps_done=base_ck.get("steps_done"),
+        pose_prior_config=base_ck.get("pose_prior_config"), mean_code=base_ck.get("mean_code"),
+        joint_regressor={"from": str(Path(a.base).resolve().relative_to(REPO_ROOT)) if Path(a.base).resolve()
+                         .is_relative_to(REPO_ROOT) else str(a.base), "ridge": a.ridge, "codes": a.codes, "characters": len(F),
+                         "features": int(F.shape[1])},
+        base_command=base_ck.get("command"), train_seconds=round(time.time() - t0, 2),
+        torch_version=torch.__version__,
+    )  # fmt: skip
+    ckpt_io.write_checkpoint(a.out, ck)
+    print(f"[joints] {len(F)} characters, joint error {final['joint_err_cm']:.2f} cm at 1 m "
+          f"(held-out tenth {held:.2f} cm); wrote {a.out} in {ck['train_seconds']:.0f} s")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
