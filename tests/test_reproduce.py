@@ -84,11 +84,11 @@ def test_committed_pose_table_is_what_the_checkpoint_gives_and_a_perturbed_one_m
         ref = committed[("humans-test", method)]
         assert f"{fresh[method]['pmd_cm']:.2f}" == f"{float(ref['pmd_cm']):.2f}"
         assert f"{fresh[method]['els']:.3f}" == f"{float(ref['els']):.3f}"
-    # Scramble the transform net: "ours" must follow the checkpoint, the references must not move.
+    # Scramble the blend-weight net: "ours" must follow the checkpoint, the references must not move.
     ck = torch.load(path, weights_only=False)
     g = torch.Generator().manual_seed(0)
     for k, v in ck["state_dict"].items():
-        if k.startswith("transform") and v.is_floating_point():
+        if k.startswith("assign") and v.is_floating_point():
             ck["state_dict"][k] = v + torch.randn(v.shape, generator=g) * v.std()
     torch.save(ck, tmp_path / "perturbed.pt")
     moved = {

@@ -181,6 +181,7 @@ POSE_ROWS = {
                     (("clothed-test", "NBS 1.33 / 0.70, SPT 1.82 / 0.85"),
                      ("stylized-test", "NBS 7.04 / 0.66, SPT 5.29 / 0.59"))),
         PoseRowSpec("ours_no_ttt", "(c) ours w/o test-time training", "ours", "ours"),
+        PoseRowSpec("transform_net", "(e) ours with the learned transforms T(s, m), w/o TTT", "transform net", "ours"),
         PoseRowSpec("paper_recipe", "(d) ours, paper's recipe (pose module on humans only) + TTT", "paper recipe",
                     "ours + TTT"),
         PoseRowSpec("wo_inv", "ours w/o inverse MLP", "w/o inv", "ours + TTT",
@@ -191,7 +192,7 @@ POSE_ROWS = {
                     (("clothed-test", "ZPT 0.99 / 0.89"), ("stylized-test", "ZPT 5.06 / 0.88"))),
     )
 }  # fmt: skip
-TAB1_ROWS = ("nothing", "skinning", "part_level", "ours_no_ttt", "paper_recipe", "ours")
+TAB1_ROWS = ("nothing", "skinning", "part_level", "ours_no_ttt", "transform_net", "paper_recipe", "ours")
 TAB4_ROWS = ("wo_inv", "wo_v", "ours")
 #: Tab. 1's alternatives to ours, (a)-(d).
 ALTERNATIVES = ("skinning", "part_level", "ours_no_ttt", "paper_recipe")
@@ -373,10 +374,13 @@ def tab1(
             "(a) the average human's nearest-point skinning weights and scaled joints, posed by LBS "
             "(`zptlib.baselines.skinning_transfer`); (b) one rigid transform per predicted part from the pose and "
             "shape codes (`checkpoints/part_level.pt`, trained on the data of our pose module, moving the parts of "
-            "`predict_parts`); (c) `checkpoints/pose_deform.pt` without test-time training; (d) "
-            "`checkpoints/pose_deform_humans.pt` (the paper's data: humans only) with test-time training; ours: "
-            "`checkpoints/pose_deform.pt` with test-time training (`zptlib.ttt`, 20 iterations, L_T = 0.05 L_v + "
-            "0.01 L_e + L_dr, lr 3e-5, the pose codes fitted by L_dr beside the weights).",
+            "`predict_parts`); (c) ours (`checkpoints/pose_deform_kinematic.pt`) without test-time training; (e) "
+            "`checkpoints/pose_deform.pt`, the trained module whose blend weights ours keeps, with its learned "
+            "transform net T(s, m) instead of the pose's rotations about the joints read from the weights "
+            "(`zptlib.train_joints`), without test-time training; (d) `checkpoints/pose_deform_humans.pt` (the "
+            "paper's data: humans only) with test-time training; ours: `checkpoints/pose_deform_kinematic.pt` "
+            "with test-time training (`zptlib.ttt`, 20 iterations, L_T = 0.05 L_v + 0.01 L_e + L_dr, lr 3e-5, the "
+            "pose codes fitted by L_dr beside the weights).",
             "The paper's column is its Tab. 1 on MGN (for clothed-test) and Mixamo (for stylized-test): reference "
             "numbers on other data, to compare orderings, not values. Its supervised SPT*(full): MGN 1.62 / 0.86, "
             "Mixamo 3.05 / 0.61.",
@@ -498,8 +502,9 @@ def tab4(
         [
             _pairs_text(config),
             "w/o inverse MLP: `checkpoints/shape_wo_inv.pt` (no Q, no L_Q) for the shape codes, parts and fits, and "
-            "`checkpoints/pose_deform_wo_inv.pt`, the pose module trained with the committed recipe on that module's "
-            "codes; w/o L_v: the committed modules with test-time training without the volume loss; ours: the "
+            "`checkpoints/pose_deform_wo_inv_kinematic.pt`, the committed recipe on that module's codes (the pose "
+            "module trained on them, `pose_deform_wo_inv.pt`, made kinematic by `zptlib.train_joints` with that "
+            "module's fitted codes); w/o L_v: the committed modules with test-time training without the volume loss; ours: the "
             "committed modules with test-time training. All three with test-time training.",
             "The paper's column is its Tab. 4 on MGN (other data; it has no stylized ablation).",
         ],

@@ -43,6 +43,13 @@ Offset heads (``head``):
   With ``part_source="labels"`` and ``residual=False`` the head is a *part-level* method: every
   part moves rigidly by its own transform, the family of the paper's NBS and SPT baselines
   (``checkpoints/part_level.pt``, row (b) of the results tables).
+  With ``kinematic`` (the committed module, ``checkpoints/pose_deform_kinematic.pt``) the transforms
+  are not predicted: ``R_k`` are the decoded pose's own global bone rotations and ``t_k`` turns each
+  joint region about the character's rest joint (:func:`kinematic_transforms`, linear blend
+  skinning's transforms), the joints read from ``w`` over the character's surface by a linear
+  regressor (:mod:`zptlib.joints`, :meth:`PoseDeformation.estimate_joints`; built by
+  :mod:`zptlib.train_joints`). ``M`` stays a function of ``(x, s, m)`` and the character's surface:
+  nothing of a rig is given.
 - ``"mlp"``: the paper's plain implicit function, an MLP on ``[gamma(x), (z, e,) s, m]``.
 
 At initialisation every head outputs zero (identity transforms and zero-initialised output layers;
@@ -964,15 +971,19 @@ def _estimate_joints_chunked(model, x, masses, s, shape_model, z, chunk: int) ->
 # --------------------------------------------------------------------------------------------------
 
 
-#: The committed module under ``checkpoints/`` (what the tables, notebooks and ``transfer`` load).
-COMMITTED_CHECKPOINT = "pose_deform.pt"
+#: The committed module under ``checkpoints/`` (what the tables, notebooks and ``transfer`` load): the
+#: kinematic head (``zptlib.train_joints``) on the blend weights of ``pose_deform.pt``.
+COMMITTED_CHECKPOINT = "pose_deform_kinematic.pt"
 #: Every committed pose checkpoint by the short names of the results tables and ``transfer``: ours,
-#: the paper's recipe (humans only), the pose module of the "w/o inv" ablation (trained on
-#: ``shape_wo_inv.pt``'s codes) and the part-level baseline (``part_source="labels"``, no residual).
+#: ours with the learned transform net ``T(s, m)`` (the trained module the kinematic one is built
+#: from), the paper's recipe (humans only), the pose module of the "w/o inv" ablation (the same
+#: recipe on ``shape_wo_inv.pt``'s codes) and the part-level baseline (``part_source="labels"``,
+#: no residual).
 COMMITTED_CHECKPOINTS = {
     "ours": COMMITTED_CHECKPOINT,
+    "transform net": "pose_deform.pt",
     "paper recipe": "pose_deform_humans.pt",
-    "w/o inv": "pose_deform_wo_inv.pt",
+    "w/o inv": "pose_deform_wo_inv_kinematic.pt",
     "part-level": "part_level.pt",
 }
 
