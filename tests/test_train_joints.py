@@ -85,3 +85,17 @@ def test_fitted_codes_are_cached_per_character_name_and_height(tmp_path, monkeyp
     ckpt_path.write_bytes(b"another shape checkpoint")
     fitted_codes(sm, ckpt_path, chars[:1], cache_dir=tmp_path / "fits")
     assert calls[-1] == "box-0" and len(list((tmp_path / "fits").iterdir())) == 2
+
+
+def test_finetuning_the_weights_lowers_their_cross_entropy_and_touches_nothing_else():
+    from tests.pose_helpers import tiny_inputs
+    from zptlib.train_joints import finetune_weights
+
+    inputs = tiny_inputs()
+    kin = kinematic_module(_base())
+    before = {k: v.clone() for k, v in kin.state_dict().items()}
+    losses = finetune_weights(kin, inputs, 60, lr=1e-2, seed=0)
+    assert len(losses) == 60 and np.mean(losses[-5:]) < np.mean(losses[:5])
+    changed = {k for k, v in kin.state_dict().items() if not torch.equal(v, before[k])}
+    assert changed and all(k.startswith("assign.") for k in changed)
+    assert not kin.training

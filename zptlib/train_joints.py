@@ -4,7 +4,7 @@ joint regressor fitted on the training characters' rigs.
 Usage::
 
     python -m zptlib.train_joints --preset full [--from checkpoints/pose_deform.pt] [--ridge 1e-3]
-        [--codes fit|train] [--residual] [--out checkpoints/pose_deform_kinematic.pt]
+        [--codes fit|train] [--weight-steps 1500] [--residual] [--out checkpoints/pose_deform_kinematic.pt]
 
 ``M``'s ``"parts"`` head with one transform per joint blends 21 rigid transforms that its transform
 net ``T(s, m)`` predicts. On clothed validation humans, with every other piece kept, swapping the
@@ -13,8 +13,7 @@ character's own rig joints and the pose's exact rotations in for ``T`` took the 
 module (:class:`zptlib.pose_deform.PoseDeformConfig` ``kinematic``) keeps the trained module's
 blend-weight net ``w(x, s)`` (and, with ``--residual``, its residual), drops ``T`` and moves the
 joints' regions by forward kinematics of the decoded pose about rest joints read from ``w`` over
-the character's surface (:mod:`zptlib.joints`). Nothing is trained by gradient: the regressor is a
-ridge least-squares fit, on the characters the pose module was trained on (its config's
+the character's surface (:mod:`zptlib.joints`). The regressor is a ridge least-squares fit, on the characters the pose module was trained on (its config's
 ``pose_characters`` sets and shape codes), of their rigs' joints from the centroid features of the
 module's own weights on their meshes. The weights are read with each character's code as
 :func:`zptlib.shape_fit.fit_shape_code` finds it (``--codes fit``, the default), the code ``M``
@@ -23,6 +22,12 @@ characters the regressor then misses the joints by 0.70 / 1.10 % of the height (
 ``stylized-val``) against 1.08 / 1.37 % (the same 302 training characters;
 ``docs/design_notes.md``). The fits take about 2 s a character and are cached under
 ``data/<preset>/shape_fits/``; the regression itself takes seconds. Deterministic.
+
+``--weight-steps N`` first fine-tunes the blend-weight net alone, ``N`` Adam steps of the
+cross-entropy to the training rigs' own weights with the fitted codes (:func:`finetune_weights`):
+under the kinematic head the rig's weights are the right ones, while the trained ``w`` was learnt for
+the transform net. The committed module used 1,500 steps (5 min): ``stylized-val`` 0.90 -> 0.82 cm,
+ELS 0.957 -> 0.961; clothed validation humans 0.82 -> 0.83 cm, ELS 0.954 -> 0.959.
 """
 
 from __future__ import annotations
@@ -131,6 +136,43 @@ def character_features(model: PoseDeformation, character, code: torch.Tensor, sh
     return centroid_features(x, w, torch.as_tensor(point_masses(v, f)), model.config.skel.parents)
 
 
+def finetune_weights(model: PoseDeformation, inputs, steps: int, *, lr: float = 3e-4, seed: int = 0,
+                     progress: bool = False) -> list[float]:  # fmt: skip
+    """Fine-tune the blend-weight net alone towards the training characters' own skinning weights.
+
+    ``L_W = -mean_x sum_j w*_j(x) log w_j(x)`` (cross-entropy, :mod:`zptlib.train_pose`'s term) on
+    the surface samples of :func:`zptlib.train_pose.draw_batch` (its batch, its code noise and
+    dropout), with ``inputs.data.codes`` as the codes. Under the kinematic head the rig's own weights
+    are exactly right (with the rig's joints they reproduce the ground truth), while ``M``'s weights
+    were trained for its learned transforms and with training codes. Adam, ``lr`` cosine-decayed to
+    1 %; returns the loss of every step.
+    """
+    import math
+
+    from tqdm.auto import tqdm
+
+    from zptlib.train_pose import PoseTrainConfig, draw_batch
+
+    cfg = PoseTrainConfig(model=model.config, pose_characters="all")
+    params = list(model.assign.parameters())
+    opt = torch.optim.Adam(params, lr=lr)
+    gen = torch.Generator().manual_seed(seed)
+    losses = []
+    model.train()
+    for step in tqdm(range(steps), desc="blend weights", disable=not progress, mininterval=5.0):
+        for grp in opt.param_groups:
+            grp["lr"] = lr * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * step / max(steps - 1, 1))))
+        b = draw_batch(inputs.data, inputs.pose_prior, cfg, gen)
+        w = model.part_weights(b.x, b.code)
+        loss = -(b.skin_weights * w.clamp_min(1e-8).log()).sum(-1).mean()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    model.eval()
+    return losses
+
+
 def main(argv: list[str] | None = None) -> int:
     from tqdm.auto import tqdm
 
@@ -145,6 +187,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--codes", choices=CODE_SOURCES, default="fit",
                    help="read the weights with fitted codes (as at test time) or the training codes")  # fmt: skip
     p.add_argument("--residual", action="store_true", help="keep the base module's residual MLP")
+    p.add_argument("--weight-steps", type=int, default=0,
+                   help="fine-tune the blend weights towards the rigs' own for this many steps first (0: off)")  # fmt: skip
+    p.add_argument("--weight-lr", type=float, default=3e-4)
     p.add_argument("--out", default=str(REPO_ROOT / "checkpoints" / "pose_deform_kinematic.pt"))
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--no-progress", action="store_true")
@@ -168,6 +213,18 @@ def main(argv: list[str] | None = None) -> int:
         table = shape_codes(
             shape_model, shape_ckpt, chars, cfg.get("missing_codes", "error"), seed=cfg["seed"]
         )
+    weight_losses = []
+    if a.weight_steps > 0:
+        from dataclasses import replace as _replace
+
+        from zptlib.train_pose import PoseTrainConfig, load_training_data
+
+        tcfg = ckpt_io.config_from_dict(PoseTrainConfig, cfg)
+        inputs = load_training_data(_replace(tcfg, preset=a.preset), progress=not a.no_progress)
+        row = {c.name: i for i, c in enumerate(chars)}
+        inputs.data.codes = torch.stack([table.codes[row[n]] for n in inputs.data.names]).float()
+        weight_losses = finetune_weights(model, inputs, a.weight_steps, lr=a.weight_lr, seed=cfg["seed"],
+                                         progress=not a.no_progress)  # fmt: skip
     feats, joints = [], []
     for i, c in enumerate(tqdm(chars, desc="joint features", disable=a.no_progress, mininterval=5.0)):
         local = None if table.local is None or not model.config.needs_shape_module else table.local[i]
@@ -188,6 +245,9 @@ def main(argv: list[str] | None = None) -> int:
     with torch.no_grad():
         model.joint_regressor.copy_(torch.as_tensor(A))
     final = {"joint_err_cm": err_cm(A, np.arange(len(F))), "held_out_joint_err_cm": held}
+    if weight_losses:
+        final["weight_ce_first"] = float(np.mean(weight_losses[:50]))
+        final["weight_ce"] = float(np.mean(weight_losses[-50:]))
     train_cfg = {**cfg, "model": {**cfg["model"], "kinematic": True, "residual": a.residual}}
     command = "python -m zptlib.train_joints " + " ".join(sys.argv[1:] if argv is None else argv)
     ck = ckpt_io.make_checkpoint(
@@ -198,7 +258,8 @@ def main(argv: list[str] | None = None) -> int:
         steps_done=base_ck.get("steps_done"),
         pose_prior_config=base_ck.get("pose_prior_config"), mean_code=base_ck.get("mean_code"),
         joint_regressor={"from": str(Path(a.base).resolve().relative_to(REPO_ROOT)) if Path(a.base).resolve()
-                         .is_relative_to(REPO_ROOT) else str(a.base), "ridge": a.ridge, "codes": a.codes, "characters": len(F),
+                         .is_relative_to(REPO_ROOT) else str(a.base), "ridge": a.ridge, "codes": a.codes, "characters": len(F), "weight_steps": a.weight_steps,
+                         "weight_lr": a.weight_lr, "weight_losses": weight_losses,
                          "features": int(F.shape[1])},
         base_command=base_ck.get("command"), train_seconds=round(time.time() - t0, 2),
         torch_version=torch.__version__,
