@@ -55,7 +55,7 @@ def test_tab1_is_what_the_checkpoints_give_and_a_perturbed_one_moves_its_row_onl
     for k in ("nothing", "skinning", "ours_no_ttt"):
         assert moved[k].pmd_cm == pytest.approx(fresh[k].pmd_cm, rel=1e-9), k
     ours = pt.pose_results(FAST, "stylized-test", ("ours_no_ttt", "part_level"),
-                           {"ours": _perturbed(tmp_path, "ours", "transform")})  # fmt: skip
+                           {"ours": _perturbed(tmp_path, "ours", "assign")})  # fmt: skip
     assert abs(ours["ours_no_ttt"].pmd_cm - fresh["ours_no_ttt"].pmd_cm) > 0.1
     assert ours["part_level"].pmd_cm == pytest.approx(fresh["part_level"].pmd_cm, rel=1e-9)
     with pytest.raises(FileNotFoundError, match="missing"):
