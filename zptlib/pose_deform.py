@@ -738,17 +738,20 @@ class PoseDeformation(nn.Module):
 
     @torch.no_grad()
     def _infer(
-        self, x, code, features, labels, pose_feats, transforms: PartTransforms | None
+        self, x, code, features, labels, pose_feats, transforms: PartTransforms | None, weights=None
     ) -> torch.Tensor:
         """:func:`deform`'s chunk: offsets (T, N, 3) of the points ``x`` (1, N, 3) of one character
         (``code`` (1, d)) for T poses -- the numbers of :meth:`_combine` on :meth:`_point_terms`,
-        through :meth:`_SplitMLP.infer`."""
+        through :meth:`_SplitMLP.infer`; ``weights`` (1, N, K) the part weights when already known."""
         c, net, T = self.config, self._point_net(), pose_feats.shape[0]
-        pf = self.point_features(x, features)[0] if self._needs_point_features() else None
+        need = self._needs_point_features() and (weights is None or net is not None)
+        pf = self.point_features(x, features)[0] if need else None
         pair = torch.cat([code.expand(T, -1), pose_feats], dim=-1)
         if c.head == "mlp":
             return net.infer(pf, pair)
-        if c.part_source == "learned":
+        if weights is not None:
+            w = weights
+        elif c.part_source == "learned":
             w = torch.softmax(self.assign.infer(pf, code), dim=-1)
         else:
             w = self._weights(x, code, features, labels, None)
@@ -903,21 +906,22 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
         sT = s.expand(T, -1)
         pose_feats = model.pose_features(m)
         # Transforms depend on (s, m) only: once per pose, not once per chunk.
-        J = None
+        J = w_all = None
         if cfg.kinematic:
             if joints is not None:
                 J = normalize_points(torch.as_tensor(np.asarray(joints), dtype=torch.float32), h)
             else:
-                J = _estimate_joints_chunked(
-                    model, x_all[0], point_masses(v.numpy(), faces), s, shape_model, z, chunk
-                )
+                # The weights the joints are read from are the ones the blend uses: computed once.
+                w_all = _weights_chunked(model, x_all[0], s, shape_model, z, chunk)
+                J = _joints_from_weights(model, x_all[0], w_all, point_masses(v.numpy(), faces))
         transforms = model._transforms(sT, pose_feats, J) if cfg.head == "parts" else None
         out = torch.empty(T, len(v), 3)
         for i in range(0, len(v), chunk):
             x = x_all[:, i : i + chunk]
             feats = shape_features(shape_model, x, s, z, cfg)
             lab = None if labels is None else torch.as_tensor(np.asarray(labels))[None, i : i + chunk]
-            out[:, i : i + chunk] = model._infer(x, s, feats, lab, pose_feats, transforms)
+            w = None if w_all is None else w_all[None, i : i + chunk]
+            out[:, i : i + chunk] = model._infer(x, s, feats, lab, pose_feats, transforms, w)
     finally:
         model.train(was_training)
     res = v[None] + h * out
@@ -955,15 +959,24 @@ def rest_joints(model: PoseDeformation, vertices, code, *, faces=None, height: f
     return denormalize_points(J, h).numpy()
 
 
-def _estimate_joints_chunked(model, x, masses, s, shape_model, z, chunk: int) -> torch.Tensor:
-    """:meth:`PoseDeformation.estimate_joints` with the blend weights computed in chunks of points."""
-    w = torch.cat([
+def _weights_chunked(model, x, s, shape_model, z, chunk: int) -> torch.Tensor:
+    """Blend weights (N, K) of the points ``x`` (N, 3), in chunks of points."""
+    return torch.cat([
         model.part_weights(x[None, i : i + chunk], s, shape_features(shape_model, x[None, i : i + chunk], s, z,
                                                                      model.config))[0]
         for i in range(0, len(x), chunk)
     ])  # fmt: skip
+
+
+def _joints_from_weights(model, x, w, masses) -> torch.Tensor:
+    """:meth:`PoseDeformation.estimate_joints` from weights already computed: (K, 3) float32."""
     f = centroid_features(x, w, torch.as_tensor(masses), model.config.skel.parents)
     return predict_joints(model.joint_regressor, f).float()
+
+
+def _estimate_joints_chunked(model, x, masses, s, shape_model, z, chunk: int) -> torch.Tensor:
+    """:meth:`PoseDeformation.estimate_joints` with the blend weights computed in chunks of points."""
+    return _joints_from_weights(model, x, _weights_chunked(model, x, s, shape_model, z, chunk), masses)
 
 
 # --------------------------------------------------------------------------------------------------
