@@ -1,6 +1,7 @@
 """Where the pose module's error sits: swap one piece of ``M``'s part-aware head for the truth.
 
-Usage: ``python benchmarks/pose_error_sources.py [--preset full] [--clothed 8] [--poses 8] [--threads 1]``
+Usage: ``python benchmarks/pose_error_sources.py [--checkpoint checkpoints/pose_deform.pt] [--preset full]
+[--clothed 8] [--poses 8] [--threads 1]``
 
 ``M``'s ``"parts"`` head moves a point by ``sum_k w_k(x) (R_k x + t_k) + r`` (:mod:`zptlib.pose_deform`).
 On validation characters only (``stylized-val`` and ``--clothed`` clothed humans drawn with seed
@@ -15,7 +16,9 @@ replaced:
 - the rotations ``R_k`` by the exact global rotations of the decoded pose (forward kinematics of
   :meth:`zptlib.pose_prior.PosePrior.decode`), the pivots and translations kept.
 
-If the true weights barely help, the error is in the transforms ``T(s, m)``.
+If the true weights barely help, the error is in the transforms ``T(s, m)``. The module taken apart is
+one with a learned transform net (default ``checkpoints/pose_deform.pt``, the module the committed
+kinematic one was built from after this measurement; a kinematic module has no ``T`` to swap).
 """
 
 from __future__ import annotations
@@ -41,9 +44,11 @@ def main() -> None:
     from zptlib.pose_deform import PartTransforms, blend_rigid, shape_features
     from zptlib.shape import normalize_points
     from zptlib.shape_fit import fit_shape_code
+    from zptlib import REPO_ROOT
     from zptlib.transfer import load_models, posed_avatar, resolve_pose
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "pose_deform.pt"))
     ap.add_argument("--preset", default="full")
     ap.add_argument("--clothed", type=int, default=8, help="clothed validation humans")
     ap.add_argument("--poses", type=int, default=8, help="frames of the validation clips")
@@ -51,10 +56,10 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
-    models = load_models()
+    models = load_models(pose_checkpoint=args.checkpoint)
     M, S = models.pose_model.eval(), models.shape_model
-    if M.config.head != "parts":
-        raise SystemExit("the committed pose module has no part-aware head to take apart")
+    if M.config.head != "parts" or M.config.kinematic:
+        raise SystemExit(f"{args.checkpoint} has no learned part transforms to take apart")
     frames = val_motion_frames()
     frames = frames[np.linspace(0, len(frames) - 1, args.poses).round().astype(np.int64)]
     source = resolve_pose(posed_avatar(frames), prior=models.prior)
