@@ -679,8 +679,14 @@ class PoseDeformation(nn.Module):
         """
         if not self.config.kinematic:
             raise ValueError("only a kinematic pose module estimates joints")
-        w = self.part_weights(x[None], code.reshape(1, -1), features)[0]
-        f = centroid_features(x, w, torch.as_tensor(masses), self.config.skel.parents)
+        return self.joints_from_weights(
+            x, self.part_weights(x[None], code.reshape(1, -1), features)[0], masses
+        )
+
+    @torch.no_grad()
+    def joints_from_weights(self, x: torch.Tensor, weights: torch.Tensor, masses) -> torch.Tensor:
+        """:meth:`estimate_joints` from blend weights already computed: (N, 3), (N, K), (N,) -> (K, 3) float32."""
+        f = centroid_features(x, weights, torch.as_tensor(masses), self.config.skel.parents)
         return predict_joints(self.joint_regressor, f).float()
 
     def _transforms(self, code: torch.Tensor, pose_feats: torch.Tensor, joints=None) -> PartTransforms:
@@ -913,7 +919,7 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
             else:
                 # The weights the joints are read from are the ones the blend uses: computed once.
                 w_all = _weights_chunked(model, x_all[0], s, shape_model, z, chunk)
-                J = _joints_from_weights(model, x_all[0], w_all, point_masses(v.numpy(), faces))
+                J = model.joints_from_weights(x_all[0], w_all, point_masses(v.numpy(), faces))
         transforms = model._transforms(sT, pose_feats, J) if cfg.head == "parts" else None
         out = torch.empty(T, len(v), 3)
         for i in range(0, len(v), chunk):
@@ -953,8 +959,9 @@ def rest_joints(model: PoseDeformation, vertices, code, *, faces=None, height: f
         and _as_decoder(shape_model).config.local_resolution
     ):
         z = torch.as_tensor(shape_model.local_mean if local is None else local, dtype=torch.float32)[None]
-    J = _estimate_joints_chunked(
-        model, normalize_points(v, h), point_masses(v.numpy(), faces), s, shape_model, z, chunk
+    x = normalize_points(v, h)
+    J = model.joints_from_weights(
+        x, _weights_chunked(model, x, s, shape_model, z, chunk), point_masses(v.numpy(), faces)
     )
     return denormalize_points(J, h).numpy()
 
@@ -966,17 +973,6 @@ def _weights_chunked(model, x, s, shape_model, z, chunk: int) -> torch.Tensor:
                                                                      model.config))[0]
         for i in range(0, len(x), chunk)
     ])  # fmt: skip
-
-
-def _joints_from_weights(model, x, w, masses) -> torch.Tensor:
-    """:meth:`PoseDeformation.estimate_joints` from weights already computed: (K, 3) float32."""
-    f = centroid_features(x, w, torch.as_tensor(masses), model.config.skel.parents)
-    return predict_joints(model.joint_regressor, f).float()
-
-
-def _estimate_joints_chunked(model, x, masses, s, shape_model, z, chunk: int) -> torch.Tensor:
-    """:meth:`PoseDeformation.estimate_joints` with the blend weights computed in chunks of points."""
-    return _joints_from_weights(model, x, _weights_chunked(model, x, s, shape_model, z, chunk), masses)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -45,7 +45,7 @@ from zptlib import REPO_ROOT
 from zptlib import checkpoint as ckpt_io
 from zptlib import mesh as meshlib
 from zptlib.joints import centroid_features, fit_joint_regressor, point_masses, predict_joints
-from zptlib.pose_deform import CHECKPOINT_KIND, PoseDeformation, load_pose_deform, shape_features
+from zptlib.pose_deform import CHECKPOINT_KIND, PoseDeformation, _weights_chunked, load_pose_deform
 from zptlib.presets import PRESETS
 from zptlib.shape import normalize_points
 
@@ -128,11 +128,7 @@ def character_features(model: PoseDeformation, character, code: torch.Tensor, sh
     x = torch.as_tensor(normalize_points(np.asarray(v, dtype=np.float32), h))
     s = torch.as_tensor(code, dtype=torch.float32).reshape(1, -1)
     z = None if local is None else torch.as_tensor(local, dtype=torch.float32)[None]
-    w = torch.cat([
-        model.part_weights(x[None, i : i + chunk], s, shape_features(shape_model, x[None, i : i + chunk], s, z,
-                                                                     model.config))[0]
-        for i in range(0, len(x), chunk)
-    ])  # fmt: skip
+    w = _weights_chunked(model, x, s, shape_model, z, chunk)
     return centroid_features(x, w, torch.as_tensor(point_masses(v, f)), model.config.skel.parents)
 
 
