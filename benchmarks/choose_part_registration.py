@@ -28,6 +28,8 @@ SETTINGS = {
     "human-like 1.2 %": {"human_like_distance": 0.012},
     "1 iteration": {"iterations": 1},
     "2 iterations": {"iterations": 2},
+    "human-like test only": {"prior_weight": 0.0},
+    "prior weight 0.25": {"prior_weight": 0.25},
     "prior weight 0.5": {"prior_weight": 0.5},
     "prior weight 2": {"prior_weight": 2.0},
     "confidence 4 %": {"confidence": 0.04},

@@ -74,14 +74,15 @@ def test_reference_part_prior_against_a_loop():
 
 def test_refine_parts_sharpens_a_vague_head_and_keeps_a_sure_one():
     from zptlib.baselines import reference_human
-    from zptlib.part_registration import refine_parts
+    from zptlib.part_registration import PartRegistrationConfig, refine_parts
 
     ref = reference_human()
     v, gt = _big_head(ref)
     K = ref.skeleton.num_parts
     # A sure P (one-hot, right everywhere): the fusion cannot overrule it.
     sure = np.eye(K)[gt] * 0.999 + 0.001 / K
-    out = refine_parts(v, sure, gt)
+    cfg = PartRegistrationConfig(prior_weight=1.0)
+    out = refine_parts(v, sure, gt, config=cfg)
     assert out.method == "registered" and out.probabilities.shape == (len(v), K)
     assert (out.labels == gt).mean() > 0.995
     # A vague P (right, but only slightly above uniform): the registered reference decides the rest.
@@ -89,8 +90,11 @@ def test_refine_parts_sharpens_a_vague_head_and_keeps_a_sure_one():
     vague /= vague.sum(1, keepdims=True)
     wrong = gt.copy()
     wrong[::5] = 0
-    out = refine_parts(v, vague, wrong)
+    out = refine_parts(v, vague, wrong, config=cfg)
     assert (out.labels == gt).mean() > 0.97
+    # The default (prior weight 0) keeps P's labels of a character that is not human-like.
+    out = refine_parts(v, vague, wrong)
+    assert out.method == "P" and np.array_equal(out.labels, wrong) and out.reference_vertices is None
 
 
 def test_bad_input_is_refused():

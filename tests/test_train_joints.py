@@ -63,8 +63,6 @@ def test_fitted_codes_are_cached_per_character_name_and_height(tmp_path, monkeyp
     from zptlib import shape_fit
 
     sm = tiny_model(n=2, local_resolution=4)
-    ckpt_path = tmp_path / "shape.pt"
-    ckpt_path.write_bytes(b"a shape checkpoint")
     chars = [box_character(f"box-{i}", 1.2 + 0.2 * i, i) for i in range(2)]
     calls = []
     real = shape_fit.fit_shape_code
@@ -74,17 +72,25 @@ def test_fitted_codes_are_cached_per_character_name_and_height(tmp_path, monkeyp
         return real(model, mesh, max_iterations=3, n_queries=512, **kw)
 
     monkeypatch.setattr(shape_fit, "fit_shape_code", counting)
-    a = fitted_codes(sm, ckpt_path, chars, cache_dir=tmp_path / "fits")
+    a = fitted_codes(sm, chars, cache_dir=tmp_path / "fits")
     assert calls == ["box-0", "box-1"] and a.source == ["fit", "fit"]
     assert a.codes.shape == (2, sm.config.code_dim) and a.local.shape == (2, *sm.config.local_shape)
-    b = fitted_codes(sm, ckpt_path, chars, cache_dir=tmp_path / "fits")
+    b = fitted_codes(sm, chars, cache_dir=tmp_path / "fits")
     assert calls == ["box-0", "box-1"] and torch.equal(a.codes, b.codes)  # from the cache
-    # Another body under a cached name is fitted again; another checkpoint has a cache of its own.
-    fitted_codes(sm, ckpt_path, [box_character("box-0", 1.7, 5)], cache_dir=tmp_path / "fits")
+    # Another body under a cached name is fitted again.
+    fitted_codes(sm, [box_character("box-0", 1.7, 5)], cache_dir=tmp_path / "fits")
     assert calls == ["box-0", "box-1", "box-0"]
-    ckpt_path.write_bytes(b"another shape checkpoint")
-    fitted_codes(sm, ckpt_path, chars[:1], cache_dir=tmp_path / "fits")
-    assert calls[-1] == "box-0" and len(list((tmp_path / "fits").iterdir())) == 2
+    # A new part head does not change what the fit reads: same cache.
+    with torch.no_grad():
+        for q in sm.decoder.part_head.parameters():
+            q.add_(1.0)
+    fitted_codes(sm, chars[1:], cache_dir=tmp_path / "fits")
+    assert len(calls) == 3 and len(list((tmp_path / "fits").iterdir())) == 1
+    # Another decoder has a cache of its own.
+    with torch.no_grad():
+        sm.decoder.occ_head[0].bias.add_(1.0)
+    fitted_codes(sm, chars[1:], cache_dir=tmp_path / "fits")
+    assert calls[-1] == "box-1" and len(calls) == 4 and len(list((tmp_path / "fits").iterdir())) == 2
 
 
 def test_finetuning_the_weights_lowers_their_cross_entropy_and_touches_nothing_else():

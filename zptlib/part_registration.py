@@ -28,6 +28,13 @@ uses ``P`` to align the reference, then uses the aligned reference to sharpen ``
    ``log p(k | v) = log P_k(v) + prior_weight * log(q_k(v) + 1e-3) + const``; the fused probabilities
    go through ``predict_parts``'s smoothing and component vote.
 
+Steps 2 and 3 are off by default (``prior_weight=0``) since ``P`` is fine-tuned on fitted codes
+(:mod:`zptlib.train_parts`): on ``stylized-val`` ``P`` alone then labels 93.5 % of the vertices and
+the fused labels 91.5 % (the registered reference's prior pulls robots' boxes and chibis' heads back
+towards human proportions); the human-like test still hands clothed humans to the nearest-point
+transfer (95.4 % against ``P``'s 89.4 % on clothed validation humans). ``prior_weight > 0`` turns the
+registration back on.
+
 Every constant (:class:`PartRegistrationConfig`) was chosen on ``stylized-val`` and on clothed
 validation humans that are not in any test set (``benchmarks/choose_part_registration.py``), never
 on a test set. What it measured there is in ``checkpoints/README.md``.
@@ -53,7 +60,8 @@ class PartRegistrationConfig:
         transfer is used as it is.
     iterations : registration rounds.
     scale_range : clip of each part's scale.
-    prior_weight : exponent of the registered reference's prior in the fusion (0: ``P`` alone).
+    prior_weight : exponent of the registered reference's prior in the fusion (0, the default: ``P``
+        alone, no registration; only the human-like test acts).
     kernel : width of the neighbour vote.
     confidence : distance at which the prior fades to uniform.
     neighbours : reference vertices voting per character vertex.
@@ -62,7 +70,9 @@ class PartRegistrationConfig:
     human_like_distance: float = 0.01
     iterations: int = 3
     scale_range: tuple[float, float] = (0.3, 3.0)
-    prior_weight: float = 1.0
+    # 0 since P is fine-tuned on fitted codes (zptlib.train_parts): P alone then beats the registered
+    # prior on stylized-val (93.5 % against 91.5 % at weight 1, 92.3 % at 0.5, 93.0 % at 0.25).
+    prior_weight: float = 0.0
     kernel: float = 0.01
     confidence: float = 0.08
     neighbours: int = 16
@@ -84,11 +94,13 @@ class PartRefinement:
     Attributes
     ----------
     labels : (V,) int64 refined part per vertex.
-    method : ``"nearest-point"`` (the character is human-like, step 1) or ``"registered"``.
+    method : ``"nearest-point"`` (the character is human-like, step 1), ``"registered"`` or ``"P"``
+        (``prior_weight`` 0: ``P``'s labels as they are).
     distance : the human-like test's mean reference-to-character distance (fraction of the height).
-    probabilities : (V, K) float64 fused probabilities before smoothing (None for ``"nearest-point"``).
+    probabilities : (V, K) float64 fused probabilities before smoothing (``P``'s for ``"P"``, None for
+        ``"nearest-point"``).
     reference_vertices : (R, 3) float64 the reference as it ended (scaled, and registered for
-        ``"registered"``), for plots.
+        ``"registered"``; None for ``"P"``), for plots.
     """
 
     labels: np.ndarray
@@ -255,6 +267,9 @@ def refine_parts(vertices: np.ndarray, probabilities: np.ndarray, labels: np.nda
         near = nearest_point_parts(v, ref)
         _, align = _align_reference(v, ref)
         return PartRefinement(near.labels, "nearest-point", dist, None, align(ref.vertices))
+    if cfg.prior_weight == 0:
+        # The fusion would return P's own probabilities: no registration to run.
+        return PartRefinement(np.asarray(labels, dtype=np.int64), "P", dist, prob, None)
     moved, _ = register_reference(v, labels, ref, iterations=cfg.iterations, scale_range=cfg.scale_range)
     q = reference_part_prior(v, moved, ref_labels, h, K, kernel=cfg.kernel, confidence=cfg.confidence,
                              neighbours=cfg.neighbours)  # fmt: skip

@@ -316,6 +316,25 @@ def fit_recipe(skeleton: str = "human") -> str:
     return ",".join(f"{k}={v}" for k, v in values.items())
 
 
+#: Parameters of a shape module that :func:`fit_shape_code` never reads: the part and inverse heads.
+FIT_IGNORES = ("decoder.part_head.", "decoder.inv_head.")
+
+
+def fit_key(model: ShapeAutoDecoder) -> str:
+    """16 hex digits of SHA-256 over every parameter and buffer :func:`fit_shape_code` reads (all but
+    :data:`FIT_IGNORES`): the identity of a module's fits in an on-disk cache. A module whose part
+    head was fine-tuned (:mod:`zptlib.train_parts`) fits exactly as before, so it keeps its fits."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name, t in sorted(model.state_dict().items()):
+        if name.startswith(FIT_IGNORES):
+            continue
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(t.detach().cpu().numpy()).tobytes())
+    return h.hexdigest()[:16]
+
+
 def _local_of(model: ShapeAutoDecoder, fit_or_code, local) -> torch.Tensor | None:
     """The (C, R, R, R) local grid to decode with: the fit's, the given one, else the mean."""
     if not model.config.local_resolution:
@@ -426,9 +445,10 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
 
     Then, with ``refine`` (the default for a model of the human skeleton, or with a ``reference``),
     :func:`zptlib.part_registration.refine_parts`: a character
-    shaped like the reference takes the reference's nearest-point parts; any other character has the
-    reference registered onto ``P``'s parts, and the registered reference's parts are fused with
-    ``P``'s probabilities before the same smoothing and vote (``head_labels`` keeps ``P`` alone).
+    shaped like the reference takes the reference's nearest-point parts; any other character keeps
+    ``P``'s (with ``registration`` of a ``prior_weight > 0``: has the reference registered onto
+    ``P``'s parts, the registered reference's parts fused with ``P``'s probabilities before the same
+    smoothing and vote). ``head_labels`` keeps ``P`` alone.
 
     Parameters
     ----------

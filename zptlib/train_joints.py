@@ -57,26 +57,26 @@ HELD_OUT = 0.1
 CODE_SOURCES = ("fit", "train")
 
 
-def fitted_codes(shape_model, shape_path: str | Path, characters, *, seed: int = 0,
-                 cache_dir: str | Path | None = None, progress: bool = False):  # fmt: skip
+def fitted_codes(shape_model, characters, *, seed: int = 0, cache_dir: str | Path | None = None,
+                 progress: bool = False):  # fmt: skip
     """Every character's code (and local grid) as :func:`zptlib.shape_fit.fit_shape_code` finds it
     with ``seed``: a :class:`zptlib.train_pose.CodeTable` whose sources are all ``"fit"``.
 
-    The fits are cached in ``cache_dir`` (default: none), one file per shape checkpoint (its
-    content hash), fit recipe and seed; an entry is re-used only for a character of the same name
+    The fits are cached in ``cache_dir`` (default: none), one file per shape module (the hash of
+    what the fit reads, :func:`zptlib.shape_fit.fit_key`), fit recipe and seed; an entry is re-used only for a character of the same name
     and rest height. The file is re-written every 25 fits, so an interrupted run keeps its fits.
     """
     import hashlib
 
     from tqdm.auto import tqdm
 
-    from zptlib.shape_fit import fit_recipe, fit_shape_code
+    from zptlib.shape_fit import fit_key, fit_recipe, fit_shape_code
     from zptlib.train_pose import CodeTable
 
     cache: dict = {}
     path = None
     if cache_dir is not None:
-        digest = hashlib.sha256(Path(shape_path).read_bytes()).hexdigest()[:16]
+        digest = fit_key(shape_model)
         recipe = fit_recipe(getattr(shape_model, "skeleton", "human"))
         path = (
             Path(cache_dir)
@@ -169,6 +169,61 @@ def finetune_weights(model: PoseDeformation, inputs, steps: int, *, lr: float = 
     return losses
 
 
+def finetune_deformation(model: PoseDeformation, inputs, steps: int, *, lr: float = 1e-4, batch: int = 32,
+                         joint_points: int = 512, weight_ce: float = 0.1, seed: int = 0,
+                         progress: bool = False) -> list[float]:  # fmt: skip
+    """Fine-tune the blend-weight net through the whole kinematic deformation, joints included.
+
+    ``L = L_D + weight_ce * L_W``: the deformation loss (paper Sec. 4.2, :func:`zptlib.pose_deform.
+    deformation_loss`) of :func:`zptlib.train_pose.draw_batch`'s pairs (``batch`` of them, its code
+    noise and dropout, ``inputs.data.codes`` as the codes), where each pair's rest joints are the
+    module's own estimate, :func:`zptlib.joints.predict_joints` with the fixed regressor of the
+    centroid features of the weights at ``joint_points`` area-uniform samples of the character's
+    surface; plus the cross-entropy to the rig's weights (:func:`finetune_weights`) that keeps the
+    regions the regressor reads. The gradient reaches the weights both through the blend and through
+    the joints, so the weights learn where the joints they imply sit. Adam, ``lr`` cosine-decayed to
+    1 %; returns every step's ``L_D`` as a point error (cm at 1 m, mean over points).
+    """
+    import math
+
+    from tqdm.auto import tqdm
+
+    from zptlib.pose_deform import deformation_loss
+    from zptlib.train_pose import PoseTrainConfig, draw_batch, posed_samples
+
+    cfg = PoseTrainConfig(model=model.config, pose_characters="all", batch_size=batch)
+    parents = model.config.skel.parents
+    A = model.joint_regressor.detach()
+    params = list(model.assign.parameters())
+    opt = torch.optim.Adam(params, lr=lr)
+    gen = torch.Generator().manual_seed(seed)
+    data = inputs.data
+    masses = torch.full((joint_points,), 1.0 / joint_points, dtype=torch.float64)
+    eye = torch.eye(3).expand(batch, model.config.skel.num_joints, 3, 3)
+    errs = []
+    model.train()
+    for step in tqdm(range(steps), desc="deformation", disable=not progress, mininterval=5.0):
+        for grp in opt.param_groups:
+            grp["lr"] = lr * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * step / max(steps - 1, 1))))
+        b = draw_batch(data, inputs.pose_prior, cfg, gen)
+        idx = torch.randint(data.corners.shape[1], (batch, joint_points), generator=gen)
+        rest, _ = posed_samples(data, b.rows, idx, eye)
+        xj = rest / data.heights[b.rows][:, None, None] - rest.new_tensor([0.0, 0.5, 0.0])
+        wj = model.part_weights(xj, b.code)
+        feats = torch.stack([centroid_features(xj[i], wj[i], masses, parents) for i in range(batch)])
+        joints = (feats @ A[:-1] + A[-1]).reshape(batch, -1, 3).float()
+        out = model.decompose(b.x, b.code, b.pose_code, joints=joints)
+        loss = deformation_loss(out.offset, b.dx)
+        if weight_ce > 0:
+            loss = loss + weight_ce * -(b.skin_weights * out.weights.clamp_min(1e-8).log()).sum(-1).mean()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        errs.append(float((out.offset.detach() - b.dx).norm(dim=-1).mean() * 100.0))
+    model.eval()
+    return errs
+
+
 def main(argv: list[str] | None = None) -> int:
     from tqdm.auto import tqdm
 
@@ -186,6 +241,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--weight-steps", type=int, default=0,
                    help="fine-tune the blend weights towards the rigs' own for this many steps first (0: off)")  # fmt: skip
     p.add_argument("--weight-lr", type=float, default=3e-4)
+    p.add_argument("--pose-steps", type=int, default=0,
+                   help="then fine-tune the weights through the deformation, joints included, for this many steps (0: off)")  # fmt: skip
+    p.add_argument("--pose-lr", type=float, default=1e-4)
     p.add_argument("--out", default=str(REPO_ROOT / "checkpoints" / "pose_deform_kinematic.pt"))
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--no-progress", action="store_true")
@@ -203,44 +261,67 @@ def main(argv: list[str] | None = None) -> int:
         hashes[name] = datasets.manifest_hash(manifest)
         chars += [c for c in cs if c.skeleton.name == skel.name]
     if a.codes == "fit":
-        table = fitted_codes(shape_model, REPO_ROOT / cfg["shape_checkpoint"], chars, seed=cfg["seed"],
+        table = fitted_codes(shape_model, chars, seed=cfg["seed"],
                              cache_dir=REPO_ROOT / "data" / a.preset / "shape_fits", progress=not a.no_progress)  # fmt: skip
     else:  # the codes the base module was trained with
         table = shape_codes(
             shape_model, shape_ckpt, chars, cfg.get("missing_codes", "error"), seed=cfg["seed"]
         )
-    weight_losses = []
-    if a.weight_steps > 0:
+    weight_losses, pose_errs, inputs = [], [], None
+
+    def training_inputs():
         from dataclasses import replace as _replace
 
         from zptlib.train_pose import PoseTrainConfig, load_training_data
 
-        tcfg = ckpt_io.config_from_dict(PoseTrainConfig, cfg)
-        inputs = load_training_data(_replace(tcfg, preset=a.preset), progress=not a.no_progress)
+        # Only the data fields matter here; a kinematic base has no residual to penalise.
+        tcfg = ckpt_io.config_from_dict(PoseTrainConfig, {**cfg, "residual_penalty": 0.0})
+        data = load_training_data(_replace(tcfg, preset=a.preset), progress=not a.no_progress)
         row = {c.name: i for i, c in enumerate(chars)}
-        inputs.data.codes = torch.stack([table.codes[row[n]] for n in inputs.data.names]).float()
+        data.data.codes = torch.stack([table.codes[row[n]] for n in data.data.names]).float()
+        return data
+
+    if a.weight_steps > 0:
+        inputs = training_inputs()
         weight_losses = finetune_weights(model, inputs, a.weight_steps, lr=a.weight_lr, seed=cfg["seed"],
                                          progress=not a.no_progress)  # fmt: skip
-    feats, joints = [], []
-    for i, c in enumerate(tqdm(chars, desc="joint features", disable=a.no_progress, mininterval=5.0)):
-        local = None if table.local is None or not model.config.needs_shape_module else table.local[i]
-        feats.append(character_features(model, c, table.codes[i], shape_model, local).numpy())
-        joints.append(normalize_points(np.asarray(c.joints, dtype=np.float64), meshlib.height(c.vertices)))
-    F, J = np.stack(feats), np.stack(joints)
-    # A held-out error first (a seeded tenth of the characters), then the fit on all of them.
-    order = np.random.default_rng(0).permutation(len(F))
-    n_out = max(1, round(HELD_OUT * len(F)))
+    J = np.stack(
+        [normalize_points(np.asarray(c.joints, dtype=np.float64), meshlib.height(c.vertices)) for c in chars]
+    )
+    # A held-out error (a seeded tenth of the characters) before every fit on all of them.
+    order = np.random.default_rng(0).permutation(len(chars))
+    n_out = max(1, round(HELD_OUT * len(chars)))
     out_rows, in_rows = order[:n_out], order[n_out:]
 
-    def err_cm(A, rows) -> float:
-        pred = torch.stack([predict_joints(torch.as_tensor(A), torch.as_tensor(F[r])) for r in rows]).numpy()
-        return float(np.linalg.norm(pred - J[rows], axis=-1)[:, 1:].mean() * 100)
+    def fit_regressor() -> tuple[np.ndarray, float, float]:
+        feats = []
+        for i, c in enumerate(tqdm(chars, desc="joint features", disable=a.no_progress, mininterval=5.0)):
+            local = None if table.local is None or not model.config.needs_shape_module else table.local[i]
+            feats.append(character_features(model, c, table.codes[i], shape_model, local).numpy())
+        F = np.stack(feats)
 
-    held = err_cm(fit_joint_regressor(F[in_rows], J[in_rows], a.ridge), out_rows)
-    A = fit_joint_regressor(F, J, a.ridge)
-    with torch.no_grad():
-        model.joint_regressor.copy_(torch.as_tensor(A))
-    final = {"joint_err_cm": err_cm(A, np.arange(len(F))), "held_out_joint_err_cm": held}
+        def err_cm(A, rows) -> float:
+            pred = torch.stack(
+                [predict_joints(torch.as_tensor(A), torch.as_tensor(F[r])) for r in rows]
+            ).numpy()
+            return float(np.linalg.norm(pred - J[rows], axis=-1)[:, 1:].mean() * 100)
+
+        held = err_cm(fit_joint_regressor(F[in_rows], J[in_rows], a.ridge), out_rows)
+        A = fit_joint_regressor(F, J, a.ridge)
+        with torch.no_grad():
+            model.joint_regressor.copy_(torch.as_tensor(A))
+        return F, err_cm(A, np.arange(len(F))), held
+
+    F, err, held = fit_regressor()
+    final = {"joint_err_cm": err, "held_out_joint_err_cm": held}
+    if a.pose_steps > 0:
+        inputs = inputs or training_inputs()
+        pose_errs = finetune_deformation(model, inputs, a.pose_steps, lr=a.pose_lr, seed=cfg["seed"],
+                                         progress=not a.no_progress)  # fmt: skip
+        # The weights moved: the regressor is fitted again to what they now say.
+        F, err, held = fit_regressor()
+        final.update(joint_err_cm=err, held_out_joint_err_cm=held, pose_err_cm_first=float(np.mean(pose_errs[:50])),
+                     pose_err_cm=float(np.mean(pose_errs[-50:])))  # fmt: skip
     if weight_losses:
         final["weight_ce_first"] = float(np.mean(weight_losses[:50]))
         final["weight_ce"] = float(np.mean(weight_losses[-50:]))
@@ -255,7 +336,8 @@ def main(argv: list[str] | None = None) -> int:
         pose_prior_config=base_ck.get("pose_prior_config"), mean_code=base_ck.get("mean_code"),
         joint_regressor={"from": str(Path(a.base).resolve().relative_to(REPO_ROOT)) if Path(a.base).resolve()
                          .is_relative_to(REPO_ROOT) else str(a.base), "ridge": a.ridge, "codes": a.codes, "characters": len(F), "weight_steps": a.weight_steps,
-                         "weight_lr": a.weight_lr, "weight_losses": weight_losses,
+                         "weight_lr": a.weight_lr, "weight_losses": weight_losses, "pose_steps": a.pose_steps,
+                         "pose_lr": a.pose_lr, "pose_errs": pose_errs,
                          "features": int(F.shape[1])},
         base_command=base_ck.get("command"), train_seconds=round(time.time() - t0, 2),
         torch_version=torch.__version__,
