@@ -47,6 +47,8 @@ SET_SEEDS = {
     "stylized-test": 6000,
     "stylized-val": 7000,
     "clothed-test": 3000,
+    # Clothed humans for the joint regressor of the kinematic pose module only (zptlib.train_joints).
+    "clothed-train": 4100,
     "eval-pairs": 4000,
     # Quadrupeds (issue (H)): the seed also draws the animals (``make_quadruped(kind, seed * 100_000 + i)``).
     "quadrupeds": 8000,
@@ -104,6 +106,12 @@ def _build_clothed_test(out_dir: Path, preset: str, seed: int, workers: int) -> 
     from data_gen.clothing import build_clothed_test
 
     return build_clothed_test(out_dir, preset, seed, workers)
+
+
+def _build_clothed_train(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
+    from data_gen.clothing import CLOTHED_TRAIN_CHARACTERS, build_clothed_test
+
+    return build_clothed_test(out_dir, preset, seed, workers, n=CLOTHED_TRAIN_CHARACTERS[preset])
 
 
 def _build_eval_pairs(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
@@ -246,6 +254,7 @@ SETS: dict[str, SetSpec] = {
     "stylized-test": SetSpec(_build_stylized("test"), sources=_FAMILIES),
     "stylized-val": SetSpec(_build_stylized("val"), sources=_FAMILIES),
     "clothed-test": SetSpec(_build_clothed_test, sources=("data_gen/clothing.py", "data_gen/humans.py")),
+    "clothed-train": SetSpec(_build_clothed_train, sources=("data_gen/clothing.py", "data_gen/humans.py")),
     "eval-pairs": SetSpec(
         _build_eval_pairs,
         needs=("motions", "stylized-test", "clothed-test"),

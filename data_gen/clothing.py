@@ -751,10 +751,19 @@ def sample_clothed(n: int, seed: int, workers: int = 1) -> list[Character]:
     return starmap(_dress_item, list(zip(bodies, seeds, families)), workers=workers, desc="dress")
 
 
-def build_clothed_test(out_dir, preset: str, seed: int, workers: int = 1) -> dict:
-    """Write the clothed test set (``python -m data_gen.build clothed-test``).
+#: Characters of ``clothed-train`` per preset. Kept here rather than in
+#: :class:`zptlib.presets.DataPreset`, whose fields are part of every set's manifest: a new field
+#: there would invalidate every built set.
+CLOTHED_TRAIN_CHARACTERS = {"fast": 4, "full": 48}
 
-    Files: the :mod:`data_gen.charset` layout (``characters/*.npz``, ``samples.npz``).
+
+def build_clothed_test(out_dir, preset: str, seed: int, workers: int = 1, n: int | None = None) -> dict:
+    """Write a clothed set (``python -m data_gen.build clothed-test`` or ``clothed-train``).
+
+    ``n`` characters (default: the preset's ``n_clothed_test``); ``clothed-train`` (its own seed,
+    :data:`CLOTHED_TRAIN_CHARACTERS`) is read only by the kinematic pose module's joint regressor
+    (:mod:`zptlib.train_joints`). Files: the :mod:`data_gen.charset` layout (``characters/*.npz``,
+    ``samples.npz``).
     """
     import igl
 
@@ -762,7 +771,7 @@ def build_clothed_test(out_dir, preset: str, seed: int, workers: int = 1) -> dic
     from zptlib.presets import data_preset
 
     cfg = data_preset(preset)
-    chars = sample_clothed(cfg.n_clothed_test, seed, workers=workers)
+    chars = sample_clothed(cfg.n_clothed_test if n is None else n, seed, workers=workers)
     save_character_set(Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1, desc="clothed",
                        workers=workers)  # fmt: skip
     hist: dict[str, int] = {}
@@ -782,6 +791,6 @@ def build_clothed_test(out_dir, preset: str, seed: int, workers: int = 1) -> dic
 
 
 __all__ = [
-    "GARMENT_KINDS", "GARMENT_RANGES", "GARMENT_SLOTS", "OUTFIT_FAMILIES", "GarmentSpec",
+    "CLOTHED_TRAIN_CHARACTERS", "GARMENT_KINDS", "GARMENT_RANGES", "GARMENT_SLOTS", "OUTFIT_FAMILIES", "GarmentSpec",
     "build_clothed_test", "dress", "garment_mask", "sample_clothed", "sample_garment", "sample_outfit",
 ]  # fmt: skip

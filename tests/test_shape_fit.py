@@ -210,6 +210,7 @@ def test_fit_recipe_names_the_defaults():
     assert "local_weight=1.0" in recipe and "None" not in recipe
     quad = fit_recipe("quadruped")
     assert "points_per_iteration=2048" in quad and "local_weight=0.01" in quad and quad != recipe
+    assert "max_iterations=150" in recipe and "max_iterations=200" in quad
 
 
 def test_the_fit_defaults_follow_the_skeleton_of_the_shape_module():

@@ -105,3 +105,26 @@ def test_finetuning_the_weights_lowers_their_cross_entropy_and_touches_nothing_e
     changed = {k for k, v in kin.state_dict().items() if not torch.equal(v, before[k])}
     assert changed and all(k.startswith("assign.") for k in changed)
     assert not kin.training
+
+
+def test_finetuning_through_the_deformation_lowers_the_point_error_and_touches_only_the_weights():
+    from tests.pose_helpers import tiny_inputs
+    from zptlib.train_joints import finetune_deformation
+
+    inputs = tiny_inputs()
+    kin = kinematic_module(_base())
+    with torch.no_grad():  # a regressor that reads the joints off the region centroids
+        A = torch.zeros_like(kin.joint_regressor)
+        K = kin.config.skel.num_joints
+        A[: 3 * K, :] = torch.eye(3 * K, dtype=A.dtype)
+        kin.joint_regressor.copy_(A)
+    before = {k: v.clone() for k, v in kin.state_dict().items()}
+    errs = finetune_deformation(kin, inputs, 60, lr=1e-2, batch=4, joint_points=64, seed=0)
+    assert len(errs) == 60 and np.mean(errs[-10:]) < np.mean(errs[:10])
+    changed = {k for k, v in kin.state_dict().items() if not torch.equal(v, before[k])}
+    assert changed and all(k.startswith("assign.") for k in changed)  # the regressor is held fixed
+    assert not kin.training
+    # Same seed, same module.
+    kin2 = kinematic_module(_base())
+    kin2.joint_regressor.copy_(A)
+    assert finetune_deformation(kin2, inputs, 60, lr=1e-2, batch=4, joint_points=64, seed=0) == errs

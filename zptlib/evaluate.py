@@ -46,9 +46,9 @@ class CharacterEvaluation:
     name : character name.
     iou : volumetric IoU of the fitted reconstruction (100,000 uniform points, padded box).
     part_accuracy : vertex part accuracy of :func:`predict_parts` against the character's own rig
-        (refined by the registered reference, :mod:`zptlib.part_registration`).
+        (with :mod:`zptlib.part_registration`'s human-like test).
     raw_part_accuracy : the same for the per-point argmax, without mesh smoothing.
-    head_part_accuracy : the same for ``P`` alone (smoothed, no registration: the paper's module).
+    head_part_accuracy : the same for ``P`` alone (smoothed, no human-like test: the paper's module).
     fit_seconds : wall time of :func:`fit_shape_code`.
     iterations : fitting iterations.
     code_norm : norm of the fitted code (compare with the training codes, ``model.codes``).

@@ -92,8 +92,8 @@ SHAPE_MODELS = {
 }
 NEAREST_POINT = "nearest-point transfer (NBS-like baseline)"
 OURS_SHAPE = "ZPT shape module (full)"
-#: Tab. 2's row of the committed module's part head alone, without the registration refinement.
-OURS_HEAD_ALONE = "ZPT shape module, P alone (no registration)"
+#: Tab. 2's row of the committed module's part head alone, without the human-like test.
+OURS_HEAD_ALONE = "ZPT shape module, P alone (no human-like test)"
 
 
 def _shape_checkpoints(checkpoints: dict[str, Path] | None) -> dict[str, Path]:
@@ -551,9 +551,11 @@ def tab2(
             "the gap to ours (in percentage points) paired per character. Nearest-point: the height-scaled average "
             "human's labels (`zptlib.baselines.nearest_point_parts`). P on humans only: `checkpoints/"
             "shape_humans_parts.pt`, the paper's recipe (its RigNet characters had no part labels); ours: "
-            "`checkpoints/shape.pt`, P also supervised by the stylized-train rigs. Every shape-module row refines P's "
-            "parts with the average human registered onto them (`zptlib.part_registration`; a character shaped like "
-            "the average human takes its nearest-point parts), except 'P alone', the committed module without it.",
+            "`checkpoints/shape.pt`, P also supervised by the stylized-train rigs and then fine-tuned on the embeddings of "
+            "the training characters' fitted codes (`zptlib.train_parts`; 'w/o inv' likewise). Every shape-module row "
+            "applies `zptlib.part_registration`'s human-like test (a character shaped like the average human takes its "
+            "nearest-point parts; the registration prior is off by default), except 'P alone', the committed module "
+            "without it.",
             "The paper's column is its Tab. 2 on Mixamo (other data); its SPT reaches 75.6 %.",
         ],
         [

@@ -127,7 +127,7 @@ def shape_table(
             "Volumetric IoU of the fitted reconstruction (100,000 uniform points in the padded box), vertex part "
             "accuracy against each character's own rig (`predict_parts`: mean, standard deviation and worst over "
             "the characters, the mean of its per-point argmax without post-processing, and the mean of P alone: "
-            "smoothed but not refined by the registered average human, `zptlib.part_registration`), and the time "
+            "smoothed, without `zptlib.part_registration`'s human-like test), and the time "
             "of `fit_shape_code` per character. Seed 0.",
             "Paper, Tab. 2 (Mixamo, other data): NBS 67.8%, SPT 75.6%, ZPT 86.9%.",
         ],  # fmt: skip
@@ -174,8 +174,8 @@ def shape_families_table(
         "shape_families",
         f"Part accuracy per style family on {set_name} ({preset} preset)",
         [
-            "Mean vertex part accuracy of `predict_parts` (refined by the registered average human; 'P alone': "
-            "without it) against each character's own rig, per style family "
+            "Mean vertex part accuracy of `predict_parts` (with the human-like test of `zptlib.part_registration`; "
+            "'P alone': without it) against each character's own rig, per style family "
             "(the generators' style families; characters per family: "
             + ", ".join(f"{f} {n}" for f, n in counts.items())
             + "). The mannequin family is test-only: no training character is one.",

@@ -71,7 +71,7 @@ def fit_shape_code(
     *,
     n_queries: int = 20000,
     points_per_iteration: int | tuple[int, ...] | None = None,
-    max_iterations: int = 200,
+    max_iterations: int | None = None,
     lr: float = 2e-2,
     local_lr: float = 5e-2,
     patience: int = 20,
@@ -152,9 +152,16 @@ def fit_shape_code(
     of them). ``average_last`` : return the mean of the
     last ``average_last`` iterates (code and local grid) instead of the last one (0: the last one).
 
-    ``points_per_iteration`` and ``local_weight`` left at None take the model's skeleton's values
-    from :data:`FIT_DEFAULTS`: the settings above are the human module's; the quadruped module keeps
-    2,048 points and the training prior 1e-2, which measured best on ``quadruped-val``
+    ``max_iterations`` : the human module's fit stops at 150 (200 until 2026-12-18): with the strong
+    local prior the plateau rule rarely fires (the median fit ran 192 of 200 iterations), and on
+    ``stylized-val`` / clothed validation humans (full preset, one fit each, the kinematic pose module
+    on 16 prior poses) 150 iterations measured IoU 0.877 / 0.924 against 0.882 / 0.923, parts 93.3 /
+    95.4 % against 93.5 / 95.4 %, PMD 0.843 / 0.792 cm against 0.821 / 0.825 cm (the refit-seed spread
+    is 0.024 cm), at three quarters of the time.
+
+    ``points_per_iteration``, ``local_weight`` and ``max_iterations`` left at None take the model's
+    skeleton's values from :data:`FIT_DEFAULTS`: the settings above are the human module's; the
+    quadruped module keeps 2,048 points, 200 iterations and the training prior 1e-2, which measured best on ``quadruped-val``
     (``benchmarks/choose_quadruped_modules.py --preset full``, PMD without / with TTT: 1.970 / 1.925
     cm, against 2.081 / 2.033 for the growing batch and 2.143 / 2.013 for the local prior 1).
 
@@ -176,6 +183,7 @@ def fit_shape_code(
         defaults["points_per_iteration"] if points_per_iteration is None else points_per_iteration
     )
     local_weight = defaults["local_weight"] if local_weight is None else local_weight
+    max_iterations = defaults["max_iterations"] if max_iterations is None else max_iterations
     sizes = _batch_sizes(points_per_iteration)
     if n_queries < 1 or max_iterations < 1 or patience < 1:
         raise ValueError("n_queries, max_iterations and patience must be >= 1")
@@ -296,8 +304,8 @@ def _batch_sizes(points_per_iteration) -> tuple[int, ...]:
 #: The settings of :func:`fit_shape_code` that depend on the shape module's skeleton, each chosen on
 #: that skeleton's validation set (its docstring gives the measurements).
 FIT_DEFAULTS: dict[str, dict] = {
-    "human": {"points_per_iteration": (1024, 2048), "local_weight": 1.0},
-    "quadruped": {"points_per_iteration": 2048, "local_weight": 1e-2},
+    "human": {"points_per_iteration": (1024, 2048), "local_weight": 1.0, "max_iterations": 150},
+    "quadruped": {"points_per_iteration": 2048, "local_weight": 1e-2, "max_iterations": 200},
 }
 
 

@@ -4,7 +4,8 @@ joint regressor fitted on the training characters' rigs.
 Usage::
 
     python -m zptlib.train_joints --preset full [--from checkpoints/pose_deform.pt] [--ridge 1e-3]
-        [--codes fit|train] [--weight-steps 1500] [--residual] [--out checkpoints/pose_deform_kinematic.pt]
+        [--codes fit|train] [--weight-steps 1500] [--regressor-sets clothed-train] [--pose-steps 0] [--residual]
+        [--out checkpoints/pose_deform_kinematic.pt]
 
 ``M``'s ``"parts"`` head with one transform per joint blends 21 rigid transforms that its transform
 net ``T(s, m)`` predicts. On clothed validation humans, with every other piece kept, swapping the
@@ -28,6 +29,22 @@ cross-entropy to the training rigs' own weights with the fitted codes (:func:`fi
 under the kinematic head the rig's weights are the right ones, while the trained ``w`` was learnt for
 the transform net. The committed module used 1,500 steps (5 min): ``stylized-val`` 0.90 -> 0.82 cm,
 ELS 0.957 -> 0.961; clothed validation humans 0.82 -> 0.83 cm, ELS 0.954 -> 0.959.
+
+The regressor is also fitted on ``--regressor-sets`` (default :data:`REGRESSOR_SETS`: the 48 clothed
+humans of ``clothed-train``, drawn by the clothed-test generator with a seed of their own; nothing
+else in the kit trains on them): a garment skinned to the thighs moves their region's centroid off
+the body, which the training rigs (naked humans and stylized characters) do not show the regressor.
+Chosen on validation characters (``benchmarks/choose_pose_recipe.py --preset full --poses 16``):
+clothed validation humans 0.79 -> 0.62 cm, ``stylized-val`` 0.84 -> 0.84 cm (exact numbers in
+``checkpoints/README.md``).
+
+``--pose-steps N`` then fine-tunes the weights through the whole kinematic deformation, the joints
+estimated from them included (:func:`finetune_deformation`), and fits the regressor again. Measured
+once, from the committed module (2,000 steps, ``--pose-lr 3e-4 --pose-weight-ce 1e-3``): the training
+pairs' point error 0.93 -> 0.87 cm and the training joints' error 0.58 -> 0.52 cm, but on validation
+(``benchmarks/choose_pose_recipe.py --preset full --poses 16``) ``stylized-val`` 0.84 -> 0.84 cm and
+clothed validation humans 0.79 -> 0.82 cm: what it learns does not carry over, so the committed
+module does not use it (with the cross-entropy at 0.1 it stood still: 0.93 -> 0.93 cm).
 """
 
 from __future__ import annotations
@@ -53,6 +70,10 @@ from zptlib.shape import normalize_points
 RIDGE = 1e-3
 #: Share of the training characters held out to report the regressor's error before the final fit.
 HELD_OUT = 0.1
+#: Sets the joint regressor is fitted on besides the pose module's training characters: clothed
+#: humans (``data_gen.build clothed-train``, a seed of its own), whose garments move the region
+#: centroids off the body's (module docstring).
+REGRESSOR_SETS = ("clothed-train",)
 #: Where the codes the weights are read with come from (module docstring).
 CODE_SOURCES = ("fit", "train")
 
@@ -170,7 +191,7 @@ def finetune_weights(model: PoseDeformation, inputs, steps: int, *, lr: float = 
 
 
 def finetune_deformation(model: PoseDeformation, inputs, steps: int, *, lr: float = 1e-4, batch: int = 32,
-                         joint_points: int = 512, weight_ce: float = 0.1, seed: int = 0,
+                         joint_points: int = 512, weight_ce: float = 1e-3, seed: int = 0,
                          progress: bool = False) -> list[float]:  # fmt: skip
     """Fine-tune the blend-weight net through the whole kinematic deformation, joints included.
 
@@ -180,7 +201,8 @@ def finetune_deformation(model: PoseDeformation, inputs, steps: int, *, lr: floa
     module's own estimate, :func:`zptlib.joints.predict_joints` with the fixed regressor of the
     centroid features of the weights at ``joint_points`` area-uniform samples of the character's
     surface; plus the cross-entropy to the rig's weights (:func:`finetune_weights`) that keeps the
-    regions the regressor reads. The gradient reaches the weights both through the blend and through
+    regions the regressor reads (``L_D`` of a 1 cm error is about 1e-4 in the unit-height frame and
+    the cross-entropy about 0.3, hence the small default ``weight_ce``). The gradient reaches the weights both through the blend and through
     the joints, so the weights learn where the joints they imply sit. Adam, ``lr`` cosine-decayed to
     1 %; returns every step's ``L_D`` as a point error (cm at 1 m, mean over points).
     """
@@ -238,12 +260,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--codes", choices=CODE_SOURCES, default="fit",
                    help="read the weights with fitted codes (as at test time) or the training codes")  # fmt: skip
     p.add_argument("--residual", action="store_true", help="keep the base module's residual MLP")
+    p.add_argument("--regressor-sets", nargs="*", default=list(REGRESSOR_SETS),
+                   help="sets whose rigs the joint regressor is also fitted on (nothing else reads them)")  # fmt: skip
     p.add_argument("--weight-steps", type=int, default=0,
                    help="fine-tune the blend weights towards the rigs' own for this many steps first (0: off)")  # fmt: skip
     p.add_argument("--weight-lr", type=float, default=3e-4)
     p.add_argument("--pose-steps", type=int, default=0,
                    help="then fine-tune the weights through the deformation, joints included, for this many steps (0: off)")  # fmt: skip
     p.add_argument("--pose-lr", type=float, default=1e-4)
+    p.add_argument("--pose-weight-ce", type=float, default=1e-3,
+                   help="weight of the cross-entropy to the rigs' weights in the deformation fine-tune")  # fmt: skip
     p.add_argument("--out", default=str(REPO_ROOT / "checkpoints" / "pose_deform_kinematic.pt"))
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--no-progress", action="store_true")
@@ -267,6 +293,14 @@ def main(argv: list[str] | None = None) -> int:
         table = shape_codes(
             shape_model, shape_ckpt, chars, cfg.get("missing_codes", "error"), seed=cfg["seed"]
         )
+    # Characters only the regressor reads (clothed humans), always with their fitted codes.
+    extra = []
+    for name in a.regressor_sets:
+        cs, _, manifest = datasets.load_character_set(name, a.preset, samples=False)
+        hashes[name] = datasets.manifest_hash(manifest)
+        extra += [c for c in cs if c.skeleton.name == skel.name]
+    extra_table = fitted_codes(shape_model, extra, seed=cfg["seed"], cache_dir=REPO_ROOT / "data" / a.preset
+                               / "shape_fits", progress=not a.no_progress) if extra else None  # fmt: skip
     weight_losses, pose_errs, inputs = [], [], None
 
     def training_inputs():
@@ -285,19 +319,23 @@ def main(argv: list[str] | None = None) -> int:
         inputs = training_inputs()
         weight_losses = finetune_weights(model, inputs, a.weight_steps, lr=a.weight_lr, seed=cfg["seed"],
                                          progress=not a.no_progress)  # fmt: skip
+    rows = [(c, table, i) for i, c in enumerate(chars)] + [(c, extra_table, i) for i, c in enumerate(extra)]
     J = np.stack(
-        [normalize_points(np.asarray(c.joints, dtype=np.float64), meshlib.height(c.vertices)) for c in chars]
+        [
+            normalize_points(np.asarray(c.joints, dtype=np.float64), meshlib.height(c.vertices))
+            for c, _, _ in rows
+        ]
     )
     # A held-out error (a seeded tenth of the characters) before every fit on all of them.
-    order = np.random.default_rng(0).permutation(len(chars))
-    n_out = max(1, round(HELD_OUT * len(chars)))
+    order = np.random.default_rng(0).permutation(len(rows))
+    n_out = max(1, round(HELD_OUT * len(rows)))
     out_rows, in_rows = order[:n_out], order[n_out:]
 
     def fit_regressor() -> tuple[np.ndarray, float, float]:
         feats = []
-        for i, c in enumerate(tqdm(chars, desc="joint features", disable=a.no_progress, mininterval=5.0)):
-            local = None if table.local is None or not model.config.needs_shape_module else table.local[i]
-            feats.append(character_features(model, c, table.codes[i], shape_model, local).numpy())
+        for c, t, i in tqdm(rows, desc="joint features", disable=a.no_progress, mininterval=5.0):
+            local = None if t.local is None or not model.config.needs_shape_module else t.local[i]
+            feats.append(character_features(model, c, t.codes[i], shape_model, local).numpy())
         F = np.stack(feats)
 
         def err_cm(A, rows) -> float:
@@ -316,8 +354,8 @@ def main(argv: list[str] | None = None) -> int:
     final = {"joint_err_cm": err, "held_out_joint_err_cm": held}
     if a.pose_steps > 0:
         inputs = inputs or training_inputs()
-        pose_errs = finetune_deformation(model, inputs, a.pose_steps, lr=a.pose_lr, seed=cfg["seed"],
-                                         progress=not a.no_progress)  # fmt: skip
+        pose_errs = finetune_deformation(model, inputs, a.pose_steps, lr=a.pose_lr, weight_ce=a.pose_weight_ce,
+                                         seed=cfg["seed"], progress=not a.no_progress)  # fmt: skip
         # The weights moved: the regressor is fitted again to what they now say.
         F, err, held = fit_regressor()
         final.update(joint_err_cm=err, held_out_joint_err_cm=held, pose_err_cm_first=float(np.mean(pose_errs[:50])),
@@ -335,9 +373,9 @@ def main(argv: list[str] | None = None) -> int:
         steps_done=base_ck.get("steps_done"),
         pose_prior_config=base_ck.get("pose_prior_config"), mean_code=base_ck.get("mean_code"),
         joint_regressor={"from": str(Path(a.base).resolve().relative_to(REPO_ROOT)) if Path(a.base).resolve()
-                         .is_relative_to(REPO_ROOT) else str(a.base), "ridge": a.ridge, "codes": a.codes, "characters": len(F), "weight_steps": a.weight_steps,
+                         .is_relative_to(REPO_ROOT) else str(a.base), "ridge": a.ridge, "codes": a.codes, "characters": len(F), "regressor_sets": list(a.regressor_sets), "weight_steps": a.weight_steps,
                          "weight_lr": a.weight_lr, "weight_losses": weight_losses, "pose_steps": a.pose_steps,
-                         "pose_lr": a.pose_lr, "pose_errs": pose_errs,
+                         "pose_lr": a.pose_lr, "pose_weight_ce": a.pose_weight_ce, "pose_errs": pose_errs,
                          "features": int(F.shape[1])},
         base_command=base_ck.get("command"), train_seconds=round(time.time() - t0, 2),
         torch_version=torch.__version__,
