@@ -419,8 +419,11 @@ class PartPrediction:
 #: Post-processing of :func:`predict_parts`, chosen on ``stylized-val`` (never on a test set):
 #: the smoothing radius as a fraction of the character's height, and the share a component's
 #: majority label needs to take the whole component (above 1: no vote). See ``checkpoints/README.md``.
+#: The rule: the lowest share that lowers no validation family. Re-chosen for the part head fine-tuned
+#: on fitted codes (``benchmarks/choose_part_postprocessing.py --preset full``, radius 0.03): share 0.8
+#: 93.6 % (robots 89.7), **0.65 94.1 % (robots 93.3, no family lower)**, 0.5 94.3 % (classic 92.7 -> 92.2).
 PART_SMOOTHING_RADIUS = 0.03
-PART_COMPONENT_VOTE = 0.8
+PART_COMPONENT_VOTE = 0.65
 #: The component vote leaves alone any piece holding more than this share of the vertices.
 PART_VOTE_MAX_COMPONENT = 0.25
 
