@@ -50,6 +50,7 @@ module does not use it (with the cross-entropy at 0.1 it stood still: 0.93 -> 0.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from dataclasses import replace
@@ -123,6 +124,11 @@ def fitted_codes(shape_model, characters, *, seed: int = 0, cache_dir: str | Pat
     return CodeTable(torch.stack(codes), stacked, ["fit"] * len(characters))
 
 
+def cosine_lr(lr: float, step: int, steps: int, floor: float = 0.01) -> float:
+    """The fine-tunes' rate at ``step`` of ``steps``: ``lr`` cosine-decayed to ``floor * lr``."""
+    return lr * (floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * step / max(steps - 1, 1))))
+
+
 def kinematic_module(base: PoseDeformation, residual: bool = False) -> PoseDeformation:
     """A kinematic module with ``base``'s blend weights (and residual), its regressor still zero."""
     c = base.config
@@ -164,8 +170,6 @@ def finetune_weights(model: PoseDeformation, inputs, steps: int, *, lr: float = 
     were trained for its learned transforms and with training codes. Adam, ``lr`` cosine-decayed to
     1 %; returns the loss of every step.
     """
-    import math
-
     from tqdm.auto import tqdm
 
     from zptlib.train_pose import PoseTrainConfig, draw_batch
@@ -178,7 +182,7 @@ def finetune_weights(model: PoseDeformation, inputs, steps: int, *, lr: float = 
     model.train()
     for step in tqdm(range(steps), desc="blend weights", disable=not progress, mininterval=5.0):
         for grp in opt.param_groups:
-            grp["lr"] = lr * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * step / max(steps - 1, 1))))
+            grp["lr"] = cosine_lr(lr, step, steps)
         b = draw_batch(inputs.data, inputs.pose_prior, cfg, gen)
         w = model.part_weights(b.x, b.code)
         loss = -(b.skin_weights * w.clamp_min(1e-8).log()).sum(-1).mean()
@@ -206,8 +210,6 @@ def finetune_deformation(model: PoseDeformation, inputs, steps: int, *, lr: floa
     the joints, so the weights learn where the joints they imply sit. Adam, ``lr`` cosine-decayed to
     1 %; returns every step's ``L_D`` as a point error (cm at 1 m, mean over points).
     """
-    import math
-
     from tqdm.auto import tqdm
 
     from zptlib.pose_deform import deformation_loss
@@ -226,7 +228,7 @@ def finetune_deformation(model: PoseDeformation, inputs, steps: int, *, lr: floa
     model.train()
     for step in tqdm(range(steps), desc="deformation", disable=not progress, mininterval=5.0):
         for grp in opt.param_groups:
-            grp["lr"] = lr * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * step / max(steps - 1, 1))))
+            grp["lr"] = cosine_lr(lr, step, steps)
         b = draw_batch(data, inputs.pose_prior, cfg, gen)
         idx = torch.randint(data.corners.shape[1], (batch, joint_points), generator=gen)
         rest, _ = posed_samples(data, b.rows, idx, eye)

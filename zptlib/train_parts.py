@@ -28,7 +28,6 @@ registration: before 87.7 / 89.1 %, after (2,048 vertices per character, 6,000 s
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -91,6 +90,8 @@ def finetune_part_head(model: ShapeAutoDecoder, data: PartEmbeddings, steps: int
     cosine-decayed to 1 %. Only ``P``'s parameters change. Returns every step's loss."""
     from tqdm.auto import tqdm
 
+    from zptlib.train_joints import cosine_lr
+
     if steps < 0 or batch < 1:
         raise ValueError("steps must be >= 0 and batch >= 1")
     head = model.decoder.part_head
@@ -102,7 +103,7 @@ def finetune_part_head(model: ShapeAutoDecoder, data: PartEmbeddings, steps: int
     head.train()
     for step in tqdm(range(steps), desc="part head", disable=not progress, mininterval=5.0):
         for g in opt.param_groups:
-            g["lr"] = lr * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * step / max(steps - 1, 1))))
+            g["lr"] = cosine_lr(lr, step, steps)
         i = torch.randint(len(e), (batch,), generator=gen)
         loss = nnf.cross_entropy(head(e[i]), y[i])
         opt.zero_grad(set_to_none=True)
