@@ -72,7 +72,7 @@ RIDGE = 1e-3
 #: Share of the training characters held out to report the regressor's error before the final fit.
 HELD_OUT = 0.1
 #: Sets the joint regressor is fitted on besides the pose module's training characters: clothed
-#: humans (``data_gen.build clothed-train``, a seed of its own), whose garments move the region
+#: humans (the ``clothed-train`` set, ``make data SET=clothed-train``, a seed of its own), whose garments move the region
 #: centroids off the body's (module docstring).
 REGRESSOR_SETS = ("clothed-train",)
 #: Where the codes the weights are read with come from (module docstring).
