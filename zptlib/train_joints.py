@@ -35,8 +35,8 @@ humans of ``clothed-train``, drawn by the clothed-test generator with a seed of 
 else in the kit trains on them): a garment skinned to the thighs moves their region's centroid off
 the body, which the training rigs (naked humans and stylized characters) do not show the regressor.
 Chosen on validation characters (``benchmarks/choose_pose_recipe.py --preset full --poses 16``):
-clothed validation humans 0.79 -> 0.62 cm, ``stylized-val`` 0.84 -> 0.84 cm (exact numbers in
-``checkpoints/README.md``).
+clothed validation humans 0.79 -> 0.60 cm, ``stylized-val`` 0.84 -> 0.82 cm (with the module rebuilt
+on the 150-iteration fits; ``checkpoints/README.md``).
 
 ``--pose-steps N`` then fine-tunes the weights through the whole kinematic deformation, the joints
 estimated from them included (:func:`finetune_deformation`), and fits the regressor again. Measured
@@ -72,8 +72,8 @@ RIDGE = 1e-3
 #: Share of the training characters held out to report the regressor's error before the final fit.
 HELD_OUT = 0.1
 #: Sets the joint regressor is fitted on besides the pose module's training characters: clothed
-#: humans (the ``clothed-train`` set, ``make data SET=clothed-train``, a seed of its own), whose garments move the region
-#: centroids off the body's (module docstring).
+#: humans (the ``clothed-train`` set, ``make data SET=clothed-train``, a seed of its own), whose
+#: garments move the region centroids off the body's (module docstring).
 REGRESSOR_SETS = ("clothed-train",)
 #: Where the codes the weights are read with come from (module docstring).
 CODE_SOURCES = ("fit", "train")
@@ -306,13 +306,11 @@ def main(argv: list[str] | None = None) -> int:
     weight_losses, pose_errs, inputs = [], [], None
 
     def training_inputs():
-        from dataclasses import replace as _replace
-
         from zptlib.train_pose import PoseTrainConfig, load_training_data
 
         # Only the data fields matter here; a kinematic base has no residual to penalise.
         tcfg = ckpt_io.config_from_dict(PoseTrainConfig, {**cfg, "residual_penalty": 0.0})
-        data = load_training_data(_replace(tcfg, preset=a.preset), progress=not a.no_progress)
+        data = load_training_data(replace(tcfg, preset=a.preset), progress=not a.no_progress)
         row = {c.name: i for i, c in enumerate(chars)}
         data.data.codes = torch.stack([table.codes[row[n]] for n in data.data.names]).float()
         return data
