@@ -1,7 +1,8 @@
 """Choose the pose module's training recipe on a validation set: PMD / ELS per checkpoint.
 
 Usage: ``python benchmarks/choose_pose_recipe.py --checkpoints NAME=PATH [NAME=PATH ...]
-[--set stylized-val|clothed-val] [--clothed 8] [--preset full] [--poses 16] [--seed 0]``
+[--set stylized-val|clothed-val] [--clothed 8] [--preset full] [--poses 16] [--seed 0]
+[--source prior|motion-frames]``
 
 Every character of the set (``stylized-val``: the training style families, another seed; never a
 test set) is posed by its own rig in ``--poses`` poses decoded from pose-prior draws
@@ -12,6 +13,13 @@ a seed of their own (:func:`data_gen.clothing.sample_clothed`, seed 3517; clothe
 another), the validation humans of ``benchmarks/choose_part_registration.py``. Printed: mean PMD (cm, 1 m tall) and ELS per checkpoint, per
 style family, beside skinning transfer and doing nothing. The committed recipe is chosen from this
 table; the test sets only report it.
+
+``--source motion-frames`` follows the test protocol instead: ``--poses`` frames of the training
+motion clips (never the 28 test motions), the average human posed by them, and the pose codes fitted
+on that posed avatar (:func:`zptlib.evaluate.source_pose_codes`). A kinematic module is then run
+twice: with its joints turned by the rotations measured on the posed avatar (``NAME``, the default
+of the tables and of ``zptlib.transfer``) and by the fitted codes' decoded rotations
+(``NAME, decoded``, the paper's interface).
 """
 
 from __future__ import annotations
@@ -34,7 +42,7 @@ def main() -> None:
     from zptlib import REPO_ROOT
     from zptlib.cli import name_value
     from zptlib.datasets import load_character_set
-    from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs
+    from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs, source_pose_codes
     from zptlib.pose_deform import load_pose_deform
     from zptlib.pose_prior import load_pose_prior
     from zptlib.shape import load_shape_model
@@ -48,6 +56,12 @@ def main() -> None:
     ap.add_argument("--poses", type=int, default=16)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--source",
+        choices=("prior", "motion-frames"),
+        default="prior",
+        help="poses decoded from prior draws (exact codes) or training-motion frames fitted on the avatar",
+    )
     args = ap.parse_args()
     if args.set.endswith("-test"):
         raise SystemExit(f"{args.set} is a test set: choose the recipe on a validation set")
@@ -63,11 +77,23 @@ def main() -> None:
     else:
         chars = load_character_set(args.set, args.preset, samples=False).characters
     prior = load_pose_prior()
-    g = torch.Generator().manual_seed(POSE_SEED + args.seed)
-    codes = torch.randn(args.poses, prior.cfg.latent_dim, generator=g)
-    with torch.no_grad():
-        poses = prior.decode(codes).numpy()[None]  # (1, P, 21, 3)
-    pairs = lbs_pairs(args.set, chars, poses)
+    measured = None
+    if args.source == "prior":
+        g = torch.Generator().manual_seed(POSE_SEED + args.seed)
+        codes = torch.randn(args.poses, prior.cfg.latent_dim, generator=g)
+        with torch.no_grad():
+            poses = prior.decode(codes).numpy()[None]  # (1, P, 21, 3)
+        pairs = lbs_pairs(args.set, chars, poses)
+    else:
+        import numpy as np
+
+        from zptlib.datasets import load_train_motion_frames
+
+        train = load_train_motion_frames(args.preset)
+        pick = np.random.default_rng(POSE_SEED + args.seed).choice(len(train), args.poses, replace=False)
+        pairs = lbs_pairs(args.set, chars, train[np.sort(pick)][None])
+        fit = source_pose_codes(pairs, prior, seed=args.seed)
+        codes, measured = torch.as_tensor(fit.codes), fit.measured_poses
     fits: dict[str, dict] = {}
     rows = {}
     for name, path in ckpts.items():
@@ -79,8 +105,18 @@ def main() -> None:
                                 for c in tqdm(chars, desc="shape fits", leave=False)}  # fmt: skip
         methods = ("do nothing", "skinning transfer", "ours") if not rows else ("ours",)
         for r in evaluate_pose_deformation(pairs, model, shape_model, codes, shape_fits=fits[shape_path],
-                                           methods=methods, seed=args.seed):  # fmt: skip
+                                           methods=methods, seed=args.seed, source_poses=measured):  # fmt: skip
             rows[name if r.method == "ours" else r.method] = r
+        if measured is not None and model.config.kinematic:
+            (rows[f"{name}, decoded"],) = evaluate_pose_deformation(
+                pairs,
+                model,
+                shape_model,
+                codes,
+                shape_fits=fits[shape_path],
+                methods=("ours",),
+                seed=args.seed,
+            )
     families = list(rows[next(iter(rows))].family_means())
     print(f"{args.set} ({len(chars)} characters x {args.poses} poses): PMD cm (1 m tall) / ELS")
     print(f"{'method':>28} {'all':>13} " + " ".join(f"{f:>13}" for f in families))
@@ -88,7 +124,7 @@ def main() -> None:
         fm = r.family_means()
         cells = [f"{r.pmd_cm:6.2f} / {r.els:.3f}"] + [f"{fm[f][0]:6.2f} / {fm[f][1]:.3f}" for f in families]
         print(f"{name:>28} " + " ".join(f"{c:>13}" for c in cells))
-    best = min(ckpts, key=lambda n: rows[n].pmd_cm)
+    best = min((n for n in rows if n.split(",")[0] in ckpts), key=lambda n: rows[n].pmd_cm)
     print(f"lowest PMD: {best} ({rows[best].pmd_cm:.2f} cm, sd {rows[best].pmd_sd:.2f} over characters)")
 
 

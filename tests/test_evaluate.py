@@ -230,3 +230,38 @@ def test_part_level_method_moves_the_given_parts_rigidly(setup):
             p.add_(0.05 * torch.randn(p.shape, generator=torch.Generator().manual_seed(4)))
     moved = evaluate_pose_deformation(pairs, model, shape, codes, methods=(PART_LEVEL,), **kw)[0]
     assert abs(moved.pmd_cm - rows["do nothing"].pmd_cm) > 1e-3
+
+
+def test_source_poses_turn_a_kinematic_module_and_are_ignored_by_others(setup):
+    """``source_poses`` replaces the decoded rotations of a kinematic module (the decoded poses
+    themselves change nothing, other rotations do, in ``ours`` and the TTT methods alike); a module
+    with a learned transform net ignores them."""
+    from dataclasses import replace
+
+    from zptlib import lbs
+    from zptlib.evaluate import TTT_METHODS
+    from zptlib.skeleton import HUMAN
+    from zptlib.ttt import TTTConfig
+
+    chars, poses, shape, model, codes, _ = setup
+    pairs = _pairs(chars, poses)
+    fits = {c.name: _shape_fit(shape.mean_code(), c.height) for c in chars}
+    kin = PoseDeformation(replace(TINY_MODEL, kinematic=True, num_parts=HUMAN.num_joints), tiny_prior())
+    with torch.no_grad():
+        kin.joint_regressor[-1] = torch.randn(
+            kin.joint_regressor.shape[1], generator=torch.Generator().manual_seed(4)
+        )
+        decoded = lbs.matrix_to_axis_angle(kin.pose_prior.decode_rotmats(codes)).numpy()
+    small = TTTConfig(iterations=2, volume_pairs=64, surface_points=256, edges=128, driving_points=128)
+    kw = dict(shape_fits=fits, methods=("ours", TTT_METHODS[0]), source_fit=_shape_fit(shape.mean_code(), chars[0].height),
+              ttt_config=small, ttt_batch=3, progress=False)  # fmt: skip
+    base = evaluate_pose_deformation(pairs, kin, shape, codes, **kw)
+    same = evaluate_pose_deformation(pairs, kin, shape, codes, source_poses=decoded, **kw)
+    exact = evaluate_pose_deformation(pairs, kin, shape, codes, source_poses=poses, **kw)
+    assert same[0].pmd_cm == pytest.approx(base[0].pmd_cm, rel=1e-4)
+    for a, b in zip(base, exact):
+        assert abs(a.pmd_cm - b.pmd_cm) > 1e-3
+    plain = dict(shape_fits=fits, methods=("ours",), progress=False)
+    assert evaluate_pose_deformation(pairs, model, shape, codes, source_poses=poses, **plain)[0].pmd_cm == (
+        evaluate_pose_deformation(pairs, model, shape, codes, **plain)[0].pmd_cm
+    )

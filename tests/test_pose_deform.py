@@ -425,6 +425,33 @@ def test_kinematic_deform_estimates_the_joints_from_its_weights_or_takes_them():
         _model(TINY_MODEL).estimate_joints(x, point_masses(ch.vertices), s)
 
 
+def test_kinematic_deform_with_the_source_rotations():
+    """``poses=`` replaces the decoding of the codes: the decoded poses themselves give the same
+    mesh, and other rotations move it by exactly LBS of those rotations (a kinematic head without
+    residual, weights and joints of the rig)."""
+    from zptlib.skeleton import HUMAN
+
+    ch = box_character()
+    cfg = replace(TINY_MODEL, kinematic=True, num_parts=HUMAN.num_joints)
+    model = _randomise(_model(cfg))
+    s = torch.randn(cfg.code_dim, generator=torch.Generator().manual_seed(2))
+    m = torch.randn(3, 32, generator=torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        decoded = lbs.matrix_to_axis_angle(model.pose_prior.decode_rotmats(m)).numpy()
+    a = deform(model, ch.vertices, s, m, joints=ch.joints)
+    b = deform(model, ch.vertices, s, m, joints=ch.joints, poses=decoded)
+    assert np.allclose(a, b, atol=1e-4)
+    other = decoded[::-1].copy()
+    c = deform(model, ch.vertices, s, m, joints=ch.joints, poses=other)
+    assert np.abs(c - a).max() > 1e-2  # the rotations, not the codes, turn the joints
+    single = deform(model, ch.vertices, s, m[0], joints=ch.joints, poses=other[0])
+    assert np.allclose(single, c[0], atol=1e-5)
+    with pytest.raises(ValueError, match="poses must have shape"):
+        deform(model, ch.vertices, s, m, joints=ch.joints, poses=other[:, :5])
+    with pytest.raises(ValueError, match="only a kinematic"):
+        _model(TINY_MODEL).pose_features(m, other)
+
+
 def test_kinematic_head_config_checks():
     from zptlib.skeleton import HUMAN
 

@@ -54,6 +54,25 @@ def test_fit_pose_code_on_one_clip_under_2cm(prior, avatar):
     assert pose.within_limits(fit.poses).mean() >= 0.99
 
 
+def test_measured_poses_are_the_target_mesh_pose(prior, avatar):
+    """On a posed mesh of the avatar the measured rotations are its pose (inverse LBS is exact),
+    closer than the fitted code's decoding; from joints alone there are none."""
+    clip = test_motion("walk").poses[::8]
+    posed = pose.pose_character(avatar, clip)
+    fit = fit_pose_code(
+        posed.joints.numpy(), posed.vertices.numpy(), model=prior, avatar=avatar, iterations=20
+    )
+    assert fit.measured_poses.shape == clip.shape and fit.measured_poses.dtype == np.float32
+
+    def angle_deg(a, b):
+        ra, rb = Rotation.from_rotvec(a.reshape(-1, 3)), Rotation.from_rotvec(b.reshape(-1, 3))
+        return np.degrees((ra.inv() * rb).magnitude())
+
+    assert angle_deg(fit.measured_poses, clip).max() < 0.01
+    assert angle_deg(fit.poses, clip).mean() > 0.1  # 32 numbers only approximate the pose
+    assert fit_pose_code(posed.joints.numpy(), model=prior, iterations=2).measured_poses is None
+
+
 def test_fit_from_joints_only(prior):
     p = pose.sample_poses(6, seed=21)
     joints = prior.fk(lbs.axis_angle_to_matrix(torch.as_tensor(p)))[0].numpy() + np.array(

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from tests.pose_helpers import TINY_MODEL, box_character, tiny_prior
+from zptlib import lbs
 from zptlib import mesh as meshlib
 from zptlib.pose_deform import PoseDeformation, deform
 from zptlib.ttt import (
@@ -269,3 +270,15 @@ def test_ttt_of_a_kinematic_module_keeps_its_joints_and_tunes_its_weights(setup)
     assert not torch.equal(res.model.assign.point.weight, model.assign.point.weight)
     out = deform(res.model, ch.vertices, code, res.pose_codes, faces=ch.faces)
     assert out.shape == (2, *ch.vertices.shape) and np.isfinite(out).all()
+    # The source's own rotations: the codes are no longer tuned (they would move nothing), and
+    # the decoded rotations given as poses are the codes' own run.
+    with torch.no_grad():
+        decoded = lbs.matrix_to_axis_angle(model.pose_prior.decode_rotmats(codes)).numpy()
+    given = adapt(
+        model, ch.vertices, ch.faces, code, codes, labels, driving, config=conf, setup=s, poses=decoded
+    )
+    torch.testing.assert_close(given.pose_codes, codes, rtol=0, atol=0)
+    fixed = adapt(
+        model, ch.vertices, ch.faces, code, codes, labels, driving, config=replace(conf, pose_code_lr=0.0)
+    )
+    assert given.history["total"] == pytest.approx(fixed.history["total"], rel=1e-4)

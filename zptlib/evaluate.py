@@ -407,7 +407,7 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
                               methods: tuple[str, ...] = POSE_METHODS, seed: int = 0, pose_chunk: int = 32,
                               frame_step: int = 1, frames_per_motion: int | None = None, ttt_config=None,
                               ttt_batch: int = 1, source_fit=None, part_model=None, part_labels: dict | None = None,
-                              progress: bool = True) -> list[PoseMethodRow]:  # fmt: skip
+                              source_poses=None, progress: bool = True) -> list[PoseMethodRow]:  # fmt: skip
     """PMD and ELS of each method on every (character, pose) pair of a test set.
 
     The ground truth of a pair is the character posed by its own rig with the frame's pose
@@ -444,6 +444,11 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
     part_model : the part-level baseline's module (needed for :data:`PART_LEVEL`).
     part_labels : character name -> (V,) predicted part labels already computed with
         ``shape_model`` and the character's fit (the others are predicted here).
+    source_poses : (M, F, J, 3) or (M * F, J, 3) axis-angle rotations measured on the posed source
+        avatar (:attr:`~zptlib.pose_fit.PoseFit.measured_poses` of :func:`source_pose_codes`): a
+        ``kinematic`` ``pose_model`` moves its joints by them instead of by the decoding of
+        ``pose_codes`` (the paper's interface, the default None) in ``"ours"``, ``"ours, mean code"``
+        and the TTT methods.
 
     Returns
     -------
@@ -475,6 +480,11 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
     codes = torch.as_tensor(np.asarray(pose_codes, dtype=np.float32)).reshape(M, F_all, -1)[rows_m, sel]
     codes = codes.reshape(M * F, -1)
     poses = pairs.poses[rows_m, sel].reshape(M * F, *pairs.poses.shape[2:])
+    rot = None  # the rotations M's joints move by: decoded from the codes unless measured ones are given
+    if source_poses is not None and pose_model.config.kinematic:
+        rot = np.asarray(source_poses, dtype=np.float32).reshape(M, F_all, *pairs.poses.shape[2:])
+        rot = rot[rows_m, sel]
+        rot = rot.reshape(M * F, *pairs.poses.shape[2:])
     fits = dict(shape_fits or {})
     part_labels = dict(part_labels or {})
     ttt_methods = [m for m in methods if m in TTT_METHODS]
@@ -502,7 +512,7 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
             elif method == "ours, mean code":
                 pred = np.concatenate([
                     deform(pose_model, rest, shape_model.mean_code(), codes[i : i + pose_chunk], height=h,
-                           shape_model=shape_model, faces=ch.faces)
+                           shape_model=shape_model, faces=ch.faces, poses=_rows(rot, i, pose_chunk))
                     for i in range(0, M * F, pose_chunk)
                 ])  # fmt: skip
             else:
@@ -515,7 +525,7 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
                 if method == "ours":
                     pred = np.concatenate([
                         deform(pose_model, rest, code, codes[i : i + pose_chunk], height=h, shape_model=shape_model,
-                               local=local, faces=ch.faces)
+                               local=local, faces=ch.faces, poses=_rows(rot, i, pose_chunk))
                         for i in range(0, M * F, pose_chunk)
                     ])  # fmt: skip
                 elif method == PART_LEVEL:
@@ -526,7 +536,8 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
                 else:
                     cfg = dataclasses.replace(base_cfg, use_volume=method == "ours + TTT")
                     pred, ttt_s = _ttt_predict(pose_model, shape_model, ch, fits[ch.name], labels, codes,
-                                               pairs.source, source_fit, src_posed, cfg, ttt_batch, pose_chunk)  # fmt: skip
+                                               pairs.source, source_fit, src_posed, cfg, ttt_batch, pose_chunk,
+                                               rot)  # fmt: skip
             p = pmd(pred, gt, rest=rest)
             e = els(pred, gt, ch.faces)
             per_pose = np.asarray(p.per_item_cm, dtype=np.float64).reshape(M, F)
@@ -545,8 +556,13 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
     return rows
 
 
+def _rows(a, start: int, n: int):
+    """``a[start : start + n]``, or None for no array."""
+    return None if a is None else a[start : start + n]
+
+
 def _ttt_predict(pose_model, shape_model, ch, fit, labels, codes, source, source_fit, src_posed, cfg, batch: int,
-                 pose_chunk: int) -> tuple[np.ndarray, float]:  # fmt: skip
+                 pose_chunk: int, rot=None) -> tuple[np.ndarray, float]:  # fmt: skip
     """One character in P poses after TTT, ``batch`` poses per run: (P, V, 3) float32 and the TTT seconds.
 
     The pose-independent work (:func:`zptlib.ttt.prepare`) is done once for all the runs and
@@ -567,11 +583,12 @@ def _ttt_predict(pose_model, shape_model, ch, fit, labels, codes, source, source
         t = time.perf_counter()
         sub = codes[i : i + batch]
         drive = DrivingPair(source.vertices, src_posed[i : i + batch], source_fit.code, source_fit.local)
+        sub_rot = _rows(rot, i, batch)
         res = adapt(pose_model, ch.vertices, ch.faces, fit.code, sub, labels, drive, config=cfg,
-                    shape_model=shape_model, local=fit.local, height=h, setup=setup)  # fmt: skip
+                    shape_model=shape_model, local=fit.local, height=h, setup=setup, poses=sub_rot)  # fmt: skip
         seconds += time.perf_counter() - t
         sub = res.pose_codes  # the given codes, or those TTT fitted (pose_code_lr)
         out.extend(deform(res.model, ch.vertices, fit.code, sub[j : j + pose_chunk], height=h,
-                          shape_model=shape_model, local=fit.local, faces=ch.faces)
+                          shape_model=shape_model, local=fit.local, faces=ch.faces, poses=_rows(sub_rot, j, pose_chunk))
                    for j in range(0, len(sub), pose_chunk))  # fmt: skip
     return np.concatenate(out), seconds

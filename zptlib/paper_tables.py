@@ -163,6 +163,11 @@ class PoseRowSpec:
         stored in its config).
     method : the :func:`zptlib.evaluate.evaluate_pose_deformation` method.
     paper : set -> the paper's numbers for its counterpart (text), when it has one.
+    rotations : what turns a kinematic module's joints: ``"measured"``, the source's own rotations
+        read off the posed source avatar (:attr:`~zptlib.pose_fit.PoseFit.measured_poses`), or
+        ``"decoded"``, their decoding from the fitted pose code (the paper's interface: the pose
+        reaches ``M`` only through the 32 numbers). Modules with a learned transform net always
+        read the code.
     """
 
     key: str
@@ -170,6 +175,7 @@ class PoseRowSpec:
     checkpoint: str
     method: str
     paper: tuple[tuple[str, str], ...] = ()
+    rotations: str = "measured"
 
 
 POSE_ROWS = {
@@ -181,9 +187,11 @@ POSE_ROWS = {
                     (("clothed-test", "NBS 1.33 / 0.70, SPT 1.82 / 0.85"),
                      ("stylized-test", "NBS 7.04 / 0.66, SPT 5.29 / 0.59"))),
         PoseRowSpec("ours_no_ttt", "(c) ours w/o test-time training", "ours", "ours"),
+        PoseRowSpec("decoded_no_ttt", "(c') ours w/o TTT, joints turned by the pose code's decoded rotations "
+                    "(the paper's interface)", "ours", "ours", rotations="decoded"),
         PoseRowSpec("transform_net", "(e) ours with the learned transforms T(s, m), w/o TTT", "transform net", "ours"),
         PoseRowSpec("paper_recipe", "(d) ours, paper's recipe (pose module on humans only) + TTT", "paper recipe",
-                    "ours + TTT"),
+                    "ours + TTT", rotations="decoded"),
         PoseRowSpec("wo_inv", "ours w/o inverse MLP", "w/o inv", "ours + TTT",
                     (("clothed-test", "1.26 / 0.88"),)),
         PoseRowSpec("wo_v", "ours w/o L_v (volume loss)", "ours", "ours + TTT w/o v",
@@ -192,7 +200,16 @@ POSE_ROWS = {
                     (("clothed-test", "ZPT 0.99 / 0.89"), ("stylized-test", "ZPT 5.06 / 0.88"))),
     )
 }  # fmt: skip
-TAB1_ROWS = ("nothing", "skinning", "part_level", "ours_no_ttt", "transform_net", "paper_recipe", "ours")
+TAB1_ROWS = (
+    "nothing",
+    "skinning",
+    "part_level",
+    "ours_no_ttt",
+    "decoded_no_ttt",
+    "transform_net",
+    "paper_recipe",
+    "ours",
+)
 TAB4_ROWS = ("wo_inv", "wo_v", "ours")
 #: Tab. 1's alternatives to ours, (a)-(d).
 ALTERNATIVES = ("skinning", "part_level", "ours_no_ttt", "paper_recipe")
@@ -223,9 +240,12 @@ def _pairs(set_name: str, preset: str):
 
 
 @functools.lru_cache(maxsize=64)
-def _evaluate(config: PaperTablesConfig, set_name: str, checkpoint: str, method: str):
+def _evaluate(
+    config: PaperTablesConfig, set_name: str, checkpoint: str, method: str, rotations: str = "measured"
+):
     """One method of one pose module on one set, cached per process: Tab. 1 and Tab. 4 share the
-    "ours" run, and the fits and part labels come from the shape evaluation when it has them."""
+    "ours" run, and the fits and part labels come from the shape evaluation when it has them
+    (``rotations``: :attr:`PoseRowSpec.rotations`)."""
     from zptlib.evaluate import PART_LEVEL, evaluate_pose_deformation
     from zptlib.pose_deform import load_pose_deform
     from zptlib.shape import load_shape_model
@@ -241,8 +261,12 @@ def _evaluate(config: PaperTablesConfig, set_name: str, checkpoint: str, method:
                 fits = {e.name: e.fit for e in r.evaluations}
                 labels = {e.name: e.labels for e in r.evaluations}
     source_fit = _source_fit(str(shape_path), config.preset, config.seed) if "TTT" in method else None
+    if rotations not in ("measured", "decoded"):
+        raise ValueError(f"rotations must be 'measured' or 'decoded', got {rotations!r}")
+    fit = pose_codes(config.preset, config.seed)
     (row,) = evaluate_pose_deformation(
-        _pairs(set_name, config.preset), model, shape_model, pose_codes(config.preset, config.seed).codes,
+        _pairs(set_name, config.preset), model, shape_model, fit.codes,
+        source_poses=fit.measured_poses if rotations == "measured" else None,
         shape_fits=fits, methods=(method,), seed=config.seed, frames_per_motion=config.frames_per_motion,
         ttt_batch=config.ttt_batch, source_fit=source_fit, part_model=model if method == PART_LEVEL else None,
         part_labels=labels, progress=True,
@@ -269,7 +293,8 @@ def pose_results(
         spec = POSE_ROWS[k]
         # The references do not read a pose module: one run serves every checkpoint.
         ckpt = "ours" if spec.method in ("do nothing", "skinning transfer") else spec.checkpoint
-        out[k] = _evaluate(config, set_name, str(paths[ckpt].resolve()), spec.method)
+        rot = "measured" if spec.method in ("do nothing", "skinning transfer") else spec.rotations
+        out[k] = _evaluate(config, set_name, str(paths[ckpt].resolve()), spec.method, rot)
     return out
 
 

@@ -631,8 +631,26 @@ class PoseDeformation(nn.Module):
                 feats.append(f)
         return torch.cat(feats, dim=-1)
 
-    def pose_features(self, pose_code: torch.Tensor) -> torch.Tensor:
-        """``m`` and (``pose_input``) the 6D of its decoded rotations: (B, 32) -> (B, pose_feature_dim)."""
+    def pose_features(self, pose_code: torch.Tensor, poses=None) -> torch.Tensor:
+        """``m`` and (``pose_input``) the 6D of its decoded rotations: (B, 32) -> (B, pose_feature_dim).
+
+        ``poses`` : (B, J, 3) float axis-angle joint rotations to use instead of the decoding of
+        ``m`` -- the source's own rotations (``PoseFit.measured_poses``, a motion's frames), which
+        the prior's 32 numbers only approximate. ``kinematic`` modules only: a learned transform net
+        was trained on decoded rotations.
+        """
+        if poses is not None:
+            if not self.config.kinematic:
+                raise ValueError("only a kinematic pose module takes the source's rotations (poses=)")
+            skel = self.config.skel
+            aa = torch.as_tensor(np.asarray(poses), dtype=torch.float32)
+            if aa.shape != (len(pose_code), len(skel.parents), 3):
+                raise ValueError(
+                    f"poses must have shape ({len(pose_code)}, {len(skel.parents)}, 3), got {tuple(aa.shape)}"
+                )
+            rot = lbs.axis_angle_to_matrix(aa.reshape(-1, 3)).reshape(*aa.shape[:2], 3, 3)
+            rot = lbs.joint_chain(rot, rot.new_zeros(skel.num_joints, 3), skel.parents)[1]
+            return torch.cat([pose_code, lbs.rotation_6d(rot).flatten(1)], dim=-1)
         if self.pose_prior is None:
             return pose_code
         # The decoder's weights are frozen, but a gradient still reaches m if m asks for one.
@@ -848,7 +866,8 @@ class PoseDeformation(nn.Module):
 
 @torch.no_grad()
 def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float | None = None,
-           shape_model=None, local=None, labels=None, faces=None, joints=None, chunk: int = 2048):  # fmt: skip
+           shape_model=None, local=None, labels=None, faces=None, joints=None, poses=None,
+           chunk: int = 2048):  # fmt: skip
     """Deform every vertex of a rest mesh to one or more poses: ``M`` in chunks of vertices.
 
     The pose-independent work (point features, shape-module reads, part weights) is done once per
@@ -874,6 +893,9 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
         them every vertex counts the same, which a mesh of very uneven density biases.
     joints : (K, 3) float rest joints in canonical metres, to use instead of estimating them
         (``kinematic`` only).
+    poses : (J, 3) or (T, J, 3) float axis-angle joint rotations of the source, moving the joints
+        instead of the rotations decoded from ``pose_code`` (``kinematic`` only;
+        :meth:`PoseDeformation.pose_features`).
     chunk : vertices per chunk (memory: ``chunk x T x hidden`` floats). 2,048 keeps a chunk's
         activations in the cache: 10,000 vertices in about 24 ms against 52 ms with 8,192 (two
         threads, ``benchmarks/bench_pose.py``).
@@ -910,7 +932,9 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
     try:
         x_all = normalize_points(v, h)[None]  # (1, V, 3)
         sT = s.expand(T, -1)
-        pose_feats = model.pose_features(m)
+        if poses is not None:
+            poses = np.asarray(poses, dtype=np.float32).reshape(T, -1, 3)
+        pose_feats = model.pose_features(m, poses)
         # Transforms depend on (s, m) only: once per pose, not once per chunk.
         J = w_all = None
         if cfg.kinematic:

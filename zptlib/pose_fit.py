@@ -44,6 +44,11 @@ class PoseFit:
     joint_error : (B,) float32 mean per-joint position error, metres.
     vertex_error : (B,) float32 mean per-vertex error, metres (NaN when no vertex target).
     iterations : optimiser steps taken.
+    measured_poses : (B, J, 3) float32 axis-angle joint rotations read off a target mesh by
+        inverting the avatar's LBS (:func:`zptlib.lbs.transforms_from_vertices`): the pose itself,
+        which ``poses`` (the decoding of 32 numbers) only approximates; None for joint targets
+        (joints leave the twists unknown). A kinematic pose module can move its joints by them
+        (``zptlib.pose_deform.deform(..., poses=)``).
     """
 
     codes: np.ndarray
@@ -52,6 +57,7 @@ class PoseFit:
     joint_error: np.ndarray
     vertex_error: np.ndarray
     iterations: int
+    measured_poses: np.ndarray | None = None
 
     @property
     def mpjpe_cm(self) -> float:
@@ -367,6 +373,7 @@ def _fit_pose_code(
         joint_error=jerr.numpy(),
         vertex_error=verr.numpy(),
         iterations=iterations,
+        measured_poses=None if tv is None else lbs.global_to_local(Rg, parents),
     )
 
 

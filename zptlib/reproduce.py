@@ -219,8 +219,9 @@ def _pose_rows(preset: str, checkpoint: str, set_name: str):
             if r.method == "ZPT shape module (full)":
                 fits = {e.name: e.fit for e in r.evaluations}
     pairs = load_eval_pairs(set_name, preset)
-    return evaluate_pose_deformation(pairs, model, shape_model, pose_codes(preset).codes, shape_fits=fits,
-                                     seed=0, progress=False)  # fmt: skip
+    fit = pose_codes(preset)
+    return evaluate_pose_deformation(pairs, model, shape_model, fit.codes, shape_fits=fits, seed=0,
+                                     source_poses=fit.measured_poses, progress=False)  # fmt: skip
 
 
 def pose_table(preset: str, checkpoint: Path | None = None, sets: tuple[str, ...] = POSE_SETS) -> Table:

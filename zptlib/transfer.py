@@ -136,6 +136,11 @@ class TransferConfig:
         the T-pose the method works from, by the pose module itself, and then fitted and posed (a
         note says so; :mod:`zptlib.rest_pose` has the measurements); ``"as-is"``: the rest is taken
         as it is.
+    source_rotations : a kinematic pose module (the committed one) turns the joints by the source's
+        own rotations (:attr:`SourcePose.poses`: a clip's frames, or measured on a posed avatar
+        mesh) instead of by the rotations decoded from the pose code (False: the paper's
+        interface, everything through the 32 numbers). Validation (``benchmarks/choose_pose_recipe.py
+        --source motion-frames``): clothed-val 0.96 -> 0.67 cm, stylized-val 1.27 -> 0.87 cm.
     """
 
     method: str = "ours"
@@ -155,6 +160,7 @@ class TransferConfig:
     deform_chunk: int = 2048
     skeleton: str = "human"
     rest_pose: str = "auto"
+    source_rotations: bool = True
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -200,7 +206,8 @@ class SourcePose:
     Attributes
     ----------
     codes : (T, 32) float32 pose codes.
-    poses : (T, 21, 3) float32 axis-angle poses (decoded from the codes, or given exactly).
+    poses : (T, 21, 3) float32 axis-angle poses: a clip's own frames, measured on a posed avatar
+        mesh (:attr:`~zptlib.pose_fit.PoseFit.measured_poses`), else decoded from the codes.
     transl : (T, 3) float32 root translation of the source avatar (metres; zeros if unknown).
     avatar_posed : (T, Vs, 3) float32 the source avatar in each pose at zero root translation:
         ``L_dr``'s supervision.
@@ -947,7 +954,7 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
         arr = arr.reshape(-1, nv, 3)[_frames(len(arr.reshape(-1, nv, 3)), frames)]
         fit = fit_pose_code(None, arr, model=prior, avatar=avatar, iterations=iterations, seed=seed)
         transl = np.asarray(fit.transl, dtype=np.float32)
-        return SourcePose(fit.codes, fit.poses, transl, arr - transl[:, None], "avatar mesh", 30.0,
+        return SourcePose(fit.codes, fit.measured_poses, transl, arr - transl[:, None], "avatar mesh", 30.0,
                           {"vertex cm": fit.mpve_cm})  # fmt: skip
     raise ValueError(
         f"cannot read a pose from an array of shape {arr.shape}: give a ({d},) or (T, {d}) pose code, a "
@@ -1210,16 +1217,18 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
             shape_model=models.shape_model, local=fit.local, height=h,
         )  # fmt: skip
     start = models.pose_model
+    use_rotations = config.source_rotations and models.pose_model.config.kinematic
     for i in chunks:
         sl = slice(i, min(i + (config.ttt_batch if ttt else T), T))
         model, codes = models.pose_model, src.codes[sl]
+        rot = src.poses[sl] if use_rotations else None
         t = time.perf_counter()
         if ttt:
             res = adapt(
                 start, character.fit_vertices, character.fit_faces, fit.code, src.codes[sl],
                 character.fit_parts, DrivingPair(a.vertices, src.avatar_posed[sl], drive.code, drive.local),
                 config=config.ttt_config, shape_model=models.shape_model, local=fit.local, height=h,
-                setup=setup if start is models.pose_model else None,
+                setup=setup if start is models.pose_model else None, poses=rot,
             )  # fmt: skip
             model, codes = res.model, res.pose_codes  # the codes TTT fitted, with pose_code_lr
             histories.append(res.history)
@@ -1230,7 +1239,7 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
         with torch.no_grad():
             out[sl] = deform(model, character.canonical, fit.code, codes, height=h,
                              shape_model=models.shape_model, local=fit.local, labels=labels,
-                             faces=character.faces, chunk=config.deform_chunk)  # fmt: skip
+                             faces=character.faces, poses=rot, chunk=config.deform_chunk)  # fmt: skip
         t_def += time.perf_counter() - t
         bar.update(sl.stop - sl.start)
     bar.close()

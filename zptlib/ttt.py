@@ -413,6 +413,7 @@ def adapt(
     local=None,
     height: float | None = None,
     setup: TTTSetup | None = None,
+    poses=None,
     progress: bool = False,
 ) -> TTTResult:
     """Fine-tune a copy of ``M`` on one character for one or more target poses (the batched mode:
@@ -431,11 +432,16 @@ def adapt(
     height : the character's rest height (default: its Y extent).
     setup : :func:`prepare` of the same model, character, driving avatar and config, to re-use over
         several calls (default: computed here).
+    poses : (B, J, 3) float axis-angle rotations of the source for the B poses, moving a
+        ``kinematic`` module's joints instead of the decoded codes
+        (:meth:`~zptlib.pose_deform.PoseDeformation.pose_features`); the codes are then not tuned
+        (``pose_code_lr`` is ignored: they no longer move anything).
     progress : show a tqdm bar.
 
     Returns
     -------
-    :class:`TTTResult`; deform with ``zptlib.pose_deform.deform(result.model, ..., result.pose_codes)``.
+    :class:`TTTResult`; deform with ``zptlib.pose_deform.deform(result.model, ..., result.pose_codes)``
+    (and the same ``poses``).
     """
     from tqdm.auto import tqdm
 
@@ -463,13 +469,15 @@ def adapt(
     for p in adapted.parameters():
         p.requires_grad_(id(p) in keep)
     groups = [{"params": params, "lr": cfg.lr}]
-    tune_code = cfg.pose_code_lr > 0
+    if poses is not None:
+        poses = np.asarray(poses, dtype=np.float32).reshape(B, -1, 3)
+    tune_code = cfg.pose_code_lr > 0 and poses is None
     if tune_code:
         m = m.clone().requires_grad_(True)
         groups.append({"params": [m], "lr": cfg.pose_code_lr})
     opt = torch.optim.Adam(groups, foreach=True)  # one kernel per op over all tensors
     with torch.no_grad():
-        pose_feats = adapted.pose_features(m)  # the frozen prior's decoding of m: once, not per step
+        pose_feats = adapted.pose_features(m, poses)  # the frozen prior's decoding of m: once, not per step
 
     use_volume = cfg.use_volume and cfg.w_volume > 0
 
