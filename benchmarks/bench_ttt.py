@@ -168,18 +168,20 @@ def evaluate(args) -> None:
     cfg = _ttt_config(args)
     out = {"command": "python benchmarks/bench_ttt.py " + " ".join(args.argv), "config": dataclasses.asdict(cfg),
            "frame_step": args.frame_step, "ttt_batch": args.batch, "threads": args.threads, "sets": {}}  # fmt: skip
-    codes = source_fit = None
+    codes = source_fit = measured = None
     methods = ("ours",) + TTT_METHODS
     lines = []
     for set_name in args.evaluate:
         pairs = load_eval_pairs(set_name, args.preset)
         t0 = time.perf_counter()
         if codes is None:  # every test set shares the source frames
-            codes = source_pose_codes(pairs, seed=args.seed).codes
+            fit = source_pose_codes(pairs, seed=args.seed)
+            codes, measured = fit.codes, fit.measured_poses  # as the tables: the source's rotations
             source_fit = fit_shape_code(shape_model, pairs.source, seed=args.seed)
         rows = evaluate_pose_deformation(pairs, model, shape_model, codes, methods=methods, seed=args.seed,
                                          frame_step=args.frame_step, ttt_config=cfg, ttt_batch=args.batch,
-                                         source_fit=source_fit, progress=not args.quiet)  # fmt: skip
+                                         source_fit=source_fit, source_poses=measured,
+                                         progress=not args.quiet)  # fmt: skip
         seconds = time.perf_counter() - t0
         n_pairs = rows[0].per_character[0].per_pose_pmd_cm.size
         families = list(rows[0].family_means())

@@ -1,7 +1,7 @@
 """Choose the part post-processing of :func:`zptlib.shape_fit.predict_parts` on a validation set.
 
 Usage: ``python benchmarks/choose_part_postprocessing.py [--checkpoint checkpoints/shape.pt]
-[--set stylized-val] [--preset full]``
+[--set stylized-val] [--preset full] [--fuse checkpoints/pose_deform_kinematic.pt]``
 
 Fits every character of the set once (:func:`zptlib.shape_fit.fit_shape_code`), then scores each
 combination of smoothing radius (a fraction of the height) and component-vote share (:func:`zptlib.mesh.component_vote`)
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
 
 os.environ.setdefault("WARP_LOG_LEVEL", "error")
 
@@ -38,11 +39,26 @@ def main() -> None:
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--fuse",
+        default=None,
+        metavar="POSE_CHECKPOINT",
+        help="fuse P with this pose module's blend weights (predict_parts(fuse=)); it must read --checkpoint's codes",
+    )
     args = ap.parse_args()
     if args.set.endswith("-test"):
         raise SystemExit(f"{args.set} is a test set: choose post-processing on a validation set")
     torch.set_num_threads(args.threads)
     model, _ = load_shape_model(args.checkpoint)
+    fuse = None
+    if args.fuse:
+        from zptlib.pose_deform import load_pose_deform
+
+        fuse, ck = load_pose_deform(args.fuse)
+        if (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve() != Path(args.checkpoint).resolve():
+            raise SystemExit(
+                f"{args.fuse} reads {ck['config']['shape_checkpoint']}'s codes, not {args.checkpoint}'s"
+            )
     chars, _, _ = load_character_set(args.set, args.preset, samples=False)
     fits = [fit_shape_code(model, c, seed=args.seed) for c in tqdm(chars, desc="fit")]
     families = [c.meta.get("style_family", "all") for c in chars]
@@ -55,7 +71,8 @@ def main() -> None:
             acc = np.array(
                 [
                     part_accuracy(
-                        predict_parts(model, c, f, smooth_radius=s, component_vote=v).labels, c.part_labels()
+                        predict_parts(model, c, f, smooth_radius=s, component_vote=v, fuse=fuse).labels,
+                        c.part_labels(),
                     ).accuracy
                     for c, f in zip(chars, fits)
                 ]

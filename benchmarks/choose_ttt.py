@@ -115,6 +115,7 @@ def main() -> None:
         with torch.no_grad():
             poses = prior.decode(codes).numpy()[None]  # (1, P, 21, 3)
         pairs = lbs_pairs(args.set, chars, poses)
+        measured = None  # the codes are exact: their decoding is the pose
     else:
         frames = {
             "train-motions": lambda: load_train_motion_frames(args.preset),
@@ -123,7 +124,8 @@ def main() -> None:
         }[args.poses_from]()
         pick = np.linspace(0, len(frames) - 1, args.poses).round().astype(np.int64)
         pairs = lbs_pairs(args.set, chars, frames[pick][None])
-        codes = source_pose_codes(pairs, prior, seed=args.seed).codes
+        fit = source_pose_codes(pairs, prior, seed=args.seed)
+        codes, measured = fit.codes, fit.measured_poses  # as the tables: the source's rotations
     fits = torch.load(args.fits, weights_only=False) if args.fits and os.path.exists(args.fits) else {}
     for c in tqdm([c for c in chars if c.name not in fits], desc="shape fits", leave=False):
         fits[c.name] = fit_shape_code(shape_model, c, seed=args.seed)
@@ -134,14 +136,14 @@ def main() -> None:
 
     rows = {}
     for r in evaluate_pose_deformation(pairs, model, shape_model, codes, shape_fits=fits, methods=("ours",),
-                                       seed=args.seed, progress=False):  # fmt: skip
+                                       seed=args.seed, source_poses=measured, progress=False):  # fmt: skip
         rows["no TTT"] = (r, float("nan"))
     methods = ("ours + TTT", "ours + TTT w/o v") if args.wo_v else ("ours + TTT",)
     for name, cfg in settings.items():
         t0 = time.perf_counter()
         res = evaluate_pose_deformation(pairs, model, shape_model, codes, shape_fits=fits, methods=methods,
                                         ttt_config=cfg, ttt_batch=args.batch, source_fit=fits["__source__"],
-                                        seed=args.seed, progress=True)  # fmt: skip
+                                        seed=args.seed, source_poses=measured, progress=True)  # fmt: skip
         print(f"[{name}: {cfg}; {time.perf_counter() - t0:.0f} s]", flush=True)
         for r in res:
             per_pair = sum(x.ttt_seconds for x in r.per_character) / (len(chars) * args.poses)

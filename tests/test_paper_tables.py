@@ -111,18 +111,26 @@ def test_tab2_has_the_paper_recipe_rows_and_the_gap_to_ours():
     build("stylized-test", "fast", quiet=True)
     table = pt.tab2(sets=("stylized-test",), config=FAST)
     methods = [r["method"] for r in table.rows]
-    assert methods == [pt.NEAREST_POINT, *list(pt.SHAPE_MODELS)[:-1], pt.OURS_HEAD_ALONE, pt.OURS_SHAPE]
+    assert methods == [
+        pt.NEAREST_POINT, *list(pt.SHAPE_MODELS)[:-1], pt.OURS_HEAD_ALONE, pt.OURS_SHAPE_ALONE, pt.OURS_SHAPE
+    ]  # fmt: skip
     ours = table.rows[-1]
-    # P alone is the committed module without the human-like test: the two differ only if some
-    # character is human-like (it then takes the nearest-point parts).
+    # Per character: a human-like one takes the nearest-point parts with or without the fusion;
+    # any other keeps P's labels in the shape module alone, and the fused ones in ours.
     from zptlib.datasets import load_character_set
     from zptlib.part_registration import PartRegistrationConfig, human_like_distance
 
-    alone = next(r for r in table.rows if r["method"] == pt.OURS_HEAD_ALONE)
     limit = PartRegistrationConfig().human_like_distance
     chars = load_character_set("stylized-test", "fast", samples=False).characters
-    if not any(human_like_distance(c.vertices) <= limit for c in chars):
-        assert alone["part_accuracy"] == pytest.approx(ours["part_accuracy"]) and alone["d"] == 0
+    (row,) = [
+        r for r in pt.shape_rows("fast", None, ("stylized-test",), FAST.seed) if r.method == pt.OURS_SHAPE
+    ]
+    for c, e in zip(chars, row.evaluations):
+        if human_like_distance(c.vertices) <= limit:
+            assert e.part_accuracy == e.shape_part_accuracy
+        else:
+            assert e.shape_part_accuracy == e.head_part_accuracy
+    assert any(e.part_accuracy != e.shape_part_accuracy for e in row.evaluations)  # the fusion moves labels
     assert "d" not in ours and ours["paper"] == "ZPT 86.9%"
     for r in table.rows[:-1]:
         assert r["d_low"] <= r["d"] <= r["d_high"] and r["low"] <= r["part_accuracy"] <= r["high"]

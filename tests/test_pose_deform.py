@@ -459,3 +459,27 @@ def test_kinematic_head_config_checks():
         PoseDeformConfig(kinematic=True)  # 17 part transforms
     with pytest.raises(ValueError, match="code\\+global"):
         PoseDeformConfig(kinematic=True, num_parts=HUMAN.num_joints, pose_input="code+local")
+
+
+def test_blend_part_probabilities_sum_the_weights_of_each_part():
+    from zptlib.pose_deform import blend_part_probabilities, fuses_parts
+    from zptlib.skeleton import HUMAN
+
+    ch = box_character()
+    s = torch.randn(TINY_MODEL.code_dim, generator=torch.Generator().manual_seed(2))
+    per_part = _randomise(_model(TINY_MODEL))  # 17 part transforms: the weights are the parts
+    q = blend_part_probabilities(per_part, ch.vertices, s)
+    x = torch.as_tensor(normalize_points(ch.vertices.astype(np.float32), ch.height))
+    with torch.no_grad():
+        w = per_part.part_weights(x[None], s[None])[0].double().numpy()
+    assert q.shape == (ch.num_vertices, HUMAN.num_parts) and np.allclose(q, w, atol=1e-6)
+    per_joint = _randomise(_model(replace(TINY_MODEL, kinematic=True, num_parts=HUMAN.num_joints)))
+    qj = blend_part_probabilities(per_joint, ch.vertices, s, chunk=37)
+    with torch.no_grad():
+        wj = per_joint.part_weights(x[None], s[None])[0].double().numpy()
+    slow = np.stack([wj[:, HUMAN.joint_to_part == k].sum(1) for k in range(HUMAN.num_parts)], 1)
+    assert np.allclose(qj, slow, atol=1e-6) and np.allclose(qj.sum(1), 1.0)
+    labels = _model(replace(TINY_MODEL, part_source="labels", residual=False))
+    assert fuses_parts(per_joint) and not fuses_parts(labels)
+    with pytest.raises(ValueError, match="learned weights"):
+        blend_part_probabilities(labels, ch.vertices, s)

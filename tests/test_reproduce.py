@@ -59,9 +59,14 @@ def test_family_table_follows_the_characters_families(committed_rows):
     families = list(dict.fromkeys(c.meta["style_family"] for c in chars))
     assert [c.key for c in fam.columns] == ["method", "all", *families, "worst_family"]
     per = {r["method"]: r for r in fam.rows}
-    from zptlib.paper_tables import OURS_HEAD_ALONE
+    from zptlib.paper_tables import OURS_HEAD_ALONE, OURS_SHAPE_ALONE
 
-    assert set(per) == {"nearest-point transfer (NBS-like baseline)", OURS_HEAD_ALONE, method}
+    assert set(per) == {
+        "nearest-point transfer (NBS-like baseline)",
+        OURS_HEAD_ALONE,
+        OURS_SHAPE_ALONE,
+        method,
+    }
     # The overall mean is the one of the main table (the same evaluation), and the worst family
     # is no better than the mean.
     main = next(r for r in shape_table("fast", ck, sets=("stylized-test",)).rows if r["method"] == method)

@@ -296,3 +296,36 @@ def test_a_growing_batch_moves_on_at_each_plateau_and_stops_at_the_last():
     # Without plateaus (the cosine schedule) the sizes share the budget.
     cos = fit_shape_code(m, mesh, points_per_iteration=(64, 128), schedule="cosine", max_iterations=5, seed=3)
     assert cos.points == [64, 64, 64, 128, 128]
+
+
+def test_fused_parts_are_the_parts_both_predictors_allow():
+    """``fuse``: a uniform second predictor leaves ``P``'s argmax; a one-hot one decides; the pose
+    module itself gives the same labels as its blend probabilities passed as an array."""
+    from dataclasses import replace
+
+    from tests.pose_helpers import TINY_MODEL, tiny_prior
+    from zptlib.pose_deform import PoseDeformation, blend_part_probabilities
+
+    m = _tiny_model()
+    v, f = _box_mesh()
+    code = m.mean_code()
+    plain = dict(height=1.6, smooth=0, component_vote=2.0, refine=False)
+    base = predict_parts(m, (v, f), code, **plain)
+    assert base.fused_labels is None
+    uniform = np.full((len(v), HUMAN.num_parts), 1.0 / HUMAN.num_parts)
+    assert np.array_equal(predict_parts(m, (v, f), code, fuse=uniform, **plain).labels, base.raw_labels)
+    want = (base.raw_labels + 1) % HUMAN.num_parts
+    onehot = np.eye(HUMAN.num_parts)[want]
+    fused = predict_parts(m, (v, f), code, fuse=onehot, **plain)
+    assert np.array_equal(fused.labels, want) and np.array_equal(fused.fused_labels, want)
+    assert np.array_equal(fused.head_labels, base.raw_labels)  # P alone is kept beside
+    pose = PoseDeformation(replace(TINY_MODEL, code_dim=m.config.code_dim), tiny_prior())
+    with torch.no_grad():
+        for p in pose.trainable_parameters():
+            p.add_(0.3 * torch.randn(p.shape, generator=torch.Generator().manual_seed(1)))
+    q = blend_part_probabilities(pose, v, code, height=1.6)
+    a = predict_parts(m, (v, f), code, fuse=pose, **plain)
+    b = predict_parts(m, (v, f), code, fuse=q, **plain)
+    assert np.array_equal(a.labels, b.labels)
+    with pytest.raises(ValueError, match="fuse must be"):
+        predict_parts(m, (v, f), code, fuse=onehot[:3], **plain)

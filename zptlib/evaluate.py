@@ -23,6 +23,7 @@ from tqdm.auto import tqdm
 from zptlib.baselines import nearest_point_parts
 from zptlib.datasets import load_character_set
 from zptlib.metrics import part_accuracy
+from zptlib.pose_deform import fuses_parts, load_pose_deform
 from zptlib.shape import ShapeAutoDecoder, load_shape_model
 from zptlib.shape_fit import ShapeFit, fit_shape_code, predict_parts, volumetric_iou
 
@@ -49,6 +50,8 @@ class CharacterEvaluation:
         (with :mod:`zptlib.part_registration`'s human-like test).
     raw_part_accuracy : the same for the per-point argmax, without mesh smoothing.
     head_part_accuracy : the same for ``P`` alone (smoothed, no human-like test: the paper's module).
+    shape_part_accuracy : with a ``blend_model``, the accuracy without its fusion (``P`` and the
+        human-like test: the shape module alone); else equal to ``part_accuracy``.
     fit_seconds : wall time of :func:`fit_shape_code`.
     iterations : fitting iterations.
     code_norm : norm of the fitted code (compare with the training codes, ``model.codes``).
@@ -66,10 +69,11 @@ class CharacterEvaluation:
     fit: ShapeFit | None = field(default=None, repr=False, compare=False)
     labels: np.ndarray | None = field(default=None, repr=False, compare=False)
     head_part_accuracy: float = float("nan")
+    shape_part_accuracy: float = float("nan")
 
 
 def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, iou_points: int = 100_000,
-                        device: str | torch.device = "cpu", progress: bool = True,
+                        device: str | torch.device = "cpu", progress: bool = True, blend_model=None,
                         **fit_kw) -> list[CharacterEvaluation]:  # fmt: skip
     """Fit, reconstruct and label each character; ground-truth parts from its rig.
 
@@ -79,6 +83,8 @@ def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, i
     characters : list of :class:`~zptlib.character.Character` (rigged test characters).
     seed : seeds every fit and IoU sample (same seed, same table).
     iou_points : uniform points of the IoU.
+    blend_model : a pose module that reads ``model``'s codes: its blend weights are fused with
+        ``P`` (:func:`~zptlib.pose_deform.blend_part_probabilities`, ``predict_parts(fuse=)``).
     fit_kw : passed to :func:`fit_shape_code`.
 
     Returns
@@ -91,6 +97,9 @@ def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, i
         iou = volumetric_iou(model, c, fit, n=iou_points, seed=seed, device=device)
         pred = predict_parts(model, c, fit, device=device)
         gt = c.part_labels()
+        shape_acc = part_accuracy(pred.labels, gt, num_parts=model.config.num_parts).accuracy
+        if blend_model is not None:
+            pred = predict_parts(model, c, fit, fuse=blend_model, device=device)
         acc = part_accuracy(pred.labels, gt, num_parts=model.config.num_parts).accuracy
         raw = part_accuracy(pred.raw_labels, gt, num_parts=model.config.num_parts).accuracy
         head = part_accuracy(pred.head_labels, gt, num_parts=model.config.num_parts).accuracy
@@ -106,6 +115,7 @@ def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, i
                 fit,
                 pred.labels,
                 head,
+                shape_acc,
             )
         )
     return rows
@@ -142,6 +152,7 @@ class EvaluationRow:
 
 def evaluate_sets(checkpoints: dict[str, str | Path], sets: tuple[str, ...] = ("stylized-test", "clothed-test"),
                   preset: str | None = None, *, seed: int = 0, iou_points: int = 100_000,
+                  blend_checkpoints: dict[str, str | Path] | None = None,
                   progress: bool = True) -> list[EvaluationRow]:  # fmt: skip
     """Part accuracy (and IoU) of the nearest-point baseline and of each checkpoint on test sets.
 
@@ -151,8 +162,11 @@ def evaluate_sets(checkpoints: dict[str, str | Path], sets: tuple[str, ...] = ("
     sets : test sets (their ground truth: each character's own rig, ``Character.part_labels()``).
     preset : data preset of the test sets.
     seed : seeds every fit and IoU sample: same seed, same table.
+    blend_checkpoints : method name -> a pose module reading that shape module's codes, whose
+        blend weights are fused with ``P`` (:func:`evaluate_characters` ``blend_model``).
     """
     models = {k: load_shape_model(p)[0] for k, p in checkpoints.items()}
+    blends = {k: load_pose_deform(p)[0] for k, p in (blend_checkpoints or {}).items()}
     rows = []
     for set_name in sets:
         chars, _, _ = load_character_set(set_name, preset, samples=False)
@@ -162,7 +176,8 @@ def evaluate_sets(checkpoints: dict[str, str | Path], sets: tuple[str, ...] = ("
             EvaluationRow(set_name, "nearest-point", b, b, float("nan"), float("nan"), len(chars), base)
         )
         for method, model in models.items():
-            ev = evaluate_characters(model, chars, seed=seed, iou_points=iou_points, progress=progress)
+            ev = evaluate_characters(model, chars, seed=seed, iou_points=iou_points, progress=progress,
+                                     blend_model=blends.get(method))  # fmt: skip
             accs = [e.part_accuracy for e in ev]
             rows.append(EvaluationRow(set_name, method, float(np.mean(accs)), float(np.mean([e.raw_part_accuracy for e in ev])),
                                       float(np.mean([e.iou for e in ev])),
@@ -520,7 +535,8 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
                     fits[ch.name] = fit_shape_code(shape_model, ch, seed=seed)
                 code, local = fits[ch.name].code, fits[ch.name].local
                 if method in (PART_LEVEL, *TTT_METHODS) and ch.name not in part_labels:
-                    part_labels[ch.name] = predict_parts(shape_model, ch, fits[ch.name]).labels
+                    fuse = pose_model if fuses_parts(pose_model) else None
+                    part_labels[ch.name] = predict_parts(shape_model, ch, fits[ch.name], fuse=fuse).labels
                 labels = part_labels.get(ch.name)
                 if method == "ours":
                     pred = np.concatenate([

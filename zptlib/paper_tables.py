@@ -90,10 +90,16 @@ SHAPE_MODELS = {
         ("ZPT shape module (full)", "full"),
     )
 }
+#: Shape-module rows whose ``P`` is fused with the blend weights of the pose module that reads
+#: their codes (``predict_parts(fuse=)``, a deviation from the paper): row label -> key of
+#: :data:`POSE_CHECKPOINTS`. The paper's recipe keeps ``P`` alone.
+PART_FUSION = {"w/o inverse MLP": "w/o inv", "ZPT shape module (full)": "ours"}
 NEAREST_POINT = "nearest-point transfer (NBS-like baseline)"
 OURS_SHAPE = "ZPT shape module (full)"
 #: Tab. 2's row of the committed module's part head alone, without the human-like test.
 OURS_HEAD_ALONE = "ZPT shape module, P alone (no human-like test)"
+#: Tab. 2's row of the committed shape module without the pose module's blend weights.
+OURS_SHAPE_ALONE = "ZPT shape module, P + human-like test (no blend-weight fusion)"
 
 
 def _shape_checkpoints(checkpoints: dict[str, Path] | None) -> dict[str, Path]:
@@ -108,7 +114,9 @@ def _shape_checkpoints(checkpoints: dict[str, Path] | None) -> dict[str, Path]:
 def _shape_row(preset: str, label: str, path: str, set_name: str, seed: int):
     from zptlib.evaluate import evaluate_sets
 
-    rows = evaluate_sets({label: path}, sets=(set_name,), preset=preset, seed=seed, progress=True)
+    blend = {label: CHECKPOINTS / POSE_CHECKPOINTS[PART_FUSION[label]]} if label in PART_FUSION else None
+    rows = evaluate_sets({label: path}, sets=(set_name,), preset=preset, seed=seed, blend_checkpoints=blend,
+                         progress=True)  # fmt: skip
     return rows[1]
 
 
@@ -556,7 +564,9 @@ def tab2(
         entries = [(label(r), r.characters, r.per_character, r is ours) for r in res]
         if ours is not None and ours.evaluations:
             head = [e.head_part_accuracy for e in ours.evaluations]
+            alone = [e.shape_part_accuracy for e in ours.evaluations]
             entries.insert(len(entries) - 1, (OURS_HEAD_ALONE, ours.characters, head, False))
+            entries.insert(len(entries) - 1, (OURS_SHAPE_ALONE, ours.characters, alone, False))
         for method, characters, per_character, is_ours in entries:
             acc = np.asarray(per_character, dtype=np.float64)
             iv = _interval(acc, config)
@@ -577,10 +587,13 @@ def tab2(
             "human's labels (`zptlib.baselines.nearest_point_parts`). P on humans only: `checkpoints/"
             "shape_humans_parts.pt`, the paper's recipe (its RigNet characters had no part labels); ours: "
             "`checkpoints/shape.pt`, P also supervised by the stylized-train rigs and then fine-tuned on the embeddings of "
-            "the training characters' fitted codes (`zptlib.train_parts`; 'w/o inv' likewise). Every shape-module row "
-            "applies `zptlib.part_registration`'s human-like test (a character shaped like the average human takes its "
-            "nearest-point parts; the registration prior is off by default), except 'P alone', the committed module "
-            "without it.",
+            "the training characters' fitted codes (`zptlib.train_parts`; 'w/o inv' likewise), its probabilities fused "
+            "with the blend weights of the pose module that reads its codes (`checkpoints/pose_deform_kinematic.pt`, "
+            "summed per part: `zptlib.pose_deform.blend_part_probabilities`, `predict_parts(fuse=)`; 'w/o inv' with "
+            "`pose_deform_wo_inv_kinematic.pt`). Every shape-module row applies `zptlib.part_registration`'s human-like "
+            "test (a character shaped like the average human takes its nearest-point parts; the registration prior is "
+            "off by default), except 'P alone', the committed shape module without it and without the fusion; 'no "
+            "blend-weight fusion' is the shape module alone with the test.",
             "The paper's column is its Tab. 2 on Mixamo (other data); its SPT reaches 75.6 %.",
         ],
         [

@@ -44,7 +44,10 @@ Offset heads (``head``):
   part moves rigidly by its own transform, the family of the paper's NBS and SPT baselines
   (``checkpoints/part_level.pt``, row (b) of the results tables).
   With ``kinematic`` (the committed module, ``checkpoints/pose_deform_kinematic.pt``) the transforms
-  are not predicted: ``R_k`` are the decoded pose's own global bone rotations and ``t_k`` turns each
+  are not predicted: ``R_k`` are the pose's own global bone rotations (decoded from ``m``, or, when
+  the source's rotations are known, those: ``deform(..., poses=)``, measured on a posed source avatar
+  by :attr:`zptlib.pose_fit.PoseFit.measured_poses`, which the 32 numbers of ``m`` only approximate)
+  and ``t_k`` turns each
   joint region about the character's rest joint (:func:`kinematic_transforms`, linear blend
   skinning's transforms), the joints read from ``w`` over the character's surface by a linear
   regressor (:mod:`zptlib.joints`, :meth:`PoseDeformation.estimate_joints`; built by
@@ -93,6 +96,8 @@ __all__ = [
     "rotation_from_6d",
     "blend_rigid",
     "kinematic_transforms",
+    "blend_part_probabilities",
+    "fuses_parts",
     "deformation_loss",
     "shape_features",
     "deform",
@@ -971,6 +976,52 @@ def rest_joints(model: PoseDeformation, vertices, code, *, faces=None, height: f
     """
     if not model.config.kinematic:
         raise ValueError("only a kinematic pose module has rest joints")
+    v, h, x, w = _vertex_weights(model, vertices, code, height, shape_model, local, chunk)
+    J = model.joints_from_weights(x, w, point_masses(v.numpy(), faces))
+    return denormalize_points(J, h).numpy()
+
+
+def fuses_parts(model: PoseDeformation) -> bool:
+    """Whether :func:`blend_part_probabilities` reads parts off ``model``'s blend weights: a
+    ``"parts"`` head with learned weights, one per joint or per part."""
+    cfg = model.config
+    return (
+        cfg.head == "parts"
+        and cfg.part_source == "learned"
+        and cfg.num_parts in (cfg.skel.num_joints, cfg.skel.num_parts)
+    )
+
+
+@torch.no_grad()
+def blend_part_probabilities(model: PoseDeformation, vertices, code, *, height: float | None = None,
+                             shape_model=None, local=None, chunk: int = 2048) -> np.ndarray:  # fmt: skip
+    """``M``'s blend weights of every vertex summed over the bones of each part: a second part
+    predictor beside the shape module's ``P`` (:func:`zptlib.shape_fit.predict_parts` ``fuse=``).
+
+    The weights ``w(x, s)`` of the ``"parts"`` head were trained towards the training rigs' own
+    skinning weights (humans and stylized characters), from the same shape code as ``P``, but by
+    another network with another loss: where one misplaces a part border the other often does not.
+
+    Parameters are :func:`deform`'s. Returns ``(V, P) float64`` rows summing to 1, ``P`` the parts
+    of the module's skeleton (its ``joint_to_part`` when it has one weight per joint).
+    """
+    cfg = model.config
+    if not fuses_parts(model):
+        raise ValueError(
+            "only a 'parts' head with learned weights, one per joint or per part, predicts parts "
+            f"(head={cfg.head!r}, part_source={cfg.part_source!r}, num_parts={cfg.num_parts})"
+        )
+    skel = cfg.skel
+    w = _vertex_weights(model, vertices, code, height, shape_model, local, chunk)[3].double().numpy()
+    if cfg.num_parts == skel.num_parts:
+        return w
+    q = np.zeros((len(w), skel.num_parts))
+    np.add.at(q.T, skel.joint_to_part, w.T)
+    return q
+
+
+def _vertex_weights(model, vertices, code, height, shape_model, local, chunk: int):
+    """The vertices as a tensor, their height, normalised points and blend weights (V, K)."""
     v = torch.as_tensor(np.asarray(vertices), dtype=torch.float32)
     if v.ndim != 2 or v.shape[1] != 3:
         raise ValueError(f"vertices must have shape (V, 3), got {tuple(v.shape)}")
@@ -984,10 +1035,7 @@ def rest_joints(model: PoseDeformation, vertices, code, *, faces=None, height: f
     ):
         z = torch.as_tensor(shape_model.local_mean if local is None else local, dtype=torch.float32)[None]
     x = normalize_points(v, h)
-    J = model.joints_from_weights(
-        x, _weights_chunked(model, x, s, shape_model, z, chunk), point_masses(v.numpy(), faces)
-    )
-    return denormalize_points(J, h).numpy()
+    return v, h, x, _weights_chunked(model, x, s, shape_model, z, chunk)
 
 
 def _weights_chunked(model, x, s, shape_model, z, chunk: int) -> torch.Tensor:

@@ -118,6 +118,7 @@ def shape_table(
             "part_accuracy_min": float(np.min(r.per_character)),
             "part_accuracy_unsmoothed": None if base else r.raw_part_accuracy,
             "part_accuracy_head": None if base else float(np.mean([e.head_part_accuracy for e in r.evaluations])),
+            "part_accuracy_shape": None if base else float(np.mean([e.shape_part_accuracy for e in r.evaluations])),
             "fit_seconds": None if base else r.fit_seconds,
         })  # fmt: skip
     return Table(
@@ -126,9 +127,11 @@ def shape_table(
         [
             "Volumetric IoU of the fitted reconstruction (100,000 uniform points in the padded box), vertex part "
             "accuracy against each character's own rig (`predict_parts`: mean, standard deviation and worst over "
-            "the characters, the mean of its per-point argmax without post-processing, and the mean of P alone: "
-            "smoothed, without `zptlib.part_registration`'s human-like test), and the time "
-            "of `fit_shape_code` per character. Seed 0.",
+            "the characters, the mean of its per-point argmax without post-processing, the mean of P alone: "
+            "smoothed, without `zptlib.part_registration`'s human-like test and without the pose module's blend "
+            "weights, and the mean of the shape module alone: P with the test, no fusion; the committed rows fuse P "
+            "with the blend weights of the pose module that reads their codes, `paper_tables.PART_FUSION`), and the "
+            "time of `fit_shape_code` per character. Seed 0.",
             "Paper, Tab. 2 (Mixamo, other data): NBS 67.8%, SPT 75.6%, ZPT 86.9%.",
         ],  # fmt: skip
         [
@@ -141,6 +144,7 @@ def shape_table(
             Column("part_accuracy_min", "worst", percent),
             Column("part_accuracy_unsmoothed", "raw argmax", percent),
             Column("part_accuracy_head", "P alone", percent),
+            Column("part_accuracy_shape", "no fusion", percent),
             Column("fit_seconds", "fit s", fixed(1)),
         ],  # fmt: skip
         rows,
@@ -161,6 +165,7 @@ def shape_families_table(
     for r in shape_rows(preset, checkpoints, (set_name,)):
         if r.method == paper_tables.OURS_SHAPE and r.evaluations:
             entries.append((paper_tables.OURS_HEAD_ALONE, [e.head_part_accuracy for e in r.evaluations]))
+            entries.append((paper_tables.OURS_SHAPE_ALONE, [e.shape_part_accuracy for e in r.evaluations]))
         entries.append((NEAREST_POINT if r.method == "nearest-point" else r.method, r.per_character))
     for method, per_character in entries:
         acc = np.asarray(per_character)
@@ -174,8 +179,9 @@ def shape_families_table(
         "shape_families",
         f"Part accuracy per style family on {set_name} ({preset} preset)",
         [
-            "Mean vertex part accuracy of `predict_parts` (with the human-like test of `zptlib.part_registration`; "
-            "'P alone': without it) against each character's own rig, per style family "
+            "Mean vertex part accuracy of `predict_parts` (with the human-like test of `zptlib.part_registration` "
+            "and, on the committed rows, P fused with the pose module's blend weights; 'P alone': neither; 'no "
+            "blend-weight fusion': the test only) against each character's own rig, per style family "
             "(the generators' style families; characters per family: "
             + ", ".join(f"{f} {n}" for f, n in counts.items())
             + "). The mannequin family is test-only: no training character is one.",

@@ -407,6 +407,8 @@ class PartPrediction:
     head_labels : (V,) int64 ``P`` alone: the argmax of the smoothed probabilities after the
         component vote.
     refinement : the :class:`~zptlib.part_registration.PartRefinement`, or None without ``refine``.
+    fused_labels : (V,) int64 with ``fuse``: the same post-processing of the fused probabilities
+        (what ``labels`` refines); None without.
     """
 
     labels: np.ndarray
@@ -414,6 +416,7 @@ class PartPrediction:
     raw_labels: np.ndarray = field(repr=False, default=None)
     head_labels: np.ndarray = field(repr=False, default=None)
     refinement: object = field(repr=False, default=None)
+    fused_labels: np.ndarray | None = field(repr=False, default=None)
 
 
 #: Post-processing of :func:`predict_parts`, chosen on ``stylized-val`` (never on a test set):
@@ -432,7 +435,7 @@ PART_VOTE_MAX_COMPONENT = 0.25
 def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | None = None, *,
                   local=None, smooth_radius: float = PART_SMOOTHING_RADIUS, smooth: int | None = None,
                   component_vote: float = PART_COMPONENT_VOTE, refine: bool | None = None, reference=None,
-                  registration=None, chunk: int = 32768,
+                  registration=None, fuse=None, chunk: int = 32768,
                   device: str | torch.device = "cpu") -> PartPrediction:  # fmt: skip
     """Part label of every vertex of a character: ``argmax_k P(F([x, s]))_k``, refined by the
     registered reference body.
@@ -453,6 +456,13 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
 
     ``smooth=0`` (or ``smooth_radius=0``) and ``component_vote > 1`` give the plain per-point argmax
     (``raw_labels`` always holds it).
+
+    With ``fuse``, the part probabilities of a second predictor (the pose module's blend weights
+    summed per part, :func:`zptlib.pose_deform.blend_part_probabilities`, a deviation from the
+    paper), the smoothing and vote run on their normalised geometric mean with ``P``'s,
+    ``p_k ~ sqrt(P_k q_k)``: a part both predictors agree on wins, and one that either rules out
+    loses. On ``stylized-val`` (``benchmarks/choose_part_postprocessing.py --fuse``) ``P`` alone
+    gives 94.0 %, the blend weights alone 94.0 %, the fusion 95.0 % with every family up.
 
     Then, with ``refine`` (the default for a model of the human skeleton, or with a ``reference``),
     :func:`zptlib.part_registration.refine_parts`: a character
@@ -476,6 +486,10 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     reference : rigged Character on the model's skeleton (default: the average human; a model trained
         on another skeleton is refined only with its own reference).
     registration : :class:`~zptlib.part_registration.PartRegistrationConfig` (default: the validated one).
+    fuse : (V, K) float part probabilities of every vertex from a second predictor (rows summing
+        to 1), or a pose module whose blend weights give them
+        (:func:`~zptlib.pose_deform.blend_part_probabilities` with this fit), fused with ``P``'s
+        (above); None: ``P`` alone, the paper's module.
     device : where to run.
 
     Returns
@@ -503,6 +517,22 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     raw = prob.argmax(-1).astype(np.int64)
     post = _part_postprocess(v, faces, h, smooth_radius, smooth, component_vote)
     head = post(prob) if post is not None else raw
+    fused = None
+    used = prob  # the probabilities the labels come from
+    if fuse is not None:
+        if isinstance(fuse, torch.nn.Module):
+            from zptlib.pose_deform import blend_part_probabilities
+
+            fuse = blend_part_probabilities(fuse, v, code, height=h, shape_model=model,
+                                            local=_local_of(model, fit_or_code, local))  # fmt: skip
+        q = np.asarray(fuse, dtype=np.float64)
+        if q.shape != prob.shape or not np.isfinite(q).all() or (q < 0).any():
+            raise ValueError(
+                f"fuse must be ({len(v)}, {prob.shape[1]}) non-negative probabilities, got {q.shape}"
+            )
+        used = np.sqrt(prob.astype(np.float64) * q) + 1e-12
+        used /= used.sum(1, keepdims=True)
+        fused = post(used) if post is not None else used.argmax(-1).astype(np.int64)
     skeleton = getattr(model, "skeleton", "human")
     if refine is None:
         refine = reference is not None or skeleton == "human"
@@ -518,8 +548,10 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     if refine:
         from zptlib.part_registration import refine_parts
 
-        refined = refine_parts(v, prob, head, h, reference=reference, config=registration, postprocess=post)
-    return PartPrediction(head if refined is None else refined.labels, prob, raw, head, refined)
+        refined = refine_parts(v, used, head if fused is None else fused, h, reference=reference,
+                               config=registration, postprocess=post)  # fmt: skip
+    labels = head if fused is None else fused
+    return PartPrediction(labels if refined is None else refined.labels, prob, raw, head, refined, fused)
 
 
 def _part_postprocess(v: np.ndarray, faces, h: float, smooth_radius: float, smooth: int | None,

@@ -141,6 +141,9 @@ class TransferConfig:
         mesh) instead of by the rotations decoded from the pose code (False: the paper's
         interface, everything through the 32 numbers). Validation (``benchmarks/choose_pose_recipe.py
         --source motion-frames``): clothed-val 0.96 -> 0.67 cm, stylized-val 1.27 -> 0.87 cm.
+    part_fusion : the character's parts (the volume loss's pairs, the part-level method's parts)
+        from ``P`` fused with the pose module's blend weights (``predict_parts(fuse=)``; False:
+        ``P`` alone, the paper's).
     """
 
     method: str = "ours"
@@ -161,6 +164,7 @@ class TransferConfig:
     skeleton: str = "human"
     rest_pose: str = "auto"
     source_rotations: bool = True
+    part_fusion: bool = True
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -674,12 +678,15 @@ def _fit_and_segment(models: Models, vc: np.ndarray, faces: np.ndarray, config: 
     """The fit mesh of canonical vertices, its (cached) shape fit and its predicted parts:
     ``(fit_mesh, fit, cache key, cached, parts)``."""
     from zptlib import meshio
+    from zptlib.pose_deform import fuses_parts
     from zptlib.shape_fit import predict_parts
 
     fit_mesh = meshio.prepare_for_fit(vc, faces, config.max_fit_faces)
     fv, ff = fit_mesh.vertices.astype(np.float32), fit_mesh.faces
     fit, key, cached = _fit_cached(models, fv, ff, config.seed, config.cache)
-    return fit_mesh, fit, key, cached, predict_parts(models.shape_model, (fv, ff), fit).labels
+    # The pose module's blend weights, fused with P's, place the part borders better (predict_parts).
+    fuse = models.pose_model if config.part_fusion and fuses_parts(models.pose_model) else None
+    return fit_mesh, fit, key, cached, predict_parts(models.shape_model, (fv, ff), fit, fuse=fuse).labels
 
 
 def _raise_arms(
