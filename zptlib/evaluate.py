@@ -427,8 +427,9 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
 
     The ground truth of a pair is the character posed by its own rig with the frame's pose
     (:class:`~zptlib.datasets.EvalPairs`, zero root translation); every method sees only the rest
-    mesh and the pose (the code fitted on the source avatar for ``M``, the pose itself for
-    skinning transfer, which borrows the average human's rig). PMD is in cm of a 1 m tall
+    mesh and the pose (the code fitted on the source avatar for ``M``, with ``source_poses`` also
+    the rotations measured on it; the pose itself for skinning transfer, which borrows the average
+    human's rig). PMD is in cm of a 1 m tall
     character (:func:`zptlib.metrics.pmd` with the rest mesh's height), ELS on the mesh's edges.
 
     The TTT methods (:data:`TTT_METHODS`) fine-tune a copy of ``M`` per character and batch of

@@ -3,10 +3,13 @@
 - **Tab. 1** (:func:`tab1`): pose transfer, PMD (cm, 1 m tall) and ELS, on clothed-test (the
   paper's MGN) and stylized-test (its Mixamo), per stylized family too (:func:`tab1_families`):
   doing nothing, (a) skinning transfer, (b) a part-level network standing for NBS and SPT,
-  (c) ours without test-time training, (d) ours with the paper's recipe (the pose module trained
-  on humans only), and ours (the committed modules with test-time training).
+  (c) ours without test-time training (and (c'), its joints turned by the pose code's decoded
+  rotations instead of the source's measured ones: the paper's interface), (d) ours with the paper's
+  recipe (the pose module trained on humans only), and ours (the committed modules with test-time
+  training).
 - **Tab. 2** (:func:`tab2`): part accuracy of nearest-point labels, the shape module with ``P``
-  supervised on humans only (the paper's recipe), without the inverse MLP, and ours.
+  supervised on humans only (the paper's recipe), without the inverse MLP, ``P`` alone, the shape
+  module alone, and ours (``P`` fused with the pose module's blend weights, :data:`PART_FUSION`).
 - **Tab. 4** (:func:`tab4`): the ablation: ours without the inverse MLP (a shape module without
   ``Q`` and a pose module trained on its codes), without ``L_v`` in test-time training, and ours.
 
@@ -407,13 +410,17 @@ def tab1(
             "(a) the average human's nearest-point skinning weights and scaled joints, posed by LBS "
             "(`zptlib.baselines.skinning_transfer`); (b) one rigid transform per predicted part from the pose and "
             "shape codes (`checkpoints/part_level.pt`, trained on the data of our pose module, moving the parts of "
-            "`predict_parts`); (c) ours (`checkpoints/pose_deform_kinematic.pt`) without test-time training; (e) "
+            "`predict_parts`, as Tab. 2's ours); (c) ours (`checkpoints/pose_deform_kinematic.pt`) without test-time "
+            "training, its joints turned by the source's rotations measured on the posed source avatar "
+            "(`PoseFit.measured_poses`); (c') the same with the rotations decoded from the fitted pose code (the "
+            "paper's interface: the pose reaches M only through the code); (e) "
             "`checkpoints/pose_deform.pt`, the trained module whose blend weights ours keeps, with its learned "
             "transform net T(s, m) instead of the pose's rotations about the joints read from the weights "
             "(`zptlib.train_joints`), without test-time training; (d) `checkpoints/pose_deform_humans.pt` (the "
             "paper's data: humans only) with test-time training; ours: `checkpoints/pose_deform_kinematic.pt` "
             "with test-time training (`zptlib.ttt`, 20 iterations, L_T = 0.05 L_v + 0.01 L_e + L_dr, lr 3e-5, the "
-            "pose codes fitted by L_dr beside the weights).",
+            "measured rotations as in (c); (d), whose module reads only the code, has its pose codes fitted by L_dr "
+            "beside the weights).",
             "The paper's column is its Tab. 1 on MGN (for clothed-test) and Mixamo (for stylized-test): reference "
             "numbers on other data, to compare orderings, not values. Its supervised SPT*(full): MGN 1.62 / 0.86, "
             "Mixamo 3.05 / 0.61.",
@@ -537,8 +544,10 @@ def tab4(
             "w/o inverse MLP: `checkpoints/shape_wo_inv.pt` (no Q, no L_Q) for the shape codes, parts and fits, and "
             "`checkpoints/pose_deform_wo_inv_kinematic.pt`, the committed recipe on that module's codes (the pose "
             "module trained on them, `pose_deform_wo_inv.pt`, made kinematic by `zptlib.train_joints` with that "
-            "module's fitted codes); w/o L_v: the committed modules with test-time training without the volume loss; ours: the "
-            "committed modules with test-time training. All three with test-time training.",
+            "module's fitted codes; its parts fused with that pose module's blend weights); w/o L_v: the committed "
+            "modules with test-time training without the volume loss; ours: the committed modules with test-time "
+            "training. All three with test-time training and the joints turned by the rotations measured on the "
+            "posed source avatar.",
             "The paper's column is its Tab. 4 on MGN (other data; it has no stylized ablation).",
         ],
         _pose_columns(),

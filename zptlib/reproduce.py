@@ -247,7 +247,8 @@ def pose_table(preset: str, checkpoint: Path | None = None, sets: tuple[str, ...
             f"Checkpoint `checkpoints/{path.name}`, no test-time training. Every (character, test-motion frame) pair: "
             "PMD in cm of a character scaled to 1 m tall and ELS, against the character posed by its own rig; mean "
             "and standard deviation over the characters of each character's mean. `share` is PMD over that of "
-            "doing nothing (the rest pose as the prediction). Pose codes fitted on the posed source avatar; "
+            "doing nothing (the rest pose as the prediction). Pose codes fitted on the posed source avatar, the "
+            "joints turned by the rotations measured on it (`PoseFit.measured_poses`); "
             "'ours' uses each character's fitted shape code, 'ours, mean code' the mean training code. "
             "Skinning transfer: the average human's nearest-point weights and scaled joints, posed by LBS. Seed 0.",
             "humans-test are unseen identities; clothed-test and stylized-test as in the shape table.",
