@@ -42,7 +42,7 @@ def main() -> None:
     from zptlib import REPO_ROOT
     from zptlib.cli import name_value
     from zptlib.datasets import load_character_set
-    from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs, source_pose_codes
+    from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs, prior_pose_pairs, source_pose_codes
     from zptlib.pose_deform import load_pose_deform
     from zptlib.pose_prior import load_pose_prior
     from zptlib.shape import load_shape_model
@@ -79,11 +79,7 @@ def main() -> None:
     prior = load_pose_prior()
     measured = None
     if args.source == "prior":
-        g = torch.Generator().manual_seed(POSE_SEED + args.seed)
-        codes = torch.randn(args.poses, prior.cfg.latent_dim, generator=g)
-        with torch.no_grad():
-            poses = prior.decode(codes).numpy()[None]  # (1, P, 21, 3)
-        pairs = lbs_pairs(args.set, chars, poses)
+        pairs, codes = prior_pose_pairs(args.set, chars, args.poses, prior, seed=POSE_SEED + args.seed)
     else:
         import numpy as np
 

@@ -71,7 +71,7 @@ def main() -> None:
     from data_gen.val_motions import val_motion_frames
     from zptlib import REPO_ROOT
     from zptlib.datasets import load_character_set, load_train_motion_frames
-    from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs, source_pose_codes
+    from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs, prior_pose_pairs, source_pose_codes
     from zptlib.pose_deform import COMMITTED_CHECKPOINT, load_pose_deform
     from zptlib.pose_prior import load_pose_prior
     from zptlib.shape import load_shape_model
@@ -110,11 +110,7 @@ def main() -> None:
     shape_model = load_shape_model(REPO_ROOT / ck["config"]["shape_checkpoint"])[0]
     prior = load_pose_prior()
     if args.poses_from == "prior":
-        g = torch.Generator().manual_seed(POSE_SEED + args.seed)
-        codes = torch.randn(args.poses, prior.cfg.latent_dim, generator=g)
-        with torch.no_grad():
-            poses = prior.decode(codes).numpy()[None]  # (1, P, 21, 3)
-        pairs = lbs_pairs(args.set, chars, poses)
+        pairs, codes = prior_pose_pairs(args.set, chars, args.poses, prior, seed=POSE_SEED + args.seed)
         measured = None  # the codes are exact: their decoding is the pose
     else:
         frames = {

@@ -265,3 +265,16 @@ def test_source_poses_turn_a_kinematic_module_and_are_ignored_by_others(setup):
     assert evaluate_pose_deformation(pairs, model, shape, codes, source_poses=poses, **plain)[0].pmd_cm == (
         evaluate_pose_deformation(pairs, model, shape, codes, **plain)[0].pmd_cm
     )
+
+
+def test_prior_pose_pairs_are_seeded_and_posed_by_their_codes():
+    from zptlib.evaluate import prior_pose_pairs
+
+    chars = [box_character("box-a", 1.4, 0)]
+    prior = tiny_prior()
+    a, codes = prior_pose_pairs("val", chars, 3, prior, seed=5)
+    b, again = prior_pose_pairs("val", chars, 3, prior, seed=5)
+    assert torch.equal(codes, again) and codes.shape == (3, 32)
+    with torch.no_grad():
+        assert np.allclose(a.poses[0], prior.decode(codes).numpy())
+    assert np.allclose(a.gt_vertices(0), b.gt_vertices(0)) and a.poses.shape == (1, 3, 21, 3)

@@ -28,7 +28,7 @@ from zptlib.shape import ShapeAutoDecoder, load_shape_model
 from zptlib.shape_fit import ShapeFit, fit_shape_code, predict_parts, volumetric_iou
 
 __all__ = ["CharacterEvaluation", "evaluate_characters", "EvaluationRow", "evaluate_sets", "MotionRow",
-           "PosePriorEvaluation", "evaluate_pose_prior", "POSE_METHODS", "source_pose_codes",
+           "PosePriorEvaluation", "evaluate_pose_prior", "POSE_METHODS", "source_pose_codes", "prior_pose_pairs",
            "PoseCharacterResult", "PoseMethodRow", "evaluate_pose_deformation", "character_family", "lbs_pairs",
            "TTT_METHODS", "PART_LEVEL", "frame_slots"]  # fmt: skip
 
@@ -326,6 +326,19 @@ def source_pose_codes(pairs, prior=None, *, seed: int = 0, iterations: int = 100
         target = pose_character(pairs.source, poses)
     return fit_pose_code(target.joints.numpy(), target.vertices.numpy(), model=prior, avatar=pairs.source,
                          iterations=iterations, seed=seed)  # fmt: skip
+
+
+def prior_pose_pairs(set_name: str, characters, n: int, prior=None, *, seed: int = 0):
+    """Validation pairs in ``n`` poses decoded from pose-prior draws ``m ~ N(0, I)`` (seeded):
+    ``(EvalPairs, (n, 32) codes)``. The codes are exact (their decoding is the pose), unlike the
+    codes fitted on a posed source avatar (:func:`source_pose_codes`)."""
+    from zptlib.pose_prior import load_pose_prior
+
+    prior = prior if prior is not None else load_pose_prior()
+    codes = torch.randn(n, prior.cfg.latent_dim, generator=torch.Generator().manual_seed(int(seed)))
+    with torch.no_grad():
+        poses = prior.decode(codes).numpy()[None]  # (1, n, J, 3)
+    return lbs_pairs(set_name, characters, poses), codes
 
 
 def lbs_pairs(set_name: str, characters, poses, source=None):
