@@ -181,6 +181,8 @@ def test_pose_sources(models, avatar, codes, monkeypatch):
     fit = T.resolve_pose(posed, prior=models.prior, iterations=60)
     assert fit.kind == "avatar mesh" and fit.fit_error["vertex cm"] < 2.0
     np.testing.assert_allclose(fit.transl, np.tile([0.3, 0.0, -0.2], (2, 1)), atol=0.02)
+    # Its poses are the rotations measured on the mesh (the codes' own decoding here: exact).
+    np.testing.assert_allclose(fit.poses, src.poses, atol=1e-3)
     # A motion clip by name, with a frame selection (the clips are read from disk in use; here from
     # the generator, which CI's unit-test stage has without a built data set).
     clips = {m.name: m for m in test_motions()}
@@ -323,3 +325,25 @@ def test_every_baseline_runs_behind_the_same_call(models, lowpoly, codes):
     with pytest.raises(ValueError, match="part_source='labels'"):
         T.transfer(None, codes, character=ch, config=T.TransferConfig(method="part-level", ttt=False),
                    models=models, progress=False)  # fmt: skip
+
+
+def test_the_source_rotations_turn_the_joints_unless_switched_off(models, lowpoly, monkeypatch):
+    """A clip's own frames turn the kinematic module's joints (``source_rotations``, the default);
+    off, the fitted codes' decoding does (the paper's interface), which differs."""
+    from data_gen.motions import test_motions
+    from zptlib.pose_deform import deform
+
+    clips = {m.name: m for m in test_motions()}
+    monkeypatch.setattr(T, "_find_motion", lambda name: clips[name])
+    src = T.resolve_pose("kick", frames=[10, 30], prior=models.prior, iterations=30)
+    ch = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
+    kw = dict(character=ch, models=models, progress=False)
+    on = T.transfer(None, src, config=T.TransferConfig(ttt=False, root_motion=False), **kw)
+    off = T.transfer(
+        None, src, config=T.TransferConfig(ttt=False, root_motion=False, source_rotations=False), **kw
+    )
+    fit = ch.shape_fit
+    by_hand = deform(models.pose_model, ch.canonical, fit.code, src.codes, shape_model=models.shape_model,
+                     local=fit.local, faces=ch.faces, poses=src.poses)  # fmt: skip
+    np.testing.assert_allclose(on.canonical, by_hand, atol=1e-5)
+    assert np.abs(on.canonical - off.canonical).max() > 1e-3
