@@ -140,10 +140,12 @@ class TransferConfig:
         own rotations (:attr:`SourcePose.poses`: a clip's frames, or measured on a posed avatar
         mesh) instead of by the rotations decoded from the pose code (False: the paper's
         interface, everything through the 32 numbers). Validation (``benchmarks/choose_pose_recipe.py
-        --source motion-frames``): clothed-val 0.96 -> 0.67 cm, stylized-val 1.27 -> 0.87 cm.
-    part_fusion : the character's parts (the volume loss's pairs, the part-level method's parts)
-        from ``P`` fused with the pose module's blend weights (``predict_parts(fuse=)``; False:
-        ``P`` alone, the paper's).
+        --source motion-frames``): clothed-val 0.85 -> 0.61 cm, stylized-val 1.27 -> 0.87 cm. A BVH
+        file or joints give no rotations of the avatar's rig: their poses are the fitted codes'
+        decoding either way.
+    part_fusion : the character's parts (the volume loss's pairs) from ``P`` fused with the pose
+        module's blend weights (``predict_parts(fuse=)``; False: ``P`` alone, the paper's). The
+        part-level method's module has no blend weights: it takes ``P``'s parts.
     """
 
     method: str = "ours"
