@@ -511,9 +511,11 @@ def evaluate_pose_deformation(pairs, pose_model, shape_model, pose_codes, *, sha
     poses = pairs.poses[rows_m, sel].reshape(M * F, *pairs.poses.shape[2:])
     rot = None  # the rotations M's joints move by: decoded from the codes unless measured ones are given
     if source_poses is not None and pose_model.config.kinematic:
-        rot = np.asarray(source_poses, dtype=np.float32).reshape(M, F_all, *pairs.poses.shape[2:])
-        rot = rot[rows_m, sel]
-        rot = rot.reshape(M * F, *pairs.poses.shape[2:])
+        rot = (
+            np.asarray(source_poses, dtype=np.float32)
+            .reshape(pairs.poses.shape)[rows_m, sel]
+            .reshape(poses.shape)
+        )
     fits = dict(shape_fits or {})
     part_labels = dict(part_labels or {})
     ttt_methods = [m for m in methods if m in TTT_METHODS]

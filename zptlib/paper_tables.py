@@ -188,6 +188,10 @@ class PoseRowSpec:
     paper: tuple[tuple[str, str], ...] = ()
     rotations: str = "measured"
 
+    def __post_init__(self):
+        if self.rotations not in ("measured", "decoded"):
+            raise ValueError(f"rotations must be 'measured' or 'decoded', got {self.rotations!r}")
+
 
 POSE_ROWS = {
     r.key: r
@@ -272,8 +276,6 @@ def _evaluate(
                 fits = {e.name: e.fit for e in r.evaluations}
                 labels = {e.name: e.labels for e in r.evaluations}
     source_fit = _source_fit(str(shape_path), config.preset, config.seed) if "TTT" in method else None
-    if rotations not in ("measured", "decoded"):
-        raise ValueError(f"rotations must be 'measured' or 'decoded', got {rotations!r}")
     fit = pose_codes(config.preset, config.seed)
     (row,) = evaluate_pose_deformation(
         _pairs(set_name, config.preset), model, shape_model, fit.codes,

@@ -644,26 +644,23 @@ class PoseDeformation(nn.Module):
         the prior's 32 numbers only approximate. ``kinematic`` modules only: a learned transform net
         was trained on decoded rotations.
         """
+        skel = self.config.skel
         if poses is not None:
             if not self.config.kinematic:
                 raise ValueError("only a kinematic pose module takes the source's rotations (poses=)")
-            skel = self.config.skel
             aa = torch.as_tensor(np.asarray(poses), dtype=torch.float32)
             if aa.shape != (len(pose_code), len(skel.parents), 3):
                 raise ValueError(
                     f"poses must have shape ({len(pose_code)}, {len(skel.parents)}, 3), got {tuple(aa.shape)}"
                 )
             rot = lbs.axis_angle_to_matrix(aa.reshape(-1, 3)).reshape(*aa.shape[:2], 3, 3)
-            rot = lbs.joint_chain(rot, rot.new_zeros(skel.num_joints, 3), skel.parents)[1]
-            return torch.cat([pose_code, lbs.rotation_6d(rot).flatten(1)], dim=-1)
-        if self.pose_prior is None:
+        elif self.pose_prior is None:
             return pose_code
-        # The decoder's weights are frozen, but a gradient still reaches m if m asks for one.
-        rot = self.pose_prior.decode_rotmats(pose_code)
-        if self.config.pose_input == "code+global":
-            skel = self.config.skel
-            zero = rot.new_zeros(skel.num_joints, 3)
-            rot = lbs.joint_chain(rot, zero, skel.parents)[1]
+        else:
+            # The decoder's weights are frozen, but a gradient still reaches m if m asks for one.
+            rot = self.pose_prior.decode_rotmats(pose_code)
+        if self.config.pose_input == "code+global":  # always so for a kinematic module
+            rot = lbs.joint_chain(rot, rot.new_zeros(skel.num_joints, 3), skel.parents)[1]
         return torch.cat([pose_code, lbs.rotation_6d(rot).flatten(1)], dim=-1)
 
     # -- pieces ---------------------------------------------------------------------------------

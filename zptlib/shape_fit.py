@@ -461,8 +461,10 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     summed per part, :func:`zptlib.pose_deform.blend_part_probabilities`, a deviation from the
     paper), the smoothing and vote run on their normalised geometric mean with ``P``'s,
     ``p_k ~ sqrt(P_k q_k)``: a part both predictors agree on wins, and one that either rules out
-    loses. On ``stylized-val`` (``benchmarks/choose_part_postprocessing.py --fuse``) ``P`` alone
-    gives 94.0 %, the blend weights alone 94.0 %, the fusion 95.0 % with every family up.
+    loses. On ``stylized-val`` ``P`` alone and the blend weights alone each label 94.0 % of the
+    vertices, their fusion 95.0 %; with the human-like test
+    (``benchmarks/choose_part_postprocessing.py --preset full --fuse ...``) 94.1 -> 95.1 %, every
+    family up.
 
     Then, with ``refine`` (the default for a model of the human skeleton, or with a ``reference``),
     :func:`zptlib.part_registration.refine_parts`: a character
