@@ -58,6 +58,9 @@ SET_SEEDS = {
     "quadruped-stylized": 8300,
     # Its test split: item i is make_stylized_quadruped(seed * 100_000 + i, "test").
     "quadruped-stylized-test": 8400,
+    # Real rigged characters (issue (K); data_gen/real.py): choices on real-val, tables on real-test.
+    "real-val": 9000,
+    "real-test": 9100,
 }
 
 # Source files whose content defines every set; editing one invalidates every cached set.
@@ -112,6 +115,19 @@ def _build_clothed_train(out_dir: Path, preset: str, seed: int, workers: int) ->
     from data_gen.clothing import CLOTHED_TRAIN_CHARACTERS, build_clothed_test
 
     return build_clothed_test(out_dir, preset, seed, workers, n=CLOTHED_TRAIN_CHARACTERS[preset])
+
+
+def _build_real(split: str) -> Callable[[Path, str, int, int], dict]:
+    def build_split(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
+        from data_gen.real import build_real_set
+
+        return build_real_set(out_dir, preset, seed, split)
+
+    return build_split
+
+
+_REAL = ("data_gen/real.py", "data_gen/real_assets/sources.json", "zptlib/gltf_rig.py", "zptlib/rig_parts.py",
+         "zptlib/gltf_compression.py", "data_gen/motions.py", "data_gen/val_motions.py", "data_gen/clips.py")  # fmt: skip
 
 
 def _build_eval_pairs(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
@@ -272,6 +288,9 @@ SETS: dict[str, SetSpec] = {
     "quadruped-stylized-test": SetSpec(
         _build_quadrupeds("quadruped-stylized-test"), sources=_QUADRUPED_STYLES
     ),
+    # Real rigged characters from public repositories (data_gen/real_assets), posed by their own rigs.
+    "real-val": SetSpec(_build_real("val"), sources=_REAL),
+    "real-test": SetSpec(_build_real("test"), sources=_REAL),
 }
 assert set(SETS) == set(SET_SEEDS), "every set needs a seed in SET_SEEDS"
 

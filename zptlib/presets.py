@@ -88,6 +88,11 @@ DATA_PRESETS: dict[str, DataPreset] = {
 }  # fmt: skip
 
 
+#: Posed frames per character of the real sets (``real-val``, ``real-test``; :mod:`data_gen.real`).
+#: Kept apart from :class:`DataPreset`, whose fields key the cache of every synthetic set.
+REAL_FRAMES: dict[str, int] = {"fast": 6, "full": 16}
+
+
 def data_preset(preset: str | None = None) -> DataPreset:
     """The :class:`DataPreset` of a preset name (default: the one in force)."""
     return DATA_PRESETS[preset_name(preset)]

@@ -658,7 +658,7 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
         from zptlib.rest_pose import A_POSE_MIN_DEG, T_POSE_ARM_DEG, arm_angles
 
         angles = arm_angles(fit_mesh.vertices.astype(np.float32), parts)
-        if min(angles) >= A_POSE_MIN_DEG:  # False for a NaN side (no arm found)
+        if np.isfinite(angles).all() and min(angles) >= A_POSE_MIN_DEG:  # not with a side without an arm
             lift = (angles[0] - T_POSE_ARM_DEG, angles[1] - T_POSE_ARM_DEG)
             vc = _raise_arms(models, vc, fit, lift, config, faces=canon.faces)
             fit_mesh, fit, key, cached, parts = _fit_and_segment(models, vc, canon.faces, config)

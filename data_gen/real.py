@@ -1,0 +1,377 @@
+"""Real rigged characters as a benchmark: the sets ``real-val`` and ``real-test``.
+
+Each asset of ``data_gen/real_assets/sources.json`` (openly licensed rigged characters from public
+repositories; licence, author, repository, commit, path and sha256 recorded there and in
+``ATTRIBUTION.md``) becomes one benchmark character:
+
+- **rest**: the rig's bind pose read by :func:`zptlib.gltf_rig.read_rig`, in the file's own frame
+  (glTF: metres, +Y up, facing +Z; a VRM 0.x avatar faces -Z), and its triangles;
+- **parts**: per-vertex labels from the rig's bone names (:mod:`zptlib.rig_parts`), in the human
+  table for bipeds and creatures and in the quadruped table for quadrupeds;
+- **poses**: ``N`` frames posed by the character's **own skinning**: of its own clips; else of the
+  clips of the file named by ``clip_source`` (the same skeleton: each joint turned by the other
+  file's world rotation relative to its rest, :meth:`~zptlib.gltf_rig.RiggedMesh.joint_world_from_rotations`);
+  else, for a humanoid with no clips at all, of the kit's motions (validation clips for
+  ``real-val``, the 28 test motions for ``real-test``) read onto its bones. Frames are chosen far
+  from the rest and from each other (farthest-point sampling on the joints), never where a bone's
+  scale collapses (a hidden prop) and never at rest; the root's translation is removed (the
+  benchmarks' convention: the pose, not the travel);
+- **source joints**: the posed positions of the bones that map onto our 21 joints, in the
+  canonical axes: the pose source every method is driven by (:class:`zptlib.transfer.Joints`).
+
+Splits: within each class (realistic, stylized, creature, quadruped) the characters are ordered by
+the sha256 of their id and dealt alternately to test and validation. Every choice is made on
+``real-val``; ``real-test`` is read only by the tables. Assets whose licence does not allow
+committing them (``committed: false``) are read from ``$ZPT_REAL_ASSETS`` or from a local mirror of
+their repository when present and skipped with a message otherwise.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from zptlib import REPO_ROOT
+from zptlib.gltf_rig import RiggedMesh, read_rig
+from zptlib.presets import REAL_FRAMES, preset_name
+from zptlib.rig_parts import map_rig
+from zptlib.skeleton import HUMAN, QUADRUPED
+
+ASSET_DIR = REPO_ROOT / "data_gen" / "real_assets"
+SOURCES = ASSET_DIR / "sources.json"
+CLASSES = ("realistic", "stylized", "creature", "quadruped")
+SPLITS = ("val", "test")
+#: Environment variable naming a folder with assets that are not committed (``<id>.<ext>`` or the
+#: file name of ``path``).
+ASSETS_ENV = "ZPT_REAL_ASSETS"
+MIRROR = Path("/work/.mirror")
+FPS = 30.0
+#: Frames of a clip considered at most (evenly spread over it).
+MAX_CLIP_FRAMES = 90
+#: A frame where some joint's scale falls below this fraction of its rest (or above its inverse)
+#: hides or squashes a prop: not a pose to transfer.
+SCALE_COLLAPSE = 0.5
+#: A frame whose joints all stay within this fraction of the height of the rest is "at rest".
+NEAR_REST = 0.02
+
+
+def load_sources(path: Path = SOURCES) -> list[dict]:
+    """The asset records (see the module docstring); [] when there is no list."""
+    if not path.exists():
+        return []
+    return json.loads(path.read_text())
+
+
+def usable(entry: dict) -> bool:
+    """A character of the suite: not a clip library, and a licence that is known to be open (an
+    asset whose licence could not be established, ``LicenseRef-...``, is listed but never used)."""
+    return entry.get("kind", "character") == "character" and not str(entry.get("licence", "")).startswith(
+        "LicenseRef"
+    )
+
+
+def split_of(sources: list[dict]) -> dict[str, str]:
+    """``id -> "val" | "test"`` for every usable character (:func:`usable`)."""
+    out: dict[str, str] = {}
+    for cls in CLASSES:
+        ids = sorted(
+            (s["id"] for s in sources if s.get("class") == cls and usable(s)),
+            key=lambda i: hashlib.sha256(i.encode()).hexdigest(),
+        )
+        for k, i in enumerate(ids):
+            out[i] = SPLITS[(k + 1) % 2]  # the first of each class to test, then alternately
+    return out
+
+
+def asset_file(entry: dict) -> Path | None:
+    """Where an asset's bytes are on this machine (committed, ``$ZPT_REAL_ASSETS``, a mirror), or None.
+
+    A file found is checked against the recorded sha256; a mismatch raises ``ValueError``.
+    """
+    name = Path(entry.get("file") or f"{entry['id']}{Path(entry.get('path', '')).suffix}")
+    cands = [ASSET_DIR / name] if entry.get("file") else []
+    env = os.environ.get(ASSETS_ENV)
+    if env:
+        d = Path(env)
+        cands += [d / name.name, d / Path(entry.get("path", "")).name]
+    for c in cands:
+        if c.is_file():
+            return _checked(c, entry)
+    repo = entry.get("repo")
+    if repo and entry.get("commit") and entry.get("path"):
+        git = MIRROR / repo.replace("/", "+") / "repo"
+        if git.is_dir():
+            cache = REPO_ROOT / "data" / "real-assets-cache" / name.name
+            if not cache.exists():
+                res = subprocess.run(
+                    ["git", "-C", str(git), "show", f"{entry['commit']}:{entry['path']}"],
+                    capture_output=True,
+                    check=False,
+                )
+                if res.returncode != 0 or not res.stdout:
+                    return None
+                cache.parent.mkdir(parents=True, exist_ok=True)
+                cache.write_bytes(res.stdout)
+            return _checked(cache, entry)
+    return None
+
+
+def _checked(path: Path, entry: dict) -> Path:
+    sha = entry.get("sha256")
+    if sha and hashlib.sha256(path.read_bytes()).hexdigest() != sha:
+        raise ValueError(f"{path}: sha256 differs from the one recorded for {entry['id']} in {SOURCES.name}")
+    return path
+
+
+# --------------------------------------------------------------------------------------------------
+# Poses
+# --------------------------------------------------------------------------------------------------
+
+
+def _orthonormal(m: np.ndarray) -> np.ndarray:
+    u, _, vt = np.linalg.svd(m)
+    r = u @ vt
+    if np.ndim(r) > 2:
+        bad = np.linalg.det(r) < 0
+        u[bad, :, -1] *= -1
+        r = u @ vt
+    return r
+
+
+def _deltas_from_rig(src: RiggedMesh, clip, times: np.ndarray, rig: RiggedMesh) -> np.ndarray:
+    """(T, J, 3, 3) world rotations of ``rig``'s joints from ``src``'s clip, by joint name."""
+    g = src.joint_world(clip, times)
+    rest = _orthonormal(src.rest_joints[:, :3, :3])
+    rot = _orthonormal(g[:, :, :3, :3]) @ np.swapaxes(rest, -1, -2)[None]
+    index = {n: k for k, n in enumerate(src.joint_names)}
+    return _inherit(rig, [index.get(n) for n in rig.joint_names], rot)
+
+
+def _inherit(rig: RiggedMesh, source_of: list, rot: np.ndarray) -> np.ndarray:
+    n_t = len(rot)
+    out = np.zeros((n_t, rig.num_joints, 3, 3))
+    for j in range(rig.num_joints):
+        s = source_of[j]
+        if s is not None:
+            out[:, j] = rot[:, s]
+        elif rig.parents[j] >= 0:
+            out[:, j] = out[:, rig.parents[j]]
+        else:
+            out[:, j] = np.eye(3)
+    return out
+
+
+def _deltas_from_motion(poses: np.ndarray, rig: RiggedMesh, joint_of: tuple) -> np.ndarray:
+    """(T, J, 3, 3) world rotations of ``rig``'s joints from the kit's (T, 21, 3) axis-angle poses."""
+    from scipy.spatial.transform import Rotation
+
+    n_t = len(poses)
+    local = Rotation.from_rotvec(poses.reshape(-1, 3)).as_matrix().reshape(n_t, HUMAN.num_joints, 3, 3)
+    world = np.zeros_like(local)
+    for j, p in enumerate(HUMAN.parents):
+        world[:, j] = local[:, j] if p < 0 else world[:, p] @ local[:, j]
+    if rig.forward == "-z":  # the kit's axes face +Z: turn the rotations half a turn about Y
+        flip = np.diag([-1.0, 1.0, -1.0])
+        world = flip @ world @ flip
+    ours = {n: k for k, n in enumerate(HUMAN.joint_names)}
+    return _inherit(rig, [ours.get(j) if j else None for j in joint_of], world)
+
+
+def _candidates(rig: RiggedMesh, entry: dict, split: str, sources: dict[str, dict], joint_of: tuple):
+    """Every candidate frame: (T, J, 4, 4) joint transforms, and the clip name of each frame."""
+    worlds, labels = [], []
+    own = [c for c in rig.clips if "rest" not in c.name.lower().replace("_", " ")]
+    if own:
+        for c in own:
+            t = _spread(c.frame_times(FPS))
+            worlds.append(rig.joint_world(c, t))
+            labels += [c.name] * len(t)
+        return np.concatenate(worlds), labels, "own clips"
+    src_id = entry.get("clip_source")
+    if src_id:
+        src_entry = sources.get(src_id)
+        path = asset_file(src_entry) if src_entry else None
+        if path is not None:
+            src = read_rig(path)
+            for c in src.clips:
+                if "rest" in c.name.lower().replace("_", " "):
+                    continue
+                t = _spread(c.frame_times(FPS))
+                worlds.append(rig.joint_world_from_rotations(_deltas_from_rig(src, c, t, rig)))
+                labels += [c.name] * len(t)
+            if worlds:
+                return np.concatenate(worlds), labels, f"clips of {src_id}"
+    if entry["class"] in ("realistic", "stylized"):
+        if split == "val":
+            from data_gen.val_motions import val_motions
+
+            motions = val_motions()
+        else:
+            from data_gen.motions import test_motions
+
+            motions = test_motions()
+        for m in motions:
+            idx = _spread(np.arange(len(m.poses)))
+            worlds.append(rig.joint_world_from_rotations(_deltas_from_motion(m.poses[idx], rig, joint_of)))
+            labels += [m.name] * len(idx)
+        return np.concatenate(worlds), labels, f"the kit's {split} motions"
+    return None, [], "no clips"
+
+
+def _spread(t: np.ndarray) -> np.ndarray:
+    if len(t) <= MAX_CLIP_FRAMES:
+        return t
+    return t[np.linspace(0, len(t) - 1, MAX_CLIP_FRAMES).round().astype(int)]
+
+
+def choose_frames(joints: np.ndarray, rest: np.ndarray, n: int, height: float) -> np.ndarray:
+    """Farthest-point sampling of frames on their joint positions.
+
+    Parameters
+    ----------
+    joints : (T, J, 3) posed joint positions (root translation removed); rest : (J, 3).
+    n : frames wanted; height : the character's height (distances in heights).
+
+    Returns
+    -------
+    (n',) int64 frame indices (``n' <= n``), the first the farthest from rest; frames within
+    :data:`NEAR_REST` of the rest are never chosen.
+    """
+    d_rest = np.linalg.norm(joints - rest[None], axis=-1).max(axis=1) / height
+    ok = np.flatnonzero(d_rest > NEAR_REST)
+    if not len(ok):
+        return np.zeros(0, dtype=np.int64)
+    flat = joints[ok].reshape(len(ok), -1) / height
+    chosen = [int(np.argmax(d_rest[ok]))]
+    dist = np.linalg.norm(flat - flat[chosen[0]], axis=1)
+    while len(chosen) < min(n, len(ok)):
+        k = int(np.argmax(dist))
+        if dist[k] <= 0:
+            break
+        chosen.append(k)
+        dist = np.minimum(dist, np.linalg.norm(flat - flat[k], axis=1))
+    return ok[np.asarray(chosen, dtype=np.int64)]
+
+
+# --------------------------------------------------------------------------------------------------
+# One character
+# --------------------------------------------------------------------------------------------------
+
+
+def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames: int) -> dict | None:
+    """The benchmark arrays of one asset (see the module docstring), or None without usable frames."""
+    path = asset_file(entry)
+    if path is None:
+        return None
+    rig = read_rig(path)
+    skel = QUADRUPED if entry["class"] == "quadruped" else HUMAN
+    humanoid = _humanoid(path, rig)
+    weights = rig.joint_weights()
+    rmap = map_rig(rig.joint_names, rig.parents, skeleton=skel, humanoid=humanoid, weights=weights)
+    labels = rmap.labels(weights)
+    # The human table's joints are mapped for every biped and creature (the pose source); a
+    # quadruped's map onto the quadruped skeleton.
+    world, clip_of, how = _candidates(rig, entry, split, sources, rmap.joint)
+    if world is None:
+        return None
+    rest_scale = np.abs(np.linalg.det(rig.rest_joints[:, :3, :3])) ** (1 / 3)
+    scale = np.abs(np.linalg.det(world[:, :, :3, :3])) ** (1 / 3) / np.maximum(rest_scale, 1e-12)[None]
+    used = np.unique(rig.vertex_joints[rig.vertex_weights > 0.05])
+    good = np.all((scale[:, used] > SCALE_COLLAPSE) & (scale[:, used] < 1 / SCALE_COLLAPSE), axis=1)
+    mapped = np.array([j is not None for j in rmap.joint])
+    root = (
+        int(np.flatnonzero(np.array([j == "pelvis" for j in rmap.joint]))[0]) if "pelvis" in rmap.joint else 0
+    )
+    height = float(np.ptp(rig.vertices[:, 1]))
+    pos = world[:, :, :3, 3]
+    offset = pos[:, root] - rig.rest_joints[root, :3, 3]
+    pos = pos - offset[:, None]
+    keep = np.flatnonzero(good)
+    pick = keep[choose_frames(pos[keep][:, mapped], rig.rest_joints[mapped, :3, 3], n_frames, height)]
+    if not len(pick):
+        return None
+    posed = rig.pose(world[pick]) - offset[pick, None]
+    names = tuple(j for j in rmap.joint if j is not None)
+    src = pos[pick][:, mapped]
+    rest_src = rig.rest_joints[mapped, :3, 3]
+    if rig.forward == "-z":  # source joints in the canonical axes (facing +Z)
+        src = src * np.array([-1.0, 1.0, -1.0])
+        rest_src = rest_src * np.array([-1.0, 1.0, -1.0])
+    return {
+        "rest": rig.vertices.astype(np.float32),
+        "faces": rig.faces.astype(np.int32),
+        "labels": labels.astype(np.int16),
+        "posed": posed.astype(np.float32),
+        "source_joints": src.astype(np.float32),
+        "source_rest_joints": rest_src.astype(np.float32),
+        "source_names": np.array(names),
+        "frame_clips": np.array([clip_of[i] for i in pick]),
+        "skeleton": np.array(skel.name),
+        "forward": np.array(rig.forward),
+        "up": np.array(rig.up),
+        "height": np.array(height),
+        "poses_from": np.array(how),
+        # A rig with a single bone for some limb cannot tell its segments apart: score whole limbs.
+        "coarse_limbs": np.array(
+            bool(skel is HUMAN and not {f"lower{a}.{s}" for a in ("arm", "leg") for s in "LR"} <= set(names))
+        ),
+    }
+
+
+def _humanoid(path: Path, rig: RiggedMesh) -> dict[str, str] | None:
+    """A VRM file's humanoid table, ``bone name -> VRM bone`` (None for other files)."""
+    from zptlib.gltf_rig import read_gltf_json
+
+    g = read_gltf_json(path)
+    ext = g.get("extensions", {})
+    nodes = g.get("nodes", [])
+    table: dict[str, str] = {}
+    if "VRMC_vrm" in ext:
+        for bone, v in ext["VRMC_vrm"].get("humanoid", {}).get("humanBones", {}).items():
+            if "node" in v:
+                table[nodes[v["node"]].get("name", f"node_{v['node']}")] = bone
+    elif "VRM" in ext:
+        for v in ext["VRM"].get("humanoid", {}).get("humanBones", []):
+            if "node" in v and "bone" in v:
+                table[nodes[v["node"]].get("name", f"node_{v['node']}")] = v["bone"]
+    return table or None
+
+
+def build_real_set(out_dir: Path, preset: str, seed: int, split: str) -> dict:
+    """Write ``<id>.npz`` for every character of a split into ``out_dir``; return the counts."""
+    from tqdm.auto import tqdm
+
+    sources = load_sources()
+    by_id = {s["id"]: s for s in sources}
+    splits = split_of(sources)
+    n_frames = REAL_FRAMES[preset_name(preset)]
+    ids = sorted(i for i, s in splits.items() if s == split)
+    written, skipped = [], []
+    index = []
+    for i in tqdm(ids, desc=f"real-{split}", unit="character"):
+        entry = by_id[i]
+        arrays = build_character(entry, split, by_id, n_frames)
+        if arrays is None:
+            skipped.append(i)
+            continue
+        np.savez_compressed(out_dir / f"{i}.npz", **arrays)
+        written.append(i)
+        index.append({
+            "id": i, "class": entry["class"], "style": entry.get("style", ""), "licence": entry.get("licence", ""),
+            "author": entry.get("author", ""), "source": f"{entry.get('repo', '')}@{entry.get('commit', '')[:12]}:{entry.get('path', '')}",
+            "frames": int(len(arrays["posed"])), "vertices": int(len(arrays["rest"])),
+            "poses_from": str(arrays["poses_from"]),
+        })  # fmt: skip
+    if skipped:
+        print(
+            f"[data] real-{split}: {len(skipped)} characters skipped (not on this machine: set ${ASSETS_ENV} "
+            f"to a folder holding them, or no usable frames): {', '.join(skipped)}"
+        )
+    (out_dir / "characters.json").write_text(json.dumps(index, indent=1))
+    per_class = {c: sum(1 for r in index if r["class"] == c) for c in CLASSES}
+    return {"characters": len(written), "per_class": per_class, "skipped": skipped, "frames": n_frames}

@@ -1,0 +1,352 @@
+"""The kit on real rigged characters: Tab. 1's rows and part accuracy on ``real-val`` / ``real-test``.
+
+Each character of a real set (:mod:`data_gen.real` writes them; this module only reads) is posed
+by every method through :func:`zptlib.transfer.transfer`, the product's own path, driven by the
+posed joints of the character's own rig (:class:`zptlib.transfer.Joints`), with the file's frame
+given (glTF: +Y up, facing +Z, metres) and no root motion; the truth is the character's own
+skinning in the same frames. Rows: do nothing (the rest mesh), (a) skinning transfer from the
+average human, (b) the part-level network, (c) ours without test-time training, (d) the paper's
+recipe, ours. PMD is in centimetres at 1 m tall (the rest's height), ELS over the mesh's edges.
+
+Part accuracy is on coarse parts (:data:`zptlib.rig_parts.COARSE_PARTS`: neck with head, pelvis,
+abdomen and chest as one torso), the labels of the rig's bones (:mod:`zptlib.rig_parts`) against
+ours (the parts :func:`~zptlib.transfer.prepare_character` predicts) and nearest-point transfer
+from the average human (:func:`zptlib.baselines.nearest_point_parts`). Quadrupeds are read by the
+quadruped modules, for parts only: no quadruped pose source takes another rig's joints yet.
+Bipeds and creatures go the human way; a creature the biped check refuses is posed anyway
+(``force_biped``) and counted in ``refused``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from zptlib.datasets import set_dir
+from zptlib.metrics import els, pmd
+from zptlib.rig_parts import coarse_labels
+from zptlib.skeleton import HUMAN, QUADRUPED
+
+__all__ = ["RealCharacter", "RealResult", "load_real_set", "evaluate_real", "ROWS", "real_tables"]
+
+#: (row label, TransferConfig overrides; None: do nothing).
+ROWS: tuple[tuple[str, dict | None], ...] = (
+    ("do nothing", None),
+    ("(a) skinning transfer", {"method": "skinning"}),
+    ("(b) part-level network", {"method": "part-level"}),
+    ("(c) ours w/o test-time training", {"method": "ours", "ttt": False}),
+    ("(d) ours, paper's recipe + TTT", {"method": "paper-recipe"}),
+    ("ours (+ TTT)", {"method": "ours"}),
+)
+
+
+@dataclass(frozen=True)
+class RealCharacter:
+    """One character of a real set.
+
+    Attributes
+    ----------
+    id, cls, style, licence, source : what and whose it is (``cls``: realistic, stylized,
+        creature, quadruped).
+    rest : (V, 3) float32 rest vertices in the file's frame; faces : (F, 3) int64.
+    labels : (V,) int64 fine parts of the rig's skeleton table (``skeleton``).
+    posed : (N, V, 3) float32 the truth, root translation removed.
+    source_joints : (N, J, 3) float32 posed joints in the canonical axes; source_names : (J,) ours.
+    skeleton : ``"human"`` or ``"quadruped"``; forward : the file's forward axis; height : metres.
+    coarse_limbs : the rig has single-bone limbs: parts are scored per whole limb.
+    """
+
+    id: str
+    cls: str
+    style: str
+    licence: str
+    source: str
+    rest: np.ndarray = field(repr=False)
+    faces: np.ndarray = field(repr=False)
+    labels: np.ndarray = field(repr=False)
+    posed: np.ndarray = field(repr=False)
+    source_joints: np.ndarray = field(repr=False)
+    source_names: tuple[str, ...] = field(repr=False)
+    skeleton: str = "human"
+    forward: str = "+z"
+    height: float = 1.0
+    coarse_limbs: bool = False
+
+
+def load_real_set(split: str, preset: str | None = None) -> list[RealCharacter]:
+    """The characters of ``real-<split>`` (``"val"`` or ``"test"``).
+
+    Raises
+    ------
+    FileNotFoundError
+        When the set is not built (``make data SET=real-val``).
+    """
+    d = set_dir(f"real-{split}", preset)
+    index = d / "characters.json"
+    if not index.exists():
+        raise FileNotFoundError(f"{d} is not built: run `make data SET=real-{split}`")
+    out = []
+    for r in json.loads(index.read_text()):
+        a = np.load(d / f"{r['id']}.npz")
+        out.append(
+            RealCharacter(
+                id=r["id"], cls=r["class"], style=r.get("style", ""), licence=r.get("licence", ""),
+                source=r.get("source", ""), rest=a["rest"], faces=a["faces"].astype(np.int64),
+                labels=a["labels"].astype(np.int64), posed=a["posed"], source_joints=a["source_joints"],
+                source_names=tuple(str(n) for n in a["source_names"]), skeleton=str(a["skeleton"]),
+                forward=str(a["forward"]), height=float(a["height"]),
+                coarse_limbs=bool(a["coarse_limbs"]) if "coarse_limbs" in a else False,
+            )
+        )  # fmt: skip
+    return out
+
+
+@dataclass(frozen=True)
+class RealResult:
+    """One character's numbers.
+
+    Attributes
+    ----------
+    id, cls, style : the character.
+    pmd : row label -> mean PMD (cm at 1 m tall) over its frames; els : row label -> mean ELS.
+    parts_ours, parts_nearest : coarse part accuracy (0-1) of ours and of nearest-point transfer.
+    refused : the biped check refused it (it was posed all the same).
+    frames : frames scored.
+    failures : ``"<id> / <row>: <error>"`` of every row that raised on it (the row is then missing).
+    """
+
+    id: str
+    cls: str
+    style: str
+    pmd: dict[str, float]
+    els: dict[str, float]
+    parts_ours: float
+    parts_nearest: float
+    refused: bool
+    frames: int
+    failures: tuple[str, ...] = ()
+
+
+def _coarse_accuracy(pred: np.ndarray, gt: np.ndarray, skeleton, limbs: bool = False) -> float:
+    a, _ = coarse_labels(pred, skeleton, limbs=limbs)
+    b, _ = coarse_labels(gt, skeleton, limbs=limbs)
+    return float((a == b).mean())
+
+
+def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True) -> list[RealResult]:
+    """Every row of :data:`ROWS` (or ``rows``) and part accuracy on each character.
+
+    Parameters
+    ----------
+    characters : :class:`RealCharacter` values (:func:`load_real_set`).
+    rows : the rows to compute.
+    seed : seeds the shape fits and TTT.
+
+    Returns
+    -------
+    list of :class:`RealResult`, in the given order.
+    """
+    from tqdm.auto import tqdm
+
+    from zptlib.baselines import nearest_point_parts
+    from zptlib.transfer import Joints, TransferConfig, check_biped, load_models, prepare_character, transfer
+
+    models: dict[str, object] = {}
+
+    def model(method: str, skeleton: str = "human"):
+        key = f"{method}/{skeleton}"
+        if key not in models:
+            models[key] = load_models(method=method, skeleton=skeleton)
+        return models[key]
+
+    out = []
+    failures: list[str] = []
+    for ch in tqdm(list(characters), desc="real characters", unit="character", disable=not progress):
+        base = TransferConfig(
+            up="+y", forward=ch.forward, units=1.0, root_motion=False, seed=seed, force_biped=True,
+            skeleton=ch.skeleton,
+        )  # fmt: skip
+        mesh = (ch.rest.astype(np.float64), ch.faces)
+        gt = ch.posed.astype(np.float64)
+        p_res: dict[str, float] = {}
+        e_res: dict[str, float] = {}
+        if ch.skeleton == QUADRUPED.name:
+            qm = model("ours", "quadruped")
+            prepared = prepare_character(mesh, config=base, models=qm)
+            skel = QUADRUPED
+            near = _quadruped_nearest(prepared)
+            refused = False
+            rest = np.broadcast_to(ch.rest, gt.shape)
+            p_res["do nothing"] = float(pmd(rest, gt, height=ch.height).cm)
+            e_res["do nothing"] = float(els(rest, gt, ch.faces).score)
+        else:
+            skel = HUMAN
+            prepared_by: dict[str, object] = {}
+            src = Joints(ch.source_joints, ch.source_names, name_map=None)
+            for label, over in rows:
+                if over is None:
+                    pred = np.broadcast_to(ch.rest, gt.shape)
+                else:
+                    m = model(over["method"])
+                    key = str(id(m.shape_model))
+                    try:
+                        if key not in prepared_by:
+                            prepared_by[key] = prepare_character(mesh, config=replace(base, **over), models=m)
+                        res = transfer(
+                            mesh, src, config=replace(base, **over), models=m, character=prepared_by[key],
+                            progress=False,
+                        )  # fmt: skip
+                    except ValueError as exc:
+                        # A method that fails on a real character is a result too: counted, not hidden.
+                        failures.append(f"{ch.id} / {label}: {exc}")
+                        continue
+                    pred = res.vertices
+                p_res[label] = float(pmd(pred, gt, height=ch.height).cm)
+                e_res[label] = float(els(pred, gt, ch.faces).score)
+            prepared = prepared_by.get(str(id(model("ours").shape_model))) or prepare_character(
+                mesh, config=base, models=model("ours")
+            )
+            refused = bool(check_biped(_canonical(mesh, base), raise_error=False).problems)
+            near = nearest_point_parts(prepared.canonical.astype(np.float64)).labels
+        out.append(
+            RealResult(
+                id=ch.id, cls=ch.cls, style=ch.style, pmd=p_res, els=e_res,
+                parts_ours=_coarse_accuracy(prepared.parts, ch.labels, skel, ch.coarse_limbs),
+                parts_nearest=_coarse_accuracy(near, ch.labels, skel, ch.coarse_limbs), refused=refused, frames=len(gt),
+                failures=tuple(f for f in failures if f.startswith(f"{ch.id} / ")),
+            )
+        )  # fmt: skip
+    return out
+
+
+def _canonical(mesh, config):
+    from zptlib import meshio
+
+    return meshio.to_canonical(mesh[0], mesh[1], up=config.up, forward=config.forward, units=config.units)
+
+
+def _quadruped_nearest(prepared) -> np.ndarray:
+    """Nearest-point parts from the average quadruped, aligned as the quadruped baselines align it."""
+    from scipy.spatial import cKDTree
+
+    from zptlib.baselines import quadruped_alignment
+    from zptlib.quadruped import average_quadruped
+
+    ref = average_quadruped()
+    v = prepared.canonical.astype(np.float64)
+    align = quadruped_alignment(v, ref)
+    _, j = cKDTree(align.apply(ref.vertices)).query(v)
+    return ref.part_labels()[j].astype(np.int64)
+
+
+# --------------------------------------------------------------------------------------------------
+# Tables
+# --------------------------------------------------------------------------------------------------
+
+
+def _synthetic_ratio(results_dir: Path) -> float | None:
+    """ours / skinning transfer PMD on the synthetic stylized-test, from the committed Tab. 1."""
+    import pandas as pd
+
+    p = results_dir / "tab1_pose_transfer.csv"
+    if not p.exists():
+        return None
+    df = pd.read_csv(p)
+    cols = [c for c in df.columns if "stylized" in c and "PMD" in c]
+    if not cols or "row" not in df.columns:
+        return None
+    try:
+        ours = float(str(df.loc[df["row"].str.startswith("ours (+"), cols[0]].iloc[0]).split()[0])
+        skin = float(str(df.loc[df["row"].str.contains("skinning"), cols[0]].iloc[0]).split()[0])
+    except (IndexError, ValueError):
+        return None
+    return ours / skin
+
+
+def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | None = None):
+    """``(summary, per_character)`` :class:`zptlib.tables.Table` values of a split's results.
+
+    The summary has one line per class and row: mean PMD and ELS over the class's characters, the
+    ratio of the row's PMD to skinning transfer's (beside the synthetic stylized-test ratio of ours),
+    and, on the ``ours`` line, coarse part accuracy of ours and of nearest-point.
+    """
+    from zptlib.tables import Column, Table
+
+    classes = [
+        c for c in ("realistic", "stylized", "creature", "quadruped") if any(r.cls == c for r in results)
+    ]
+    lines = []
+    for c in classes:
+        rs = [r for r in results if r.cls == c]
+        labels = [lab for lab, _ in ROWS if all(lab in r.pmd for r in rs)]
+        skin = (
+            np.mean([r.pmd["(a) skinning transfer"] for r in rs])
+            if "(a) skinning transfer" in labels
+            else None
+        )
+        for lab in labels:
+            p = float(np.mean([r.pmd[lab] for r in rs]))
+            line = {
+                "split": split, "class": c, "characters": len(rs), "row": lab, "PMD cm": round(p, 2),
+                "ELS": round(float(np.mean([r.els[lab] for r in rs if lab in r.els])), 3),
+                "x skinning": round(p / skin, 2) if skin else "",
+            }  # fmt: skip
+            lines.append(line)
+        lines.append({
+            "split": split, "class": c, "characters": len(rs), "row": "coarse parts: ours / nearest-point",
+            "PMD cm": "", "ELS": "",
+            "x skinning": "",
+            "parts ours %": round(100 * float(np.mean([r.parts_ours for r in rs])), 1),
+            "parts nearest %": round(100 * float(np.mean([r.parts_nearest for r in rs])), 1),
+            "refused": sum(r.refused for r in rs),
+        })  # fmt: skip
+    if synthetic_ratio is not None:
+        lines.append({
+            "split": "synthetic stylized-test", "class": "stylized (synthetic)", "characters": "", "row": "ours (+ TTT)",
+            "PMD cm": "", "ELS": "", "x skinning": round(synthetic_ratio, 2),
+        })  # fmt: skip
+    cols = [
+        "split",
+        "class",
+        "characters",
+        "row",
+        "PMD cm",
+        "ELS",
+        "x skinning",
+        "parts ours %",
+        "parts nearest %",
+        "refused",
+    ]
+    for ln in lines:
+        for k in cols:
+            ln.setdefault(k, "")
+    summary = Table(
+        "real", "Real rigged characters: Tab. 1's rows and part accuracy", [
+            f"Split: {split}."
+        ], [Column(k, k) for k in cols], [{k: ln[k] for k in cols} for ln in lines], outro=[(
+            f"Real rigged characters ({split} split): PMD (cm at 1 m tall) and ELS of Tab. 1's rows, driven by each "
+            "character's own rig, truth by its own skinning, frame given; 'x skinning' = the row's PMD over skinning "
+            "transfer's (the last line: ours on the synthetic stylized-test). Coarse parts: neck with head, "
+            "pelvis/abdomen/chest as torso. Quadrupeds: parts only (no quadruped pose source reads another rig)."
+        )],
+    )  # fmt: skip
+    per = []
+    for r in results:
+        row = {"id": r.id, "class": r.cls, "style": r.style, "frames": r.frames}
+        for lab, _ in ROWS:
+            row[f"PMD {lab}"] = round(r.pmd[lab], 2) if lab in r.pmd else ""
+        row["ELS ours"] = round(r.els.get("ours (+ TTT)", float("nan")), 3) if "ours (+ TTT)" in r.els else ""
+        row["parts ours %"] = round(100 * r.parts_ours, 1)
+        row["parts nearest %"] = round(100 * r.parts_nearest, 1)
+        row["refused"] = r.refused
+        row["failed rows"] = "; ".join(f.split(" / ", 1)[1][:80] for f in r.failures)
+        per.append(row)
+    pcols = list(per[0]) if per else ["id"]
+    per_table = Table(
+        "real_per_character", f"Every real character ({split} split)", ["As in `real`."],
+        [Column(k, k) for k in pcols], per,
+    )  # fmt: skip
+    return summary, per_table
