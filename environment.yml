@@ -14,6 +14,7 @@ dependencies:
       - libigl==2.6.3
       - trimesh==5.2.5
       - pygltflib==1.16.5
+      - DracoPy==2.2.0
       - rtree==1.4.1
       - fast-simplification==0.2.0
       - scikit-image==0.26.0

@@ -9,7 +9,12 @@ from pathlib import Path
 import numpy as np
 
 _TYPES = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
-_COMP = {np.dtype(np.float32): 5126, np.dtype(np.uint16): 5123, np.dtype(np.uint32): 5125, np.dtype(np.uint8): 5121}
+_COMP = {
+    np.dtype(np.float32): 5126,
+    np.dtype(np.uint16): 5123,
+    np.dtype(np.uint32): 5125,
+    np.dtype(np.uint8): 5121,
+}
 
 
 class GltfBuilder:
@@ -80,7 +85,9 @@ def two_bone_rig(armature: dict | None = None, *, unit: float = 1.0):
     v = np.array(
         [[x, y, z] for y in (0.0, 2.0) for x in (-0.1, 0.1) for z in (-0.1, 0.1)], dtype=np.float32
     ) * unit  # fmt: skip
-    f = np.array([[0, 1, 5], [0, 5, 4], [2, 6, 7], [2, 7, 3], [0, 4, 6], [0, 6, 2], [1, 3, 7], [1, 7, 5]], np.uint16)
+    f = np.array(
+        [[0, 1, 5], [0, 5, 4], [2, 6, 7], [2, 7, 3], [0, 4, 6], [0, 6, 2], [1, 3, 7], [1, 7, 5]], np.uint16
+    )
     joints = np.zeros((8, 4), np.uint8)
     joints[4:, 0] = 1
     weights = np.zeros((8, 4), np.float32)
@@ -106,7 +113,13 @@ def two_bone_rig(armature: dict | None = None, *, unit: float = 1.0):
         nodes=nodes,
         scenes=[{"nodes": roots}],
         scene=0,
-        meshes=[{"primitives": [{"attributes": {"POSITION": pos, "JOINTS_0": ja, "WEIGHTS_0": wa}, "indices": idx}]}],
+        meshes=[
+            {
+                "primitives": [
+                    {"attributes": {"POSITION": pos, "JOINTS_0": ja, "WEIGHTS_0": wa}, "indices": idx}
+                ]
+            }
+        ],
         skins=[{"joints": [0, 1], "inverseBindMatrices": ibm_acc}],
     )
     return b, v.astype(np.float64), {"root": 0, "child": 1, "mesh": 2}

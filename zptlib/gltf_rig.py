@@ -683,7 +683,14 @@ def _primitive_arrays(f: _File, prim: dict) -> dict[str, np.ndarray]:
         from zptlib.gltf_compression import decode_draco_primitive
 
         d = decode_draco_primitive(f.gltf, prim, f.view_bytes)
-        out = {k: np.asarray(v, dtype=np.float64) for k, v in d.attributes.items()}
+        out = {}
+        for name, v in d.attributes.items():
+            a = np.asarray(v)
+            acc = f.gltf["accessors"][prim["attributes"][name]] if name in prim.get("attributes", {}) else {}
+            vals = a.astype(np.float64)
+            if acc.get("normalized") and np.issubdtype(a.dtype, np.integer):
+                vals = np.maximum(vals / np.iinfo(a.dtype).max, -1.0)  # as _accessor decodes them
+            out[name] = vals
         out["indices"] = np.asarray(d.indices, dtype=np.int64).reshape(-1)
         return out
     out = {name: _accessor(f, idx) for name, idx in prim.get("attributes", {}).items()}

@@ -88,7 +88,7 @@ DATA_PRESETS: dict[str, DataPreset] = {
 }  # fmt: skip
 
 
-#: Posed frames per character of the real sets (``real-val``, ``real-test``; :mod:`data_gen.real`).
+#: Posed frames per character of the real sets (``real-val``, ``real-test``).
 #: Kept apart from :class:`DataPreset`, whose fields key the cache of every synthetic set.
 REAL_FRAMES: dict[str, int] = {"fast": 6, "full": 16}
 

@@ -1,6 +1,6 @@
 """The kit on real rigged characters: Tab. 1's rows and part accuracy on ``real-val`` / ``real-test``.
 
-Each character of a real set (:mod:`data_gen.real` writes them; this module only reads) is posed
+Each character of a real set (written by the kit's dataset builder; this module only reads) is posed
 by every method through :func:`zptlib.transfer.transfer`, the product's own path, driven by the
 posed joints of the character's own rig (:class:`zptlib.transfer.Joints`), with the file's frame
 given (glTF: +Y up, facing +Z, metres) and no root motion; the truth is the character's own
@@ -19,6 +19,7 @@ Bipeds and creatures go the human way; a creature the biped check refuses is pos
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -255,15 +256,10 @@ def _synthetic_ratio(results_dir: Path) -> float | None:
     if not p.exists():
         return None
     df = pd.read_csv(p)
-    cols = [c for c in df.columns if "stylized" in c and "PMD" in c]
-    if not cols or "row" not in df.columns:
+    sty = df[df["set"] == "stylized-test"].set_index("method_key")["pmd_cm"]
+    if "ours" not in sty or "skinning" not in sty:
         return None
-    try:
-        ours = float(str(df.loc[df["row"].str.startswith("ours (+"), cols[0]].iloc[0]).split()[0])
-        skin = float(str(df.loc[df["row"].str.contains("skinning"), cols[0]].iloc[0]).split()[0])
-    except (IndexError, ValueError):
-        return None
-    return ours / skin
+    return float(sty["ours"]) / float(sty["skinning"])
 
 
 def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | None = None):
@@ -281,14 +277,12 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
     lines = []
     for c in classes:
         rs = [r for r in results if r.cls == c]
-        labels = [lab for lab, _ in ROWS if all(lab in r.pmd for r in rs)]
-        skin = (
-            np.mean([r.pmd["(a) skinning transfer"] for r in rs])
-            if "(a) skinning transfer" in labels
-            else None
-        )
+        labels = [lab for lab, _ in ROWS if any(lab in r.pmd for r in rs)]
+        skin_rows = [r.pmd["(a) skinning transfer"] for r in rs if "(a) skinning transfer" in r.pmd]
+        skin = float(np.mean(skin_rows)) if skin_rows else None
         for lab in labels:
-            p = float(np.mean([r.pmd[lab] for r in rs]))
+            # A row that failed on a character is left out of its mean (real_per_character names it).
+            p = float(np.mean([r.pmd[lab] for r in rs if lab in r.pmd]))
             line = {
                 "split": split, "class": c, "characters": len(rs), "row": lab, "PMD cm": round(p, 2),
                 "ELS": round(float(np.mean([r.els[lab] for r in rs if lab in r.els])), 3),
@@ -350,3 +344,21 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
         [Column(k, k) for k in pcols], per,
     )  # fmt: skip
     return summary, per_table
+
+
+@functools.lru_cache(maxsize=4)
+def real_results(split: str = "test", preset: str | None = None) -> tuple[RealResult, ...]:
+    """:func:`evaluate_real` on ``real-<split>`` (once per process)."""
+    return tuple(evaluate_real(load_real_set(split, preset), progress=False))
+
+
+def real_table(preset: str | None = None):
+    """``results/real``: the summary on ``real-test`` (the split the tables read)."""
+    from zptlib.tables import RESULTS
+
+    return real_tables(list(real_results("test", preset)), "test", _synthetic_ratio(RESULTS))[0]
+
+
+def real_per_character_table(preset: str | None = None):
+    """``results/real_per_character``: every ``real-test`` character's numbers."""
+    return real_tables(list(real_results("test", preset)), "test")[1]

@@ -21,7 +21,7 @@ import numpy as np
 
 from zptlib import REPO_ROOT
 from zptlib.presets import PRESETS, eval_preset, preset_name
-from zptlib import paper_tables, quadruped_tables
+from zptlib import paper_tables, quadruped_tables, real_eval
 from zptlib.paper_tables import NEAREST_POINT, SHAPE_MODELS, pose_codes, shape_rows
 from zptlib.tables import RESULTS, Column, Table, fixed, percent
 
@@ -316,6 +316,9 @@ TABLES: dict[str, Callable[[str], Table]] = {
     "per_character": paper_tables.tab1_per_character,
     # Issue (H): the quadruped modules on the unseen hippos (results/tab3_hippos.*).
     "tab3": quadruped_tables.tab3,
+    # Issue (K): real rigged characters from public repositories (results/real*.*), on real-test.
+    "real": real_eval.real_table,
+    "real_per_character": real_eval.real_per_character_table,
 }
 
 

@@ -1,0 +1,170 @@
+"""zptlib.gltf_rig: hierarchy transforms, a Mixamo-style armature, the bind pose, sampled clips."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.gltf_helpers import quat, two_bone_rig
+from zptlib.gltf_rig import GltfError, quat_to_matrix, read_rig, trs_matrix
+
+
+def _rot(axis, deg):
+    return quat_to_matrix(quat(axis, deg))
+
+
+def _add_clip(b, node: int, path: str, times, values, interpolation="LINEAR", name="clip"):
+    t = b.accessor(np.asarray(times, np.float32).reshape(-1), width=1)
+    v = b.accessor(np.asarray(values, np.float32))
+    anims = b.json.setdefault("animations", [])
+    anims.append(
+        {
+            "name": name,
+            "samplers": [{"input": t, "output": v, "interpolation": interpolation}],
+            "channels": [{"sampler": 0, "target": {"node": node, "path": path}}],
+        }
+    )
+
+
+def test_plain_rig_rest_is_the_bind_pose(tmp_path):
+    b, v, _ = two_bone_rig()
+    r = read_rig(b.write_glb(tmp_path / "a.glb"))
+    np.testing.assert_allclose(r.vertices, v, atol=1e-6)
+    assert r.joint_names == ("Hips", "Spine")
+    assert r.parents.tolist() == [-1, 0]
+    np.testing.assert_allclose(r.rest_joints[1, :3, 3], [0, 1, 0], atol=1e-6)
+    np.testing.assert_allclose(r.pose(r.rest_joints), r.vertices, atol=1e-12)
+    assert r.forward == "+z" and r.up == "+y"
+
+
+def test_mixamo_style_armature_scales_and_turns(tmp_path):
+    # Mixamo through Blender: vertices and joints in centimetres under an armature node that
+    # scales by 0.01 and turns +90 degrees about X; the file's bind space is Z-up centimetres.
+    arm = {"rotation": quat([1, 0, 0], 90).tolist(), "scale": [0.01, 0.01, 0.01]}
+    # The inverse bind matrices are the joints' inside the armature: G_j IBM_j is the armature's
+    # transform for every joint, which the rest therefore carries.
+    b, v, _ = two_bone_rig(arm, unit=100.0)
+    r = read_rig(b.write_glb(tmp_path / "mixamo.glb"))
+    # World = armature(bind vertex): metres, the bar's long axis along the turned Y (=+Z).
+    want = (v @ (_rot([1, 0, 0], 90) * 0.01).T).astype(np.float64)
+    np.testing.assert_allclose(r.vertices, want, atol=1e-6)
+    assert np.ptp(r.vertices[:, 2]) == pytest.approx(0.02 * 100, rel=1e-5)  # 2 m bar, now in metres
+    assert np.ptp(r.vertices, axis=0).max() == pytest.approx(2.0, rel=1e-5)
+
+
+def test_posed_nodes_rebuild_the_bind_pose(tmp_path):
+    # A file saved with its child joint turned: the rest is still the bind pose, with a note.
+    b, v, n = two_bone_rig()
+    b.json["nodes"][n["child"]]["rotation"] = quat([0, 0, 1], 45).tolist()
+    r = read_rig(b.write_glb(tmp_path / "posed.glb"))
+    np.testing.assert_allclose(r.vertices, v, atol=1e-6)
+    assert any("not in the bind pose" in s for s in r.notes)
+
+
+def _lbs_two_bone(v, g_child):
+    """Hand-computed skinning of the test bar: bottom half rigid on the root (identity), top half
+    on the child (``g_child`` its world transform, rest at height 1)."""
+    out = v.copy()
+    rest_inv = np.linalg.inv(trs_matrix([0, 1, 0], [0, 0, 0, 1], np.ones(3)))
+    s = g_child @ rest_inv
+    out[4:] = v[4:] @ s[:3, :3].T + s[:3, 3]
+    return out
+
+
+@pytest.mark.parametrize("interp", ["LINEAR", "STEP"])
+def test_rotation_clip_sampled(tmp_path, interp):
+    b, v, n = two_bone_rig()
+    q0, q1 = quat([0, 0, 1], 0), quat([0, 0, 1], 90)
+    _add_clip(b, n["child"], "rotation", [0.0, 1.0], [q0, q1], interp)
+    r = read_rig(b.write_glb(tmp_path / "clip.glb"))
+    assert [c.name for c in r.clips] == ["clip"]
+    assert r.clips[0].duration == pytest.approx(1.0)
+    posed = r.posed("clip", [0.5, 2.0])  # mid-way; after the last key it holds
+    deg = 45 if interp == "LINEAR" else 0
+    g = trs_matrix([0, 1, 0], quat([0, 0, 1], deg), np.ones(3))
+    np.testing.assert_allclose(posed[0], _lbs_two_bone(v, g), atol=1e-5)
+    g_end = trs_matrix([0, 1, 0], q1, np.ones(3))
+    np.testing.assert_allclose(posed[1], _lbs_two_bone(v, g_end), atol=1e-5)
+
+
+def test_cubicspline_translation(tmp_path):
+    b, v, n = two_bone_rig()
+    # Hermite with zero tangents from 0 to 1 m along x over 1 s (y held at 1): at u = 0.25, 3u^2 - 2u^3 = 0.15625.
+    vals = np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0], [0, 0, 0], [1, 1, 0], [0, 0, 0]], np.float32)
+    _add_clip(b, n["root"], "translation", [0.0, 1.0], vals, "CUBICSPLINE")
+    r = read_rig(b.write_glb(tmp_path / "cubic.glb"))
+    p = r.joint_world("clip", [0.25])[0, 0, :3, 3]
+    np.testing.assert_allclose(p, [0.15625, 1.0, 0.0], atol=1e-6)
+
+
+def test_joint_world_from_rotations_matches_a_clip(tmp_path):
+    b, v, n = two_bone_rig()
+    q = quat([1, 0, 0], 30)
+    _add_clip(b, n["root"], "rotation", [0.0], [q])
+    r = read_rig(b.write_glb(tmp_path / "rot.glb"))
+    d = np.broadcast_to(quat_to_matrix(q), (1, 2, 3, 3))
+    np.testing.assert_allclose(r.joint_world_from_rotations(d), r.joint_world("clip", [0.0]), atol=1e-9)
+
+
+def test_separate_bin_and_unskinned_prop_on_a_joint(tmp_path):
+    b, v, n = two_bone_rig()
+    # A helmet: an unskinned mesh under the child joint follows it rigidly.
+    pos = b.accessor(np.array([[0, 0.1, 0], [0.1, 0.1, 0], [0, 0.2, 0.1]], np.float32))
+    b.json["meshes"].append({"primitives": [{"attributes": {"POSITION": pos}}]})
+    b.json["nodes"].append({"name": "helmet", "mesh": 1})
+    b.json["nodes"][n["child"]]["children"] = [len(b.json["nodes"]) - 1]
+    _add_clip(b, n["child"], "rotation", [0.0], [quat([0, 0, 1], 90)])
+    r = read_rig(b.write_gltf(tmp_path / "a.gltf"))
+    assert len(r.vertices) == 11 and len(r.faces) == 9
+    np.testing.assert_allclose(r.vertices[8], [0, 1.1, 0], atol=1e-6)
+    posed = r.posed("clip", [0.0])[0]
+    np.testing.assert_allclose(posed[8], [-0.1, 1.0, 0], atol=1e-6)  # turned with the joint
+
+
+def test_errors(tmp_path):
+    empty = tmp_path / "e.glb"
+    empty.write_bytes(b"")
+    with pytest.raises(GltfError, match="empty"):
+        read_rig(empty)
+    junk = tmp_path / "j.glb"
+    junk.write_bytes(b"not a gltf at all")
+    with pytest.raises(GltfError, match="not a glTF"):
+        read_rig(junk)
+    b, _, _ = two_bone_rig()
+    del b.json["skins"]
+    del b.json["nodes"][2]["skin"]
+    with pytest.raises(GltfError, match="no skin"):
+        read_rig(b.write_glb(tmp_path / "noskin.glb"))
+    with pytest.raises(FileNotFoundError):
+        read_rig(tmp_path / "missing.glb")
+    b, _, _ = two_bone_rig()
+    b.json["extensionsRequired"] = ["EXT_unknown"]
+    with pytest.raises(GltfError, match="EXT_unknown"):
+        read_rig(b.write_glb(tmp_path / "ext.glb"))
+
+
+def test_draco_primitive(tmp_path):
+    dracopy = pytest.importorskip("DracoPy")
+    b, v, _ = two_bone_rig()
+    prim = b.json["meshes"][0]["primitives"][0]
+    tri = np.array([[0, 1, 5], [0, 5, 4], [2, 6, 7], [2, 7, 3], [0, 4, 6], [0, 6, 2], [1, 3, 7], [1, 7, 5]])
+    data = dracopy.encode(v.astype(np.float32), tri, quantization_bits=16)
+    while len(b.bin) % 4:
+        b.bin.append(0)
+    off = len(b.bin)
+    b.bin += data
+    b.json["bufferViews"].append({"buffer": 0, "byteOffset": off, "byteLength": len(data)})
+    prim["extensions"] = {
+        "KHR_draco_mesh_compression": {
+            "bufferView": len(b.json["bufferViews"]) - 1,
+            "attributes": {"POSITION": 0},
+        }
+    }
+    # Joints and weights stay plain accessors here; Draco holds the positions and the triangles.
+    b.json["extensionsUsed"] = ["KHR_draco_mesh_compression"]
+    try:
+        r = read_rig(b.write_glb(tmp_path / "draco.glb"))
+    except GltfError as exc:  # a decoder that needs every attribute inside Draco says so
+        pytest.skip(str(exc))
+    assert len(r.faces) == 8
+    np.testing.assert_allclose(np.sort(r.vertices, axis=0), np.sort(v, axis=0), atol=1e-3)

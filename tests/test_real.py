@@ -1,0 +1,98 @@
+"""data_gen.real and zptlib.real_eval: the real-character suite, built from the committed assets."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from data_gen import real
+from zptlib.gltf_rig import read_rig
+from zptlib.rig_parts import coarse_labels
+from zptlib.skeleton import HUMAN
+
+
+def test_sources_are_recorded_and_committed_files_match():
+    sources = real.load_sources()
+    assert sources, "data_gen/real_assets/sources.json lists the suite"
+    for e in sources:
+        for key in ("id", "licence", "author", "repo", "commit", "path", "sha256", "class"):
+            assert e.get(key), f"{e.get('id')}: {key} missing"
+        assert e["class"] in real.CLASSES
+        assert len(e["commit"]) == 40
+        if e.get("committed"):
+            p = real.ASSET_DIR / e["file"]
+            assert hashlib.sha256(p.read_bytes()).hexdigest() == e["sha256"], e["id"]
+    attribution = (real.ASSET_DIR / "ATTRIBUTION.md").read_text()
+    assert all(e["id"] in attribution for e in sources)
+    # Reserved for an independent check: never in the suite.
+    for e in sources:
+        text = " ".join(str(e.get(k, "")) for k in ("author", "repo", "path", "notes")).lower()
+        assert "quaternius" not in e.get("author", "").lower() and "kaykit" not in text
+        assert not (e["repo"] == "mrdoob/three.js") and "fox.glb" != e["path"].lower().rsplit("/", 1)[-1]
+
+
+def test_splits_are_disjoint_and_cover_every_class():
+    sources = real.load_sources()
+    split = real.split_of(sources)
+    usable = [e for e in sources if real.usable(e)]
+    assert set(split) == {e["id"] for e in usable}
+    for cls in ("stylized", "creature", "quadruped"):
+        ids = [e["id"] for e in usable if e["class"] == cls]
+        assert {split[i] for i in ids} == {"val", "test"}, cls
+    assert all(e["kind"] != "animations" for e in usable)
+
+
+def test_build_character_from_own_clip():
+    sources = {e["id"]: e for e in real.load_sources()}
+    entry = sources["khronos_rigged_figure"]
+    arrays = real.build_character(entry, "test", sources, n_frames=4)
+    assert arrays is not None
+    rig = read_rig(real.asset_file(entry))
+    np.testing.assert_allclose(arrays["rest"], rig.vertices, atol=1e-5)
+    posed = arrays["posed"]
+    assert posed.shape == (4, len(rig.vertices), 3) and np.isfinite(posed).all()
+    h = float(arrays["height"])
+    # Every chosen frame is away from the rest and from the others.
+    d_rest = np.linalg.norm(posed - arrays["rest"][None], axis=-1).max(axis=1) / h
+    assert (d_rest > real.NEAR_REST).all()
+    assert len({tuple(np.round(p[:5].ravel(), 4)) for p in posed}) == 4
+    names = list(arrays["source_names"])
+    assert "pelvis" in names and len(names) == len(set(names))
+    assert arrays["source_joints"].shape == (4, len(names), 3)
+    # Root translation removed: the pelvis stays where it rests.
+    k = names.index("pelvis")
+    np.testing.assert_allclose(
+        arrays["source_joints"][:, k], arrays["source_rest_joints"][None, k].repeat(4, 0), atol=1e-5
+    )
+    c, _ = coarse_labels(arrays["labels"].astype(np.int64), HUMAN)
+    assert len(np.unique(c)) >= 8  # head, torso, arms and legs all present
+
+
+def test_choose_frames_farthest_first():
+    rest = np.zeros((2, 3))
+    joints = np.array([[[0, 0, 0], [0.001, 0, 0]], [[0, 0, 0], [0.5, 0, 0]], [[0, 0, 0], [0.2, 0, 0]]])
+    idx = real.choose_frames(joints, rest, 5, height=1.0)
+    assert idx.tolist()[0] == 1 and 0 not in idx.tolist()  # the near-rest frame is never chosen
+
+
+def test_missing_optional_asset_is_skipped(tmp_path, monkeypatch):
+    monkeypatch.setenv(real.ASSETS_ENV, str(tmp_path))
+    entry = {
+        "id": "nowhere",
+        "file": None,
+        "path": "x/nowhere.glb",
+        "repo": "",
+        "commit": "",
+        "class": "stylized",
+    }
+    assert real.asset_file(entry) is None
+    assert real.build_character(entry, "val", {}, 3) is None
+
+
+@pytest.mark.parametrize("split", ["val", "test"])
+def test_real_sets_build(split, tmp_path):
+    counts = real.build_real_set(tmp_path, "fast", 0, split)
+    assert counts["characters"] >= 10
+    assert counts["per_class"]["stylized"] >= 4 and counts["per_class"]["quadruped"] >= 3
