@@ -168,3 +168,61 @@ def test_draco_primitive(tmp_path):
         pytest.skip(str(exc))
     assert len(r.faces) == 8
     np.testing.assert_allclose(np.sort(r.vertices, axis=0), np.sort(v, axis=0), atol=1e-3)
+
+
+def test_meshio_reads_a_mixamo_style_glb_upright_in_metres(tmp_path):
+    from zptlib import meshio
+
+    arm = {"rotation": quat([1, 0, 0], -90).tolist(), "scale": [0.01, 0.01, 0.01]}
+    b, v, _ = two_bone_rig(arm, unit=100.0)
+    # The bar is modelled along +Z in centimetres (Blender's Z-up, facing -Y, through an FBX): the
+    # armature's -90 degrees about X (y' = z, z' = -y) stands it up along +Y.
+    v_zup = np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
+    b.bin[: v.size * 4] = v_zup.astype(np.float32).tobytes()
+    path = b.write_glb(tmp_path / "mixamo.glb")
+    loaded = meshio.load_mesh(path)
+    assert np.ptp(loaded.vertices[:, 1]) == pytest.approx(2.0, rel=1e-5)  # 2 m tall, +Y up
+    assert loaded.vertices[:, 1].min() == pytest.approx(0.0, abs=1e-6)
+    assert any("rigged glTF" in n for n in loaded.notes)
+
+
+def test_meshio_reads_draco_static(tmp_path):
+    dracopy = pytest.importorskip("DracoPy")
+    from tests.gltf_helpers import GltfBuilder
+    from zptlib import meshio
+
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(40, 3)).astype(np.float32)
+    import trimesh
+
+    hull = trimesh.convex.convex_hull(v)
+    data = dracopy.encode(np.asarray(hull.vertices, np.float32), np.asarray(hull.faces), quantization_bits=16)
+    b = GltfBuilder()
+    b.bin += data
+    b.json["bufferViews"].append({"buffer": 0, "byteOffset": 0, "byteLength": len(data)})
+    n = len(hull.vertices)
+    b.json["accessors"] = [
+        {"componentType": 5126, "count": n, "type": "VEC3"},
+        {"componentType": 5125, "count": 3 * len(hull.faces), "type": "SCALAR"},
+    ]
+    prim = {"attributes": {"POSITION": 0}, "indices": 1,
+            "extensions": {"KHR_draco_mesh_compression": {"bufferView": 0, "attributes": {"POSITION": 0}}}}  # fmt: skip
+    b.json.update(meshes=[{"primitives": [prim]}], nodes=[{"mesh": 0}], scenes=[{"nodes": [0]}], scene=0,
+                  extensionsUsed=["KHR_draco_mesh_compression"], extensionsRequired=["KHR_draco_mesh_compression"])  # fmt: skip
+    loaded = meshio.load_mesh(b.write_glb(tmp_path / "draco.glb"))
+    assert len(loaded.faces) == len(hull.faces)
+    assert np.abs(np.sort(loaded.vertices, 0) - np.sort(hull.vertices, 0)).max() < 1e-3
+
+
+def test_vrm0_avatar_faces_minus_z_and_loads_as_a_mesh(tmp_path):
+    from zptlib import meshio
+
+    b, v, n = two_bone_rig()
+    b.json["extensions"] = {"VRM": {"humanoid": {"humanBones": [{"bone": "hips", "node": n["root"]}]}}}
+    b.json["extensionsUsed"] = ["VRM"]
+    path = b.write_glb(tmp_path / "avatar.vrm")
+    r = read_rig(path)
+    assert r.forward == "-z" and any("VRM 0.x" in s for s in r.notes)
+    loaded = meshio.load_mesh(path)
+    np.testing.assert_allclose(loaded.vertices, v, atol=1e-6)
+    assert not any("extension" in s for s in loaded.notes)  # a .vrm holding a GLB is no mismatch

@@ -45,6 +45,8 @@ __all__ = [
     "RiggedMesh",
     "read_gltf_json",
     "read_rig",
+    "GltfMesh",
+    "read_mesh",
     "has_skin",
     "quat_to_matrix",
     "trs_matrix",
@@ -758,8 +760,9 @@ def read_rig(path) -> RiggedMesh:
     verts, faces, vb, vw = [], [], [], []
     n_v = 0
     morph = static = points = 0
+    in_scene = _scene_nodes(g, scene)
     for ni, node in enumerate(scene["nodes"]):
-        if "mesh" not in node:
+        if "mesh" not in node or ni not in in_scene:
             continue
         mesh = g["meshes"][node["mesh"]]
         skin_i = node.get("skin")
@@ -894,3 +897,96 @@ def read_rig(path) -> RiggedMesh:
         vertex_joints=vertex_joints, vertex_weights=vertex_weights, clips=clips, nodes=np.asarray(joint_nodes, dtype=np.int64),
         forward=forward, notes=tuple(notes), _scene=scene,
     )  # fmt: skip
+
+
+def _scene_nodes(gltf: dict, scene: dict) -> set[int]:
+    """Nodes of the default scene (every node when the file names no scene)."""
+    scenes = gltf.get("scenes", [])
+    if not scenes:
+        return set(range(len(scene["nodes"])))
+    roots = scenes[gltf.get("scene", 0)].get("nodes", [])
+    out, stack = set(), list(roots)
+    while stack:
+        i = stack.pop()
+        out.add(i)
+        stack.extend(scene["nodes"][i].get("children", []))
+    return out
+
+
+@dataclass(frozen=True)
+class GltfMesh:
+    """The triangles of a glTF scene, as :func:`read_mesh` reads them.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float64 in the scene's world frame (a rigged file: its bind pose).
+    faces : (F, 3) int64.
+    rigged : the file has a skin.
+    forward : ``"+z"`` (glTF) or ``"-z"`` (VRM 0.x).
+    notes : what was read or ignored.
+    """
+
+    vertices: np.ndarray = field(repr=False)
+    faces: np.ndarray = field(repr=False)
+    rigged: bool = False
+    forward: str = "+z"
+    notes: tuple[str, ...] = ()
+
+
+def read_mesh(path) -> GltfMesh:
+    """Every triangle of a glTF / GLB / VRM scene with its node transforms applied.
+
+    A rigged file is read by :func:`read_rig` (its bind pose: an exporter's armature transform
+    applied, the skinned mesh node's own transform ignored as the specification says); a static
+    one merges its meshes through the node hierarchy of its default scene (a mirroring node's
+    triangles flipped so they still face out). Draco and meshopt compression are decoded.
+
+    Raises
+    ------
+    FileNotFoundError, GltfError
+        As :func:`read_rig`; a scene with no triangles.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"glTF file not found: {path}")
+    f = _open(path)
+    g = f.gltf
+    if g.get("skins"):
+        r = read_rig(path)
+        note = f"a rigged glTF ({r.num_joints} joints, {len(r.clips)} clips): read in its bind pose"
+        return GltfMesh(r.vertices, r.faces, True, r.forward, (note, *r.notes))
+    scene = _scene_graph(g)
+    world = _node_world_at(scene, None, np.zeros(1))[0]
+    keep = _scene_nodes(g, scene)
+    vs, fs, n, flipped, skipped = [], [], 0, 0, 0
+    for ni in scene["order"]:
+        node = scene["nodes"][ni]
+        if "mesh" not in node or ni not in keep:
+            continue
+        m = world[ni]
+        for prim in g["meshes"][node["mesh"]].get("primitives", []):
+            mode = prim.get("mode", 4)
+            if mode not in (4, 5, 6):
+                skipped += 1
+                continue
+            a = _primitive_arrays(f, prim)
+            if "POSITION" not in a:
+                continue
+            pos = a["POSITION"][:, :3]
+            tri = _triangles(a.get("indices", np.arange(len(pos), dtype=np.int64)), mode, len(pos))
+            if np.linalg.det(m[:3, :3]) < 0:
+                tri, flipped = tri[:, ::-1], flipped + 1
+            vs.append(pos @ m[:3, :3].T + m[:3, 3])
+            fs.append(tri + n)
+            n += len(pos)
+    if not vs:
+        raise GltfError(f"{path}: contains no triangle mesh")
+    notes = f.notes
+    if len(vs) > 1:
+        notes.append(f"merged {len(vs)} primitives with their node transforms")
+    if flipped:
+        notes.append(f"{flipped} mirrored scene nodes: their triangles' winding flipped")
+    if skipped:
+        notes.append(f"ignored {skipped} point or line primitives")
+    forward = "-z" if "VRM" in g.get("extensions", {}) and "VRMC_vrm" not in g.get("extensions", {}) else "+z"
+    return GltfMesh(np.concatenate(vs), np.concatenate(fs).astype(np.int64), False, forward, tuple(notes))

@@ -53,7 +53,7 @@ __all__ = [
 ]
 
 #: File formats :func:`load_mesh` reads (by extension, or by content when they disagree).
-SUPPORTED_FORMATS = ("obj", "ply", "stl", "off", "glb", "gltf")
+SUPPORTED_FORMATS = ("obj", "ply", "stl", "off", "glb", "gltf", "vrm")
 #: Axis names accepted by ``up`` and ``forward``.
 AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
@@ -287,6 +287,21 @@ def _sniff(path: Path) -> str | None:
     return None
 
 
+def _needs_rig_reader(path: Path) -> bool:
+    """A skinned or compressed glTF: read by :func:`zptlib.gltf_rig.read_mesh` (its bind pose through
+    the node hierarchy, Draco / meshopt decoded), which trimesh reads upside down and tiny (a
+    Mixamo armature's transform applied to the skinned mesh) or not at all."""
+    from zptlib.gltf_rig import GltfError, read_gltf_json
+
+    try:
+        g = read_gltf_json(path)
+    except (GltfError, OSError):
+        return False
+    used = set(g.get("extensionsUsed", [])) | set(g.get("extensionsRequired", []))
+    compressed = used & {"KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression"}
+    return bool(g.get("skins")) or bool(compressed)
+
+
 def _parse_obj(path: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Vertices and fan-triangulated faces of an OBJ, in file order; materials, groups, texture
     coordinates and normals are ignored."""
@@ -378,9 +393,12 @@ def load_mesh(source) -> LoadedMesh:
 
     Parameters
     ----------
-    source : str or Path of an OBJ, PLY, STL, OFF, GLB or GLTF file, or a ``trimesh.Trimesh`` /
-        ``trimesh.Scene``. A scene's meshes are merged with their node transforms applied; skins,
-        rigs, animations, materials and textures are ignored. When the extension and the content
+    source : str or Path of an OBJ, PLY, STL, OFF, GLB, GLTF or VRM file, or a ``trimesh.Trimesh`` /
+        ``trimesh.Scene``. A scene's meshes are merged with their node transforms applied; a
+        rigged (skinned) or Draco / meshopt-compressed glTF is read by
+        :func:`zptlib.gltf_rig.read_mesh`, a rigged one in its bind pose (an exporter's armature
+        transform applied, the skinned mesh node's ignored); animations, materials and textures are
+        ignored. When the extension and the content
         disagree (a PLY saved as ``.stl``) the content-sniffed format is read and a note says so.
 
     Returns
@@ -422,11 +440,21 @@ def load_mesh(source) -> LoadedMesh:
     notes: list[str] = []
     fmt = ext
     sniffed = _sniff(path)
-    if sniffed is not None and sniffed != ext:
+    if sniffed is not None and sniffed != ext and not (ext == "vrm" and sniffed == "glb"):
         fmt = sniffed
         notes.append(f"content is {sniffed.upper()} although the extension is .{ext}: read as {sniffed}")
+    if fmt == "vrm":
+        fmt = "glb"  # a VRM avatar is a GLB
     if fmt == "obj":
         v, f, extra = _parse_obj(path)
+    elif fmt in ("glb", "gltf") and _needs_rig_reader(path):
+        from zptlib.gltf_rig import GltfError, read_mesh
+
+        try:
+            g = read_mesh(path)
+        except GltfError as exc:
+            raise ValueError(str(exc)) from exc
+        v, f, extra = g.vertices, g.faces, list(g.notes)
     else:
         try:
             with open(path, "rb") as fh:
