@@ -8,6 +8,8 @@ combination of smoothing radius (a fraction of the height) and component-vote sh
 by vertex part accuracy against the characters' own rigs: the mean over characters and the worst
 family mean. The defaults in ``zptlib/shape_fit.py`` (``PART_SMOOTHING_RADIUS``, ``PART_COMPONENT_VOTE``) are
 set from this table on ``stylized-val`` (the training families, another seed), never on a test set.
+``--real`` (the default) prints the same grid on the real validation characters (``real-val``, coarse
+parts against their own rigs, :mod:`zptlib.real_eval`); where the two disagree, real wins.
 """
 
 from __future__ import annotations
@@ -45,6 +47,8 @@ def main() -> None:
         metavar="POSE_CHECKPOINT",
         help="fuse P with this pose module's blend weights (predict_parts(fuse=)); it must read --checkpoint's codes",
     )
+    ap.add_argument("--real", action=argparse.BooleanOptionalAction, default=True,
+                    help="also report the real validation characters (real-val; real wins where they disagree)")  # fmt: skip
     args = ap.parse_args()
     if args.set.endswith("-test"):
         raise SystemExit(f"{args.set} is a test set: choose post-processing on a validation set")
@@ -87,6 +91,23 @@ def main() -> None:
             f"radius {s:.3f} {'off' if v > 1 else f'vote {v}':>9s}: "
             + ", ".join(f"{k} {100 * a:.1f}" for k, a in per.items())
         )
+    if args.real:
+        # The same grid on real characters (coarse parts against their own rigs): where it disagrees
+        # with the synthetic one, the real validation split decides.
+        from zptlib.real_eval import parts_report, validation_targets
+
+        targets = validation_targets(args.preset)
+        rfits = [fit_shape_code(model, t, seed=args.seed) for t in tqdm(targets, desc="fit real-val")]
+        acc = {
+            f"radius {s:.3f} {'off' if v > 1 else f'vote {v}'}": [
+                t.accuracy(predict_parts(model, t, f, smooth_radius=s, component_vote=v, fuse=fuse).labels)
+                for t, f in zip(targets, rfits)
+            ]
+            for s in RADII
+            for v in VOTES
+        }
+        print(f"real-val ({len(targets)} bipeds and creatures): coarse part accuracy")
+        print(parts_report(acc, targets))
 
 
 if __name__ == "__main__":

@@ -9,6 +9,8 @@ with a seed of their own (:func:`data_gen.clothing.sample_clothed`, seed 3517; c
 (:func:`zptlib.shape_fit.predict_parts` with that :class:`PartRegistrationConfig`), scored by vertex
 part accuracy against its own rig. Printed: the mean per set, the mean of the two sets (the
 criterion: stylized and human-like characters count equally), and per family. No test set is read.
+``--real`` (the default) adds the real validation characters (``real-val``, coarse parts against their
+own rigs); where they disagree with the synthetic sets, real wins.
 """
 
 from __future__ import annotations
@@ -55,6 +57,8 @@ def main() -> None:
     ap.add_argument("--preset", default=None)
     ap.add_argument("--clothed", type=int, default=8, help="clothed validation humans")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--real", action=argparse.BooleanOptionalAction, default=True,
+                    help="also report the real validation characters (real-val; real wins where they disagree)")  # fmt: skip
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     model, _ = load_shape_model(args.checkpoint)
@@ -93,6 +97,24 @@ def main() -> None:
             + "  ".join(f"{m:11.2f}%" for m in means)
             + f"  {np.mean(means):7.2f}%  | {fam_cells}"
         )
+    if args.real:
+        from zptlib.real_eval import parts_report, validation_targets
+
+        targets = validation_targets(args.preset)
+        racc = {name: [] for name in SETTINGS}
+        for t in targets:
+            fit = fit_shape_code(model, t, seed=0)
+            for name, change in SETTINGS.items():
+                if change == "nearest":
+                    lab = nearest_point_parts(t.vertices.astype(np.float64)).labels
+                else:
+                    reg = None if change is None else PartRegistrationConfig(**change)
+                    lab = predict_parts(model, t, fit, refine=change is not None, registration=reg).labels
+                racc[name].append(t.accuracy(lab))
+        print(
+            f"real-val ({len(targets)} bipeds and creatures): coarse part accuracy; real wins where it disagrees"
+        )
+        print(parts_report(racc, targets))
 
 
 if __name__ == "__main__":

@@ -12,7 +12,9 @@ that use the same shape module). ``--set clothed-val`` takes ``--clothed`` cloth
 a seed of their own (:func:`data_gen.clothing.sample_clothed`, seed 3517; clothed-test uses
 another), the validation humans of ``benchmarks/choose_part_registration.py``. Printed: mean PMD (cm, 1 m tall) and ELS per checkpoint, per
 style family, beside skinning transfer and doing nothing. The committed recipe is chosen from this
-table; the test sets only report it.
+table; the test sets only report it. ``--real`` (the default) adds each checkpoint (without TTT) on the real
+validation characters (``real-val``, posed by their own rigs, :func:`zptlib.real_eval.validation_pose_report`);
+where synthetic and real disagree, real wins.
 
 ``--source motion-frames`` follows the test protocol instead: ``--poses`` frames of the training
 motion clips (never the 28 test motions), the average human posed by them, and the pose codes fitted
@@ -62,6 +64,8 @@ def main() -> None:
         default="prior",
         help="poses decoded from prior draws (exact codes) or training-motion frames fitted on the avatar",
     )
+    ap.add_argument("--real", action=argparse.BooleanOptionalAction, default=True,
+                    help="also report the real validation characters (real-val; real wins where they disagree)")  # fmt: skip
     args = ap.parse_args()
     if args.set.endswith("-test"):
         raise SystemExit(f"{args.set} is a test set: choose the recipe on a validation set")
@@ -122,6 +126,13 @@ def main() -> None:
         print(f"{name:>28} " + " ".join(f"{c:>13}" for c in cells))
     best = min((n for n in rows if n.split(",")[0] in ckpts), key=lambda n: rows[n].pmd_cm)
     print(f"lowest PMD: {best} ({rows[best].pmd_cm:.2f} cm, sd {rows[best].pmd_sd:.2f} over characters)")
+
+    if args.real:
+        # Each checkpoint through the product's path on real characters, driven by their own rigs.
+        from zptlib.real_eval import validation_pose_report
+
+        cands = {name: ({"method": "ours", "ttt": False}, path) for name, path in ckpts.items()}
+        print(validation_pose_report(cands, args.preset, seed=args.seed))
 
 
 if __name__ == "__main__":

@@ -41,6 +41,8 @@ def main() -> None:
     ap.add_argument("--poses", type=int, default=16)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--real", action=argparse.BooleanOptionalAction, default=True,
+                    help="also report the real validation characters (real-val; real wins where they disagree)")  # fmt: skip
     args = ap.parse_args()
     if args.set == "hippo-test" or args.set.endswith("-test"):
         raise SystemExit(f"{args.set} is a test set: choose on a validation set")
@@ -76,6 +78,17 @@ def main() -> None:
             pmd = np.mean([r.pmd_cm for r in res])
             els = np.mean([r.els for r in res])
             print(f"{name:>16} {method:>12}: {pmd:6.3f} / {els:.4f}", flush=True)
+
+    if args.real:
+        # Real quadrupeds: no quadruped pose source reads another rig yet, so their parts (coarse,
+        # against their own rigs) are what real validation scores here.
+        from zptlib.real_eval import quadruped_parts_report
+
+        print(
+            quadruped_parts_report(
+                {name: pose for name, (_, pose) in pairs.items()}, args.preset, seed=args.seed
+            )
+        )
 
 
 if __name__ == "__main__":

@@ -95,6 +95,8 @@ def main() -> None:
     )
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--real", action=argparse.BooleanOptionalAction, default=True,
+                    help="also report the real validation characters (real-val; real wins where they disagree)")  # fmt: skip
     args = ap.parse_args()
     if args.set.endswith("-test"):
         raise SystemExit(f"{args.set} is a test set: choose the TTT settings on a validation set")
@@ -158,6 +160,13 @@ def main() -> None:
             print(f"{name:>24}: ELS {r.els - base.els:+.4f}, PMD {100 * (r.pmd_cm / base.pmd_cm - 1):+.2f} % "
                   f"(over characters: ELS up on {sum(a.els > b.els for a, b in zip(r.per_character, base.per_character))}"
                   f"/{r.characters})")  # fmt: skip
+
+    if args.real:
+        from zptlib.real_eval import validation_pose_report
+
+        cands = {"no TTT": {"method": "ours", "ttt": False}}
+        cands.update({name: {"method": "ours", "ttt_config": cfg} for name, cfg in settings.items()})
+        print(validation_pose_report(cands, args.preset, seed=args.seed))
 
 
 if __name__ == "__main__":

@@ -296,7 +296,8 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
     if not len(pick):
         return None
     posed = rig.pose(world[pick]) - offset[pick, None]
-    names = tuple(j for j in rmap.joint if j is not None)
+    mapped &= ~_coincident(rmap.joint, rig.rest_joints[:, :3, 3], height)
+    names = tuple(rmap.joint[i] for i in np.flatnonzero(mapped))
     src = pos[pick][:, mapped]
     rest_src = rig.rest_joints[mapped, :3, 3]
     if rig.forward == "-z":  # source joints in the canonical axes (facing +Z)
@@ -321,6 +322,36 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
             bool(skel is HUMAN and not {f"lower{a}.{s}" for a in ("arm", "leg") for s in "LR"} <= set(names))
         ),
     }
+
+
+#: Our joints dropped first when two mapped rig bones sit on the same point (a ``torso`` bone on the
+#: hips, a ``fake_shoulder`` on the upper arm): a bone of no length has no direction to fit.
+_DROP_FIRST = (
+    "spine_lower",
+    "spine_upper",
+    "neck",
+    "clavicle.L",
+    "clavicle.R",
+    "spine_1",
+    "spine_2",
+    "spine_3",
+)
+
+
+def _coincident(joint_of: tuple, rest: np.ndarray, height: float) -> np.ndarray:
+    """(J,) bool: mapped rig bones to leave out of the source joints, one of each coincident pair."""
+    idx = [i for i, j in enumerate(joint_of) if j is not None]
+    drop = np.zeros(len(joint_of), dtype=bool)
+    for a_pos, a in enumerate(idx):
+        for b in idx[a_pos + 1 :]:
+            if drop[a] or drop[b] or np.linalg.norm(rest[a] - rest[b]) > 1e-3 * height:
+                continue
+            ja, jb = joint_of[a], joint_of[b]
+            if ja == "pelvis" or (jb in _DROP_FIRST and ja not in _DROP_FIRST):
+                drop[b] = True
+            else:
+                drop[a] = True
+    return drop
 
 
 def _humanoid(path: Path, rig: RiggedMesh) -> dict[str, str] | None:

@@ -96,3 +96,11 @@ def test_real_sets_build(split, tmp_path):
     counts = real.build_real_set(tmp_path, "fast", 0, split)
     assert counts["characters"] >= 10
     assert counts["per_class"]["stylized"] >= 4 and counts["per_class"]["quadruped"] >= 3
+
+
+def test_coincident_bones_leave_one_out():
+    # A torso bone on the hips and a fake shoulder on the upper arm: the pelvis and the arm stay.
+    joint_of = ("spine_lower", "pelvis", "clavicle.L", "upperarm.L", None)
+    rest = np.array([[0, 1, 0], [0, 1, 0], [0.2, 1.5, 0], [0.2, 1.5, 0], [0, 1, 0]], dtype=float)
+    drop = real._coincident(joint_of, rest, height=1.8)
+    assert drop.tolist() == [True, False, True, False, False]

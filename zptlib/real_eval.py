@@ -143,7 +143,8 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
     Parameters
     ----------
     characters : :class:`RealCharacter` values (:func:`load_real_set`).
-    rows : the rows to compute.
+    rows : the rows to compute: ``(label, TransferConfig overrides or None)``, or
+        ``(label, overrides, pose_checkpoint)`` for a pose module other than the method's committed one.
     seed : seeds the shape fits and TTT.
 
     Returns
@@ -157,10 +158,10 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
 
     models: dict[str, object] = {}
 
-    def model(method: str, skeleton: str = "human"):
-        key = f"{method}/{skeleton}"
+    def model(method: str, skeleton: str = "human", checkpoint: str | None = None):
+        key = f"{method}/{skeleton}/{checkpoint}"
         if key not in models:
-            models[key] = load_models(method=method, skeleton=skeleton)
+            models[key] = load_models(checkpoint, method=method, skeleton=skeleton)
         return models[key]
 
     out = []
@@ -187,11 +188,11 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
             skel = HUMAN
             prepared_by: dict[str, object] = {}
             src = Joints(ch.source_joints, ch.source_names, name_map=None)
-            for label, over in rows:
+            for label, over, *ckpt in rows:
                 if over is None:
                     pred = np.broadcast_to(ch.rest, gt.shape)
                 else:
-                    m = model(over["method"])
+                    m = model(over.get("method", "ours"), "human", ckpt[0] if ckpt else None)
                     key = str(id(m.shape_model))
                     try:
                         if key not in prepared_by:
@@ -362,3 +363,135 @@ def real_table(preset: str | None = None):
 def real_per_character_table(preset: str | None = None):
     """``results/real_per_character``: every ``real-test`` character's numbers."""
     return real_tables(list(real_results("test", preset)), "test")[1]
+
+
+# --------------------------------------------------------------------------------------------------
+# Choosing on real-val (the benchmarks' choose_* scripts)
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RealTarget:
+    """A real character prepared as :func:`~zptlib.transfer.prepare_character` prepares it for the
+    shape fit (canonical frame, root under the hips, welded), for scoring part settings.
+
+    Attributes
+    ----------
+    id, cls : the character; vertices, faces : (V', 3) float32 / (F', 3) int64 the fit mesh.
+    labels : (V,) int64 the rig's parts of the original vertices; vertex_map : (V,) fit vertex of each.
+    coarse_limbs : score whole limbs (single-bone limbs).
+    """
+
+    id: str
+    cls: str
+    vertices: np.ndarray = field(repr=False)
+    faces: np.ndarray = field(repr=False)
+    labels: np.ndarray = field(repr=False)
+    vertex_map: np.ndarray = field(repr=False)
+    coarse_limbs: bool = False
+
+    def accuracy(self, fit_labels: np.ndarray) -> float:
+        """Coarse part accuracy (0-1) of labels on the fit mesh, scored on the original vertices."""
+        return _coarse_accuracy(
+            np.asarray(fit_labels)[self.vertex_map], self.labels, HUMAN, self.coarse_limbs
+        )
+
+
+def validation_targets(preset: str | None = None, split: str = "val") -> list[RealTarget]:
+    """The bipeds and creatures of ``real-<split>`` as :class:`RealTarget` values."""
+    from zptlib import meshio
+    from zptlib.transfer import estimate_root
+
+    out = []
+    for ch in load_real_set(split, preset):
+        if ch.skeleton != HUMAN.name:
+            continue
+        canon = meshio.to_canonical(
+            ch.rest.astype(np.float64), ch.faces, up="+y", forward=ch.forward, units=1.0
+        )
+        root = estimate_root(canon.vertices, canon.faces)
+        fit = meshio.prepare_for_fit(canon.vertices + np.array([-root[0], 0.0, -root[1]]), canon.faces)
+        out.append(
+            RealTarget(ch.id, ch.cls, fit.vertices.astype(np.float32), fit.faces, ch.labels, fit.vertex_map,
+                       ch.coarse_limbs)
+        )  # fmt: skip
+    return out
+
+
+def parts_report(accuracy: dict[str, list[float]], targets: list[RealTarget]) -> str:
+    """Text table: per setting, coarse part accuracy (%) on real characters, mean and per class.
+
+    Parameters
+    ----------
+    accuracy : setting -> one accuracy (0-1) per target, in ``targets``' order.
+    """
+    classes = list(dict.fromkeys(t.cls for t in targets))
+    lines = [f"{'setting':>24}  {'mean':>6}  " + "  ".join(f"{c:>10}" for c in classes)]
+    for name, acc in accuracy.items():
+        a = np.asarray(acc)
+        per = [100 * a[[t.cls == c for t in targets]].mean() for c in classes]
+        lines.append(f"{name:>24}  {100 * a.mean():5.1f}%  " + "  ".join(f"{p:9.1f}%" for p in per))
+    return "\n".join(lines)
+
+
+def validation_pose_report(
+    candidates, preset: str | None = None, split: str = "val", *, seed: int = 0
+) -> str:
+    """Text table of candidate pose settings on ``real-<split>``: mean PMD / ELS per class, beside
+    doing nothing and skinning transfer.
+
+    Parameters
+    ----------
+    candidates : name -> TransferConfig overrides, or ``(overrides, pose_checkpoint)``.
+    """
+    rows = [("do nothing", None), ("(a) skinning transfer", {"method": "skinning"})]
+    for name, c in candidates.items():
+        over, ckpt = (c, None) if isinstance(c, dict) else c
+        rows.append((name, dict(over), ckpt) if ckpt else (name, dict(over)))
+    chars = [c for c in load_real_set(split, preset) if c.skeleton == HUMAN.name]
+    res = evaluate_real(chars, rows=tuple(rows), seed=seed, progress=False)
+    classes = list(dict.fromkeys(r.cls for r in res))
+    lines = [f"real-{split}: PMD cm (ELS) per class, {len(res)} characters"]
+    lines.append(f"{'setting':>32}  " + "  ".join(f"{c:>16}" for c in classes) + f"  {'mean':>16}")
+    for label, *_ in rows:
+        cells = []
+        for c in classes + [None]:
+            rs = [r for r in res if (c is None or r.cls == c) and label in r.pmd]
+            if not rs:
+                cells.append(f"{'-':>16}")
+                continue
+            p = np.mean([r.pmd[label] for r in rs])
+            e = np.mean([r.els[label] for r in rs])
+            cells.append(f"{p:8.2f} ({e:5.3f})")
+        lines.append(f"{label:>32}  " + "  ".join(cells))
+    failed = [f for r in res for f in r.failures]
+    if failed:
+        lines.append(f"failed: {len(failed)} (character, row) pairs, e.g. {failed[0]}")
+    return "\n".join(lines)
+
+
+def quadruped_parts_report(pose_checkpoints: dict[str, str], preset: str | None = None, split: str = "val",
+                           *, seed: int = 0) -> str:  # fmt: skip
+    """Text table: coarse part accuracy of the real quadrupeds of ``real-<split>`` per quadruped pose
+    checkpoint (its shape module's parts, fused as the product fuses them), beside nearest-point."""
+    from zptlib.transfer import TransferConfig, load_models, prepare_character
+
+    chars = [c for c in load_real_set(split, preset) if c.skeleton == QUADRUPED.name]
+    lines = [f"real-{split}: {len(chars)} quadrupeds, coarse part accuracy (%)"]
+    near = None
+    for name, path in pose_checkpoints.items():
+        models = load_models(path, method="ours", skeleton="quadruped")
+        acc, acc_near = [], []
+        for ch in chars:
+            cfg = TransferConfig(up="+y", forward=ch.forward, units=1.0, seed=seed, skeleton="quadruped")
+            prep = prepare_character((ch.rest.astype(np.float64), ch.faces), config=cfg, models=models)
+            acc.append(_coarse_accuracy(prep.parts, ch.labels, QUADRUPED))
+            acc_near.append(_coarse_accuracy(_quadruped_nearest(prep), ch.labels, QUADRUPED))
+        near = acc_near if near is None else near
+        lines.append(
+            f"{name:>24}  {100 * np.mean(acc):5.1f}  "
+            + " ".join(f"{c.id} {100 * a:.0f}" for c, a in zip(chars, acc))
+        )
+    if near is not None:
+        lines.append(f"{'nearest-point':>24}  {100 * np.mean(near):5.1f}")
+    return "\n".join(lines)
