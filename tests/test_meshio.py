@@ -393,5 +393,7 @@ def test_prepare_for_fit_decimates_large_meshes():
 
 
 def test_public_names():
-    assert set(meshio.SUPPORTED_FORMATS) == set(FORMATS) | {"vrm"}  # a VRM avatar is a GLB (tests/test_gltf_rig.py)
+    assert set(meshio.SUPPORTED_FORMATS) == set(FORMATS) | {
+        "vrm"
+    }  # a VRM avatar is a GLB (tests/test_gltf_rig.py)
     assert set(meshio.__all__) >= {"load_mesh", "to_canonical", "prepare_for_fit", "Normalisation"}
