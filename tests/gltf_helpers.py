@@ -23,6 +23,8 @@ class GltfBuilder:
     def __init__(self) -> None:
         self.bin = bytearray()
         self.json: dict = {"asset": {"version": "2.0"}, "bufferViews": [], "accessors": []}
+        #: Buffers after the BIN chunk's (buffer 0), e.g. a data-URI buffer of compressed streams.
+        self.extra_buffers: list[dict] = []
 
     def accessor(self, array, *, width: int | None = None, normalized: bool = False) -> int:
         a = np.ascontiguousarray(array)
@@ -49,7 +51,7 @@ class GltfBuilder:
     def write_glb(self, path: Path) -> Path:
         while len(self.bin) % 4:
             self.bin.append(0)
-        self.json["buffers"] = [{"byteLength": len(self.bin)}]
+        self.json["buffers"] = [{"byteLength": len(self.bin)}, *self.extra_buffers]
         js = json.dumps(self.json).encode()
         js += b" " * (-len(js) % 4)
         total = 12 + 8 + len(js) + 8 + len(self.bin)

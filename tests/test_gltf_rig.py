@@ -226,3 +226,61 @@ def test_vrm0_avatar_faces_minus_z_and_loads_as_a_mesh(tmp_path):
     loaded = meshio.load_mesh(path)
     np.testing.assert_allclose(loaded.vertices, v, atol=1e-6)
     assert not any("extension" in s for s in loaded.notes)  # a .vrm holding a GLB is no mismatch
+
+
+def test_meshopt_compressed_positions_through_the_reader(tmp_path):
+    import base64
+
+    from tests.test_gltf_compression import encode_attributes
+
+    b, v, _ = two_bone_rig()
+    raw = v.astype(np.float32)
+    stream = encode_attributes(np.frombuffer(raw.tobytes(), np.uint8).reshape(len(raw), 12))
+    # The compressed stream in buffer 1; the position view keeps its place in buffer 0 as the
+    # uncompressed fallback (EXT_meshopt_compression), which the reader never reads.
+    b.extra_buffers.append(
+        {
+            "byteLength": len(stream),
+            "uri": "data:application/octet-stream;base64," + base64.b64encode(stream).decode(),
+        }
+    )
+    acc = b.json["accessors"][b.json["meshes"][0]["primitives"][0]["attributes"]["POSITION"]]
+    view = b.json["bufferViews"][acc["bufferView"]]
+    view["byteStride"] = 12
+    view["extensions"] = {"EXT_meshopt_compression": {
+        "buffer": 1, "byteOffset": 0, "byteLength": len(stream), "byteStride": 12, "count": len(raw),
+        "mode": "ATTRIBUTES", "filter": "NONE"}}  # fmt: skip
+    b.bin[view["byteOffset"] : view["byteOffset"] + view["byteLength"]] = bytes(
+        view["byteLength"]
+    )  # zeroed fallback
+    b.json["extensionsUsed"] = ["EXT_meshopt_compression"]
+    r = read_rig(b.write_glb(tmp_path / "meshopt.glb"))
+    np.testing.assert_allclose(r.vertices, v, atol=1e-6)
+
+
+def test_two_skins_share_a_joint(tmp_path):
+    # A body skinned to both joints and a hat in a second skin on the child joint alone (its own
+    # inverse bind matrix): one joint list, each primitive posed by its own skin.
+    b, v, n = two_bone_rig()
+    hat = np.array([[0, 2.1, 0], [0.1, 2.1, 0], [0, 2.2, 0.1]], np.float32)
+    pos = b.accessor(hat)
+    ja = b.accessor(np.zeros((3, 4), np.uint8))
+    wa = b.accessor(np.tile(np.array([1, 0, 0, 0], np.float32), (3, 1)))
+    ibm = np.eye(4, dtype=np.float32)[None].copy()
+    ibm[0, 1, 3] = -1.0
+    ia = b.accessor(ibm.transpose(0, 2, 1).reshape(-1, 16), width=16)
+    b.json["meshes"].append(
+        {"primitives": [{"attributes": {"POSITION": pos, "JOINTS_0": ja, "WEIGHTS_0": wa}}]}
+    )
+    b.json["skins"].append({"joints": [n["child"]], "inverseBindMatrices": ia})
+    b.json["nodes"].append({"name": "hat", "mesh": 1, "skin": 1})
+    b.json["scenes"][0]["nodes"].append(len(b.json["nodes"]) - 1)
+    _add_clip(b, n["child"], "rotation", [0.0], [quat([0, 0, 1], 90)])
+    r = read_rig(b.write_glb(tmp_path / "two_skins.glb"))
+    assert r.num_joints == 2 and len(r.vertices) == 11
+    np.testing.assert_allclose(r.vertices[8:], hat, atol=1e-6)
+    posed = r.posed("clip", [0.0])[0]
+    g = trs_matrix([0, 1, 0], quat([0, 0, 1], 90), np.ones(3))
+    np.testing.assert_allclose(posed[:8], _lbs_two_bone(v, g), atol=1e-5)
+    want_hat = (hat - [0, 1, 0]) @ _rot([0, 0, 1], 90).T + [0, 1, 0]
+    np.testing.assert_allclose(posed[8:], want_hat, atol=1e-5)
