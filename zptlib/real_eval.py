@@ -6,7 +6,7 @@ posed joints of the character's own rig (:class:`zptlib.transfer.Joints`), with 
 given (glTF: +Y up, facing +Z, metres) and no root motion; the truth is the character's own
 skinning in the same frames. Rows: do nothing (the rest mesh), (a) skinning transfer from the
 average human, (b) the part-level network, (c) ours without test-time training, (d) the paper's
-recipe, ours. PMD is in centimetres at 1 m tall (the rest's height), ELS over the mesh's edges.
+recipe, ours, and ours with up, forward and units detected (the input path a user's file takes). PMD is in centimetres at 1 m tall (the rest's height), ELS over the mesh's edges.
 
 Part accuracy is on coarse parts (:data:`zptlib.rig_parts.COARSE_PARTS`: neck with head, pelvis,
 abdomen and chest as one torso), the labels of the rig's bones (:mod:`zptlib.rig_parts`) against
@@ -41,6 +41,8 @@ ROWS: tuple[tuple[str, dict | None], ...] = (
     ("(c) ours w/o test-time training", {"method": "ours", "ttt": False}),
     ("(d) ours, paper's recipe + TTT", {"method": "paper-recipe"}),
     ("ours (+ TTT)", {"method": "ours"}),
+    # The input path as a user meets it: up, forward and units detected instead of given.
+    ("ours, frame detected", {"method": "ours", "up": "auto", "forward": "auto", "units": "auto"}),
 )
 
 
@@ -193,7 +195,7 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
                     pred = np.broadcast_to(ch.rest, gt.shape)
                 else:
                     m = model(over.get("method", "ours"), "human", ckpt[0] if ckpt else None)
-                    key = str(id(m.shape_model))
+                    key = _prepared_key(m, replace(base, **over))
                     try:
                         if key not in prepared_by:
                             prepared_by[key] = prepare_character(mesh, config=replace(base, **over), models=m)
@@ -208,7 +210,7 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
                     pred = res.vertices
                 p_res[label] = float(pmd(pred, gt, height=ch.height).cm)
                 e_res[label] = float(els(pred, gt, ch.faces).score)
-            prepared = prepared_by.get(str(id(model("ours").shape_model))) or prepare_character(
+            prepared = prepared_by.get(_prepared_key(model("ours"), base)) or prepare_character(
                 mesh, config=base, models=model("ours")
             )
             refused = bool(check_biped(_canonical(mesh, base), raise_error=False).problems)
@@ -222,6 +224,12 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
             )
         )  # fmt: skip
     return out
+
+
+def _prepared_key(models, config) -> tuple:
+    """What a prepared character depends on: the shape module and the preparation's settings."""
+    return (id(models.shape_model), config.up, config.forward, config.units, config.rest_pose, config.max_fit_faces,
+            config.seed)  # fmt: skip
 
 
 def _canonical(mesh, config):
@@ -323,7 +331,8 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
             f"Split: {split}."
         ], [Column(k, k) for k in cols], [{k: ln[k] for k in cols} for ln in lines], outro=[(
             f"Real rigged characters ({split} split): PMD (cm at 1 m tall) and ELS of Tab. 1's rows, driven by each "
-            "character's own rig, truth by its own skinning, frame given; 'x skinning' = the row's PMD over skinning "
+            "character's own rig, truth by its own skinning, frame given (the file's glTF convention; the last row "
+            "detects up, forward and units as a user's file would be read); 'x skinning' = the row's PMD over skinning "
             "transfer's (the last line: ours on the synthetic stylized-test). Coarse parts: neck with head, "
             "pelvis/abdomen/chest as torso. Quadrupeds: parts only (no quadruped pose source reads another rig)."
         )],
