@@ -68,8 +68,11 @@ def load_sources(path: Path = SOURCES) -> list[dict]:
 
 
 def usable(entry: dict) -> bool:
-    """A character of the suite: not a clip library, and a licence that is known to be open (an
-    asset whose licence could not be established, ``LicenseRef-...``, is listed but never used)."""
+    """A character of the suite: not a clip library, a licence that is known to be open (an asset
+    whose licence could not be established, ``LicenseRef-...``, is listed but never used), and no
+    ``excluded`` reason (e.g. a fifth copy of one skeleton family)."""
+    if entry.get("excluded"):  # a reason recorded in sources.json
+        return False
     return entry.get("kind", "character") == "character" and not str(entry.get("licence", "")).startswith(
         "LicenseRef"
     )
