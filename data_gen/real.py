@@ -5,7 +5,8 @@ repositories; licence, author, repository, commit, path and sha256 recorded ther
 ``ATTRIBUTION.md``) becomes one benchmark character:
 
 - **rest**: the rig's bind pose read by :func:`zptlib.gltf_rig.read_rig`, in the file's own frame
-  (glTF: metres, +Y up, facing +Z; a VRM 0.x avatar faces -Z), and its triangles;
+  (glTF: metres, +Y up, facing +Z; a VRM 0.x avatar faces -Z; a file that breaks the convention
+  records its own ``up`` / ``forward`` in ``sources.json``), and its triangles;
 - **parts**: per-vertex labels from the rig's bone names (:mod:`zptlib.rig_parts`), in the human
   table for bipeds and creatures and in the quadruped table for quadrupeds;
 - **poses**: ``N`` frames posed by the character's **own skinning**: of its own clips; else of the
@@ -136,6 +137,24 @@ def _checked(path: Path, entry: dict) -> Path:
 # --------------------------------------------------------------------------------------------------
 
 
+def frame_rotation(up: str, forward: str) -> np.ndarray:
+    """(3, 3) rotation from a file's axes to the canonical ones (x left, y up, z forward).
+
+    ``up`` / ``forward``: ``"+y"``, ``"-z"``... A file that breaks the glTF convention (a character
+    facing +X) records its own frame in ``sources.json`` (``up``, ``forward``).
+    """
+
+    def axis(a: str) -> np.ndarray:
+        v = np.zeros(3)
+        v["xyz".index(a[1])] = 1.0 if a[0] == "+" else -1.0
+        return v
+
+    u, f = axis(up), axis(forward)
+    if abs(u @ f) > 0:
+        raise ValueError(f"up {up} and forward {forward} are not perpendicular")
+    return np.stack([np.cross(u, f), u, f])
+
+
 def _orthonormal(m: np.ndarray) -> np.ndarray:
     u, _, vt = np.linalg.svd(m)
     r = u @ vt
@@ -169,7 +188,9 @@ def _inherit(rig: RiggedMesh, source_of: list, rot: np.ndarray) -> np.ndarray:
     return out
 
 
-def _deltas_from_motion(poses: np.ndarray, rig: RiggedMesh, joint_of: tuple) -> np.ndarray:
+def _deltas_from_motion(
+    poses: np.ndarray, rig: RiggedMesh, joint_of: tuple, to_canon: np.ndarray
+) -> np.ndarray:
     """(T, J, 3, 3) world rotations of ``rig``'s joints from the kit's (T, 21, 3) axis-angle poses."""
     from scipy.spatial.transform import Rotation
 
@@ -178,14 +199,13 @@ def _deltas_from_motion(poses: np.ndarray, rig: RiggedMesh, joint_of: tuple) -> 
     world = np.zeros_like(local)
     for j, p in enumerate(HUMAN.parents):
         world[:, j] = local[:, j] if p < 0 else world[:, p] @ local[:, j]
-    if rig.forward == "-z":  # the kit's axes face +Z: turn the rotations half a turn about Y
-        flip = np.diag([-1.0, 1.0, -1.0])
-        world = flip @ world @ flip
+    world = to_canon.T @ world @ to_canon  # the kit's rotations are in the canonical axes
     ours = {n: k for k, n in enumerate(HUMAN.joint_names)}
     return _inherit(rig, [ours.get(j) if j else None for j in joint_of], world)
 
 
-def _candidates(rig: RiggedMesh, entry: dict, split: str, sources: dict[str, dict], joint_of: tuple):
+def _candidates(rig: RiggedMesh, entry: dict, split: str, sources: dict[str, dict], joint_of: tuple,
+                to_canon: np.ndarray):  # fmt: skip
     """Every candidate frame: (T, J, 4, 4) joint transforms, and the clip name of each frame."""
     worlds, labels = [], []
     own = [c for c in rig.clips if "rest" not in c.name.lower().replace("_", " ")]
@@ -220,7 +240,8 @@ def _candidates(rig: RiggedMesh, entry: dict, split: str, sources: dict[str, dic
             motions = test_motions()
         for m in motions:
             idx = _spread(np.arange(len(m.poses)))
-            worlds.append(rig.joint_world_from_rotations(_deltas_from_motion(m.poses[idx], rig, joint_of)))
+            deltas = _deltas_from_motion(m.poses[idx], rig, joint_of, to_canon)
+            worlds.append(rig.joint_world_from_rotations(deltas))
             labels += [m.name] * len(idx)
         return np.concatenate(worlds), labels, f"the kit's {split} motions"
     return None, [], "no clips"
@@ -279,7 +300,9 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
     labels = rmap.labels(weights)
     # The human table's joints are mapped for every biped and creature (the pose source); a
     # quadruped's map onto the quadruped skeleton.
-    world, clip_of, how = _candidates(rig, entry, split, sources, rmap.joint)
+    up, forward = entry.get("up", rig.up), entry.get("forward", rig.forward)
+    to_canon = frame_rotation(up, forward)
+    world, clip_of, how = _candidates(rig, entry, split, sources, rmap.joint, to_canon)
     if world is None:
         return None
     rest_scale = np.abs(np.linalg.det(rig.rest_joints[:, :3, :3])) ** (1 / 3)
@@ -290,7 +313,7 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
     root = (
         int(np.flatnonzero(np.array([j == "pelvis" for j in rmap.joint]))[0]) if "pelvis" in rmap.joint else 0
     )
-    height = float(np.ptp(rig.vertices[:, 1]))
+    height = float(np.ptp(rig.vertices @ to_canon[1]))
     pos = world[:, :, :3, 3]
     offset = pos[:, root] - rig.rest_joints[root, :3, 3]
     pos = pos - offset[:, None]
@@ -301,11 +324,8 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
     posed = rig.pose(world[pick]) - offset[pick, None]
     mapped &= ~_coincident(rmap.joint, rig.rest_joints[:, :3, 3], height)
     names = tuple(rmap.joint[i] for i in np.flatnonzero(mapped))
-    src = pos[pick][:, mapped]
-    rest_src = rig.rest_joints[mapped, :3, 3]
-    if rig.forward == "-z":  # source joints in the canonical axes (facing +Z)
-        src = src * np.array([-1.0, 1.0, -1.0])
-        rest_src = rest_src * np.array([-1.0, 1.0, -1.0])
+    src = pos[pick][:, mapped] @ to_canon.T  # source joints in the canonical axes (facing +Z)
+    rest_src = rig.rest_joints[mapped, :3, 3] @ to_canon.T
     return {
         "rest": rig.vertices.astype(np.float32),
         "faces": rig.faces.astype(np.int32),
@@ -316,8 +336,8 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
         "source_names": np.array(names),
         "frame_clips": np.array([clip_of[i] for i in pick]),
         "skeleton": np.array(skel.name),
-        "forward": np.array(rig.forward),
-        "up": np.array(rig.up),
+        "forward": np.array(forward),
+        "up": np.array(up),
         "height": np.array(height),
         "poses_from": np.array(how),
         # A rig with a single bone for some limb cannot tell its segments apart: score whole limbs.

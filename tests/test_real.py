@@ -104,3 +104,17 @@ def test_coincident_bones_leave_one_out():
     rest = np.array([[0, 1, 0], [0, 1, 0], [0.2, 1.5, 0], [0.2, 1.5, 0], [0, 1, 0]], dtype=float)
     drop = real._coincident(joint_of, rest, height=1.8)
     assert drop.tolist() == [True, False, True, False, False]
+
+
+@pytest.mark.parametrize("up, forward", [("+y", "+z"), ("+y", "-z"), ("+y", "+x"), ("+z", "-y")])
+def test_frame_rotation_maps_the_file_axes_to_canonical(up, forward):
+    r = real.frame_rotation(up, forward)
+    assert np.allclose(r @ r.T, np.eye(3)) and np.isclose(np.linalg.det(r), 1.0)
+    ax = {"x": 0, "y": 1, "z": 2}
+    u = np.zeros(3)
+    u[ax[up[1]]] = 1.0 if up[0] == "+" else -1.0
+    f = np.zeros(3)
+    f[ax[forward[1]]] = 1.0 if forward[0] == "+" else -1.0
+    assert np.allclose(r @ u, [0, 1, 0]) and np.allclose(r @ f, [0, 0, 1])
+    if (up, forward) == ("+y", "+z"):
+        assert np.allclose(r, np.eye(3))

@@ -75,6 +75,7 @@ class RealCharacter:
     source_names: tuple[str, ...] = field(repr=False)
     skeleton: str = "human"
     forward: str = "+z"
+    up: str = "+y"
     height: float = 1.0
     coarse_limbs: bool = False
 
@@ -100,7 +101,7 @@ def load_real_set(split: str, preset: str | None = None) -> list[RealCharacter]:
                 source=r.get("source", ""), rest=a["rest"], faces=a["faces"].astype(np.int64),
                 labels=a["labels"].astype(np.int64), posed=a["posed"], source_joints=a["source_joints"],
                 source_names=tuple(str(n) for n in a["source_names"]), skeleton=str(a["skeleton"]),
-                forward=str(a["forward"]), height=float(a["height"]),
+                forward=str(a["forward"]), up=str(a["up"]), height=float(a["height"]),
                 coarse_limbs=bool(a["coarse_limbs"]) if "coarse_limbs" in a else False,
             )
         )  # fmt: skip
@@ -170,7 +171,7 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
     failures: list[str] = []
     for ch in tqdm(list(characters), desc="real characters", unit="character", disable=not progress):
         base = TransferConfig(
-            up="+y", forward=ch.forward, units=1.0, root_motion=False, seed=seed, force_biped=True,
+            up=ch.up, forward=ch.forward, units=1.0, root_motion=False, seed=seed, force_biped=True,
             skeleton=ch.skeleton,
         )  # fmt: skip
         mesh = (ch.rest.astype(np.float64), ch.faces)
@@ -416,7 +417,7 @@ def validation_targets(preset: str | None = None, split: str = "val") -> list[Re
         if ch.skeleton != HUMAN.name:
             continue
         canon = meshio.to_canonical(
-            ch.rest.astype(np.float64), ch.faces, up="+y", forward=ch.forward, units=1.0
+            ch.rest.astype(np.float64), ch.faces, up=ch.up, forward=ch.forward, units=1.0
         )
         root = estimate_root(canon.vertices, canon.faces)
         fit = meshio.prepare_for_fit(canon.vertices + np.array([-root[0], 0.0, -root[1]]), canon.faces)
@@ -492,7 +493,7 @@ def quadruped_parts_report(pose_checkpoints: dict[str, str], preset: str | None 
         models = load_models(path, method="ours", skeleton="quadruped")
         acc, acc_near = [], []
         for ch in chars:
-            cfg = TransferConfig(up="+y", forward=ch.forward, units=1.0, seed=seed, skeleton="quadruped")
+            cfg = TransferConfig(up=ch.up, forward=ch.forward, units=1.0, seed=seed, skeleton="quadruped")
             prep = prepare_character((ch.rest.astype(np.float64), ch.faces), config=cfg, models=models)
             acc.append(_coarse_accuracy(prep.parts, ch.labels, QUADRUPED))
             acc_near.append(_coarse_accuracy(_quadruped_nearest(prep), ch.labels, QUADRUPED))
