@@ -114,3 +114,13 @@ def test_coarse_labels_merge():
     assert c[0] == c[1] and c[2] == c[3] and c[4] != c[5]
     c2, names2 = coarse_labels(lab, limbs=True)
     assert c2[4] == c2[5] and "leg.L" in names2 and len(names2) < len(names)
+
+
+def test_rigify_spine_above_the_shoulders_is_neck_and_head():
+    names = ["spine", "spine.001", "spine.002", "spine.003", "spine.004", "spine.005", "shoulder.L", "upper_arm.L"]
+    parents = [-1, 0, 1, 2, 3, 4, 3, 6]
+    m = map_rig(names, parents)
+    got = dict(zip(names, m.joint))
+    assert got["spine"] == "pelvis" and got["spine.003"] == "spine_upper"
+    assert got["spine.004"] == "neck" and got["spine.005"] == "head"
+    assert HUMAN.part_names[m.part[names.index("spine.005")]] == "head"

@@ -249,6 +249,16 @@ def map_rig(
             p = parents[p]
         kinds[i] = BoneKind(seq[min(n, 2)], kd.side, kd.front)
     spine = sorted((i for i, kd in enumerate(kinds) if kd.kind == "spine"), key=lambda i: depth[i])
+    if not quad:
+        # A spine chain that goes on above the bone the arms hang from (Rigify's spine.004 ..
+        # .006) is neck and then head there, when no bone is named so.
+        arm_roots = {int(parents[i]) for i, kd in enumerate(kinds) if kd.kind in ("clavicle", "upperarm")}
+        top = [i for i in spine if i in arm_roots]
+        if top and not any(kd.kind in ("neck", "head") for kd in kinds):
+            above = [i for i in spine if depth[i] > max(depth[t] for t in top)]
+            for k, i in enumerate(above):
+                kinds[i] = BoneKind("head" if k == len(above) - 1 and k > 0 else "neck", None)
+            spine = [i for i in spine if i not in above]
     pelvis = sorted((i for i, kd in enumerate(kinds) if kd.kind == "pelvis"), key=lambda i: depth[i])
     if not pelvis:
         # No hips bone: the bone the legs hang from, else the root of the spine chain.
