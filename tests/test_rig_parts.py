@@ -117,7 +117,16 @@ def test_coarse_labels_merge():
 
 
 def test_rigify_spine_above_the_shoulders_is_neck_and_head():
-    names = ["spine", "spine.001", "spine.002", "spine.003", "spine.004", "spine.005", "shoulder.L", "upper_arm.L"]
+    names = [
+        "spine",
+        "spine.001",
+        "spine.002",
+        "spine.003",
+        "spine.004",
+        "spine.005",
+        "shoulder.L",
+        "upper_arm.L",
+    ]
     parents = [-1, 0, 1, 2, 3, 4, 3, 6]
     m = map_rig(names, parents)
     got = dict(zip(names, m.joint))
