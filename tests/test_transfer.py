@@ -347,3 +347,73 @@ def test_the_source_rotations_turn_the_joints_unless_switched_off(models, lowpol
                      local=fit.local, faces=ch.faces, poses=src.poses)  # fmt: skip
     np.testing.assert_allclose(on.canonical, by_hand, atol=1e-5)
     assert np.abs(on.canonical - off.canonical).max() > 1e-3
+
+
+def _arms_down(joints: np.ndarray, deg: float) -> np.ndarray:
+    """(T, 21, 3) our joints with both arms turned ``deg`` degrees down about the shoulders (an A-pose)."""
+    from scipy.spatial.transform import Rotation
+
+    from zptlib.skeleton import HUMAN
+
+    out = np.array(joints, dtype=np.float64)
+    for side, sign in (("L", -1.0), ("R", 1.0)):
+        j0 = HUMAN.joint_index(f"upperarm.{side}")
+        chain = [j0] + [j for j in range(HUMAN.num_joints) if _descends(j, j0)]
+        r = Rotation.from_rotvec([0, 0, np.radians(sign * deg)]).as_matrix()
+        pivot = out[..., j0, :].copy()
+        out[..., chain, :] = (out[..., chain, :] - pivot[..., None, :]) @ r.T + pivot[..., None, :]
+    return out
+
+
+def _descends(j: int, a: int) -> bool:
+    from zptlib.skeleton import HUMAN
+
+    p = HUMAN.parents[j]
+    while p >= 0:
+        if p == a:
+            return True
+        p = HUMAN.parents[p]
+    return False
+
+
+def test_rest_relative_joints_the_source_rest_gives_the_target_rest(models, lowpoly):
+    """(U) item 3: a source skeleton with its own rest (here an A-pose of other proportions) in its
+    rest pose leaves the target exactly at its rest, and an A-pose source raised to a T-pose raises a
+    T-pose target's arms by the same angle."""
+    from zptlib.pose_fit import rest_relative_rotations
+    from zptlib.skeleton import HUMAN
+
+    a_rest = _arms_down(np.asarray(lowpoly.joints)[None] * 1.3, 45.0)[0]  # another size, arms 45 deg down
+    g = rest_relative_rotations(a_rest[None], a_rest, HUMAN.joint_names)
+    assert np.abs(g - np.eye(3)).max() < 1e-9
+    cfg = T.TransferConfig(ttt=False, root_motion=False, up="+y", forward="+z", units=1.0)
+    res = T.transfer((lowpoly.vertices, lowpoly.faces), T.Joints(a_rest[None], HUMAN.joint_names, rest=a_rest),
+                     config=cfg, models=models, progress=False)  # fmt: skip
+    assert res.pose.rest_relative
+    assert np.linalg.norm(res.vertices[0] - lowpoly.vertices, axis=1).max() < 2e-3  # 0.2 cm
+    # The A-pose source raised back to a T-pose (+45 degrees): the target's upper arm turns by 45 up.
+    t_pose = _arms_down(a_rest[None], -45.0)
+    g = rest_relative_rotations(t_pose, a_rest, HUMAN.joint_names)
+    j = HUMAN.joint_index("upperarm.L")
+    bone = lowpoly.joints[HUMAN.joint_index("lowerarm.L")] - lowpoly.joints[j]
+    turned = g[0, j] @ (bone / np.linalg.norm(bone))
+    assert np.degrees(np.arcsin(np.clip(turned[1], -1, 1))) == pytest.approx(45.0, abs=0.5)
+    with pytest.raises(ValueError, match="rest"):
+        T.resolve_pose(T.Joints(a_rest[None], HUMAN.joint_names, rest=a_rest[:3]), prior=models.prior)
+
+
+def test_rest_relative_turns_the_root_freely(models, lowpoly):
+    """A lying-down frame (the whole source turned 90 degrees about X): the pose's root turns by 90,
+    beyond any joint limit of the prior."""
+    from scipy.spatial.transform import Rotation
+
+    from zptlib.pose_fit import rest_relative_rotations
+    from zptlib.skeleton import HUMAN
+
+    rest = np.asarray(lowpoly.joints, dtype=np.float64)
+    r = Rotation.from_rotvec([np.pi / 2, 0, 0]).as_matrix()
+    lying = (rest - rest[0]) @ r.T + rest[0]
+    g = rest_relative_rotations(lying[None], rest, HUMAN.joint_names)
+    assert np.abs(g[0] - r).max() < 1e-6  # every joint turned with the root, nothing else
+    src = T.resolve_pose(T.Joints(lying[None], HUMAN.joint_names, rest=rest), prior=models.prior)
+    assert np.degrees(np.linalg.norm(src.poses[0, 0])) == pytest.approx(90.0, abs=0.5)

@@ -694,3 +694,38 @@ def _fit_bone_directions(
         heading_deg=np.degrees(heading).astype(np.float32),
         iterations=iterations,
     )
+
+
+def rest_relative_rotations(joints, rest, names, name_map=None, *, avatar=None) -> np.ndarray:
+    """Global rotations of our joints that turn each bone as the source turns it from its own rest.
+
+    An animator's retargeting: with ``R(x)`` the global rotations that point the avatar's bones
+    along the bones of the source skeleton in pose ``x`` (:func:`_partial_global_rotations`: Kabsch
+    over the bones below a joint, the shortest swing for one), the result is
+    ``G = R(posed) R(rest)^T`` per joint. The source's rest therefore gives the identity (the
+    avatar's own rest, exactly), an A-pose source rest drives a T-pose avatar by how far each bone
+    moved from the A-pose, and the root turns freely (no joint limit, no prior).
+
+    Parameters
+    ----------
+    joints : (B, J', 3) or (J', 3) posed joint positions of the source, canonical axes.
+    rest : (J', 3) the source's rest joint positions, same names, same axes.
+    names, name_map : as :func:`fit_bone_directions`.
+    avatar : a Character whose rest joints are ours (default: the prior's average human).
+
+    Returns
+    -------
+    (B, 21, 3, 3) float64 global rotations (relative to the avatar's rest).
+    """
+    posed_vec, bones, _, _ = _target_bones(joints, names, name_map)
+    rest_vec, bones_r, _, _ = _target_bones(np.asarray(rest, dtype=np.float64)[None], names, name_map)
+    if bones != bones_r:  # pragma: no cover - the same names give the same bones
+        raise ValueError("rest and posed joints define different bones")
+    rest_j = np.asarray(
+        avatar.joints if avatar is not None else load_pose_prior().rest_joints.numpy(), np.float64
+    )
+    unit_p = posed_vec / np.linalg.norm(posed_vec, axis=-1, keepdims=True)
+    unit_r = rest_vec / np.linalg.norm(rest_vec, axis=-1, keepdims=True)
+    r_posed = _partial_global_rotations(unit_p, bones, rest_j)
+    r_rest = _partial_global_rotations(unit_r, bones, rest_j)
+    return r_posed @ np.swapaxes(r_rest, -1, -2)

@@ -2,7 +2,8 @@
 
 Each character of a real set (written by the kit's dataset builder; this module only reads) is posed
 by every method through :func:`zptlib.transfer.transfer`, the product's own path, driven by the
-posed joints of the character's own rig (:class:`zptlib.transfer.Joints`), with the file's frame
+posed joints of the character's own rig with its rest (:class:`zptlib.transfer.Joints` with
+``rest``: each bone turned from the rig's own rest, as animators retarget), with the file's frame
 given (glTF: +Y up, facing +Z, metres) and no root motion; the truth is the character's own
 skinning in the same frames. Rows: do nothing (the rest mesh), (a) skinning transfer from the
 average human, (b) the part-level network, (c) ours without test-time training, (d) the paper's
@@ -57,7 +58,9 @@ class RealCharacter:
     rest : (V, 3) float32 rest vertices in the file's frame; faces : (F, 3) int64.
     labels : (V,) int64 fine parts of the rig's skeleton table (``skeleton``).
     posed : (N, V, 3) float32 the truth, root translation removed.
-    source_joints : (N, J, 3) float32 posed joints in the canonical axes; source_names : (J,) ours.
+    source_joints : (N, J, 3) float32 posed joints in the canonical axes; source_names : (J,) ours;
+    source_rest_joints : (J, 3) float32 the same joints at the rig's rest (the pose source turns
+        each bone from there: :class:`zptlib.transfer.Joints` ``rest``).
     skeleton : ``"human"`` or ``"quadruped"``; forward : the file's forward axis; height : metres.
     coarse_limbs : the rig has single-bone limbs: parts are scored per whole limb.
     """
@@ -73,6 +76,7 @@ class RealCharacter:
     posed: np.ndarray = field(repr=False)
     source_joints: np.ndarray = field(repr=False)
     source_names: tuple[str, ...] = field(repr=False)
+    source_rest_joints: np.ndarray = field(repr=False, default=None)
     skeleton: str = "human"
     forward: str = "+z"
     up: str = "+y"
@@ -100,7 +104,8 @@ def load_real_set(split: str, preset: str | None = None) -> list[RealCharacter]:
                 id=r["id"], cls=r["class"], style=r.get("style", ""), licence=r.get("licence", ""),
                 source=r.get("source", ""), rest=a["rest"], faces=a["faces"].astype(np.int64),
                 labels=a["labels"].astype(np.int64), posed=a["posed"], source_joints=a["source_joints"],
-                source_names=tuple(str(n) for n in a["source_names"]), skeleton=str(a["skeleton"]),
+                source_names=tuple(str(n) for n in a["source_names"]), source_rest_joints=a["source_rest_joints"],
+                skeleton=str(a["skeleton"]),
                 forward=str(a["forward"]), up=str(a["up"]), height=float(a["height"]),
                 coarse_limbs=bool(a["coarse_limbs"]) if "coarse_limbs" in a else False,
             )
@@ -157,7 +162,9 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
     from tqdm.auto import tqdm
 
     from zptlib.baselines import nearest_point_parts
-    from zptlib.transfer import Joints, TransferConfig, check_biped, load_models, prepare_character, transfer
+    from zptlib.transfer import (
+        Joints, TransferConfig, check_biped, effective_rest_pose, load_models, prepare_character, transfer,
+    )  # fmt: skip
 
     models: dict[str, object] = {}
 
@@ -190,16 +197,18 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
         else:
             skel = HUMAN
             prepared_by: dict[str, object] = {}
-            src = Joints(ch.source_joints, ch.source_names, name_map=None)
+            src = Joints(ch.source_joints, ch.source_names, name_map=None, rest=ch.source_rest_joints)
             for label, over, *ckpt in rows:
                 if over is None:
                     pred = np.broadcast_to(ch.rest, gt.shape)
                 else:
                     m = model(over.get("method", "ours"), "human", ckpt[0] if ckpt else None)
-                    key = _prepared_key(m, replace(base, **over))
+                    cfg = replace(base, **over)
+                    cfg = replace(cfg, rest_pose=effective_rest_pose(cfg, src))  # as transfer() prepares
+                    key = _prepared_key(m, cfg)
                     try:
                         if key not in prepared_by:
-                            prepared_by[key] = prepare_character(mesh, config=replace(base, **over), models=m)
+                            prepared_by[key] = prepare_character(mesh, config=cfg, models=m)
                         res = transfer(
                             mesh, src, config=replace(base, **over), models=m, character=prepared_by[key],
                             progress=False,
@@ -211,8 +220,9 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
                     pred = res.vertices
                 p_res[label] = float(pmd(pred, gt, height=ch.height).cm)
                 e_res[label] = float(els(pred, gt, ch.faces).score)
-            prepared = prepared_by.get(_prepared_key(model("ours"), base)) or prepare_character(
-                mesh, config=base, models=model("ours")
+            pcfg = replace(base, rest_pose=effective_rest_pose(base, src))
+            prepared = prepared_by.get(_prepared_key(model("ours"), pcfg)) or prepare_character(
+                mesh, config=pcfg, models=model("ours")
             )
             refused = bool(check_biped(_canonical(mesh, base), raise_error=False).problems)
             near = nearest_point_parts(prepared.canonical.astype(np.float64)).labels
