@@ -38,9 +38,10 @@ from pathlib import Path
 import numpy as np
 
 from zptlib import REPO_ROOT
+from zptlib.frame import axes_to_canonical
 from zptlib.gltf_rig import RiggedMesh, read_rig
 from zptlib.presets import REAL_FRAMES, preset_name
-from zptlib.rig_parts import map_rig
+from zptlib.rig_parts import coincident_bones, map_rig
 from zptlib.skeleton import HUMAN, QUADRUPED
 
 ASSET_DIR = REPO_ROOT / "data_gen" / "real_assets"
@@ -138,21 +139,12 @@ def _checked(path: Path, entry: dict) -> Path:
 
 
 def frame_rotation(up: str, forward: str) -> np.ndarray:
-    """(3, 3) rotation from a file's axes to the canonical ones (x left, y up, z forward).
+    """(3, 3) rotation from a file's axes to the canonical ones (:func:`zptlib.frame.axes_to_canonical`).
 
-    ``up`` / ``forward``: ``"+y"``, ``"-z"``... A file that breaks the glTF convention (a character
-    facing +X) records its own frame in ``sources.json`` (``up``, ``forward``).
+    A file that breaks the glTF convention (a character facing +X) records its own frame in
+    ``sources.json`` (``up``, ``forward``).
     """
-
-    def axis(a: str) -> np.ndarray:
-        v = np.zeros(3)
-        v["xyz".index(a[1])] = 1.0 if a[0] == "+" else -1.0
-        return v
-
-    u, f = axis(up), axis(forward)
-    if abs(u @ f) > 0:
-        raise ValueError(f"up {up} and forward {forward} are not perpendicular")
-    return np.stack([np.cross(u, f), u, f])
+    return axes_to_canonical(up, forward)
 
 
 def _orthonormal(m: np.ndarray) -> np.ndarray:
@@ -322,7 +314,7 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
     if not len(pick):
         return None
     posed = rig.pose(world[pick]) - offset[pick, None]
-    mapped &= ~_coincident(rmap.joint, rig.rest_joints[:, :3, 3], height)
+    mapped &= ~coincident_bones(rmap.joint, rig.rest_joints[:, :3, 3], height)
     names = tuple(rmap.joint[i] for i in np.flatnonzero(mapped))
     src = pos[pick][:, mapped] @ to_canon.T  # source joints in the canonical axes (facing +Z)
     rest_src = rig.rest_joints[mapped, :3, 3] @ to_canon.T
@@ -345,36 +337,6 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
             bool(skel is HUMAN and not {f"lower{a}.{s}" for a in ("arm", "leg") for s in "LR"} <= set(names))
         ),
     }
-
-
-#: Our joints dropped first when two mapped rig bones sit on the same point (a ``torso`` bone on the
-#: hips, a ``fake_shoulder`` on the upper arm): a bone of no length has no direction to fit.
-_DROP_FIRST = (
-    "spine_lower",
-    "spine_upper",
-    "neck",
-    "clavicle.L",
-    "clavicle.R",
-    "spine_1",
-    "spine_2",
-    "spine_3",
-)
-
-
-def _coincident(joint_of: tuple, rest: np.ndarray, height: float) -> np.ndarray:
-    """(J,) bool: mapped rig bones to leave out of the source joints, one of each coincident pair."""
-    idx = [i for i, j in enumerate(joint_of) if j is not None]
-    drop = np.zeros(len(joint_of), dtype=bool)
-    for a_pos, a in enumerate(idx):
-        for b in idx[a_pos + 1 :]:
-            if drop[a] or drop[b] or np.linalg.norm(rest[a] - rest[b]) > 1e-3 * height:
-                continue
-            ja, jb = joint_of[a], joint_of[b]
-            if ja == "pelvis" or (jb in _DROP_FIRST and ja not in _DROP_FIRST):
-                drop[b] = True
-            else:
-                drop[a] = True
-    return drop
 
 
 def _humanoid(path: Path, rig: RiggedMesh) -> dict[str, str] | None:

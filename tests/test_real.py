@@ -9,7 +9,7 @@ import pytest
 
 from data_gen import real
 from zptlib.gltf_rig import read_rig
-from zptlib.rig_parts import coarse_labels
+from zptlib.rig_parts import coarse_labels, coincident_bones
 from zptlib.skeleton import HUMAN
 
 
@@ -102,7 +102,7 @@ def test_coincident_bones_leave_one_out():
     # A torso bone on the hips and a fake shoulder on the upper arm: the pelvis and the arm stay.
     joint_of = ("spine_lower", "pelvis", "clavicle.L", "upperarm.L", None)
     rest = np.array([[0, 1, 0], [0, 1, 0], [0.2, 1.5, 0], [0.2, 1.5, 0], [0, 1, 0]], dtype=float)
-    drop = real._coincident(joint_of, rest, height=1.8)
+    drop = coincident_bones(joint_of, rest, height=1.8)
     assert drop.tolist() == [True, False, True, False, False]
 
 

@@ -21,6 +21,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -120,6 +121,12 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument(
         "--pose-file", help="a .bvh, .npy, .npz or .json pose file (see zptlib.cli.read_pose_file)"
     )
+    src.add_argument(
+        "--motion-from",
+        metavar="SOURCE[:CLIP]",
+        help="a rigged, animated .glb/.gltf/.vrm and one of its clips: its bones turned from their own rest "
+        "drive the target (any proportions, rest pose and units); without :CLIP the clips are listed",
+    )
     t.add_argument("--out", required=True, help="output directory")
     t.add_argument("--frames", help="frames of the clip: START:STOP[:STEP] or 0,5,10 (default: all)")
     t.add_argument("--no-ttt", action="store_true", help="skip test-time training (faster, less accurate)")
@@ -204,6 +211,7 @@ def _transfer(args) -> int:
         TTT_METHODS,
         TransferConfig,
         detect_skeleton,
+        effective_rest_pose,
         load_models,
         prepare_character,
         resolve_pose,
@@ -233,10 +241,31 @@ def _transfer(args) -> int:
     else:
         models = load_models(args.pose_checkpoint, args.method, skeleton)
     stages.update()
-    pose = args.motion if args.motion else read_pose_file(args.pose_file)
+    if args.motion_from:
+        from zptlib.rig_motion import list_clips, rig_joints, split_source
+
+        source, clip = split_source(args.motion_from)
+        if not source.is_file():
+            raise FileNotFoundError(f"--motion-from {str(source)!r} does not exist")
+        clips = list_clips(source)
+        if clip is None and len(clips) != 1:
+            stages.close()
+            if not clips:
+                raise ValueError(f"--motion-from {source}: the file has no animation")
+            print(f"{source.name}: {len(clips)} clips; pick one with --motion-from {source}:CLIP")
+            for c in clips:
+                print(f"  {c.name}  ({c.duration:.2f} s, {c.frames} frames)")
+            return 0
+        pose = rig_joints(source, clip)
+    else:
+        pose = args.motion if args.motion else read_pose_file(args.pose_file)
     stages.set_postfix_str("reading the pose")
     src = resolve_pose(pose, frames=frames, prior=models.prior, iterations=cfg.pose_iterations, seed=cfg.seed)
-    stem = (args.motion or Path(args.pose_file).stem) if (args.motion or args.pose_file) else "pose"
+    if args.motion_from:
+        source, clip = split_source(args.motion_from)
+        stem = f"{source.stem}_{clip or 'clip'}".replace(" ", "_")
+    else:
+        stem = (args.motion or Path(args.pose_file).stem) if (args.motion or args.pose_file) else "pose"
     paths = _output_paths(out, stem, src.num_frames, args.format, not args.no_frames, args.preview)
     existing = [p for p in paths if p.exists()]
     if existing and not args.force:
@@ -248,7 +277,9 @@ def _transfer(args) -> int:
     stages.update()
     stages.set_postfix_str("shape code and parts")
     t_prep = time.perf_counter()
-    ch = prepare_character(target, config=cfg, models=models)
+    ch = prepare_character(
+        target, config=replace(cfg, rest_pose=effective_rest_pose(cfg, src)), models=models
+    )
     t_prep = time.perf_counter() - t_prep
     stages.update()
     stages.set_postfix_str("posing")

@@ -48,3 +48,28 @@ def ground_offset(vertices: np.ndarray, root: np.ndarray) -> np.ndarray:
     (3,) translation to add to every point.
     """
     return np.array([-root[0], -vertices[:, 1].min(), -root[2]], dtype=vertices.dtype)
+
+
+def axes_to_canonical(up: str, forward: str) -> np.ndarray:
+    """Rotation taking a file's axes to the canonical ones: ``p_canonical = R @ p_file``.
+
+    Parameters
+    ----------
+    up, forward : the file's up and forward axes, ``"+y"``, ``"-z"``, ``"+x"``... (perpendicular).
+
+    Returns
+    -------
+    (3, 3) float64 proper rotation with ``R @ up = +Y`` and ``R @ forward = +Z`` (rows: left, up, forward).
+    """
+
+    def axis(a: str) -> np.ndarray:
+        if len(a) != 2 or a[0] not in "+-" or a[1] not in "xyz":
+            raise ValueError(f"an axis is +x, -x, +y, -y, +z or -z, got {a!r}")
+        v = np.zeros(3)
+        v["xyz".index(a[1])] = 1.0 if a[0] == "+" else -1.0
+        return v
+
+    u, f = axis(up), axis(forward)
+    if abs(float(u @ f)) > 0:
+        raise ValueError(f"up {up} and forward {forward} are not perpendicular")
+    return np.stack([np.cross(u, f), u, f])

@@ -15,7 +15,8 @@
 - **Rest = bind pose.** The rest vertices are the bind pose. When the file's own node transforms
   are the bind pose up to one transform of the whole skeleton (``G_j IBM_j`` the same for every
   joint, the usual export), the rest is that pose exactly; when a file stores its nodes posed, the
-  bind pose is rebuilt from the inverse bind matrices, placed by the root joint (a note says so).
+  bind pose is rebuilt from the inverse bind matrices, in the frame of the skeleton's parent node
+  (an armature) or of the scene, whichever puts it closer to the file's joints (a note says so).
 - **Animations.** Channels on ``translation``, ``rotation`` and ``scale`` sampled at any times with
   ``LINEAR`` (spherical for rotations), ``STEP`` or ``CUBICSPLINE`` interpolation; before the first
   key and after the last one a channel holds its end value. ``weights`` channels and morph targets
@@ -858,13 +859,21 @@ def read_rig(path) -> RiggedMesh:
         # Translations are compared at the character's size, not in absolute file units.
         spread_t = float(np.abs(ts[:, :3, 3] - ts[:1, :3, 3]).max()) / (extent * scale)
         if spread > 1e-4 or spread_t > 1e-4:
-            # The nodes are posed: rebuild the bind pose from the IBMs, placed by the root
-            # joint's bind transform so the character stays where the file's root puts it.
-            first = int(np.flatnonzero(skinned)[np.argmin(bone_joint[skinned])])
-            g0 = t_b[first]
-            rest_joints = gj.copy()
-            for b in np.flatnonzero(skinned):
-                rest_joints[bone_joint[b]] = g0 @ np.linalg.inv(bone_offset[b])
+            # The nodes are posed: rebuild the bind pose from the IBMs. Bind space sits in the
+            # scene either as the skeleton's parent node (an armature) or as the scene itself;
+            # of the two, the one whose rebuilt skeleton lies closest to the file's own joints.
+            root_node = joint_nodes[int(np.argmin([rank[n] for n in joint_nodes]))]
+            parent = scene["parent"][root_node]
+            cands = [np.eye(4)] + ([default[parent]] if parent >= 0 else [])
+            best = None
+            for g0 in cands:
+                trial = gj.copy()
+                for b in np.flatnonzero(skinned):
+                    trial[bone_joint[b]] = g0 @ np.linalg.inv(bone_offset[b])
+                err = float(np.linalg.norm(trial[:, :3, 3] - gj[:, :3, 3], axis=1).mean())
+                if best is None or err < best[0]:
+                    best = (err, trial)
+            rest_joints = best[1]
             t_b = rest_joints[bone_joint] @ bone_offset
             notes.append(
                 "the file's nodes are not in the bind pose: the rest is the bind pose rebuilt from the "

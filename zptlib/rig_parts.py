@@ -33,7 +33,15 @@ import numpy as np
 
 from zptlib.skeleton import HUMAN, QUADRUPED, Skeleton
 
-__all__ = ["BoneKind", "RigMap", "classify_bone", "map_rig", "COARSE_PARTS", "coarse_labels"]
+__all__ = [
+    "BoneKind",
+    "RigMap",
+    "classify_bone",
+    "map_rig",
+    "coincident_bones",
+    "COARSE_PARTS",
+    "coarse_labels",
+]
 
 _SIDE_L, _SIDE_R = {"l", "left"}, {"r", "right"}
 _PREFIXES = ("mixamorig", "def", "org", "mch", "bip", "bip01", "j", "c", "armature", "rig", "bone", "b")
@@ -399,3 +407,44 @@ def coarse_labels(
     names = tuple(dict.fromkeys(coarse))
     table = np.array([names.index(c) for c in coarse], dtype=np.int64)
     return table[np.asarray(labels, dtype=np.int64)], names
+
+
+#: Our joints dropped first when two mapped rig bones sit on the same point (a ``torso`` bone on the
+#: hips, a ``fake_shoulder`` on the upper arm): a bone of no length has no direction to follow.
+_DROP_FIRST = (
+    "spine_lower",
+    "spine_upper",
+    "neck",
+    "clavicle.L",
+    "clavicle.R",
+    "spine_1",
+    "spine_2",
+    "spine_3",
+)
+
+
+def coincident_bones(joint_of, rest: np.ndarray, height: float) -> np.ndarray:
+    """Mapped bones to leave out of a pose source: one of each pair that sits on the same point.
+
+    Parameters
+    ----------
+    joint_of : (J,) our joint of each rig bone or None (:attr:`RigMap.joint`).
+    rest : (J, 3) rest positions of the rig's bones; height : the character's height.
+
+    Returns
+    -------
+    (J,) bool, True for the bones to drop (the pelvis and the limbs are kept over spine, neck and
+    clavicle bones).
+    """
+    idx = [i for i, j in enumerate(joint_of) if j is not None]
+    drop = np.zeros(len(joint_of), dtype=bool)
+    for a_pos, a in enumerate(idx):
+        for b in idx[a_pos + 1 :]:
+            if drop[a] or drop[b] or np.linalg.norm(rest[a] - rest[b]) > 1e-3 * height:
+                continue
+            ja, jb = joint_of[a], joint_of[b]
+            if ja == "pelvis" or (jb in _DROP_FIRST and ja not in _DROP_FIRST):
+                drop[b] = True
+            else:
+                drop[a] = True
+    return drop
