@@ -358,6 +358,12 @@ def _humanoid(path: Path, rig: RiggedMesh) -> dict[str, str] | None:
     return table or None
 
 
+def _file_ref(path: Path) -> str:
+    """The asset's path, relative to the repository when it is inside (committed or cached)."""
+    p = path.resolve()
+    return str(p.relative_to(REPO_ROOT)) if p.is_relative_to(REPO_ROOT) else str(p)
+
+
 def build_real_set(out_dir: Path, preset: str, seed: int, split: str) -> dict:
     """Write ``<id>.npz`` for every character of a split into ``out_dir``; return the counts."""
     from tqdm.auto import tqdm
@@ -381,7 +387,7 @@ def build_real_set(out_dir: Path, preset: str, seed: int, split: str) -> dict:
             "id": i, "class": entry["class"], "style": entry.get("style", ""), "licence": entry.get("licence", ""),
             "author": entry.get("author", ""), "source": f"{entry.get('repo', '')}@{entry.get('commit', '')[:12]}:{entry.get('path', '')}",
             "frames": int(len(arrays["posed"])), "vertices": int(len(arrays["rest"])),
-            "poses_from": str(arrays["poses_from"]),
+            "poses_from": str(arrays["poses_from"]), "file": _file_ref(asset_file(entry)),
         })  # fmt: skip
     if skipped:
         print(

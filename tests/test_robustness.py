@@ -344,7 +344,7 @@ def test_check_biped_on_bipeds_and_non_characters(character):
     canon = meshio.to_canonical(*box_quadruped())
     assert canon.normalisation.up == "+y" and canon.normalisation.forward in ("+x", "-x")
     bad = T.check_biped(canon, raise_error=False)
-    assert not bad.is_biped and bad.head_offset > 0.5 and len(bad.problems) == 1
+    assert not bad.is_biped and bad.head_offset > 0.2 and len(bad.problems) == 1
     with pytest.raises(ValueError, match="--force-biped"):
         T.check_biped(box([0, 0.5, 0], [0.5, 1.0, 0.3]))
 

@@ -417,3 +417,45 @@ def test_rest_relative_turns_the_root_freely(models, lowpoly):
     assert np.abs(g[0] - r).max() < 1e-6  # every joint turned with the root, nothing else
     src = T.resolve_pose(T.Joints(lying[None], HUMAN.joint_names, rest=rest), prior=models.prior)
     assert np.degrees(np.linalg.norm(src.poses[0, 0])) == pytest.approx(90.0, abs=0.5)
+
+
+def test_frame_from_evidence_the_convention_first_and_checked():
+    cfg = T.TransferConfig()
+    out, notes = T.frame_from_evidence(cfg, ("+y", "+z"), lambda: ("+y", "+z"))
+    assert (out.up, out.forward) == ("+y", "+z") and notes == []
+    # A detector that reads the file upside down: the convention is used, with a note.
+    out, notes = T.frame_from_evidence(cfg, ("+y", "+z"), lambda: ("-y", "-z"))
+    assert (out.up, out.forward) == ("+y", "+z") and "geometry suggests up -y" in notes[0]
+    # The user's axes win; no convention (an OBJ): nothing decided here.
+    out, _ = T.frame_from_evidence(
+        T.TransferConfig(up="+z", forward="-y"), ("+y", "+z"), lambda: ("+y", "+z")
+    )
+    assert (out.up, out.forward) == ("+z", "-y")
+    out, notes = T.frame_from_evidence(cfg, None, lambda: ("-y", "+z"))
+    assert (out.up, out.forward) == ("auto", "auto") and notes == []
+    # A VRM 0.x avatar's convention faces -Z; only the axis left to "auto" is taken from it.
+    out, _ = T.frame_from_evidence(T.TransferConfig(up="+y"), ("+y", "-z"), lambda: ("+y", "+z"))
+    assert (out.up, out.forward) == ("+y", "-z")
+
+
+def test_a_glb_is_read_upright_where_the_detector_flips_it(models):
+    """Khronos' RiggedFigure: from its vertices alone the detector reads it upside down and
+    backwards; from its file the glTF convention (+Y up, facing +Z) is used, with a note."""
+    from pathlib import Path
+
+    from zptlib import meshio
+
+    path = (
+        Path(__file__).resolve().parents[1]
+        / "data_gen"
+        / "real_assets"
+        / "files"
+        / "khronos_rigged_figure.gltf"
+    )
+    loaded = meshio.load_mesh(path)
+    assert loaded.convention == ("+y", "+z")
+    n = meshio.to_canonical(loaded.vertices, loaded.faces).normalisation
+    assert (n.up, n.forward) != ("+y", "+z")  # the detector alone gets this one wrong
+    ch = T.prepare_character(path, config=T.TransferConfig(), models=models)
+    assert (ch.normalisation.up, ch.normalisation.forward) == ("+y", "+z")
+    assert any("the format's convention is used" in note for note in ch.notes)

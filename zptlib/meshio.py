@@ -98,6 +98,9 @@ class LoadedMesh:
     path : the file read, or None for an in-memory trimesh object.
     format : ``"obj"``, ``"ply"``, ... (the format actually parsed), or ``"trimesh"``.
     notes : automatic fixes and observations (format sniffed from content, merged scene nodes ...).
+    convention : ``(up, forward)`` the file format's own frame, or None when the format has none:
+        glTF / GLB is +Y up and its characters face +Z (a VRM 0.x avatar -Z). The first evidence of
+        the frame, checked against the geometry (:func:`zptlib.transfer.prepare_character`).
     """
 
     vertices: np.ndarray = field(repr=False)
@@ -105,6 +108,7 @@ class LoadedMesh:
     path: Path | None
     format: str
     notes: list[str] = field(default_factory=list)
+    convention: tuple[str, str] | None = None
 
 
 @dataclass
@@ -445,6 +449,7 @@ def load_mesh(source) -> LoadedMesh:
         notes.append(f"content is {sniffed.upper()} although the extension is .{ext}: read as {sniffed}")
     if fmt == "vrm":
         fmt = "glb"  # a VRM avatar is a GLB
+    convention = ("+y", "+z") if fmt in ("glb", "gltf") else None
     if fmt == "obj":
         v, f, extra = _parse_obj(path)
     elif fmt in ("glb", "gltf") and _needs_rig_reader(path):
@@ -455,6 +460,7 @@ def load_mesh(source) -> LoadedMesh:
         except GltfError as exc:
             raise ValueError(str(exc)) from exc
         v, f, extra = g.vertices, g.faces, list(g.notes)
+        convention = ("+y", g.forward)
     else:
         try:
             with open(path, "rb") as fh:
@@ -473,7 +479,7 @@ def load_mesh(source) -> LoadedMesh:
             raise ValueError(f"{path}: could not be read as {fmt.upper()}, not a mesh file? ({exc})") from exc
         v, f, extra = _from_trimesh(loaded, str(path))
     _check_geometry(v, f, str(path))
-    return LoadedMesh(v, f, path, fmt, notes + extra + _unused_note(v, f))
+    return LoadedMesh(v, f, path, fmt, notes + extra + _unused_note(v, f), convention)
 
 
 def _unused_note(vertices: np.ndarray, faces: np.ndarray) -> list[str]:

@@ -42,8 +42,15 @@ ROWS: tuple[tuple[str, dict | None], ...] = (
     ("(c) ours w/o test-time training", {"method": "ours", "ttt": False}),
     ("(d) ours, paper's recipe + TTT", {"method": "paper-recipe"}),
     ("ours (+ TTT)", {"method": "ours"}),
-    # The input path as a user meets it: up, forward and units detected instead of given.
+    # The input path as a user meets it: up, forward and units found instead of given, from the
+    # mesh alone (arrays) and from the file (its format's convention, checked by the detector).
     ("ours, frame detected", {"method": "ours", "up": "auto", "forward": "auto", "units": "auto"}),
+    (
+        "ours, frame from the file",
+        {"method": "ours", "up": "auto", "forward": "auto", "units": "auto"},
+        None,
+        True,
+    ),
 )
 
 
@@ -63,6 +70,7 @@ class RealCharacter:
         each bone from there: :class:`zptlib.transfer.Joints` ``rest``).
     skeleton : ``"human"`` or ``"quadruped"``; forward : the file's forward axis; height : metres.
     coarse_limbs : the rig has single-bone limbs: parts are scored per whole limb.
+    file : the asset file (the product's input path: the file's own format conventions), if on disk.
     """
 
     id: str
@@ -82,6 +90,16 @@ class RealCharacter:
     up: str = "+y"
     height: float = 1.0
     coarse_limbs: bool = False
+    file: Path | None = None
+
+
+def _asset_path(ref: str | None) -> Path | None:
+    from zptlib import REPO_ROOT
+
+    if not ref:
+        return None
+    p = Path(ref) if Path(ref).is_absolute() else REPO_ROOT / ref
+    return p if p.is_file() else None
 
 
 def load_real_set(split: str, preset: str | None = None) -> list[RealCharacter]:
@@ -108,6 +126,7 @@ def load_real_set(split: str, preset: str | None = None) -> list[RealCharacter]:
                 skeleton=str(a["skeleton"]),
                 forward=str(a["forward"]), up=str(a["up"]), height=float(a["height"]),
                 coarse_limbs=bool(a["coarse_limbs"]) if "coarse_limbs" in a else False,
+                file=_asset_path(r.get("file")),
             )
         )  # fmt: skip
     return out
@@ -152,7 +171,9 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
     ----------
     characters : :class:`RealCharacter` values (:func:`load_real_set`).
     rows : the rows to compute: ``(label, TransferConfig overrides or None)``, or
-        ``(label, overrides, pose_checkpoint)`` for a pose module other than the method's committed one.
+        ``(label, overrides, pose_checkpoint[, from_file])``: a pose module other than the method's
+        committed one (None: that one), and the target read from its file (the product's input path)
+        instead of as arrays.
     seed : seeds the shape fits and TTT.
 
     Returns
@@ -198,19 +219,24 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
             skel = HUMAN
             prepared_by: dict[str, object] = {}
             src = Joints(ch.source_joints, ch.source_names, name_map=None, rest=ch.source_rest_joints)
-            for label, over, *ckpt in rows:
+            for label, over, *extra in rows:
+                ckpt = extra[0] if extra else None
+                from_file = len(extra) > 1 and extra[1]
+                if from_file and ch.file is None:
+                    continue  # the asset is not on this machine: no file to read
+                target = str(ch.file) if from_file else mesh
                 if over is None:
                     pred = np.broadcast_to(ch.rest, gt.shape)
                 else:
-                    m = model(over.get("method", "ours"), "human", ckpt[0] if ckpt else None)
+                    m = model(over.get("method", "ours"), "human", ckpt)
                     cfg = replace(base, **over)
                     cfg = replace(cfg, rest_pose=effective_rest_pose(cfg, src))  # as transfer() prepares
-                    key = _prepared_key(m, cfg)
+                    key = (*_prepared_key(m, cfg), from_file)
                     try:
                         if key not in prepared_by:
-                            prepared_by[key] = prepare_character(mesh, config=cfg, models=m)
+                            prepared_by[key] = prepare_character(target, config=cfg, models=m)
                         res = transfer(
-                            mesh, src, config=replace(base, **over), models=m, character=prepared_by[key],
+                            target, src, config=replace(base, **over), models=m, character=prepared_by[key],
                             progress=False,
                         )  # fmt: skip
                     except ValueError as exc:
@@ -221,7 +247,7 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
                 p_res[label] = float(pmd(pred, gt, height=ch.height).cm)
                 e_res[label] = float(els(pred, gt, ch.faces).score)
             pcfg = replace(base, rest_pose=effective_rest_pose(base, src))
-            prepared = prepared_by.get(_prepared_key(model("ours"), pcfg)) or prepare_character(
+            prepared = prepared_by.get((*_prepared_key(model("ours"), pcfg), False)) or prepare_character(
                 mesh, config=pcfg, models=model("ours")
             )
             refused = bool(check_biped(_canonical(mesh, base), raise_error=False).problems)
@@ -297,7 +323,7 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
     lines = []
     for c in classes:
         rs = [r for r in results if r.cls == c]
-        labels = [lab for lab, _ in ROWS if any(lab in r.pmd for r in rs)]
+        labels = [lab for lab, *_ in ROWS if any(lab in r.pmd for r in rs)]
         skin_rows = [r.pmd["(a) skinning transfer"] for r in rs if "(a) skinning transfer" in r.pmd]
         skin = float(np.mean(skin_rows)) if skin_rows else None
         for lab in labels:
@@ -342,8 +368,9 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
             f"Split: {split}."
         ], [Column(k, k) for k in cols], [{k: ln[k] for k in cols} for ln in lines], outro=[(
             f"Real rigged characters ({split} split): PMD (cm at 1 m tall) and ELS of Tab. 1's rows, driven by each "
-            "character's own rig, truth by its own skinning, frame given (the file's glTF convention; the last row "
-            "detects up, forward and units as a user's file would be read); 'x skinning' = the row's PMD over skinning "
+            "character's own rig, truth by its own skinning, frame given (the rig's own frame); 'frame detected': up, "
+            "forward and units found from the mesh alone; 'frame from the file': the file read as `zpt transfer FILE` "
+            "reads it (its format's convention, checked by the detector); 'x skinning' = the row's PMD over skinning "
             "transfer's (the last line: ours on the synthetic stylized-test). Coarse parts: neck with head, "
             "pelvis/abdomen/chest as torso. Quadrupeds: parts only (no quadruped pose source reads another rig)."
         )],
@@ -351,7 +378,7 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
     per = []
     for r in results:
         row = {"id": r.id, "class": r.cls, "style": r.style, "frames": r.frames}
-        for lab, _ in ROWS:
+        for lab, *_ in ROWS:
             row[f"PMD {lab}"] = round(r.pmd[lab], 2) if lab in r.pmd else ""
         row["ELS ours"] = round(r.els.get("ours (+ TTT)", float("nan")), 3) if "ours (+ TTT)" in r.els else ""
         row["parts ours %"] = round(100 * r.parts_ours, 1)
@@ -515,3 +542,69 @@ def quadruped_parts_report(pose_checkpoints: dict[str, str], preset: str | None 
     if near is not None:
         lines.append(f"{'nearest-point':>24}  {100 * np.mean(near):5.1f}")
     return "\n".join(lines)
+
+
+def frame_accuracy(characters) -> list[dict]:
+    """Is the frame found right? Per character: the truth (the rig's frame), the detector's guess
+    from the mesh alone (arrays: :func:`zptlib.meshio.to_canonical`, or the quadruped frame's
+    :func:`zptlib.transfer.quadruped_canonical`), and the product's guess from the file (its format's
+    convention, checked by the detector: :func:`zptlib.transfer.frame_from_evidence`).
+
+    Returns
+    -------
+    list of dicts: ``id``, ``class``, ``truth``, ``arrays``, ``file`` (``"up / forward"`` strings,
+    ``file`` None when the asset is not on disk), ``arrays right``, ``file right``.
+    """
+    from zptlib import meshio
+    from zptlib.transfer import TransferConfig, frame_from_evidence, quadruped_canonical
+
+    out = []
+    for ch in characters:
+        v, f = ch.rest.astype(np.float64), ch.faces
+        if ch.skeleton == QUADRUPED.name:
+            n = quadruped_canonical(v, f).normalisation
+        else:
+            n = meshio.to_canonical(v, f).normalisation
+        det = (n.up, n.forward)
+        truth = (ch.up, ch.forward)
+        from_file = None
+        if ch.file is not None:
+            loaded = meshio.load_mesh(ch.file)
+            cfg, _ = frame_from_evidence(TransferConfig(), loaded.convention, lambda d=det: d)
+            from_file = (cfg.up, cfg.forward) if loaded.convention is not None else det
+        out.append({
+            "id": ch.id, "class": ch.cls, "truth": " / ".join(truth), "arrays": " / ".join(det),
+            "file": " / ".join(from_file) if from_file else None, "arrays right": det == truth,
+            "file right": (from_file == truth) if from_file else None,
+        })  # fmt: skip
+    return out
+
+
+def real_frames_table(preset: str | None = None):
+    """``results/real_frames``: up and forward found right, per class, on both real splits."""
+    from zptlib.tables import Column, Table
+
+    rows = []
+    per = {s: frame_accuracy(load_real_set(s, preset)) for s in ("val", "test")}
+    for split, res in per.items():
+        for c in ("realistic", "stylized", "creature", "quadruped"):
+            rs = [r for r in res if r["class"] == c]
+            if not rs:
+                continue
+            files = [r for r in rs if r["file right"] is not None]
+            rows.append({
+                "split": split, "class": c, "characters": len(rs),
+                "right from arrays %": round(100 * np.mean([r["arrays right"] for r in rs]), 1),
+                "right from files %": round(100 * np.mean([r["file right"] for r in files]), 1) if files else None,
+                "wrong from arrays": ", ".join(f"{r['id']} ({r['arrays']})" for r in rs if not r["arrays right"]),
+                "wrong from files": ", ".join(f"{r['id']} ({r['file']})" for r in files if not r["file right"]),
+            })  # fmt: skip
+    cols = ["split", "class", "characters", "right from arrays %", "right from files %", "wrong from arrays",
+            "wrong from files"]  # fmt: skip
+    return Table(
+        "real_frames", "Real rigged characters: the frame (up / forward) found right", [
+            "From arrays: the geometric detector alone. From files: the file format's convention (glTF: +Y up, "
+            "facing +Z; VRM 0.x: -Z) checked by the detector, what `zpt transfer FILE` does. Truth: the rig's "
+            "frame (a file that breaks the convention records its own in `data_gen/real_assets/sources.json`)."
+        ], [Column(k, k) for k in cols], rows,
+    )  # fmt: skip

@@ -319,6 +319,7 @@ TABLES: dict[str, Callable[[str], Table]] = {
     # Issue (K): real rigged characters from public repositories (results/real*.*), on real-test.
     "real": real_eval.real_table,
     "real_per_character": real_eval.real_per_character_table,
+    "real_frames": real_eval.real_frames_table,
 }
 
 

@@ -74,6 +74,11 @@ BIPED_MAX_FOOT_CENTRE = 0.02
 #: largest sideways offset (fraction of the height) of the top 10 % of the surface from the legs'
 #: centre; bipeds (a head above the hips) at most 0.021, the quadrupeds 0.095 and 0.66.
 BIPED_MAX_HEAD_OFFSET = 0.05
+#: The top bands (fractions of the height) whose surface median is the head's sideways place; the
+#: smaller offset counts. With the top 10 % alone a rabbit's tilted ears (0.050) refused a real
+#: character (``real-test``); with the top 20 % as well every humanoid of the real suite is at most
+#: 0.025 and its quadrupeds at least 0.18.
+HEAD_BANDS = (0.9, 0.8)
 
 #: What :func:`transfer` can run, behind the same input handling and output: the method name ->
 #: the pose checkpoint it loads (None: no pose module). ``"ours"`` is the paper's method with the
@@ -422,15 +427,48 @@ def detect_skeleton(target) -> str:
     return "quadruped" if detect_body_plan(v, f).kind == "quadruped" else "human"
 
 
-def _read_target(target) -> tuple[np.ndarray, np.ndarray, list[str]]:
+def _read_target(target) -> tuple[np.ndarray, np.ndarray, list[str], tuple[str, str] | None]:
+    """``(vertices, faces, notes, convention)`` of a target (the file format's frame, or None)."""
     from zptlib import meshio
 
     if isinstance(target, tuple) and len(target) == 2:
         v_in, f_in = (np.asarray(a) for a in target)
         meshio._check_geometry(np.asarray(v_in, dtype=np.float64), np.asarray(f_in), "mesh")
-        return np.asarray(v_in, dtype=np.float64), np.asarray(f_in, dtype=np.int64), []
+        return np.asarray(v_in, dtype=np.float64), np.asarray(f_in, dtype=np.int64), [], None
     loaded = meshio.load_mesh(target)
-    return loaded.vertices, loaded.faces, list(loaded.notes)
+    return loaded.vertices, loaded.faces, list(loaded.notes), loaded.convention
+
+
+def frame_from_evidence(config: TransferConfig, convention, detect) -> tuple[TransferConfig, list[str]]:
+    """Up and forward from the evidence, in order: the user's ``up`` / ``forward``, the file format's
+    convention (glTF: +Y up, facing +Z), then the geometric detector; the convention is checked
+    against the detector and a note says when they disagree.
+
+    Parameters
+    ----------
+    config : the settings (``"auto"`` axes are decided here).
+    convention : ``(up, forward)`` of :attr:`zptlib.meshio.LoadedMesh.convention`, or None.
+    detect : a callable returning the detector's ``(up, forward)`` names for the mesh.
+
+    Returns
+    -------
+    ``(config, notes)`` with the axes that the convention fixed.
+    """
+    if convention is None or (config.up != "auto" and config.forward != "auto"):
+        return config, []
+    up = config.up if config.up != "auto" else convention[0]
+    forward = config.forward if config.forward != "auto" else convention[1]
+    notes = []
+    try:
+        d_up, d_fw = detect()
+    except ValueError:
+        d_up, d_fw = None, None
+    if (d_up, d_fw) != (up, forward) and d_up is not None:
+        notes.append(
+            f"the file format says up {up}, forward {forward}; the geometry suggests up {d_up}, forward "
+            f"{d_fw}: the format's convention is used (--up / --forward override)"
+        )
+    return replace(config, up=up, forward=forward), notes
 
 
 # --------------------------------------------------------------------------------------------------
@@ -504,8 +542,9 @@ def check_biped(mesh, *, raise_error: bool = True) -> BipedCheck:
     2. a gap between two feet (:data:`BIPED_MAX_FOOT_CENTRE`): one base (a pedestal, a trunk, or
        a long robe down to the floor); alone, only a warning (a wizard in a robe is a character),
        with another cue a problem;
-    3. the top above the legs (:data:`BIPED_MAX_HEAD_OFFSET`): rejects horizontal bodies, whose
-       length the frame detection takes for the arm span (a quadruped's head is at one end).
+    3. the top above the legs (:data:`BIPED_MAX_HEAD_OFFSET`, over the top bands of
+       :data:`HEAD_BANDS`): rejects horizontal bodies, whose length the frame detection takes for
+       the arm span (a quadruped's head is at one end).
 
     Parameters
     ----------
@@ -537,11 +576,14 @@ def check_biped(mesh, *, raise_error: bool = True) -> BipedCheck:
     y = (p[:, 1] - v[:, 1].min()) / h
     legs = p[(y > ROOT_BAND[0]) & (y < ROOT_BAND[1])]
     centre = float(np.median((legs if len(legs) else p)[:, 0]))
-    feet, top = p[y <= 0.05], p[y >= 0.9]
+    feet = p[y <= 0.05]
+    # The top 10 % and the top 20 %: a head with ears, a hat or horns to one side (a rabbit's
+    # ear) is off the legs in the first and not in the second; a horizontal body in both.
+    offsets = [abs(float(np.median(p[y >= b][:, 0])) - centre) / h for b in HEAD_BANDS if (y >= b).any()]
     check = BipedCheck(
         top_bottom=meshio._asymmetry(p, 1),
         foot_centre=float(np.mean(np.abs(feet[:, 0] - centre) < 0.03 * h)) if len(feet) else 1.0,
-        head_offset=abs(float(np.median(top[:, 0])) - centre) / h if len(top) else 0.0,
+        head_offset=min(offsets) if offsets else 0.0,
     )
     if check.top_bottom < BIPED_MIN_TOP_BOTTOM:
         check.problems.append(
@@ -648,6 +690,11 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
         loaded = meshio.load_mesh(target)
         v_in, f_in = loaded.vertices, loaded.faces
         notes += loaded.notes
+        config, frame_notes = frame_from_evidence(
+            config, loaded.convention,
+            lambda: (lambda n: (n.up, n.forward))(meshio.to_canonical(v_in, f_in).normalisation),
+        )  # fmt: skip
+        notes += frame_notes
     canon = meshio.to_canonical(v_in, f_in, up=config.up, forward=config.forward, units=config.units)
     notes += canon.notes
     # Before the shape fit, so a box or a quadruped is refused in a second, not after the fit.
@@ -813,7 +860,12 @@ def _prepare_quadruped(target, config: TransferConfig, models: Models) -> Prepar
     from zptlib.quadruped import quadruped_parts
     from zptlib.skeleton import QUADRUPED
 
-    v_in, f_in, notes = _read_target(target)
+    v_in, f_in, notes, convention = _read_target(target)
+    config, frame_notes = frame_from_evidence(
+        config, convention,
+        lambda: (lambda n: (n.up, n.forward))(quadruped_canonical(v_in, f_in, seed=config.seed).normalisation),
+    )  # fmt: skip
+    notes += frame_notes
     if config.units != "auto":
         notes.append("units ignored: a quadruped is scaled to a 1 m body length")
     canon = quadruped_canonical(v_in, f_in, up=config.up, forward=config.forward, seed=config.seed)
