@@ -75,3 +75,14 @@ def test_cli_motion_from_a_rigged_file(tmp_path):
     glb = read_animated_glb(out / "gdq_mannequiny_fight_kick.glb")
     assert glb.frames.shape[0] == 3 and np.isfinite(glb.frames).all()
     assert np.abs(glb.frames[1] - glb.frames[0]).max() > 0.05  # the kick moves the character
+
+
+def test_every_bone_turns_as_the_source_bone_turns_from_its_rest():
+    """(U): each source bone's turn from its own rest reproduced on our avatar within 1 degree on
+    average (95th percentile 3) on a real clip, with the rig's bind pose as the rest."""
+    from zptlib.transfer import resolve_pose
+
+    for clip in ("run", "fight_kick"):
+        src = resolve_pose(rig_joints(MANNEQUIN, clip))
+        assert src.rest_relative
+        assert src.fit_error["bone deg"] < 1.0 and src.fit_error["bone deg p95"] < 3.0

@@ -364,6 +364,22 @@ def canonical_positions(motion: BVHMotion, *, units="auto", up: str = "y") -> np
     return (_axes(motion.positions, up) * scale).astype(np.float32)
 
 
+def rest_positions(motion: BVHMotion, *, units="auto", up: str = "y") -> np.ndarray:
+    """The skeleton's rest pose (every rotation zero, the ``OFFSET`` chain) in the canonical frame.
+
+    A BVH's rest is the pose its rotations are measured from (a T-pose in CMU's and Mixamo's
+    files): with it, :class:`zptlib.transfer.Joints` turns each bone from there (``rest``).
+
+    Returns
+    -------
+    (J, 3) float32 metres, the same scale as :func:`canonical_positions`.
+    """
+    pos = np.zeros((motion.num_joints, 3))
+    for j, p in enumerate(motion.parents):
+        pos[j] = motion.offsets[j] if p < 0 else pos[p] + motion.offsets[j]
+    return (_axes(pos, up) * unit_scale(motion, units, up=up)).astype(np.float32)
+
+
 # ---------------------------------------------------------------------------------------------
 # Writing
 # ---------------------------------------------------------------------------------------------

@@ -729,3 +729,31 @@ def rest_relative_rotations(joints, rest, names, name_map=None, *, avatar=None) 
     r_posed = _partial_global_rotations(unit_p, bones, rest_j)
     r_rest = _partial_global_rotations(unit_r, bones, rest_j)
     return r_posed @ np.swapaxes(r_rest, -1, -2)
+
+
+def rest_relative_error(joints, rest, names, name_map, rotations) -> np.ndarray:
+    """How exactly retargeting rotations reproduce each source bone's turn from its own rest, degrees.
+
+    Bone ``b`` from joint ``a`` to joint ``j`` of the source turns from its rest direction ``r_b``
+    to its posed one ``p_b``; the retargeted pose turns it by ``G_a`` (the global rotation of ``a``,
+    :func:`rest_relative_rotations`). The error is the angle between ``G_a r_b`` and ``p_b``: zero for
+    a joint with one bone below it, the Kabsch residual where several bones hang from one joint (the
+    pelvis, the chest) and their angles change.
+
+    Parameters
+    ----------
+    joints, rest, names, name_map : as :func:`rest_relative_rotations`.
+    rotations : (B, 21, 3, 3) the retargeted global rotations.
+
+    Returns
+    -------
+    (B, nbones) float64 degrees.
+    """
+    posed_vec, bones, _, _ = _target_bones(joints, names, name_map)
+    rest_vec, _, _, _ = _target_bones(np.asarray(rest, dtype=np.float64)[None], names, name_map)
+    up = posed_vec / np.linalg.norm(posed_vec, axis=-1, keepdims=True)
+    ur = rest_vec[0] / np.linalg.norm(rest_vec[0], axis=-1, keepdims=True)
+    g = np.asarray(rotations, dtype=np.float64)[:, [a for _, a in bones]]  # (B, nbones, 3, 3)
+    got = np.einsum("bnij,nj->bni", g, ur)
+    cross = np.linalg.norm(np.cross(got, up), axis=-1)
+    return np.degrees(np.arctan2(cross, np.sum(got * up, axis=-1)))

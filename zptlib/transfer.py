@@ -233,7 +233,9 @@ class SourcePose:
         ``L_dr``'s supervision.
     kind : ``"code"``, ``"avatar mesh"``, ``"motion"``, ``"bvh"`` or ``"joints"``.
     fps : frames per second.
-    fit_error : mean fitting error (``"joint cm"``, ``"vertex cm"`` or ``"bone deg"`` -> value).
+    fit_error : mean fitting error (``"joint cm"``, ``"vertex cm"`` or ``"bone deg"`` -> value; for
+        rest-relative joints ``"bone deg"`` is each source bone's turn from its rest reproduced on the
+        avatar, :func:`zptlib.pose_fit.rest_relative_error`, and ``"bone deg (code)"`` the pose code's).
     name : the clip's name, if any.
     rest_relative : ``poses`` turn each bone from the source's own rest (:class:`Joints` with
         ``rest``): a target whose arms were raised from an A-pose rest is turned from that rest.
@@ -979,10 +981,12 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
     d = prior.cfg.latent_dim
     avatar = _avatar()
     if isinstance(pose, (str, Path)) and str(pose).lower().endswith(".bvh"):
-        from zptlib.bvh import canonical_positions, read_bvh
+        from zptlib.bvh import canonical_positions, read_bvh, rest_positions
 
         bvh = read_bvh(pose)
-        joints = Joints(canonical_positions(bvh), tuple(bvh.names), name_map="auto", fps=bvh.fps)
+        # Each bone turned from the file's own rest (its OFFSET chain), as animators retarget.
+        joints = Joints(canonical_positions(bvh), tuple(bvh.names), name_map="auto", fps=bvh.fps,
+                        rest=rest_positions(bvh))  # fmt: skip
         out = resolve_pose(joints, frames=frames, prior=prior, iterations=iterations, seed=seed)
         out.kind, out.name = "bvh", Path(pose).stem
         return out
@@ -1044,7 +1048,7 @@ def _rest_relative_pose(
     from the source's rest), the pose code fitted to the avatar posed by them (for TTT's ``L_dr``
     and the decoded-rotation interface)."""
     from zptlib import lbs
-    from zptlib.pose_fit import fit_bone_directions, rest_relative_rotations
+    from zptlib.pose_fit import fit_bone_directions, rest_relative_error, rest_relative_rotations
     from zptlib.skeleton import HUMAN
 
     rest = np.asarray(pose.rest, dtype=np.float64)
@@ -1058,8 +1062,11 @@ def _rest_relative_pose(
         joints = lbs.joint_chain(rot, rest_j, HUMAN.parents)[0].numpy()
     body = posed_avatar(poses)
     bf = fit_bone_directions(joints, HUMAN.joint_names, model=prior, avatar=avatar, seed=seed, progress=False)
-    return SourcePose(np.asarray(bf.codes, np.float32), poses, transl, body, "joints", pose.fps,
-                      {"bone deg (code)": float(np.mean(bf.direction_error_deg))}, rest_relative=True)  # fmt: skip
+    err = rest_relative_error(pos, rest, pose.names, pose.name_map, g)
+    fit_error = {"bone deg": float(err.mean()), "bone deg p95": float(np.percentile(err, 95)),
+                 "bone deg (code)": float(np.mean(bf.direction_error_deg))}  # fmt: skip
+    return SourcePose(np.asarray(bf.codes, np.float32), poses, transl, body, "joints", pose.fps, fit_error,
+                      rest_relative=True)  # fmt: skip
 
 
 def effective_rest_pose(config: TransferConfig, pose) -> str:
