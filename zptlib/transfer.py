@@ -1283,9 +1283,9 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
 
     Parameters
     ----------
-    target : a mesh path (OBJ, PLY, STL, OFF, GLB/GLTF: a scene's meshes are merged, a rig is
-        ignored), a ``trimesh`` mesh or scene, or ``(vertices, faces)``; any scale, up axis and
-        placement (:class:`TransferConfig` overrides the detection).
+    target : a mesh path (OBJ, PLY, STL, OFF, GLB/GLTF/VRM: a scene's meshes are merged, a rigged
+        file read in its bind pose), a ``trimesh`` mesh or scene, or ``(vertices, faces)``; any scale,
+        up axis and placement (:class:`TransferConfig` overrides the detection).
     pose : a pose code, a posed source avatar, a motion name, a ``.bvh`` path or :class:`Joints`
         (see :func:`resolve_pose`), or an already resolved :class:`SourcePose`.
     frames : frames of a clip (indices or a slice; default all).
