@@ -41,6 +41,7 @@ import numpy as np
 
 from zptlib import __version__
 from zptlib import mesh as meshlib
+from zptlib.gltf_rig import COMPONENT_TYPES
 
 __all__ = [
     "MAX_GLB_BYTES",
@@ -68,14 +69,7 @@ _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 _TRIANGLES = 4
 _GLB_MAGIC, _GLB_VERSION = b"glTF", 2
 _CHUNK_JSON, _CHUNK_BIN = 0x4E4F534A, 0x004E4942
-_COMPONENT = {
-    5120: np.int8,
-    5121: np.uint8,
-    5122: np.int16,
-    5123: np.uint16,
-    5125: np.uint32,
-    5126: np.float32,
-}
+_COMPONENT = COMPONENT_TYPES
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}  # what a morph clip uses
 
 

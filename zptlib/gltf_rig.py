@@ -53,7 +53,8 @@ __all__ = [
     "trs_matrix",
 ]
 
-_COMPONENT = {
+#: glTF accessor component types (``componentType`` -> numpy dtype).
+COMPONENT_TYPES = {
     5120: np.int8,
     5121: np.uint8,
     5122: np.int16,
@@ -61,6 +62,7 @@ _COMPONENT = {
     5125: np.uint32,
     5126: np.float32,
 }
+_COMPONENT = COMPONENT_TYPES
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 _SUPPORTED_REQUIRED = {
     "KHR_draco_mesh_compression",
