@@ -605,6 +605,6 @@ def real_frames_table(preset: str | None = None):
         "real_frames", "Real rigged characters: the frame (up / forward) found right", [
             "From arrays: the geometric detector alone. From files: the file format's convention (glTF: +Y up, "
             "facing +Z; VRM 0.x: -Z) checked by the detector, what `zpt transfer FILE` does. Truth: the rig's "
-            "frame (a file that breaks the convention records its own in `data_gen/real_assets/sources.json`)."
+            "frame (a file that breaks the convention records its own in the suite's `sources.json`)."
         ], [Column(k, k) for k in cols], rows,
     )  # fmt: skip
