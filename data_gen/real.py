@@ -40,6 +40,7 @@ import numpy as np
 from zptlib import REPO_ROOT
 from zptlib.frame import axes_to_canonical
 from zptlib.gltf_rig import RiggedMesh, read_rig
+from zptlib.lbs import nearest_rotation
 from zptlib.presets import REAL_FRAMES, preset_name
 from zptlib.rig_parts import coincident_bones, map_rig
 from zptlib.skeleton import HUMAN, QUADRUPED
@@ -147,21 +148,11 @@ def frame_rotation(up: str, forward: str) -> np.ndarray:
     return axes_to_canonical(up, forward)
 
 
-def _orthonormal(m: np.ndarray) -> np.ndarray:
-    u, _, vt = np.linalg.svd(m)
-    r = u @ vt
-    if np.ndim(r) > 2:
-        bad = np.linalg.det(r) < 0
-        u[bad, :, -1] *= -1
-        r = u @ vt
-    return r
-
-
 def _deltas_from_rig(src: RiggedMesh, clip, times: np.ndarray, rig: RiggedMesh) -> np.ndarray:
     """(T, J, 3, 3) world rotations of ``rig``'s joints from ``src``'s clip, by joint name."""
     g = src.joint_world(clip, times)
-    rest = _orthonormal(src.rest_joints[:, :3, :3])
-    rot = _orthonormal(g[:, :, :3, :3]) @ np.swapaxes(rest, -1, -2)[None]
+    rest = nearest_rotation(src.rest_joints[:, :3, :3])  # the scale of a joint's frame left out
+    rot = nearest_rotation(g[:, :, :3, :3]) @ np.swapaxes(rest, -1, -2)[None]
     index = {n: k for k, n in enumerate(src.joint_names)}
     return _inherit(rig, [index.get(n) for n in rig.joint_names], rot)
 

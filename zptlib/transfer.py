@@ -441,6 +441,11 @@ def _read_target(target) -> tuple[np.ndarray, np.ndarray, list[str], tuple[str, 
     return loaded.vertices, loaded.faces, list(loaded.notes), loaded.convention
 
 
+def _axes_of(normalisation) -> tuple[str, str]:
+    """``(up, forward)`` names of a :class:`~zptlib.meshio.Normalisation`."""
+    return normalisation.up, normalisation.forward
+
+
 def frame_from_evidence(config: TransferConfig, convention, detect) -> tuple[TransferConfig, list[str]]:
     """Up and forward from the evidence, in order: the user's ``up`` / ``forward``, the file format's
     convention (glTF: +Y up, facing +Z), then the geometric detector; the convention is checked
@@ -694,7 +699,7 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
         notes += loaded.notes
         config, frame_notes = frame_from_evidence(
             config, loaded.convention,
-            lambda: (lambda n: (n.up, n.forward))(meshio.to_canonical(v_in, f_in).normalisation),
+            lambda: _axes_of(meshio.to_canonical(v_in, f_in).normalisation),
         )  # fmt: skip
         notes += frame_notes
     canon = meshio.to_canonical(v_in, f_in, up=config.up, forward=config.forward, units=config.units)
@@ -865,7 +870,7 @@ def _prepare_quadruped(target, config: TransferConfig, models: Models) -> Prepar
     v_in, f_in, notes, convention = _read_target(target)
     config, frame_notes = frame_from_evidence(
         config, convention,
-        lambda: (lambda n: (n.up, n.forward))(quadruped_canonical(v_in, f_in, seed=config.seed).normalisation),
+        lambda: _axes_of(quadruped_canonical(v_in, f_in, seed=config.seed).normalisation),
     )  # fmt: skip
     notes += frame_notes
     if config.units != "auto":
@@ -1071,9 +1076,11 @@ def _rest_relative_pose(
 
 def effective_rest_pose(config: TransferConfig, pose) -> str:
     """``config.rest_pose``, with ``"auto"`` read as ``"as-is"`` for a pose source that turns bones
-    from its own rest (:class:`Joints` with ``rest``, or such a resolved :class:`SourcePose`)."""
-    relative = (isinstance(pose, Joints) and pose.rest is not None) or (
-        isinstance(pose, SourcePose) and pose.rest_relative
+    from its own rest (:class:`Joints` with ``rest``, a BVH file, or such a resolved :class:`SourcePose`)."""
+    relative = (
+        (isinstance(pose, Joints) and pose.rest is not None)
+        or (isinstance(pose, SourcePose) and pose.rest_relative)
+        or (isinstance(pose, (str, Path)) and str(pose).lower().endswith(".bvh"))  # its OFFSETs are its rest
     )
     return "as-is" if config.rest_pose == "auto" and relative else config.rest_pose
 
@@ -1098,16 +1105,12 @@ def from_own_rest(poses: np.ndarray, arm_lift: tuple[float, float]) -> np.ndarra
 
     def globals_of(aa: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            local = (
-                lbs.axis_angle_to_matrix(torch.as_tensor(np.asarray(aa, np.float32)))
+            rot = lbs.axis_angle_to_matrix(torch.as_tensor(np.asarray(aa, np.float32)))
+            return (
+                lbs.joint_chain(rot, torch.zeros(HUMAN.num_joints, 3), HUMAN.parents)[1]
                 .numpy()
                 .astype(np.float64)
             )
-        g = local.copy()
-        for j, p in enumerate(HUMAN.parents):
-            if p >= 0:
-                g[:, j] = g[:, p] @ local[:, j]
-        return g
 
     g = globals_of(poses) @ np.swapaxes(globals_of(raise_arms_pose(*arm_lift)), -1, -2)
     return lbs.global_to_local(g, HUMAN.parents)
