@@ -309,6 +309,13 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
     names = tuple(rmap.joint[i] for i in np.flatnonzero(mapped))
     src = pos[pick][:, mapped] @ to_canon.T  # source joints in the canonical axes (facing +Z)
     rest_src = rig.rest_joints[mapped, :3, 3] @ to_canon.T
+    # Each source joint's turn from its bind pose, W_posed W_rest^-1, in the canonical axes.
+    # (The scale of a joint's frame is left out: a rig's scale is no turn.)
+    turn = (
+        nearest_rotation(world[pick][:, mapped][..., :3, :3])
+        @ np.swapaxes(nearest_rotation(rig.rest_joints[mapped, :3, :3]), -1, -2)[None]
+    )
+    rot_src = to_canon[None, None] @ turn @ to_canon.T[None, None]
     return {
         "rest": rig.vertices.astype(np.float32),
         "faces": rig.faces.astype(np.int32),
@@ -316,6 +323,7 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
         "posed": posed.astype(np.float32),
         "source_joints": src.astype(np.float32),
         "source_rest_joints": rest_src.astype(np.float32),
+        "source_rotations": rot_src.astype(np.float32),
         "source_names": np.array(names),
         "frame_clips": np.array([clip_of[i] for i in pick]),
         "skeleton": np.array(skel.name),

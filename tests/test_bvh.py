@@ -265,3 +265,20 @@ def test_malformed_file_raises_value_error(tmp_path, edit, message):
     with pytest.raises(ValueError, match=message):
         read_bvh(path)
     assert path.read_text() == bad
+
+
+@pytest.mark.parametrize("up", ["y", "z"])
+def test_canonical_rotations_turn_every_rest_bone_onto_the_posed_bone(up):
+    """``G_parent r_b = p_b`` for every bone of the example file: the global rotations are the turns
+    from the OFFSET rest, in the same axes as the positions (what ``Joints.rotations`` takes)."""
+    from zptlib.bvh import canonical_positions, canonical_rotations, rest_positions
+
+    m = read_bvh(EXAMPLE_BVH)
+    g = canonical_rotations(m, up=up)
+    pos, rest = canonical_positions(m, up=up), rest_positions(m, up=up)
+    assert g.shape == (m.num_frames, m.num_joints, 3, 3)
+    assert np.allclose(np.linalg.det(g), 1.0)
+    for j, p in enumerate(m.parents):
+        if p >= 0:
+            turned = np.einsum("tij,j->ti", g[:, p], rest[j] - rest[p])
+            assert np.abs(turned - (pos[:, j] - pos[:, p])).max() < 1e-5

@@ -86,3 +86,54 @@ def test_every_bone_turns_as_the_source_bone_turns_from_its_rest():
         src = resolve_pose(rig_joints(MANNEQUIN, clip))
         assert src.rest_relative
         assert src.fit_error["bone deg"] < 1.0 and src.fit_error["bone deg p95"] < 3.0
+
+
+def test_rig_rotations_carry_the_bones_they_turn():
+    """``Joints.rotations`` is each joint's world turn from its bind pose: a proper rotation, the
+    identity at rest, and turning a bone from its rest gives the posed bone wherever the child joint
+    hangs from the joint it is mapped below (the mannequin's arm and spine)."""
+    j = rig_joints(MANNEQUIN, "run")
+    r = j.rotations
+    assert r.shape == (*j.positions.shape[:2], 3, 3)
+    assert np.allclose(r @ np.swapaxes(r, -1, -2), np.eye(3), atol=1e-4)
+    assert np.allclose(np.linalg.det(r), 1.0, atol=1e-4)
+    for a, b in (("upperarm.L", "lowerarm.L"), ("pelvis", "spine_lower"), ("lowerarm.L", "wrist.L")):
+        ia, ib = j.names.index(a), j.names.index(b)
+        rest_bone = j.rest[ib] - j.rest[ia]
+        posed = j.positions[:, ib] - j.positions[:, ia]
+        assert np.abs(np.einsum("tij,j->ti", r[:, ia], rest_bone) - posed).max() < 1e-3 * np.linalg.norm(
+            rest_bone
+        )
+
+
+def test_rig_rotations_drive_our_joints_twists_and_unmapped_children_included():
+    """With a rig's rotations every mapped joint of ours takes its source joint's turn exactly (a
+    twist about the bone, which bone directions cannot show, included), and a joint the rig lacks
+    turns with its nearest mapped ancestor; the identity gives the rest."""
+    from scipy.spatial.transform import Rotation
+
+    from zptlib import transfer as T
+    from zptlib.pose_fit import rest_relative_rotations
+    from zptlib.skeleton import HUMAN
+
+    j = rig_joints(MANNEQUIN, "run")
+    keep = [k for k, n in enumerate(j.names) if n not in ("lowerleg.L", "foot.L")]  # no left knee or foot
+    names = tuple(j.names[k] for k in keep)
+    rest = j.rest[keep]
+    rot = np.tile(np.eye(3), (1, len(names), 1, 1))
+    thigh = names.index("upperleg.L")
+    twist = Rotation.from_rotvec(np.array([0.0, -1.0, 0.0]) * 0.6).as_matrix()  # about the (down) leg
+    rot[0, thigh] = twist
+    g = rest_relative_rotations(rest[None], rest, names, rotations=rot)
+    assert np.allclose(g[0, HUMAN.joint_index("upperleg.L")], twist)
+    assert np.allclose(g[0, HUMAN.joint_index("lowerleg.L")], twist)  # not mapped: moves with the thigh
+    assert np.allclose(g[0, HUMAN.joint_index("upperleg.R")], np.eye(3))
+    # Bone directions alone see nothing (the leg points where it pointed): the twist is lost.
+    g_pos = rest_relative_rotations(rest[None], rest, names)
+    assert np.allclose(g_pos[0, HUMAN.joint_index("upperleg.L")], np.eye(3))
+    # The identity turns leave the character at its rest.
+    ident = T.Joints(rest[None], names, rest=rest, rotations=np.tile(np.eye(3), (1, len(names), 1, 1)))
+    sp = T.resolve_pose(ident)
+    assert np.abs(sp.poses).max() < 1e-5
+    with pytest.raises(ValueError, match="rotations must be"):
+        rest_relative_rotations(rest[None], rest, names, rotations=np.eye(3)[None, None])

@@ -8,6 +8,7 @@ bad input turned into clear errors.
 from __future__ import annotations
 
 import hashlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -419,6 +420,27 @@ def test_rest_relative_turns_the_root_freely(models, lowpoly):
     assert np.degrees(np.linalg.norm(src.poses[0, 0])) == pytest.approx(90.0, abs=0.5)
 
 
+def test_rest_relative_follows_a_full_turn_and_a_flip(models, lowpoly):
+    """A clip that turns the source a full circle about Y (and one frame upside down, a flip): the
+    avatar posed by the resolved poses turns with it, frame by frame, and keeps its body."""
+    from scipy.spatial.transform import Rotation
+
+    from zptlib.skeleton import HUMAN
+
+    rest = np.asarray(lowpoly.joints, dtype=np.float64)
+    angles = np.radians(np.arange(0, 361, 30))
+    rots = [Rotation.from_rotvec([0, a, 0]).as_matrix() for a in angles]
+    rots.append(Rotation.from_rotvec([np.pi, 0, 0]).as_matrix())  # upside down
+    frames = np.stack([(rest - rest[0]) @ r.T + rest[0] for r in rots])
+    src = T.resolve_pose(T.Joints(frames, HUMAN.joint_names, rest=rest), prior=models.prior)
+    posed = src.avatar_posed.astype(np.float64)
+    base = posed[0] - posed[0].mean(0)
+    for k, r in enumerate(rots):
+        got = posed[k] - posed[k].mean(0)
+        assert np.abs(got - base @ r.T).max() < 1e-3, k  # the same body, turned by the frame's turn
+    assert src.fit_error["bone deg"] < 1e-3
+
+
 def test_frame_from_evidence_the_convention_first_and_checked():
     cfg = T.TransferConfig()
     out, notes = T.frame_from_evidence(cfg, ("+y", "+z"), lambda: ("+y", "+z"))
@@ -438,24 +460,57 @@ def test_frame_from_evidence_the_convention_first_and_checked():
     assert (out.up, out.forward) == ("+y", "-z")
 
 
-def test_a_glb_is_read_upright_where_the_detector_flips_it(models):
-    """Khronos' RiggedFigure: from its vertices alone the detector reads it upside down and
-    backwards; from its file the glTF convention (+Y up, facing +Z) is used, with a note."""
-    from pathlib import Path
+REAL_FILES = Path(__file__).resolve().parents[1] / "data_gen" / "real_assets" / "files"
 
+
+def test_a_glb_is_read_upright_from_its_file_and_from_its_arrays(models):
+    """Khronos' RiggedFigure, which the feet-spread cue alone read upside down and backwards: the
+    glTF convention (+Y up, facing +Z) and the detector now agree, so no note of a disagreement."""
     from zptlib import meshio
 
-    path = (
-        Path(__file__).resolve().parents[1]
-        / "data_gen"
-        / "real_assets"
-        / "files"
-        / "khronos_rigged_figure.gltf"
-    )
-    loaded = meshio.load_mesh(path)
+    loaded = meshio.load_mesh(REAL_FILES / "khronos_rigged_figure.gltf")
     assert loaded.convention == ("+y", "+z")
     n = meshio.to_canonical(loaded.vertices, loaded.faces).normalisation
-    assert (n.up, n.forward) != ("+y", "+z")  # the detector alone gets this one wrong
-    ch = T.prepare_character(path, config=T.TransferConfig(), models=models)
+    assert (n.up, n.forward) == ("+y", "+z")
+    ch = T.prepare_character(
+        REAL_FILES / "khronos_rigged_figure.gltf", config=T.TransferConfig(), models=models
+    )
     assert (ch.normalisation.up, ch.normalisation.forward) == ("+y", "+z")
-    assert any("the format's convention is used" in note for note in ch.notes)
+    assert not any("geometry suggests" in note for note in ch.notes)
+
+
+def test_a_file_drawn_facing_sideways_is_read_by_its_mirror_axis():
+    """A glTF whose character faces +X (against the format's +Z): its mirror axis is z, so the
+    detector's forward is taken, with a note; a character that faces +Z keeps the convention."""
+    from zptlib import meshio
+
+    loaded = meshio.load_mesh(REAL_FILES / "kenney_mini_female_a.glb")
+    v, f = loaded.vertices, loaded.faces
+    assert int(np.argmin(meshio.mirror_asymmetry(v, f))) == 0  # its left-right axis is the most symmetric
+    turned = v @ np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]).T  # +z face -> +x
+    for verts, want in ((v, "+z"), (turned, "+x")):
+        out, notes = T.frame_from_evidence(
+            T.TransferConfig(), ("+y", "+z"),
+            lambda vv=verts: T._axes_of(meshio.to_canonical(vv, f).normalisation),
+            lambda vv=verts: meshio.mirror_asymmetry(vv, f),
+        )  # fmt: skip
+        assert (out.up, out.forward) == ("+y", want)
+        assert any("mirror-symmetric about z" in n for n in notes) == (want == "+x")
+
+
+def test_two_legged_creatures_are_refused_with_what_to_do_and_humanoids_are_not():
+    """A dinosaur and a bird on two legs (horizontal bodies with tails) are refused by the biped
+    check, naming the horizontal body and the way out; a big-headed chibi and a one-base robot pass."""
+    from zptlib import meshio
+
+    for name in ("m2m_kaiju_trex", "m2m_bird_seagull"):
+        loaded = meshio.load_mesh(REAL_FILES / f"{name}.glb")
+        canon = meshio.to_canonical(loaded.vertices, loaded.faces, up="+y", forward="+z")
+        with pytest.raises(ValueError, match="its body is horizontal.*--skeleton quadruped.*--force-biped"):
+            T.check_biped(canon)
+        check = T.check_biped(canon, raise_error=False)
+        assert check.torso_depth > T.BIPED_MAX_TORSO_DEPTH or check.head_forward > T.BIPED_MAX_HEAD_FORWARD
+    for name in ("kenney_mini_female_c", "gdq_gdbot", "gdq_mannequiny"):
+        loaded = meshio.load_mesh(REAL_FILES / f"{name}.glb")
+        canon = meshio.to_canonical(loaded.vertices, loaded.faces, up="+y", forward="+z")
+        assert T.check_biped(canon).is_biped, name

@@ -364,6 +364,27 @@ def canonical_positions(motion: BVHMotion, *, units="auto", up: str = "y") -> np
     return (_axes(motion.positions, up) * scale).astype(np.float32)
 
 
+def canonical_rotations(motion: BVHMotion, *, up: str = "y") -> np.ndarray:
+    """Each joint's global rotation, its turn from the rest (every rotation zero), canonical axes.
+
+    ``G_j = G_parent(j) R_j`` down the hierarchy, then ``C G_j C^T`` with ``C`` the axes of
+    :func:`canonical_positions`: the rotations :class:`zptlib.transfer.Joints` ``rotations`` takes,
+    twists included (bone directions alone do not show a forearm's twist).
+
+    Returns
+    -------
+    (T, J, 3, 3) float64.
+    """
+    rot = np.asarray(motion.rotations, dtype=np.float64)
+    g = np.empty_like(rot)
+    for j, p in enumerate(motion.parents):
+        g[:, j] = rot[:, j] if p < 0 else g[:, p] @ rot[:, j]
+    if up == "y":
+        return g
+    c = _axes(np.eye(3), up).T  # columns: the file's axes in the canonical frame
+    return c[None, None] @ g @ c.T[None, None]
+
+
 def rest_positions(motion: BVHMotion, *, units="auto", up: str = "y") -> np.ndarray:
     """The skeleton's rest pose (every rotation zero, the ``OFFSET`` chain) in the canonical frame.
 

@@ -14,8 +14,11 @@ Frame detection (``up="auto"``, ``forward="auto"``), for a T-pose or A-pose bipe
    (a 3-D histogram of area-weighted surface samples compared with its reflection about the
    median); up is the other. "Largest extent" alone fails on T-poses, whose arm span is about
    the height; it is only the fallback when neither axis has a top unlike its bottom (a box);
-3. up sign: the lowest 5 % of a standing biped holds two feet set apart, whose spread along
-   left-right is larger than that of the top 5 % (one head);
+3. up sign: a vote of three cues, each of which some characters break (:func:`_up_sign`): the
+   lowest slab holds two separate feet and the top one patch (a head); the lowest 1 % holds
+   flat soles, more surface than a rounded head top; the feet are spread wider along left-right
+   than a head (not on a chibi, whose head is wider than its stance; not on a blocky robot with
+   one base, whose soles still win);
 4. forward sign: toes stick out in front of the ankles and of the body, so the bottom band's
    centroid along front-back is in front of both the shin band's and the body's;
 5. left = up x forward, so the rotation is always proper (a mirrored character cannot be told
@@ -49,6 +52,7 @@ __all__ = [
     "FitMesh",
     "load_mesh",
     "to_canonical",
+    "mirror_asymmetry",
     "prepare_for_fit",
 ]
 
@@ -63,6 +67,18 @@ DEFAULT_HEIGHT = 1.7
 UNIT_RANGES = {"m": (1.0, 0.2, 4.0), "cm": (0.01, 20.0, 400.0), "mm": (0.001, 200.0, 4000.0)}
 #: Fraction of the up extent in the foot and head bands of the sign cues.
 BAND = 0.05
+#: The up sign's cues (:func:`_up_sign`): the end slab searched for separate feet and its grid
+#: cell, as shares of the height, and the least share of the slab a foot holds.
+FEET_BAND = 0.04
+FEET_CELL = 0.02
+FEET_MIN_SHARE = 0.05
+#: Band (share of the height) at each end whose surface is compared (flat soles against a head), and
+#: the clip of that log ratio and of the spread's (no single cue outvotes the other two alone).
+SOLE_BAND = 0.01
+SOLE_CLIP = 1.5
+SPREAD_CLIP = 1.0
+#: Under this total vote the up sign is reported uncertain.
+UP_SIGN_MARGIN = 0.5
 #: Surface samples behind the detection (fixed seed, so the detection is deterministic).
 N_SAMPLES = 20_000
 #: Histogram bins per axis of the symmetry test.
@@ -531,6 +547,26 @@ def _asymmetry(p: np.ndarray, axis: int) -> float:
     return 0.5 * float(np.abs(hist - np.flip(hist, axis)).sum())
 
 
+def mirror_asymmetry(vertices, faces) -> np.ndarray:
+    """How far the surface is from mirror-symmetric about each file axis.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float, any frame and units; faces : (F, 3) int.
+
+    Returns
+    -------
+    (3,) float64 in [0, 1] for x, y, z (:func:`_asymmetry` of area-weighted surface samples): a
+    character's left-right axis is its lowest (0.07 to 0.28 on the real suite), its up and forward
+    axes much higher.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    _check_geometry(v, f, "mesh")
+    p = _surface_samples(v, f.astype(np.int64))
+    return np.array([_asymmetry(p, k) for k in range(3)])
+
+
 def _band(p: np.ndarray, axis: int, sign: float, lo: float, hi: float) -> np.ndarray:
     """Samples between fractions ``lo`` and ``hi`` of the extent along ``sign * axis``, from the bottom."""
     y = sign * p[:, axis]
@@ -538,12 +574,67 @@ def _band(p: np.ndarray, axis: int, sign: float, lo: float, hi: float) -> np.nda
     return p[(y >= y0 + lo * ext) & (y <= y0 + hi * ext)]
 
 
-def _up_sign(p: np.ndarray, up: int, lr: int) -> tuple[float, float]:
-    """(+1 or -1, confidence ratio >= 1): the end with two feet (wider spread) is the bottom."""
-    low = _band(p, up, 1.0, 0.0, BAND)[:, lr].std()
-    high = _band(p, up, -1.0, 0.0, BAND)[:, lr].std()
-    ratio = (low + 1e-300) / (high + 1e-300)
-    return (1.0, ratio) if ratio >= 1 else (-1.0, 1 / ratio)
+def _feet_count(p: np.ndarray, up: int, sign: float, lr: int, fw: int) -> int:
+    """Separate patches (each over :data:`FEET_MIN_SHARE` of the band) in the :data:`FEET_BAND` end
+    slab along ``sign * up``, projected on the floor plane and joined on a grid of
+    :data:`FEET_CELL` of the height: two feet standing apart are two, a head (or a skirt, a
+    pedestal) is one."""
+    from scipy import ndimage
+
+    q = _band(p, up, sign, 0.0, FEET_BAND)[:, [lr, fw]]
+    if len(q) < 10:
+        return 0
+    cell = FEET_CELL * float(np.ptp(p[:, up]))
+    ij = ((q - q.min(0)) / cell).astype(np.int64)
+    grid = np.zeros(tuple(ij.max(0) + 1), dtype=bool)
+    grid[ij[:, 0], ij[:, 1]] = True
+    lab, n = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
+    counts = np.bincount(lab[ij[:, 0], ij[:, 1]], minlength=n + 1)[1:]
+    return int((counts >= FEET_MIN_SHARE * len(q)).sum())
+
+
+@dataclass(frozen=True)
+class UpSignVote:
+    """The three cues of the up sign (:func:`_up_sign`), each > 0 for the ``+up`` end at the top.
+
+    Attributes
+    ----------
+    feet : +1 when the low end has two or more separate feet and the high end one patch, -1 the other
+        way round, 0 when both ends look alike.
+    soles : log ratio of the surface within :data:`SOLE_BAND` of the low end to that of the high end
+        (flat soles on the ground against a rounded head), clipped to +-:data:`SOLE_CLIP`.
+    spread : log ratio of the left-right spread of the low end band to the high one's (feet set
+        apart against one head), clipped to +-:data:`SPREAD_CLIP`.
+    """
+
+    feet: float
+    soles: float
+    spread: float
+
+    @property
+    def total(self) -> float:
+        return self.feet + self.soles + self.spread
+
+
+def _up_sign(p: np.ndarray, up: int, lr: int) -> tuple[float, UpSignVote]:
+    """(+1 or -1, the vote): which end of ``up`` is the bottom, by three cues that fail in different
+    characters -- two separate feet (a chibi's head is wider than its feet), flat soles (a robot's
+    base is one block) and the feet's spread (a blocky head is flat too)."""
+    fw = 3 - up - lr
+    feet = float(np.sign(
+        min(_feet_count(p, up, 1.0, lr, fw), 2) - min(_feet_count(p, up, -1.0, lr, fw), 2)
+    ))  # fmt: skip
+    y = p[:, up]
+    ext = max(float(np.ptp(y)), 1e-300)
+    eps = 1.0 / len(p)
+    low = float(np.mean(y <= y.min() + SOLE_BAND * ext)) + eps
+    high = float(np.mean(y >= y.max() - SOLE_BAND * ext)) + eps
+    soles = float(np.clip(np.log(low / high), -SOLE_CLIP, SOLE_CLIP))
+    s_low = _band(p, up, 1.0, 0.0, BAND)[:, lr].std() + 1e-300
+    s_high = _band(p, up, -1.0, 0.0, BAND)[:, lr].std() + 1e-300
+    spread = float(np.clip(np.log(s_low / s_high), -SPREAD_CLIP, SPREAD_CLIP))
+    vote = UpSignVote(feet, soles, spread)
+    return (1.0 if vote.total >= 0 else -1.0), vote
 
 
 def _forward_sign(p: np.ndarray, up: int, up_sign: float, fwd: int) -> tuple[float, float]:
@@ -658,9 +749,12 @@ def to_canonical(vertices, faces, *, up="auto", forward="auto", units="auto") ->
             )
     lr = 3 - up_ax - fw_ax
     if up_sign is None:
-        up_sign, ratio = _up_sign(p, up_ax, lr)
-        if ratio < 1.3:
-            notes.append(f"up sign uncertain (foot/head spread ratio {ratio:.2f}): pass up= to override")
+        up_sign, vote = _up_sign(p, up_ax, lr)
+        if abs(vote.total) < UP_SIGN_MARGIN:
+            notes.append(
+                f"up sign uncertain (feet {vote.feet:+.0f}, soles {vote.soles:+.2f}, spread {vote.spread:+.2f}): "
+                "pass up= to override"
+            )
     if fw_sign is None:
         fw_sign, score = _forward_sign(p, up_ax, up_sign, fw_ax)
         if score < 0.05:

@@ -696,7 +696,7 @@ def _fit_bone_directions(
     )
 
 
-def rest_relative_rotations(joints, rest, names, name_map=None, *, avatar=None) -> np.ndarray:
+def rest_relative_rotations(joints, rest, names, name_map=None, *, avatar=None, rotations=None) -> np.ndarray:
     """Global rotations of our joints that turn each bone as the source turns it from its own rest.
 
     An animator's retargeting: with ``R(x)`` the global rotations that point the avatar's bones
@@ -712,11 +712,17 @@ def rest_relative_rotations(joints, rest, names, name_map=None, *, avatar=None) 
     rest : (J', 3) the source's rest joint positions, same names, same axes.
     names, name_map : as :func:`fit_bone_directions`.
     avatar : a Character whose rest joints are ours (default: the prior's average human).
+    rotations : optional (B, J', 3, 3) the source joints' own world rotations relative to their rest
+        (a rig's ``W_posed W_rest^-1``, canonical axes). Given, each of our joints that a source
+        joint maps to takes that rotation, twist included, and every other joint its nearest
+        mapped ancestor's (it moves rigidly with it): a rig's leg turns even when no knee is mapped.
 
     Returns
     -------
     (B, 21, 3, 3) float64 global rotations (relative to the avatar's rest).
     """
+    if rotations is not None:
+        return _given_rotations(joints, names, name_map, rotations)
     posed_vec, bones, _, _ = _target_bones(joints, names, name_map)
     rest_vec, bones_r, _, _ = _target_bones(np.asarray(rest, dtype=np.float64)[None], names, name_map)
     if bones != bones_r:  # pragma: no cover - the same names give the same bones
@@ -729,6 +735,29 @@ def rest_relative_rotations(joints, rest, names, name_map=None, *, avatar=None) 
     r_posed = _partial_global_rotations(unit_p, bones, rest_j)
     r_rest = _partial_global_rotations(unit_r, bones, rest_j)
     return r_posed @ np.swapaxes(r_rest, -1, -2)
+
+
+def _given_rotations(joints, names, name_map, rotations) -> np.ndarray:
+    """:func:`rest_relative_rotations` from the source joints' own rotations ``(B, J', 3, 3)``."""
+    _, _, given, _ = _target_bones(joints, names, name_map)
+    match = resolve_joint_names(list(names), name_map)
+    r = np.asarray(rotations, dtype=np.float64)
+    r = r[None] if r.ndim == 3 else r
+    x = np.asarray(joints)
+    b = 1 if x.ndim == 2 else x.shape[0]
+    if r.shape != (b, len(names), 3, 3) or not np.isfinite(r).all():
+        raise ValueError(f"rotations must be ({b}, {len(names)}, 3, 3) finite matrices, got {r.shape}")
+    from zptlib.lbs import nearest_rotation
+
+    r = nearest_rotation(r)  # a rig's scale or shear is not a turn
+    out = np.tile(np.eye(3), (b, HUMAN.num_joints, 1, 1))
+    src_of = dict(zip(given, match.source_index, strict=True))
+    for j in range(HUMAN.num_joints):
+        if j in src_of:
+            out[:, j] = r[:, src_of[j]]
+        elif j > 0:
+            out[:, j] = out[:, int(HUMAN.parents[j])]
+    return out
 
 
 def rest_relative_error(joints, rest, names, name_map, rotations) -> np.ndarray:

@@ -68,6 +68,8 @@ class RealCharacter:
     source_joints : (N, J, 3) float32 posed joints in the canonical axes; source_names : (J,) ours;
     source_rest_joints : (J, 3) float32 the same joints at the rig's rest (the pose source turns
         each bone from there: :class:`zptlib.transfer.Joints` ``rest``).
+    source_rotations : (T, J, 3, 3) float32 each source joint's world turn from its bind pose
+        (the rig's own rotations, twists included), or None in a set built before they were kept.
     skeleton : ``"human"`` or ``"quadruped"``; forward : the file's forward axis; height : metres.
     coarse_limbs : the rig has single-bone limbs: parts are scored per whole limb.
     file : the asset file (the product's input path: the file's own format conventions), if on disk.
@@ -85,6 +87,7 @@ class RealCharacter:
     source_joints: np.ndarray = field(repr=False)
     source_names: tuple[str, ...] = field(repr=False)
     source_rest_joints: np.ndarray = field(repr=False, default=None)
+    source_rotations: np.ndarray | None = field(repr=False, default=None)
     skeleton: str = "human"
     forward: str = "+z"
     up: str = "+y"
@@ -123,6 +126,7 @@ def load_real_set(split: str, preset: str | None = None) -> list[RealCharacter]:
                 source=r.get("source", ""), rest=a["rest"], faces=a["faces"].astype(np.int64),
                 labels=a["labels"].astype(np.int64), posed=a["posed"], source_joints=a["source_joints"],
                 source_names=tuple(str(n) for n in a["source_names"]), source_rest_joints=a["source_rest_joints"],
+                source_rotations=a["source_rotations"] if "source_rotations" in a else None,
                 skeleton=str(a["skeleton"]),
                 forward=str(a["forward"]), up=str(a["up"]), height=float(a["height"]),
                 coarse_limbs=bool(a["coarse_limbs"]) if "coarse_limbs" in a else False,
@@ -164,7 +168,9 @@ def _coarse_accuracy(pred: np.ndarray, gt: np.ndarray, skeleton, limbs: bool = F
     return float((a == b).mean())
 
 
-def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True) -> list[RealResult]:
+def evaluate_real(
+    characters, *, rows=ROWS, seed: int = 0, progress: bool = True, rig_rotations: bool = True
+) -> list[RealResult]:
     """Every row of :data:`ROWS` (or ``rows``) and part accuracy on each character.
 
     Parameters
@@ -175,6 +181,8 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
         committed one (None: that one), and the target read from its file (the product's input path)
         instead of as arrays.
     seed : seeds the shape fits and TTT.
+    rig_rotations : the source rig's own joint rotations drive ours (``Joints.rotations``); False:
+        only its joint positions, the rotations their bone directions imply.
 
     Returns
     -------
@@ -218,7 +226,8 @@ def evaluate_real(characters, *, rows=ROWS, seed: int = 0, progress: bool = True
         else:
             skel = HUMAN
             prepared_by: dict[str, object] = {}
-            src = Joints(ch.source_joints, ch.source_names, name_map=None, rest=ch.source_rest_joints)
+            src = Joints(ch.source_joints, ch.source_names, name_map=None, rest=ch.source_rest_joints,
+                         rotations=ch.source_rotations if rig_rotations else None)  # fmt: skip
             for label, over, *extra in rows:
                 ckpt = extra[0] if extra else None
                 from_file = len(extra) > 1 and extra[1]
@@ -570,7 +579,10 @@ def frame_accuracy(characters) -> list[dict]:
         from_file = None
         if ch.file is not None:
             loaded = meshio.load_mesh(ch.file)
-            cfg, _ = frame_from_evidence(TransferConfig(), loaded.convention, lambda d=det: d)
+            cfg, _ = frame_from_evidence(
+                TransferConfig(), loaded.convention, lambda d=det: d,
+                lambda lv=loaded: meshio.mirror_asymmetry(lv.vertices, lv.faces),
+            )  # fmt: skip
             from_file = (cfg.up, cfg.forward) if loaded.convention is not None else det
         out.append({
             "id": ch.id, "class": ch.cls, "truth": " / ".join(truth), "arrays": " / ".join(det),

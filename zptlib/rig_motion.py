@@ -67,7 +67,8 @@ def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
     Returns
     -------
     :class:`zptlib.transfer.Joints` with ``positions (T, J, 3)`` in the canonical axes, our joint
-    names, ``rest (J, 3)`` (the bind pose) and ``fps``.
+    names, ``rest (J, 3)`` (the bind pose), ``rotations (T, J, 3, 3)`` (each joint's turn from
+    its bind pose) and ``fps``.
 
     Raises
     ------
@@ -77,6 +78,7 @@ def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
     """
     from zptlib.frame import axes_to_canonical
     from zptlib.gltf_rig import read_rig
+    from zptlib.lbs import nearest_rotation
     from zptlib.rig_parts import coincident_bones, map_rig
     from zptlib.transfer import Joints
 
@@ -105,4 +107,11 @@ def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
     world = rig.joint_world(chosen, chosen.frame_times(fps))
     names = tuple(rmap.joint[i] for i in np.flatnonzero(mapped))
     pos = world[:, mapped][..., :3, 3] @ to_canon.T
-    return Joints(pos, names, None, float(fps), rest=rest[mapped] @ to_canon.T)
+    # Each joint's turn from its bind pose, W_posed W_rest^-1, in the canonical axes.
+    # (The scale of a joint's frame is left out: a rig's scale is no turn.)
+    turn = (
+        nearest_rotation(world[:, mapped][..., :3, :3])
+        @ np.swapaxes(nearest_rotation(rig.rest_joints[mapped][:, :3, :3]), -1, -2)[None]
+    )
+    rot = to_canon[None, None] @ turn @ to_canon.T[None, None]
+    return Joints(pos, names, None, float(fps), rest=rest[mapped] @ to_canon.T, rotations=rot)

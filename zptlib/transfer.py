@@ -79,6 +79,20 @@ BIPED_MAX_HEAD_OFFSET = 0.05
 #: character (``real-test``); with the top 20 % as well every humanoid of the real suite is at most
 #: 0.025 and its quadrupeds at least 0.18.
 HEAD_BANDS = (0.9, 0.8)
+#: :func:`frame_from_evidence` overrules a file convention whose forward axis is this much more
+#: mirror-symmetric than its left-right axis. On the real suite's 33 characters, in their true
+#: frames, the left-right axis scores 0.07 to 0.28 and the forward axis 0.32 to 0.88: a character
+#: drawn facing sideways swaps them.
+CONVENTION_MIRROR_SHARE = 0.5
+#: A horizontal body on two legs (a dinosaur, a bird, a dragon), which the human modules cannot pose:
+#: the torso band (:data:`TORSO_BAND` of the height) deeper than this share of the height (1st to
+#: 99th percentile along forward), or the top (:data:`HEAD_BANDS`) further forward of the legs than
+#: :data:`BIPED_MAX_HEAD_FORWARD`. On real-val the humanoids' torsos are at most 0.59 deep (a
+#: big-headed chibi) and the creatures' at least 1.11; the humanoids' heads at most 0.047 forward
+#: (synthetic sets: 0.040), the creatures' up to 0.20.
+BIPED_MAX_TORSO_DEPTH = 0.8
+BIPED_MAX_HEAD_FORWARD = 0.1
+TORSO_BAND = (0.4, 0.8)
 
 #: What :func:`transfer` can run, behind the same input handling and output: the method name ->
 #: the pose checkpoint it loads (None: no pose module). ``"ours"`` is the paper's method with the
@@ -210,6 +224,10 @@ class Joints:
         rest** (:func:`zptlib.pose_fit.rest_relative_rotations`): the source's rest gives the
         target's rest exactly, an A-pose source drives a T-pose target, the root turns freely.
         Without it, absolute bone directions are matched through the pose prior.
+    rotations : optional (J, 3, 3) or (T, J, 3, 3), with ``rest``: each joint's world rotation
+        relative to its own rest (a rig's joints, :func:`zptlib.rig_motion.rig_joints`), canonical
+        axes. Given, our joints take the rig's rotations, twists included, instead of the ones
+        the bone directions imply; positions still give the root's motion.
     """
 
     positions: np.ndarray
@@ -217,6 +235,7 @@ class Joints:
     name_map: dict[str, str] | str | None = None
     fps: float = 30.0
     rest: np.ndarray | None = None
+    rotations: np.ndarray | None = None
 
 
 @dataclass
@@ -446,16 +465,26 @@ def _axes_of(normalisation) -> tuple[str, str]:
     return normalisation.up, normalisation.forward
 
 
-def frame_from_evidence(config: TransferConfig, convention, detect) -> tuple[TransferConfig, list[str]]:
+def frame_from_evidence(
+    config: TransferConfig, convention, detect, mirror=None
+) -> tuple[TransferConfig, list[str]]:
     """Up and forward from the evidence, in order: the user's ``up`` / ``forward``, the file format's
     convention (glTF: +Y up, facing +Z), then the geometric detector; the convention is checked
     against the detector and a note says when they disagree.
+
+    One check can overrule the convention: a character is mirror-symmetric about its left-right axis,
+    so when the convention's forward axis is far more symmetric than its left-right axis
+    (asymmetry under :data:`CONVENTION_MIRROR_SHARE` of it) the file was drawn facing sideways (a
+    glTF exported facing +X), and the detector's forward is taken when it agrees on up and lies on
+    the convention's left-right axis.
 
     Parameters
     ----------
     config : the settings (``"auto"`` axes are decided here).
     convention : ``(up, forward)`` of :attr:`zptlib.meshio.LoadedMesh.convention`, or None.
     detect : a callable returning the detector's ``(up, forward)`` names for the mesh.
+    mirror : None, or a callable returning the ``(3,)`` mirror asymmetries of the file's x, y, z
+        axes (:func:`zptlib.meshio.mirror_asymmetry`).
 
     Returns
     -------
@@ -470,6 +499,23 @@ def frame_from_evidence(config: TransferConfig, convention, detect) -> tuple[Tra
         d_up, d_fw = detect()
     except ValueError:
         d_up, d_fw = None, None
+    if config.forward == "auto" and mirror is not None and up[1] != forward[1]:
+        asym = np.asarray(mirror(), dtype=np.float64)
+        fw_ax = "xyz".index(forward[1])
+        lr_ax = 3 - fw_ax - "xyz".index(up[1])
+        if asym[fw_ax] < CONVENTION_MIRROR_SHARE * asym[lr_ax]:
+            if d_up == up and d_fw is not None and d_fw[1] == "xyz"[lr_ax]:
+                notes.append(
+                    f"the file format says forward {forward}, but the character is mirror-symmetric about "
+                    f"{forward[1]} (asymmetry {asym[fw_ax]:.2f} against {asym[lr_ax]:.2f} along "
+                    f"{'xyz'[lr_ax]}): it faces {d_fw}, as the geometry says (--forward overrides)"
+                )
+                forward = d_fw
+            else:
+                notes.append(
+                    f"the character is mirror-symmetric about the file's forward axis {forward[1]}: the file "
+                    "may face sideways; pass --forward if the result faces the wrong way"
+                )
     if (d_up, d_fw) != (up, forward) and d_up is not None:
         notes.append(
             f"the file format says up {up}, forward {forward}; the geometry suggests up {d_up}, forward "
@@ -523,12 +569,17 @@ class BipedCheck:
         centre line (0 when two feet stand apart).
     head_offset : sideways distance of the top 10 % of the surface from the legs' centre, as a
         fraction of the height (a head is above the hips).
+    head_forward : the same distance along forward (a horizontal body's head is in front of its legs).
+    torso_depth : front-back extent of the :data:`TORSO_BAND` surface (1st to 99th percentile) as a
+        fraction of the height (a horizontal body with a tail is deeper than tall).
     problems : why the mesh does not look like a biped (empty if it does).
     """
 
     top_bottom: float
     foot_centre: float
     head_offset: float
+    head_forward: float = 0.0
+    torso_depth: float = 0.0
     problems: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
 
@@ -551,7 +602,9 @@ def check_biped(mesh, *, raise_error: bool = True) -> BipedCheck:
        with another cue a problem;
     3. the top above the legs (:data:`BIPED_MAX_HEAD_OFFSET`, over the top bands of
        :data:`HEAD_BANDS`): rejects horizontal bodies, whose length the frame detection takes for
-       the arm span (a quadruped's head is at one end).
+       the arm span (a quadruped's head is at one end);
+    4. an upright torso (:data:`BIPED_MAX_TORSO_DEPTH`, :data:`BIPED_MAX_HEAD_FORWARD`): rejects a
+       horizontal body on two legs with a tail (a dinosaur, a bird), whose head is ahead of its legs.
 
     Parameters
     ----------
@@ -587,10 +640,15 @@ def check_biped(mesh, *, raise_error: bool = True) -> BipedCheck:
     # The top 10 % and the top 20 %: a head with ears, a hat or horns to one side (a rabbit's
     # ear) is off the legs in the first and not in the second; a horizontal body in both.
     offsets = [abs(float(np.median(p[y >= b][:, 0])) - centre) / h for b in HEAD_BANDS if (y >= b).any()]
+    centre_z = float(np.median((legs if len(legs) else p)[:, 2]))
+    ahead = [abs(float(np.median(p[y >= b][:, 2])) - centre_z) / h for b in HEAD_BANDS if (y >= b).any()]
+    torso = p[(y > TORSO_BAND[0]) & (y < TORSO_BAND[1])][:, 2]
     check = BipedCheck(
         top_bottom=meshio._asymmetry(p, 1),
         foot_centre=float(np.mean(np.abs(feet[:, 0] - centre) < 0.03 * h)) if len(feet) else 1.0,
         head_offset=min(offsets) if offsets else 0.0,
+        head_forward=min(ahead) if ahead else 0.0,
+        torso_depth=float(np.ptp(np.quantile(torso, [0.01, 0.99]))) / h if len(torso) > 10 else 0.0,
     )
     if check.top_bottom < BIPED_MIN_TOP_BOTTOM:
         check.problems.append(
@@ -601,6 +659,13 @@ def check_biped(mesh, *, raise_error: bool = True) -> BipedCheck:
         check.problems.append(
             f"its top is {check.head_offset:.2f} heights to the side of its legs, not above them: "
             "a horizontal body, a quadruped?"
+        )
+    if check.torso_depth > BIPED_MAX_TORSO_DEPTH or check.head_forward > BIPED_MAX_HEAD_FORWARD:
+        check.problems.append(
+            f"its body is horizontal: {check.torso_depth:.2f} heights deep at the torso (a standing "
+            f"humanoid: under {BIPED_MAX_TORSO_DEPTH}) and its top {check.head_forward:.2f} heights ahead of "
+            "its legs: a two-legged creature with a tail (a dinosaur, a bird)? The human modules cannot "
+            "pose it; pass --skeleton quadruped if it stands on four legs"
         )
     if check.foot_centre > BIPED_MAX_FOOT_CENTRE:
         feet_msg = (
@@ -700,6 +765,7 @@ def prepare_character(target, *, config: TransferConfig = TransferConfig(), mode
         config, frame_notes = frame_from_evidence(
             config, loaded.convention,
             lambda: _axes_of(meshio.to_canonical(v_in, f_in).normalisation),
+            lambda: meshio.mirror_asymmetry(v_in, f_in),
         )  # fmt: skip
         notes += frame_notes
     canon = meshio.to_canonical(v_in, f_in, up=config.up, forward=config.forward, units=config.units)
@@ -871,6 +937,7 @@ def _prepare_quadruped(target, config: TransferConfig, models: Models) -> Prepar
     config, frame_notes = frame_from_evidence(
         config, convention,
         lambda: _axes_of(quadruped_canonical(v_in, f_in, seed=config.seed).normalisation),
+        lambda: meshio.mirror_asymmetry(v_in, f_in),
     )  # fmt: skip
     notes += frame_notes
     if config.units != "auto":
@@ -986,12 +1053,12 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
     d = prior.cfg.latent_dim
     avatar = _avatar()
     if isinstance(pose, (str, Path)) and str(pose).lower().endswith(".bvh"):
-        from zptlib.bvh import canonical_positions, read_bvh, rest_positions
+        from zptlib.bvh import canonical_positions, canonical_rotations, read_bvh, rest_positions
 
         bvh = read_bvh(pose)
         # Each bone turned from the file's own rest (its OFFSET chain), as animators retarget.
         joints = Joints(canonical_positions(bvh), tuple(bvh.names), name_map="auto", fps=bvh.fps,
-                        rest=rest_positions(bvh))  # fmt: skip
+                        rest=rest_positions(bvh), rotations=canonical_rotations(bvh))  # fmt: skip
         out = resolve_pose(joints, frames=frames, prior=prior, iterations=iterations, seed=seed)
         out.kind, out.name = "bvh", Path(pose).stem
         return out
@@ -1017,7 +1084,11 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
         idx = _frames(len(pos), frames)
         transl = _joint_root_motion(pos[idx], pose, avatar)
         if pose.rest is not None:
-            return _rest_relative_pose(pos[idx], pose, prior, avatar, transl, seed)
+            rot = None
+            if pose.rotations is not None:
+                rot = np.asarray(pose.rotations, dtype=np.float64)
+                rot = (rot[None] if rot.ndim == 3 else rot)[idx]
+            return _rest_relative_pose(pos[idx], pose, prior, avatar, transl, seed, rot)
         bf = fit_bone_directions(pos[idx], pose.names, name_map=pose.name_map, model=prior, avatar=avatar,
                                  seed=seed, progress=False)  # fmt: skip
         poses = np.asarray(bf.poses, dtype=np.float32)
@@ -1047,7 +1118,7 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
 
 
 def _rest_relative_pose(
-    pos: np.ndarray, pose: Joints, prior, avatar, transl: np.ndarray, seed: int
+    pos: np.ndarray, pose: Joints, prior, avatar, transl: np.ndarray, seed: int, rotations=None
 ) -> SourcePose:
     """:class:`SourcePose` of joints with their own rest: the rotations exactly (each bone turned
     from the source's rest), the pose code fitted to the avatar posed by them (for TTT's ``L_dr``
@@ -1059,7 +1130,7 @@ def _rest_relative_pose(
     rest = np.asarray(pose.rest, dtype=np.float64)
     if rest.shape != (len(pose.names), 3) or not np.isfinite(rest).all():
         raise ValueError(f"Joints.rest must be ({len(pose.names)}, 3) finite positions, got {rest.shape}")
-    g = rest_relative_rotations(pos, rest, pose.names, pose.name_map, avatar=avatar)
+    g = rest_relative_rotations(pos, rest, pose.names, pose.name_map, avatar=avatar, rotations=rotations)
     poses = lbs.global_to_local(g, HUMAN.parents)
     with torch.no_grad():
         rot = lbs.axis_angle_to_matrix(torch.as_tensor(poses))
