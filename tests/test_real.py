@@ -68,6 +68,9 @@ def test_build_character_from_own_clip():
     )
     c, _ = coarse_labels(arrays["labels"].astype(np.int64), HUMAN)
     assert len(np.unique(c)) >= 8  # head, torso, arms and legs all present
+    # The rig's own turns: proper rotations that carry the arm's bone from its rest to its pose.
+    r = arrays["source_rotations"].astype(np.float64)
+    assert r.shape == (4, len(names), 3, 3) and np.allclose(np.linalg.det(r), 1.0, atol=1e-4)
 
 
 def test_choose_frames_farthest_first():
@@ -96,6 +99,25 @@ def test_real_sets_build(split, tmp_path):
     counts = real.build_real_set(tmp_path, "fast", 0, split)
     assert counts["characters"] >= 10
     assert counts["per_class"]["stylized"] >= 4 and counts["per_class"]["quadruped"] >= 3
+
+
+def test_real_val_frames_and_body_plans(tmp_path, monkeypatch):
+    """(U) on real-val: every humanoid and quadruped's frame found from its arrays and from its file,
+    no humanoid refused, every two-legged creature refused."""
+    from zptlib import real_eval
+
+    (tmp_path / "real-val").mkdir()
+    real.build_real_set(tmp_path / "real-val", "fast", 0, "val")
+    monkeypatch.setattr(real_eval, "set_dir", lambda name, preset=None: tmp_path / name)
+    res = real_eval.frame_accuracy(real_eval.load_real_set("val"))
+    for r in res:
+        assert r["file right"], r
+        if r["class"] != "creature":
+            assert r["arrays right"], r
+        if r["class"] in ("realistic", "stylized"):
+            assert r["biped problems"] == [], r
+        elif r["class"] == "creature":
+            assert r["biped problems"], r
 
 
 def test_coincident_bones_leave_one_out():

@@ -562,10 +562,12 @@ def frame_accuracy(characters) -> list[dict]:
     Returns
     -------
     list of dicts: ``id``, ``class``, ``truth``, ``arrays``, ``file`` (``"up / forward"`` strings,
-    ``file`` None when the asset is not on disk), ``arrays right``, ``file right``.
+    ``file`` None when the asset is not on disk), ``arrays right``, ``file right``, and ``biped
+    problems`` (:func:`zptlib.transfer.check_biped`'s problems in the rig's frame: empty for a
+    character the human modules pose; None for a quadruped, which the quadruped path takes).
     """
     from zptlib import meshio
-    from zptlib.transfer import TransferConfig, frame_from_evidence, quadruped_canonical
+    from zptlib.transfer import TransferConfig, check_biped, frame_from_evidence, quadruped_canonical
 
     out = []
     for ch in characters:
@@ -576,6 +578,10 @@ def frame_accuracy(characters) -> list[dict]:
             n = meshio.to_canonical(v, f).normalisation
         det = (n.up, n.forward)
         truth = (ch.up, ch.forward)
+        problems = None
+        if ch.skeleton != QUADRUPED.name:
+            canon = meshio.to_canonical(v, f, up=ch.up, forward=ch.forward, units=1.0)
+            problems = check_biped(canon, raise_error=False).problems
         from_file = None
         if ch.file is not None:
             loaded = meshio.load_mesh(ch.file)
@@ -587,9 +593,34 @@ def frame_accuracy(characters) -> list[dict]:
         out.append({
             "id": ch.id, "class": ch.cls, "truth": " / ".join(truth), "arrays": " / ".join(det),
             "file": " / ".join(from_file) if from_file else None, "arrays right": det == truth,
-            "file right": (from_file == truth) if from_file else None,
+            "file right": (from_file == truth) if from_file else None, "biped problems": problems,
         })  # fmt: skip
     return out
+
+
+def real_body_plan_table(preset: str | None = None):
+    """``results/real_body_plan``: per real character, the frame found and the body-plan check."""
+    from zptlib.tables import Column, Table
+
+    rows = []
+    for split in ("val", "test"):
+        for r in frame_accuracy(load_real_set(split, preset)):
+            probs = r["biped problems"]
+            rows.append({
+                "split": split, "id": r["id"], "class": r["class"], "truth": r["truth"],
+                "from arrays": r["arrays"] + ("" if r["arrays right"] else " (wrong)"),
+                "from file": (r["file"] + ("" if r["file right"] else " (wrong)")) if r["file"] else None,
+                "body plan": "quadruped path" if probs is None else ("posed as a biped" if not probs else
+                             "refused: " + probs[0].split(":")[0]),
+            })  # fmt: skip
+    cols = ["split", "id", "class", "truth", "from arrays", "from file", "body plan"]
+    return Table(
+        "real_body_plan", "Real rigged characters: frame and body plan, per character", [
+            "Frame as in `real_frames` (up / forward). Body plan: `check_biped` in the rig's frame; a humanoid "
+            "is posed by the human modules, a two-legged creature refused with what to do (`--force-biped`), "
+            "a quadruped taken by the quadruped modules."
+        ], [Column(k, k) for k in cols], rows,
+    )  # fmt: skip
 
 
 def real_frames_table(preset: str | None = None):

@@ -320,6 +320,7 @@ TABLES: dict[str, Callable[[str], Table]] = {
     "real": real_eval.real_table,
     "real_per_character": real_eval.real_per_character_table,
     "real_frames": real_eval.real_frames_table,
+    "real_body_plan": real_eval.real_body_plan_table,
 }
 
 

@@ -560,7 +560,7 @@ def estimate_root(vertices: np.ndarray, faces: np.ndarray, *, n: int = 20_000, s
 
 @dataclass
 class BipedCheck:
-    """Result of :func:`check_biped`: three cues of a standing biped in the canonical frame.
+    """Result of :func:`check_biped`: four cues of a standing biped in the canonical frame.
 
     Attributes
     ----------
@@ -593,7 +593,7 @@ def check_biped(mesh, *, raise_error: bool = True) -> BipedCheck:
     """Does a canonical mesh look like a standing biped character (T- or A-pose, feet apart)?
 
     The pose module moves a biped's 17 parts; a box, a ball or a quadruped gets a shape code and
-    parts all the same, and a silent, meaningless result. Three cues, thresholds measured on 692
+    parts all the same, and a silent, meaningless result. Four cues, thresholds measured on 692
     bipeds and 8 non-characters (see the ``BIPED_*`` constants and docs/robustness.md):
 
     1. a top unlike the bottom (:data:`BIPED_MIN_TOP_BOTTOM`): rejects boxes, balls, rings;
