@@ -17,8 +17,8 @@ surface samples), in the unit-height frame of :func:`zptlib.shape.normalize_poin
 are a linear map of these ``3 (2K - 1)`` numbers, ``J = [f, 1] A``, fitted by ridge regression
 on the training characters' rigs (:func:`fit_joint_regressor`). A seam's centroid alone is not the
 joint (it lies on the skin's ring around a limb, not where the rig's joint sits, and the spine's
-seams span the whole torso: 3.2 % of the height off on ``stylized-val``); the map learns where the
-rigs put the joints relative to the regions.
+seams span the whole torso: docs/design_notes.md, "Joint regressor"); the map learns where the rigs
+put the joints relative to the regions.
 """
 
 from __future__ import annotations

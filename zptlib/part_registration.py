@@ -29,15 +29,13 @@ uses ``P`` to align the reference, then uses the aligned reference to sharpen ``
    go through ``predict_parts``'s smoothing and component vote.
 
 Steps 2 and 3 are off by default (``prior_weight=0``) since ``P`` is fine-tuned on fitted codes
-(:mod:`zptlib.train_parts`): on ``stylized-val`` ``P`` alone then labels 93.5 % of the vertices and
-the fused labels 91.5 % (the registered reference's prior pulls robots' boxes and chibis' heads back
-towards human proportions); the human-like test still hands clothed humans to the nearest-point
-transfer (95.4 % against ``P``'s 89.4 % on clothed validation humans). ``prior_weight > 0`` turns the
-registration back on.
+(:mod:`zptlib.train_parts`): ``P`` alone then beats the fused labels on ``stylized-val``, while the
+human-like test still hands clothed humans to the nearest-point transfer. ``prior_weight > 0`` turns
+the registration back on.
 
 Every constant (:class:`PartRegistrationConfig`) was chosen on ``stylized-val`` and on clothed
 validation humans that are not in any test set (``benchmarks/choose_part_registration.py``), never
-on a test set. What it measured there is in ``checkpoints/README.md``.
+on a test set: docs/design_notes.md, "Part registration", and ``docs/training_log.md``.
 """
 
 from __future__ import annotations
@@ -71,7 +69,7 @@ class PartRegistrationConfig:
     iterations: int = 3
     scale_range: tuple[float, float] = (0.3, 3.0)
     # 0 since P is fine-tuned on fitted codes (zptlib.train_parts): P alone then beats the registered
-    # prior on stylized-val (93.5 % against 91.5 % at weight 1, 92.3 % at 0.5, 93.0 % at 0.25).
+    # prior on stylized-val (docs/design_notes.md, "Part registration").
     prior_weight: float = 0.0
     kernel: float = 0.01
     confidence: float = 0.08
@@ -185,7 +183,7 @@ def register_reference(vertices: np.ndarray, labels: np.ndarray, reference=None,
             if len(c_k) < 10:  # P (or the last round) did not find this part: leave it where it is
                 continue
             # Means and standard deviations, not medians: on stylized-val the robust statistics
-            # lost 1.7 points (benchmarks/choose_part_registration.py, checkpoints/README.md).
+            # lost (docs/design_notes.md, "Part registration").
             ratio = c_k.std(0) / np.maximum(h_k.std(0), 1e-9)
             scale[k] = np.clip(np.exp(np.mean(np.log(np.maximum(ratio, 1e-9)))), *scale_range)
             shift[k] = c_k.mean(0) - mu[k]

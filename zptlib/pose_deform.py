@@ -507,8 +507,8 @@ def _infer_rest(rest: nn.Sequential, h: torch.Tensor, owned: bool) -> torch.Tens
     place on a buffer this call owns (``owned``: ``h`` itself may be overwritten).
 
     These layers are narrow (128 wide), so the activations and the bias copies, not the GEMMs,
-    bounded ``deform``; this path is about 15-30 % faster (``benchmarks/bench_pose.py``), with the
-    same numbers as ``rest(h)`` up to float round-off (tested).
+    bounded ``deform``; this path is faster (docs/design_notes.md, "Pose deformation: inference
+    speed"), with the same numbers as ``rest(h)`` up to float round-off (tested).
     """
     for mod in rest:
         if isinstance(mod, nn.Linear):
@@ -899,8 +899,7 @@ def deform(model: PoseDeformation, vertices, code, pose_code, *, height: float |
         instead of the rotations decoded from ``pose_code`` (``kinematic`` only;
         :meth:`PoseDeformation.pose_features`).
     chunk : vertices per chunk (memory: ``chunk x T x hidden`` floats). 2,048 keeps a chunk's
-        activations in the cache: 10,000 vertices in about 24 ms against 52 ms with 8,192 (two
-        threads, ``benchmarks/bench_pose.py``).
+        activations in the cache (docs/design_notes.md, "Pose deformation: inference speed").
 
     Returns
     -------

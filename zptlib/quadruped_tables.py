@@ -19,10 +19,9 @@ the committed test poses, :mod:`zptlib.quadruped`); the ground truth is the hipp
   quadruped prior and ``avatar=``), deformed by :func:`zptlib.pose_deform.deform`;
 - **ours**: the same after test-time training (:func:`zptlib.ttt.adapt`, the human tables'
   settings) with parts from the quadruped shape module (:func:`zptlib.shape_fit.predict_parts`
-  refined by registering the average quadruped instead of its default average human: on the 8
-  ``quadruped-val`` animals of the full preset 83.7 % vertex part accuracy against 80.6 % without
-  refinement, better on all 8; chosen there, never on the hippos) and the average quadruped as the
-  driving avatar.
+  refined by registering the average quadruped instead of its default average human, chosen on
+  ``quadruped-val``, never on the hippos: docs/design_notes.md, "Quadruped part refinement") and the
+  average quadruped as the driving avatar.
 
 - **part-level network** (the paper's SPT family), when ``checkpoints/part_level_quadruped_stylized.pt``
   exists: one rigid transform per predicted part from the pose and shape codes (a pose module with

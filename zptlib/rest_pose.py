@@ -2,10 +2,8 @@
 
 The method works from a T-pose rest (:mod:`zptlib.frame`): the pose module predicts the offset from
 a T-pose to the target pose, so a character modelled in an A-pose (arms about 45 degrees down, as
-many game characters are) keeps that droop in every pose. Measured on 8 ``stylized-val`` characters
-posed into a 45-degree A-pose by their own rigs and then given to :func:`zptlib.transfer.transfer`
-as unrigged meshes (8 everyday poses of the validation clips, no TTT): PMD 7.06 cm against
-1.09 cm for the same characters in their T-pose.
+many game characters are) keeps that droop in every pose (measured on A-posed ``stylized-val``
+characters: docs/design_notes.md, "A-pose rest").
 
 - :func:`arm_angles`: each arm's angle below the horizontal, the principal axis of its upper-arm,
   forearm and hand vertices (the predicted parts);
@@ -14,10 +12,8 @@ as unrigged meshes (8 everyday poses of the validation clips, no TTT): PMD 7.06 
 
 :func:`zptlib.transfer.prepare_character` uses both (``TransferConfig.rest_pose="auto"``): when both
 arms hang at least :data:`A_POSE_MIN_DEG` down, it deforms the rest mesh by the pose module to a
-T-pose first, then fits and poses that. On the A-posed validation characters this halves the error
-(``benchmarks/a_pose_rest.py``: 30 degrees 5.21 -> 1.74 cm, 45 degrees 7.06 -> 3.52 cm, 60 degrees
-7.62 -> 6.12 cm, every character better; with TTT at 45 degrees 7.02 -> 3.53 cm); a T-pose
-character is left as it is (1.09 cm either way). ``docs/robustness.md`` has the table.
+T-pose first, then fits and poses that; a T-pose character is left as it is. The measurements:
+docs/design_notes.md, "A-pose rest", and ``docs/robustness.md``.
 """
 
 from __future__ import annotations
@@ -30,13 +26,11 @@ from zptlib.skeleton import HUMAN
 __all__ = ["A_POSE_MIN_DEG", "T_POSE_ARM_DEG", "arm_angles", "raise_arms_pose"]
 
 #: Both arms at least this far below the horizontal read as an A-pose rest; the smaller of the two
-#: is compared. In their T-pose, the 24 ``stylized-val`` characters and 8 training humans read at
-#: most 18.6 degrees on that arm (a chibi: big hands on short arms; median 3.9), the A-posed
-#: validation characters of the module docstring (45 degrees) 38-64.
+#: is compared. Between what T-posed and A-posed validation characters read (docs/design_notes.md,
+#: "A-pose rest").
 A_POSE_MIN_DEG = 25.0
-#: What :func:`arm_angles` reads on a T-pose (the hands and the shoulder's bulk tilt the axis):
-#: the median over the T-pose ``stylized-val`` characters above, about 5 degrees. The arms are
-#: raised to this reading, not to 0.
+#: What :func:`arm_angles` reads on a T-pose (the hands and the shoulder's bulk tilt the axis): the
+#: median over T-pose ``stylized-val`` characters. The arms are raised to this reading, not to 0.
 T_POSE_ARM_DEG = 5.0
 #: Fewer labelled arm vertices than this on a side: no angle (NaN).
 MIN_ARM_VERTICES = 10

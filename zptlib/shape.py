@@ -203,9 +203,9 @@ class PointEncoding(nn.Module):
 
     The grids are trilinearly interpolated (``grid_sample``); they depend on x only, never on
     the character, so they are part of the point encoding like the Fourier features: they give
-    the MLP a cheap, spatially varying input for the common "T-pose character" layout, which on
-    this CPU cuts the steps needed for a given occupancy loss by about two (measured on 8 humans:
-    BCE 0.19 against 0.28 after 150 steps of 8 x 1,024 points).
+    the MLP a cheap, spatially varying input for the common "T-pose character" layout, which cuts
+    the steps needed for a given occupancy loss (docs/design_notes.md, "Sizes, chosen for a 2-core
+    CPU shared by several jobs" and "Point encoding grids").
     """
 
     def __init__(self, config: ShapeConfig):

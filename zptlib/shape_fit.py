@@ -87,89 +87,45 @@ def fit_shape_code(
 ) -> ShapeFit:
     """Optimise the shape code of an unseen character with the decoder frozen (paper Sec. 4.1).
 
-    Loss per iteration: ``L_O`` on ``points_per_iteration`` points drawn from a pool of
-    ``n_queries`` winding-number labelled queries (:func:`zptlib.sampling.sample_occupancy_queries`,
-    ``near_fraction`` of them near the surface, the rest uniform in the padded box) plus
-    ``code_weight * ||s||^2 / sigma^2`` and, for a model with local codes,
-    ``local_weight * L_z`` (:func:`local_regularization`). The code's weight is training's
-    (``TrainConfig.w_code``); the local grid's is 100 times training's ``w_local`` (1e-2): occupancy
-    alone does not say how much of a shape the global code should carry and how much the 16^3 x 8
-    grid, and at the training weight the grid takes up what ``s`` should carry, while ``P`` and the
-    pose module read the character mostly from ``s`` (``benchmarks/probe_shape_fit.py``: training
-    characters' parts 84.7 % fitted against 90.6 % with their trained ``s``). Chosen on
-    ``stylized-val`` (24 characters, full preset, this function's other defaults; parts refined;
-    PMD from ``benchmarks/choose_ttt.py --poses 16 --batch 16 --poses-from train-motions``):
+    Per iteration, on ``B`` points ``x_i`` drawn from a pool of ``n_queries`` winding-number
+    labelled queries ``o_i`` (:func:`zptlib.sampling.sample_occupancy_queries`, ``near_fraction`` of
+    them near the surface, the rest uniform in the padded box)::
 
-    ============  =====  =====  =======================
-    local_weight  IoU    parts  PMD no TTT / TTT (cm)
-    ============  =====  =====  =======================
-    1e-2          0.893  88.3   2.457 / 2.323
-    1e-1          0.892  88.5   2.408 / 2.278
-    **1**         0.882  89.1   **2.280 / 2.178**
-    3             0.868  89.2   2.367 / 2.282
-    10            0.837  89.6   3.039 / 3.005
-    ============  =====  =====  =======================
+        L(s, z) = L_O(s, z) + code_weight * ||s||^2 / sigma^2 + local_weight * L_z(z)
 
-    Warm start: the mean training code (and the mean local grid), the centre of the code
-    distribution, so the decoder starts from an "average character" and the fitted code stays in
-    the range the pose module saw. Stopping rule: after ``patience`` iterations without the
-    10-iteration running mean of the loss dropping by a relative ``min_improvement`` below its
-    best, or at ``max_iterations``. Adam with ``lr`` 2e-2 for ``s`` and ``local_lr`` for ``z``
-    (the paper's 1e-4 needs its 2,000 iterations; we use far fewer).
+    with ``L_O`` the occupancy BCE (:func:`zptlib.shape.occupancy_loss`), ``L_z``
+    :func:`zptlib.shape.local_regularization` (models with local codes only) and ``sigma`` the
+    code prior's std: a MAP estimate under the prior the codes were trained with (DeepSDF's
+    "reconstruct" step). ``code_weight`` is training's ``TrainConfig.w_code``; the human module's
+    ``local_weight`` is 100 times training's ``w_local``, so that ``s``, which ``P`` and the pose
+    module read, carries the coarse shape (chosen on stylized-val: docs/design_notes.md,
+    "Shape-code fit").
 
-    ``points_per_iteration`` : the points drawn per iteration, or a growing schedule of them: 1,024
-    until the first plateau, then 2,048 until the second (the batch grows instead of the rate
-    decaying: Smith et al. 2018, "Don't decay the learning rate, increase the batch size"). Chosen on
-    ``stylized-val`` (24 characters, full preset, one thread; ``benchmarks/bench_shape_fit.py --set
-    stylized-val --points-per-iteration N [N ...]`` and ``benchmarks/choose_ttt.py --poses 16 --batch
-    16``; nothing on a test set):
-
-    ======================  ===========  =====  =====  ====================
-    points per iteration    median fit   IoU    parts  PMD no TTT / TTT cm
-    ======================  ===========  =====  =====  ====================
-    2,048 (until 2026-12)   2.49 s       0.892  87.8   2.447 / 2.301
-    1,024 -> 2,048          **1.76 s**   0.893  88.3   2.457 / 2.323
-    512 -> 1,024 -> 2,048   (1.9 s)      0.891  88.1   2.479 / 2.358
-    1,024                   1.86 s       0.882  88.3   2.494 / 2.381
-    ======================  ===========  =====  =====  ====================
-
-    A refit of the 2,048 fit with another seed moves the PMDs by 0.024 / 0.026 cm (2.471 / 2.327), so
-    the first two rows agree. The first two timings alternate the two fits character by character
-    (``bench_shape_fit.py --against 2048``), at the training prior ``local_weight`` 1e-2; the strong
-    prior below ends the first stage sooner (stylized-test median 2.37 s). The last two come from
-    other, busier runs. A fixed
-    1,024 is as fast but the pose module reads its noisier codes worse; growing to 2,048 at the
-    plateau takes that noise out of the last iterations. Two other ways to take the noise out of a
-    cheaper fit were measured the same way and lost (``bench_shape_fit.py
-    --schedule/--average-last``): ``average_last=20`` at 1,024 points (the mean of the
-    plateau's iterates) IoU 0.891, parts 88.1 %, but PMD 2.518 / 2.395; ``schedule="cosine"`` (a fixed
-    budget, the rate decayed to 0) at 1,024 points and 150 iterations, median 1.71 s, IoU 0.861, parts
-    86.4 %, PMD 2.734 / 2.578 (100 iterations: 1.21 s, IoU 0.828; 2,048 points x 80: 1.57 s, IoU
-    0.804): a decayed rate stops short of the optimum the plateau rule reaches.
-
-    ``schedule`` : ``"plateau"`` (a constant rate, the stopping rule above) or ``"cosine"`` (the rate
-    decayed to 0 over ``max_iterations``, which all run; a batch schedule's sizes take equal shares
-    of them). ``average_last`` : return the mean of the
-    last ``average_last`` iterates (code and local grid) instead of the last one (0: the last one).
-
-    ``max_iterations`` : the human module's fit stops at 150 (200 until 2026-12-18): with the strong
-    local prior the plateau rule rarely fires (the median fit ran 192 of 200 iterations), and on
-    ``stylized-val`` / clothed validation humans (full preset, one fit each, the kinematic pose module
-    on 16 prior poses) 150 iterations measured IoU 0.877 / 0.924 against 0.882 / 0.923, parts 93.3 /
-    95.4 % against 93.5 / 95.4 %, PMD 0.843 / 0.792 cm against 0.821 / 0.825 cm (the refit-seed spread
-    is 0.024 cm), at three quarters of the time.
-
-    ``points_per_iteration``, ``local_weight`` and ``max_iterations`` left at None take the model's
-    skeleton's values from :data:`FIT_DEFAULTS`: the settings above are the human module's; the
-    quadruped module keeps 2,048 points, 200 iterations and the training prior 1e-2, which measured best on ``quadruped-val``
-    (``benchmarks/choose_quadruped_modules.py --preset full``, PMD without / with TTT: 1.970 / 1.925
-    cm, against 2.081 / 2.033 for the growing batch and 2.143 / 2.013 for the local prior 1).
+    Warm start: the mean training code and the mean local grid. Adam with ``lr`` for ``s`` and
+    ``local_lr`` for ``z``. Stopping rule (``schedule="plateau"``): after ``patience`` iterations
+    without the 10-iteration running mean of the loss dropping by a relative ``min_improvement``
+    below its best, or at ``max_iterations``; with a growing batch schedule a plateau moves on to
+    the next batch size instead, and only the last size's plateau stops.
 
     Parameters
     ----------
     model : trained :class:`ShapeAutoDecoder` (not modified).
     mesh : :class:`~zptlib.character.Character`, ``(vertices, faces)`` or an object with
         ``.vertices``/``.faces``; rest pose, canonical frame (metres, Y up).
+    n_queries : size of the labelled query pool.
+    points_per_iteration : points drawn per iteration, or a growing tuple of batch sizes (each
+        used until its plateau). None: the skeleton's :data:`FIT_DEFAULTS`.
+    max_iterations : iteration budget. None: the skeleton's :data:`FIT_DEFAULTS`.
+    lr, local_lr : Adam learning rates of ``s`` and of ``z``.
+    patience, min_improvement : the plateau rule above.
+    code_weight : weight of the global code prior.
+    local_weight : weight of the local-grid prior. None: the skeleton's :data:`FIT_DEFAULTS`.
+    near_fraction : share of the pool drawn near the surface.
+    schedule : ``"plateau"`` (a constant rate, the stopping rule above) or ``"cosine"`` (the rate
+        decayed to 0 over ``max_iterations``, which all run; a batch schedule's sizes take equal
+        shares of them).
+    average_last : return the mean of the last ``average_last`` iterates (code and local grid)
+        instead of the last one (0: the last one).
     seed : seeds the query points and the batches; same seed, same code.
     device : where to run.
     init : optional (d,) initial code instead of the mean code.
@@ -302,7 +258,7 @@ def _batch_sizes(points_per_iteration) -> tuple[int, ...]:
 
 
 #: The settings of :func:`fit_shape_code` that depend on the shape module's skeleton, each chosen on
-#: that skeleton's validation set (its docstring gives the measurements).
+#: that skeleton's validation set (docs/design_notes.md, "Shape-code fit").
 FIT_DEFAULTS: dict[str, dict] = {
     "human": {"points_per_iteration": (1024, 2048), "local_weight": 1.0, "max_iterations": 150},
     "quadruped": {"points_per_iteration": 2048, "local_weight": 1e-2, "max_iterations": 200},
@@ -419,12 +375,10 @@ class PartPrediction:
     fused_labels: np.ndarray | None = field(repr=False, default=None)
 
 
-#: Post-processing of :func:`predict_parts`, chosen on ``stylized-val`` (never on a test set):
-#: the smoothing radius as a fraction of the character's height, and the share a component's
-#: majority label needs to take the whole component (above 1: no vote). See ``checkpoints/README.md``.
-#: The rule: the lowest share that lowers no validation family. Re-chosen for the part head fine-tuned
-#: on fitted codes (``benchmarks/choose_part_postprocessing.py --preset full``, radius 0.03): share 0.8
-#: 93.6 % (robots 89.7), **0.65 94.1 % (robots 93.3, no family lower)**, 0.5 94.3 % (classic 92.7 -> 92.2).
+#: Post-processing of :func:`predict_parts`: the smoothing radius as a fraction of the character's
+#: height, and the share a component's majority label needs to take the whole component (above 1: no
+#: vote). Chosen on ``stylized-val``, the lowest share that lowers no validation family
+#: (docs/design_notes.md, "Part post-processing").
 PART_SMOOTHING_RADIUS = 0.03
 PART_COMPONENT_VOTE = 0.65
 #: The component vote leaves alone any piece holding more than this share of the vertices.
@@ -461,10 +415,7 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     summed per part, :func:`zptlib.pose_deform.blend_part_probabilities`, a deviation from the
     paper), the smoothing and vote run on their normalised geometric mean with ``P``'s,
     ``p_k ~ sqrt(P_k q_k)``: a part both predictors agree on wins, and one that either rules out
-    loses. On ``stylized-val`` ``P`` alone and the blend weights alone each label 94.0 % of the
-    vertices, their fusion 95.0 %; with the human-like test
-    (``benchmarks/choose_part_postprocessing.py --preset full --fuse ...``) 94.1 -> 95.1 %, every
-    family up.
+    loses (chosen on stylized-val: docs/design_notes.md, "Part post-processing").
 
     Then, with ``refine`` (the default for a model of the human skeleton, or with a ``reference``),
     :func:`zptlib.part_registration.refine_parts`: a character

@@ -8,43 +8,39 @@ Usage::
         [--out checkpoints/pose_deform_kinematic.pt]
 
 ``M``'s ``"parts"`` head with one transform per joint blends 21 rigid transforms that its transform
-net ``T(s, m)`` predicts. On clothed validation humans, with every other piece kept, swapping the
-character's own rig joints and the pose's exact rotations in for ``T`` took the error from 0.91 to
-0.21 cm (``docs/design_notes.md``): the error sits in ``T``, not in the weights. The kinematic
-module (:class:`zptlib.pose_deform.PoseDeformConfig` ``kinematic``) keeps the trained module's
-blend-weight net ``w(x, s)`` (and, with ``--residual``, its residual), drops ``T`` and moves the
-joints' regions by forward kinematics of the decoded pose about rest joints read from ``w`` over
-the character's surface (:mod:`zptlib.joints`). The regressor is a ridge least-squares fit, on the characters the pose module was trained on (its config's
-``pose_characters`` sets and shape codes), of their rigs' joints from the centroid features of the
-module's own weights on their meshes. The weights are read with each character's code as
-:func:`zptlib.shape_fit.fit_shape_code` finds it (``--codes fit``, the default), the code ``M``
-is given for an unseen character, rather than its training code (``--codes train``): on validation
-characters the regressor then misses the joints by 0.70 / 1.10 % of the height (clothed humans /
-``stylized-val``) against 1.08 / 1.37 % (the same 302 training characters;
-``docs/design_notes.md``). The fits take about 2 s a character and are cached under
-``data/<preset>/shape_fits/``; the regression itself takes seconds. Deterministic.
+net ``T(s, m)`` predicts; the error of a trained ``M`` sits in ``T``, not in the weights
+(docs/design_notes.md, "Kinematic pose module"). The kinematic module
+(:class:`zptlib.pose_deform.PoseDeformConfig` ``kinematic``) keeps the trained module's blend-weight
+net ``w(x, s)`` (and, with ``--residual``, its residual), drops ``T`` and moves the joints' regions by
+forward kinematics of the decoded pose about rest joints read from ``w`` over the character's surface
+(:mod:`zptlib.joints`)::
+
+    x' = sum_j w_j(x, s) (R_j(m) (x - J_j) + p_j),    J = [f(w, x), 1] A
+
+with ``R_j(m)`` the decoded pose's global bone rotations, ``p_j`` the posed joints
+(:func:`zptlib.pose_deform.kinematic_transforms`), ``f`` the area-weighted centroid features of
+:func:`zptlib.joints.centroid_features` and ``A`` the ridge least-squares regressor (``--ridge``)
+fitted, on the characters the pose module was trained on (its config's ``pose_characters`` sets and
+shape codes) and on ``--regressor-sets``, from those features to their rigs' joints. The weights are read with each character's code as
+:func:`zptlib.shape_fit.fit_shape_code` finds it (``--codes fit``, the default), the code ``M`` is
+given for an unseen character, rather than its training code (``--codes train``). The fits are
+cached under ``data/<preset>/shape_fits/``. Deterministic.
 
 ``--weight-steps N`` first fine-tunes the blend-weight net alone, ``N`` Adam steps of the
 cross-entropy to the training rigs' own weights with the fitted codes (:func:`finetune_weights`):
 under the kinematic head the rig's weights are the right ones, while the trained ``w`` was learnt for
-the transform net. The committed module used 1,500 steps (5 min): ``stylized-val`` 0.90 -> 0.82 cm,
-ELS 0.957 -> 0.961; clothed validation humans 0.82 -> 0.83 cm, ELS 0.954 -> 0.959.
+the transform net.
 
-The regressor is also fitted on ``--regressor-sets`` (default :data:`REGRESSOR_SETS`: the 48 clothed
-humans of ``clothed-train``, drawn by the clothed-test generator with a seed of their own; nothing
-else in the kit trains on them): a garment skinned to the thighs moves their region's centroid off
-the body, which the training rigs (naked humans and stylized characters) do not show the regressor.
-Chosen on validation characters (``benchmarks/choose_pose_recipe.py --preset full --poses 16``):
-clothed validation humans 0.79 -> 0.60 cm, ``stylized-val`` 0.84 -> 0.82 cm (with the module rebuilt
-on the 150-iteration fits; ``checkpoints/README.md``).
+``--regressor-sets`` (default :data:`REGRESSOR_SETS`: the 48 clothed humans of ``clothed-train``,
+drawn by the clothed-test generator with a seed of their own; nothing else in the kit trains on them)
+adds rigs whose garments move a region's centroid off the body, which the training rigs (naked humans
+and stylized characters) do not show the regressor.
 
 ``--pose-steps N`` then fine-tunes the weights through the whole kinematic deformation, the joints
-estimated from them included (:func:`finetune_deformation`), and fits the regressor again. Measured
-once, from the committed module (2,000 steps, ``--pose-lr 3e-4 --pose-weight-ce 1e-3``): the training
-pairs' point error 0.93 -> 0.87 cm and the training joints' error 0.58 -> 0.52 cm, but on validation
-(``benchmarks/choose_pose_recipe.py --preset full --poses 16``) ``stylized-val`` 0.84 -> 0.84 cm and
-clothed validation humans 0.79 -> 0.82 cm: what it learns does not carry over, so the committed
-module does not use it (with the cross-entropy at 0.1 it stood still: 0.93 -> 0.93 cm).
+estimated from them included (:func:`finetune_deformation`), and fits the regressor again; measured
+and not used by the committed module.
+
+Each choice was made on validation characters: docs/design_notes.md, "Kinematic pose module".
 """
 
 from __future__ import annotations

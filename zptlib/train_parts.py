@@ -8,22 +8,16 @@ Usage::
 ``P`` is trained with ``F``'s embeddings of the training codes ``s_i`` the auto-decoder learns
 jointly with the decoder, but an unseen character is labelled with the code (and local grid) that
 :func:`zptlib.shape_fit.fit_shape_code` finds for it, which sits elsewhere: on the training
-characters themselves ``P`` labels 86.5 % of the vertices right from fitted codes (full preset),
-against the 90.6 % the probe of ``benchmarks/probe_shape_fit.py`` reads from their trained codes.
-This module freezes ``F`` (and ``O``, ``Q``: nothing the fit reads changes, so fitted codes stay
+characters themselves ``P`` labels fewer vertices right from fitted codes than from their trained
+codes (docs/design_notes.md, "Part head on fitted codes"). This module freezes ``F`` (and ``O``, ``Q``: nothing the fit reads changes, so fitted codes stay
 valid) and fine-tunes ``P`` alone by the cross-entropy ``L_P`` (paper Eq. 2) on the embeddings
 ``e = F(x, s_fit, z_fit)`` of each training character's vertices, read with its fitted code, and its
 rig's labels: the head learns the embeddings it is given at test time. The characters are those
 that supervised ``P`` in training (``part_supervision``: every character of the training sets, or
 the humans only). The fits come from :func:`zptlib.train_joints.fitted_codes` (cached under
-``data/<preset>/shape_fits/``, about 2 s a character the first time); the fine-tune itself takes a
-few minutes on one core. Deterministic by ``--seed``.
-
-Measured on ``stylized-val`` (24 characters, full preset, the committed module, one fit each;
-``benchmarks/choose_part_registration.py``), vertex part accuracy of ``P`` alone / refined by
-registration: before 87.7 / 89.1 %, after (2,048 vertices per character, 6,000 steps) 93.6 / 91.5 %,
-which is why the registration prior is now off by default (:mod:`zptlib.part_registration`); the
-training characters' own vertices 86.5 -> 92.6 %.
+``data/<preset>/shape_fits/``). Deterministic by ``--seed``. The gain, measured on ``stylized-val``,
+is why the registration prior is off by default (:mod:`zptlib.part_registration`;
+docs/design_notes.md, "Part head on fitted codes").
 """
 
 from __future__ import annotations

@@ -48,10 +48,7 @@ and at the end. They hold the config, the weights, the optimizer state, the step
 generator's RNG state, the loss history and the wall time, so ``--resume`` continues an
 interrupted run exactly as if it had not stopped (same batches, same weights).
 
-Cost, measured on this 2-core CPU with one thread while three other trainings ran: 0.47-0.58 s
-per full-preset step (128 pairs x 256 points; ~70 ms of it drawing the batch), so the 16,000
-default steps take 2.1-2.6 h; the ``"mlp"`` head takes ~2.7 s per step, the shape-module reads
-(``part_source="shape"``, ``use_local``/``use_embedding``) add ~0.2-0.3 s per step.
+Cost per step: docs/design_notes.md, "Pose module training cost and residual penalty".
 """
 
 from __future__ import annotations
@@ -167,10 +164,9 @@ class PoseTrainConfig:
         training character's rig gives exactly: ``L = L_D + lambda_w L_W``,
         ``L_W = -mean_x sum_j w*_j(x) log w_j(x)`` (cross-entropy).
     residual_penalty : weight ``lambda_r`` of ``L_r = mean_x ||r(x)||^2`` on the ``"parts"`` head's
-        residual (0: off). Unpenalised, the residual MLP learns most of the motion itself (7 cm of
-        the offsets after 2,500 steps, the blend of rigid transforms alone 7.6 cm off) and adds
-        per-point noise that stretches edges (ELS 0.83 against 0.96 for the blend alone); the
-        penalty leaves it only what the rigid blend cannot express.
+        residual (0: off). Unpenalised, the residual MLP learns most of the motion itself and adds
+        per-point noise that stretches edges; the penalty leaves it only what the rigid blend cannot
+        express (docs/design_notes.md, "Pose module training cost and residual penalty").
     missing_codes : a character without a training code: ``"error"``, ``"mean"`` code, or ``"fit"``.
     shape_checkpoint, pose_prior_checkpoint : the committed modules (relative to the repository).
     val_pairs : pairs of the fixed validation batch (held-out pose codes, training humans).

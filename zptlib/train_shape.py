@@ -234,10 +234,8 @@ def height_band_warp(x: np.ndarray, rng: np.random.Generator, bands: int = 6,
     (each of ``bands`` equal bands of the height gets a length drawn from ``stretch``, then all
     are rescaled to sum to 1; slope 1 beyond the ends); ``(x', z') = (x w_x(y), z w_z(y))``, the
     ``w`` linear between knots drawn from ``widen``. Every factor is positive, so the warp is a
-    bijection and inside points stay inside: occupancy and part labels carry over.
-
-    (A variant that widened only the trunk, with 8 bands and wider ranges, gave 57 % part accuracy
-    on stylized-test against 61 % for this one in the same 12-minute run.)
+    bijection and inside points stay inside: occupancy and part labels carry over (the variants
+    measured against it: docs/design_notes.md, "Height-band warps").
     """
     knots = np.linspace(-0.5, 0.5, bands + 1)
     lengths = rng.uniform(*stretch, size=bands)

@@ -18,15 +18,12 @@ the paper's "w/o v" ablation. :func:`prepare` does the pose-independent work onc
 (surface samples, edges, and with ``tune != "all"`` the frozen point side of ``M``), so a clip
 adapted pose by pose pays it once.
 
-Defaults (:class:`TTTConfig`), chosen on ``stylized-val`` with ``benchmarks/choose_ttt.py`` (never
-on a test set): the paper's weights and 20 steps, but **lr 3e-5, not 5e-3**: on the committed
-``M`` the paper's rate wrecks the module in its first Adam step (stylized-val PMD 2.15 -> 7.4 cm,
-ELS 0.950 -> 0.890; Adam moves every weight by about ``lr`` whatever the gradient, and ``M`` starts
-at an L_dr of ~1e-4); 3e-5 raises ELS and lowers PMD. 256 volume pairs, edges and driving points
-per step (4,096 / 4,096 / 2,048 gave no better numbers at 4-7x the time). Beyond the paper, the
-target pose codes are fitted by ``L_dr`` beside the weights (``pose_code_lr`` 1e-2; 0 is the
-paper's TTT): stylized-val PMD -6.0 % against -5.3 % without, ELS equal. Numbers in
-``docs/design_notes.md``.
+Defaults (:class:`TTTConfig`): the paper's weights and 20 steps, but lr 3e-5, not 5e-3 (Adam
+moves every weight by about ``lr`` whatever the gradient, and ``M`` starts at a small ``L_dr``), 256
+volume pairs, edges and driving points per step; beyond the paper, the target pose codes are fitted
+by ``L_dr`` beside the weights (``pose_code_lr``; 0 is the paper's TTT). Chosen on ``stylized-val``
+with ``benchmarks/choose_ttt.py``, never on a test set: docs/design_notes.md, "Test-time training"
+and "Test-time training defaults".
 """
 
 from __future__ import annotations
@@ -59,7 +56,7 @@ class TTTConfig:
     Attributes
     ----------
     iterations, lr : Adam steps and learning rate (paper: 20, 5e-3; lr 3e-5 here, chosen on
-        stylized-val: 5e-3 wrecks the committed ``M``, see the module docstring).
+        stylized-val: the module docstring).
     w_volume, w_edge, w_driving : ``lambda_v``, ``lambda_e``, ``lambda_dr`` (paper: 0.05, 0.01, 1).
     use_volume : the volume term (False: the "w/o v" ablation).
     volume_pairs : same-part point pairs per step (shared by the poses of a batch).
