@@ -5,7 +5,8 @@ clip its file carries, the clip's joints with the rig's bind pose as rest (``Joi
 :func:`zptlib.rig_motion.rig_joints`) go through :func:`zptlib.transfer.resolve_pose`; printed per
 character: the mean and 95th percentile of the angle between each source bone's turn from its rest
 and the same bone's turn on our avatar (``SourcePose.fit_error["bone deg"]``, ``"bone deg p95"``),
-and the rest in, rest out check: the rig's own bind pose given as the pose moves the character's
+over the bones the source does not stretch (a child joint that slides, a translation channel, changes
+its bone's direction without a turn: counted apart as "stretched %"), and the rest in, rest out check: the rig's own bind pose given as the pose moves the character's
 rest by how much (cm at 1 m tall, :func:`zptlib.transfer.transfer` with the committed modules).
 
 Target ((U)): 1 degree on average, 3 at the 95th percentile; the rest within 0.2 cm. With the rig's rotations (the default) a bone's residual is the rig's own: a
@@ -42,7 +43,7 @@ def main(argv=None) -> None:
     for ch in load_real_set(args.split, args.preset):
         if ch.cls not in ("realistic", "stylized") or ch.file is None:
             continue
-        errs, p95s = [], []
+        errs, p95s, stretched = [], [], []
         for info in list_clips(ch.file):
             src = rig_joints(ch.file, info.name)
             if args.positions_only:
@@ -51,6 +52,7 @@ def main(argv=None) -> None:
             sp = resolve_pose(src, frames=frames, prior=models.prior)
             errs.append(sp.fit_error["bone deg"])
             p95s.append(sp.fit_error["bone deg p95"])
+            stretched.append(sp.fit_error["stretched bones %"])
         eye = None if args.positions_only else np.tile(np.eye(3), (1, len(ch.source_names), 1, 1))
         rest_src = Joints(ch.source_rest_joints[None], ch.source_names, name_map=None, rest=ch.source_rest_joints,
                           rotations=eye)  # fmt: skip
@@ -65,13 +67,17 @@ def main(argv=None) -> None:
         move = float(np.linalg.norm(res.vertices[0] - ch.rest, axis=-1).mean() * scale)
         move_nt = float(np.linalg.norm(res_nt.vertices[0] - ch.rest, axis=-1).mean() * scale)
         rows.append((ch.id, ch.cls, len(errs), np.mean(errs) if errs else np.nan, np.max(p95s) if p95s else np.nan,
-                     move, move_nt))  # fmt: skip
-    print(f"{'character':32s} {'class':9s} clips  bone deg  p95 (worst clip)  rest moved cm (TTT / no TTT)")
+                     np.mean(stretched) if stretched else np.nan, move, move_nt))  # fmt: skip
+    print(
+        f"{'character':32s} {'class':9s} clips  bone deg  p95 (worst clip)  stretched %  rest moved cm (TTT / no TTT)"
+    )
     for r in rows:
-        print(f"{r[0]:32s} {r[1]:9s} {r[2]:5d}  {r[3]:8.3f}  {r[4]:16.3f}  {r[5]:.3f} / {r[6]:.3f}")
+        print(
+            f"{r[0]:32s} {r[1]:9s} {r[2]:5d}  {r[3]:8.3f}  {r[4]:16.3f}  {r[5]:11.1f}  {r[6]:.3f} / {r[7]:.3f}"
+        )
     a = np.array([r[3:] for r in rows], dtype=np.float64)
-    print(f"{'mean':42s} {np.nanmean(a[:, 0]):14.3f}  {np.nanmax(a[:, 1]):16.3f}  {a[:, 2].mean():.3f} / "
-          f"{a[:, 3].mean():.3f}")  # fmt: skip
+    print(f"{'mean':42s} {np.nanmean(a[:, 0]):14.3f}  {np.nanmax(a[:, 1]):16.3f}  {np.nanmean(a[:, 2]):11.1f}  "
+          f"{a[:, 3].mean():.3f} / {a[:, 4].mean():.3f}")  # fmt: skip
 
 
 if __name__ == "__main__":

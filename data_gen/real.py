@@ -42,6 +42,7 @@ from zptlib.frame import axes_to_canonical
 from zptlib.gltf_rig import RiggedMesh, read_rig
 from zptlib.lbs import nearest_rotation
 from zptlib.presets import REAL_FRAMES, preset_name
+from zptlib.rig_motion import joints_carrying_their_own
 from zptlib.rig_parts import coincident_bones, map_rig
 from zptlib.skeleton import HUMAN, QUADRUPED
 
@@ -305,15 +306,17 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
     if not len(pick):
         return None
     posed = rig.pose(world[pick]) - offset[pick, None]
+    named = mapped.copy()
     mapped &= ~coincident_bones(rmap.joint, rig.rest_joints[:, :3, 3], height)
+    turned = mapped | (named & joints_carrying_their_own(rmap.joint, rig.parents, mapped, skel))
     names = tuple(rmap.joint[i] for i in np.flatnonzero(mapped))
     src = pos[pick][:, mapped] @ to_canon.T  # source joints in the canonical axes (facing +Z)
     rest_src = rig.rest_joints[mapped, :3, 3] @ to_canon.T
     # Each source joint's turn from its bind pose, W_posed W_rest^-1, in the canonical axes.
     # (The scale of a joint's frame is left out: a rig's scale is no turn.)
     turn = (
-        nearest_rotation(world[pick][:, mapped][..., :3, :3])
-        @ np.swapaxes(nearest_rotation(rig.rest_joints[mapped, :3, :3]), -1, -2)[None]
+        nearest_rotation(world[pick][:, turned][..., :3, :3])
+        @ np.swapaxes(nearest_rotation(rig.rest_joints[turned, :3, :3]), -1, -2)[None]
     )
     rot_src = to_canon[None, None] @ turn @ to_canon.T[None, None]
     return {
@@ -324,6 +327,7 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
         "source_joints": src.astype(np.float32),
         "source_rest_joints": rest_src.astype(np.float32),
         "source_rotations": rot_src.astype(np.float32),
+        "source_rotation_names": np.array([rmap.joint[i] for i in np.flatnonzero(turned)]),
         "source_names": np.array(names),
         "frame_clips": np.array([clip_of[i] for i in pick]),
         "skeleton": np.array(skel.name),

@@ -70,7 +70,9 @@ def test_build_character_from_own_clip():
     assert len(np.unique(c)) >= 8  # head, torso, arms and legs all present
     # The rig's own turns: proper rotations that carry the arm's bone from its rest to its pose.
     r = arrays["source_rotations"].astype(np.float64)
-    assert r.shape == (4, len(names), 3, 3) and np.allclose(np.linalg.det(r), 1.0, atol=1e-4)
+    rot_names = list(arrays["source_rotation_names"])
+    assert set(names) <= set(rot_names) and r.shape == (4, len(rot_names), 3, 3)
+    assert np.allclose(np.linalg.det(r), 1.0, atol=1e-4)
 
 
 def test_choose_frames_farthest_first():

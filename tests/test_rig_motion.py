@@ -137,3 +137,17 @@ def test_rig_rotations_drive_our_joints_twists_and_unmapped_children_included():
     assert np.abs(sp.poses).max() < 1e-5
     with pytest.raises(ValueError, match="rotations must be"):
         rest_relative_rotations(rest[None], rest, names, rotations=np.eye(3)[None, None])
+
+
+def test_a_torso_sitting_on_the_hips_gives_its_turn_and_a_shoulder_helper_does_not():
+    """GDQuest's robot: its ``torso`` (our spine) sits on its ``hips`` (our pelvis) and parents the
+    spine, neck and arms, while its hips parent only the legs. The torso has no bone, so no position,
+    but its turn is kept (``rotation_names``) and carries the upper body; its shoulder helpers, on the
+    arms' places but not their parents, are left out. Every source bone's turn is then reproduced."""
+    from zptlib.transfer import resolve_pose
+
+    j = rig_joints(ASSETS / "gdq_gdbot.glb", "jump")
+    assert "spine_lower" in j.rotation_names and "spine_lower" not in j.names
+    assert "clavicle.L" not in j.rotation_names
+    sp = resolve_pose(j, frames=list(range(0, len(j.positions), 4)))
+    assert sp.fit_error["bone deg"] < 0.1 and sp.fit_error["bone deg p95"] < 1.0

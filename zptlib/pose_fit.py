@@ -696,7 +696,9 @@ def _fit_bone_directions(
     )
 
 
-def rest_relative_rotations(joints, rest, names, name_map=None, *, avatar=None, rotations=None) -> np.ndarray:
+def rest_relative_rotations(
+    joints, rest, names, name_map=None, *, avatar=None, rotations=None, rotation_names=None
+) -> np.ndarray:
     """Global rotations of our joints that turn each bone as the source turns it from its own rest.
 
     An animator's retargeting: with ``R(x)`` the global rotations that point the avatar's bones
@@ -716,13 +718,15 @@ def rest_relative_rotations(joints, rest, names, name_map=None, *, avatar=None, 
         (a rig's ``W_posed W_rest^-1``, canonical axes). Given, each of our joints that a source
         joint maps to takes that rotation, twist included, and every other joint its nearest
         mapped ancestor's (it moves rigidly with it): a rig's leg turns even when no knee is mapped.
+    rotation_names : the names of ``rotations``' joints (default ``names``): a rig's joint that sits
+        where another one does (a torso on the hips) has no bone, so no position, but its turn.
 
     Returns
     -------
     (B, 21, 3, 3) float64 global rotations (relative to the avatar's rest).
     """
     if rotations is not None:
-        return _given_rotations(joints, names, name_map, rotations)
+        return _given_rotations(joints, names, name_map, rotations, rotation_names)
     posed_vec, bones, _, _ = _target_bones(joints, names, name_map)
     rest_vec, bones_r, _, _ = _target_bones(np.asarray(rest, dtype=np.float64)[None], names, name_map)
     if bones != bones_r:  # pragma: no cover - the same names give the same bones
@@ -737,21 +741,22 @@ def rest_relative_rotations(joints, rest, names, name_map=None, *, avatar=None, 
     return r_posed @ np.swapaxes(r_rest, -1, -2)
 
 
-def _given_rotations(joints, names, name_map, rotations) -> np.ndarray:
-    """:func:`rest_relative_rotations` from the source joints' own rotations ``(B, J', 3, 3)``."""
-    _, _, given, _ = _target_bones(joints, names, name_map)
-    match = resolve_joint_names(list(names), name_map)
+def _given_rotations(joints, names, name_map, rotations, rotation_names=None) -> np.ndarray:
+    """:func:`rest_relative_rotations` from the source joints' own rotations ``(B, J'', 3, 3)``."""
+    _target_bones(joints, names, name_map)  # the positions' checks
+    rot_names = list(names if rotation_names is None else rotation_names)
+    match = resolve_joint_names(rot_names, name_map)
     r = np.asarray(rotations, dtype=np.float64)
     r = r[None] if r.ndim == 3 else r
     x = np.asarray(joints)
     b = 1 if x.ndim == 2 else x.shape[0]
-    if r.shape != (b, len(names), 3, 3) or not np.isfinite(r).all():
-        raise ValueError(f"rotations must be ({b}, {len(names)}, 3, 3) finite matrices, got {r.shape}")
+    if r.shape != (b, len(rot_names), 3, 3) or not np.isfinite(r).all():
+        raise ValueError(f"rotations must be ({b}, {len(rot_names)}, 3, 3) finite matrices, got {r.shape}")
     from zptlib.lbs import nearest_rotation
 
     r = nearest_rotation(r)  # a rig's scale or shear is not a turn
     out = np.tile(np.eye(3), (b, HUMAN.num_joints, 1, 1))
-    src_of = dict(zip(given, match.source_index, strict=True))
+    src_of = {int(j): int(k) for j, k in zip(match.joint_index, match.source_index, strict=True)}
     for j in range(HUMAN.num_joints):
         if j in src_of:
             out[:, j] = r[:, src_of[j]]
@@ -760,7 +765,18 @@ def _given_rotations(joints, names, name_map, rotations) -> np.ndarray:
     return out
 
 
-def rest_relative_error(joints, rest, names, name_map, rotations) -> np.ndarray:
+def _carrier(a: int, j: int, seated: set[int]) -> int:
+    """The joint whose turn carries the bone from our joint ``a`` down to ``j``: the deepest of
+    ``seated`` strictly between them, else ``a``."""
+    m = int(HUMAN.parents[j])
+    while m != a:
+        if m in seated:
+            return m
+        m = int(HUMAN.parents[m])
+    return a
+
+
+def rest_relative_error(joints, rest, names, name_map, rotations, seated=None) -> np.ndarray:
     """How exactly retargeting rotations reproduce each source bone's turn from its own rest, degrees.
 
     Bone ``b`` from joint ``a`` to joint ``j`` of the source turns from its rest direction ``r_b``
@@ -773,6 +789,8 @@ def rest_relative_error(joints, rest, names, name_map, rotations) -> np.ndarray:
     ----------
     joints, rest, names, name_map : as :func:`rest_relative_rotations`.
     rotations : (B, 21, 3, 3) the retargeted global rotations.
+    seated : our joints that were given a rig's turn but no position (they sit on another joint,
+        ``rotation_names`` of :func:`rest_relative_rotations`): a bone through one is carried by it.
 
     Returns
     -------
@@ -782,7 +800,10 @@ def rest_relative_error(joints, rest, names, name_map, rotations) -> np.ndarray:
     rest_vec, _, _, _ = _target_bones(np.asarray(rest, dtype=np.float64)[None], names, name_map)
     up = posed_vec / np.linalg.norm(posed_vec, axis=-1, keepdims=True)
     ur = rest_vec[0] / np.linalg.norm(rest_vec[0], axis=-1, keepdims=True)
-    g = np.asarray(rotations, dtype=np.float64)[:, [a for _, a in bones]]  # (B, nbones, 3, 3)
+    # A bone is carried by its start joint's turn, or by the deepest joint on its way down that has a
+    # turn of its own but no position (a rig's torso sitting on its hips: it starts there too).
+    carriers = [_carrier(a, j, set(seated or ())) for j, a in bones]
+    g = np.asarray(rotations, dtype=np.float64)[:, carriers]  # (B, nbones, 3, 3)
     got = np.einsum("bnij,nj->bni", g, ur)
     cross = np.linalg.norm(np.cross(got, up), axis=-1)
     return np.degrees(np.arctan2(cross, np.sum(got * up, axis=-1)))

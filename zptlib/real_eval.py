@@ -69,7 +69,8 @@ class RealCharacter:
     source_rest_joints : (J, 3) float32 the same joints at the rig's rest (the pose source turns
         each bone from there: :class:`zptlib.transfer.Joints` ``rest``).
     source_rotations : (T, J, 3, 3) float32 each source joint's world turn from its bind pose
-        (the rig's own rotations, twists included), or None in a set built before they were kept.
+        (the rig's own rotations, twists included), or None in a set built before they were kept;
+        source_rotation_names : their joints (``source_names`` and joints on another's place).
     skeleton : ``"human"`` or ``"quadruped"``; forward : the file's forward axis; height : metres.
     coarse_limbs : the rig has single-bone limbs: parts are scored per whole limb.
     file : the asset file (the product's input path: the file's own format conventions), if on disk.
@@ -88,6 +89,7 @@ class RealCharacter:
     source_names: tuple[str, ...] = field(repr=False)
     source_rest_joints: np.ndarray = field(repr=False, default=None)
     source_rotations: np.ndarray | None = field(repr=False, default=None)
+    source_rotation_names: tuple[str, ...] | None = None
     skeleton: str = "human"
     forward: str = "+z"
     up: str = "+y"
@@ -127,6 +129,8 @@ def load_real_set(split: str, preset: str | None = None) -> list[RealCharacter]:
                 labels=a["labels"].astype(np.int64), posed=a["posed"], source_joints=a["source_joints"],
                 source_names=tuple(str(n) for n in a["source_names"]), source_rest_joints=a["source_rest_joints"],
                 source_rotations=a["source_rotations"] if "source_rotations" in a else None,
+                source_rotation_names=tuple(str(n) for n in a["source_rotation_names"])
+                if "source_rotation_names" in a else None,
                 skeleton=str(a["skeleton"]),
                 forward=str(a["forward"]), up=str(a["up"]), height=float(a["height"]),
                 coarse_limbs=bool(a["coarse_limbs"]) if "coarse_limbs" in a else False,
@@ -227,7 +231,8 @@ def evaluate_real(
             skel = HUMAN
             prepared_by: dict[str, object] = {}
             src = Joints(ch.source_joints, ch.source_names, name_map=None, rest=ch.source_rest_joints,
-                         rotations=ch.source_rotations if rig_rotations else None)  # fmt: skip
+                         rotations=ch.source_rotations if rig_rotations else None,
+                         rotation_names=ch.source_rotation_names if rig_rotations else None)  # fmt: skip
             for label, over, *extra in rows:
                 ckpt = extra[0] if extra else None
                 from_file = len(extra) > 1 and extra[1]

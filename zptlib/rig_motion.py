@@ -55,6 +55,45 @@ def split_source(text: str) -> tuple[Path, str | None]:
     return Path(text), None
 
 
+def joints_carrying_their_own(ours, parents, mapped, skeleton=None) -> np.ndarray:
+    """(J,) bool: rig joints whose turn carries, in the rig, every mapped joint that lies below their
+    joint in our skeleton (so the turn may be given to our joint: a torso sitting on the hips, parent
+    of the spine, the neck and the arms); a helper bone on another's place (a shoulder helper beside
+    the arm it does not parent) does not.
+
+    Parameters
+    ----------
+    ours : per rig joint, our joint's name or None (:attr:`zptlib.rig_parts.RigMap.joint`).
+    parents : (J,) int the rig's parent indices (-1 for a root).
+    mapped : (J,) bool the rig joints that give positions.
+    skeleton : our skeleton (default :data:`zptlib.skeleton.HUMAN`).
+    """
+    from zptlib.skeleton import HUMAN
+
+    skel = HUMAN if skeleton is None else skeleton
+
+    def rig_ancestors(i):
+        out = set()
+        while parents[i] >= 0:
+            i = int(parents[i])
+            out.add(i)
+        return out
+
+    ours_idx = {k: skel.joint_index(n) for k, n in enumerate(ours) if n is not None}
+    below = {j: set() for j in range(skel.num_joints)}
+    for j in range(1, skel.num_joints):
+        m = int(skel.parents[j])
+        while m >= 0:
+            below[m].add(j)
+            m = int(skel.parents[m]) if m > 0 else -1
+    anc = [rig_ancestors(i) for i in range(len(ours))]
+    out = np.zeros(len(ours), dtype=bool)
+    for k, j in ours_idx.items():
+        carried = [i for i, jj in ours_idx.items() if mapped[i] and jj in below[j]]
+        out[k] = bool(carried) and all(k in anc[i] for i in carried)
+    return out
+
+
 def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
     """The posed joints of a rigged file's clip, with the rig's rest, as a pose source.
 
@@ -67,8 +106,9 @@ def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
     Returns
     -------
     :class:`zptlib.transfer.Joints` with ``positions (T, J, 3)`` in the canonical axes, our joint
-    names, ``rest (J, 3)`` (the bind pose), ``rotations (T, J, 3, 3)`` (each joint's turn from
-    its bind pose) and ``fps``.
+    names, ``rest (J, 3)`` (the bind pose), ``rotations (T, J', 3, 3)`` (each joint's turn from
+    its bind pose, ``rotation_names``: the joints of ``names`` and those sitting on another joint's
+    place) and ``fps``.
 
     Raises
     ------
@@ -101,7 +141,9 @@ def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
     to_canon = axes_to_canonical(rig.up, rig.forward)
     height = float(np.ptp(rig.vertices @ to_canon[1]))
     rest = rig.rest_joints[:, :3, 3]
-    mapped = np.array([j is not None for j in rmap.joint]) & ~coincident_bones(rmap.joint, rest, height)
+    named = np.array([j is not None for j in rmap.joint])
+    mapped = named & ~coincident_bones(rmap.joint, rest, height)
+    turned = mapped | (named & joints_carrying_their_own(rmap.joint, rig.parents, mapped))
     if "pelvis" not in [rmap.joint[i] for i in np.flatnonzero(mapped)]:
         raise ValueError(f"{path}: no bone of its rig reads as the hips (bones: {list(rig.joint_names)})")
     world = rig.joint_world(chosen, chosen.frame_times(fps))
@@ -109,9 +151,12 @@ def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
     pos = world[:, mapped][..., :3, 3] @ to_canon.T
     # Each joint's turn from its bind pose, W_posed W_rest^-1, in the canonical axes.
     # (The scale of a joint's frame is left out: a rig's scale is no turn.)
+    # A joint on another's place (a torso on the hips) has no bone, so no position, but its turn.
     turn = (
-        nearest_rotation(world[:, mapped][..., :3, :3])
-        @ np.swapaxes(nearest_rotation(rig.rest_joints[mapped][:, :3, :3]), -1, -2)[None]
+        nearest_rotation(world[:, turned][..., :3, :3])
+        @ np.swapaxes(nearest_rotation(rig.rest_joints[turned][:, :3, :3]), -1, -2)[None]
     )
     rot = to_canon[None, None] @ turn @ to_canon.T[None, None]
-    return Joints(pos, names, None, float(fps), rest=rest[mapped] @ to_canon.T, rotations=rot)
+    rot_names = tuple(rmap.joint[i] for i in np.flatnonzero(turned))
+    return Joints(pos, names, None, float(fps), rest=rest[mapped] @ to_canon.T, rotations=rot,
+                  rotation_names=rot_names)  # fmt: skip

@@ -84,6 +84,9 @@ HEAD_BANDS = (0.9, 0.8)
 #: frames, the left-right axis scores 0.07 to 0.28 and the forward axis 0.32 to 0.88: a character
 #: drawn facing sideways swaps them.
 CONVENTION_MIRROR_SHARE = 0.5
+#: A source bone whose length differs from its rest length by more than this share is stretched (its
+#: child slides: a translation channel), not turned; the retargeting error counts it apart.
+STRETCH_SHARE = 0.02
 #: A horizontal body on two legs (a dinosaur, a bird, a dragon), which the human modules cannot pose:
 #: the torso band (:data:`TORSO_BAND` of the height) deeper than this share of the height (1st to
 #: 99th percentile along forward), or the top (:data:`HEAD_BANDS`) further forward of the legs than
@@ -228,6 +231,8 @@ class Joints:
         relative to its own rest (a rig's joints, :func:`zptlib.rig_motion.rig_joints`), canonical
         axes. Given, our joints take the rig's rotations, twists included, instead of the ones
         the bone directions imply; positions still give the root's motion.
+    rotation_names : the joints of ``rotations`` when they are not ``names`` (a rig's joint that sits
+        on another, a torso on the hips, has a turn but no bone of its own to give a position).
     """
 
     positions: np.ndarray
@@ -236,6 +241,7 @@ class Joints:
     fps: float = 30.0
     rest: np.ndarray | None = None
     rotations: np.ndarray | None = None
+    rotation_names: tuple[str, ...] | None = None
 
 
 @dataclass
@@ -253,8 +259,10 @@ class SourcePose:
     kind : ``"code"``, ``"avatar mesh"``, ``"motion"``, ``"bvh"`` or ``"joints"``.
     fps : frames per second.
     fit_error : mean fitting error (``"joint cm"``, ``"vertex cm"`` or ``"bone deg"`` -> value; for
-        rest-relative joints ``"bone deg"`` is each source bone's turn from its rest reproduced on the
-        avatar, :func:`zptlib.pose_fit.rest_relative_error`, and ``"bone deg (code)"`` the pose code's).
+        rest-relative joints ``"bone deg"`` and ``"bone deg p95"`` are the mean and 95th percentile of
+        each source bone's turn from its rest reproduced on the avatar
+        (:func:`zptlib.pose_fit.rest_relative_error`) over the bones the source does not stretch,
+        ``"stretched bones %"`` the share it does, ``"bone deg (code)"`` the pose code's).
     name : the clip's name, if any.
     rest_relative : ``poses`` turn each bone from the source's own rest (:class:`Joints` with
         ``rest``): a target whose arms were raised from an A-pose rest is turned from that rest.
@@ -1130,7 +1138,8 @@ def _rest_relative_pose(
     rest = np.asarray(pose.rest, dtype=np.float64)
     if rest.shape != (len(pose.names), 3) or not np.isfinite(rest).all():
         raise ValueError(f"Joints.rest must be ({len(pose.names)}, 3) finite positions, got {rest.shape}")
-    g = rest_relative_rotations(pos, rest, pose.names, pose.name_map, avatar=avatar, rotations=rotations)
+    g = rest_relative_rotations(pos, rest, pose.names, pose.name_map, avatar=avatar, rotations=rotations,
+                                rotation_names=pose.rotation_names)  # fmt: skip
     poses = lbs.global_to_local(g, HUMAN.parents)
     with torch.no_grad():
         rot = lbs.axis_angle_to_matrix(torch.as_tensor(poses))
@@ -1138,11 +1147,34 @@ def _rest_relative_pose(
         joints = lbs.joint_chain(rot, rest_j, HUMAN.parents)[0].numpy()
     body = posed_avatar(poses)
     bf = fit_bone_directions(joints, HUMAN.joint_names, model=prior, avatar=avatar, seed=seed, progress=False)
-    err = rest_relative_error(pos, rest, pose.names, pose.name_map, g)
-    fit_error = {"bone deg": float(err.mean()), "bone deg p95": float(np.percentile(err, 95)),
-                 "bone deg (code)": float(np.mean(bf.direction_error_deg))}  # fmt: skip
+    seated = None
+    if rotations is not None and pose.rotation_names is not None:
+        from zptlib.skeleton import resolve_joint_names
+
+        own = set(resolve_joint_names(list(pose.names), pose.name_map).joint_index.tolist())
+        seated = set(resolve_joint_names(list(pose.rotation_names), pose.name_map).joint_index.tolist()) - own
+    err = rest_relative_error(pos, rest, pose.names, pose.name_map, g, seated)
+    # A bone the source stretches (a translation channel on its child: a rig that slides its legs)
+    # changes direction without a turn; its error is the source's, so it is counted apart.
+    stretched = _stretched_bones(pos, rest, pose.names, pose.name_map)
+    rigid = err[~stretched] if (~stretched).any() else np.zeros(1)
+    fit_error = {"bone deg": float(rigid.mean()), "bone deg p95": float(np.percentile(rigid, 95)),
+                 "bone deg (code)": float(np.mean(bf.direction_error_deg)),
+                 "stretched bones %": 100.0 * float(stretched.mean())}  # fmt: skip
     return SourcePose(np.asarray(bf.codes, np.float32), poses, transl, body, "joints", pose.fps, fit_error,
                       rest_relative=True)  # fmt: skip
+
+
+def _stretched_bones(pos, rest, names, name_map) -> np.ndarray:
+    """(B, nbones) bool: bones whose length differs from their rest length by more than
+    :data:`STRETCH_SHARE` (the bones of :func:`zptlib.pose_fit.rest_relative_error`)."""
+    from zptlib.pose_fit import _target_bones
+
+    posed_vec, _, _, _ = _target_bones(pos, names, name_map)
+    rest_vec, _, _, _ = _target_bones(np.asarray(rest, dtype=np.float64)[None], names, name_map)
+    length = np.linalg.norm(posed_vec, axis=-1)
+    rest_len = np.linalg.norm(rest_vec[0], axis=-1)
+    return np.abs(length - rest_len[None]) > STRETCH_SHARE * rest_len[None]
 
 
 def effective_rest_pose(config: TransferConfig, pose) -> str:
