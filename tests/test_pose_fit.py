@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from data_gen.motions import test_motion
 from zptlib import lbs, pose
+from zptlib.kinematics import initial_pose
 from zptlib.pose_fit import (
     BoneFit,
     PoseFit,
@@ -18,7 +19,6 @@ from zptlib.pose_fit import (
     bones_of,
     fit_bone_directions,
     fit_pose_code,
-    initial_pose,
 )
 from zptlib.pose_prior import LATENT_DIM
 from zptlib.skeleton import HUMAN

@@ -414,7 +414,7 @@ def _from_motion(motion, rest_joints) -> BVHMotion:
     if rest.shape != (HUMAN.num_joints, 3) or not np.isfinite(rest).all():
         raise ValueError(f"rest_joints must be finite ({HUMAN.num_joints}, 3), got {rest.shape}")
     if isinstance(motion, np.ndarray):
-        from zptlib.pose_fit import initial_pose
+        from zptlib.kinematics import initial_pose
 
         if motion.ndim != 3 or motion.shape[1:] != (HUMAN.num_joints, 3) or not np.isfinite(motion).all():
             raise ValueError(f"joint positions must be finite (T, {HUMAN.num_joints}, 3), got {motion.shape}")
@@ -503,7 +503,7 @@ def write_bvh(
     path : the ``.bvh`` file to write (its folder must exist).
     motion : one of our motions (a :class:`zptlib.pose.Motion`: ``poses`` (T, 21, 3) axis-angle,
         ``transl`` (T, 3), ``fps``), (T, 21, 3) joint positions of our skeleton with the
-        proportions of ``rest_joints`` (the rotations are found by :func:`zptlib.pose_fit.initial_pose`,
+        proportions of ``rest_joints`` (the rotations are found by :func:`zptlib.kinematics.initial_pose`,
         without twists), or a :class:`BVHMotion` (written again, in its own units).
     rest_joints : (21, 3) rest joints of our skeleton (default ``average_human().joints``); not
         used for a :class:`BVHMotion`.

@@ -29,7 +29,7 @@ from zptlib import REPO_ROOT
 
 __all__ = ["AVATAR_FILE", "TEST_POSES_FILE", "CLIPS", "POSE_CHECKPOINT", "SHAPE_CHECKPOINT", "CHECKPOINT_ENV",
            "TRAIN_COMMANDS", "average_quadruped", "QuadrupedPoses", "quadruped_test_poses", "clip_poses", "body_length",
-           "tail_mask", "pose_checkpoint", "quadruped_parts"]  # fmt: skip
+           "tail_mask", "pose_checkpoint"]  # fmt: skip
 
 _DATA = Path(__file__).resolve().parent / "data"
 #: The average quadruped (:func:`average_quadruped`).
@@ -171,13 +171,3 @@ def pose_checkpoint(path: str | Path | None = None) -> Path:
             f"the quadruped shape checkpoint {shape} that {p.name} reads is missing; train it with {how}"
         )
     return p
-
-
-def quadruped_parts(shape_model, character, fit, reference=None) -> np.ndarray:
-    """(V,) int64 parts of an animal from the quadruped shape module: ``predict_parts`` without the
-    default refinement by the average *human* (wrong for animals); with ``reference`` (the average
-    quadruped Character), refined by that instead, where ``predict_parts`` can."""
-    from zptlib.shape_fit import predict_parts
-
-    pred = predict_parts(shape_model, character, fit, refine=reference is not None, reference=reference)
-    return np.asarray(pred.labels, dtype=np.int64)

@@ -46,8 +46,8 @@ import torch
 
 from zptlib.metrics import MeanInterval, bootstrap_mean
 from zptlib.presets import preset_name
-from zptlib.quadruped import (CLIPS, QuadrupedPoses, average_quadruped, body_length, quadruped_parts,
-                              quadruped_test_poses)  # fmt: skip
+from zptlib.quadruped import CLIPS, QuadrupedPoses, average_quadruped, body_length, quadruped_test_poses
+from zptlib.shape_fit import quadruped_parts
 from zptlib.tables import Column, Table, fixed
 
 __all__ = ["Tab3Config", "CONFIGS", "tab3_config", "ROWS", "ROW_LABELS", "PAPER", "PART_LEVEL_CHECKPOINT", "evaluation_poses", "HippoResult",

@@ -3,7 +3,7 @@
 :func:`rig_joints` reads a character's rig (:func:`zptlib.gltf_rig.read_rig`), reads its bones as
 our joints by their names (:func:`zptlib.rig_parts.map_rig`; of two mapped bones on the same point
 one is left out, :func:`zptlib.rig_parts.coincident_bones`), samples one of its clips and returns
-:class:`zptlib.transfer.Joints` with the rig's **bind pose as the rest**: every bone of the target is
+:class:`zptlib.skeleton.Joints` with the rig's **bind pose as the rest**: every bone of the target is
 then turned as the source turns it from its own rest, whatever the source's proportions, rest
 (A-pose or T-pose) or units. Positions are given in the canonical axes (the file's glTF frame:
 +Y up, facing +Z, or -Z for a VRM 0.x avatar, turned by :func:`zptlib.frame.axes_to_canonical`).
@@ -105,7 +105,7 @@ def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
 
     Returns
     -------
-    :class:`zptlib.transfer.Joints` with ``positions (T, J, 3)`` in the canonical axes, our joint
+    :class:`zptlib.skeleton.Joints` with ``positions (T, J, 3)`` in the canonical axes, our joint
     names, ``rest (J, 3)`` (the bind pose), ``rotations (T, J', 3, 3)`` (each joint's turn from
     its bind pose, ``rotation_names``: the joints of ``names`` and those sitting on another joint's
     place) and ``fps``.
@@ -120,7 +120,7 @@ def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
     from zptlib.gltf_rig import read_rig
     from zptlib.lbs import nearest_rotation
     from zptlib.rig_parts import coincident_bones, map_rig
-    from zptlib.transfer import Joints
+    from zptlib.skeleton import Joints
 
     rig = read_rig(path)
     if not rig.clips:

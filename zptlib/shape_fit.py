@@ -591,3 +591,11 @@ def reconstruct(model: ShapeAutoDecoder, fit: ShapeFit, *, resolution: int = 96,
     verts, faces, _, _ = marching_cubes(logits, level=0.0, spacing=(float(t[1] - t[0]),) * 3)
     verts = denormalize_points((verts - r).astype(np.float32), fit.height)
     return Reconstruction(verts.astype(np.float32), faces.astype(np.int64))
+
+
+def quadruped_parts(shape_model, character, fit, reference=None) -> np.ndarray:
+    """(V,) int64 parts of an animal from the quadruped shape module: ``predict_parts`` without the
+    default refinement by the average *human* (wrong for animals); with ``reference`` (the average
+    quadruped Character), refined by that instead, where ``predict_parts`` can."""
+    pred = predict_parts(shape_model, character, fit, refine=reference is not None, reference=reference)
+    return np.asarray(pred.labels, dtype=np.int64)

@@ -653,3 +653,37 @@ def resolve_joint_names(
         ignored=tuple(n for n, o in zip(names, ours) if o is None),
         rig=rig,
     )
+
+
+@dataclass
+class Joints:
+    """Joint positions of any biped skeleton: a pose source for :func:`transfer`.
+
+    Attributes
+    ----------
+    positions : (J, 3) or (T, J, 3) float joint positions, in the canonical frame's axes (Y up,
+        facing +Z); any scale and proportions (only bone directions are used).
+    names : J joint names, ours (:data:`zptlib.skeleton.HUMAN`) or mapped by ``name_map``.
+    name_map : their joint name -> ours, or the name of a map in
+        :data:`zptlib.skeleton.JOINT_NAME_MAPS` (``"mixamo"``, ``"cmu"``); None for our names.
+    fps : frames per second of a clip.
+    rest : optional (J, 3) the source skeleton's own rest pose (a rig's bind pose, BVH offsets),
+        same names and axes. Given, every bone is turned as the source turns it **from its own
+        rest** (:func:`zptlib.pose_fit.rest_relative_rotations`): the source's rest gives the
+        target's rest exactly, an A-pose source drives a T-pose target, the root turns freely.
+        Without it, absolute bone directions are matched through the pose prior.
+    rotations : optional (J, 3, 3) or (T, J, 3, 3), with ``rest``: each joint's world rotation
+        relative to its own rest (a rig's joints, :func:`zptlib.rig_motion.rig_joints`), canonical
+        axes. Given, our joints take the rig's rotations, twists included, instead of the ones
+        the bone directions imply; positions still give the root's motion.
+    rotation_names : the joints of ``rotations`` when they are not ``names`` (a rig's joint that sits
+        on another, a torso on the hips, has a turn but no bone of its own to give a position).
+    """
+
+    positions: np.ndarray
+    names: tuple[str, ...]
+    name_map: dict[str, str] | str | None = None
+    fps: float = 30.0
+    rest: np.ndarray | None = None
+    rotations: np.ndarray | None = None
+    rotation_names: tuple[str, ...] | None = None
