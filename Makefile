@@ -30,7 +30,7 @@ data: $(STAMP)
 
 reproduce: $(STAMP)
 	$(PY) -m data_gen.build all --preset $(PRESET)
-	$(PY) -m zptlib.reproduce --preset $(PRESET)
+	$(PY) -m zptlib.evaluation.reproduce --preset $(PRESET)
 
 test: $(STAMP)
 	$(PY) -m ruff check .

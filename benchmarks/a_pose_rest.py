@@ -5,9 +5,9 @@ Usage: ``python benchmarks/a_pose_rest.py [--angles 0 30 45 60] [--characters 8]
 
 Characters of ``stylized-val`` (every third one; never a test set) are posed by their own rigs into
 an A-pose (both upper arms lowered by the angle from the T-pose, elbows straight) and given to
-:func:`zptlib.transfer.transfer` as unrigged meshes, posed in ``--poses`` frames spread over the
+:func:`zptlib.pipeline.transfer.transfer` as unrigged meshes, posed in ``--poses`` frames spread over the
 validation clips (:mod:`data_gen.val_motions`) through the posed source avatar, once with
-``rest_pose="as-is"`` and once with ``"auto"`` (:mod:`zptlib.rest_pose`). The ground truth is the
+``rest_pose="as-is"`` and once with ``"auto"`` (:mod:`zptlib.pipeline.rest_pose`). The ground truth is the
 character's own rig posed from its T-pose. Printed per angle: mean PMD (cm at 1 m tall, each
 frame's centroid removed, as the root placement of the two inputs differs) for both settings, how
 many characters the correction raised, and the per-character values.
@@ -26,11 +26,11 @@ def main() -> None:
     import torch
 
     from data_gen.val_motions import val_motion_frames
-    from zptlib import mesh as meshlib
-    from zptlib.datasets import load_character_set
-    from zptlib.pose import pose_character
-    from zptlib.rest_pose import raise_arms_pose
-    from zptlib.transfer import TransferConfig, load_models, posed_avatar, resolve_pose, transfer
+    from zptlib.core import mesh as meshlib
+    from zptlib.io.datasets import load_character_set
+    from zptlib.core.pose import pose_character
+    from zptlib.pipeline.rest_pose import raise_arms_pose
+    from zptlib.pipeline.transfer import TransferConfig, load_models, posed_avatar, resolve_pose, transfer
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--angles", type=float, nargs="+", default=[0.0, 30.0, 45.0, 60.0])

@@ -2,7 +2,7 @@
 
 Usage: ``python benchmarks/bench_occupancy.py [--points 10000] [--repeats 5]``
 
-Prints the median time of ``zptlib.sampling.occupancy`` (libigl fast winding numbers), the time of
+Prints the median time of ``zptlib.core.sampling.occupancy`` (libigl fast winding numbers), the time of
 ``trimesh.Trimesh.contains`` (ray tests) on the same points in the same run, their ratio and their
 agreement. The paper needed 2.35 s for 10,000 points with virtual laser scans on a laptop GPU.
 """
@@ -20,8 +20,8 @@ os.environ.setdefault("WARP_LOG_LEVEL", "error")
 def main() -> None:
     import trimesh
 
-    from zptlib.body import average_human
-    from zptlib.sampling import occupancy, sample_occupancy_queries
+    from zptlib.core.body import average_human
+    from zptlib.core.sampling import occupancy, sample_occupancy_queries
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--points", type=int, default=10_000)

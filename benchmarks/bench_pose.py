@@ -6,7 +6,7 @@ Usage: ``python benchmarks/bench_pose.py [--checkpoint checkpoints/pose_deform.p
 The mesh is an unseen character of ``stylized-test`` (its rest vertices resampled to ``--vertices``
 points on its surface, so the count is exact), its shape code is the shape module's mean code (the
 code does not change the cost), the pose codes are drawn from the prior. Timed:
-:func:`zptlib.pose_deform.deform` for one pose, and for ``--frames`` poses in one call (the
+:func:`zptlib.models.pose_deform.deform` for one pose, and for ``--frames`` poses in one call (the
 pose-independent work, point features and part weights, is shared by the frames), median over
 ``--repeats`` runs after a warm-up. Printed: ms, points per second, and the GFLOP/s the call reaches
 (floating-point operations counted by ``torch.utils.flop_counter`` on the same call) against the
@@ -57,10 +57,10 @@ def main() -> None:
     import torch
 
     from zptlib import REPO_ROOT
-    from zptlib.datasets import load_character_set
-    from zptlib.pose_deform import COMMITTED_CHECKPOINT, deform, load_pose_deform
-    from zptlib.sampling import sample_surface
-    from zptlib.shape import load_shape_model
+    from zptlib.io.datasets import load_character_set
+    from zptlib.models.pose_deform import COMMITTED_CHECKPOINT, deform, load_pose_deform
+    from zptlib.core.sampling import sample_surface
+    from zptlib.models.shape import load_shape_model
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / COMMITTED_CHECKPOINT))

@@ -27,10 +27,10 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     from data_gen import motions
-    from zptlib import pose
-    from zptlib.body import average_human
-    from zptlib.pose_fit import fit_pose_code
-    from zptlib.pose_prior import CHECKPOINT, _load_cached, load_pose_prior
+    from zptlib.core import pose
+    from zptlib.core.body import average_human
+    from zptlib.fitting.pose_fit import fit_pose_code
+    from zptlib.models.pose_prior import CHECKPOINT, _load_cached, load_pose_prior
 
     rows = [("load checkpoint (cold)", _best_of(lambda: _load_cached.__wrapped__(str(CHECKPOINT))))]
     prior = load_pose_prior()

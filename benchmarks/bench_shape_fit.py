@@ -4,8 +4,8 @@ Usage: ``python benchmarks/bench_shape_fit.py [--checkpoint checkpoints/shape.pt
 [--preset fast] [--limit 4] [--threads 1] [--points-per-iteration N [N ...]] [--max-iterations N] [--patience N]
 [--schedule plateau|cosine] [--average-last N] [--against N [N ...]]``
 
-For each character of the set, :func:`zptlib.evaluate.evaluate_characters` (the loop the result
-tables use): :func:`zptlib.shape_fit.fit_shape_code` (decoder frozen, code from the mean training
+For each character of the set, :func:`zptlib.evaluation.evaluate.evaluate_characters` (the loop the result
+tables use): :func:`zptlib.fitting.shape_fit.fit_shape_code` (decoder frozen, code from the mean training
 code, occupancy samples computed inside the timed call), then the volumetric IoU on 100,000 uniform
 points in the padded bounding box and the part accuracy against the character's own rig. Prints one line per character, the median / max fit time against the target (median <= 2 s on
 one thread), the IoU against its target (>= 0.85) and the part accuracy. The fit settings can be
@@ -28,10 +28,10 @@ def main() -> None:
     import torch
 
     from zptlib import REPO_ROOT
-    from zptlib.datasets import load_character_set
-    from zptlib.evaluate import evaluate_characters
-    from zptlib.shape import load_shape_model
-    from zptlib.shape_fit import fit_shape_code
+    from zptlib.io.datasets import load_character_set
+    from zptlib.evaluation.evaluate import evaluate_characters
+    from zptlib.models.shape import load_shape_model
+    from zptlib.fitting.shape_fit import fit_shape_code
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))

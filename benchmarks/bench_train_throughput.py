@@ -6,7 +6,7 @@ Usage::
     torchrun --standalone --nproc_per_node 2 benchmarks/bench_train_throughput.py --trainer shape --steps 40
 
 Loads the preset's data first (not timed), then times ``steps`` optimisation steps of the trainer
-(``--sizes full`` takes the full preset's batch sizes on the fast data) (``zptlib.train_shape.train`` / ``zptlib.train_pose_prior.train``, the global batch of the
+(``--sizes full`` takes the full preset's batch sizes on the fast data) (``zptlib.train.train_shape.train`` / ``zptlib.train.train_pose_prior.train``, the global batch of the
 preset split over the processes) and prints samples per second: for the shape module one sample
 is one query point of one character, for the pose prior one pose. One torch thread per process.
 """
@@ -23,7 +23,7 @@ from pathlib import Path
 def main() -> None:
     import torch
 
-    from zptlib import distributed
+    from zptlib.train import distributed
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--trainer", choices=("shape", "pose_prior"), required=True)
@@ -37,7 +37,7 @@ def main() -> None:
     dist = distributed.setup("cpu")
     out = Path(tempfile.mkdtemp()) / f"bench-{dist.rank}.pt"
     if args.trainer == "shape":
-        from zptlib.train_shape import load_training_data, train, train_config
+        from zptlib.train.train_shape import load_training_data, train, train_config
 
         cfg = replace(
             train_config(args.sizes or args.preset), steps=args.steps, checkpoint_every=10**9, log_every=10**9
@@ -49,8 +49,8 @@ def main() -> None:
         t0 = time.perf_counter()
         train(cfg, out, data=data, progress=False)
     else:
-        from zptlib.pose_prior import config
-        from zptlib.train_pose_prior import train, training_poses
+        from zptlib.models.pose_prior import config
+        from zptlib.train.train_pose_prior import train, training_poses
 
         cfg = replace(config(args.sizes or args.preset), steps=args.steps, checkpoint_every=10**9)
         data = training_poses(cfg, args.preset)

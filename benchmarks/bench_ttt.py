@@ -9,17 +9,17 @@ Usage:
 
 Timing: one unseen character of ``stylized-test`` (its own mesh), its fitted shape code and parts,
 the average human as the driving avatar in poses decoded from prior draws; the committed defaults of
-:class:`zptlib.ttt.TTTConfig` (``--tune`` and the sample fields override them). Reported, median over
-``--repeats`` runs: :func:`zptlib.ttt.prepare` (the pose-independent work, once per character), one
-pose alone (:func:`zptlib.ttt.adapt` with the prepared setup, the unbatched mode, and with the
+:class:`zptlib.fitting.ttt.TTTConfig` (``--tune`` and the sample fields override them). Reported, median over
+``--repeats`` runs: :func:`zptlib.fitting.ttt.prepare` (the pose-independent work, once per character), one
+pose alone (:func:`zptlib.fitting.ttt.adapt` with the prepared setup, the unbatched mode, and with the
 preparation counted), and ``--batch`` poses in one run (per pair). Wall time and process CPU time
 are both printed: the machine is shared, and the CPU time is what the work costs on the threads
 it got. Target: <= 1 s per pair unbatched (aim 200 ms), less per pair batched.
 
 Evaluation: ``"ours"`` (no TTT), ``"ours + TTT"`` and ``"ours + TTT w/o v"`` on every selected
 (character, frame) pair of each test set (``--frame-step k``: every k-th frame slot of each of the
-28 motions), through :func:`zptlib.evaluate.evaluate_pose_deformation`; pose codes fitted on the
-posed source avatar (:func:`zptlib.evaluate.source_pose_codes`). Printed per set and family: PMD cm
+28 motions), through :func:`zptlib.evaluation.evaluate.evaluate_pose_deformation`; pose codes fitted on the
+posed source avatar (:func:`zptlib.evaluation.evaluate.source_pose_codes`). Printed per set and family: PMD cm
 (1 m tall) and ELS with the standard deviation over characters; ``--json`` writes every number.
 The TTT settings are chosen on ``stylized-val`` (``benchmarks/choose_ttt.py``), never here.
 """
@@ -52,7 +52,7 @@ def _median(fn, repeats: int) -> tuple[float, float]:
 
 
 def bench_transfer_clip(args) -> None:
-    """The whole :func:`zptlib.transfer.transfer` on one character and a 30-frame clip, by stage.
+    """The whole :func:`zptlib.pipeline.transfer.transfer` on one character and a 30-frame clip, by stage.
 
     The stylized-test character with the vertex count nearest 10,000, given as bare
     ``(vertices, faces)`` (no rig: the kit sees what a user's file gives), ``walk`` frames 0-29,
@@ -62,8 +62,8 @@ def bench_transfer_clip(args) -> None:
     """
     import tempfile
 
-    from zptlib.datasets import load_character_set
-    from zptlib.transfer import TransferConfig, load_models, transfer
+    from zptlib.io.datasets import load_character_set
+    from zptlib.pipeline.transfer import TransferConfig, load_models, transfer
 
     chars = load_character_set("stylized-test", args.preset, samples=False).characters
     ch = min(chars, key=lambda c: abs(c.num_vertices - 10_000))
@@ -86,7 +86,7 @@ def bench_transfer_clip(args) -> None:
 
 
 def _ttt_config(args):
-    from zptlib.ttt import TTTConfig
+    from zptlib.fitting.ttt import TTTConfig
 
     kw = {k: getattr(args, k) for k in ("tune", "iterations", "lr", "volume_pairs", "edges", "driving_points")
           if getattr(args, k) is not None}  # fmt: skip
@@ -96,12 +96,12 @@ def _ttt_config(args):
 def timing(args) -> None:
     import torch
 
-    from zptlib.body import average_human
-    from zptlib.datasets import load_character_set
-    from zptlib.pose import pose_all
-    from zptlib.pose_prior import load_pose_prior
-    from zptlib.shape_fit import fit_shape_code, predict_parts
-    from zptlib.ttt import DrivingPair, adapt, prepare
+    from zptlib.core.body import average_human
+    from zptlib.io.datasets import load_character_set
+    from zptlib.core.pose import pose_all
+    from zptlib.models.pose_prior import load_pose_prior
+    from zptlib.fitting.shape_fit import fit_shape_code, predict_parts
+    from zptlib.fitting.ttt import DrivingPair, adapt, prepare
 
     model, shape_model = _models(args)
     cfg = _ttt_config(args)
@@ -147,8 +147,8 @@ def timing(args) -> None:
 
 def _models(args):
     from zptlib import REPO_ROOT
-    from zptlib.pose_deform import load_pose_deform
-    from zptlib.shape import load_shape_model
+    from zptlib.models.pose_deform import load_pose_deform
+    from zptlib.models.shape import load_shape_model
 
     model, ck = load_pose_deform(args.checkpoint)
     shape_model = load_shape_model(REPO_ROOT / ck["config"]["shape_checkpoint"])[0]
@@ -159,9 +159,9 @@ def evaluate(args) -> None:
     import numpy as np
     import torch
 
-    from zptlib.datasets import load_eval_pairs
-    from zptlib.evaluate import TTT_METHODS, evaluate_pose_deformation, source_pose_codes
-    from zptlib.shape_fit import fit_shape_code
+    from zptlib.io.datasets import load_eval_pairs
+    from zptlib.evaluation.evaluate import TTT_METHODS, evaluate_pose_deformation, source_pose_codes
+    from zptlib.fitting.shape_fit import fit_shape_code
 
     torch.set_num_threads(args.threads)
     model, shape_model = _models(args)
@@ -227,7 +227,7 @@ def main() -> None:
     import sys
 
     from zptlib import REPO_ROOT
-    from zptlib.pose_deform import COMMITTED_CHECKPOINT
+    from zptlib.models.pose_deform import COMMITTED_CHECKPOINT
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / COMMITTED_CHECKPOINT))

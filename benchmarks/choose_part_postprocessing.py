@@ -1,15 +1,15 @@
-"""Choose the part post-processing of :func:`zptlib.shape_fit.predict_parts` on a validation set.
+"""Choose the part post-processing of :func:`zptlib.fitting.shape_fit.predict_parts` on a validation set.
 
 Usage: ``python benchmarks/choose_part_postprocessing.py [--checkpoint checkpoints/shape.pt]
 [--set stylized-val] [--preset full] [--fuse checkpoints/pose_deform_kinematic.pt]``
 
-Fits every character of the set once (:func:`zptlib.shape_fit.fit_shape_code`), then scores each
-combination of smoothing radius (a fraction of the height) and component-vote share (:func:`zptlib.mesh.component_vote`)
+Fits every character of the set once (:func:`zptlib.fitting.shape_fit.fit_shape_code`), then scores each
+combination of smoothing radius (a fraction of the height) and component-vote share (:func:`zptlib.core.mesh.component_vote`)
 by vertex part accuracy against the characters' own rigs: the mean over characters and the worst
-family mean. The defaults in ``zptlib/shape_fit.py`` (``PART_SMOOTHING_RADIUS``, ``PART_COMPONENT_VOTE``) are
+family mean. The defaults in ``zptlib/fitting/shape_fit.py`` (``PART_SMOOTHING_RADIUS``, ``PART_COMPONENT_VOTE``) are
 set from this table on ``stylized-val`` (the training families, another seed), never on a test set.
 ``--real`` (the default) prints the same grid on the real validation characters (``real-val``, coarse
-parts against their own rigs, :mod:`zptlib.real_eval`); where the two disagree, real wins.
+parts against their own rigs, :mod:`zptlib.evaluation.real_eval`); where the two disagree, real wins.
 """
 
 from __future__ import annotations
@@ -30,10 +30,10 @@ def main() -> None:
     from tqdm.auto import tqdm
 
     from zptlib import REPO_ROOT
-    from zptlib.datasets import load_character_set
-    from zptlib.metrics import part_accuracy
-    from zptlib.shape import load_shape_model
-    from zptlib.shape_fit import fit_shape_code, predict_parts
+    from zptlib.io.datasets import load_character_set
+    from zptlib.evaluation.metrics import part_accuracy
+    from zptlib.models.shape import load_shape_model
+    from zptlib.fitting.shape_fit import fit_shape_code, predict_parts
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))
@@ -56,7 +56,7 @@ def main() -> None:
     model, _ = load_shape_model(args.checkpoint)
     fuse = None
     if args.fuse:
-        from zptlib.pose_deform import load_pose_deform
+        from zptlib.models.pose_deform import load_pose_deform
 
         fuse, ck = load_pose_deform(args.fuse)
         if (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve() != Path(args.checkpoint).resolve():
@@ -94,7 +94,7 @@ def main() -> None:
     if args.real:
         # The same grid on real characters (coarse parts against their own rigs): where it disagrees
         # with the synthetic one, the real validation split decides.
-        from zptlib.real_eval import parts_report, validation_targets
+        from zptlib.evaluation.real_eval import parts_report, validation_targets
 
         targets = validation_targets(args.preset)
         rfits = [fit_shape_code(model, t, seed=args.seed) for t in tqdm(targets, desc="fit real-val")]

@@ -1,12 +1,12 @@
-"""Choose the constants of :mod:`zptlib.part_registration` on validation characters only.
+"""Choose the constants of :mod:`zptlib.fitting.part_registration` on validation characters only.
 
 Usage: ``python benchmarks/choose_part_registration.py [--preset full] [--clothed 8] [--checkpoint ...]``
 
 Validation characters: ``stylized-val`` (every style family) and ``--clothed`` clothed humans drawn
 with a seed of their own (:func:`data_gen.clothing.sample_clothed`, seed 3517; clothed-test uses
 3000, so none of them is a test character). Each character's code is fitted once
-(:func:`zptlib.shape_fit.fit_shape_code`, the committed fit); then every setting below relabels it
-(:func:`zptlib.shape_fit.predict_parts` with that :class:`PartRegistrationConfig`), scored by vertex
+(:func:`zptlib.fitting.shape_fit.fit_shape_code`, the committed fit); then every setting below relabels it
+(:func:`zptlib.fitting.shape_fit.predict_parts` with that :class:`PartRegistrationConfig`), scored by vertex
 part accuracy against its own rig. Printed: the mean per set, the mean of the two sets (the
 criterion: stylized and human-like characters count equally), and per family. No test set is read.
 ``--real`` (the default) adds the real validation characters (``real-val``, coarse parts against their
@@ -45,12 +45,12 @@ def main() -> None:
 
     from data_gen.clothing import sample_clothed
     from zptlib import REPO_ROOT
-    from zptlib.baselines import nearest_point_parts
-    from zptlib.datasets import load_character_set
-    from zptlib.evaluate import character_family
-    from zptlib.part_registration import PartRegistrationConfig
-    from zptlib.shape import load_shape_model
-    from zptlib.shape_fit import fit_shape_code, predict_parts
+    from zptlib.models.baselines import nearest_point_parts
+    from zptlib.io.datasets import load_character_set
+    from zptlib.evaluation.evaluate import character_family
+    from zptlib.fitting.part_registration import PartRegistrationConfig
+    from zptlib.models.shape import load_shape_model
+    from zptlib.fitting.shape_fit import fit_shape_code, predict_parts
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))
@@ -98,7 +98,7 @@ def main() -> None:
             + f"  {np.mean(means):7.2f}%  | {fam_cells}"
         )
     if args.real:
-        from zptlib.real_eval import parts_report, validation_targets
+        from zptlib.evaluation.real_eval import parts_report, validation_targets
 
         targets = validation_targets(args.preset)
         racc = {name: [] for name in SETTINGS}

@@ -13,14 +13,14 @@ a seed of their own (:func:`data_gen.clothing.sample_clothed`, seed 3517; clothe
 another), the validation humans of ``benchmarks/choose_part_registration.py``. Printed: mean PMD (cm, 1 m tall) and ELS per checkpoint, per
 style family, beside skinning transfer and doing nothing. The committed recipe is chosen from this
 table; the test sets only report it. ``--real`` (the default) adds each checkpoint (without TTT) on the real
-validation characters (``real-val``, posed by their own rigs, :func:`zptlib.real_eval.validation_pose_report`);
+validation characters (``real-val``, posed by their own rigs, :func:`zptlib.evaluation.real_eval.validation_pose_report`);
 where synthetic and real disagree, real wins.
 
 ``--source motion-frames`` follows the test protocol instead: ``--poses`` frames of the training
 motion clips (never the 28 test motions), the average human posed by them, and the pose codes fitted
-on that posed avatar (:func:`zptlib.evaluate.source_pose_codes`). A kinematic module is then run
+on that posed avatar (:func:`zptlib.evaluation.evaluate.source_pose_codes`). A kinematic module is then run
 twice: with its joints turned by the rotations measured on the posed avatar (``NAME``, the default
-of the tables and of ``zptlib.transfer``) and by the fitted codes' decoded rotations
+of the tables and of ``zptlib.pipeline.transfer``) and by the fitted codes' decoded rotations
 (``NAME, decoded``, the paper's interface).
 """
 
@@ -42,13 +42,18 @@ def main() -> None:
     from tqdm.auto import tqdm
 
     from zptlib import REPO_ROOT
-    from zptlib.cli import name_value
-    from zptlib.datasets import load_character_set
-    from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs, prior_pose_pairs, source_pose_codes
-    from zptlib.pose_deform import load_pose_deform
-    from zptlib.pose_prior import load_pose_prior
-    from zptlib.shape import load_shape_model
-    from zptlib.shape_fit import fit_shape_code
+    from zptlib.pipeline.cli import name_value
+    from zptlib.io.datasets import load_character_set
+    from zptlib.evaluation.evaluate import (
+        evaluate_pose_deformation,
+        lbs_pairs,
+        prior_pose_pairs,
+        source_pose_codes,
+    )
+    from zptlib.models.pose_deform import load_pose_deform
+    from zptlib.models.pose_prior import load_pose_prior
+    from zptlib.models.shape import load_shape_model
+    from zptlib.fitting.shape_fit import fit_shape_code
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoints", nargs="+", required=True, metavar="NAME=PATH", type=name_value)
@@ -87,7 +92,7 @@ def main() -> None:
     else:
         import numpy as np
 
-        from zptlib.datasets import load_train_motion_frames
+        from zptlib.io.datasets import load_train_motion_frames
 
         train = load_train_motion_frames(args.preset)
         pick = np.random.default_rng(POSE_SEED + args.seed).choice(len(train), args.poses, replace=False)
@@ -129,7 +134,7 @@ def main() -> None:
 
     if args.real:
         # Each checkpoint through the product's path on real characters, driven by their own rigs.
-        from zptlib.real_eval import validation_pose_report
+        from zptlib.evaluation.real_eval import validation_pose_report
 
         cands = {name: ({"method": "ours", "ttt": False}, path) for name, path in ckpts.items()}
         print(validation_pose_report(cands, args.preset, seed=args.seed))

@@ -7,7 +7,7 @@ Every animal of the set (``quadruped-val``: the training families, another seed;
 is posed by its own rig in ``--poses`` poses decoded from quadruped pose-prior draws of a seed no
 training used, the average quadruped in the same poses drives the pose-code fit and test-time
 training, and each pair of modules is evaluated as Tab. 3 evaluates the hippos
-(:func:`zptlib.quadruped_tables.evaluate_quadrupeds`, rows ``ours_no_ttt`` and ``ours``). The
+(:func:`zptlib.evaluation.quadruped_tables.evaluate_quadrupeds`, rows ``ours_no_ttt`` and ``ours``). The
 committed pair is chosen from this table; Tab. 3 only reports it.
 """
 
@@ -24,13 +24,13 @@ def main() -> None:
     import torch
 
     from zptlib import REPO_ROOT
-    from zptlib.cli import name_value
-    from zptlib.datasets import load_character_set
-    from zptlib.pose_deform import load_pose_deform
-    from zptlib.pose_prior import load_pose_prior
-    from zptlib.quadruped import QuadrupedPoses
-    from zptlib.quadruped_tables import cached_shape_fits, evaluate_quadrupeds
-    from zptlib.shape import load_shape_model
+    from zptlib.pipeline.cli import name_value
+    from zptlib.io.datasets import load_character_set
+    from zptlib.models.pose_deform import load_pose_deform
+    from zptlib.models.pose_prior import load_pose_prior
+    from zptlib.core.quadruped import QuadrupedPoses
+    from zptlib.evaluation.quadruped_tables import cached_shape_fits, evaluate_quadrupeds
+    from zptlib.models.shape import load_shape_model
 
     ck = REPO_ROOT / "checkpoints"
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -82,7 +82,7 @@ def main() -> None:
     if args.real:
         # Real quadrupeds: no quadruped pose source reads another rig yet, so their parts (coarse,
         # against their own rigs) are what real validation scores here.
-        from zptlib.real_eval import quadruped_parts_report
+        from zptlib.evaluation.real_eval import quadruped_parts_report
 
         print(
             quadruped_parts_report(

@@ -10,7 +10,7 @@ same poses drives ``L_dr``. The poses are either decoded from pose-prior draws o
 used (``--poses-from prior``, as ``choose_pose_recipe.py``: the pose code is exact), or
 (``--poses-from train-motions``, the test tables' protocol without their motions) frames of the
 stored *training* clips -- disjoint from the 28 test motions -- spread evenly over the clips, with
-the pose codes fitted on the posed source avatar as :func:`zptlib.evaluate.source_pose_codes` fits
+the pose codes fitted on the posed source avatar as :func:`zptlib.evaluation.evaluate.source_pose_codes` fits
 them for the test sets (so the code carries the same fitting error the test rows see), or
 (``--poses-from val-motions``) frames of clips drawn by the training-clip generator with a seed
 no training used (:data:`VAL_MOTION_SEED`): the same protocol on poses ``M`` never saw, since the
@@ -19,7 +19,7 @@ or (``--poses-from val-clips``) frames of the hand-written everyday clips of
 :mod:`data_gen.val_motions`, none of them a test motion: the procedural clips lie much further
 from the rest pose (mean joint rotation 29 degrees against the test clips' 16 and these clips' 12),
 and settings for natural motion are chosen on these.
-Each setting is a :class:`zptlib.ttt.TTTConfig` (the defaults with the
+Each setting is a :class:`zptlib.fitting.ttt.TTTConfig` (the defaults with the
 given fields replaced), evaluated as ``"ours + TTT"`` (and ``"ours + TTT w/o v"`` with ``--wo-v``)
 beside ``"ours"`` without TTT, with the committed pose and shape modules and one shape fit per
 character shared by all settings. Printed: mean PMD (cm, 1 m tall) and ELS, overall and per style
@@ -47,7 +47,7 @@ VAL_MOTION_CLIPS = 64
 
 def parse_setting(text: str):
     """``NAME=field:value,field:value`` -> (name, TTTConfig); values parsed as the field's type."""
-    from zptlib.ttt import TTTConfig
+    from zptlib.fitting.ttt import TTTConfig
 
     name, _, spec = text.partition("=")
     types = {f.name: f.type for f in dataclasses.fields(TTTConfig)}
@@ -70,12 +70,17 @@ def main() -> None:
     from data_gen.train_motions import train_motion_frames
     from data_gen.val_motions import val_motion_frames
     from zptlib import REPO_ROOT
-    from zptlib.datasets import load_character_set, load_train_motion_frames
-    from zptlib.evaluate import evaluate_pose_deformation, lbs_pairs, prior_pose_pairs, source_pose_codes
-    from zptlib.pose_deform import COMMITTED_CHECKPOINT, load_pose_deform
-    from zptlib.pose_prior import load_pose_prior
-    from zptlib.shape import load_shape_model
-    from zptlib.shape_fit import fit_shape_code
+    from zptlib.io.datasets import load_character_set, load_train_motion_frames
+    from zptlib.evaluation.evaluate import (
+        evaluate_pose_deformation,
+        lbs_pairs,
+        prior_pose_pairs,
+        source_pose_codes,
+    )
+    from zptlib.models.pose_deform import COMMITTED_CHECKPOINT, load_pose_deform
+    from zptlib.models.pose_prior import load_pose_prior
+    from zptlib.models.shape import load_shape_model
+    from zptlib.fitting.shape_fit import fit_shape_code
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / COMMITTED_CHECKPOINT))
@@ -162,7 +167,7 @@ def main() -> None:
                   f"/{r.characters})")  # fmt: skip
 
     if args.real:
-        from zptlib.real_eval import validation_pose_report
+        from zptlib.evaluation.real_eval import validation_pose_report
 
         cands = {"no TTT": {"method": "ours", "ttt": False}}
         cands.update({name: {"method": "ours", "ttt_config": cfg} for name, cfg in settings.items()})

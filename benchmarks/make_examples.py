@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from zptlib.meshio import EXAMPLE_MESH
+from zptlib.io.meshio import EXAMPLE_MESH
 
 #: Which generated character the example is.
 FAMILY, SEED, SPLIT = "mannequin", 0, "test"
@@ -32,7 +32,7 @@ TO_FILE = 100.0 * np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
 def example_character():
-    """The rigged character behind the example: a :class:`zptlib.character.Character` (canonical frame)."""
+    """The rigged character behind the example: a :class:`zptlib.core.character.Character` (canonical frame)."""
     from data_gen.hardsurface import make_mannequin
 
     return make_mannequin(SEED, SPLIT)

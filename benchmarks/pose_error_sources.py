@@ -3,7 +3,7 @@
 Usage: ``python benchmarks/pose_error_sources.py [--checkpoint checkpoints/pose_deform.pt] [--preset full]
 [--clothed 8] [--poses 8] [--threads 1]``
 
-``M``'s ``"parts"`` head moves a point by ``sum_k w_k(x) (R_k x + t_k) + r`` (:mod:`zptlib.pose_deform`).
+``M``'s ``"parts"`` head moves a point by ``sum_k w_k(x) (R_k x + t_k) + r`` (:mod:`zptlib.models.pose_deform`).
 On validation characters only (``stylized-val`` and ``--clothed`` clothed humans drawn with seed
 3517, none in a test set), posed by ``--poses`` frames of the validation clips
 (:mod:`data_gen.val_motions`) through the source avatar's fitted pose codes, without test-time
@@ -14,7 +14,7 @@ replaced:
   nearest-point weights, or by ``w(x)`` averaged over one-rings of the mesh;
 - no residual ``r``;
 - the rotations ``R_k`` by the exact global rotations of the decoded pose (forward kinematics of
-  :meth:`zptlib.pose_prior.PosePrior.decode`), the pivots and translations kept.
+  :meth:`zptlib.models.pose_prior.PosePrior.decode`), the pivots and translations kept.
 
 If the true weights barely help, the error is in the transforms ``T(s, m)``. The module taken apart is
 one with a learned transform net (default ``checkpoints/pose_deform.pt``, the module the committed
@@ -36,16 +36,16 @@ def main() -> None:
 
     from data_gen.clothing import sample_clothed
     from data_gen.val_motions import val_motion_frames
-    from zptlib import lbs
-    from zptlib import mesh as meshlib
-    from zptlib.body import average_human
-    from zptlib.datasets import load_character_set
-    from zptlib.pose import pose_character
-    from zptlib.pose_deform import PartTransforms, blend_rigid, shape_features
-    from zptlib.shape import normalize_points
-    from zptlib.shape_fit import fit_shape_code
+    from zptlib.core import lbs
+    from zptlib.core import mesh as meshlib
+    from zptlib.core.body import average_human
+    from zptlib.io.datasets import load_character_set
+    from zptlib.core.pose import pose_character
+    from zptlib.models.pose_deform import PartTransforms, blend_rigid, shape_features
+    from zptlib.models.shape import normalize_points
+    from zptlib.fitting.shape_fit import fit_shape_code
     from zptlib import REPO_ROOT
-    from zptlib.transfer import load_models, posed_avatar, resolve_pose
+    from zptlib.pipeline.transfer import load_models, posed_avatar, resolve_pose
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "pose_deform.pt"))

@@ -3,7 +3,7 @@
 Usage: ``python benchmarks/probe_shape_fit.py [--set stylized-val] [--preset full] [--step 1]
 [--variants default local1 multistart ...] [--checkpoint checkpoints/shape.pt]``
 
-Every ``--step``-th character of ``--set`` is fitted (:func:`zptlib.shape_fit.fit_shape_code`) in
+Every ``--step``-th character of ``--set`` is fitted (:func:`zptlib.fitting.shape_fit.fit_shape_code`) in
 several ways and scored by vertex part accuracy against its own rig (:func:`predict_parts`, the
 committed post-processing) and volumetric IoU. Variants:
 
@@ -60,11 +60,11 @@ def main() -> None:
     import torch
 
     from zptlib import REPO_ROOT
-    from zptlib.datasets import load_character_set
-    from zptlib.evaluate import character_family
-    from zptlib.sampling import occupancy, sample_occupancy_queries
-    from zptlib.shape import load_shape_model, normalize_points, occupancy_loss
-    from zptlib.shape_fit import fit_shape_code, predict_parts, volumetric_iou
+    from zptlib.io.datasets import load_character_set
+    from zptlib.evaluation.evaluate import character_family
+    from zptlib.core.sampling import occupancy, sample_occupancy_queries
+    from zptlib.models.shape import load_shape_model, normalize_points, occupancy_loss
+    from zptlib.fitting.shape_fit import fit_shape_code, predict_parts, volumetric_iou
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))

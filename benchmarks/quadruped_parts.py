@@ -4,8 +4,8 @@ Usage: ``python benchmarks/quadruped_parts.py [--preset full] [--checkpoints NAM
 [--sets quadruped-val hippo-test quadruped-stylized-test] [--threads 1] [--seed 0]``
 
 For every character of every set, each shape module's code is fitted (through ``transfer``'s
-on-disk fit cache, :func:`zptlib.quadruped_tables.cached_shape_fits`), its parts predicted by ``P``
-alone and refined by the registered average quadruped (:func:`zptlib.shape_fit.quadruped_parts`,
+on-disk fit cache, :func:`zptlib.evaluation.quadruped_tables.cached_shape_fits`), its parts predicted by ``P``
+alone and refined by the registered average quadruped (:func:`zptlib.fitting.shape_fit.quadruped_parts`,
 what ``transfer`` and Tab. 3 use), against the rig's own parts; the volumetric IoU of the fitted
 occupancy is measured on 100,000 points. ``quadruped-val`` (training families, another seed) is the
 set to choose on; ``hippo-test`` and ``quadruped-stylized-test`` (wings and antlers, test-only) are
@@ -24,13 +24,13 @@ def main() -> None:
     from tqdm.auto import tqdm
 
     from zptlib import REPO_ROOT
-    from zptlib.cli import name_value
-    from zptlib.datasets import load_character_set
-    from zptlib.quadruped import average_quadruped
-    from zptlib.shape_fit import quadruped_parts
-    from zptlib.quadruped_tables import cached_shape_fits
-    from zptlib.shape import load_shape_model
-    from zptlib.shape_fit import volumetric_iou
+    from zptlib.pipeline.cli import name_value
+    from zptlib.io.datasets import load_character_set
+    from zptlib.core.quadruped import average_quadruped
+    from zptlib.fitting.shape_fit import quadruped_parts
+    from zptlib.evaluation.quadruped_tables import cached_shape_fits
+    from zptlib.models.shape import load_shape_model
+    from zptlib.fitting.shape_fit import volumetric_iou
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")

@@ -2,12 +2,12 @@
 
 For every humanoid of the real suite (``data_gen/real_assets``; the split's characters) and every
 clip its file carries, the clip's joints with the rig's bind pose as rest (``Joints(rest=...)``,
-:func:`zptlib.rig_motion.rig_joints`) go through :func:`zptlib.transfer.resolve_pose`; printed per
+:func:`zptlib.io.rig_motion.rig_joints`) go through :func:`zptlib.pipeline.transfer.resolve_pose`; printed per
 character: the mean and 95th percentile of the angle between each source bone's turn from its rest
 and the same bone's turn on our avatar (``SourcePose.fit_error["bone deg"]``, ``"bone deg p95"``),
 over the bones the source does not stretch (a child joint that slides, a translation channel, changes
 its bone's direction without a turn: counted apart as "stretched %"), and the rest in, rest out check: the rig's own bind pose given as the pose moves the character's
-rest by how much (cm at 1 m tall, :func:`zptlib.transfer.transfer` with the committed modules).
+rest by how much (cm at 1 m tall, :func:`zptlib.pipeline.transfer.transfer` with the committed modules).
 
 Target ((U)): 1 degree on average, 3 at the 95th percentile; the rest within 0.2 cm. With the rig's rotations (the default) a bone's residual is the rig's own: a
 child joint that hangs from another joint than the one it is mapped below (a rig whose legs hang
@@ -24,9 +24,9 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from zptlib.real_eval import load_real_set
-from zptlib.rig_motion import list_clips, rig_joints
-from zptlib.transfer import Joints, TransferConfig, load_models, resolve_pose, transfer
+from zptlib.evaluation.real_eval import load_real_set
+from zptlib.io.rig_motion import list_clips, rig_joints
+from zptlib.pipeline.transfer import Joints, TransferConfig, load_models, resolve_pose, transfer
 
 
 def main(argv=None) -> None:

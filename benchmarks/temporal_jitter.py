@@ -5,10 +5,10 @@ Usage: ``python benchmarks/temporal_jitter.py [--preset full] [--characters 4] [
 [--json logs/temporal_jitter.json]``
 
 A few ``stylized-val`` characters (``--characters``, one per style family in turn; never a test
-set), each given to :func:`zptlib.transfer.transfer` as ``(vertices, faces)`` and prepared once
-(:func:`zptlib.transfer.prepare_character`), are posed in every frame (or every ``--frame-step``-th
+set), each given to :func:`zptlib.pipeline.transfer.transfer` as ``(vertices, faces)`` and prepared once
+(:func:`zptlib.pipeline.transfer.prepare_character`), are posed in every frame (or every ``--frame-step``-th
 frame: jitter is then per frame *step*) of the 28 test motion clips with ``root_motion=False``;
-each clip's pose is resolved once (:func:`zptlib.transfer.resolve_pose`) and shared by every
+each clip's pose is resolved once (:func:`zptlib.pipeline.transfer.resolve_pose`) and shared by every
 character and setting (``--assign round-robin``: clip ``i`` on character ``i mod n`` only, each clip
 once, when every character on every clip is too slow). Ground truth: the character's own rig (LBS) in
 the clip's poses, at zero root translation. Settings:
@@ -22,7 +22,7 @@ the clip's poses, at zero root translation. Settings:
   3-tap binomial filter ``(x[t-1] + 2 x[t] + x[t+1]) / 4``, end frames kept -- a post-hoc term.
 
 Reported per setting (each clip weighs the same, then each character): mean jitter
-(:func:`zptlib.metrics.jitter`, cm / frame^2 of the 1 m tall character) and the ground truth's own
+(:func:`zptlib.evaluation.metrics.jitter`, cm / frame^2 of the 1 m tall character) and the ground truth's own
 jitter, the excess over it, the jitter of the error ``pred - gt`` (the acceleration the method adds:
 flicker) overall and next to the batch boundaries of 8, PMD cm and ELS against the ground truth, the
 number of (character, clip) pairs whose jitter is below ``ttt8``'s, and seconds. The JSON has every per-clip number.
@@ -95,8 +95,8 @@ class SettingSummary:
 
 
 def config_of(name: str, clip_frames: int):
-    """The :class:`~zptlib.transfer.TransferConfig` of a setting for a clip of ``clip_frames`` frames."""
-    from zptlib.transfer import TransferConfig
+    """The :class:`~zptlib.pipeline.transfer.TransferConfig` of a setting for a clip of ``clip_frames`` frames."""
+    from zptlib.pipeline.transfer import TransferConfig
 
     base = TransferConfig(root_motion=False)
     if name == "none":
@@ -134,7 +134,7 @@ def score(pred, gt, faces, height: float, seconds: float = 0.0) -> ClipScore:
     """Jitter, PMD and ELS of a ``(T, V, 3)`` prediction against its ``(T, V, 3)`` ground truth."""
     import numpy as np
 
-    from zptlib.metrics import els, jitter, pmd
+    from zptlib.evaluation.metrics import els, jitter, pmd
 
     pred, gt = np.asarray(pred, dtype=np.float64), np.asarray(gt, dtype=np.float64)
     err = jitter(pred - gt, height=height)
@@ -206,9 +206,9 @@ def main() -> None:
     import numpy as np
     import torch
 
-    from zptlib.datasets import load_character_set, load_motions
-    from zptlib.pose import pose_character
-    from zptlib.transfer import load_models, prepare_character, resolve_pose, transfer
+    from zptlib.io.datasets import load_character_set, load_motions
+    from zptlib.core.pose import pose_character
+    from zptlib.pipeline.transfer import load_models, prepare_character, resolve_pose, transfer
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preset", default="full")

@@ -36,8 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zptlib import skeleton
-from zptlib.character import Character
+from zptlib.core import skeleton
+from zptlib.core.character import Character
 
 J = skeleton.HUMAN.joint_index
 NJ = skeleton.HUMAN.num_joints
@@ -86,7 +86,7 @@ class Accessory:
 # ---------------------------------------------------------------------------------------------
 
 
-def _merge(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+def merge_meshes(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
     vs, fs, off = [], [], 0
     for v, f in parts:
         vs.append(np.asarray(v, dtype=np.float64))
@@ -186,10 +186,10 @@ def tube(path, radii, sides: int = 10):
         faces.append([start, (k + 1) % sides, k])
         faces.append([end, last + k, last + (k + 1) % sides])
     f = np.array(faces, dtype=np.int64)
-    return v, _orient_outward(v, f)
+    return v, orient_outward(v, f)
 
 
-def _orient_outward(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+def orient_outward(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     """Flip a closed shell whose signed volume is negative (inward-facing triangles)."""
     a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
     vol = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0
@@ -220,7 +220,7 @@ def thick_sheet(grid: np.ndarray, normals: np.ndarray, thickness: float):
         a, b = border[k], border[(k + 1) % len(border)]
         faces += [[a, a + off, b + off], [a, b + off, b]]
     f = np.array(faces, dtype=np.int64)
-    return v, _orient_outward(v, f)
+    return v, orient_outward(v, f)
 
 
 def shell_from_patch(
@@ -339,7 +339,7 @@ def _hat(b: Body, rng) -> Accessory:
         length = rng.uniform(1.8, 3.0) * hh[1]
         path = np.stack([np.zeros(n), s * length, -0.3 * length * s**2], 1)
         parts.append(tube(path, r * (1 - 0.95 * s), sides=20))
-    v, f = _merge(parts)
+    v, f = merge_meshes(parts)
     v = v @ tilt.T + np.array([c[0], base_y, c[2] - 0.1 * hh[2]])
     return Accessory("hat", v, f, _one_hot(len(v), "head"))
 
@@ -354,7 +354,7 @@ def _helmet(b: Body, rng) -> Accessory:
         t = np.linspace(0.15 * np.pi, 0.85 * np.pi, n)
         path = np.stack([np.zeros(n), radii[1] * 1.05 * np.sin(t), radii[2] * 1.05 * np.cos(t)], 1) + center
         parts.append(tube(path, 0.18 * hh[0] * np.sin(t) ** 0.5, sides=8))
-    v, f = _merge(parts)
+    v, f = merge_meshes(parts)
     return Accessory("helmet", v, f, _one_hot(len(v), "head"))
 
 
@@ -374,7 +374,7 @@ def _horns(b: Body, rng) -> Accessory:
     for sx in (1, -1):
         base = np.array([c[0] + sx * 0.55 * hh[0], b.head_hi[1] - 0.3 * hh[1], c[2] + 0.05 * hh[2]])
         parts.append(_horn(base, np.array([sx, 0.0, 0.0]), length, radius, curl))
-    v, f = _merge(parts)
+    v, f = merge_meshes(parts)
     return Accessory("horns", v, f, _one_hot(len(v), "head"))
 
 
@@ -391,7 +391,7 @@ def _big_ears(b: Body, rng) -> Accessory:
         parts.append(
             ellipsoid(center, [0.25 * length, 0.5 * length, 0.08 * length], rotation=rot @ _rot("y", sx * 15))
         )
-    v, f = _merge(parts)
+    v, f = merge_meshes(parts)
     return Accessory("big_ears", v, f, _one_hot(len(v), "head"))
 
 
@@ -534,7 +534,7 @@ def _pauldrons(b: Body, rng) -> Accessory:
         pv = (pv - p) @ rot.T + p
         parts.append((pv, pf))
         ws.append(_one_hot(len(pv), f"upperarm.{side}"))
-    v, f = _merge(parts)
+    v, f = merge_meshes(parts)
     return Accessory("pauldrons", v, f, np.concatenate(ws))
 
 
@@ -585,7 +585,7 @@ def _wings(b: Body, rng) -> Accessory:
         normals = np.zeros_like(grid)
         normals[..., 2] = 1.0
         parts.append(thick_sheet(grid, normals, 0.022 * b.height))
-    v, f = _merge(parts)
+    v, f = merge_meshes(parts)
     return Accessory("wings", v, f, _one_hot(len(v), "spine_upper"))
 
 
@@ -610,7 +610,7 @@ def _antlers(b: Body, rng) -> Accessory:
             q = np.linspace(0, 1, m)[:, None]
             tine = beam[i] + tl * q * d
             parts.append(tube(tine, r * (1 - a) * (1 - 0.8 * q[:, 0]) + 0.2 * r, sides=8))
-    v, f = _merge(parts)
+    v, f = merge_meshes(parts)
     return Accessory("antlers", v, f, _one_hot(len(v), "head"))
 
 
@@ -627,7 +627,7 @@ def _shield(b: Body, rng) -> Accessory:
     p0 = np.array([mid[0], mid[1], front + 0.01 * b.height])
     sv, sf = cylinder(p0, p0 + np.array([0, 0, thick]), radius, sides=32)
     boss_v, boss_f = ellipsoid(p0 + np.array([0, 0, thick]), [0.25 * radius, 0.25 * radius, 0.15 * radius])
-    v2, f2 = _merge([(sv, sf), (boss_v, boss_f)])
+    v2, f2 = merge_meshes([(sv, sf), (boss_v, boss_f)])
     return Accessory("shield", v2, f2, _one_hot(len(v2), "lowerarm.L"))
 
 
@@ -649,7 +649,7 @@ def _sword(b: Body, rng) -> Accessory:
         0.012 * b.height,
         12,
     )
-    v, f = _merge([blade, guard, handle])
+    v, f = merge_meshes([blade, guard, handle])
     return Accessory("sword", v, f, _one_hot(len(v), "wrist.R"))
 
 

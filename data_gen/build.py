@@ -13,7 +13,7 @@ Each set registers a builder ``fn(out_dir, preset_name, seed, workers) -> dict``
 the builder writes its files into ``out_dir`` and returns the counts to store in the manifest.
 
 ``--workers N`` computes the items of a set (humans, stylized and clothed characters, their
-samples, the posed evaluation characters) in N processes (:mod:`zptlib.parallel`). Every item's
+samples, the posed evaluation characters) in N processes (:mod:`zptlib.core.parallel`). Every item's
 seeds and parameters are drawn in the main process from the set's seed and the item's index, as
 with one worker, and the results are collected in index order: a set is the same for every N,
 and N is recorded in the manifest only next to the build time, outside its cache key and hash.
@@ -33,9 +33,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from zptlib import REPO_ROOT, parallel
-from zptlib.datasets import set_dir
-from zptlib.presets import PRESETS, as_dict, data_preset, preset_name
+from zptlib import REPO_ROOT
+from zptlib.core import parallel
+from zptlib.io.datasets import set_dir
+from zptlib.core.presets import PRESETS, as_dict, data_preset, preset_name
 
 #: Base seed of each set; far apart so that no two sets share a random stream.
 SET_SEEDS = {
@@ -47,7 +48,7 @@ SET_SEEDS = {
     "stylized-test": 6000,
     "stylized-val": 7000,
     "clothed-test": 3000,
-    # Clothed humans for the joint regressor of the kinematic pose module only (zptlib.train_joints).
+    # Clothed humans for the joint regressor of the kinematic pose module only (zptlib.train.train_joints).
     "clothed-train": 4100,
     "eval-pairs": 4000,
     # Quadrupeds (issue (H)): the seed also draws the animals (``make_quadruped(kind, seed * 100_000 + i)``).
@@ -64,9 +65,9 @@ SET_SEEDS = {
 }
 
 # Source files whose content defines every set; editing one invalidates every cached set.
-_CORE_SOURCES = ("zptlib/skeleton.py", "zptlib/sampling.py", "zptlib/pose.py", "zptlib/frame.py",
-                 "zptlib/character.py", "zptlib/lbs.py", "zptlib/presets.py", "zptlib/mesh.py",
-                 "zptlib/body.py", "data_gen/charset.py")  # fmt: skip
+_CORE_SOURCES = ("zptlib/core/skeleton.py", "zptlib/core/sampling.py", "zptlib/core/pose.py", "zptlib/core/frame.py",
+                 "zptlib/core/character.py", "zptlib/core/lbs.py", "zptlib/core/presets.py", "zptlib/core/mesh.py",
+                 "zptlib/core/body.py", "data_gen/charset.py")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -126,8 +127,8 @@ def _build_real(split: str) -> Callable[[Path, str, int, int], dict]:
     return build_split
 
 
-_REAL = ("data_gen/real.py", "data_gen/real_assets/sources.json", "zptlib/gltf_rig.py", "zptlib/rig_parts.py",
-         "zptlib/gltf_compression.py", "data_gen/motions.py", "data_gen/val_motions.py", "data_gen/clips.py")  # fmt: skip
+_REAL = ("data_gen/real.py", "data_gen/real_assets/sources.json", "zptlib/io/gltf_rig.py", "zptlib/io/rig_parts.py",
+         "zptlib/io/gltf_compression.py", "data_gen/motions.py", "data_gen/val_motions.py", "data_gen/clips.py")  # fmt: skip
 
 
 def _build_eval_pairs(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
@@ -274,7 +275,7 @@ SETS: dict[str, SetSpec] = {
     "eval-pairs": SetSpec(
         _build_eval_pairs,
         needs=("motions", "stylized-test", "clothed-test"),
-        sources=("data_gen/eval_pairs.py", "zptlib/datasets.py", "data_gen/humans.py"),
+        sources=("data_gen/eval_pairs.py", "zptlib/io/datasets.py", "data_gen/humans.py"),
     ),
     # Quadrupeds (issue (H)): rigged procedural animals on the QUADRUPED skeleton. Settings are
     # chosen on quadruped-val; hippo-test is test-only (no hippo in any training set).
@@ -386,7 +387,7 @@ def build(
         versions=package_versions(),
         files=files,
         disk_bytes=_dir_size(out_dir),
-        # Not part of the content (excluded from zptlib.datasets.manifest_hash, as the times).
+        # Not part of the content (excluded from zptlib.io.datasets.manifest_hash, as the times).
         workers=workers,
         build_seconds=round(time.time() - t0, 1),
         built_at=time.strftime("%Y-%m-%dT%H:%M:%S"),

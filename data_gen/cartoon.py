@@ -137,9 +137,9 @@ from data_gen.humans import PHENOTYPE_RANGES
 from data_gen import measure as measure_lib
 from data_gen import remesh
 from data_gen import stylize
-from zptlib import mesh as meshlib
-from zptlib import skeleton
-from zptlib.character import Character
+from zptlib.core import mesh as meshlib
+from zptlib.core import skeleton
+from zptlib.core.character import Character
 
 J = skeleton.HUMAN.joint_index
 FAMILIES: tuple[str, ...] = ("chibi", "cartoon", "lowpoly")
@@ -307,7 +307,7 @@ def draw_params(family: str, seed: int, split: str = "train") -> dict:
 
 def _anny(p: dict, local_changes: dict, name: str) -> Character:
     """One Anny body (T-pose, canonical frame) of the phenotypes in ``p`` and the local changes."""
-    from zptlib.body import anny_characters
+    from zptlib.core.body import anny_characters
 
     # Always the local-change model (a zero change when none is used), so every character of a
     # family comes from the same model; one body per call, so a character never depends on which

@@ -1,5 +1,5 @@
 """Writing a set of characters with their training samples (one layout for all sets; the layout
-and its reader are :mod:`zptlib.datasets`).
+and its reader are :mod:`zptlib.io.datasets`).
 
 ``surface_part`` / ``occ_part`` come from each character's own rig (argmax skinning weight through
 the parts table; ``occ_part`` is the part of the nearest vertex): training uses them only for
@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from zptlib.character import Character
-from zptlib.datasets import SAMPLE_KEYS
-from zptlib.sampling import occupancy, sample_occupancy_queries, sample_surface
+from zptlib.core.character import Character
+from zptlib.io.datasets import SAMPLE_KEYS
+from zptlib.core.sampling import occupancy, sample_occupancy_queries, sample_surface
 
 
 def character_samples(
@@ -51,7 +51,7 @@ def save_character_set(out_dir: Path, characters: list[Character], n_surface: in
     Character ``i`` takes the ``i``-th sample seed drawn from ``seed``; the seeds are drawn here,
     before the characters are handed to ``workers`` processes, so the files do not depend on it.
     """
-    from zptlib.parallel import starmap
+    from zptlib.core.parallel import starmap
 
     out_dir = Path(out_dir)
     (out_dir / "characters").mkdir(parents=True, exist_ok=True)

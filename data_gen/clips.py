@@ -3,7 +3,7 @@
 Writing angles
 --------------
 A clip is written for the LEFT side's anatomical meaning of each angle (see the sign comment in
-:mod:`zptlib.skeleton`): upper arm ``z`` raises the arm (0 = T-pose, -85 = down at the side),
+:mod:`zptlib.core.skeleton`): upper arm ``z`` raises the arm (0 = T-pose, -85 = down at the side),
 ``y`` swings it forward (negative) or back (positive), ``x`` twists it; elbow flexion is ``-y``;
 hip flexion ``-x``, abduction ``+z``; knee flexion ``+x``; ankle dorsiflexion ``-x``; trunk
 flexion ``+x``, lateral bend to the left ``-z``, turn to the left ``+y``. The same numbers on a
@@ -24,10 +24,10 @@ import functools
 import numpy as np
 import torch
 
-from zptlib import lbs
-from zptlib.body import average_human
-from zptlib import pose as zpose
-from zptlib.skeleton import HUMAN as SKELETON
+from zptlib.core import lbs
+from zptlib.core.body import average_human
+from zptlib.core import pose as zpose
+from zptlib.core.skeleton import HUMAN as SKELETON
 
 _J = SKELETON.num_joints
 _SLOT = [{a: i for i, a in enumerate(lim.seq)} for lim in SKELETON.limits]  # axis -> Euler slot

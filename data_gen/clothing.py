@@ -22,7 +22,7 @@ circular Gaussian of 40 degrees) and then by a few Laplacian steps over the garm
 neighbouring garment vertices move alike and a stride stretches a skirt a little everywhere
 rather than tearing it between the legs. Skin hidden under a tight shell (more than two rings
 inside its region), and islands of skin left under cloth, are removed, as a scanned clothed human
-has no skin under its clothes. The result is one :class:`~zptlib.character.Character`: several
+has no skin under its clothes. The result is one :class:`~zptlib.core.character.Character`: several
 mesh components, not watertight (occupancy is by winding numbers), at most ``max_vertices``
 (25k) vertices: inner garments are left unsubdivided when the budget would be exceeded.
 
@@ -57,9 +57,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import ConvexHull, cKDTree
 
-from zptlib import mesh as meshlib
-from zptlib import skeleton
-from zptlib.character import Character
+from zptlib.core import mesh as meshlib
+from zptlib.core import skeleton
+from zptlib.core.character import Character
 
 #: Garment kinds and the slot each fills.
 GARMENT_SLOTS: dict[str, str] = {
@@ -741,8 +741,8 @@ def sample_clothed(n: int, seed: int, workers: int = 1) -> list[Character]:
     list of Characters; ``meta`` records the phenotype, the garments (kind, thickness, ...),
     the outfit family and the seed.
     """
-    from zptlib.body import anny_characters
-    from zptlib.parallel import starmap
+    from zptlib.core.body import anny_characters
+    from zptlib.core.parallel import starmap
 
     if n <= 0:
         raise ValueError(f"n must be positive, got {n}")
@@ -752,7 +752,7 @@ def sample_clothed(n: int, seed: int, workers: int = 1) -> list[Character]:
 
 
 #: Characters of ``clothed-train`` per preset. Kept here rather than in
-#: :class:`zptlib.presets.DataPreset`, whose fields are part of every set's manifest: a new field
+#: :class:`zptlib.core.presets.DataPreset`, whose fields are part of every set's manifest: a new field
 #: there would invalidate every built set.
 CLOTHED_TRAIN_CHARACTERS = {"fast": 4, "full": 48}
 
@@ -762,13 +762,13 @@ def build_clothed_test(out_dir, preset: str, seed: int, workers: int = 1, n: int
 
     ``n`` characters (default: the preset's ``n_clothed_test``); ``clothed-train`` (its own seed,
     :data:`CLOTHED_TRAIN_CHARACTERS`) is read only by the kinematic pose module's joint regressor
-    (:mod:`zptlib.train_joints`). Files: the :mod:`data_gen.charset` layout (``characters/*.npz``,
+    (:mod:`zptlib.train.train_joints`). Files: the :mod:`data_gen.charset` layout (``characters/*.npz``,
     ``samples.npz``).
     """
     import igl
 
     from data_gen.charset import save_character_set
-    from zptlib.presets import data_preset
+    from zptlib.core.presets import data_preset
 
     cfg = data_preset(preset)
     chars = sample_clothed(cfg.n_clothed_test if n is None else n, seed, workers=workers)

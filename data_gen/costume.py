@@ -121,8 +121,8 @@ import numpy as np
 from data_gen import accessories as acc_lib
 from data_gen import clothing
 from data_gen.humans import PHENOTYPE_RANGES
-from zptlib import skeleton
-from zptlib.character import Character
+from zptlib.core import skeleton
+from zptlib.core.character import Character
 
 J = skeleton.HUMAN.joint_index
 NJ = skeleton.HUMAN.num_joints
@@ -412,7 +412,7 @@ def _annulus(grid: np.ndarray, normals: np.ndarray, thickness: float) -> tuple[n
         rn = np.roll(ring, -1)
         f += [np.stack([ring, ring + off, rn + off], 1), np.stack([ring, rn + off, rn], 1)]
     f = np.concatenate(f).astype(np.int64)
-    return v, acc_lib._orient_outward(v, f)
+    return v, acc_lib.orient_outward(v, f)
 
 
 def _obstacles(parts: list[tuple[np.ndarray, float]]) -> tuple[np.ndarray, np.ndarray]:
@@ -499,9 +499,9 @@ def _hair(fit: _Fit, p: dict, others: list[np.ndarray], rng: np.random.Generator
     sheets = [_sheet(grid, t, taper)]
     if p["front_locks"] >= _MIN_LOCKS:
         sheets += _front_locks(fit, p, y_hem, cv, others, rng)
-    sv, sf = acc_lib._merge(sheets)
+    sv, sf = acc_lib.merge_meshes(sheets)
     sw = _back_weights(sv[:, 1], fit)
-    v, f = acc_lib._merge([(cv, cf), (sv, sf)])
+    v, f = acc_lib.merge_meshes([(cv, cf), (sv, sf)])
     return v, f, np.concatenate([cw, sw])
 
 
@@ -573,7 +573,7 @@ def _braid(fit: _Fit, p: dict, others: list[np.ndarray], rng: np.random.Generato
     # A tuft below the tie, ending at y_end (the measured length).
     s = np.linspace(0.0, 1.0, len(tuft))
     parts.append(acc_lib.tube(tuft, 0.7 * rb * np.sin(np.pi * (0.15 + 0.75 * s)) + 0.05 * rb, sides=12))
-    v, f = acc_lib._merge(parts)
+    v, f = acc_lib.merge_meshes(parts)
     w = np.concatenate([cw, _back_weights(v[len(cv) :, 1], fit)])
     return v, f, w
 
@@ -726,7 +726,7 @@ def _sleeves(fit: _Fit, p: dict, rng: np.random.Generator):
         w[:, J(f"upperarm.{side}")] = 1.0 - lower
         w[:, J(f"lowerarm.{side}")] = lower
         ws.append(w)
-    v, f = acc_lib._merge(parts)
+    v, f = acc_lib.merge_meshes(parts)
     return v, f, np.concatenate(ws)
 
 
@@ -765,7 +765,7 @@ def measure_lengths(character: Character) -> dict[str, float]:
 
 
 def _anny(phenotypes: dict, name: str) -> Character:
-    from zptlib.body import anny_characters
+    from zptlib.core.body import anny_characters
 
     # One body per call, so a character never depends on which others were built with it.
     return anny_characters({k: np.array([phenotypes[k]]) for k in _PHENO}, names=[name])[0]

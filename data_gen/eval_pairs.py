@@ -5,10 +5,10 @@ own rig (linear blend skinning), and on MGN clothed humans. Here, for each test 
 (``stylized-test``, ``clothed-test``) and each selected motion frame, the set stores
 
 - the target pose: axis-angle ``(21, 3)`` and root translation ``(3,)``,
-- the source avatar (:func:`zptlib.body.average_human`, the paper's "marker man") posed by
+- the source avatar (:func:`zptlib.core.body.average_human`, the paper's "marker man") posed by
   it -- what a pose-transfer method sees as the driving pose,
 - the ground truth: the character posed by its own LBS rig
-  (:func:`zptlib.pose.pose_character`).
+  (:func:`zptlib.core.pose.pose_character`).
 
 Posed vertices are at zero root translation (the pose-deformation module predicts the body
 pose, not the world position); add ``transl`` to place them in the world -- a root translation
@@ -18,11 +18,11 @@ Selection: motions are the first ``cfg.eval_motions`` of :data:`EVAL_MOTION_ORDE
 0), and ``cfg.eval_frames_per_motion`` frames per clip at the centres of equal time slices,
 ``round((k + 1/2) / F * (T - 1))``, which skips the rest-like first and last frames.
 
-The layout of ``data/<preset>/eval-pairs/`` and its reader are in :mod:`zptlib.datasets`
-(:func:`~zptlib.datasets.load_eval_pairs`). Characters are copied into the set so that its ground
+The layout of ``data/<preset>/eval-pairs/`` and its reader are in :mod:`zptlib.io.datasets`
+(:func:`~zptlib.io.datasets.load_eval_pairs`). Characters are copied into the set so that its ground
 truth always matches its rest meshes. When a set's posed vertices would exceed
 :data:`STORE_BUDGET_BYTES` (the full preset: about 0.5 GB for stylized-test and 1 GB for
-clothed-test), only ``gt_check`` is stored and :class:`~zptlib.datasets.EvalPairs` regenerates
+clothed-test), only ``gt_check`` is stored and :class:`~zptlib.io.datasets.EvalPairs` regenerates
 the ground truth by the same exact LBS on load, checking it against ``gt_check``.
 """
 
@@ -35,11 +35,18 @@ from pathlib import Path
 import numpy as np
 
 from data_gen import motions as motion_lib
-from zptlib.body import average_human
-from zptlib.character import Character
-from zptlib.datasets import N_CHECK, TEST_SETS, load_character_set, load_manifest, load_motions, manifest_hash
-from zptlib.pose import Motion, pose_all
-from zptlib.presets import data_preset
+from zptlib.core.body import average_human
+from zptlib.core.character import Character
+from zptlib.io.datasets import (
+    N_CHECK,
+    TEST_SETS,
+    load_character_set,
+    load_manifest,
+    load_motions,
+    manifest_hash,
+)
+from zptlib.core.pose import Motion, pose_all
+from zptlib.core.presets import data_preset
 
 #: A diverse order of the 28 test motions; a preset uses its first ``eval_motions``.
 EVAL_MOTION_ORDER: tuple[str, ...] = (
@@ -151,7 +158,7 @@ def write_eval_set(
     -------
     dict of counts: characters, pairs, whether the posed vertices are stored, their bytes.
     """
-    from zptlib.parallel import starmap
+    from zptlib.core.parallel import starmap
 
     if not characters:
         raise ValueError(f"no characters for {set_name!r}")

@@ -35,7 +35,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from zptlib.character import Character
+from zptlib.core.character import Character
 
 #: ``val`` draws from the training families with their training parameter tables (another seed): the
 #: set on which post-processing and other choices are made, so that no choice is tuned on a test set.
@@ -150,7 +150,7 @@ def sample_mix(n: int, seed: int, split: str = "train") -> list[Character]:
 def build_families_set(out_dir, preset: str, seed: int, split: str, workers: int = 1) -> dict:
     """Builder of the ``stylized-train`` / ``stylized-val`` / ``stylized-test`` sets: a mix of the
     split's families (:func:`sample_mix`), written with samples in the character-set layout of
-    :mod:`zptlib.datasets`; the counts record the characters per family and their measured head
+    :mod:`zptlib.io.datasets`; the counts record the characters per family and their measured head
     share and face count ranges (:mod:`data_gen.measure`).
 
     ``stylized-val`` holds as many characters per family as ``stylized-test`` (the test-only
@@ -159,7 +159,7 @@ def build_families_set(out_dir, preset: str, seed: int, split: str, workers: int
 
     from data_gen.charset import save_character_set
     from data_gen.measure import measure
-    from zptlib.presets import data_preset
+    from zptlib.core.presets import data_preset
 
     cfg = data_preset(preset)
     if split == "train":

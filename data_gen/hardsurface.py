@@ -4,7 +4,7 @@ Game characters are often not one smooth skin: a robot is a set of rigid shells,
 one bone, and a wooden artist's mannequin is a chain of segments held together by ball joints.
 The stylized Anny characters of :mod:`data_gen.stylize` never look like that, so this module makes
 two more style families in the kit's canonical frame (metres, Y up, facing +Z, T-pose, feet on
-y = 0, rest orientations identity) on the 21 joints of :data:`zptlib.skeleton.HUMAN`:
+y = 0, rest orientations identity) on the 21 joints of :data:`zptlib.core.skeleton.HUMAN`:
 
 * **robot** (:func:`sample_robots`): per-bone rigid primitives (boxes, cylinders, capsules, with
   sharp, chamfered or rounded edges) along the bones of a randomly proportioned human skeleton,
@@ -132,8 +132,8 @@ import time
 import numpy as np
 
 from data_gen.humans import sample_phenotypes
-from zptlib import skeleton
-from zptlib.character import Character
+from zptlib.core import skeleton
+from zptlib.core.character import Character
 
 SK = skeleton.HUMAN
 J = SK.joint_index
@@ -528,7 +528,7 @@ def sample_params(family: str, seed: int, split: str = "train") -> dict:
 
 @functools.lru_cache(maxsize=64)
 def _anny_joints(phenotype: tuple) -> np.ndarray:
-    from zptlib.body import anny_characters
+    from zptlib.core.body import anny_characters
 
     ph = {k: np.array([v]) for k, v in phenotype}
     jt = anny_characters(ph, names=["hardsurface-skeleton"])[0].joints.astype(np.float64)

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from zptlib.body import anny_characters
-from zptlib.character import Character
+from zptlib.core.body import anny_characters
+from zptlib.core.character import Character
 
 #: Documented phenotype ranges of the training humans (low, high).
 PHENOTYPE_RANGES: dict[str, tuple[float, float]] = {
@@ -70,7 +70,7 @@ def _pose_seed(seed: int, i: int) -> int:
 def build_human_set(out_dir, preset: str, seed: int, workers: int = 1) -> dict:
     """Write the training humans of a preset (``python -m data_gen.build humans``).
 
-    Files: the character-set layout of :mod:`zptlib.datasets` (``characters/*.npz``, ``samples.npz``) plus
+    Files: the character-set layout of :mod:`zptlib.io.datasets` (``characters/*.npz``, ``samples.npz``) plus
     ``poses.npz`` with ``poses (H, P, J, 3)`` axis-angle training poses. Posed meshes are not
     stored: a loader poses a rest mesh by LBS on the fly (well under a millisecond per pose),
     which keeps the full set at tens of MB instead of the ~330 GB that 200,000 posed meshes of
@@ -82,9 +82,9 @@ def build_human_set(out_dir, preset: str, seed: int, workers: int = 1) -> dict:
     from pathlib import Path
 
     from data_gen.charset import save_character_set
-    from zptlib.parallel import starmap
-    from zptlib.pose import sample_poses
-    from zptlib.presets import data_preset
+    from zptlib.core.parallel import starmap
+    from zptlib.core.pose import sample_poses
+    from zptlib.core.presets import data_preset
 
     cfg = data_preset(preset)
     out_dir = Path(out_dir)

@@ -10,7 +10,7 @@ face-referenced vertices only (a stray unreferenced vertex is not part of the su
 ratios are divided by the height. Parts are :meth:`Character.part_labels` (argmax of the
 part-summed skinning weight), so a measurement follows the rig, not a guess from the geometry.
 
-Reference values for :func:`zptlib.body.average_human` (1.70 m): head share 0.141, arm span 1.02,
+Reference values for :func:`zptlib.core.body.average_human` (1.70 m): head share 0.141, arm span 1.02,
 leg ratio 0.52, torso ratio 0.33, hand size 0.113, foot size 0.153 (see
 :data:`AVERAGE_HUMAN`; the tests recompute them).
 """
@@ -21,10 +21,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from zptlib import mesh as meshlib
-from zptlib.character import Character
+from zptlib.core import mesh as meshlib
+from zptlib.core.character import Character
 
-#: Rounded measurements of :func:`zptlib.body.average_human`, for documentation and quick
+#: Rounded measurements of :func:`zptlib.core.body.average_human`, for documentation and quick
 #: comparisons (``tests/test_measure.py`` checks them against the real average human).
 AVERAGE_HUMAN: dict[str, float] = {
     "height": 1.70, "head_share": 0.141, "arm_span_ratio": 1.02, "leg_ratio": 0.52,
@@ -60,7 +60,7 @@ class Measurements:
     num_faces : int
         Number of triangles.
     num_components : int
-        Connected components of the face graph (:func:`zptlib.mesh.connected_components`),
+        Connected components of the face graph (:func:`zptlib.core.mesh.connected_components`),
         counting only vertices that some face references.
     """
 

@@ -1,7 +1,7 @@
 """The ``motions`` dataset: the 28 test clips and a sample of training frames in one file.
 
-Readers use :func:`zptlib.datasets.load_motions` and
-:func:`zptlib.datasets.load_train_motion_frames`.
+Readers use :func:`zptlib.io.datasets.load_motions` and
+:func:`zptlib.io.datasets.load_train_motion_frames`.
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import numpy as np
 
 from data_gen.motions import test_motions
 from data_gen.train_motions import train_motions
-from zptlib.pose import FPS
-from zptlib.presets import data_preset
-from zptlib.skeleton import HUMAN as SKELETON
+from zptlib.core.pose import FPS
+from zptlib.core.presets import data_preset
+from zptlib.core.skeleton import HUMAN as SKELETON
 
 
 def build_motion_set(out_dir, preset: str, seed: int) -> dict:

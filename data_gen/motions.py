@@ -2,15 +2,15 @@
 
 The paper tests on 19 Mixamo characters x 28 Mixamo motions. Here the 28 test motions are
 written by hand as per-joint Euler-angle curves (keyframes with smooth-step easing, and
-sinusoids), in the joint-limit conventions of :data:`zptlib.skeleton.HUMAN.limits`, then
-converted with :func:`zptlib.pose.euler_to_axis_angle`. Each clip has 30 to 60 frames at 30 fps,
+sinusoids), in the joint-limit conventions of :data:`zptlib.core.skeleton.HUMAN.limits`, then
+converted with :func:`zptlib.core.pose.euler_to_axis_angle`. Each clip has 30 to 60 frames at 30 fps,
 every frame inside the joint limits, and a root translation ``(T, 3)`` that keeps the lowest
 foot (or kneeling knee) of the average human on the floor, plus the clip's own travel (walk, run,
 side step) or flight (jump, hop).
 
 The clip language (angle conventions, time curves, grounding) is :mod:`data_gen.clips`; the
 training clips, disjoint from these, are :mod:`data_gen.train_motions`. Readers use
-:func:`zptlib.datasets.load_motions`.
+:func:`zptlib.io.datasets.load_motions`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 
 from data_gen.clips import Clip, bump, finish, flight, keys, sin, smoothstep, window
-from zptlib.pose import FPS, Motion
+from zptlib.core.pose import FPS, Motion
 
 
 # ---------------------------------------------------------------------------------------------

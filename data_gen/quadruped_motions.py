@@ -2,12 +2,12 @@
 
 Issue (H) asks for "a few named clips (walk, trot, gallop, sit, lie down, head turn) for the
 hippos", 500 test poses and >= 2,000 training poses per training animal, disjoint from the test
-clips. This module writes them on :data:`zptlib.skeleton.QUADRUPED` the way
+clips. This module writes them on :data:`zptlib.core.skeleton.QUADRUPED` the way
 :mod:`data_gen.motions` writes the human clips: per-joint Euler curves in the left side's
 anatomical meaning, keyframes with smooth-step easing and sinusoids, mirrored to the right side,
 clamped to the joint limits and converted to axis-angle.
 
-Angles (left side; see :mod:`zptlib.skeleton`): about x, ``+`` bends a forward chain (spine, neck,
+Angles (left side; see :mod:`zptlib.core.skeleton`): about x, ``+`` bends a forward chain (spine, neck,
 head) down, lifts the tail and swings a leg segment back; shoulder / hip flexion (limb forward)
 is ``-x``, elbow ``-x``, carpus ``+x``, stifle ``+x``, hock ``-x``. About y, ``+`` turns the neck
 to the animal's left and the tail to its right. A ``.R`` joint gets the same numbers with its y-
@@ -33,11 +33,11 @@ animal's leg height, so the stance paws do not slide. :func:`quadruped_test_clip
 Test and training poses
 -----------------------
 :func:`quadruped_test_poses` takes every frame of the clips (or an even subset if fewer are
-asked) and fills up to ``n`` with poses of :func:`zptlib.pose.sample_poses` (``skel=QUADRUPED``).
+asked) and fills up to ``n`` with poses of :func:`zptlib.core.pose.sample_poses` (``skel=QUADRUPED``).
 :func:`quadruped_train_poses` mixes independent sampled poses and frames of procedural training
 gaits (random footfall phases, duty factor, stride, lift, crouch, spine, neck and tail motion);
 every training pose lies at least :data:`DISJOINT_THRESHOLD_DEG` from every test pose by
-:func:`zptlib.pose.min_pose_distance` (which takes any joint count, so it needs no skeleton).
+:func:`zptlib.core.pose.min_pose_distance` (which takes any joint count, so it needs no skeleton).
 """
 
 from __future__ import annotations
@@ -53,10 +53,10 @@ import torch
 from data_gen import quadrupeds as quads
 from data_gen.clips import bump, keys, sin, smoothstep, window
 from data_gen.train_motions import DISJOINT_THRESHOLD_DEG as HUMAN_DISJOINT_THRESHOLD_DEG
-from zptlib import pose as zpose
-from zptlib.character import Character
-from zptlib.pose import FPS, Motion, min_pose_distance
-from zptlib.skeleton import QUADRUPED as SK
+from zptlib.core import pose as zpose
+from zptlib.core.character import Character
+from zptlib.core.pose import FPS, Motion, min_pose_distance
+from zptlib.core.skeleton import QUADRUPED as SK
 
 _J = SK.num_joints
 _SLOT = [{a: i for i, a in enumerate(lim.seq)} for lim in SK.limits]  # axis -> Euler slot
@@ -74,7 +74,7 @@ DISJOINT_THRESHOLD_DEG = HUMAN_DISJOINT_THRESHOLD_DEG
 #: The four legs, in the order of :class:`GaitParams.footfall`.
 LEGS: tuple[str, ...] = ("back.L", "front.L", "back.R", "front.R")
 #: How far a paw's toes reach ahead of its foot bone, leg heights (a dog's paw: 1.65 leg
-#: thicknesses, data_gen.quadrupeds._rig).
+#: thicknesses, data_gen.quadrupeds.build_rig).
 TOE = 0.13
 #: Kind of the reference rig whose proportions the foot paths are solved for.
 REFERENCE_KIND = "dog"
@@ -107,7 +107,7 @@ def reference_rig() -> ReferenceRig:
     """The rig of a :data:`REFERENCE_KIND` of mean training parameters (no mesh is built)."""
     p = {k: 0.5 * (lo + hi) for k, (lo, hi) in quads.TRAIN_RANGES[REFERENCE_KIND].items()}
     p["family"] = REFERENCE_KIND
-    jt, _ = quads._rig(p)
+    jt, _ = quads.build_rig(p)
     leg = jt[SK.joint_index("front_upper.L"), 1]
     jt = jt / leg
     up, lo, ft = {}, {}, {}
@@ -468,7 +468,7 @@ class ScriptedClip:
 
     Attributes
     ----------
-    name, description : as :class:`~zptlib.pose.Motion`'s.
+    name, description : as :class:`~zptlib.core.pose.Motion`'s.
     poses : (T, 24, 3) float32 axis-angle.
     travel : (T, 3) float64 root travel in leg heights (y: lift above the grounded height).
     """
@@ -501,7 +501,7 @@ def leg_height(character: Character) -> float:
 
 
 def ground(clip: ScriptedClip, character: Character) -> Motion:
-    """The clip as a :class:`~zptlib.pose.Motion` whose root translation suits ``character``.
+    """The clip as a :class:`~zptlib.core.pose.Motion` whose root translation suits ``character``.
 
     Parameters
     ----------
@@ -543,8 +543,8 @@ def quadruped_test_clips(character: Character | None = None) -> list[Motion]:
 
     Returns
     -------
-    list of :class:`~zptlib.pose.Motion`: poses (T, 24, 3) float32 inside QUADRUPED's limits,
-    transl (T, 3) float32 metres, 40-90 frames at :data:`zptlib.pose.FPS`.
+    list of :class:`~zptlib.core.pose.Motion`: poses (T, 24, 3) float32 inside QUADRUPED's limits,
+    transl (T, 3) float32 metres, 40-90 frames at :data:`zptlib.core.pose.FPS`.
     """
     return [quadruped_test_clip(n, character) for n in QUADRUPED_CLIPS]
 
@@ -579,7 +579,7 @@ def quadruped_test_poses(n: int = 500, seed: int = 0) -> QuadrupedTestPoses:
     """``n`` test poses: the clips' frames first, then independent sampled poses.
 
     If ``n`` is smaller than the clips' frame count, evenly spaced clip frames are taken; the
-    rest (``n`` - frames, 97 of the default 500) come from :func:`zptlib.pose.sample_poses`
+    rest (``n`` - frames, 97 of the default 500) come from :func:`zptlib.core.pose.sample_poses`
     ``(skel=QUADRUPED)`` with ``seed``, so the test set has both the named behaviours and poses of
     the whole limit box.
 
@@ -651,7 +651,7 @@ def quadruped_train_poses(n: int, seed: int, *, gait_fraction: float = 0.5) -> n
         ``seed`` = the animal's index for an independent set per animal.
     seed : non-negative seed; same seed, same poses.
     gait_fraction : the share of frames of procedural training gaits (:class:`GaitParams` drawn
-        at random); the rest are :func:`zptlib.pose.sample_poses` ``(skel=QUADRUPED)``.
+        at random); the rest are :func:`zptlib.core.pose.sample_poses` ``(skel=QUADRUPED)``.
 
     Returns
     -------
@@ -756,7 +756,7 @@ def clip_strip(path: str | Path, character: Character | None = None, frames: int
 def main(argv: list[str] | None = None) -> int:
     """``python -m data_gen.quadruped_motions --train-poses PATH.npz [--n N] [--seed S]
     [--gait-fraction F]``: write :func:`quadruped_train_poses` as an ``.npz`` with a ``poses`` array,
-    what ``python -m zptlib.train_pose_prior --skeleton quadruped --extra-poses PATH.npz`` reads."""
+    what ``python -m zptlib.train.train_pose_prior --skeleton quadruped --extra-poses PATH.npz`` reads."""
     import argparse
 
     ap = argparse.ArgumentParser(

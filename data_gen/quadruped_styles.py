@@ -1,7 +1,7 @@
 """Stylized quadrupeds: training-family animals with exaggerated proportions and accessories, for
 the rest-pose set the quadruped shape module trains on (the paper's ~80 stylized quadrupeds).
 
-Each character is a rigged :class:`~zptlib.character.Character` on :data:`zptlib.skeleton.QUADRUPED`
+Each character is a rigged :class:`~zptlib.core.character.Character` on :data:`zptlib.core.skeleton.QUADRUPED`
 in the quadruped canonical frame (:mod:`data_gen.quadrupeds`: y up, facing +z, x = the animal's
 left, feet on y = 0, body length 1 m) with exact skinning weights: the body is an animal of
 :func:`data_gen.quadrupeds.build_quadruped` (its harmonic weights unchanged) and every accessory
@@ -43,7 +43,7 @@ clears the floor by six grid steps; ``build_quadruped`` refuses a belly on the f
 
 Accessories
 -----------
-Built from the rig's joints, the body's primitives (:func:`data_gen.quadrupeds._rig`: cranium,
+Built from the rig's joints, the body's primitives (:func:`data_gen.quadrupeds.build_rig`: cranium,
 snout, jaw, ears, neck and trunk axes) and its surface (cross-sections of the mesh, so a slab lies
 on the back it covers), in metres of the 1 m body before the final re-normalisation; ``hs`` is
 the cranium's half-length, ``nt`` the neck's base radius, ``T`` the trunk length (hips to
@@ -117,8 +117,8 @@ import numpy as np
 
 from data_gen import quadrupeds as quads
 from data_gen.accessories import ellipsoid, thick_sheet
-from zptlib.character import Character
-from zptlib.skeleton import QUADRUPED
+from zptlib.core.character import Character
+from zptlib.core.skeleton import QUADRUPED
 
 SK = QUADRUPED
 J = SK.joint_index
@@ -389,7 +389,7 @@ class _Fit:
 
 
 def _fit(body: Character, params: dict) -> _Fit:
-    jt_t, prims = quads._rig(params)
+    jt_t, prims = quads.build_rig(params)
     scale = float(body.meta["scale"])
     jt = body.joints.astype(np.float64)
     shift = (jt / scale - jt_t).mean(0)
@@ -890,7 +890,7 @@ def build_stylized_quadruped(style: QuadrupedStyle, name: str | None = None) -> 
     if len(f) > MAX_FACES:
         raise RuntimeError(f"{len(f)} faces exceed MAX_FACES = {MAX_FACES} (accessories {style.accessories})")
     # Re-normalise with the accessories: body length 1 m, z = 0 halfway; the soles stay on y = 0.
-    length, zmin, zmax = quads._body_length(v, W)
+    length, zmin, zmax = quads.measure_body_length(v, W)
     s = 1.0 / length
     shift = np.array([0.0, -v[:, 1].min(), -0.5 * (zmin + zmax)])
     v = (v + shift) * s
@@ -1003,8 +1003,8 @@ def gallery(path: str | Path, seed: int = 0, n_train: int = 6, n_test: int = 2) 
     for i, c in enumerate(chars):
         colors = part_rgb[c.part_labels()[c.faces[:, 0]]].copy()
         colors[accessory_mask(c)[c.faces[:, 0]]] = (0.15, 0.15, 0.17, 1.0)
-        quads._draw(axes[0, i], c, "side", colors)
-        quads._draw(axes[1, i], c, "front", colors)
+        quads.draw_view(axes[0, i], c, "side", colors)
+        quads.draw_view(axes[1, i], c, "front", colors)
         looks = ", ".join(c.meta["looks"]).replace("_", " ")
         accs = ", ".join(c.meta["accessory_kinds"]).replace("_", " ")
         axes[0, i].set_title(f"{c.meta['family']} ({c.meta['split']})\n{looks}\n+ {accs}", fontsize=7)

@@ -1,5 +1,5 @@
 """Rigged procedural quadrupeds: cat-, dog-, horse- and cow-like animals for training, hippos for
-testing, on the 24 joints of :data:`zptlib.skeleton.QUADRUPED`.
+testing, on the 24 joints of :data:`zptlib.core.skeleton.QUADRUPED`.
 
 The paper trains on SMAL animals and tests on hippos; SMAL is not ours to ship, so this module
 makes the animals: one smooth closed skin per animal, skinned with exact, deterministic weights.
@@ -17,7 +17,7 @@ Frame convention (the quadruped canonical frame)
   is what SMAL's shape space varies least;
 * rest pose = **standing, legs straight down**, neck and tail in the family's carriage, mouth
   closed; rest orientations are the identity, so a pose is ``(24, 3)`` axis-angle local
-  rotations in these axes, as for the human rig (:mod:`zptlib.skeleton`).
+  rotations in these axes, as for the human rig (:mod:`zptlib.core.skeleton`).
 
 Geometry
 --------
@@ -103,9 +103,9 @@ from scipy.sparse.linalg import spsolve
 from scipy.spatial import cKDTree
 
 from data_gen.remesh import decimate
-from zptlib import mesh as meshlib
-from zptlib.character import Character
-from zptlib.skeleton import QUADRUPED
+from zptlib.core import mesh as meshlib
+from zptlib.core.character import Character
+from zptlib.core.skeleton import QUADRUPED
 
 SK = QUADRUPED
 J = SK.joint_index
@@ -326,7 +326,7 @@ def _unit(v) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def _rig(p: dict) -> tuple[np.ndarray, list]:
+def build_rig(p: dict) -> tuple[np.ndarray, list]:
     """Rest joints (24, 3) and the primitives of an animal, trunk length 1, hips at z = 0."""
     h = GRID_STEP
     jt = np.zeros((SK.num_joints, 3))
@@ -606,18 +606,18 @@ class QuadrupedMeasurements:
         return asdict(self)
 
 
-def _body_length(vertices: np.ndarray, weights: np.ndarray) -> tuple[float, float, float]:
+def measure_body_length(vertices: np.ndarray, weights: np.ndarray) -> tuple[float, float, float]:
     tail = weights[:, [J(f"tail_{k}") for k in range(1, 5)]].sum(1)
     z = vertices[tail < 0.5, 2]
     return float(z.max() - z.min()), float(z.min()), float(z.max())
 
 
 def measure(c: Character) -> QuadrupedMeasurements:
-    """Measure a quadruped :class:`~zptlib.character.Character` (see :class:`QuadrupedMeasurements`)."""
+    """Measure a quadruped :class:`~zptlib.core.character.Character` (see :class:`QuadrupedMeasurements`)."""
     if c.skeleton is not SK:
         raise ValueError(f"measure needs a quadruped character, got skeleton {c.skeleton.name!r}")
     v = c.vertices.astype(np.float64)
-    length, _, _ = _body_length(v, c.weights)
+    length, _, _ = measure_body_length(v, c.weights)
     labels = c.part_labels()
     head = v[labels == SK.part_index("head")]
     tail = v[labels == SK.part_index("tail")]
@@ -667,12 +667,12 @@ def build_quadruped(params: dict, name: str = "quadruped") -> Character:
     if bad:
         raise ValueError(f"params {bad} are not finite")
     h = GRID_STEP
-    jt, prims = _rig(params)
+    jt, prims = build_rig(params)
     v, f = _surface(prims, h)
     if len(f) > MAX_FACES:
         v, f = _decimate_closed(v, f)
     W = _harmonic_weights(v, f, prims, jt, params["leg_thickness"], h)
-    length, zmin, zmax = _body_length(v, W)
+    length, zmin, zmax = measure_body_length(v, W)
     scale = 1.0 / length
     shift = np.array([0.0, -v[:, 1].min(), -0.5 * (zmin + zmax)])
     v = (v + shift) * scale
@@ -781,7 +781,7 @@ def main(argv: list[str] | None = None) -> int:
 # ---------------------------------------------------------------------------------------------
 
 
-def _draw(ax, c: Character, view: str, colors: np.ndarray) -> None:
+def draw_view(ax, c: Character, view: str, colors: np.ndarray) -> None:
     from matplotlib.collections import PolyCollection
 
     v = c.vertices.astype(np.float64)
@@ -834,8 +834,8 @@ def gallery(path: str | Path, seed: int = 0) -> Path:
     fig, axes = plt.subplots(2, len(animals), figsize=(2.6 * len(animals), 4.6))
     for i, c in enumerate(animals):
         colors = part_rgb[c.part_labels()[c.faces[:, 0]]]
-        _draw(axes[0, i], c, "side", colors)
-        _draw(axes[1, i], c, "front", colors)
+        draw_view(axes[0, i], c, "side", colors)
+        draw_view(axes[1, i], c, "front", colors)
         m = measure(c)
         axes[0, i].set_title(
             f"{c.meta['family']}  legs {m.leg_ratio:.2f}  head {m.head_size:.2f}\n"

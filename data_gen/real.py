@@ -4,21 +4,21 @@ Each asset of ``data_gen/real_assets/sources.json`` (openly licensed rigged char
 repositories; licence, author, repository, commit, path and sha256 recorded there and in
 ``ATTRIBUTION.md``) becomes one benchmark character:
 
-- **rest**: the rig's bind pose read by :func:`zptlib.gltf_rig.read_rig`, in the file's own frame
+- **rest**: the rig's bind pose read by :func:`zptlib.io.gltf_rig.read_rig`, in the file's own frame
   (glTF: metres, +Y up, facing +Z; a VRM 0.x avatar faces -Z; a file that breaks the convention
   records its own ``up`` / ``forward`` in ``sources.json``), and its triangles;
-- **parts**: per-vertex labels from the rig's bone names (:mod:`zptlib.rig_parts`), in the human
+- **parts**: per-vertex labels from the rig's bone names (:mod:`zptlib.io.rig_parts`), in the human
   table for bipeds and creatures and in the quadruped table for quadrupeds;
 - **poses**: ``N`` frames posed by the character's **own skinning**: of its own clips; else of the
   clips of the file named by ``clip_source`` (the same skeleton: each joint turned by the other
-  file's world rotation relative to its rest, :meth:`~zptlib.gltf_rig.RiggedMesh.joint_world_from_rotations`);
+  file's world rotation relative to its rest, :meth:`~zptlib.io.gltf_rig.RiggedMesh.joint_world_from_rotations`);
   else, for a humanoid with no clips at all, of the kit's motions (validation clips for
   ``real-val``, the 28 test motions for ``real-test``) read onto its bones. Frames are chosen far
   from the rest and from each other (farthest-point sampling on the joints), never where a bone's
   scale collapses (a hidden prop) and never at rest; the root's translation is removed (the
   benchmarks' convention: the pose, not the travel);
 - **source joints**: the posed positions of the bones that map onto our 21 joints, in the
-  canonical axes: the pose source every method is driven by (:class:`zptlib.transfer.Joints`).
+  canonical axes: the pose source every method is driven by (:class:`zptlib.pipeline.transfer.Joints`).
 
 Splits: within each class (realistic, stylized, creature, quadruped) the characters are ordered by
 the sha256 of their id and dealt alternately to test and validation. Every choice is made on
@@ -38,13 +38,13 @@ from pathlib import Path
 import numpy as np
 
 from zptlib import REPO_ROOT
-from zptlib.frame import axes_to_canonical
-from zptlib.gltf_rig import RiggedMesh, read_rig
-from zptlib.lbs import nearest_rotation
-from zptlib.presets import REAL_FRAMES, preset_name
-from zptlib.rig_motion import joints_carrying_their_own
-from zptlib.rig_parts import coincident_bones, map_rig
-from zptlib.skeleton import HUMAN, QUADRUPED
+from zptlib.core.frame import axes_to_canonical
+from zptlib.io.gltf_rig import RiggedMesh, read_rig
+from zptlib.core.lbs import nearest_rotation
+from zptlib.core.presets import REAL_FRAMES, preset_name
+from zptlib.io.rig_motion import joints_carrying_their_own
+from zptlib.io.rig_parts import coincident_bones, map_rig
+from zptlib.core.skeleton import HUMAN, QUADRUPED
 
 ASSET_DIR = REPO_ROOT / "data_gen" / "real_assets"
 SOURCES = ASSET_DIR / "sources.json"
@@ -141,7 +141,7 @@ def _checked(path: Path, entry: dict) -> Path:
 
 
 def frame_rotation(up: str, forward: str) -> np.ndarray:
-    """(3, 3) rotation from a file's axes to the canonical ones (:func:`zptlib.frame.axes_to_canonical`).
+    """(3, 3) rotation from a file's axes to the canonical ones (:func:`zptlib.core.frame.axes_to_canonical`).
 
     A file that breaks the glTF convention (a character facing +X) records its own frame in
     ``sources.json`` (``up``, ``forward``).
@@ -344,7 +344,7 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
 
 def _humanoid(path: Path, rig: RiggedMesh) -> dict[str, str] | None:
     """A VRM file's humanoid table, ``bone name -> VRM bone`` (None for other files)."""
-    from zptlib.gltf_rig import read_gltf_json
+    from zptlib.io.gltf_rig import read_gltf_json
 
     g = read_gltf_json(path)
     ext = g.get("extensions", {})

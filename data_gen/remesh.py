@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from zptlib import mesh as meshlib
-from zptlib.mesh import compact, remove_small_components, validate_mesh
+from zptlib.core import mesh as meshlib
+from zptlib.core.mesh import compact, remove_small_components, validate_mesh
 
 
 def decimate(vertices: np.ndarray, faces: np.ndarray, target_vertices: int, aggressiveness: float = 7.0):
@@ -69,7 +69,7 @@ def voxel_remesh(
     import igl
     from skimage.measure import marching_cubes
 
-    from zptlib.sampling import face_areas, sample_surface, winding_numbers
+    from zptlib.core.sampling import face_areas, sample_surface, winding_numbers
 
     validate_mesh(vertices, faces, what="mesh to re-mesh")
     if not voxel_size > 0:
@@ -156,7 +156,7 @@ def smooth_weights(
     faces: np.ndarray, weights: np.ndarray, iterations: int = 3, lam: float = 0.5
 ) -> np.ndarray:
     """Blend each vertex's weights with its neighbours' mean (``w <- (1-lam) w + lam mean_nbr w``,
-    :func:`zptlib.mesh.laplacian_smooth`), ``iterations`` times; rows renormalised to 1. Weights
+    :func:`zptlib.core.mesh.laplacian_smooth`), ``iterations`` times; rows renormalised to 1. Weights
     never leak across components."""
     w = np.asarray(weights, dtype=np.float64)
     w = meshlib.laplacian_smooth(w, meshlib.vertex_adjacency(faces, len(w)), iterations, lam=lam)

@@ -60,9 +60,9 @@ import numpy as np
 
 from data_gen import accessories as acc_lib
 from data_gen import remesh
-from zptlib import mesh as meshlib
-from zptlib import skeleton
-from zptlib.character import Character
+from zptlib.core import mesh as meshlib
+from zptlib.core import skeleton
+from zptlib.core.character import Character
 
 J = skeleton.HUMAN.joint_index
 FAMILIES = ("train", "test")
@@ -515,7 +515,7 @@ def base_characters(
     styles: list[Style], names: list[str] | None = None, batch_size: int = 16
 ) -> list[Character]:
     """Anny bodies of the styles' phenotypes and local changes, built in batched forwards."""
-    from zptlib.body import anny_characters
+    from zptlib.core.body import anny_characters
 
     if not styles:
         raise ValueError("no styles given")
@@ -552,7 +552,7 @@ def stylize_set(
     in this process, so a character depends only on ``seed``, its index and its chunk (which
     local changes its meta lists), never on ``workers``: the stylization of each body is handed
     to ``workers`` processes, each taking the next body as it finishes one."""
-    from zptlib.parallel import starmap
+    from zptlib.core.parallel import starmap
 
     if n <= 0:
         raise ValueError(f"n must be positive, got {n}")

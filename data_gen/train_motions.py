@@ -2,11 +2,11 @@
 
 No training pose may come from a test motion. Training clips (:func:`train_motions`,
 :func:`train_motion_frames`) come from two generators -- smooth keyframe interpolation between
-poses drawn by :func:`zptlib.pose.sample_poses`, and random multi-sine oscillations around such
-poses -- and every training frame whose :func:`zptlib.pose.min_pose_distance` to the test frames
+poses drawn by :func:`zptlib.core.pose.sample_poses`, and random multi-sine oscillations around such
+poses -- and every training frame whose :func:`zptlib.core.pose.min_pose_distance` to the test frames
 is below :data:`DISJOINT_THRESHOLD_DEG` is dropped. The distance is the mean, over the 21 joints,
 of the geodesic angle between the two local joint rotations, in degrees. Independent poses from
-:func:`zptlib.pose.sample_poses` (the pose module's training poses) lie far above the threshold
+:func:`zptlib.core.pose.sample_poses` (the pose module's training poses) lie far above the threshold
 (measured: 12.6 degrees, the minimum over 20,000 samples x all 1,341 test frames; unfiltered
 training-clip frames: about 12 degrees; tests check ``> DISJOINT_THRESHOLD_DEG`` on samples).
 """
@@ -17,12 +17,12 @@ import numpy as np
 
 from data_gen.clips import MIRROR_SIGN, smoothstep
 from data_gen.motions import test_frames
-from zptlib import pose as zpose
-from zptlib.pose import FPS, Motion, min_pose_distance
-from zptlib.skeleton import HUMAN as SKELETON
+from zptlib.core import pose as zpose
+from zptlib.core.pose import FPS, Motion, min_pose_distance
+from zptlib.core.skeleton import HUMAN as SKELETON
 
 #: The training / test disjointness rule: a training frame must be at least this far (mean
-#: geodesic joint-rotation distance, degrees, :func:`zptlib.pose.min_pose_distance`) from every
+#: geodesic joint-rotation distance, degrees, :func:`zptlib.core.pose.min_pose_distance`) from every
 #: test frame.
 DISJOINT_THRESHOLD_DEG = 8.0
 #: Bounds on clip length (frames).
@@ -33,7 +33,7 @@ _LO, _HI = SKELETON.limits_lo, SKELETON.limits_hi
 
 
 def _keyframe_clip(rng: np.random.Generator) -> np.ndarray:
-    """Smooth keyframe interpolation between 3-5 poses of :func:`zptlib.pose.sample_poses`."""
+    """Smooth keyframe interpolation between 3-5 poses of :func:`zptlib.core.pose.sample_poses`."""
     T = int(rng.integers(MIN_FRAMES, MAX_FRAMES + 1))
     k = int(rng.integers(3, 6))
     keys = zpose.axis_angle_to_euler(zpose.sample_poses(k, seed=int(rng.integers(2**31))))  # (k, J, 3)

@@ -24,7 +24,7 @@ import numpy as np
 
 from data_gen.clips import Clip, bump, finish, keys, sin, window
 from data_gen.motions import TEST_MOTIONS, test_frames
-from zptlib.pose import FPS, Motion, min_pose_distance
+from zptlib.core.pose import FPS, Motion, min_pose_distance
 
 _CLIPS: dict[str, tuple[int, str, Callable[[Clip], None]]] = {}
 
@@ -162,7 +162,7 @@ def val_motion_frames() -> np.ndarray:
 
 def test_overlap(threshold_deg: float | None = None) -> float:
     """Share of the validation frames within ``threshold_deg`` (default: the training clips'
-    disjointness threshold) of some test frame, by :func:`zptlib.pose.min_pose_distance`."""
+    disjointness threshold) of some test frame, by :func:`zptlib.core.pose.min_pose_distance`."""
     from data_gen.train_motions import DISJOINT_THRESHOLD_DEG
 
     thr = DISJOINT_THRESHOLD_DEG if threshold_deg is None else threshold_deg

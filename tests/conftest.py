@@ -10,7 +10,7 @@ os.environ.setdefault("WARP_LOG_LEVEL", "error")
 @pytest.fixture(scope="session")
 def avatar():
     """The fixed average human (source avatar), canonical frame, T-pose."""
-    from zptlib.body import average_human
+    from zptlib.core.body import average_human
 
     return average_human()
 
@@ -26,7 +26,7 @@ def humans():
 @pytest.fixture(scope="session")
 def prior():
     """The committed pose prior (checkpoints/pose_prior.pt)."""
-    from zptlib.pose_prior import load_pose_prior
+    from zptlib.models.pose_prior import load_pose_prior
 
     return load_pose_prior()
 

@@ -9,10 +9,11 @@ from pathlib import Path
 import torch
 
 from tests.test_train_shape import _cfg, _data
-from zptlib import distributed, pose
-from zptlib.pose_prior import PosePriorConfig
-from zptlib.train_pose_prior import train as train_pose_prior
-from zptlib.train_shape import train as train_shape
+from zptlib.train import distributed
+from zptlib.core import pose
+from zptlib.models.pose_prior import PosePriorConfig
+from zptlib.train.train_pose_prior import train as train_pose_prior
+from zptlib.train.train_shape import train as train_shape
 
 
 def main(out: Path) -> None:

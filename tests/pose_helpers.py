@@ -11,11 +11,11 @@ import sys
 import numpy as np
 import torch
 
-from zptlib.character import Character
-from zptlib.pose_deform import PoseDeformConfig
-from zptlib.pose_prior import PosePrior, PosePriorConfig
-from zptlib.sampling import sample_surface
-from zptlib.skeleton import HUMAN
+from zptlib.core.character import Character
+from zptlib.models.pose_deform import PoseDeformConfig
+from zptlib.models.pose_prior import PosePrior, PosePriorConfig
+from zptlib.core.sampling import sample_surface
+from zptlib.core.skeleton import HUMAN
 
 TINY_MODEL = PoseDeformConfig(
     code_dim=8, fourier_octaves=2, transform_hidden=32, transform_layers=1, assign_hidden=16, assign_layers=1,
@@ -49,8 +49,8 @@ def tiny_prior(seed: int = 0) -> PosePrior:
 
 
 def tiny_inputs(n_humans: int = 3, n_stylized: int = 0, seed: int = 0, shape_model=None):
-    """:class:`zptlib.train_pose.TrainingInputs` of boxes (deterministic in ``seed``)."""
-    from zptlib.train_pose import TrainingInputs, assemble_training_data
+    """:class:`zptlib.train.train_pose.TrainingInputs` of boxes (deterministic in ``seed``)."""
+    from zptlib.train.train_pose import TrainingInputs, assemble_training_data
 
     n = n_humans + n_stylized
     chars = [box_character(f"box-{i}", 1.2 + 0.2 * i, seed + i) for i in range(n)]
@@ -70,10 +70,10 @@ def tiny_inputs(n_humans: int = 3, n_stylized: int = 0, seed: int = 0, shape_mod
 
 
 def tiny_config(**kw):
-    """A :class:`zptlib.train_pose.PoseTrainConfig` that trains in well under a second."""
+    """A :class:`zptlib.train.train_pose.PoseTrainConfig` that trains in well under a second."""
     from dataclasses import replace
 
-    from zptlib.train_pose import PoseTrainConfig
+    from zptlib.train.train_pose import PoseTrainConfig
 
     base = PoseTrainConfig(
         preset="fast", steps=40, batch_size=4, points=32, lr=3e-3, lr_final=3e-4, n_prior_codes=64,
@@ -83,7 +83,7 @@ def tiny_config(**kw):
 
 
 def main(argv: list[str]) -> int:
-    from zptlib.train_pose import train
+    from zptlib.train.train_pose import train
 
     torch.set_num_threads(1)
     train(tiny_config(steps=1_000_000, checkpoint_every=5), argv[0], inputs=tiny_inputs(), progress=False)

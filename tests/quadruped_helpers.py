@@ -2,7 +2,7 @@
 tests (``tests/test_train_shape.py``, ``tests/test_train_pose.py``).
 
 Everything is built once per test process into its own temporary data root; a test points
-``zptlib.datasets.DATA_ROOT`` at it with ``monkeypatch`` (:func:`use_root`), so the real ``data/``
+``zptlib.io.datasets.DATA_ROOT`` at it with ``monkeypatch`` (:func:`use_root`), so the real ``data/``
 is never read or written.
 """
 
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from zptlib.shape import ShapeConfig
-from zptlib.skeleton import QUADRUPED
+from zptlib.models.shape import ShapeConfig
+from zptlib.core.skeleton import QUADRUPED
 
 #: Animals in the tiny set (one cat, one dog, one horse: the first of each of ``training_shapes``).
 N_ANIMALS = 3
@@ -45,7 +45,7 @@ def tiny_root() -> Path:
 
 def use_root(monkeypatch) -> Path:
     """Point the dataset reader at :func:`tiny_root` for one test; returns the root."""
-    from zptlib import datasets
+    from zptlib.io import datasets
 
     root = tiny_root()
     monkeypatch.setattr(datasets, "DATA_ROOT", root)
@@ -53,8 +53,8 @@ def use_root(monkeypatch) -> Path:
 
 
 def tiny_shape_config(steps: int = 150):
-    """A :class:`zptlib.train_shape.TrainConfig` of the quadruped preset that trains in a few seconds."""
-    from zptlib.train_shape import QUADRUPED_GRID_BOUNDS, train_config
+    """A :class:`zptlib.train.train_shape.TrainConfig` of the quadruped preset that trains in a few seconds."""
+    from zptlib.train.train_shape import QUADRUPED_GRID_BOUNDS, train_config
 
     model = ShapeConfig(
         code_dim=8, embed_dim=16, hidden=32, f_layers=2, head_hidden=16, head_layers=1, fourier_octaves=2,
@@ -72,8 +72,8 @@ def tiny_shape_config(steps: int = 150):
 @functools.lru_cache(maxsize=1)
 def tiny_shape_checkpoint() -> Path:
     """A tiny quadruped shape module trained on :func:`tiny_root`'s animals (written once per process)."""
-    from zptlib import datasets
-    from zptlib.train_shape import train
+    from zptlib.io import datasets
+    from zptlib.train.train_shape import train
 
     old = datasets.DATA_ROOT
     datasets.DATA_ROOT = tiny_root()
@@ -87,7 +87,7 @@ def tiny_shape_checkpoint() -> Path:
 
 def training_poses_file(n: int = 256, seed: int = 0) -> Path:
     """An ``.npz`` of ``n`` sampled quadruped poses, the layout of ``data_gen.quadruped_motions --train-poses``."""
-    from zptlib.pose import sample_poses
+    from zptlib.core.pose import sample_poses
 
     path = tiny_root() / f"quadruped_poses_{n}_{seed}.npz"
     if not path.exists():

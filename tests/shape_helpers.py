@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from zptlib.shape import ShapeAutoDecoder, ShapeConfig
+from zptlib.models.shape import ShapeAutoDecoder, ShapeConfig
 
 TINY = ShapeConfig(
     code_dim=8, embed_dim=16, hidden=32, f_layers=2, head_hidden=16, head_layers=1, fourier_octaves=2

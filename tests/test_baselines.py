@@ -1,11 +1,11 @@
-"""Tests of zptlib/baselines.py."""
+"""Tests of zptlib/models/baselines.py."""
 
 import numpy as np
 import pytest
 
 
 def test_nearest_point_parts_labels_the_reference_itself():
-    from zptlib.baselines import nearest_point_parts, reference_human
+    from zptlib.models.baselines import nearest_point_parts, reference_human
 
     ref = reference_human()
     res = nearest_point_parts(ref.vertices * 1.3)  # a scaled copy stands on the same ground
@@ -16,8 +16,8 @@ def test_nearest_point_parts_labels_the_reference_itself():
 
 
 def test_skinning_transfer_of_the_reference_is_its_own_lbs():
-    from zptlib.baselines import reference_human, skinning_transfer
-    from zptlib.pose import pose_character
+    from zptlib.models.baselines import reference_human, skinning_transfer
+    from zptlib.core.pose import pose_character
 
     ref = reference_human()
     pose = np.random.default_rng(0).normal(0.0, 0.3, (3, 21, 3)).astype(np.float32)
@@ -35,7 +35,7 @@ def test_skinning_transfer_of_the_reference_is_its_own_lbs():
 
 
 def test_skinning_transfer_keeps_vertex_order_and_follows_the_feet():
-    from zptlib.baselines import reference_human, skinning_transfer
+    from zptlib.models.baselines import reference_human, skinning_transfer
 
     ref = reference_human()
     rng = np.random.default_rng(1)
@@ -49,7 +49,7 @@ def test_skinning_transfer_keeps_vertex_order_and_follows_the_feet():
 
 
 def test_skinning_transfer_bad_input():
-    from zptlib.baselines import skinning_transfer
+    from zptlib.models.baselines import skinning_transfer
 
     v = np.zeros((4, 3))
     v[0, 0] = np.nan

@@ -1,4 +1,4 @@
-"""zptlib.body_plan: bipeds and quadrupeds told apart on raw meshes in any frame, their up and head
+"""zptlib.pipeline.body_plan: bipeds and quadrupeds told apart on raw meshes in any frame, their up and head
 axes found, non-characters not called quadrupeds, bad input refused (docs/quadrupeds.md, "Telling a
 biped from a quadruped", has the full measurement)."""
 
@@ -12,7 +12,7 @@ from scipy.spatial import ConvexHull, Delaunay
 from scipy.spatial.transform import Rotation
 
 from tests.mesh_helpers import axis_rotations, box, box_quadruped, concat
-from zptlib import body_plan as bp
+from zptlib.pipeline import body_plan as bp
 
 ZUP = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # canonical (x, y, z) -> Blender (x, -z, y)
 

@@ -4,10 +4,10 @@ import time
 import numpy as np
 
 from data_gen import build
-from zptlib import datasets
-from zptlib.datasets import load_human_set
-from zptlib.pose import within_limits
-from zptlib.presets import data_preset
+from zptlib.io import datasets
+from zptlib.io.datasets import load_human_set
+from zptlib.core.pose import within_limits
+from zptlib.core.presets import data_preset
 
 
 def test_humans_fast_build_manifest_and_cache_hit():

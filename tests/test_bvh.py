@@ -1,4 +1,4 @@
-"""Tests of zptlib/bvh.py: reading (any channel order, CMU- and Mixamo-style), writing our motions,
+"""Tests of zptlib/io/bvh.py: reading (any channel order, CMU- and Mixamo-style), writing our motions,
 the canonical frame, the shipped example files and malformed input."""
 
 from __future__ import annotations
@@ -11,8 +11,9 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from zptlib import REPO_ROOT, lbs, pose
-from zptlib.bvh import (
+from zptlib import REPO_ROOT
+from zptlib.core import lbs, pose
+from zptlib.io.bvh import (
     EXAMPLE_BVH,
     EXAMPLE_BVH_MIXAMO,
     UNITS,
@@ -22,7 +23,7 @@ from zptlib.bvh import (
     unit_scale,
     write_bvh,
 )
-from zptlib.skeleton import HUMAN, resolve_joint_names
+from zptlib.core.skeleton import HUMAN, resolve_joint_names
 
 J = HUMAN.num_joints
 
@@ -30,7 +31,7 @@ J = HUMAN.num_joints
 @pytest.fixture(scope="module")
 def rest() -> np.ndarray:
     """(21, 3) the average human's rest joints (the prior stores them: no Anny build needed)."""
-    from zptlib.pose_prior import load_pose_prior
+    from zptlib.models.pose_prior import load_pose_prior
 
     return load_pose_prior().rest_joints.numpy().astype(np.float64)
 
@@ -44,7 +45,7 @@ def clip() -> pose.Motion:
 
 
 def _fk(motion: pose.Motion, rest: np.ndarray) -> np.ndarray:
-    """(T, 21, 3) joint positions of our motion on the rest joints (zptlib.lbs, the kit's FK)."""
+    """(T, 21, 3) joint positions of our motion on the rest joints (zptlib.core.lbs, the kit's FK)."""
     R = lbs.axis_angle_to_matrix(torch.as_tensor(motion.poses, dtype=torch.float64))
     pos, _ = lbs.joint_chain(R, torch.as_tensor(rest), HUMAN.parents, torch.as_tensor(motion.transl).double())
     return pos.numpy()
@@ -271,7 +272,7 @@ def test_malformed_file_raises_value_error(tmp_path, edit, message):
 def test_canonical_rotations_turn_every_rest_bone_onto_the_posed_bone(up):
     """``G_parent r_b = p_b`` for every bone of the example file: the global rotations are the turns
     from the OFFSET rest, in the same axes as the positions (what ``Joints.rotations`` takes)."""
-    from zptlib.bvh import canonical_positions, canonical_rotations, rest_positions
+    from zptlib.io.bvh import canonical_positions, canonical_rotations, rest_positions
 
     m = read_bvh(EXAMPLE_BVH)
     g = canonical_rotations(m, up=up)

@@ -7,8 +7,8 @@ import pytest
 
 from data_gen import cartoon as C
 from data_gen.measure import measure
-from zptlib.pose import pose_character, sample_poses
-from zptlib.skeleton import HUMAN
+from zptlib.core.pose import pose_character, sample_poses
+from zptlib.core.skeleton import HUMAN
 from tests.character_helpers import assert_same_character
 
 N = 8  # characters per family and split

@@ -1,4 +1,4 @@
-"""Tests of zptlib/checkpoint.py: one layout, atomic writes, configs in and out, clear errors."""
+"""Tests of zptlib/io/checkpoint.py: one layout, atomic writes, configs in and out, clear errors."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from zptlib import REPO_ROOT
-from zptlib.checkpoint import REQUIRED_KEYS, config_from_dict, load_checkpoint, save_checkpoint
+from zptlib.io.checkpoint import REQUIRED_KEYS, config_from_dict, load_checkpoint, save_checkpoint
 
 
 @dataclass(frozen=True)

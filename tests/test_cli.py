@@ -1,4 +1,4 @@
-"""Tests of zptlib/cli.py (``python -m zptlib``, ``zpt``): commands, outputs, refusals, errors."""
+"""Tests of zptlib/pipeline/cli.py (``python -m zptlib``, ``zpt``): commands, outputs, refusals, errors."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from zptlib import cli
-from zptlib import transfer as T
+from zptlib.pipeline import cli
+from zptlib.pipeline import transfer as T
 
 
 pytestmark = pytest.mark.usefixtures("private_shape_cache")
@@ -52,7 +52,7 @@ def test_help_lists_the_commands():
 def test_transfer_writes_frames_glb_and_summary_and_refuses_to_overwrite(
     character_file, codes_file, tmp_path, capsys
 ):
-    from zptlib.export import read_animated_glb
+    from zptlib.io.export import read_animated_glb
 
     mesh, nv = character_file
     out = tmp_path / "out"

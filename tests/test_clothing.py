@@ -5,8 +5,8 @@ import pytest
 
 from data_gen import clothing
 from data_gen.clothing import GARMENT_RANGES, GarmentSpec, dress, garment_mask, sample_outfit
-from zptlib.pose import pose_character, sample_poses
-from zptlib.sampling import winding_numbers
+from zptlib.core.pose import pose_character, sample_poses
+from zptlib.core.sampling import winding_numbers
 
 
 def _edges(faces):

@@ -7,9 +7,9 @@ import pytest
 
 from data_gen import costume as C
 from data_gen.clothing import garment_mask
-from zptlib.pose import pose_character, sample_poses
-from zptlib.sampling import winding_numbers
-from zptlib.skeleton import HUMAN
+from zptlib.core.pose import pose_character, sample_poses
+from zptlib.core.sampling import winding_numbers
+from zptlib.core.skeleton import HUMAN
 from tests.character_helpers import assert_same_character
 
 N = 4  # characters per split
@@ -74,7 +74,7 @@ def test_valid_rigged_characters(sets, split):
 
 @pytest.mark.parametrize("split", C.SPLITS)
 def test_meta_says_which_vertices_are_which(sets, split):
-    from zptlib.body import anny_characters
+    from zptlib.core.body import anny_characters
 
     for c in sets[split]:
         nb = c.meta["body_vertices"]

@@ -1,4 +1,4 @@
-"""Tests of zptlib/distributed.py and of the trainers under torchrun with 2 CPU processes (gloo)."""
+"""Tests of zptlib/train/distributed.py and of the trainers under torchrun with 2 CPU processes (gloo)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 import torch
 
-from zptlib import REPO_ROOT, distributed
-from zptlib.distributed import Dist
+from zptlib import REPO_ROOT
+from zptlib.train import distributed
+from zptlib.train.distributed import Dist
 
 
 def test_shards_are_disjoint_and_cover_everything():

@@ -1,4 +1,4 @@
-"""Tests of data_gen/eval_pairs.py (writing) and the evaluation-pair reader of zptlib/datasets.py, on
+"""Tests of data_gen/eval_pairs.py (writing) and the evaluation-pair reader of zptlib/io/datasets.py, on
 small stand-in characters and on the real fast set."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ import pytest
 
 from data_gen import eval_pairs as E
 from data_gen import motions as M
-from zptlib import datasets
-from zptlib import skeleton
-from zptlib.pose import pose_character
+from zptlib.io import datasets
+from zptlib.core import skeleton
+from zptlib.core.pose import pose_character
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +108,7 @@ def test_bad_input(tmp_path, selection):
 
 def test_real_fast_set():
     from data_gen.build import build
-    from zptlib.presets import data_preset
+    from zptlib.core.presets import data_preset
 
     build("eval-pairs", "fast", quiet=True)
     cfg = data_preset("fast")

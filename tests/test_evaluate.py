@@ -1,4 +1,4 @@
-"""Tests of zptlib/evaluate.py: the pose-deformation evaluation on small stand-in pairs."""
+"""Tests of zptlib/evaluation/evaluate.py: the pose-deformation evaluation on small stand-in pairs."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import torch
 
 from tests.pose_helpers import TINY_MODEL, box_character, tiny_prior
 from tests.shape_helpers import tiny_model
-from zptlib.datasets import EvalPairs, N_CHECK
-from zptlib.evaluate import POSE_METHODS, character_family, evaluate_pose_deformation
-from zptlib.pose import pose_all
-from zptlib.pose_deform import PoseDeformation
+from zptlib.io.datasets import EvalPairs, N_CHECK
+from zptlib.evaluation.evaluate import POSE_METHODS, character_family, evaluate_pose_deformation
+from zptlib.core.pose import pose_all
+from zptlib.models.pose_deform import PoseDeformation
 
 
 def _pairs(characters, poses) -> EvalPairs:
@@ -117,7 +117,7 @@ def test_bad_method_and_family(setup):
 
 
 def _shape_fit(code, height):
-    from zptlib.shape_fit import ShapeFit
+    from zptlib.fitting.shape_fit import ShapeFit
 
     return ShapeFit(code, float(height), [], 0, "given", 0.0, 0.0)
 
@@ -142,8 +142,8 @@ def test_frame_subset_selects_the_same_slots_for_every_method(setup):
 
 
 def test_ttt_methods_zero_steps_equal_ours_and_training_moves_them(setup):
-    from zptlib.evaluate import TTT_METHODS
-    from zptlib.ttt import TTTConfig
+    from zptlib.evaluation.evaluate import TTT_METHODS
+    from zptlib.fitting.ttt import TTTConfig
 
     chars, poses, shape, _, codes, _ = setup
     pairs = _pairs(chars, poses)
@@ -177,7 +177,7 @@ def test_ttt_methods_zero_steps_equal_ours_and_training_moves_them(setup):
 
 
 def test_frame_slots_rotate_over_the_motions():
-    from zptlib.evaluate import frame_slots
+    from zptlib.evaluation.evaluate import frame_slots
 
     s = frame_slots(28, 10, 1)
     assert s.shape == (28, 1) and sorted(set(s[:, 0])) == list(range(10))  # every slot is visited
@@ -191,7 +191,7 @@ def test_frame_slots_rotate_over_the_motions():
 
 
 def test_frames_per_motion_picks_those_slots(setup):
-    from zptlib.evaluate import frame_slots
+    from zptlib.evaluation.evaluate import frame_slots
 
     chars, poses, shape, model, codes, _ = setup
     pairs = _pairs(chars, poses)
@@ -209,7 +209,7 @@ def test_frames_per_motion_picks_those_slots(setup):
 def test_part_level_method_moves_the_given_parts_rigidly(setup):
     from dataclasses import replace
 
-    from zptlib.evaluate import PART_LEVEL
+    from zptlib.evaluation.evaluate import PART_LEVEL
 
     chars, poses, shape, model, codes, _ = setup
     pairs = _pairs(chars, poses)
@@ -238,10 +238,10 @@ def test_source_poses_turn_a_kinematic_module_and_are_ignored_by_others(setup):
     with a learned transform net ignores them."""
     from dataclasses import replace
 
-    from zptlib import lbs
-    from zptlib.evaluate import TTT_METHODS
-    from zptlib.skeleton import HUMAN
-    from zptlib.ttt import TTTConfig
+    from zptlib.core import lbs
+    from zptlib.evaluation.evaluate import TTT_METHODS
+    from zptlib.core.skeleton import HUMAN
+    from zptlib.fitting.ttt import TTTConfig
 
     chars, poses, shape, model, codes, _ = setup
     pairs = _pairs(chars, poses)
@@ -268,7 +268,7 @@ def test_source_poses_turn_a_kinematic_module_and_are_ignored_by_others(setup):
 
 
 def test_prior_pose_pairs_are_seeded_and_posed_by_their_codes():
-    from zptlib.evaluate import prior_pose_pairs
+    from zptlib.evaluation.evaluate import prior_pose_pairs
 
     chars = [box_character("box-a", 1.4, 0)]
     prior = tiny_prior()

@@ -1,4 +1,4 @@
-"""Tests of the shipped example character (zptlib.meshio.EXAMPLE_MESH, benchmarks/make_examples.py):
+"""Tests of the shipped example character (zptlib.io.meshio.EXAMPLE_MESH, benchmarks/make_examples.py):
 it is small and packaged, reads as the Z-up centimetre biped it was written as, and the command line
 poses it with the shipped BVH into a GLB that glTF readers load."""
 
@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from zptlib import REPO_ROOT
-from zptlib.bvh import EXAMPLE_BVH, read_bvh
-from zptlib.meshio import EXAMPLE_MESH, load_mesh, to_canonical
-from zptlib.transfer import check_biped
+from zptlib.io.bvh import EXAMPLE_BVH, read_bvh
+from zptlib.io.meshio import EXAMPLE_MESH, load_mesh, to_canonical
+from zptlib.pipeline.transfer import check_biped
 
 #: The issue's limit on the shipped OBJ.
 MAX_BYTES = 600_000
@@ -86,7 +86,7 @@ def test_obj_text_round_trips_through_the_reader(example, tmp_path):
 def test_cli_poses_the_example_with_the_shipped_bvh(example, tmp_path, monkeypatch):
     import trimesh
 
-    from zptlib.export import read_animated_glb
+    from zptlib.io.export import read_animated_glb
 
     monkeypatch.setenv("ZPT_CACHE", str(tmp_path / "cache"))  # the subprocess inherits it
     before = _sha(EXAMPLE_MESH)

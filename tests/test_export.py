@@ -1,4 +1,4 @@
-"""zptlib.export: the animated GLB and the per-frame OBJ/PLY files.
+"""zptlib.io.export: the animated GLB and the per-frame OBJ/PLY files.
 
 The GLB is checked three independent ways: read back by pygltflib (read_animated_glb), parsed here
 by hand against the glTF 2.0 rules (header, chunks, alignment, accessors, the animation), and
@@ -15,8 +15,8 @@ import pygltflib
 import pytest
 import trimesh
 
-from zptlib import mesh as meshlib
-from zptlib.export import (
+from zptlib.core import mesh as meshlib
+from zptlib.io.export import (
     MAX_GLB_BYTES,
     GLBAnimation,
     glb_size,
@@ -24,7 +24,7 @@ from zptlib.export import (
     write_animated_glb,
     write_frames,
 )
-from zptlib.meshio import load_mesh
+from zptlib.io.meshio import load_mesh
 
 FLOAT, UINT16, UINT32 = 5126, 5123, 5125
 ITEM = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}

@@ -46,7 +46,7 @@ def test_a_small_mix_is_valid_seeded_and_varied():
 
 
 def test_families_test_set_layout(tmp_path):
-    from zptlib.presets import data_preset
+    from zptlib.core.presets import data_preset
 
     counts = F.build_families_set(tmp_path, "fast", seed=6000, split="test")
     cfg = data_preset("fast")

@@ -1,4 +1,4 @@
-"""Compressed glTF buffers (zptlib.gltf_compression): Draco primitives and meshopt buffer views.
+"""Compressed glTF buffers (zptlib.io.gltf_compression): Draco primitives and meshopt buffer views.
 
 The meshopt decoder is checked three ways: against hand-made vectors from the specification, against
 the small spec-following encoders below (so it is covered without any extra package), and, when
@@ -13,8 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from zptlib import gltf_compression as gc
-from zptlib.gltf_compression import (
+from zptlib.io import gltf_compression as gc
+from zptlib.io.gltf_compression import (
     DracoPrimitive,
     GltfCompressionError,
     apply_meshopt_filter,

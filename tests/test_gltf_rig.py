@@ -1,4 +1,4 @@
-"""zptlib.gltf_rig: hierarchy transforms, a Mixamo-style armature, the bind pose, sampled clips."""
+"""zptlib.io.gltf_rig: hierarchy transforms, a Mixamo-style armature, the bind pose, sampled clips."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tests.gltf_helpers import quat, two_bone_rig
-from zptlib.gltf_rig import GltfError, quat_to_matrix, read_rig, trs_matrix
+from zptlib.io.gltf_rig import GltfError, quat_to_matrix, read_rig, trs_matrix
 
 
 def _rot(axis, deg):
@@ -171,7 +171,7 @@ def test_draco_primitive(tmp_path):
 
 
 def test_meshio_reads_a_mixamo_style_glb_upright_in_metres(tmp_path):
-    from zptlib import meshio
+    from zptlib.io import meshio
 
     arm = {"rotation": quat([1, 0, 0], -90).tolist(), "scale": [0.01, 0.01, 0.01]}
     b, v, _ = two_bone_rig(arm, unit=100.0)
@@ -189,7 +189,7 @@ def test_meshio_reads_a_mixamo_style_glb_upright_in_metres(tmp_path):
 def test_meshio_reads_draco_static(tmp_path):
     dracopy = pytest.importorskip("DracoPy")
     from tests.gltf_helpers import GltfBuilder
-    from zptlib import meshio
+    from zptlib.io import meshio
 
     rng = np.random.default_rng(0)
     v = rng.normal(size=(40, 3)).astype(np.float32)
@@ -215,7 +215,7 @@ def test_meshio_reads_draco_static(tmp_path):
 
 
 def test_vrm0_avatar_faces_minus_z_and_loads_as_a_mesh(tmp_path):
-    from zptlib import meshio
+    from zptlib.io import meshio
 
     b, v, n = two_bone_rig()
     b.json["extensions"] = {"VRM": {"humanoid": {"humanBones": [{"bone": "hips", "node": n["root"]}]}}}

@@ -8,10 +8,10 @@ import pytest
 import torch
 
 from data_gen import hardsurface as H
-from zptlib.character import Character
-from zptlib.metrics import els
-from zptlib.pose import pose_character, sample_poses
-from zptlib.skeleton import HUMAN
+from zptlib.core.character import Character
+from zptlib.evaluation.metrics import els
+from zptlib.core.pose import pose_character, sample_poses
+from zptlib.core.skeleton import HUMAN
 
 J = HUMAN.joint_index
 CASES = [(fam, split) for fam in H.FAMILIES for split in H.SPLITS]

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from data_gen.humans import PHENOTYPE_RANGES, sample_humans, sample_phenotypes
-from zptlib import skeleton
+from zptlib.core import skeleton
 
 
 def test_same_seed_same_humans(humans):

@@ -7,8 +7,14 @@ import pytest
 import torch
 
 from tests.pose_helpers import box_character
-from zptlib.joints import centroid_features, feature_dim, fit_joint_regressor, point_masses, predict_joints
-from zptlib.skeleton import HUMAN
+from zptlib.models.joints import (
+    centroid_features,
+    feature_dim,
+    fit_joint_regressor,
+    point_masses,
+    predict_joints,
+)
+from zptlib.core.skeleton import HUMAN
 
 
 def _slow_features(x, w, a, parents):

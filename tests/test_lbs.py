@@ -1,11 +1,11 @@
-"""Tests of zptlib/lbs.py: rotations, forward kinematics against slow references, LBS and its inverse."""
+"""Tests of zptlib/core/lbs.py: rotations, forward kinematics against slow references, LBS and its inverse."""
 
 import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from zptlib import lbs, skeleton
-from zptlib.pose import axis_angle_to_euler, pose_character, sample_poses
+from zptlib.core import lbs, skeleton
+from zptlib.core.pose import axis_angle_to_euler, pose_character, sample_poses
 
 
 def test_rodrigues_matches_scipy_and_is_smooth_at_zero():

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from data_gen.measure import AVERAGE_HUMAN, Measurements, measure, measure_table
-from zptlib.character import Character
-from zptlib.skeleton import HUMAN
+from zptlib.core.character import Character
+from zptlib.core.skeleton import HUMAN
 
 # A closed axis-aligned box: 8 corners, 12 triangles.
 _CORNERS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.float64)

@@ -1,12 +1,12 @@
-"""Tests of zptlib/mesh.py: each helper against a slow obvious reference or a known answer."""
+"""Tests of zptlib/core/mesh.py: each helper against a slow obvious reference or a known answer."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from zptlib import mesh as meshlib
-from zptlib.mesh import one_ring_average, unique_edges
+from zptlib.core import mesh as meshlib
+from zptlib.core.mesh import one_ring_average, unique_edges
 
 
 def _two_spheres():

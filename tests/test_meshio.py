@@ -1,4 +1,4 @@
-"""Reading user meshes (zptlib.meshio): formats, scenes, bad input, frame detection, fitting copy."""
+"""Reading user meshes (zptlib.io.meshio): formats, scenes, bad input, frame detection, fitting copy."""
 
 import hashlib
 import struct
@@ -8,8 +8,8 @@ import pytest
 import trimesh
 
 from tests.mesh_helpers import axis_rotations
-from zptlib import meshio
-from zptlib.meshio import load_mesh, prepare_for_fit, to_canonical
+from zptlib.io import meshio
+from zptlib.io.meshio import load_mesh, prepare_for_fit, to_canonical
 
 FORMATS = ("obj", "ply", "stl", "off", "glb", "gltf")
 
@@ -268,7 +268,7 @@ def test_average_human_frame_recovered_under_all_24_rotations(avatar):
 def test_average_human_in_a_pose_frame_recovered(avatar):
     import torch
 
-    from zptlib.pose import pose_character
+    from zptlib.core.pose import pose_character
 
     torch.set_num_threads(1)
     names = avatar.skeleton.joint_names
@@ -286,7 +286,7 @@ def test_average_human_in_a_pose_frame_recovered(avatar):
 @pytest.fixture(scope="module")
 def val_characters():
     from data_gen.build import build
-    from zptlib.datasets import load_character_set
+    from zptlib.io.datasets import load_character_set
 
     build("stylized-val", "fast", quiet=True)
     chars, _, _ = load_character_set("stylized-val", "fast", samples=False)

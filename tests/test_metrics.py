@@ -1,4 +1,4 @@
-"""Tests of zptlib.metrics: PMD, ELS, part accuracy and their input validation."""
+"""Tests of zptlib.evaluation.metrics: PMD, ELS, part accuracy and their input validation."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from zptlib import mesh as meshlib
-from zptlib.mesh import unique_edges
-from zptlib.metrics import (
+from zptlib.core import mesh as meshlib
+from zptlib.core.mesh import unique_edges
+from zptlib.evaluation.metrics import (
     ELSResult,
     PartAccuracyResult,
     PMDResult,
@@ -370,7 +370,7 @@ def test_bad_labels_raise():
 
 
 def test_jitter_invariants_and_reference():
-    from zptlib.metrics import jitter
+    from zptlib.evaluation.metrics import jitter
 
     rng = np.random.default_rng(0)
     rest = rng.normal(size=(50, 3))
@@ -398,7 +398,7 @@ def test_jitter_invariants_and_reference():
 
 
 def test_bootstrap_mean_interval():
-    from zptlib.metrics import bootstrap_mean
+    from zptlib.evaluation.metrics import bootstrap_mean
 
     v = np.array([1.0, 2.0, 3.0, 4.0, 10.0])
     iv = bootstrap_mean(v, resamples=4000, seed=0)

@@ -1,6 +1,6 @@
 """Tests of the motion generators: data_gen/motions.py (the 28 test clips), data_gen/clips.py (their
 language and grounding), data_gen/train_motions.py (the disjoint training clips) and
-data_gen/motion_set.py (the stored set); and of the clip helpers in zptlib/pose.py."""
+data_gen/motion_set.py (the stored set); and of the clip helpers in zptlib/core/pose.py."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from data_gen import clips as clips_lang
 from data_gen import motions as M
 from data_gen import train_motions as TM
 from data_gen.motion_set import build_motion_set
-from zptlib import pose as zpose
-from zptlib import skeleton
-from zptlib.pose import FPS, Motion, extreme_frames, min_pose_distance, motion_strip
+from zptlib.core import pose as zpose
+from zptlib.core import skeleton
+from zptlib.core.pose import FPS, Motion, extreme_frames, min_pose_distance, motion_strip
 
 # Smoothness bounds at 30 fps: 30 deg/frame is 900 deg/s (a fast arm swing peaks near 1,000),
 # 20 deg/frame^2 rules out any jump between consecutive frames.
@@ -148,7 +148,7 @@ def test_build_motion_set(tmp_path):
 
 
 def test_contacts_are_read_off_the_average_human_and_strip():
-    from zptlib.body import average_human
+    from zptlib.core.body import average_human
 
     human = average_human()
     rest, contacts = clips_lang.avatar_contacts()
@@ -178,7 +178,7 @@ def test_contacts_are_read_off_the_average_human_and_strip():
 
 
 def test_clap_brings_the_hands_together_without_crossing(avatar):
-    from zptlib.skeleton import HUMAN
+    from zptlib.core.skeleton import HUMAN
 
     clap = M.test_motion("clap")
     v = zpose.pose_character(avatar, clap.poses, clap.transl).vertices.numpy()

@@ -1,4 +1,4 @@
-"""Tests of zptlib/paper_tables.py: the paper's tables are measurements of the committed checkpoints.
+"""Tests of zptlib/evaluation/paper_tables.py: the paper's tables are measurements of the committed checkpoints.
 
 The committed ``results/`` tables are the fast preset's; a fresh evaluation gives their numbers, and
 a checkpoint with perturbed weights moves its own row and no other.
@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from zptlib import REPO_ROOT
-from zptlib import paper_tables as pt
+from zptlib.evaluation import paper_tables as pt
 
 torch.set_num_threads(1)
 FAST = pt.CONFIGS["fast"]
@@ -117,8 +117,8 @@ def test_tab2_has_the_paper_recipe_rows_and_the_gap_to_ours():
     ours = table.rows[-1]
     # Per character: a human-like one takes the nearest-point parts with or without the fusion;
     # any other keeps P's labels in the shape module alone, and the fused ones in ours.
-    from zptlib.datasets import load_character_set
-    from zptlib.part_registration import PartRegistrationConfig, human_like_distance
+    from zptlib.io.datasets import load_character_set
+    from zptlib.fitting.part_registration import PartRegistrationConfig, human_like_distance
 
     limit = PartRegistrationConfig().human_like_distance
     chars = load_character_set("stylized-test", "fast", samples=False).characters

@@ -1,4 +1,4 @@
-"""Tests of zptlib/part_registration.py."""
+"""Tests of zptlib/fitting/part_registration.py."""
 
 import numpy as np
 import pytest
@@ -16,8 +16,8 @@ def _big_head(ref, factor=1.6):
 
 
 def test_the_reference_itself_is_human_like_and_keeps_its_labels():
-    from zptlib.baselines import reference_human
-    from zptlib.part_registration import human_like_distance, refine_parts
+    from zptlib.models.baselines import reference_human
+    from zptlib.fitting.part_registration import human_like_distance, refine_parts
 
     ref = reference_human()
     assert human_like_distance(ref.vertices * 1.2) < 1e-6  # float32 round-off of the scaled copy
@@ -29,8 +29,8 @@ def test_the_reference_itself_is_human_like_and_keeps_its_labels():
 
 
 def test_registration_follows_the_guide_onto_a_big_head():
-    from zptlib.baselines import nearest_point_parts, reference_human
-    from zptlib.part_registration import human_like_distance, register_reference
+    from zptlib.models.baselines import nearest_point_parts, reference_human
+    from zptlib.fitting.part_registration import human_like_distance, register_reference
 
     ref = reference_human()
     v, gt = _big_head(ref)
@@ -53,7 +53,7 @@ def test_registration_follows_the_guide_onto_a_big_head():
 
 
 def test_reference_part_prior_against_a_loop():
-    from zptlib.part_registration import reference_part_prior
+    from zptlib.fitting.part_registration import reference_part_prior
 
     rng = np.random.default_rng(1)
     v, r = rng.normal(size=(40, 3)), rng.normal(size=(60, 3))
@@ -73,8 +73,8 @@ def test_reference_part_prior_against_a_loop():
 
 
 def test_refine_parts_sharpens_a_vague_head_and_keeps_a_sure_one():
-    from zptlib.baselines import reference_human
-    from zptlib.part_registration import PartRegistrationConfig, refine_parts
+    from zptlib.models.baselines import reference_human
+    from zptlib.fitting.part_registration import PartRegistrationConfig, refine_parts
 
     ref = reference_human()
     v, gt = _big_head(ref)
@@ -98,7 +98,7 @@ def test_refine_parts_sharpens_a_vague_head_and_keeps_a_sure_one():
 
 
 def test_bad_input_is_refused():
-    from zptlib.part_registration import PartRegistrationConfig, refine_parts, register_reference
+    from zptlib.fitting.part_registration import PartRegistrationConfig, refine_parts, register_reference
 
     with pytest.raises(ValueError, match="probabilities"):
         refine_parts(np.zeros((4, 3)) + np.arange(4)[:, None], np.zeros((4, 3)), np.zeros(4, np.int64))

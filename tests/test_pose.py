@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 import torch
 
-from zptlib import skeleton
-from zptlib.pose import (
+from zptlib.core import skeleton
+from zptlib.core.pose import (
     axis_angle_to_euler, clamp_to_limits, euler_to_axis_angle, limit_violation, pose_character,
     sample_poses, within_limits,
 )  # fmt: skip

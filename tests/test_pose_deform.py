@@ -11,8 +11,8 @@ from scipy.spatial.transform import Rotation
 
 from tests.pose_helpers import TINY_MODEL, box_character, tiny_prior
 from tests.shape_helpers import tiny_model
-from zptlib import lbs
-from zptlib.pose_deform import (
+from zptlib.core import lbs
+from zptlib.models.pose_deform import (
     PartTransforms,
     PoseDeformation,
     PoseDeformConfig,
@@ -24,7 +24,7 @@ from zptlib.pose_deform import (
     rotation_from_6d,
     shape_features,
 )
-from zptlib.shape import normalize_points
+from zptlib.models.shape import normalize_points
 
 torch.set_num_threads(1)
 
@@ -301,9 +301,9 @@ def test_part_level_head_checks_its_labels():
 
 def test_committed_checkpoints_have_no_skeleton_field_and_load_as_human():
     from zptlib import REPO_ROOT
-    from zptlib import checkpoint as ckpt_io
-    from zptlib.pose_deform import CHECKPOINT_KIND, COMMITTED_CHECKPOINTS, load_pose_deform
-    from zptlib.skeleton import HUMAN
+    from zptlib.io import checkpoint as ckpt_io
+    from zptlib.models.pose_deform import CHECKPOINT_KIND, COMMITTED_CHECKPOINTS, load_pose_deform
+    from zptlib.core.skeleton import HUMAN
 
     for name in COMMITTED_CHECKPOINTS.values():
         raw = ckpt_io.load_checkpoint(REPO_ROOT / "checkpoints" / name, CHECKPOINT_KIND)
@@ -315,8 +315,8 @@ def test_committed_checkpoints_have_no_skeleton_field_and_load_as_human():
 
 
 def test_quadruped_config_sizes_the_pose_input_and_chains_its_parents():
-    from zptlib.pose_prior import PosePrior, PosePriorConfig
-    from zptlib.skeleton import QUADRUPED
+    from zptlib.models.pose_prior import PosePrior, PosePriorConfig
+    from zptlib.core.skeleton import QUADRUPED
 
     cfg = replace(TINY_MODEL, skeleton="quadruped")
     assert cfg.skel is QUADRUPED and cfg.pose_feature_dim == 32 + 6 * 24
@@ -352,8 +352,8 @@ def test_quadruped_config_sizes_the_pose_input_and_chains_its_parents():
 
 
 def test_kinematic_transforms_are_the_skinning_transforms_of_the_rig():
-    from zptlib.pose import sample_poses
-    from zptlib.pose_deform import kinematic_transforms
+    from zptlib.core.pose import sample_poses
+    from zptlib.models.pose_deform import kinematic_transforms
 
     ch = box_character()
     J = torch.as_tensor(ch.joints, dtype=torch.float32)
@@ -373,7 +373,7 @@ def test_kinematic_transforms_are_the_skinning_transforms_of_the_rig():
 
 
 def test_kinematic_head_with_the_rig_joints_and_weights_is_linear_blend_skinning():
-    from zptlib.skeleton import HUMAN
+    from zptlib.core.skeleton import HUMAN
 
     ch = box_character()
     cfg = replace(TINY_MODEL, kinematic=True, num_parts=HUMAN.num_joints, residual=False)
@@ -395,8 +395,8 @@ def test_kinematic_head_with_the_rig_joints_and_weights_is_linear_blend_skinning
 
 
 def test_kinematic_deform_estimates_the_joints_from_its_weights_or_takes_them():
-    from zptlib.joints import centroid_features, point_masses
-    from zptlib.skeleton import HUMAN
+    from zptlib.models.joints import centroid_features, point_masses
+    from zptlib.core.skeleton import HUMAN
 
     ch = box_character()
     cfg = replace(TINY_MODEL, kinematic=True, num_parts=HUMAN.num_joints)
@@ -429,7 +429,7 @@ def test_kinematic_deform_with_the_source_rotations():
     """``poses=`` replaces the decoding of the codes: the decoded poses themselves give the same
     mesh, and other rotations move it by exactly LBS of those rotations (a kinematic head without
     residual, weights and joints of the rig)."""
-    from zptlib.skeleton import HUMAN
+    from zptlib.core.skeleton import HUMAN
 
     ch = box_character()
     cfg = replace(TINY_MODEL, kinematic=True, num_parts=HUMAN.num_joints)
@@ -453,7 +453,7 @@ def test_kinematic_deform_with_the_source_rotations():
 
 
 def test_kinematic_head_config_checks():
-    from zptlib.skeleton import HUMAN
+    from zptlib.core.skeleton import HUMAN
 
     with pytest.raises(ValueError, match="one transform per joint"):
         PoseDeformConfig(kinematic=True)  # 17 part transforms
@@ -462,8 +462,8 @@ def test_kinematic_head_config_checks():
 
 
 def test_blend_part_probabilities_sum_the_weights_of_each_part():
-    from zptlib.pose_deform import blend_part_probabilities, fuses_parts
-    from zptlib.skeleton import HUMAN
+    from zptlib.models.pose_deform import blend_part_probabilities, fuses_parts
+    from zptlib.core.skeleton import HUMAN
 
     ch = box_character()
     s = torch.randn(TINY_MODEL.code_dim, generator=torch.Generator().manual_seed(2))

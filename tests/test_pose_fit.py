@@ -1,4 +1,4 @@
-"""Tests of zptlib/pose_fit.py: geometric warm start and pose-code fitting with the committed prior."""
+"""Tests of zptlib/fitting/pose_fit.py: geometric warm start and pose-code fitting with the committed prior."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from data_gen.motions import test_motion
-from zptlib import lbs, pose
-from zptlib.kinematics import initial_pose
-from zptlib.pose_fit import (
+from zptlib.core import lbs, pose
+from zptlib.core.kinematics import initial_pose
+from zptlib.fitting.pose_fit import (
     BoneFit,
     PoseFit,
     _partial_global_rotations,
@@ -20,8 +20,8 @@ from zptlib.pose_fit import (
     fit_bone_directions,
     fit_pose_code,
 )
-from zptlib.pose_prior import LATENT_DIM
-from zptlib.skeleton import HUMAN
+from zptlib.models.pose_prior import LATENT_DIM
+from zptlib.core.skeleton import HUMAN
 
 J = HUMAN.num_joints
 
@@ -196,7 +196,7 @@ def test_fit_bone_directions_on_sparse_joints(prior, other_posed):
 
 
 def test_fit_bone_directions_with_mixamo_names(prior, other_posed):
-    from zptlib.skeleton import JOINT_NAME_MAPS
+    from zptlib.core.skeleton import JOINT_NAME_MAPS
 
     joints, _ = other_posed
     to_mixamo = {v: k for k, v in JOINT_NAME_MAPS["mixamo"].items() if v is not None}
@@ -228,7 +228,7 @@ def test_fit_bone_directions_removes_heading(prior, other_posed):
 
 
 def test_shipped_bvh_fitted_end_to_end(prior):
-    from zptlib.bvh import EXAMPLE_BVH_MIXAMO, canonical_positions, read_bvh
+    from zptlib.io.bvh import EXAMPLE_BVH_MIXAMO, canonical_positions, read_bvh
 
     m = read_bvh(EXAMPLE_BVH_MIXAMO)
     fit = fit_bone_directions(canonical_positions(m), m.names, name_map="auto", model=prior, iterations=30)
@@ -268,7 +268,7 @@ def test_fit_bone_directions_bad_input(prior, other_posed):
 
 @pytest.fixture(scope="module")
 def quad_prior():
-    from zptlib.pose_prior import QUADRUPED_CHECKPOINT, load_pose_prior
+    from zptlib.models.pose_prior import QUADRUPED_CHECKPOINT, load_pose_prior
 
     return load_pose_prior(QUADRUPED_CHECKPOINT)
 
@@ -281,7 +281,7 @@ def quad_avatar():
 
 
 def test_fit_pose_code_recovers_a_quadruped_pose_code(quad_prior, quad_avatar, tmp_path):
-    from zptlib.skeleton import QUADRUPED
+    from zptlib.core.skeleton import QUADRUPED
 
     assert quad_prior.skeleton is QUADRUPED
     # The committed prior's losses were measured on this avatar's joints.

@@ -1,4 +1,4 @@
-"""Tests of zptlib/pose_prior.py against the committed checkpoint (checkpoints/pose_prior.pt)."""
+"""Tests of zptlib/models/pose_prior.py against the committed checkpoint (checkpoints/pose_prior.pt)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,15 @@ import numpy as np
 import pytest
 import torch
 
-from zptlib import lbs, pose, skeleton
+from zptlib.core import lbs, pose, skeleton
 from data_gen.motions import test_motions
-from zptlib.pose_prior import CHECKPOINT, LATENT_DIM, QUADRUPED_CHECKPOINT, load_checkpoint, load_pose_prior
+from zptlib.models.pose_prior import (
+    CHECKPOINT,
+    LATENT_DIM,
+    QUADRUPED_CHECKPOINT,
+    load_checkpoint,
+    load_pose_prior,
+)
 
 J = skeleton.HUMAN.num_joints
 
@@ -56,10 +62,10 @@ def test_checkpoint_contents_and_load_time():
     ):
         assert key in ck, key
     assert ck["complete"] and ck["config"]["latent_dim"] == LATENT_DIM == 32
-    assert ck["command"].startswith("python -m zptlib.train_pose_prior")
+    assert ck["command"].startswith("python -m zptlib.train.train_pose_prior")
     assert ck["data"]["n_total"] >= ck["config"]["n_sampled_poses"]
     assert np.isfinite(ck["final_losses"]["val_rec_cm2"])
-    from zptlib.pose_prior import _load_cached
+    from zptlib.models.pose_prior import _load_cached
 
     t = time.perf_counter()
     _load_cached.__wrapped__(str(CHECKPOINT))  # bypass the cache: a cold load

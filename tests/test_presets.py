@@ -1,4 +1,4 @@
-"""Tests of zptlib/presets.py: every entry point honours the preset, unknown names are clear errors."""
+"""Tests of zptlib/core/presets.py: every entry point honours the preset, unknown names are clear errors."""
 
 from __future__ import annotations
 
@@ -8,10 +8,11 @@ from dataclasses import fields
 
 import pytest
 
-from zptlib import REPO_ROOT, presets
-from zptlib.pose_prior import PosePriorConfig
-from zptlib.pose_prior import config as pose_prior_config
-from zptlib.train_shape import TrainConfig, train_config
+from zptlib import REPO_ROOT
+from zptlib.core import presets
+from zptlib.models.pose_prior import PosePriorConfig
+from zptlib.models.pose_prior import config as pose_prior_config
+from zptlib.train.train_shape import TrainConfig, train_config
 
 
 def test_preset_name_reads_argument_then_environment(monkeypatch):
@@ -51,7 +52,13 @@ def test_overrides_name_real_fields_and_differ_between_presets():
 
 
 @pytest.mark.parametrize(
-    "module", ["data_gen.build", "zptlib.reproduce", "zptlib.train_shape", "zptlib.train_pose_prior"]
+    "module",
+    [
+        "data_gen.build",
+        "zptlib.evaluation.reproduce",
+        "zptlib.train.train_shape",
+        "zptlib.train.train_pose_prior",
+    ],
 )
 def test_every_entry_point_rejects_an_unknown_preset(module):
     # Both ways of choosing: the flag is checked by argparse, the variable by preset_name.

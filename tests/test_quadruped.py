@@ -1,4 +1,4 @@
-"""zptlib.quadruped: the committed quadruped assets are the generators' own, the body length and the
+"""zptlib.core.quadruped: the committed quadruped assets are the generators' own, the body length and the
 checkpoint lookup."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from zptlib import quadruped as Q
-from zptlib.skeleton import QUADRUPED
+from zptlib.core import quadruped as Q
+from zptlib.core.skeleton import QUADRUPED
 
 
 def test_committed_test_poses_are_the_generators():

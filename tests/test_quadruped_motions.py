@@ -6,8 +6,8 @@ import torch
 
 from data_gen import quadruped_motions as qm
 from data_gen import quadrupeds as q
-from zptlib import lbs
-from zptlib.pose import FPS, min_pose_distance, pose_character, within_limits
+from zptlib.core import lbs
+from zptlib.core.pose import FPS, min_pose_distance, pose_character, within_limits
 
 SK = qm.SK
 
@@ -199,7 +199,7 @@ def test_ground_scales_travel_and_rejects_humans(dog):
     np.testing.assert_allclose(a.poses, b.poses)
     ratio = a.transl[-1, 2] / b.transl[-1, 2]
     assert ratio == pytest.approx(qm.leg_height(dog) / qm.leg_height(hippo), rel=1e-5)
-    from zptlib.body import average_human
+    from zptlib.core.body import average_human
 
     with pytest.raises(ValueError, match="quadruped"):
         qm.ground(qm.scripted_clip("walk"), average_human())

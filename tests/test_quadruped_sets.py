@@ -1,7 +1,7 @@
 """Tests of the quadruped sets of data_gen/build.py (``quadrupeds``, ``quadruped-val``, ``hippo-test``):
-registration, counts, which animals they hold, and that zptlib.datasets reads them as quadrupeds.
+registration, counts, which animals they hold, and that zptlib.io.datasets reads them as quadrupeds.
 
-Built into a temporary data root (``zptlib.datasets.DATA_ROOT`` patched), never into ``data/``.
+Built into a temporary data root (``zptlib.io.datasets.DATA_ROOT`` patched), never into ``data/``.
 """
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import pytest
 
 from data_gen import build
 from data_gen import quadrupeds as quads
-from zptlib import datasets
-from zptlib.presets import data_preset
-from zptlib.skeleton import QUADRUPED
+from zptlib.io import datasets
+from zptlib.core.presets import data_preset
+from zptlib.core.skeleton import QUADRUPED
 
 QUAD_SETS = ("quadrupeds", "quadruped-val", "hippo-test")
 

@@ -11,12 +11,12 @@ import pytest
 from data_gen import build
 from data_gen import quadruped_styles as qs
 from data_gen import quadrupeds as quads
-from zptlib import datasets
-from zptlib.character import Character
-from zptlib.pose import pose_character, sample_poses
-from zptlib.presets import data_preset
-from zptlib.sampling import winding_numbers
-from zptlib.skeleton import QUADRUPED
+from zptlib.io import datasets
+from zptlib.core.character import Character
+from zptlib.core.pose import pose_character, sample_poses
+from zptlib.core.presets import data_preset
+from zptlib.core.sampling import winding_numbers
+from zptlib.core.skeleton import QUADRUPED
 
 SK = QUADRUPED
 # The part each accessory's joints belong to.
@@ -188,7 +188,7 @@ def test_frame_convention_with_accessories(chars):
         v = c.vertices.astype(np.float64)
         m = c.meta["measurements"]
         # Body length 1 m with the accessories (tail excluded); z = 0 halfway; x symmetric.
-        length, zmin, zmax = quads._body_length(v, c.weights)
+        length, zmin, zmax = quads.measure_body_length(v, c.weights)
         assert abs(length - 1.0) < 1e-5 and abs(m["body_length"] - 1.0) < 1e-5
         assert abs(zmin + zmax) < 1e-5
         assert c.meta["body_measurements"]["body_length"] <= 1.0 + 1e-6

@@ -1,4 +1,4 @@
-"""zptlib.quadruped_tables: Tab. 3 on a tiny synthetic case (the average quadruped and a short-legged
+"""zptlib.evaluation.quadruped_tables: Tab. 3 on a tiny synthetic case (the average quadruped and a short-legged
 copy), the evaluation poses, the rows' spread and paired gaps, and the learned rows' plumbing on a
 tiny quadruped module."""
 
@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from zptlib import quadruped_tables as T3
-from zptlib.character import Character
-from zptlib.metrics import bootstrap_mean
-from zptlib.pose import pose_character
-from zptlib.quadruped import CLIPS, QuadrupedPoses, average_quadruped, quadruped_test_poses
+from zptlib.evaluation import quadruped_tables as T3
+from zptlib.core.character import Character
+from zptlib.evaluation.metrics import bootstrap_mean
+from zptlib.core.pose import pose_character
+from zptlib.core.quadruped import CLIPS, QuadrupedPoses, average_quadruped, quadruped_test_poses
 
 
 def _short_legged(scale_y: float = 0.6) -> Character:
@@ -123,8 +123,8 @@ def test_bad_input_is_refused(animals, poses):
 def test_learned_rows_and_the_table_on_a_tiny_module(animals, monkeypatch):
     """The whole of Tab. 3 on a tiny module: every row, finite, TTT changing the result, the files."""
     from tests.tiny_quadruped_modules import tiny_pose_checkpoint
-    from zptlib.pose_deform import load_pose_deform
-    from zptlib.shape import load_shape_model
+    from zptlib.models.pose_deform import load_pose_deform
+    from zptlib.models.shape import load_shape_model
 
     path = tiny_pose_checkpoint()
     model, ck = load_pose_deform(path)
@@ -165,6 +165,6 @@ def test_learned_rows_and_the_table_on_a_tiny_module(animals, monkeypatch):
 
 
 def test_reproduce_lists_the_stage():
-    from zptlib import reproduce
+    from zptlib.evaluation import reproduce
 
     assert reproduce.TABLES["tab3"] is T3.tab3

@@ -1,12 +1,12 @@
-"""Tests of the quadruped skeleton (zptlib/skeleton.py's QUADRUPED) and data_gen/quadrupeds.py."""
+"""Tests of the quadruped skeleton (zptlib/core/skeleton.py's QUADRUPED) and data_gen/quadrupeds.py."""
 
 import numpy as np
 import pytest
 
 from data_gen import quadrupeds as q
-from zptlib import skeleton
-from zptlib.character import Character
-from zptlib.pose import pose_character, sample_poses, within_limits
+from zptlib.core import skeleton
+from zptlib.core.character import Character
+from zptlib.core.pose import pose_character, sample_poses, within_limits
 
 QS = skeleton.QUADRUPED
 LEGS = [f"{e}_{s}" for e in ("front", "back") for s in ("L", "R")]  # "front_L" ...

@@ -1,4 +1,4 @@
-"""data_gen.real and zptlib.real_eval: the real-character suite, built from the committed assets."""
+"""data_gen.real and zptlib.evaluation.real_eval: the real-character suite, built from the committed assets."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from data_gen import real
-from zptlib.gltf_rig import read_rig
-from zptlib.rig_parts import coarse_labels, coincident_bones
-from zptlib.skeleton import HUMAN
+from zptlib.io.gltf_rig import read_rig
+from zptlib.io.rig_parts import coarse_labels, coincident_bones
+from zptlib.core.skeleton import HUMAN
 
 
 def test_sources_are_recorded_and_committed_files_match():
@@ -106,7 +106,7 @@ def test_real_sets_build(split, tmp_path):
 def test_real_val_frames_and_body_plans(tmp_path, monkeypatch):
     """(U) on real-val: every humanoid and quadruped's frame found from its arrays and from its file,
     no humanoid refused, every two-legged creature refused."""
-    from zptlib import real_eval
+    from zptlib.evaluation import real_eval
 
     (tmp_path / "real-val").mkdir()
     real.build_real_set(tmp_path / "real-val", "fast", 0, "val")

@@ -1,4 +1,4 @@
-"""Tests of zptlib/reproduce.py: the tables are computed from the checkpoints, not copied."""
+"""Tests of zptlib/evaluation/reproduce.py: the tables are computed from the checkpoints, not copied."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from zptlib import REPO_ROOT
-from zptlib.reproduce import shape_table
+from zptlib.evaluation.reproduce import shape_table
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +48,8 @@ def test_a_missing_checkpoint_is_an_error(tmp_path):
 
 
 def test_family_table_follows_the_characters_families(committed_rows):
-    from zptlib.datasets import load_character_set
-    from zptlib.reproduce import shape_families_table, shape_table
+    from zptlib.io.datasets import load_character_set
+    from zptlib.evaluation.reproduce import shape_families_table, shape_table
 
     torch.set_num_threads(1)
     method = "ZPT shape module (full)"
@@ -59,7 +59,7 @@ def test_family_table_follows_the_characters_families(committed_rows):
     families = list(dict.fromkeys(c.meta["style_family"] for c in chars))
     assert [c.key for c in fam.columns] == ["method", "all", *families, "worst_family"]
     per = {r["method"]: r for r in fam.rows}
-    from zptlib.paper_tables import OURS_HEAD_ALONE, OURS_SHAPE_ALONE
+    from zptlib.evaluation.paper_tables import OURS_HEAD_ALONE, OURS_SHAPE_ALONE
 
     assert set(per) == {
         "nearest-point transfer (NBS-like baseline)",
@@ -76,8 +76,8 @@ def test_family_table_follows_the_characters_families(committed_rows):
 
 def test_committed_pose_table_is_what_the_checkpoint_gives_and_a_perturbed_one_moves_it(tmp_path):
     from data_gen.build import build
-    from zptlib.pose_deform import COMMITTED_CHECKPOINT
-    from zptlib.reproduce import pose_table
+    from zptlib.models.pose_deform import COMMITTED_CHECKPOINT
+    from zptlib.evaluation.reproduce import pose_table
 
     torch.set_num_threads(1)
     build("eval-pairs", "fast", quiet=True)

@@ -1,5 +1,5 @@
-"""Tests of zptlib/rest_pose.py (arm angles, the arm-raising pose) and of the A-pose correction
-that zptlib/transfer.py's prepare_character makes with them."""
+"""Tests of zptlib/pipeline/rest_pose.py (arm angles, the arm-raising pose) and of the A-pose correction
+that zptlib/pipeline/transfer.py's prepare_character makes with them."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from zptlib import rest_pose as R
-from zptlib.body import average_human
-from zptlib.pose import pose_character
-from zptlib.skeleton import HUMAN
+from zptlib.pipeline import rest_pose as R
+from zptlib.core.body import average_human
+from zptlib.core.pose import pose_character
+from zptlib.core.skeleton import HUMAN
 
 pytestmark = pytest.mark.usefixtures("private_shape_cache")
 
@@ -71,7 +71,7 @@ def test_raise_arms_pose_turns_the_avatars_arms_by_the_angle_and_nothing_else():
 
 @pytest.fixture(scope="module")
 def models():
-    from zptlib.transfer import load_models
+    from zptlib.pipeline.transfer import load_models
 
     return load_models()
 
@@ -84,7 +84,7 @@ def _a_posed_avatar(down_deg: float):
 
 
 def test_prepare_character_raises_an_a_pose_and_leaves_a_t_pose(models):
-    from zptlib.transfer import TransferConfig, prepare_character
+    from zptlib.pipeline.transfer import TransferConfig, prepare_character
 
     avatar, v_a = _a_posed_avatar(45.0)
     lab = avatar.part_labels()

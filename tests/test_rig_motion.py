@@ -1,4 +1,4 @@
-"""zptlib.rig_motion and ``zpt transfer --motion-from``: a rigged, animated file drives a character."""
+"""zptlib.io.rig_motion and ``zpt transfer --motion-from``: a rigged, animated file drives a character."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from zptlib import cli
-from zptlib.rig_motion import list_clips, rig_joints, split_source
+from zptlib.pipeline import cli
+from zptlib.io.rig_motion import list_clips, rig_joints, split_source
 
 ASSETS = Path(__file__).resolve().parents[1] / "data_gen" / "real_assets" / "files"
 FIGURE = ASSETS / "khronos_rigged_figure.gltf"  # one clip, Khronos' RiggedFigure (CC-BY 4.0)
@@ -70,7 +70,7 @@ def test_cli_motion_from_a_rigged_file(tmp_path):
     assert cli.main(args) == 0
     summary = json.loads((out / "transfer.json").read_text())
     assert summary["pose_kind"] == "joints" and summary["frames"] == 3
-    from zptlib.export import read_animated_glb
+    from zptlib.io.export import read_animated_glb
 
     glb = read_animated_glb(out / "gdq_mannequiny_fight_kick.glb")
     assert glb.frames.shape[0] == 3 and np.isfinite(glb.frames).all()
@@ -80,7 +80,7 @@ def test_cli_motion_from_a_rigged_file(tmp_path):
 def test_every_bone_turns_as_the_source_bone_turns_from_its_rest():
     """(U): each source bone's turn from its own rest reproduced on our avatar within 1 degree on
     average (95th percentile 3) on a real clip, with the rig's bind pose as the rest."""
-    from zptlib.transfer import resolve_pose
+    from zptlib.pipeline.transfer import resolve_pose
 
     for clip in ("run", "fight_kick"):
         src = resolve_pose(rig_joints(MANNEQUIN, clip))
@@ -112,9 +112,9 @@ def test_rig_rotations_drive_our_joints_twists_and_unmapped_children_included():
     turns with its nearest mapped ancestor; the identity gives the rest."""
     from scipy.spatial.transform import Rotation
 
-    from zptlib import transfer as T
-    from zptlib.pose_fit import rest_relative_rotations
-    from zptlib.skeleton import HUMAN
+    from zptlib.pipeline import transfer as T
+    from zptlib.fitting.pose_fit import rest_relative_rotations
+    from zptlib.core.skeleton import HUMAN
 
     j = rig_joints(MANNEQUIN, "run")
     keep = [k for k, n in enumerate(j.names) if n not in ("lowerleg.L", "foot.L")]  # no left knee or foot
@@ -144,7 +144,7 @@ def test_a_torso_sitting_on_the_hips_gives_its_turn_and_a_shoulder_helper_does_n
     spine, neck and arms, while its hips parent only the legs. The torso has no bone, so no position,
     but its turn is kept (``rotation_names``) and carries the upper body; its shoulder helpers, on the
     arms' places but not their parents, are left out. Every source bone's turn is then reproduced."""
-    from zptlib.transfer import resolve_pose
+    from zptlib.pipeline.transfer import resolve_pose
 
     j = rig_joints(ASSETS / "gdq_gdbot.glb", "jump")
     assert "spine_lower" in j.rotation_names and "spine_lower" not in j.names

@@ -1,12 +1,12 @@
-"""zptlib.rig_parts: bone names of real rigs read as our joints and parts."""
+"""zptlib.io.rig_parts: bone names of real rigs read as our joints and parts."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from zptlib.rig_parts import classify_bone, coarse_labels, map_rig
-from zptlib.skeleton import HUMAN, QUADRUPED
+from zptlib.io.rig_parts import classify_bone, coarse_labels, map_rig
+from zptlib.core.skeleton import HUMAN, QUADRUPED
 
 
 @pytest.mark.parametrize(

@@ -1,6 +1,6 @@
 """Robustness of ``python -m zptlib transfer`` against bad input (docs/robustness.md is the table).
 
-Every case goes through the command line in-process (``zptlib.cli.main``): a clear one-line
+Every case goes through the command line in-process (``zptlib.pipeline.cli.main``): a clear one-line
 ``error:`` naming the problem with exit status 2, or a documented automatic fix (output written,
 every input vertex kept, a note in ``transfer.json``); never a traceback, and the input file's
 bytes and mtime never change. The shape fit is shortened (the handling, not the fit's quality, is
@@ -21,8 +21,9 @@ import numpy as np
 import pytest
 
 from tests.mesh_helpers import box, box_quadruped, concat
-from zptlib import cli, meshio
-from zptlib import transfer as T
+from zptlib.pipeline import cli
+from zptlib.io import meshio
+from zptlib.pipeline import transfer as T
 
 ZUP = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # canonical (x, y, z) -> Blender (x, -z, y)
 ON_BACK = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])  # face up along +y, head towards -z
@@ -30,7 +31,7 @@ ON_BACK = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])  # face up along +y
 
 @pytest.fixture(scope="module", autouse=True)
 def _quick_fits(tmp_path_factory):
-    import zptlib.shape_fit as shape_fit
+    import zptlib.fitting.shape_fit as shape_fit
 
     mp = pytest.MonkeyPatch()
     mp.setenv("ZPT_CACHE", str(tmp_path_factory.mktemp("zpt-cache")))

@@ -3,8 +3,8 @@ import pytest
 import torch
 import trimesh
 
-from zptlib import sampling
-from zptlib.pose import pose_character, sample_poses
+from zptlib.core import sampling
+from zptlib.core.pose import pose_character, sample_poses
 
 
 def test_surface_samples_reproducible_and_on_the_surface(avatar):

@@ -1,4 +1,4 @@
-"""Tests of zptlib/shape.py: losses against slow references, the modules, the committed checkpoints."""
+"""Tests of zptlib/models/shape.py: losses against slow references, the modules, the committed checkpoints."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from zptlib import REPO_ROOT
-from zptlib.shape import (
+from zptlib.models.shape import (
     COMMITTED_CHECKPOINTS,
     ShapeConfig,
     code_regularization,
@@ -22,7 +22,7 @@ from zptlib.shape import (
     occupancy_loss,
     part_loss,
 )
-from zptlib.skeleton import HUMAN
+from zptlib.core.skeleton import HUMAN
 
 from tests.shape_helpers import TINY, box_mesh as _box_mesh, tiny_model as _tiny_model
 
@@ -223,7 +223,7 @@ def test_committed_checkpoint_loads(short, name):
     assert {"occ", "part", "code", "total"} <= set(ckpt["final_losses"])
     assert ("inverse" in ckpt["final_losses"]) == with_inverse
     assert all(np.isfinite(v) for v in ckpt["final_losses"].values())
-    assert ckpt["command"].startswith("python -m zptlib.train_shape")
+    assert ckpt["command"].startswith("python -m zptlib.train.train_shape")
     assert len(ckpt["history"]["step"]) == len(ckpt["history"]["occ"]) > 1
     assert model.codes.weight.shape[0] == len(ckpt["names"]) == len(ckpt["is_human"])
     if model.config.local_resolution:  # the humans' local grids only, and the mean grid

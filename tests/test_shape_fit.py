@@ -1,4 +1,4 @@
-"""Tests of zptlib/shape_fit.py: code fitting with a frozen decoder, predictions, IoU on analytic cases."""
+"""Tests of zptlib/fitting/shape_fit.py: code fitting with a frozen decoder, predictions, IoU on analytic cases."""
 
 from __future__ import annotations
 
@@ -10,9 +10,15 @@ import torch
 from torch import nn
 
 from tests.shape_helpers import TINY, box_mesh as _box_mesh, tiny_model as _tiny_model
-from zptlib.shape import ShapeConfig, ShapeOutput
-from zptlib.shape_fit import ShapeFit, fit_shape_code, predict_occupancy, predict_parts, volumetric_iou
-from zptlib.skeleton import HUMAN
+from zptlib.models.shape import ShapeConfig, ShapeOutput
+from zptlib.fitting.shape_fit import (
+    ShapeFit,
+    fit_shape_code,
+    predict_occupancy,
+    predict_parts,
+    volumetric_iou,
+)
+from zptlib.core.skeleton import HUMAN
 
 
 def test_fit_shape_code_is_deterministic_and_decoder_frozen():
@@ -156,7 +162,7 @@ def test_predict_parts_post_processing_sees_through_split_vertices_and_votes_per
 def test_smoothing_rounds_follow_the_radius_not_the_resolution():
     import trimesh
 
-    from zptlib.mesh import MAX_SMOOTHING_ROUNDS, smoothing_rounds
+    from zptlib.core.mesh import MAX_SMOOTHING_ROUNDS, smoothing_rounds
 
     coarse = trimesh.creation.icosphere(subdivisions=1)
     fine = trimesh.creation.icosphere(subdivisions=3)
@@ -177,7 +183,7 @@ def test_smoothing_rounds_follow_the_radius_not_the_resolution():
 
 
 def test_predict_parts_refines_with_the_reference_and_keeps_the_head_alone():
-    from zptlib.baselines import reference_human
+    from zptlib.models.baselines import reference_human
 
     m = _tiny_model()
     ref = reference_human()
@@ -190,7 +196,7 @@ def test_predict_parts_refines_with_the_reference_and_keeps_the_head_alone():
 
 
 def test_a_quadruped_shape_module_is_refined_only_with_its_own_reference():
-    from zptlib.baselines import reference_human
+    from zptlib.models.baselines import reference_human
 
     m = _tiny_model()
     m.skeleton = "quadruped"
@@ -203,7 +209,7 @@ def test_a_quadruped_shape_module_is_refined_only_with_its_own_reference():
 
 
 def test_fit_recipe_names_the_defaults():
-    from zptlib.shape_fit import fit_recipe
+    from zptlib.fitting.shape_fit import fit_recipe
 
     recipe = fit_recipe()
     assert "points_per_iteration=(1024, 2048)" in recipe and "patience=20" in recipe and "seed" not in recipe
@@ -304,7 +310,7 @@ def test_fused_parts_are_the_parts_both_predictors_allow():
     from dataclasses import replace
 
     from tests.pose_helpers import TINY_MODEL, tiny_prior
-    from zptlib.pose_deform import PoseDeformation, blend_part_probabilities
+    from zptlib.models.pose_deform import PoseDeformation, blend_part_probabilities
 
     m = _tiny_model()
     v, f = _box_mesh()

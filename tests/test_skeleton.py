@@ -1,9 +1,9 @@
-"""Tests of zptlib/skeleton.py: the human table, the Skeleton value and a second skeleton."""
+"""Tests of zptlib/core/skeleton.py: the human table, the Skeleton value and a second skeleton."""
 
 import numpy as np
 import pytest
 
-from zptlib import skeleton
+from zptlib.core import skeleton
 
 
 def test_parents_precede_children():
@@ -12,7 +12,7 @@ def test_parents_precede_children():
 
 
 def test_every_anny_bone_has_exactly_one_joint(avatar):
-    from zptlib.body import anny_model
+    from zptlib.core.body import anny_model
 
     labels = list(anny_model().bone_labels)
     owner = skeleton.HUMAN.bone_to_joint(labels)
@@ -76,8 +76,8 @@ def _toy_skeleton():
 
 
 def test_a_second_skeleton_is_one_table():
-    from zptlib.character import Character
-    from zptlib.pose import pose_character, sample_poses, within_limits
+    from zptlib.core.character import Character
+    from zptlib.core.pose import pose_character, sample_poses, within_limits
 
     toy = _toy_skeleton()
     assert toy.num_joints == 3 and list(toy.parents) == [-1, 0, 0]
@@ -105,7 +105,7 @@ def test_bad_skeleton_tables_are_clear_errors():
 
 
 def test_character_round_trip_keeps_its_skeleton(tmp_path, avatar):
-    from zptlib.character import Character
+    from zptlib.core.character import Character
 
     avatar.save(tmp_path / "a.npz")
     back = Character.load(tmp_path / "a.npz")

@@ -7,9 +7,9 @@ import pytest
 
 from data_gen import accessories as acc_lib
 from data_gen import stylize as S
-from zptlib.character import Character
-from zptlib.mesh import unique_edges
-from zptlib.pose import pose_character, sample_poses
+from zptlib.core.character import Character
+from zptlib.core.mesh import unique_edges
+from zptlib.core.pose import pose_character, sample_poses
 
 
 @pytest.fixture(scope="module")
@@ -106,7 +106,7 @@ def test_style_families_disjoint():
 def test_classic_family_in_the_built_sets():
     # The classic styles are one family of the stylized sets (data_gen/families.py).
     from data_gen.build import build
-    from zptlib.datasets import load_character_set
+    from zptlib.io.datasets import load_character_set
 
     build("stylized-train", "fast", quiet=True)
     build("stylized-test", "fast", quiet=True)

@@ -1,10 +1,10 @@
-"""Tests of zptlib/tables.py: a table is written as the Markdown and the CSV it holds."""
+"""Tests of zptlib/evaluation/tables.py: a table is written as the Markdown and the CSV it holds."""
 
 from __future__ import annotations
 
 import csv
 
-from zptlib.tables import Column, Table, fixed, percent
+from zptlib.evaluation.tables import Column, Table, fixed, percent
 
 
 def test_table_writes_markdown_and_csv(tmp_path):

@@ -10,10 +10,10 @@ import torch
 
 from tests.pose_helpers import TINY_MODEL, box_character, tiny_prior
 from tests.shape_helpers import tiny_model
-from zptlib.joints import feature_dim
-from zptlib.pose_deform import PoseDeformation, deform
-from zptlib.skeleton import HUMAN
-from zptlib.train_joints import character_features, fitted_codes, kinematic_module
+from zptlib.models.joints import feature_dim
+from zptlib.models.pose_deform import PoseDeformation, deform
+from zptlib.core.skeleton import HUMAN
+from zptlib.train.train_joints import character_features, fitted_codes, kinematic_module
 
 torch.set_num_threads(1)
 
@@ -60,7 +60,7 @@ def test_character_features_are_finite_and_a_fitted_regressor_poses_by_them():
 
 
 def test_fitted_codes_are_cached_per_character_name_and_height(tmp_path, monkeypatch):
-    from zptlib import shape_fit
+    from zptlib.fitting import shape_fit
 
     sm = tiny_model(n=2, local_resolution=4)
     chars = [box_character(f"box-{i}", 1.2 + 0.2 * i, i) for i in range(2)]
@@ -95,7 +95,7 @@ def test_fitted_codes_are_cached_per_character_name_and_height(tmp_path, monkeyp
 
 def test_finetuning_the_weights_lowers_their_cross_entropy_and_touches_nothing_else():
     from tests.pose_helpers import tiny_inputs
-    from zptlib.train_joints import finetune_weights
+    from zptlib.train.train_joints import finetune_weights
 
     inputs = tiny_inputs()
     kin = kinematic_module(_base())
@@ -109,7 +109,7 @@ def test_finetuning_the_weights_lowers_their_cross_entropy_and_touches_nothing_e
 
 def test_finetuning_through_the_deformation_lowers_the_point_error_and_touches_only_the_weights():
     from tests.pose_helpers import tiny_inputs
-    from zptlib.train_joints import finetune_deformation
+    from zptlib.train.train_joints import finetune_deformation
 
     inputs = tiny_inputs()
     kin = kinematic_module(_base())

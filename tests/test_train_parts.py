@@ -1,4 +1,4 @@
-"""Tests of zptlib/train_parts.py: the part head's fine-tune on fitted codes' embeddings."""
+"""Tests of zptlib/train/train_parts.py: the part head's fine-tune on fitted codes' embeddings."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import torch
 from tests.pose_helpers import box_character
 from tests.shape_helpers import tiny_model
 
-from zptlib.shape_fit import fit_key
-from zptlib.train_parts import PartEmbeddings, finetune_part_head, head_accuracy, part_embeddings
+from zptlib.fitting.shape_fit import fit_key
+from zptlib.train.train_parts import PartEmbeddings, finetune_part_head, head_accuracy, part_embeddings
 
 
 def _data(sm, points=64):

@@ -15,12 +15,13 @@ import torch
 
 from tests.pose_helpers import TINY_MODEL, box_character, tiny_config, tiny_inputs
 from tests.shape_helpers import tiny_model
-from zptlib import REPO_ROOT, lbs
-from zptlib import checkpoint as ckpt_io
-from zptlib.pose import pose_character
-from zptlib.pose_deform import deform, load_pose_deform
-from zptlib.presets import PRESETS
-from zptlib.train_pose import (
+from zptlib import REPO_ROOT
+from zptlib.core import lbs
+from zptlib.io import checkpoint as ckpt_io
+from zptlib.core.pose import pose_character
+from zptlib.models.pose_deform import deform, load_pose_deform
+from zptlib.core.presets import PRESETS
+from zptlib.train.train_pose import (
     TRAIN_OVERRIDES,
     PoseTrainConfig,
     draw_batch,
@@ -200,7 +201,7 @@ def test_training_with_the_shape_module_reads(tmp_path):
 
 
 def test_sample_weights_are_the_mix_of_the_corner_weights(inputs):
-    from zptlib.train_pose import draw_batch, sample_weights
+    from zptlib.train.train_pose import draw_batch, sample_weights
 
     data = inputs.data
     rows = torch.tensor([0, 1])
@@ -216,7 +217,7 @@ def test_sample_weights_are_the_mix_of_the_corner_weights(inputs):
 
 
 def test_weight_supervision_needs_one_transform_per_joint_and_teaches_the_weights(inputs, tmp_path):
-    from zptlib.skeleton import HUMAN
+    from zptlib.core.skeleton import HUMAN
 
     with pytest.raises(ValueError, match="one transform per joint"):
         tiny_config(weight_supervision=1.0)  # 17 part transforms
@@ -231,7 +232,7 @@ def test_weight_supervision_needs_one_transform_per_joint_and_teaches_the_weight
     assert len(h["weight_ce"]) == len(h["step"])
     # The cross-entropy cannot fall below the entropy of the true weights; its excess over that
     # floor shrinks: the weights are learnt.
-    from zptlib.train_pose import draw_batch
+    from zptlib.train.train_pose import draw_batch
 
     w = draw_batch(inputs.data, inputs.pose_prior, tiny_config(batch_size=64, points=64),
                    torch.Generator().manual_seed(0)).skin_weights  # fmt: skip
@@ -243,7 +244,7 @@ def test_weight_supervision_needs_one_transform_per_joint_and_teaches_the_weight
     assert "weight_ce" not in plain["history"]
     stored = dict(plain["config"])
     del stored["weight_supervision"]
-    from zptlib.train_pose import _check_resumable
+    from zptlib.train.train_pose import _check_resumable
 
     _check_resumable(stored, tiny_config(steps=10))
 
@@ -261,7 +262,7 @@ def test_residual_penalty_keeps_the_residual_small(inputs, tmp_path):
     assert "residual_cm" in held["history"] and "residual_cm" not in free["history"]
     model_free, _ = load_pose_deform(tmp_path / "free.pt")
     model_held, _ = load_pose_deform(tmp_path / "held.pt")
-    from zptlib.train_pose import draw_batch
+    from zptlib.train.train_pose import draw_batch
 
     b = draw_batch(
         inputs.data, inputs.pose_prior, tiny_config(batch_size=16), torch.Generator().manual_seed(3)
@@ -273,8 +274,8 @@ def test_residual_penalty_keeps_the_residual_small(inputs, tmp_path):
 
 
 def test_sample_part_labels_are_the_rig_parts_and_train_the_part_level_head(inputs, tmp_path):
-    from zptlib.skeleton import HUMAN
-    from zptlib.train_pose import draw_batch, sample_part_labels
+    from zptlib.core.skeleton import HUMAN
+    from zptlib.train.train_pose import draw_batch, sample_part_labels
 
     batch = draw_batch(inputs.data, inputs.pose_prior, tiny_config(), torch.Generator().manual_seed(0))
     w = batch.skin_weights
@@ -299,7 +300,7 @@ def test_sample_part_labels_are_the_rig_parts_and_train_the_part_level_head(inpu
 
 
 def test_quadruped_config_picks_the_quadruped_modules_and_refuses_mixes():
-    from zptlib.train_pose import default_out, transform_counts
+    from zptlib.train.train_pose import default_out, transform_counts
 
     q = train_config("fast", "quadruped")
     assert q.model.skeleton == "quadruped" and q.skeleton.num_joints == 24
@@ -326,7 +327,7 @@ def test_quadruped_config_picks_the_quadruped_modules_and_refuses_mixes():
     # Old checkpoints' configs (no skeleton field) still resume as human runs.
     from dataclasses import asdict
 
-    from zptlib.train_pose import _check_resumable
+    from zptlib.train.train_pose import _check_resumable
 
     old = asdict(train_config("fast"))
     del old["model"]["skeleton"], old["motion_poses"]
@@ -338,9 +339,9 @@ def test_quadruped_config_picks_the_quadruped_modules_and_refuses_mixes():
 def test_tiny_quadruped_pose_training_runs_saves_the_skeleton_and_learns(monkeypatch, tmp_path):
     from tests.pose_helpers import tiny_config
     from tests.quadruped_helpers import N_ANIMALS, tiny_shape_checkpoint, training_poses_file, use_root
-    from zptlib.datasets import load_character_set
-    from zptlib.pose_prior import load_pose_prior
-    from zptlib.train_pose import load_training_data
+    from zptlib.io.datasets import load_character_set
+    from zptlib.models.pose_prior import load_pose_prior
+    from zptlib.train.train_pose import load_training_data
 
     use_root(monkeypatch)
     poses = training_poses_file()
@@ -380,7 +381,7 @@ def test_tiny_quadruped_pose_training_runs_saves_the_skeleton_and_learns(monkeyp
     assert v.shape == (2, c.num_vertices, 3) and np.isfinite(v).all()
     # A human prior cannot drive a quadruped module.
     from tests.pose_helpers import tiny_prior
-    from zptlib.pose_deform import PoseDeformation
+    from zptlib.models.pose_deform import PoseDeformation
 
     with pytest.raises(ValueError, match="skeleton"):
         PoseDeformation(cfg.model, tiny_prior())

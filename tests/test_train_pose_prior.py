@@ -1,4 +1,4 @@
-"""The pose-prior trainer (zptlib/train_pose_prior.py) over another skeleton: the quadruped's."""
+"""The pose-prior trainer (zptlib/train/train_pose_prior.py) over another skeleton: the quadruped's."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import pytest
 import torch
 
 from data_gen.quadrupeds import average_quadruped, measure
-from zptlib import lbs, pose
-from zptlib.pose_prior import PosePrior, PosePriorConfig
-from zptlib.skeleton import HUMAN, QUADRUPED
-from zptlib.train_pose_prior import main, train, training_poses
+from zptlib.core import lbs, pose
+from zptlib.models.pose_prior import PosePrior, PosePriorConfig
+from zptlib.core.skeleton import HUMAN, QUADRUPED
+from zptlib.train.train_pose_prior import main, train, training_poses
 
 TINY = PosePriorConfig(hidden=64, n_layers=1, n_sampled_poses=512, n_motion_clips=0, steps=500, batch_size=64,
                        lr=3e-3, kl_warmup=0.0, checkpoint_every=10_000, skeleton="quadruped")  # fmt: skip
@@ -117,7 +117,7 @@ def test_cli_needs_a_quadruped_avatar(dog, tmp_path):
     dog.save(saved)
     assert main(["--skeleton", "quadruped", "--avatar", str(saved), "--preset", "fast", "--steps", "2",
                  "--out", str(tmp_path / "c.pt"), "--no-progress"]) == 0  # fmt: skip
-    from zptlib.pose_prior import load_checkpoint
+    from zptlib.models.pose_prior import load_checkpoint
 
     ck = load_checkpoint(tmp_path / "c.pt")
     assert ck["config"]["skeleton"] == "quadruped" and ck["config"]["n_motion_clips"] == 0

@@ -1,4 +1,4 @@
-"""Tests of zptlib/train_shape.py: pools, batches, a tiny training run and its checkpoint."""
+"""Tests of zptlib/train/train_shape.py: pools, batches, a tiny training run and its checkpoint."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import pytest
 import torch
 
 from tests.shape_helpers import box_mesh as _box_mesh
-from zptlib.sampling import occupancy, sample_occupancy_queries
-from zptlib.shape import ShapeConfig, load_shape_model, normalize_points
-from zptlib.skeleton import HUMAN
-from zptlib.train_shape import (
+from zptlib.core.sampling import occupancy, sample_occupancy_queries
+from zptlib.models.shape import ShapeConfig, load_shape_model, normalize_points
+from zptlib.core.skeleton import HUMAN
+from zptlib.train.train_shape import (
     height_band_warp,
     TrainConfig,
     TrainingData,
@@ -78,7 +78,7 @@ def test_batch_layout_and_losses():
     assert b.x.shape == (4, 128 + 32 + 32, 3)
     assert b.inside.shape == (4, 128 + 32) and b.parts.shape == (4, 128 + 32)
     assert b.n_h == 2 and bool(data.is_human[b.idx[:2]].all()) and not bool(data.is_human[b.idx[2:]].any())
-    from zptlib.shape import ShapeAutoDecoder
+    from zptlib.models.shape import ShapeAutoDecoder
 
     model = ShapeAutoDecoder(len(data.names), TINY)
     losses = training_losses(model, b, cfg)
@@ -91,7 +91,7 @@ def test_batch_layout_and_losses():
 def test_tiny_training_learns_and_checkpoint_reloads(tmp_path):
     data = _data()
     out = tmp_path / "tiny.pt"
-    ckpt = train(_cfg(), out, data=data, command="python -m zptlib.train_shape --test", progress=False)
+    ckpt = train(_cfg(), out, data=data, command="python -m zptlib.train.train_shape --test", progress=False)
     h = ckpt["history"]
     assert h["occ"][-1] < h["occ"][0] and h["part"][-1] < h["part"][0]
     assert ckpt["finished"] and ckpt["steps_done"] == 60
@@ -135,7 +135,7 @@ def test_height_band_warp_is_an_occupancy_preserving_bijection():
 
 
 def test_part_supervision_switch_uses_the_stylized_labels():
-    from zptlib.shape import ShapeAutoDecoder
+    from zptlib.models.shape import ShapeAutoDecoder
 
     data = _data()
     model = ShapeAutoDecoder(len(data.names), TINY)
@@ -155,7 +155,7 @@ def test_part_supervision_switch_uses_the_stylized_labels():
 
 
 def test_load_training_data_orders_rows_and_warps_both_groups(monkeypatch):
-    import zptlib.train_shape as ts
+    import zptlib.train.train_shape as ts
 
     def fake_set(name, preset, samples=True):
         chars = [
@@ -197,8 +197,8 @@ def test_load_training_data_orders_rows_and_warps_both_groups(monkeypatch):
 
 def test_quadruped_train_config_and_skeleton_checks(monkeypatch):
     from tests.quadruped_helpers import use_root
-    from zptlib.skeleton import QUADRUPED
-    from zptlib.train_shape import QUADRUPED_GRID_BOUNDS, load_training_data, set_skeleton, train_config
+    from zptlib.core.skeleton import QUADRUPED
+    from zptlib.train.train_shape import QUADRUPED_GRID_BOUNDS, load_training_data, set_skeleton, train_config
 
     human, quad = train_config("fast"), train_config("fast", "quadruped")
     assert human.skeleton == "human" and human.train_sets == ("humans", "stylized-train")
@@ -216,7 +216,7 @@ def test_quadruped_train_config_and_skeleton_checks(monkeypatch):
 
 def test_tiny_quadruped_shape_training_runs_saves_the_skeleton_and_learns(monkeypatch):
     from tests.quadruped_helpers import N_ANIMALS, tiny_shape_checkpoint, tiny_shape_config, use_root
-    from zptlib.datasets import load_character_set
+    from zptlib.io.datasets import load_character_set
 
     use_root(monkeypatch)
     path = tiny_shape_checkpoint()
@@ -232,7 +232,7 @@ def test_tiny_quadruped_shape_training_runs_saves_the_skeleton_and_learns(monkey
     assert h["occ"][-1] < 0.8 * h["occ"][0] and h["part"][-1] < 0.5 * h["part"][0]
     assert h["step"][-1] == tiny_shape_config().steps
     # The part head reads the animals' own labels above chance (1/17) on stored surface samples.
-    from zptlib.sampling import SurfaceSamples
+    from zptlib.core.sampling import SurfaceSamples
 
     c = chars[0]
     s = SurfaceSamples(smp["surface_face"][0].astype(np.int64), smp["surface_bary"][0])

@@ -1,4 +1,4 @@
-"""Tests of zptlib/transfer.py: the one-call pipeline on a person's own mesh.
+"""Tests of zptlib/pipeline/transfer.py: the one-call pipeline on a person's own mesh.
 
 Frame and unit invariance, vertex order, the input file left alone, every pose source, the shape
 cache, decimation for the fit with a full-resolution output, the checkpoint never modified, and
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import torch
 
-from zptlib import transfer as T
-from zptlib.ttt import TTTConfig
+from zptlib.pipeline import transfer as T
+from zptlib.fitting.ttt import TTTConfig
 
 # A cheap TTT (the procedure, not its quality, is under test here; quality is measured by
 # benchmarks/choose_ttt.py and notebook 06).
@@ -51,7 +51,7 @@ def _zup_cm(v):
 
 
 def test_estimate_root_ignores_a_tail(avatar):
-    from zptlib.mesh import compact
+    from zptlib.core.mesh import compact
 
     v, f = avatar.vertices.astype(np.float64), avatar.faces
     assert np.abs(T.estimate_root(v, f)).max() < 0.02  # the rig's root is on the Y axis
@@ -139,7 +139,7 @@ def test_shape_code_is_cached_by_the_mesh_hash(models, lowpoly):
     assert not c.cached
     torch.testing.assert_close(a.shape_fit.code, c.shape_fit.code)
     # Another fit recipe (a changed default of fit_shape_code), another key: a refit, not stale codes.
-    import zptlib.shape_fit as sf
+    import zptlib.fitting.shape_fit as sf
 
     recipe = sf.fit_recipe()
     with pytest.MonkeyPatch.context() as mp:
@@ -154,7 +154,7 @@ def test_shape_code_is_cached_by_the_mesh_hash(models, lowpoly):
 
 
 def test_large_mesh_is_decimated_for_the_fit_and_posed_at_full_resolution(models, lowpoly, codes):
-    from zptlib.mesh import subdivide
+    from zptlib.core.mesh import subdivide
 
     S, f2 = subdivide(lowpoly.faces, lowpoly.num_vertices)
     v2 = np.asarray(S @ lowpoly.vertices)
@@ -167,7 +167,7 @@ def test_large_mesh_is_decimated_for_the_fit_and_posed_at_full_resolution(models
 
 def test_pose_sources(models, avatar, codes, monkeypatch):
     from data_gen.motions import test_motions
-    from zptlib.pose import pose_character
+    from zptlib.core.pose import pose_character
 
     src = T.resolve_pose(codes, prior=models.prior)
     assert (
@@ -215,7 +215,7 @@ def test_root_motion_walks_with_the_legs_and_stays_grounded(models, lowpoly, mon
     scale = T.leg_scale(ch.canonical, ch.parts)
     # The avatar's and the character's hips from the rig's and the predicted parts: legs shorter
     # than the height says for this character would show as scale < height ratio.
-    from zptlib.mesh import height
+    from zptlib.core.mesh import height
 
     assert 0.3 < scale < 1.5 and abs(scale - ch.height / height(T._avatar().vertices)) < 0.5
     dxz = moved[:, 0, [0, 2]] - moved[:1, 0, [0, 2]]
@@ -267,9 +267,9 @@ def test_bad_arrays_and_poses_give_clear_errors(models, lowpoly):
 
 def test_joints_of_another_skeleton_and_a_bvh_file(models, lowpoly, codes):
     """A stylized character's own posed joints (other proportions) and the shipped Mixamo BVH."""
-    from zptlib.bvh import EXAMPLE_BVH_MIXAMO
-    from zptlib.pose import pose_character
-    from zptlib.skeleton import HUMAN
+    from zptlib.io.bvh import EXAMPLE_BVH_MIXAMO
+    from zptlib.core.pose import pose_character
+    from zptlib.core.skeleton import HUMAN
 
     poses = models.prior.decode(codes)
     with torch.no_grad():
@@ -296,7 +296,7 @@ def test_every_baseline_runs_behind_the_same_call(models, lowpoly, codes):
     """Same input handling and output for ours and the results tables' baselines: a Z-up centimetre
     file goes in, the posed meshes come out in its frame; the part-level baseline moves each
     predicted part rigidly, skinning transfer is the baselines' LBS of the average human's rig."""
-    from zptlib.baselines import skinning_transfer
+    from zptlib.models.baselines import skinning_transfer
 
     v_file, _ = _zup_cm(lowpoly.vertices.astype(np.float64))
     ch = T.prepare_character((v_file, lowpoly.faces), models=models)
@@ -332,7 +332,7 @@ def test_the_source_rotations_turn_the_joints_unless_switched_off(models, lowpol
     """A clip's own frames turn the kinematic module's joints (``source_rotations``, the default);
     off, the fitted codes' decoding does (the paper's interface), which differs."""
     from data_gen.motions import test_motions
-    from zptlib.pose_deform import deform
+    from zptlib.models.pose_deform import deform
 
     clips = {m.name: m for m in test_motions()}
     monkeypatch.setattr(T, "_find_motion", lambda name: clips[name])
@@ -354,7 +354,7 @@ def _arms_down(joints: np.ndarray, deg: float) -> np.ndarray:
     """(T, 21, 3) our joints with both arms turned ``deg`` degrees down about the shoulders (an A-pose)."""
     from scipy.spatial.transform import Rotation
 
-    from zptlib.skeleton import HUMAN
+    from zptlib.core.skeleton import HUMAN
 
     out = np.array(joints, dtype=np.float64)
     for side, sign in (("L", -1.0), ("R", 1.0)):
@@ -367,7 +367,7 @@ def _arms_down(joints: np.ndarray, deg: float) -> np.ndarray:
 
 
 def _descends(j: int, a: int) -> bool:
-    from zptlib.skeleton import HUMAN
+    from zptlib.core.skeleton import HUMAN
 
     p = HUMAN.parents[j]
     while p >= 0:
@@ -381,8 +381,8 @@ def test_rest_relative_joints_the_source_rest_gives_the_target_rest(models, lowp
     """(U) item 3: a source skeleton with its own rest (here an A-pose of other proportions) in its
     rest pose leaves the target exactly at its rest, and an A-pose source raised to a T-pose raises a
     T-pose target's arms by the same angle."""
-    from zptlib.pose_fit import rest_relative_rotations
-    from zptlib.skeleton import HUMAN
+    from zptlib.fitting.pose_fit import rest_relative_rotations
+    from zptlib.core.skeleton import HUMAN
 
     a_rest = _arms_down(np.asarray(lowpoly.joints)[None] * 1.3, 45.0)[0]  # another size, arms 45 deg down
     g = rest_relative_rotations(a_rest[None], a_rest, HUMAN.joint_names)
@@ -408,8 +408,8 @@ def test_rest_relative_turns_the_root_freely(models, lowpoly):
     beyond any joint limit of the prior."""
     from scipy.spatial.transform import Rotation
 
-    from zptlib.pose_fit import rest_relative_rotations
-    from zptlib.skeleton import HUMAN
+    from zptlib.fitting.pose_fit import rest_relative_rotations
+    from zptlib.core.skeleton import HUMAN
 
     rest = np.asarray(lowpoly.joints, dtype=np.float64)
     r = Rotation.from_rotvec([np.pi / 2, 0, 0]).as_matrix()
@@ -425,7 +425,7 @@ def test_rest_relative_follows_a_full_turn_and_a_flip(models, lowpoly):
     avatar posed by the resolved poses turns with it, frame by frame, and keeps its body."""
     from scipy.spatial.transform import Rotation
 
-    from zptlib.skeleton import HUMAN
+    from zptlib.core.skeleton import HUMAN
 
     rest = np.asarray(lowpoly.joints, dtype=np.float64)
     angles = np.radians(np.arange(0, 361, 30))
@@ -466,7 +466,7 @@ REAL_FILES = Path(__file__).resolve().parents[1] / "data_gen" / "real_assets" / 
 def test_a_glb_is_read_upright_from_its_file_and_from_its_arrays(models):
     """Khronos' RiggedFigure, which the feet-spread cue alone read upside down and backwards: the
     glTF convention (+Y up, facing +Z) and the detector now agree, so no note of a disagreement."""
-    from zptlib import meshio
+    from zptlib.io import meshio
 
     loaded = meshio.load_mesh(REAL_FILES / "khronos_rigged_figure.gltf")
     assert loaded.convention == ("+y", "+z")
@@ -482,7 +482,7 @@ def test_a_glb_is_read_upright_from_its_file_and_from_its_arrays(models):
 def test_a_file_drawn_facing_sideways_is_read_by_its_mirror_axis():
     """A glTF whose character faces +X (against the format's +Z): its mirror axis is z, so the
     detector's forward is taken, with a note; a character that faces +Z keeps the convention."""
-    from zptlib import meshio
+    from zptlib.io import meshio
 
     loaded = meshio.load_mesh(REAL_FILES / "kenney_mini_female_a.glb")
     v, f = loaded.vertices, loaded.faces
@@ -501,7 +501,7 @@ def test_a_file_drawn_facing_sideways_is_read_by_its_mirror_axis():
 def test_two_legged_creatures_are_refused_with_what_to_do_and_humanoids_are_not():
     """A dinosaur and a bird on two legs (horizontal bodies with tails) are refused by the biped
     check, naming the horizontal body and the way out; a big-headed chibi and a one-base robot pass."""
-    from zptlib import meshio
+    from zptlib.io import meshio
 
     for name in ("m2m_kaiju_trex", "m2m_bird_seagull"):
         loaded = meshio.load_mesh(REAL_FILES / f"{name}.glb")

@@ -1,4 +1,4 @@
-"""zptlib.transfer's quadruped path (``skeleton="quadruped"`` / ``"auto"``, ``zpt transfer --skeleton``):
+"""zptlib.pipeline.transfer's quadruped path (``skeleton="quadruped"`` / ``"auto"``, ``zpt transfer --skeleton``):
 the quadruped frame from any file frame, the checkpoint errors, the pose sources, and a whole transfer
 on a tiny quadruped module (plumbing, not accuracy)."""
 
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import torch
 
-from zptlib import transfer as T
-from zptlib.pose import pose_character
-from zptlib.quadruped import CHECKPOINT_ENV, average_quadruped, body_length, clip_poses
-from zptlib.skeleton import QUADRUPED
+from zptlib.pipeline import transfer as T
+from zptlib.core.pose import pose_character
+from zptlib.core.quadruped import CHECKPOINT_ENV, average_quadruped, body_length, clip_poses
+from zptlib.core.skeleton import QUADRUPED
 
 #: canonical -> a Z-up, -Y-forward file (Blender's convention), in centimetres, moved off the origin.
 R_FILE = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
@@ -71,7 +71,7 @@ def test_config_and_checkpoint_errors(monkeypatch, tmp_path):
     with pytest.raises(ValueError, match="no quadruped module"):
         T.TransferConfig(skeleton="quadruped", method="part-level")
     monkeypatch.setenv(CHECKPOINT_ENV, str(tmp_path / "none.pt"))
-    with pytest.raises(FileNotFoundError, match="zptlib.train_pose --preset full --skeleton quadruped"):
+    with pytest.raises(FileNotFoundError, match="zptlib.train.train_pose --preset full --skeleton quadruped"):
         T.load_models(method="ours", skeleton="quadruped")
 
 
@@ -125,7 +125,7 @@ def test_transfer_of_an_animal_file_round_trip(tiny_modules):
 def test_cli_transfer_skeleton_quadruped(tiny_modules, tmp_path, capsys):
     import trimesh
 
-    from zptlib.cli import main
+    from zptlib.pipeline.cli import main
 
     a = average_quadruped()
     mesh = tmp_path / "animal.obj"

@@ -1,4 +1,4 @@
-"""Tests of zptlib/ttt.py: each loss against a known answer, the pair sampler, and the procedure."""
+"""Tests of zptlib/fitting/ttt.py: each loss against a known answer, the pair sampler, and the procedure."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import pytest
 import torch
 
 from tests.pose_helpers import TINY_MODEL, box_character, tiny_prior
-from zptlib import lbs
-from zptlib import mesh as meshlib
-from zptlib.pose_deform import PoseDeformation, deform
-from zptlib.ttt import (
+from zptlib.core import lbs
+from zptlib.core import mesh as meshlib
+from zptlib.models.pose_deform import PoseDeformation, deform
+from zptlib.fitting.ttt import (
     DrivingPair,
     TTTConfig,
     adapt,
@@ -89,7 +89,7 @@ def setup():
     codes = torch.randn(2, 32, generator=g)
     code = torch.randn(TINY_MODEL.code_dim, generator=g)
     # The driving target: the source's own rig posed by random poses.
-    from zptlib.pose import pose_character
+    from zptlib.core.pose import pose_character
 
     poses = np.random.default_rng(0).normal(0.0, 0.2, (2, 21, 3)).astype(np.float32)
     posed = pose_character(src, poses).vertices.numpy()
@@ -176,7 +176,7 @@ def test_first_step_loss_is_the_same_in_every_mode_and_matches_a_plain_forward(s
     n_src = len(driving.rest)
     cfg = _small(iterations=1, w_volume=0.0, w_edge=0.0, driving_points=n_src)
     got = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg).history["driving"][0]
-    from zptlib.shape import normalize_points
+    from zptlib.models.shape import normalize_points
 
     hs = meshlib.height(driving.rest)
     x = normalize_points(torch.as_tensor(driving.rest, dtype=torch.float32), hs)[None].expand(2, -1, -1)
@@ -242,9 +242,9 @@ def test_pose_codes_are_kept_when_off_and_fitted_by_the_driving_term_alone(setup
 def test_ttt_of_a_kinematic_module_keeps_its_joints_and_tunes_its_weights(setup):
     from dataclasses import replace
 
-    from zptlib.joints import point_masses
-    from zptlib.skeleton import HUMAN
-    from zptlib.ttt import prepare
+    from zptlib.models.joints import point_masses
+    from zptlib.core.skeleton import HUMAN
+    from zptlib.fitting.ttt import prepare
 
     _, ch, code, codes, labels, driving = setup
     torch.manual_seed(0)

@@ -12,9 +12,9 @@ from data_gen import motions as M
 from data_gen import train_motions as TM
 from data_gen import val_motions as V
 from tests.test_motions import MAX_ACCEL_DEG, MAX_SPEED_DEG, MAX_STEP_M
-from zptlib import pose as zpose
-from zptlib import skeleton
-from zptlib.pose import FPS, min_pose_distance
+from zptlib.core import pose as zpose
+from zptlib.core import skeleton
+from zptlib.core.pose import FPS, min_pose_distance
 
 
 @pytest.fixture(scope="module")

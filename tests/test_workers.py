@@ -19,7 +19,8 @@ from data_gen.charset import save_character_set
 from data_gen.clothing import sample_clothed
 from data_gen.families import build_families_set
 from data_gen.stylize import sample_stylized
-from zptlib import datasets, parallel
+from zptlib.io import datasets
+from zptlib.core import parallel
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -14,8 +14,8 @@ def tiny_pose_checkpoint() -> Path:
     """``pose_deform`` checkpoint on the quadruped skeleton (40 steps on the tiny animals)."""
     from tests.pose_helpers import TINY_MODEL, tiny_config
     from tests.quadruped_helpers import tiny_root, tiny_shape_checkpoint, training_poses_file
-    from zptlib import datasets
-    from zptlib.train_pose import load_training_data, train, train_config
+    from zptlib.io import datasets
+    from zptlib.train.train_pose import load_training_data, train, train_config
 
     old = datasets.DATA_ROOT
     datasets.DATA_ROOT = tiny_root()

@@ -1,7 +1,7 @@
-"""``python -m zptlib``: the command line (:mod:`zptlib.cli`)."""
+"""``python -m zptlib``: the command line (:mod:`zptlib.pipeline.cli`)."""
 
 import sys
 
-from zptlib.cli import main
+from zptlib.pipeline.cli import main
 
 sys.exit(main())

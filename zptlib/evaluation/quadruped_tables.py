@@ -1,0 +1,523 @@
+"""The paper's Tab. 3 re-made on our animals: pose transfer to unseen hippos (issue (H)).
+
+The paper (Sec. 5, Tab. 3) trains on SMAL animals and tests on hippos: SPT 10.28 cm / 0.28 ELS,
+ZPT 8.28 cm / 0.86. Here the modules are the quadruped ones (``checkpoints/shape_quadruped_stylized.pt``,
+``checkpoints/pose_deform_quadruped_stylized.pt``, trained on the procedural cats, dogs, horses and cows of
+``quadrupeds``) and the test animals the procedural hippos of ``hippo-test`` (never in training).
+
+Every hippo is posed in the same evaluation poses (:func:`evaluation_poses`: evenly spaced frames of
+each of the seven hippo test clips, walk to tail wag, and a few of the sampled test poses; fixed by
+the committed test poses, :mod:`zptlib.core.quadruped`); the ground truth is the hippo posed by its own rig
+(LBS, zero root translation). The rows (:data:`ROWS`):
+
+- **do nothing**: the rest pose as the prediction;
+- **skinning transfer**: the average quadruped's nearest-point skinning weights and joints, the
+  average quadruped aligned by body length (:func:`zptlib.models.baselines.quadruped_alignment`: height
+  about the feet would shrink it to half a hippo's length), posed by LBS;
+- **ours w/o TTT**: the pose module on the hippo's fitted shape code, driven by pose codes fitted
+  on the average quadruped posed in the same poses (:func:`zptlib.fitting.pose_fit.fit_pose_code` with the
+  quadruped prior and ``avatar=``), deformed by :func:`zptlib.models.pose_deform.deform`;
+- **ours**: the same after test-time training (:func:`zptlib.fitting.ttt.adapt`, the human tables'
+  settings) with parts from the quadruped shape module (:func:`zptlib.fitting.shape_fit.predict_parts`
+  refined by registering the average quadruped instead of its default average human, chosen on
+  ``quadruped-val``, never on the hippos: docs/design_notes.md, "Quadruped part refinement") and the
+  average quadruped as the driving avatar.
+
+- **part-level network** (the paper's SPT family), when ``checkpoints/part_level_quadruped_stylized.pt``
+  exists: one rigid transform per predicted part from the pose and shape codes (a pose module with
+  ``part_source="labels"`` and no residual, trained on the animals), moving the same parts as ours.
+
+PMD is in cm of the hippo scaled to a **1 m body length** (:func:`zptlib.core.quadruped.body_length` of its
+rig: nose-to-rump along z, tail excluded; the hippos are built at 1 m, so this is their own scale,
+not the human tables' 1 m height), ELS on the hippo's edges. Mean over hippos of each hippo's mean,
+standard deviation and 95 % bootstrap interval over hippos (:func:`zptlib.evaluation.metrics.bootstrap_mean`),
+and the paired gap to ours, as in Tab. 1 (:mod:`zptlib.evaluation.paper_tables`).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from zptlib.evaluation.metrics import MeanInterval, bootstrap_mean
+from zptlib.core.presets import preset_name
+from zptlib.core.quadruped import CLIPS, QuadrupedPoses, average_quadruped, body_length, quadruped_test_poses
+from zptlib.fitting.shape_fit import quadruped_parts
+from zptlib.evaluation.tables import Column, Table, fixed
+
+__all__ = ["Tab3Config", "CONFIGS", "tab3_config", "ROWS", "ROW_LABELS", "PAPER", "PART_LEVEL_CHECKPOINT", "evaluation_poses", "HippoResult",
+           "QuadrupedEvaluation", "evaluate_quadrupeds", "cached_shape_fits", "hippo_evaluation", "tab3_rows", "tab3"]  # fmt: skip
+
+#: The rows of Tab. 3, in order: key -> the method's label.
+ROW_LABELS = {
+    "nothing": "do nothing (rest pose)",
+    "skinning": "skinning transfer (average quadruped, aligned by body length)",
+    "part_level": "part-level network (SPT family)",
+    "ours_no_ttt": "ours w/o test-time training",
+    "ours": "**ours** (+ TTT)",
+}
+ROWS = tuple(ROW_LABELS)
+#: The paper's Tab. 3 (trained on SMAL animals, tested on hippos; other data): row -> PMD cm / ELS.
+PAPER = {"part_level": "SPT 10.28 / 0.28", "ours": "ZPT 8.28 / 0.86"}
+#: The part-level module of the "part_level" row (trained like ``checkpoints/part_level.pt``, on the
+#: animals); the row is left out, and the text says so, when the file is absent.
+PART_LEVEL_CHECKPOINT = "part_level_quadruped_stylized.pt"
+PAPER_SPT = "SPT 10.28 / 0.28"
+
+
+@dataclass(frozen=True)
+class Tab3Config:
+    """What Tab. 3 evaluates.
+
+    Attributes
+    ----------
+    preset : data preset of ``hippo-test`` (fast: 4 hippos, full: 12).
+    frames_per_clip : evaluation frames of each hippo test clip (evenly spaced).
+    sampled : sampled test poses added (the first of the committed test poses' sampled part).
+    ttt_batch : poses adapted together in one test-time training run.
+    ttt_iterations : Adam steps of test-time training (:class:`zptlib.fitting.ttt.TTTConfig`, 20 as in Tab. 1).
+    pose_iterations : steps of the pose-code fit on the average quadruped.
+    resamples : bootstrap draws of the intervals.
+    seed : seeds the shape and pose-code fits, test-time training and the bootstrap.
+    """
+
+    preset: str = "full"
+    frames_per_clip: int = 4
+    sampled: int = 4
+    ttt_batch: int = 64
+    ttt_iterations: int = 20
+    pose_iterations: int = 100
+    resamples: int = 2000
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.frames_per_clip < 1:
+            raise ValueError(f"frames_per_clip must be >= 1, got {self.frames_per_clip}")
+        if self.sampled < 0:
+            raise ValueError(f"sampled must be >= 0, got {self.sampled}")
+        if self.ttt_batch < 1:
+            raise ValueError(f"ttt_batch must be >= 1, got {self.ttt_batch}")
+
+
+#: Per preset: fast (4 hippos x 16 poses) runs in a few minutes, full (12 x 32) in about ten.
+CONFIGS = {"fast": Tab3Config(preset="fast", frames_per_clip=2, sampled=2), "full": Tab3Config()}
+
+
+def tab3_config(preset: str | None = None, config: Tab3Config | None = None) -> Tab3Config:
+    """``config`` if given, else the :class:`Tab3Config` of a preset (default: the one in force)."""
+    return config if config is not None else CONFIGS[preset_name(preset)]
+
+
+def evaluation_poses(frames_per_clip: int, sampled: int = 0) -> QuadrupedPoses:
+    """The evaluation poses: ``frames_per_clip`` evenly spaced frames of each hippo test clip
+    (frame ``floor((i + 1/2) T / k)`` of a clip of T frames), then the first ``sampled`` sampled
+    test poses; deterministic (the committed test poses)."""
+    if frames_per_clip < 1 or sampled < 0:
+        raise ValueError(f"need frames_per_clip >= 1 and sampled >= 0, got {frames_per_clip}, {sampled}")
+    t = quadruped_test_poses()
+    idx = []
+    for name in CLIPS:
+        rows = np.flatnonzero(t.source == name)
+        rows = rows[np.argsort(t.frame[rows])]
+        if frames_per_clip > len(rows):
+            raise ValueError(
+                f"clip {name!r} has {len(rows)} frames, fewer than frames_per_clip={frames_per_clip}"
+            )
+        idx += rows[
+            np.floor((np.arange(frames_per_clip) + 0.5) * len(rows) / frames_per_clip).astype(int)
+        ].tolist()
+    extra = np.flatnonzero(t.source == "sampled")
+    if sampled > len(extra):
+        raise ValueError(f"there are {len(extra)} sampled test poses, fewer than sampled={sampled}")
+    return t.subset(np.array(idx + extra[:sampled].tolist(), dtype=np.int64))
+
+
+@dataclass
+class HippoResult:
+    """One method on one animal over all the evaluation poses.
+
+    Attributes
+    ----------
+    name : the animal.
+    method : a key of :data:`ROW_LABELS`.
+    pmd_cm : mean PMD over the poses (cm, animal scaled to a 1 m body length).
+    els : mean ELS over the poses.
+    per_pose_pmd_cm, per_pose_els : (P,) float64 per pose.
+    body_length : the animal's body length (m), the PMD's normalisation.
+    seconds : wall time of the method on this animal (shape fit and parts excluded).
+    predicted : (P, V, 3) float32 the predicted meshes (only with ``keep_predictions``).
+    """
+
+    name: str
+    method: str
+    pmd_cm: float
+    els: float
+    per_pose_pmd_cm: np.ndarray = field(repr=False)
+    per_pose_els: np.ndarray = field(repr=False)
+    body_length: float = 1.0
+    seconds: float = 0.0
+    predicted: np.ndarray | None = field(default=None, repr=False)
+
+
+@dataclass
+class QuadrupedEvaluation:
+    """Result of :func:`evaluate_quadrupeds`.
+
+    Attributes
+    ----------
+    set : name of the animals' set.
+    poses : the :class:`~zptlib.core.quadruped.QuadrupedPoses` evaluated.
+    results : method -> one :class:`HippoResult` per animal, in set order.
+    pose_fit_cm : mean per-vertex error of the pose-code fit on the average quadruped (cm of its
+        1 m body length; None without a learned method).
+    ground_truth : animal name -> (P, V, 3) float32 LBS ground truth (only with ``keep_predictions``).
+    parts : animal name -> (V,) int64 predicted parts (the learned methods).
+    checkpoints : the pose and shape checkpoint files read (names relative to the repository).
+    """
+
+    set: str
+    poses: QuadrupedPoses = field(repr=False)
+    results: dict[str, list[HippoResult]] = field(repr=False)
+    pose_fit_cm: float | None = None
+    ground_truth: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    parts: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    checkpoints: tuple[str, str] = (
+        "checkpoints/pose_deform_quadruped_stylized.pt",
+        "checkpoints/shape_quadruped_stylized.pt",
+    )
+
+    def values(self, method: str, metric: str = "pmd_cm") -> np.ndarray:
+        """(n,) float64 per-animal ``metric`` (``"pmd_cm"`` or ``"els"``) of ``method``."""
+        return np.array([getattr(r, metric) for r in self.results[method]], dtype=np.float64)
+
+
+def _check_inputs(characters, poses: QuadrupedPoses) -> None:
+    from zptlib.core.skeleton import QUADRUPED
+
+    if not len(characters):
+        raise ValueError("no animals to evaluate")
+    bad = [c.name for c in characters if c.skeleton.name != QUADRUPED.name]
+    if bad:
+        raise ValueError(f"characters {bad} are not on the quadruped skeleton")
+    p = np.asarray(poses.poses)
+    if p.ndim != 3 or p.shape[1:] != (QUADRUPED.num_joints, 3) or not len(p):
+        raise ValueError(f"poses must be (P, {QUADRUPED.num_joints}, 3) with P > 0, got {p.shape}")
+    if not np.isfinite(p).all():
+        raise ValueError("poses contain NaN or infinite values")
+
+
+def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shape_model=None, *, avatar=None,
+                        methods: tuple[str, ...] | None = None, part_model=None, ttt_batch: int = 64,
+                        ttt_iterations: int = 20,
+                        pose_iterations: int = 100, seed: int = 0, keep_predictions: bool = False,
+                        shape_fits: dict | None = None, set_name: str = "hippo-test",
+                        progress: bool = False) -> QuadrupedEvaluation:  # fmt: skip
+    """PMD and ELS of each method on every (animal, pose) pair (see the module docstring).
+
+    Parameters
+    ----------
+    characters : rigged animals on the quadruped skeleton (the rig is read for the ground truth
+        and the body length only: every method sees the rest mesh and the pose).
+    poses : the :class:`~zptlib.core.quadruped.QuadrupedPoses` (``(P, 24, 3)`` float32).
+    pose_model, shape_model : the quadruped pose module and the shape module it reads (needed only
+        for ``"ours_no_ttt"`` and ``"ours"``).
+    avatar : the source animal (default: :func:`zptlib.core.quadruped.average_quadruped`): the skinning
+        transfer's reference, the pose codes' fit target and TTT's driving avatar.
+    methods : a subset of :data:`ROWS` (default: all of them, ``"part_level"`` only with ``part_model``).
+    part_model : the part-level module (``part_source="labels"``), needed for ``"part_level"``.
+    ttt_batch, ttt_iterations : test-time training poses per run and Adam steps.
+    pose_iterations : steps of the pose-code fit.
+    seed : seeds the fits and TTT.
+    keep_predictions : keep every predicted mesh and the ground truth (for pictures; memory P x V).
+    shape_fits : name -> :class:`~zptlib.fitting.shape_fit.ShapeFit` already fitted with ``shape_model`` and
+        ``seed`` (the animals' and the avatar's, by ``Character.name``); the others are fitted here.
+
+    Returns
+    -------
+    :class:`QuadrupedEvaluation`.
+    """
+    from tqdm.auto import tqdm
+
+    from zptlib.models.baselines import skinning_transfer
+    from zptlib.evaluation.metrics import els, pmd
+    from zptlib.core.pose import pose_character
+    from zptlib.models.pose_deform import deform
+
+    if methods is None:
+        methods = tuple(m for m in ROWS if m != "part_level" or part_model is not None)
+    unknown = [m for m in methods if m not in ROWS]
+    if unknown:
+        raise ValueError(f"unknown methods {unknown}; choose from {ROWS}")
+    _check_inputs(characters, poses)
+    if "part_level" in methods and (part_model is None or part_model.config.part_source != "labels"):
+        raise ValueError("'part_level' needs part_model, a quadruped pose module with part_source='labels'")
+    learned = [m for m in methods if m in ("ours_no_ttt", "ours", "part_level")]
+    if learned and (pose_model is None or shape_model is None):
+        raise ValueError(f"methods {learned} need pose_model and shape_model (the quadruped modules)")
+    if learned and pose_model.config.skeleton != "quadruped":
+        raise ValueError(
+            f"the pose module is on the {pose_model.config.skeleton!r} skeleton, not the quadruped"
+        )
+    src = avatar if avatar is not None else average_quadruped()
+    P = len(poses)
+    pose_arr = np.asarray(poses.poses, dtype=np.float32)
+    codes = source_fit = src_posed = None
+    fit_cm = None
+    if learned:
+        from zptlib.fitting.pose_fit import fit_pose_code
+        from zptlib.fitting.shape_fit import fit_shape_code
+
+        with torch.no_grad():
+            posed = pose_character(src, pose_arr)
+        src_posed = posed.vertices.numpy().astype(np.float32)
+        pf = fit_pose_code(posed.joints.numpy(), src_posed, model=pose_model.pose_prior, avatar=src,
+                           iterations=pose_iterations, seed=seed)  # fmt: skip
+        codes = torch.as_tensor(np.asarray(pf.codes, dtype=np.float32))
+        fit_cm = float(np.mean(pf.vertex_error)) * 100.0 / body_length(src)
+        fits = dict(shape_fits or {})
+        if "ours" in methods:
+            source_fit = fits.get(src.name) or fit_shape_code(shape_model, src, seed=seed)
+    out = QuadrupedEvaluation(set_name, poses, {m: [] for m in methods}, fit_cm)
+    for ch in tqdm(characters, desc=f"tab3 {set_name}", disable=not progress, leave=False):
+        with torch.no_grad():
+            gt = pose_character(ch, pose_arr).vertices.numpy()
+        L = body_length(ch)
+        if keep_predictions:
+            out.ground_truth[ch.name] = gt
+        fit = None
+        if learned:
+            fit = fits.get(ch.name) or fit_shape_code(shape_model, ch, seed=seed)
+        for method in methods:
+            t0 = time.perf_counter()
+            if method == "nothing":
+                pred = np.broadcast_to(ch.vertices, gt.shape)
+            elif method == "skinning":
+                pred = skinning_transfer((ch.vertices, ch.faces), reference=src).pose(pose_arr)
+            elif method == "ours_no_ttt":
+                pred = _deform(pose_model, shape_model, ch, fit, codes)
+            else:
+                labels = out.parts.get(ch.name)
+                if labels is None:
+                    labels = out.parts[ch.name] = quadruped_parts(shape_model, ch, fit, reference=src)
+            if method == "part_level":
+                with torch.no_grad():
+                    pred = np.concatenate([
+                        deform(part_model, ch.vertices, fit.code, codes[i : i + 32], height=float(ch.height),
+                               labels=labels) for i in range(0, len(codes), 32)
+                    ])  # fmt: skip
+            elif method == "ours":
+                pred = _ttt(pose_model, shape_model, ch, fit, labels, codes, src, source_fit, src_posed, ttt_batch,
+                            ttt_iterations, seed)  # fmt: skip
+            seconds = time.perf_counter() - t0
+            p, e = pmd(pred, gt, height=L), els(pred, gt, ch.faces)
+            out.results[method].append(HippoResult(
+                ch.name, method, float(p.cm), float(e.score), np.asarray(p.per_item_cm, dtype=np.float64),
+                np.asarray(e.per_item, dtype=np.float64), L, seconds,
+                np.array(pred, dtype=np.float32) if keep_predictions else None,
+            ))  # fmt: skip
+    assert all(len(v) == len(characters) for v in out.results.values()) and P == len(pose_arr)
+    return out
+
+
+def _deform(model, shape_model, ch, fit, codes, chunk: int = 32) -> np.ndarray:
+    from zptlib.models.pose_deform import deform
+
+    with torch.no_grad():
+        return np.concatenate([
+            deform(model, ch.vertices, fit.code, codes[i : i + chunk], height=float(ch.height),
+                   shape_model=shape_model, local=fit.local)
+            for i in range(0, len(codes), chunk)
+        ])  # fmt: skip
+
+
+def _ttt(model, shape_model, ch, fit, labels, codes, src, source_fit, src_posed, batch, iterations, seed):
+    """The animal in every pose after test-time training, ``batch`` poses per run: (P, V, 3) float32."""
+    from zptlib.fitting.ttt import DrivingPair, TTTConfig, adapt, prepare
+
+    cfg = TTTConfig(iterations=iterations, seed=seed)
+    h = float(ch.height)
+    rest = DrivingPair(src.vertices, src_posed[:0], source_fit.code, source_fit.local)
+    # The pose-independent work (samples, edges, frozen point terms) once for all the runs.
+    setup = prepare(model, ch.vertices, ch.faces, fit.code, labels, rest, config=cfg, shape_model=shape_model,
+                    local=fit.local, height=h)  # fmt: skip
+    out = []
+    for i in range(0, len(codes), batch):
+        sub = codes[i : i + batch]
+        drive = DrivingPair(src.vertices, src_posed[i : i + batch], source_fit.code, source_fit.local)
+        res = adapt(model, ch.vertices, ch.faces, fit.code, sub, labels, drive, config=cfg, shape_model=shape_model,
+                    local=fit.local, height=h, setup=setup)  # fmt: skip
+        out.append(_deform(res.model, shape_model, ch, fit, res.pose_codes))
+    return np.concatenate(out)
+
+
+# --------------------------------------------------------------------------------------------------
+# The table
+# --------------------------------------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=4)
+def hippo_evaluation(config: Tab3Config, checkpoint: str | None = None) -> QuadrupedEvaluation:
+    """Tab. 3's evaluation of ``hippo-test`` (cached per process: the table and the notebook share it).
+
+    ``checkpoint``: the quadruped pose module (default: :func:`zptlib.core.quadruped.pose_checkpoint`,
+    which names the training commands when it is missing).
+    """
+    from zptlib import REPO_ROOT
+    from zptlib.io.datasets import load_character_set
+    from zptlib.models.pose_deform import load_pose_deform
+    from zptlib.core.quadruped import pose_checkpoint
+    from zptlib.models.shape import load_shape_model
+
+    path = pose_checkpoint(checkpoint).resolve()
+    model, ck = load_pose_deform(path)
+    shape_path = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
+    shape_model = load_shape_model(shape_path)[0]
+    chars = load_character_set("hippo-test", config.preset, samples=False).characters
+    poses = evaluation_poses(config.frames_per_clip, config.sampled)
+    part_path = REPO_ROOT / "checkpoints" / PART_LEVEL_CHECKPOINT
+    part_model = None
+    if part_path.exists():
+        part_model, pck = load_pose_deform(part_path)
+        if (REPO_ROOT / pck["config"]["shape_checkpoint"]).resolve() != shape_path:
+            raise ValueError(
+                f"{part_path} reads another shape module than {path.name}: retrain it on {shape_path}"
+            )
+    ev = evaluate_quadrupeds(chars, poses, model, shape_model, part_model=part_model, ttt_batch=config.ttt_batch,
+                             ttt_iterations=config.ttt_iterations, pose_iterations=config.pose_iterations,
+                             seed=config.seed, shape_fits=cached_shape_fits(shape_path, [*chars, average_quadruped()],
+                                                                            config.seed), progress=True)  # fmt: skip
+    ev.checkpoints = tuple(str(p.relative_to(REPO_ROOT)) if p.is_relative_to(REPO_ROOT) else str(p)
+                           for p in (path, shape_path))  # fmt: skip
+    return ev
+
+
+def cached_shape_fits(shape_checkpoint: str | Path, characters, seed: int = 0) -> dict:
+    """Shape fits of ``characters`` (name -> :class:`~zptlib.fitting.shape_fit.ShapeFit`) through ``transfer``'s
+    on-disk cache (:func:`zptlib.pipeline.transfer.shape_cache_dir`, keyed by the mesh, the checkpoint file and
+    its time stamp, and the seed): the same codes as fitting afresh, without the minutes it takes."""
+    from zptlib.models.shape import load_shape_model
+    from zptlib.pipeline.transfer import Models, fit_cached
+
+    path = Path(shape_checkpoint).resolve()
+    models = Models(None, load_shape_model(path)[0], None, str(path), "quadruped")
+    return {c.name: fit_cached(models, c.vertices, c.faces, seed, True)[0] for c in characters}
+
+
+def _ci(iv: MeanInterval, digits: int) -> str:
+    return f"[{iv.low:.{digits}f}, {iv.high:.{digits}f}]"
+
+
+def _gap(iv: MeanInterval, digits: int) -> str:
+    return f"{iv.mean:+.{digits}f} {_ci(iv, digits)}" + ("" if iv.excludes(0.0) else " (within spread)")
+
+
+def tab3_rows(ev: QuadrupedEvaluation, resamples: int = 2000, seed: int = 0) -> list[dict]:
+    """One row per method of ``ev`` (the schema of Tab. 1's rows, :func:`zptlib.evaluation.paper_tables.ordering`
+    reads them): mean, sd and 95 % interval over animals, and the paired gap to ``"ours"`` when it
+    was evaluated."""
+    rows = []
+    ours = "ours" in ev.results
+    for k in (m for m in ROWS if m in ev.results):
+        pmd_v, els_v = ev.values(k, "pmd_cm"), ev.values(k, "els")
+        ip = bootstrap_mean(pmd_v, resamples=resamples, seed=seed)
+        ie = bootstrap_mean(els_v, resamples=resamples, seed=seed)
+        row = {"set": ev.set, "method": ROW_LABELS[k], "method_key": k, "characters": len(pmd_v),
+               "pairs": len(pmd_v) * len(ev.poses), "pmd_cm": ip.mean, "pmd_sd": ip.sd, "pmd_low": ip.low,
+               "pmd_high": ip.high, "pmd_ci": _ci(ip, 2), "els": ie.mean, "els_sd": ie.sd, "els_low": ie.low,
+               "els_high": ie.high, "els_ci": _ci(ie, 3), "paper": PAPER.get(k)}  # fmt: skip
+        if ours and k != "ours":
+            gp = bootstrap_mean(pmd_v - ev.values("ours", "pmd_cm"), resamples=resamples, seed=seed)
+            ge = bootstrap_mean(els_v - ev.values("ours", "els"), resamples=resamples, seed=seed)
+            row.update(d_pmd=gp.mean, d_pmd_low=gp.low, d_pmd_high=gp.high, d_pmd_text=_gap(gp, 2),
+                       d_els=ge.mean, d_els_low=ge.low, d_els_high=ge.high, d_els_text=_gap(ge, 3))  # fmt: skip
+        rows.append(row)
+    return rows
+
+
+def _columns() -> list[Column]:
+    return [
+        Column("set", "set"),
+        Column("method", "method"),
+        Column("method_key", "key", markdown=False),
+        Column("characters", "hippos"),
+        Column("pairs", "pairs", markdown=False),
+        Column("pmd_cm", "PMD cm", fixed(2)),
+        Column("pmd_sd", "sd", fixed(2)),
+        Column("pmd_low", "", markdown=False),
+        Column("pmd_high", "", markdown=False),
+        Column("pmd_ci", "95% CI", csv=False),
+        Column("els", "ELS", fixed(3)),
+        Column("els_sd", "sd", fixed(3)),
+        Column("els_low", "", markdown=False),
+        Column("els_high", "", markdown=False),
+        Column("els_ci", "95% CI", csv=False),
+        Column("d_pmd", "", markdown=False),
+        Column("d_pmd_low", "", markdown=False),
+        Column("d_pmd_high", "", markdown=False),
+        Column("d_pmd_text", "PMD - ours [95% CI]", csv=False),
+        Column("d_els", "", markdown=False),
+        Column("d_els_low", "", markdown=False),
+        Column("d_els_high", "", markdown=False),
+        Column("d_els_text", "ELS - ours [95% CI]", csv=False),
+        Column("paper", "paper PMD / ELS (SMAL -> hippos, other data)"),
+    ]
+
+
+def tab3(
+    preset: str | None = None, checkpoint: str | Path | None = None, config: Tab3Config | None = None
+) -> Table:
+    """Tab. 3: pose transfer to the unseen hippos of ``hippo-test``, written as ``results/tab3_hippos``."""
+    from zptlib.evaluation.paper_tables import ordering
+
+    config = tab3_config(preset, config)
+    ev = hippo_evaluation(config, None if checkpoint is None else str(checkpoint))
+    rows = tab3_rows(ev, config.resamples, config.seed)
+    n_clip = config.frames_per_clip * len(CLIPS)
+    if "part_level" in ev.results:
+        part_text = (
+            f"Part-level network (the paper's SPT family): `checkpoints/{PART_LEVEL_CHECKPOINT}`, one rigid transform "
+            "per predicted part from the pose and shape codes (`part_source='labels'`, no residual, trained on the "
+            "animals), moving the parts ours uses."
+        )
+    else:
+        part_text = (
+            f"No part-level row: `checkpoints/{PART_LEVEL_CHECKPOINT}` (the paper's SPT family) is not there; the "
+            f"paper's SPT is {PAPER_SPT}."
+        )
+    return Table(
+        "tab3_hippos",
+        f"Tab. 3: pose transfer to unseen hippos ({config.preset} preset)",
+        [
+            f"Every hippo of `hippo-test` (never in training) x {len(ev.poses)} poses: {config.frames_per_clip} evenly "
+            f"spaced frames of each of the {len(CLIPS)} hippo test clips ({', '.join(CLIPS)}; {n_clip} poses) and "
+            f"{config.sampled} sampled test poses; ground truth: the hippo posed by its own rig. PMD in cm of the "
+            "hippo scaled to a 1 m body length (nose to rump, tail excluded; not the human tables' 1 m height), "
+            "ELS on its edges; mean over hippos of each hippo's mean, standard deviation and 95 % bootstrap interval "
+            f"over hippos ({config.resamples} draws, seed {config.seed}); the gap to ours is paired per hippo, "
+            "'(within spread)' marks a gap whose interval contains 0.",
+            "Skinning transfer: the average quadruped's nearest-point weights and joints, aligned by body length "
+            f"(`zptlib.models.baselines.quadruped_alignment`), posed by LBS. Ours: `{ev.checkpoints[0]}` on "
+            f"the hippo's shape code fitted with `{ev.checkpoints[1]}`, pose codes fitted on the average "
+            "quadruped in the same poses (quadruped prior; mean vertex error "
+            + ("-" if ev.pose_fit_cm is None else f"{ev.pose_fit_cm:.2f} cm")
+            + f"), then test-time training ({config.ttt_iterations} iterations, the Tab. 1 weights) with the "
+            "quadruped shape module's parts (refined by the registered average quadruped) and the average quadruped "
+            "as the driving avatar.",
+            part_text,
+            "The paper's column is its Tab. 3 (trained on SMAL animals, tested on hippos): reference numbers on other "
+            "data, to compare orderings, not values.",
+        ],
+        _columns(),
+        rows,
+        ordering(
+            rows,
+            alternatives=("nothing", "skinning", "part_level", "ours_no_ttt"),
+            sets=(ev.set,),
+            among="the other rows",
+        ),  # fmt: skip
+    )
