@@ -1,7 +1,7 @@
 """Temporal smoothness of transferred clips: jitter, PMD and ELS with and without a temporal term.
 
 Usage: ``python benchmarks/temporal_jitter.py [--preset full] [--characters 4] [--frame-step 2]
-[--assign all|round-robin] [--clips walk run ...] [--settings none ttt8 ttt8-warm ttt-clip ttt8-filter]
+[--assign all|round-robin] [--clips walk run ...] [--settings none ttt8 ttt-clip ttt8-filter]
 [--json logs/temporal_jitter.json]``
 
 A few ``stylized-val`` characters (``--characters``, one per style family in turn; never a test
@@ -15,8 +15,6 @@ the clip's poses, at zero root translation. Settings:
 
 - ``none``: no TTT (``M`` zero-shot);
 - ``ttt8``: TTT in batches of 8 frames, each from the checkpoint (the default);
-- ``ttt8-warm``: the same, each batch starting from the previous batch's adapted module
-  (``TransferConfig.warm_start``);
 - ``ttt-clip``: one TTT run over the whole clip (one adapted module per clip: no jump at all);
 - ``ttt8-filter`` (derived from ``ttt8``, no extra TTT): the vertex trajectories low-passed by the
   3-tap binomial filter ``(x[t-1] + 2 x[t] + x[t+1]) / 4``, end frames kept -- a post-hoc term.
@@ -39,7 +37,7 @@ from dataclasses import dataclass, field, replace
 
 os.environ.setdefault("WARP_LOG_LEVEL", "error")
 
-SETTINGS = ("none", "ttt8", "ttt8-warm", "ttt-clip")
+SETTINGS = ("none", "ttt8", "ttt-clip")
 #: Derived settings: name -> (the setting it filters).
 DERIVED = {"ttt8-filter": "ttt8"}
 
@@ -103,8 +101,6 @@ def config_of(name: str, clip_frames: int):
         return replace(base, ttt=False)
     if name == "ttt8":
         return replace(base, ttt_batch=8)
-    if name == "ttt8-warm":
-        return replace(base, ttt_batch=8, warm_start=True)
     if name == "ttt-clip":
         return replace(base, ttt_batch=max(clip_frames, 1))
     raise ValueError(f"unknown setting {name!r}; settings are {SETTINGS}")

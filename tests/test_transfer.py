@@ -514,3 +514,24 @@ def test_two_legged_creatures_are_refused_with_what_to_do_and_humanoids_are_not(
         loaded = meshio.load_mesh(REAL_FILES / f"{name}.glb")
         canon = meshio.to_canonical(loaded.vertices, loaded.faces, up="+y", forward="+z")
         assert T.check_biped(canon).is_biped, name
+
+
+@pytest.mark.parametrize("name", ["gdq_gdbot", "kenney_mini_female_a"])
+def test_a_robot_and_a_chibi_are_read_right_from_their_arrays_in_any_orientation(name):
+    """(U): GDQuest's one-base robot and a big-headed Kenney chibi (real-val), which the feet-spread cue
+    alone read upside down, as bare arrays turned upside down, backwards, Z-up and sideways: the
+    detector undoes each (the up sign by feet, soles and spread; forward by the toes)."""
+    from zptlib.io import meshio
+
+    loaded = meshio.load_mesh(REAL_FILES / f"{name}.glb")
+    v, f = loaded.vertices, loaded.faces
+    turns = {
+        ("+y", "+z"): np.eye(3),
+        ("-y", "-z"): np.diag([1.0, -1.0, -1.0]),  # upside down
+        ("+y", "-z"): np.diag([-1.0, 1.0, -1.0]),  # backwards
+        ("+z", "-y"): np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]),  # Blender's Z up, facing -Y
+        ("+y", "+x"): np.array([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]]),  # facing +X
+    }
+    for (up, fw), r in turns.items():
+        n = meshio.to_canonical(v @ r.T, f).normalisation
+        assert (n.up, n.forward) == (up, fw), (name, up, fw, n.up, n.forward)

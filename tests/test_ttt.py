@@ -282,3 +282,36 @@ def test_ttt_of_a_kinematic_module_keeps_its_joints_and_tunes_its_weights(setup)
         model, ch.vertices, ch.faces, code, codes, labels, driving, config=replace(conf, pose_code_lr=0.0)
     )
     assert given.history["total"] == pytest.approx(fixed.history["total"], rel=1e-4)
+
+
+def test_pose_with_ttt_is_the_batched_loop_of_adapt_then_deform(setup):
+    """The one TTT-then-deform helper against the loop written out (a run per batch of poses from the
+    checkpoint, each run's module deforming its poses), without TTT against deform itself, and the
+    output mesh (a full mesh beside the sampled copy) deformed instead of the sampled one."""
+    from zptlib.fitting.ttt import FittedCharacter, PoseBatching, pose_with_ttt
+
+    model, ch, code, codes, labels, driving = setup
+    fitted = FittedCharacter(ch.vertices, ch.faces, code, None, float(ch.height), labels)
+    cfg = _small()
+    got = pose_with_ttt(model, fitted, codes, driving, config=cfg, batching=PoseBatching(batch=1))
+    ref = []
+    for i in range(len(codes)):
+        one = DrivingPair(driving.rest, driving.posed[i : i + 1], driving.code)
+        run = adapt(model, ch.vertices, ch.faces, code, codes[i : i + 1], labels, one, config=cfg)
+        ref.append(
+            deform(run.model, ch.vertices, code, run.pose_codes, height=float(ch.height), labels=labels)
+        )
+    np.testing.assert_allclose(got.vertices, np.concatenate(ref), atol=1e-6)
+    assert len(got.histories) == 2 and got.ttt_seconds > 0
+    # Without TTT: the module as it is.
+    plain = pose_with_ttt(model, fitted, codes, None, config=None)
+    np.testing.assert_allclose(plain.vertices, deform(model, ch.vertices, code, codes), atol=1e-6)
+    assert plain.histories == []
+    # The output mesh: every vertex shifted, deformed by the same module (the offsets follow the points).
+    shifted = ch.vertices + np.array([0.0, 0.0, 0.01], dtype=np.float32)
+    out = FittedCharacter(ch.vertices, ch.faces, code, None, float(ch.height), labels,
+                          output=(shifted, ch.faces, labels))  # fmt: skip
+    moved = pose_with_ttt(model, out, codes, None, config=None).vertices
+    np.testing.assert_allclose(moved, deform(model, shifted, code, codes, height=float(ch.height)), atol=1e-6)
+    with pytest.raises(ValueError, match="driving"):
+        pose_with_ttt(model, fitted, codes, None, config=cfg)

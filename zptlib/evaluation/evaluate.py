@@ -595,32 +595,12 @@ def _rows(a, start: int, n: int):
 
 def _ttt_predict(pose_model, shape_model, ch, fit, labels, codes, source, source_fit, src_posed, cfg, batch: int,
                  pose_chunk: int, rot=None) -> tuple[np.ndarray, float]:  # fmt: skip
-    """One character in P poses after TTT, ``batch`` poses per run: (P, V, 3) float32 and the TTT seconds.
+    """One character in P poses after TTT, ``batch`` poses per run: (P, V, 3) float32 and the TTT seconds
+    (the pose-independent preparation included, the final deformation not)."""
+    from zptlib.fitting.ttt import DrivingPair, FittedCharacter, PoseBatching, pose_with_ttt
 
-    The pose-independent work (:func:`zptlib.fitting.ttt.prepare`) is done once for all the runs and
-    counted in the seconds; the final deformation is not.
-    """
-    import time
-
-    from zptlib.models.pose_deform import deform
-    from zptlib.fitting.ttt import DrivingPair, adapt, prepare
-
-    t0 = time.perf_counter()
-    h = float(ch.height)
-    rest = DrivingPair(source.vertices, src_posed[:0], source_fit.code, source_fit.local)
-    setup = prepare(pose_model, ch.vertices, ch.faces, fit.code, labels, rest, config=cfg, shape_model=shape_model,
-                    local=fit.local, height=h)  # fmt: skip
-    out, seconds = [], time.perf_counter() - t0
-    for i in range(0, len(codes), batch):
-        t = time.perf_counter()
-        sub = codes[i : i + batch]
-        drive = DrivingPair(source.vertices, src_posed[i : i + batch], source_fit.code, source_fit.local)
-        sub_rot = _rows(rot, i, batch)
-        res = adapt(pose_model, ch.vertices, ch.faces, fit.code, sub, labels, drive, config=cfg,
-                    shape_model=shape_model, local=fit.local, height=h, setup=setup, poses=sub_rot)  # fmt: skip
-        seconds += time.perf_counter() - t
-        sub = res.pose_codes  # the given codes, or those TTT fitted (pose_code_lr)
-        out.extend(deform(res.model, ch.vertices, fit.code, sub[j : j + pose_chunk], height=h,
-                          shape_model=shape_model, local=fit.local, faces=ch.faces, poses=_rows(sub_rot, j, pose_chunk))
-                   for j in range(0, len(sub), pose_chunk))  # fmt: skip
-    return np.concatenate(out), seconds
+    fitted = FittedCharacter(ch.vertices, ch.faces, fit.code, fit.local, float(ch.height), labels)
+    drive = DrivingPair(source.vertices, src_posed, source_fit.code, source_fit.local)
+    res = pose_with_ttt(pose_model, fitted, codes, drive, config=cfg, shape_model=shape_model, poses=rot,
+                        batching=PoseBatching(batch=batch, deform_poses=pose_chunk))  # fmt: skip
+    return res.vertices, res.ttt_seconds

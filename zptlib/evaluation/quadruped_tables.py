@@ -337,22 +337,13 @@ def _deform(model, shape_model, ch, fit, codes, chunk: int = 32) -> np.ndarray:
 
 def _ttt(model, shape_model, ch, fit, labels, codes, src, source_fit, src_posed, batch, iterations, seed):
     """The animal in every pose after test-time training, ``batch`` poses per run: (P, V, 3) float32."""
-    from zptlib.fitting.ttt import DrivingPair, TTTConfig, adapt, prepare
+    from zptlib.fitting.ttt import DrivingPair, FittedCharacter, PoseBatching, TTTConfig, pose_with_ttt
 
-    cfg = TTTConfig(iterations=iterations, seed=seed)
-    h = float(ch.height)
-    rest = DrivingPair(src.vertices, src_posed[:0], source_fit.code, source_fit.local)
-    # The pose-independent work (samples, edges, frozen point terms) once for all the runs.
-    setup = prepare(model, ch.vertices, ch.faces, fit.code, labels, rest, config=cfg, shape_model=shape_model,
-                    local=fit.local, height=h)  # fmt: skip
-    out = []
-    for i in range(0, len(codes), batch):
-        sub = codes[i : i + batch]
-        drive = DrivingPair(src.vertices, src_posed[i : i + batch], source_fit.code, source_fit.local)
-        res = adapt(model, ch.vertices, ch.faces, fit.code, sub, labels, drive, config=cfg, shape_model=shape_model,
-                    local=fit.local, height=h, setup=setup)  # fmt: skip
-        out.append(_deform(res.model, shape_model, ch, fit, res.pose_codes))
-    return np.concatenate(out)
+    fitted = FittedCharacter(ch.vertices, ch.faces, fit.code, fit.local, float(ch.height), labels)
+    drive = DrivingPair(src.vertices, src_posed, source_fit.code, source_fit.local)
+    res = pose_with_ttt(model, fitted, codes, drive, config=TTTConfig(iterations=iterations, seed=seed),
+                        shape_model=shape_model, batching=PoseBatching(batch=batch))  # fmt: skip
+    return res.vertices
 
 
 # --------------------------------------------------------------------------------------------------

@@ -42,7 +42,8 @@ from zptlib.models.pose_deform import PoseDeformation, PointTerms, deformation_l
 from zptlib.models.shape import normalize_points
 
 __all__ = ["TTTConfig", "TUNE_MODES", "volume_loss", "edge_loss", "same_part_pairs", "DrivingPair", "TTTResult",
-           "TTTSetup", "tuned_parameters", "prepare", "adapt"]  # fmt: skip
+           "TTTSetup", "tuned_parameters", "prepare", "adapt", "FittedCharacter", "PoseBatching", "PosedCharacter",
+           "pose_with_ttt"]  # fmt: skip
 
 
 #: What :func:`adapt` fine-tunes (:attr:`TTTConfig.tune`).
@@ -537,3 +538,150 @@ def adapt(
     for p in adapted.parameters():
         p.requires_grad_(id(p) in trainable)
     return TTTResult(adapted, history, time.perf_counter() - t0, m.detach().clone())
+
+
+# --------------------------------------------------------------------------------------------------
+# Posing a fitted character: TTT in batches, then deform
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class FittedCharacter:
+    """A character ready to be posed: its canonical rest mesh, shape fit and parts.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float canonical rest vertices (metres) that test-time training samples.
+    faces : (F, 3) int their triangles.
+    code : (d,) float the fitted shape code ``s``; local : its local grid, or None.
+    height : rest height ``h`` (metres).
+    parts : (V,) int predicted part per vertex (TTT's volume pairs).
+    output : optional ``(vertices (V', 3), faces (F', 3), parts (V',))`` of the mesh to deform, when it
+        is not the one TTT samples (a user's full mesh beside its decimated fitting copy).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    code: torch.Tensor
+    local: torch.Tensor | None
+    height: float
+    parts: np.ndarray
+    output: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
+@dataclass(frozen=True)
+class PoseBatching:
+    """How :func:`pose_with_ttt` splits a clip.
+
+    Attributes
+    ----------
+    batch : poses per TTT run (one run tunes a copy of ``M`` for all of them).
+    deform_poses : poses deformed at once (memory: ``deform_chunk x deform_poses x hidden`` floats).
+    deform_chunk : vertices per chunk of :func:`zptlib.models.pose_deform.deform`.
+    """
+
+    batch: int = 16
+    deform_poses: int = 64
+    deform_chunk: int = 2048
+
+
+@dataclass
+class PosedCharacter:
+    """Result of :func:`pose_with_ttt`.
+
+    Attributes
+    ----------
+    vertices : (P, V', 3) float32 the deformed output mesh in each pose (canonical metres).
+    pose_codes : (P, 32) float32 the codes it was deformed by (TTT's, with ``pose_code_lr``).
+    histories : per TTT run, the loss history (:attr:`TTTResult.history`); empty without TTT.
+    ttt_seconds : wall time of the preparation and the TTT runs; deform_seconds : of the deformation.
+    """
+
+    vertices: np.ndarray
+    pose_codes: np.ndarray
+    histories: list = field(default_factory=list, repr=False)
+    ttt_seconds: float = 0.0
+    deform_seconds: float = 0.0
+
+
+def pose_with_ttt(
+    model: PoseDeformation,
+    character: FittedCharacter,
+    pose_codes,
+    driving: DrivingPair | None,
+    *,
+    config: TTTConfig | None = None,
+    shape_model=None,
+    poses=None,
+    batching: PoseBatching = PoseBatching(),
+    on_batch=None,
+) -> PosedCharacter:
+    """Pose a fitted character: test-time training in batches of poses, each batch's adapted copy of
+    ``M`` deforming the output mesh for those poses (paper Sec. 4.3, then Sec. 4.2's deformation).
+
+    The pose-independent work of TTT (:func:`prepare`: samples, edges, frozen point terms) is done once
+    for all the batches.
+
+    Parameters
+    ----------
+    model : the pose deformation module (not modified).
+    character : the :class:`FittedCharacter`.
+    pose_codes : (P, 32) float target pose codes.
+    driving : the source avatar at rest and in the P poses (``posed (P, Vs, 3)``) and its code; None
+        without TTT.
+    config : :class:`TTTConfig`; None: no test-time training (the module as it is, "w/o TTT").
+    shape_model : the shape module, when ``model`` reads it.
+    poses : (P, J, 3) float axis-angle source rotations moving a ``kinematic`` module's joints, or None.
+    batching : :class:`PoseBatching`.
+    on_batch : optional callable ``(poses_done, poses_total)`` after each batch (a progress bar).
+
+    Returns
+    -------
+    :class:`PosedCharacter`.
+    """
+    from zptlib.models.pose_deform import deform
+
+    codes = np.asarray(pose_codes, dtype=np.float32).reshape(-1, model.config.pose_dim)
+    P = len(codes)
+    rot = None if poses is None else np.asarray(poses, dtype=np.float32).reshape(P, -1, 3)
+    ch = character
+    out_v, out_f, out_parts = ch.output if ch.output is not None else (ch.vertices, ch.faces, ch.parts)
+    use_ttt = config is not None
+    if use_ttt and driving is None:
+        raise ValueError("test-time training needs the driving avatar (driving=DrivingPair(...))")
+    t0 = time.perf_counter()
+    setup = None
+    if use_ttt:
+        rest = DrivingPair(driving.rest, np.asarray(driving.posed)[:1], driving.code, driving.local)
+        setup = prepare(model, ch.vertices, ch.faces, ch.code, ch.parts, rest, config=config,
+                        shape_model=shape_model, local=ch.local, height=ch.height)  # fmt: skip
+    result = PosedCharacter(np.zeros((P, len(out_v), 3), np.float32), codes.copy())
+    result.ttt_seconds = time.perf_counter() - t0
+    step = batching.batch if use_ttt else max(P, 1)
+    for i in range(0, P, step):
+        sl = slice(i, min(i + step, P))
+        adapted, sub = model, codes[sl]
+        sub_rot = None if rot is None else rot[sl]
+        if use_ttt:
+            t = time.perf_counter()
+            drive = DrivingPair(driving.rest, np.asarray(driving.posed)[sl], driving.code, driving.local)
+            res = adapt(model, ch.vertices, ch.faces, ch.code, sub, ch.parts, drive, config=config,
+                        shape_model=shape_model, local=ch.local, height=ch.height, setup=setup,
+                        poses=sub_rot)  # fmt: skip
+            adapted, sub = res.model, np.asarray(res.pose_codes, dtype=np.float32)  # the codes TTT fitted
+            result.histories.append(res.history)
+            result.pose_codes[sl] = sub
+            result.ttt_seconds += time.perf_counter() - t
+        t = time.perf_counter()
+        for j in range(0, len(sub), batching.deform_poses):
+            k = slice(j, j + batching.deform_poses)
+            with torch.no_grad():
+                result.vertices[sl.start + j : sl.start + j + len(sub[k])] = deform(
+                    adapted, out_v, ch.code, sub[k], height=ch.height, shape_model=shape_model, local=ch.local,
+                    labels=out_parts, faces=out_f, poses=None if sub_rot is None else sub_rot[k],
+                    chunk=batching.deform_chunk,
+                )  # fmt: skip
+        result.deform_seconds += time.perf_counter() - t
+        if on_batch is not None:
+            on_batch(sl.stop, P)
+    return result

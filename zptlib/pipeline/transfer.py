@@ -136,12 +136,8 @@ class TransferConfig:
         :data:`TTT_METHODS` have it).
     ttt_config : :class:`~zptlib.fitting.ttt.TTTConfig` (iterations, weights, ``use_volume``, samples).
     ttt_batch : poses adapted together in one TTT run (the batched mode); 1 adapts each pose alone.
-        64 keeps each of the 28 clips (32 to 60 frames) in one run, one adapted module for all its
-        frames: on stylized-val (docs/temporal.md, every frame of the 28 clips) that lowered jitter
-        against runs of 8 frames on 28 of 28 clips (-5.4 %; the error's jitter at batch boundaries
-        0.33 -> 0.10 cm/frame^2) at PMD +0.39 % and in less time; ``warm_start`` raised PMD 19.9 %.
-    warm_start : each TTT run of a clip starts from the previous run's adapted module instead of
-        the checkpoint (a temporal term: consecutive frames are adapted from nearly the same module).
+        64 keeps a clip of up to 64 frames in one run, one adapted module for all its frames (less
+        jitter at the same PMD: docs/temporal.md).
     up, forward, units : the target's frame (``"auto"`` detects them, see :func:`zptlib.io.meshio.to_canonical`).
     max_fit_faces : the fit mesh is decimated below this many faces; the output keeps every vertex.
     root_motion : move the character with the clip and keep it on the floor (:func:`root_motion`;
@@ -178,7 +174,6 @@ class TransferConfig:
     ttt: bool = True
     ttt_config: TTTConfig = TTTConfig()
     ttt_batch: int = 64
-    warm_start: bool = False
     up: str = "auto"
     forward: str = "auto"
     units: str | float = "auto"
@@ -1383,8 +1378,7 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
     """
     from tqdm.auto import tqdm
 
-    from zptlib.models.pose_deform import deform
-    from zptlib.fitting.ttt import adapt, prepare
+    from zptlib.fitting.ttt import FittedCharacter, PoseBatching, pose_with_ttt
 
     t0 = time.perf_counter()
     if skeleton is not None:
@@ -1420,9 +1414,7 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
         raise ValueError(
             "method 'part-level' needs a pose checkpoint with part_source='labels' (part_level.pt)"
         )
-    chunks = range(0, T, config.ttt_batch if ttt else max(T, 1))
     if config.method == "skinning":
-        chunks = range(0)
         t = time.perf_counter()
         from zptlib.models.baselines import skinning_transfer
 
@@ -1430,46 +1422,26 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
         for i in range(0, T, 64):
             out[i : i + 64] = rig.pose(src.poses[i : i + 64])
         t_def = time.perf_counter() - t
-    bar = tqdm(
-        total=T, desc="posing", unit="frame", disable=not progress or T < 2 or not len(chunks), leave=False
-    )
-    drive = _driving_code(models, config.seed) if ttt else None
-    setup = None
-    if ttt:
-        a = _source_avatar(models)
-        # The pose-independent work (samples, edges, frozen point terms) once for all batches.
-        setup = prepare(
-            models.pose_model, character.fit_vertices, character.fit_faces, fit.code, character.fit_parts,
-            DrivingPair(a.vertices, src.avatar_posed[:1], drive.code, drive.local), config=config.ttt_config,
-            shape_model=models.shape_model, local=fit.local, height=h,
-        )  # fmt: skip
-    start = models.pose_model
-    use_rotations = config.source_rotations and models.pose_model.config.kinematic
-    for i in chunks:
-        sl = slice(i, min(i + (config.ttt_batch if ttt else T), T))
-        model, codes = models.pose_model, src.codes[sl]
-        rot = src.poses[sl] if use_rotations else None
-        t = time.perf_counter()
+    else:
+        drive = None
         if ttt:
-            res = adapt(
-                start, character.fit_vertices, character.fit_faces, fit.code, src.codes[sl],
-                character.fit_parts, DrivingPair(a.vertices, src.avatar_posed[sl], drive.code, drive.local),
-                config=config.ttt_config, shape_model=models.shape_model, local=fit.local, height=h,
-                setup=setup if start is models.pose_model else None, poses=rot,
-            )  # fmt: skip
-            model, codes = res.model, res.pose_codes  # the codes TTT fitted, with pose_code_lr
-            histories.append(res.history)
-            if config.warm_start:
-                start = res.model  # the next batch continues from this one: no jump between batches
-        t_ttt += time.perf_counter() - t
-        t = time.perf_counter()
-        with torch.no_grad():
-            out[sl] = deform(model, character.canonical, fit.code, codes, height=h,
-                             shape_model=models.shape_model, local=fit.local, labels=labels,
-                             faces=character.faces, poses=rot, chunk=config.deform_chunk)  # fmt: skip
-        t_def += time.perf_counter() - t
-        bar.update(sl.stop - sl.start)
-    bar.close()
+            a, d = _source_avatar(models), _driving_code(models, config.seed)
+            drive = DrivingPair(a.vertices, src.avatar_posed, d.code, d.local)
+        fitted = FittedCharacter(
+            character.fit_vertices, character.fit_faces, fit.code, fit.local, h, character.fit_parts,
+            output=(character.canonical, character.faces, labels),
+        )  # fmt: skip
+        bar = tqdm(total=T, desc="posing", unit="frame", disable=not progress or T < 2, leave=False)
+        use_rotations = config.source_rotations and models.pose_model.config.kinematic
+        posed = pose_with_ttt(
+            models.pose_model, fitted, src.codes, drive, config=config.ttt_config if ttt else None,
+            shape_model=models.shape_model, poses=src.poses if use_rotations else None,
+            batching=PoseBatching(batch=config.ttt_batch, deform_chunk=config.deform_chunk),
+            on_batch=lambda done, total: bar.update(done - bar.n),
+        )  # fmt: skip
+        bar.close()
+        out, histories = posed.vertices, posed.histories
+        t_ttt, t_def = posed.ttt_seconds, posed.deform_seconds
     timings["ttt"], timings["deform"] = t_ttt, t_def
 
     if config.root_motion and models.skeleton == "quadruped":
