@@ -75,4 +75,8 @@ def test_committed_checkpoints_load_through_the_helper(name, kind):
     path = REPO_ROOT / "checkpoints" / name
     assert path.exists(), f"committed checkpoint {name} is missing"
     ck = load_checkpoint(path, kind)
-    assert ck["command"].startswith("python -m zptlib.train_") and ck["final_losses"]
+    # The command as it was run (zptlib.train_* before the layered package, zptlib.train.train_* after).
+    assert (
+        ck["command"].startswith(("python -m zptlib.train_", "python -m zptlib.train.train_"))
+        and ck["final_losses"]
+    )

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from zptlib.pipeline import cli
+from zptlib.pipeline import sources
 from zptlib.pipeline import transfer as T
 
 
@@ -39,6 +40,7 @@ def codes_file(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_help_lists_the_commands():
     run = subprocess.run([sys.executable, "-m", "zptlib", "--help"], capture_output=True, text=True)
     assert run.returncode == 0 and "transfer" in run.stdout and "motions" in run.stdout
@@ -49,6 +51,7 @@ def test_help_lists_the_commands():
     assert run.returncode == 0 and "--motion" in run.stdout and "--no-ttt" in run.stdout
 
 
+@pytest.mark.slow
 def test_transfer_writes_frames_glb_and_summary_and_refuses_to_overwrite(
     character_file, codes_file, tmp_path, capsys
 ):
@@ -104,7 +107,7 @@ def test_motion_by_name(character_file, tmp_path, monkeypatch):
     from data_gen.motions import test_motions
 
     clips = {m.name: m for m in test_motions()}
-    monkeypatch.setattr(T, "_find_motion", lambda name: clips[name])
+    monkeypatch.setattr(sources, "_find_motion", lambda name: clips[name])
     mesh, nv = character_file
     out = tmp_path / "walk"
     assert cli.main(["transfer", str(mesh), "--motion", "walk", "--frames", "0:8:4", "--out", str(out), "--no-ttt",

@@ -62,7 +62,10 @@ def test_checkpoint_contents_and_load_time():
     ):
         assert key in ck, key
     assert ck["complete"] and ck["config"]["latent_dim"] == LATENT_DIM == 32
-    assert ck["command"].startswith("python -m zptlib.train.train_pose_prior")
+    # The command as it was run (before the layered package: zptlib.train_pose_prior).
+    assert ck["command"].startswith(
+        ("python -m zptlib.train.train_pose_prior", "python -m zptlib.train_pose_prior")
+    )
     assert ck["data"]["n_total"] >= ck["config"]["n_sampled_poses"]
     assert np.isfinite(ck["final_losses"]["val_rec_cm2"])
     from zptlib.models.pose_prior import _load_cached

@@ -223,7 +223,8 @@ def test_committed_checkpoint_loads(short, name):
     assert {"occ", "part", "code", "total"} <= set(ckpt["final_losses"])
     assert ("inverse" in ckpt["final_losses"]) == with_inverse
     assert all(np.isfinite(v) for v in ckpt["final_losses"].values())
-    assert ckpt["command"].startswith("python -m zptlib.train.train_shape")
+    # The command as it was run: committed checkpoints predate the layered package (zptlib.train_shape).
+    assert ckpt["command"].startswith(("python -m zptlib.train.train_shape", "python -m zptlib.train_shape"))
     assert len(ckpt["history"]["step"]) == len(ckpt["history"]["occ"]) > 1
     assert model.codes.weight.shape[0] == len(ckpt["names"]) == len(ckpt["is_human"])
     if model.config.local_resolution:  # the humans' local grids only, and the mean grid

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import torch
 
+from zptlib.pipeline import sources
 from zptlib.pipeline import transfer as T
 from zptlib.fitting.ttt import TTTConfig
 
@@ -76,6 +77,7 @@ def test_estimate_root_ignores_a_tail(avatar):
     assert np.abs(root).max() < 0.05  # ... the hips' median is not
 
 
+@pytest.mark.slow
 def test_frame_and_units_do_not_change_the_result(models, lowpoly, codes):
     """The same character in Z-up centimetres, moved: the same posed mesh after converting back (1 mm)."""
     ref = T.transfer((lowpoly.vertices, lowpoly.faces), codes, config=QUICK, models=models, progress=False)
@@ -90,6 +92,7 @@ def test_frame_and_units_do_not_change_the_result(models, lowpoly, codes):
     assert abs(res.vertices[..., 2].min() - 12.0) < 20.0
 
 
+@pytest.mark.slow
 def test_vertex_order_kept_and_input_file_untouched(models, lowpoly, codes, tmp_path):
     import trimesh
 
@@ -128,6 +131,7 @@ def test_ttt_leaves_the_checkpoint_alone_and_changes_the_result(models, lowpoly,
     assert len(np.unique(ch.parts)) >= 8
 
 
+@pytest.mark.slow
 def test_shape_code_is_cached_by_the_mesh_hash(models, lowpoly):
     a = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
     b = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
@@ -153,6 +157,7 @@ def test_shape_code_is_cached_by_the_mesh_hash(models, lowpoly):
     assert d.mesh_hash != a.mesh_hash and not d.cached
 
 
+@pytest.mark.slow
 def test_large_mesh_is_decimated_for_the_fit_and_posed_at_full_resolution(models, lowpoly, codes):
     from zptlib.core.mesh import subdivide
 
@@ -187,7 +192,7 @@ def test_pose_sources(models, avatar, codes, monkeypatch):
     # A motion clip by name, with a frame selection (the clips are read from disk in use; here from
     # the generator, which CI's unit-test stage has without a built data set).
     clips = {m.name: m for m in test_motions()}
-    monkeypatch.setattr(T, "_find_motion", lambda name: clips[name])
+    monkeypatch.setattr(sources, "_find_motion", lambda name: clips[name])
     walk = T.resolve_pose("walk", frames=slice(0, 6, 2), prior=models.prior, iterations=30)
     assert walk.kind == "motion" and walk.num_frames == 3 and walk.name == "walk"
     np.testing.assert_allclose(walk.poses, clips["walk"].poses[0:6:2])
@@ -202,7 +207,7 @@ def test_root_motion_walks_with_the_legs_and_stays_grounded(models, lowpoly, mon
     from data_gen.motions import test_motions
 
     clips = {m.name: m for m in test_motions()}
-    monkeypatch.setattr(T, "_find_motion", lambda name: clips[name])
+    monkeypatch.setattr(sources, "_find_motion", lambda name: clips[name])
     ch = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
     src = T.resolve_pose("jump", prior=models.prior, iterations=10)
     on = T.transfer(
@@ -217,7 +222,7 @@ def test_root_motion_walks_with_the_legs_and_stays_grounded(models, lowpoly, mon
     # than the height says for this character would show as scale < height ratio.
     from zptlib.core.mesh import height
 
-    assert 0.3 < scale < 1.5 and abs(scale - ch.height / height(T._avatar().vertices)) < 0.5
+    assert 0.3 < scale < 1.5 and abs(scale - ch.height / height(T.default_avatar().vertices)) < 0.5
     dxz = moved[:, 0, [0, 2]] - moved[:1, 0, [0, 2]]
     np.testing.assert_allclose(dxz, scale * (src.transl[:, [0, 2]] - src.transl[:1, [0, 2]]), atol=1e-4)
     # The lowest point follows the avatar's, scaled: on the floor while the avatar stands, in the
@@ -335,7 +340,7 @@ def test_the_source_rotations_turn_the_joints_unless_switched_off(models, lowpol
     from zptlib.models.pose_deform import deform
 
     clips = {m.name: m for m in test_motions()}
-    monkeypatch.setattr(T, "_find_motion", lambda name: clips[name])
+    monkeypatch.setattr(sources, "_find_motion", lambda name: clips[name])
     src = T.resolve_pose("kick", frames=[10, 30], prior=models.prior, iterations=30)
     ch = T.prepare_character((lowpoly.vertices, lowpoly.faces), models=models)
     kw = dict(character=ch, models=models, progress=False)
@@ -463,6 +468,7 @@ def test_frame_from_evidence_the_convention_first_and_checked():
 REAL_FILES = Path(__file__).resolve().parents[1] / "data_gen" / "real_assets" / "files"
 
 
+@pytest.mark.slow
 def test_a_glb_is_read_upright_from_its_file_and_from_its_arrays(models):
     """Khronos' RiggedFigure, which the feet-spread cue alone read upside down and backwards: the
     glTF convention (+Y up, facing +Z) and the detector now agree, so no note of a disagreement."""
@@ -491,7 +497,7 @@ def test_a_file_drawn_facing_sideways_is_read_by_its_mirror_axis():
     for verts, want in ((v, "+z"), (turned, "+x")):
         out, notes = T.frame_from_evidence(
             T.TransferConfig(), ("+y", "+z"),
-            lambda vv=verts: T._axes_of(meshio.to_canonical(vv, f).normalisation),
+            lambda vv=verts: T.axes_of(meshio.to_canonical(vv, f).normalisation),
             lambda vv=verts: meshio.mirror_asymmetry(vv, f),
         )  # fmt: skip
         assert (out.up, out.forward) == ("+y", want)
