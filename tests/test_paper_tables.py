@@ -134,3 +134,73 @@ def test_tab2_has_the_paper_recipe_rows_and_the_gap_to_ours():
     assert "d" not in ours and ours["paper"] == "ZPT 86.9%"
     for r in table.rows[:-1]:
         assert r["d_low"] <= r["d"] <= r["d_high"] and r["low"] <= r["part_accuracy"] <= r["high"]
+
+
+def test_tab4_volume_ablation_of_module_e_runs_the_same_ttt_with_the_volume_term_off(monkeypatch):
+    """Tab. 4's w/o-L_v rows (ours and module (e)) differ from their with-L_v rows only in the
+    volume term, and that is the config which reaches test-time training along the row's path
+    (stopped at ``prepare``: no TTT is run)."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from zptlib.evaluation import evaluate
+    from zptlib.fitting import ttt
+
+    assert pt.TAB4_TRANSFORM_NET_ROWS == ("transform_net_wo_v", "transform_net_ttt")
+    assert pt.VOLUME_PAIRS == {"wo_v": "ours", "transform_net_wo_v": "transform_net_ttt"}
+    for wo, with_v in pt.VOLUME_PAIRS.items():
+        a, b = pt.POSE_ROWS[wo], pt.POSE_ROWS[with_v]
+        assert (a.checkpoint, a.rotations) == (b.checkpoint, b.rotations)
+        off, on = pt.row_ttt_config(wo), pt.row_ttt_config(with_v)
+        assert not (off.use_volume and off.w_volume > 0) and on.use_volume and on.w_volume > 0
+        assert dataclasses.replace(off, use_volume=True) == on == ttt.TTTConfig()  # nothing else changed
+    assert pt.POSE_ROWS["transform_net_wo_v"].checkpoint == pt.POSE_ROWS["transform_net"].checkpoint
+    assert pt.POSE_CHECKPOINTS["transform net"] == "pose_deform.pt"
+    assert pt.row_ttt_config("transform_net") is None  # Tab. 1's (e) has no TTT
+
+    class Stop(Exception):
+        pass
+
+    seen = {}
+
+    def prepare(model, *args, config, **kwargs):
+        seen["kinematic"], seen["config"] = model.config.kinematic, config
+        raise Stop
+
+    pairs = pt._pairs("stylized-test", "fast")
+    M, F = pairs.frame_index.shape
+    stub = SimpleNamespace(code=torch.zeros(1), local=None)
+    monkeypatch.setattr(ttt, "prepare", prepare)
+    monkeypatch.setattr(pt, "_shape_row", lambda *a: SimpleNamespace(evaluations=[]))
+    monkeypatch.setattr(pt, "_source_fit", lambda *a: stub)
+    monkeypatch.setattr(pt, "pose_codes", lambda *a: SimpleNamespace(
+        codes=np.zeros((M * F, 32), np.float32), measured_poses=np.zeros(pairs.poses.shape, np.float32)))  # fmt: skip
+    monkeypatch.setattr(evaluate, "fit_shape_code", lambda *a, **k: stub)
+    monkeypatch.setattr(evaluate, "predict_parts", lambda *a, **k: SimpleNamespace(labels=None))
+    for key in ("transform_net_wo_v", "transform_net_ttt", "wo_v"):
+        spec = pt.POSE_ROWS[key]
+        path = (pt.CHECKPOINTS / pt.POSE_CHECKPOINTS[spec.checkpoint]).resolve()
+        with pytest.raises(Stop):
+            pt._evaluate.__wrapped__(FAST, "stylized-test", str(path), spec.method, spec.rotations)
+        assert seen.pop("config") == pt.row_ttt_config(key), key
+        # ours is the kinematic module, (e) the learned-transform one
+        assert seen.pop("kinematic") == (spec.checkpoint == "ours"), key
+
+
+def test_committed_tab4_has_module_e_with_and_without_the_volume_term():
+    with (REPO_ROOT / "results" / "tab4_ablation.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    keys = list(pt.TAB4_ROWS + pt.TAB4_TRANSFORM_NET_ROWS)
+    for s in pt.PAPER_SETS:
+        d = {r["method_key"]: r for r in rows if r["set"] == s}
+        assert list(d) == keys
+        for wo, with_v in pt.VOLUME_PAIRS.items():
+            a, b = d[wo], d[with_v]
+            assert a["characters"] == b["characters"] and a["pairs"] == b["pairs"]
+            for m, col in (("pmd", "pmd_cm"), ("els", "els")):
+                # the paired gap over the same characters is the gap of the means
+                assert float(a[f"d_{m}_lv"]) == pytest.approx(float(a[col]) - float(b[col]), abs=1e-9)
+                assert float(a[f"d_{m}_lv_low"]) <= float(a[f"d_{m}_lv"]) <= float(a[f"d_{m}_lv_high"])
+        assert float(d["wo_v"]["d_pmd_lv"]) == pytest.approx(float(d["wo_v"]["d_pmd"]))  # its pair is ours
+        assert d["transform_net_wo_v"]["pmd_cm"] != d["transform_net_ttt"]["pmd_cm"]  # L_v moves (e)
+        assert d["transform_net_ttt"]["paper"] == "" and d["ours"]["paper"].startswith("ZPT")

@@ -11,7 +11,10 @@
   supervised on humans only (the paper's recipe), without the inverse MLP, ``P`` alone, the shape
   module alone, and ours (``P`` fused with the pose module's blend weights, :data:`PART_FUSION`).
 - **Tab. 4** (:func:`tab4`): the ablation: ours without the inverse MLP (a shape module without
-  ``Q`` and a pose module trained on its codes), without ``L_v`` in test-time training, and ours.
+  ``Q`` and a pose module trained on its codes), without ``L_v`` in test-time training, and ours;
+  then the learned-transform module (e) with test-time training, with and without ``L_v``
+  (:data:`TAB4_TRANSFORM_NET_ROWS`): ours moves each part rigidly about its joint, so ``L_v`` has
+  little to keep there; (e)'s per-point transforms can shrink or swell a part.
 
 Every row carries the mean over characters, the standard deviation, a 95 % bootstrap interval
 over characters (:func:`zptlib.evaluation.metrics.bootstrap_mean`) and the paired gap to ours with its own
@@ -40,8 +43,9 @@ from zptlib.models.shape import COMMITTED_CHECKPOINTS as SHAPE_CHECKPOINTS
 from zptlib.evaluation.tables import RESULTS, Column, Table, fixed, percent
 
 __all__ = ["PaperTablesConfig", "CONFIGS", "paper_config", "PoseRowSpec", "POSE_ROWS", "TAB1_ROWS", "TAB4_ROWS",
-           "POSE_CHECKPOINTS", "SHAPE_MODELS", "NEAREST_POINT", "PAPER_SETS", "shape_rows", "pose_codes",
-           "pose_results", "tab1", "tab1_families", "tab1_per_character", "tab2", "tab4", "figures", "ordering", "ALTERNATIVES"]  # fmt: skip
+           "TAB4_TRANSFORM_NET_ROWS", "POSE_CHECKPOINTS", "SHAPE_MODELS", "NEAREST_POINT", "PAPER_SETS",
+           "shape_rows", "pose_codes", "row_ttt_config", "pose_results", "tab1", "tab1_families",
+           "tab1_per_character", "tab2", "tab4", "figures", "ordering", "ALTERNATIVES", "VOLUME_PAIRS"]  # fmt: skip
 
 CHECKPOINTS = REPO_ROOT / "checkpoints"
 
@@ -213,6 +217,9 @@ POSE_ROWS = {
                     (("clothed-test", "1.02 / 0.88"),)),
         PoseRowSpec("ours", "**ours** (+ TTT)", "ours", "ours + TTT",
                     (("clothed-test", "ZPT 0.99 / 0.89"), ("stylized-test", "ZPT 5.06 / 0.88"))),
+        PoseRowSpec("transform_net_wo_v", "(e) learned transforms T(s, m) + TTT w/o L_v (volume loss)",
+                    "transform net", "ours + TTT w/o v"),
+        PoseRowSpec("transform_net_ttt", "(e) learned transforms T(s, m) + TTT", "transform net", "ours + TTT"),
     )
 }  # fmt: skip
 TAB1_ROWS = (
@@ -226,8 +233,33 @@ TAB1_ROWS = (
     "ours",
 )
 TAB4_ROWS = ("wo_inv", "wo_v", "ours")
+#: Tab. 4's rows of the learned-transform module (e) (Tab. 1's ``transform_net``) with test-time
+#: training, without and with ``L_v``: the volume ablation on a module whose parts can change volume.
+#: Written after :data:`TAB4_ROWS` in Tab. 4 only (not in ``per_character`` or the figures).
+TAB4_TRANSFORM_NET_ROWS = ("transform_net_wo_v", "transform_net_ttt")
+#: Tab. 4's ``L_v`` ablations: the row without ``L_v`` -> the same module's row with it.
+VOLUME_PAIRS = {"wo_v": "ours", "transform_net_wo_v": "transform_net_ttt"}
 #: Tab. 1's alternatives to ours, (a)-(d).
 ALTERNATIVES = ("skinning", "part_level", "ours_no_ttt", "paper_recipe")
+
+
+def row_ttt_config(key: str, base=None):
+    """The :class:`~zptlib.fitting.ttt.TTTConfig` a row's test-time training runs with (None for a
+    row without TTT): ``base`` (default: the committed ``TTTConfig()``) with the volume term on for
+    ``"ours + TTT"`` and off for ``"ours + TTT w/o v"``, every other setting as ``base``. Handed to
+    :func:`zptlib.evaluation.evaluate.evaluate_pose_deformation` as its ``ttt_config``."""
+    return _method_ttt_config(POSE_ROWS[key].method, base)
+
+
+def _method_ttt_config(method: str, base=None):
+    import dataclasses
+
+    from zptlib.evaluation.evaluate import TTT_METHODS
+    from zptlib.fitting.ttt import TTTConfig
+
+    if method not in TTT_METHODS:
+        return None
+    return dataclasses.replace(base if base is not None else TTTConfig(), use_volume=method == "ours + TTT")
 
 
 def _pose_checkpoint_paths(checkpoints: dict[str, Path] | None) -> dict[str, Path]:
@@ -276,12 +308,13 @@ def _evaluate(
                 fits = {e.name: e.fit for e in r.evaluations}
                 labels = {e.name: e.labels for e in r.evaluations}
     source_fit = _source_fit(str(shape_path), config.preset, config.seed) if "TTT" in method else None
+    ttt_config = _method_ttt_config(method)
     fit = pose_codes(config.preset, config.seed)
     (row,) = evaluate_pose_deformation(
         _pairs(set_name, config.preset), model, shape_model, fit.codes,
         source_poses=fit.measured_poses if rotations == "measured" else None,
         shape_fits=fits, methods=(method,), seed=config.seed, frames_per_motion=config.frames_per_motion,
-        ttt_batch=config.ttt_batch, source_fit=source_fit, part_model=model if method == PART_LEVEL else None,
+        ttt_batch=config.ttt_batch, ttt_config=ttt_config, source_fit=source_fit, part_model=model if method == PART_LEVEL else None,
         part_labels=labels, progress=True,
     )  # fmt: skip
     return row
@@ -535,9 +568,36 @@ def tab4(
     sets=tuple(PAPER_SETS),
     config: PaperTablesConfig | None = None,
 ) -> Table:
-    """Tab. 4: the ablation on clothed-test and stylized-test: w/o inv, w/o v, ours."""
+    """Tab. 4: the ablation on clothed-test and stylized-test: w/o inv, w/o v, ours, then module (e)
+    with test-time training without and with ``L_v``; each w/o-``L_v`` row also carries its paired
+    gap to the same module with ``L_v`` (:data:`VOLUME_PAIRS`, CSV columns ``d_*_lv``)."""
     config = paper_config(preset, config)
-    rows = _pose_table_rows(config, TAB4_ROWS, sets, checkpoints)
+    keys = TAB4_ROWS + TAB4_TRANSFORM_NET_ROWS
+    rows = _pose_table_rows(config, keys, sets, checkpoints)
+    effect = []
+    for set_name in sets:
+        res = pose_results(
+            config, set_name, tuple(dict.fromkeys((*keys, *VOLUME_PAIRS.values()))), checkpoints
+        )
+        parts = []
+        for wo, with_v in VOLUME_PAIRS.items():
+            row = next(r for r in rows if r["set"] == set_name and r["method_key"] == wo)
+            texts = []
+            for metric, attr, digits in (("pmd", "pmd_cm", 2), ("els", "els", 3)):
+                a = np.array([getattr(c, attr) for c in res[wo].per_character])
+                b = np.array([getattr(c, attr) for c in res[with_v].per_character])
+                g = _interval(a - b, config)
+                row.update(
+                    {f"d_{metric}_lv": g.mean, f"d_{metric}_lv_low": g.low, f"d_{metric}_lv_high": g.high}
+                )
+                texts.append(f"{metric.upper()} {_gap(g, digits + 1)}")
+            module = "ours" if with_v == "ours" else "(e)"
+            parts.append(f"{module} " + ", ".join(texts))
+        effect.append(f"- {set_name}, L_v's effect (w/o L_v - with L_v, the same module, paired per character): "
+                      + "; ".join(parts) + ".")  # fmt: skip
+    columns = _pose_columns() + [
+        Column(f"d_{m}_lv{x}", "", markdown=False) for m in ("pmd", "els") for x in ("", "_low", "_high")
+    ]
     return Table(
         "tab4_ablation",
         f"Tab. 4: ablation of the inverse MLP and the volume loss ({config.preset} preset)",
@@ -550,11 +610,17 @@ def tab4(
             "modules with test-time training without the volume loss; ours: the committed modules with test-time "
             "training. All three with test-time training and the joints turned by the rotations measured on the "
             "posed source avatar.",
+            "(e) + TTT, with and without L_v: `checkpoints/pose_deform.pt` (Tab. 1's (e), the learned transform net "
+            "T(s, m) moving each point, no joints turned by measured rotations: it reads the pose only through the "
+            "code, fitted by L_dr beside the weights as in (d)), the same test-time training as ours "
+            "(`zptlib.evaluation.paper_tables.row_ttt_config`: the committed `TTTConfig`, the volume term off in the "
+            "w/o L_v row, nothing else changed). Ours moves each part rigidly about its joint, so a part's volume "
+            "is nearly kept without L_v; (e)'s per-point transforms can shrink or swell a part, which L_v holds.",
             "The paper's column is its Tab. 4 on MGN (other data; it has no stylized ablation).",
         ],
-        _pose_columns(),
+        columns,
         rows,
-        ordering(rows, alternatives=("wo_inv", "wo_v"), sets=tuple(sets), among="the ablations"),
+        ordering(rows, alternatives=("wo_inv", "wo_v"), sets=tuple(sets), among="the ablations") + effect,
     )
 
 
