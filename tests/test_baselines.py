@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 
+@pytest.mark.slow
 def test_nearest_point_parts_labels_the_reference_itself():
     from zptlib.models.baselines import nearest_point_parts, reference_human
 

@@ -63,6 +63,7 @@ def test_bipeds_in_six_up_axes_and_a_random_frame_in_centimetres(bipeds):
         assert float(res.up @ (rot @ [0, 1.0, 0])) > np.cos(np.radians(3))
 
 
+@pytest.mark.slow
 def test_quadrupeds_in_axis_frames_with_their_head_axis(animals):
     for kind, (v, f) in animals.items():
         # All 24 for the horse (whose raised head tilts its principal axes), every fourth for the others.

@@ -32,6 +32,7 @@ def test_bad_device_is_a_clear_error():
             distributed.setup("cuda")
 
 
+@pytest.mark.slow
 def test_two_processes_agree_on_the_weights_and_learn(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO_ROOT), OMP_NUM_THREADS="1")
     for k in ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT"):

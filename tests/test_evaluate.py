@@ -141,6 +141,7 @@ def test_frame_subset_selects_the_same_slots_for_every_method(setup):
         )
 
 
+@pytest.mark.slow
 def test_ttt_methods_zero_steps_equal_ours_and_training_moves_them(setup):
     from zptlib.evaluation.evaluate import TTT_METHODS
     from zptlib.fitting.ttt import TTTConfig

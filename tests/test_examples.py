@@ -83,6 +83,7 @@ def test_obj_text_round_trips_through_the_reader(example, tmp_path):
     assert np.array_equal(back.faces, canon.faces)
 
 
+@pytest.mark.slow
 def test_cli_poses_the_example_with_the_shipped_bvh(example, tmp_path, monkeypatch):
     import trimesh
 

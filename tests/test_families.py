@@ -28,6 +28,7 @@ def test_registry_and_counts():
         F.families_of("dev")
 
 
+@pytest.mark.slow
 def test_a_small_mix_is_valid_seeded_and_varied():
     chars = F.sample_mix(7, seed=3, split="test")
     fams = [c.meta["style_family"] for c in chars]
@@ -45,6 +46,7 @@ def test_a_small_mix_is_valid_seeded_and_varied():
     assert m["costume"].num_components > 4  # the Anny body (skin, teeth, two eyes) plus costume pieces
 
 
+@pytest.mark.slow
 def test_families_test_set_layout(tmp_path):
     from zptlib.core.presets import data_preset
 

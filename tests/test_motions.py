@@ -105,6 +105,7 @@ def test_min_pose_distance():
         min_pose_distance(p.reshape(6, -1), p)
 
 
+@pytest.mark.slow
 def test_training_poses_are_far_from_every_test_frame():
     test = M.test_frames()
     # The pose module's training poses (independent samples) ...
@@ -132,6 +133,7 @@ def test_training_motions_are_smooth_and_seeded():
         TM.train_motions(-1, seed=0)
 
 
+@pytest.mark.slow
 def test_build_motion_set(tmp_path):
     counts = build_motion_set(tmp_path, "fast", seed=500)
     with np.load(tmp_path / "motions.npz") as z:

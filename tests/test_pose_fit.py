@@ -280,6 +280,7 @@ def quad_avatar():
     return average_quadruped()
 
 
+@pytest.mark.slow
 def test_fit_pose_code_recovers_a_quadruped_pose_code(quad_prior, quad_avatar, tmp_path):
     from zptlib.core.skeleton import QUADRUPED
 

@@ -60,6 +60,7 @@ def test_overrides_name_real_fields_and_differ_between_presets():
         "zptlib.train.train_pose_prior",
     ],
 )
+@pytest.mark.slow
 def test_every_entry_point_rejects_an_unknown_preset(module):
     # Both ways of choosing: the flag is checked by argparse, the variable by preset_name.
     args = [sys.executable, "-m", module] + (["all"] if module == "data_gen.build" else [])

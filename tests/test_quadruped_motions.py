@@ -205,6 +205,7 @@ def test_ground_scales_travel_and_rejects_humans(dog):
         qm.ground(qm.scripted_clip("walk"), average_human())
 
 
+@pytest.mark.slow
 def test_clip_strip(tmp_path, dog):
     out = qm.clip_strip(tmp_path / "strip.png", dog)
     assert out.exists() and 10_000 < out.stat().st_size < 400_000

@@ -46,6 +46,7 @@ def test_family_counts_spread_like_the_training_shapes():
         build.quadruped_family_counts(-1, w)
 
 
+@pytest.mark.slow
 def test_training_and_val_animals_are_the_generators_items(tmp_path):
     seed = build.SET_SEEDS["quadrupeds"]
     train = build.quadruped_set_characters("quadrupeds", "fast", seed, n=4)
@@ -68,6 +69,7 @@ def test_training_and_val_animals_are_the_generators_items(tmp_path):
         build.quadruped_set_characters("humans", "fast", 0, n=1)
 
 
+@pytest.mark.slow
 def test_hippo_test_builds_and_loads_as_quadrupeds(tmp_path, monkeypatch):
     monkeypatch.setattr(datasets, "DATA_ROOT", tmp_path)
     m = build.build("hippo-test", "fast", quiet=True)

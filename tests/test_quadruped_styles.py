@@ -320,6 +320,7 @@ def test_bad_arguments_raise_value_error(chars):
         qs.accessory_mask(Character(c.vertices, c.faces, c.weights, c.joints, skeleton=SK))
 
 
+@pytest.mark.slow
 def test_quadruped_stylized_set_registers_builds_and_loads(tmp_path, monkeypatch):
     name = "quadruped-stylized"
     assert name in build.SETS and name in build.SET_SEEDS
@@ -353,6 +354,7 @@ def test_quadruped_stylized_set_registers_builds_and_loads(tmp_path, monkeypatch
     assert build.build(name, "fast", quiet=True) == m  # a cache hit
 
 
+@pytest.mark.slow
 def test_the_stylized_test_set_is_the_test_split_with_its_own_seed():
     name = "quadruped-stylized-test"
     assert name in build.SETS and build.SETS[name].sources == build.SETS["quadruped-stylized"].sources

@@ -120,6 +120,7 @@ def test_bad_input_is_refused(animals, poses):
         T3.evaluate_quadrupeds(animals, bad, methods=("nothing",))
 
 
+@pytest.mark.slow
 def test_learned_rows_and_the_table_on_a_tiny_module(animals, monkeypatch):
     """The whole of Tab. 3 on a tiny module: every row, finite, TTT changing the result, the files."""
     from tests.tiny_quadruped_modules import tiny_pose_checkpoint

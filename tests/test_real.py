@@ -97,12 +97,14 @@ def test_missing_optional_asset_is_skipped(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("split", ["val", "test"])
+@pytest.mark.slow
 def test_real_sets_build(split, tmp_path):
     counts = real.build_real_set(tmp_path, "fast", 0, split)
     assert counts["characters"] >= 10
     assert counts["per_class"]["stylized"] >= 4 and counts["per_class"]["quadruped"] >= 3
 
 
+@pytest.mark.slow
 def test_real_val_frames_and_body_plans(tmp_path, monkeypatch):
     """(U) on real-val: every humanoid and quadruped's frame found from its arrays and from its file,
     no humanoid refused, every two-legged creature refused."""

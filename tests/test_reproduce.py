@@ -21,6 +21,7 @@ def committed_rows():
         return {(r["set"], r["method"]): r for r in csv.DictReader(fh)}
 
 
+@pytest.mark.slow
 def test_committed_table_is_what_the_checkpoint_gives_and_a_perturbed_one_moves_it(tmp_path, committed_rows):
     torch.set_num_threads(1)
     method = "ZPT shape module (full)"
@@ -74,6 +75,7 @@ def test_family_table_follows_the_characters_families(committed_rows):
     assert per[method]["worst_family"] <= per[method]["all"] + 1e-12
 
 
+@pytest.mark.slow
 def test_committed_pose_table_is_what_the_checkpoint_gives_and_a_perturbed_one_moves_it(tmp_path):
     from data_gen.build import build
     from zptlib.models.pose_deform import COMMITTED_CHECKPOINT

@@ -83,6 +83,7 @@ def _a_posed_avatar(down_deg: float):
     return avatar, v
 
 
+@pytest.mark.slow
 def test_prepare_character_raises_an_a_pose_and_leaves_a_t_pose(models):
     from zptlib.pipeline.transfer import TransferConfig, prepare_character
 

@@ -62,7 +62,7 @@ def test_occupancy_query_mixture(avatar):
     assert np.median(d) < 3 * cfg.sigma_near * avatar.height
 
 
-@pytest.mark.parametrize("shape", ["sphere", "torus", "anny"])
+@pytest.mark.parametrize("shape", ["sphere", "torus", pytest.param("anny", marks=pytest.mark.slow)])
 def test_winding_occupancy_equals_contains_on_watertight_meshes(shape, avatar):
     if shape == "sphere":
         m = trimesh.creation.icosphere(subdivisions=3)

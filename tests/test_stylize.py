@@ -103,6 +103,7 @@ def test_style_families_disjoint():
     assert len(acc_lib.ACCESSORY_KINDS) >= 8 and len(acc_lib.TEST_ONLY_KINDS) >= 3
 
 
+@pytest.mark.slow
 def test_classic_family_in_the_built_sets():
     # The classic styles are one family of the stylized sets (data_gen/families.py).
     from data_gen.build import build

@@ -93,6 +93,7 @@ def test_fitted_codes_are_cached_per_character_name_and_height(tmp_path, monkeyp
     assert calls[-1] == "box-1" and len(calls) == 4 and len(list((tmp_path / "fits").iterdir())) == 2
 
 
+@pytest.mark.slow
 def test_finetuning_the_weights_lowers_their_cross_entropy_and_touches_nothing_else():
     from tests.pose_helpers import tiny_inputs
     from zptlib.train.train_joints import finetune_weights

@@ -135,6 +135,7 @@ def test_interrupted_and_resumed_equals_uninterrupted(inputs, tmp_path):
         train(replace(cfg, lr=1e-2), tmp_path / "other.pt", inputs=inputs, progress=False, resume=True)
 
 
+@pytest.mark.slow
 def test_a_killed_run_resumes_where_its_last_checkpoint_left_it(inputs, tmp_path):
     """SIGKILL a training subprocess after a periodic checkpoint, resume from the file: the weights
     at a later step equal those of a run that was never interrupted."""

@@ -59,6 +59,7 @@ def test_training_poses_of_a_quadruped_are_inside_its_limits():
         training_poses(replace(TINY, n_motion_clips=4))
 
 
+@pytest.mark.slow
 def test_a_quadruped_prior_trains_and_reconstructs_better_than_at_start(dog, tmp_path):
     out = tmp_path / "prior.pt"
     got: list = []

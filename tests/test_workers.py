@@ -64,6 +64,7 @@ def _build_twice(tmp_path: Path, fn) -> tuple[Path, Path]:
     return out[0], out[1]
 
 
+@pytest.mark.slow
 def test_human_set_same_for_any_workers(tmp_path, monkeypatch):
     # The whole path: build() of the fast human set (8 humans, their samples and poses) and its manifest.
     monkeypatch.setattr(datasets, "DATA_ROOT", tmp_path)
@@ -79,6 +80,7 @@ def test_human_set_same_for_any_workers(tmp_path, monkeypatch):
     assert {k: v for k, v in m1.items() if k not in strip} == {k: v for k, v in m2.items() if k not in strip}
 
 
+@pytest.mark.slow
 def test_stylized_set_same_for_any_workers(tmp_path):
     counts = {}
 
@@ -100,6 +102,7 @@ def test_stylized_train_family_same_for_any_workers():
             assert np.array_equal(getattr(x, k), getattr(y, k)), (x.name, k)
 
 
+@pytest.mark.slow
 def test_clothed_set_same_for_any_workers(tmp_path):
     def run(d, w):
         chars = sample_clothed(2, seed=3000, workers=w)
