@@ -11,6 +11,7 @@ import pytest
 from matplotlib.colors import rgb_to_hsv
 
 from zptlib import viz
+from zptlib.viz import backend, layout, render
 
 BACKENDS = ["static", "matplotlib"]
 
@@ -193,8 +194,8 @@ def test_backend_choice(monkeypatch):
 
 
 def test_without_gl_falls_back_to_matplotlib_with_one_notice(monkeypatch, capsys):
-    monkeypatch.setattr(viz, "_gl_cache", [None])
-    monkeypatch.setattr(viz, "_noticed", set())
+    monkeypatch.setattr(backend, "_gl_cache", [None])
+    monkeypatch.setattr(backend, "_noticed", set())
     for _ in range(2):
         img = viz.show_meshes(tetra(), backend="static", window_size=(100, 80), return_image=True)
         assert img.shape == (80, 100, 3) and _foreground(img).mean() > 0.01
@@ -203,8 +204,8 @@ def test_without_gl_falls_back_to_matplotlib_with_one_notice(monkeypatch, capsys
 
 def test_gl_probe_survives_a_crashing_renderer(monkeypatch):
     # A driver that segfaults must only take the child process down.
-    monkeypatch.setattr(viz, "_PROBE", "import ctypes; ctypes.string_at(0)")
-    assert viz._probe("vtkEGLRenderWindow") is None
+    monkeypatch.setattr(backend, "_PROBE", "import ctypes; ctypes.string_at(0)")
+    assert backend._probe("vtkEGLRenderWindow") is None
 
 
 def test_gl_window_is_cached():
@@ -242,9 +243,9 @@ def _width_estimate(line: str, px: int) -> float:
 @pytest.mark.parametrize("width", [60, 100, 140, 300, 600])
 @pytest.mark.parametrize("title", ["small", "frame 12", "decoded O, IoU 0.83", LONG, "x" * 120])
 def test_title_layout_fits_its_width(title, width):
-    lo, hi = viz._title_font_range(width, 420)
-    avail = viz._title_width(width)
-    lines, px = viz._layout_title(title, avail, _width_estimate, lo, hi)
+    lo, hi = layout._title_font_range(width, 420)
+    avail = layout._title_width(width)
+    lines, px = layout._layout_title(title, avail, _width_estimate, lo, hi)
     assert lo <= px <= hi and 1 <= len(lines) <= 2
     # Font size times the character count fits the panel, less its margins, on every line.
     assert all(0.6 * px * len(line) <= avail < width for line in lines)
@@ -256,18 +257,18 @@ def test_title_layout_fits_its_width(title, width):
 
 def test_title_layout_wraps_then_shrinks_then_cuts():
     measure = _width_estimate
-    one, px1 = viz._layout_title("frame 3", 280, measure, 9, 16)
+    one, px1 = layout._layout_title("frame 3", 280, measure, 9, 16)
     assert one == ["frame 3"] and px1 == 16
-    two, px2 = viz._layout_title(LONG, 280, measure, 9, 16)
+    two, px2 = layout._layout_title(LONG, 280, measure, 9, 16)
     assert len(two) == 2 and " ".join(two) == LONG and px2 > 9
     assert abs(len(two[0]) - len(two[1])) <= 12  # cut near the middle, not after the first word
-    cut, px3 = viz._layout_title(LONG * 3, 280, measure, 9, 16)
+    cut, px3 = layout._layout_title(LONG * 3, 280, measure, 9, 16)
     assert px3 == 9 and len(cut) == 2 and cut[1].endswith("...")
-    solid, _ = viz._layout_title("x" * 120, 280, measure, 9, 16)  # nowhere to wrap: ellipsis
+    solid, _ = layout._layout_title("x" * 120, 280, measure, 9, 16)  # nowhere to wrap: ellipsis
     assert len(solid) == 1 and solid[0].endswith("...") and 0.6 * 9 * len(solid[0]) <= 280
-    forced, _ = viz._layout_title("input 0\ndecoded", 280, measure, 9, 16)
+    forced, _ = layout._layout_title("input 0\ndecoded", 280, measure, 9, 16)
     assert forced == ["input 0", "decoded"]
-    assert viz._layout_title("", 280, measure, 9, 16)[0] == []
+    assert layout._layout_title("", 280, measure, 9, 16)[0] == []
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -332,11 +333,11 @@ def test_frame_auto_is_shared_for_one_connectivity_else_each():
 
 
 def test_widget_size_leaves_room_for_the_toolbar():
-    (w, h), strip = viz._widget_size((300, 230), 1)
+    (w, h), strip = layout.widget_size((300, 230), 1)
     assert h >= 450 and w >= 600 and strip >= 56  # the toolbar sits 20 px down and is 36 px tall
-    (w2, h2), _ = viz._widget_size((1200, 840), 2)
+    (w2, h2), _ = layout.widget_size((1200, 840), 2)
     assert w2 == 1200 and h2 >= 2 * 400 + strip  # scales with the rows; a large size is kept
-    assert viz._widget_size((2000, 2000), 2)[0] == (2000, 2000 + strip)
+    assert layout.widget_size((2000, 2000), 2)[0] == (2000, 2000 + strip)
 
 
 def test_interactive_widget_shows_toolbar_strip_and_keeps_image_size(monkeypatch):
@@ -349,7 +350,7 @@ def test_interactive_widget_shows_toolbar_strip_and_keeps_image_size(monkeypatch
         shown.update(kwargs, size=tuple(self.window_size), img=self.screenshot(return_img=True))
         self.close()
 
-    monkeypatch.setattr(viz, "resolve_backend", lambda backend=None: "interactive")
+    monkeypatch.setattr(render, "resolve_backend", lambda backend=None: "interactive")
     monkeypatch.setattr(pv.Plotter, "show", fake_show)
     monkeypatch.setenv("ZPT_JUPYTER_PROXY", "0")
     img = viz.show_meshes(
@@ -367,7 +368,7 @@ def test_interactive_widget_shows_toolbar_strip_and_keeps_image_size(monkeypatch
     }
     assert h >= 450 and w >= 600
     widget = shown["img"][..., :3]
-    strip = viz._TOOLBAR_PX
+    strip = layout._TOOLBAR_PX
     assert not _foreground(widget[:strip]).any()  # the toolbar floats over an empty strip
     ink = np.flatnonzero(_ink(widget).any(1))
     assert len(ink) and strip < ink.min() < strip + 40  # the titles start just below it
@@ -455,7 +456,7 @@ def test_interactive_widget_is_routed_through_the_jupyter_server(monkeypatch, tm
         shown.update(kwargs)
         self.close()
 
-    monkeypatch.setattr(viz, "resolve_backend", lambda backend=None: "interactive")
+    monkeypatch.setattr(render, "resolve_backend", lambda backend=None: "interactive")
     monkeypatch.setattr(pv.Plotter, "show", fake_show)
     monkeypatch.delenv("ZPT_JUPYTER_PROXY", raising=False)
     monkeypatch.setenv("JUPYTERHUB_SERVICE_PREFIX", "/user/bob/")
