@@ -59,11 +59,11 @@ train: $(STAMP)
 	$(PY) -m zptlib.train.train_shape --preset $(TRAIN_PRESET) --steps 7000 --max-minutes 140 --train-sets humans stylized-train --part-supervision all --no-inverse --out checkpoints/shape_wo_inv.pt
 	$(PY) -m zptlib.train.train_parts --preset $(TRAIN_PRESET) --from checkpoints/shape_wo_inv.pt
 	$(PY) -m zptlib.train.train_shape --preset $(TRAIN_PRESET) --steps 7000 --max-minutes 140 --train-sets humans stylized-train --part-supervision humans --threads 1 --out checkpoints/shape_humans_parts.pt
-	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --steps 7000 --pose-characters all --transforms joints --weight-supervision 0.1 --residual-penalty 1.0 --threads 1 --out checkpoints/pose_deform.pt
-	$(PY) -m zptlib.train.train_joints --preset $(TRAIN_PRESET) --weight-steps 1500 --out checkpoints/pose_deform_kinematic.pt
-	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --steps 9000 --pose-characters humans --out checkpoints/pose_deform_humans.pt
-	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --steps 7000 --pose-characters all --transforms joints --weight-supervision 0.1 --residual-penalty 1.0 --shape-checkpoint checkpoints/shape_wo_inv.pt --out checkpoints/pose_deform_wo_inv.pt
-	$(PY) -m zptlib.train.train_joints --preset $(TRAIN_PRESET) --weight-steps 1500 --from checkpoints/pose_deform_wo_inv.pt --out checkpoints/pose_deform_wo_inv_kinematic.pt
+	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --steps 7000 --pose-characters all --transforms joints --weight-supervision 0.1 --residual-penalty 1.0 --threads 1 --out checkpoints/pose_transforms.pt
+	$(PY) -m zptlib.train.train_joints --preset $(TRAIN_PRESET) --weight-steps 1500 --out checkpoints/pose_kinematic.pt
+	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --steps 9000 --pose-characters humans --out checkpoints/pose_transforms_humans.pt
+	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --steps 7000 --pose-characters all --transforms joints --weight-supervision 0.1 --residual-penalty 1.0 --shape-checkpoint checkpoints/shape_wo_inv.pt --out checkpoints/pose_transforms_wo_inv.pt
+	$(PY) -m zptlib.train.train_joints --preset $(TRAIN_PRESET) --weight-steps 1500 --from checkpoints/pose_transforms_wo_inv.pt --out checkpoints/pose_kinematic_wo_inv.pt
 	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --steps 7000 --pose-characters all --part-source labels --no-residual --out checkpoints/part_level.pt
 	$(PY) -m data_gen.quadrupeds --avatar data/average_quadruped.npz
 	$(PY) -m data_gen.quadruped_motions --train-poses data/quadruped_train_gaits.npz

@@ -1,6 +1,6 @@
 """Deforming a mesh with the pose deformation module: time for one pose and for a 30-frame clip.
 
-Usage: ``python benchmarks/bench_pose.py [--checkpoint checkpoints/pose_deform.pt] [--vertices 10000]
+Usage: ``python benchmarks/bench_pose.py [--checkpoint checkpoints/pose_transforms.pt] [--vertices 10000]
 [--frames 30] [--threads 2] [--repeats 20] [--chunk 2048]``
 
 The mesh is an unseen character of ``stylized-test`` (its rest vertices resampled to ``--vertices``

@@ -1,7 +1,7 @@
 """Choose the part post-processing of :func:`zptlib.fitting.shape_fit.predict_parts` on a validation set.
 
 Usage: ``python benchmarks/choose_part_postprocessing.py [--checkpoint checkpoints/shape.pt]
-[--set stylized-val] [--preset full] [--fuse checkpoints/pose_deform_kinematic.pt]``
+[--set stylized-val] [--preset full] [--fuse checkpoints/pose_kinematic.pt]``
 
 Fits every character of the set once (:func:`zptlib.fitting.shape_fit.fit_shape_code`), then scores each
 combination of smoothing radius (a fraction of the height) and component-vote share (:func:`zptlib.core.mesh.component_vote`)

@@ -1,6 +1,6 @@
 """Where the pose module's error sits: swap one piece of ``M``'s part-aware head for the truth.
 
-Usage: ``python benchmarks/pose_error_sources.py [--checkpoint checkpoints/pose_deform.pt] [--preset full]
+Usage: ``python benchmarks/pose_error_sources.py [--checkpoint checkpoints/pose_transforms.pt] [--preset full]
 [--clothed 8] [--poses 8] [--threads 1]``
 
 ``M``'s ``"parts"`` head moves a point by ``sum_k w_k(x) (R_k x + t_k) + r`` (:mod:`zptlib.models.pose_deform`).
@@ -17,7 +17,7 @@ replaced:
   :meth:`zptlib.models.pose_prior.PosePrior.decode`), the pivots and translations kept.
 
 If the true weights barely help, the error is in the transforms ``T(s, m)``. The module taken apart is
-one with a learned transform net (default ``checkpoints/pose_deform.pt``, the module the committed
+one with a learned transform net (default ``checkpoints/pose_transforms.pt``, the module the committed
 kinematic one was built from after this measurement; a kinematic module has no ``T`` to swap).
 """
 
@@ -48,7 +48,7 @@ def main() -> None:
     from zptlib.pipeline.transfer import load_models, posed_avatar, resolve_pose
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "pose_deform.pt"))
+    ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "pose_transforms.pt"))
     ap.add_argument("--preset", default="full")
     ap.add_argument("--clothed", type=int, default=8, help="clothed validation humans")
     ap.add_argument("--poses", type=int, default=8, help="frames of the validation clips")

@@ -155,7 +155,7 @@ def test_tab4_volume_ablation_of_module_e_runs_the_same_ttt_with_the_volume_term
         assert not (off.use_volume and off.w_volume > 0) and on.use_volume and on.w_volume > 0
         assert dataclasses.replace(off, use_volume=True) == on == ttt.TTTConfig()  # nothing else changed
     assert pt.POSE_ROWS["transform_net_wo_v"].checkpoint == pt.POSE_ROWS["transform_net"].checkpoint
-    assert pt.POSE_CHECKPOINTS["transform net"] == "pose_deform.pt"
+    assert pt.POSE_CHECKPOINTS["transform net"] == "pose_transforms.pt"
     assert pt.row_ttt_config("transform_net") is None  # Tab. 1's (e) has no TTT
 
     class Stop(Exception):

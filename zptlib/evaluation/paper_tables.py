@@ -40,7 +40,7 @@ from zptlib.evaluation.metrics import MeanInterval, bootstrap_mean
 from zptlib.models.pose_deform import COMMITTED_CHECKPOINTS
 from zptlib.core.presets import preset_name
 from zptlib.models.shape import COMMITTED_CHECKPOINTS as SHAPE_CHECKPOINTS
-from zptlib.evaluation.tables import RESULTS, Column, Table, fixed, percent
+from zptlib.evaluation.tables import RESULTS, Column, Table, fixed, percent, gap_text, interval_text
 
 __all__ = ["PaperTablesConfig", "CONFIGS", "paper_config", "PoseRowSpec", "POSE_ROWS", "TAB1_ROWS", "TAB4_ROWS",
            "TAB4_TRANSFORM_NET_ROWS", "POSE_CHECKPOINTS", "SHAPE_MODELS", "NEAREST_POINT", "PAPER_SETS",
@@ -353,15 +353,6 @@ def _interval(values, config: PaperTablesConfig) -> MeanInterval:
     return bootstrap_mean(values, resamples=config.resamples, seed=config.seed)
 
 
-def _ci(iv: MeanInterval, digits: int, scale: float = 1.0) -> str:
-    return f"[{scale * iv.low:.{digits}f}, {scale * iv.high:.{digits}f}]"
-
-
-def _gap(iv: MeanInterval, digits: int, scale: float = 1.0) -> str:
-    mark = "" if iv.excludes(0.0) else " (within spread)"
-    return f"{scale * iv.mean:+.{digits}f} {_ci(iv, digits, scale)}{mark}"
-
-
 def _pose_table_rows(config: PaperTablesConfig, keys, sets, checkpoints) -> list[dict]:
     rows = []
     for set_name in sets:
@@ -376,13 +367,13 @@ def _pose_table_rows(config: PaperTablesConfig, keys, sets, checkpoints) -> list
             ip, ie = _interval(pmd, config), _interval(els, config)
             row = {"set": set_name, "paper_set": PAPER_SETS.get(set_name, "-"), "method": spec.label, "method_key": k,
                    "characters": r.characters, "pairs": int(sum(c.per_pose_pmd_cm.size for c in r.per_character)),
-                   "pmd_cm": ip.mean, "pmd_sd": ip.sd, "pmd_low": ip.low, "pmd_high": ip.high, "pmd_ci": _ci(ip, 2),
-                   "els": ie.mean, "els_sd": ie.sd, "els_low": ie.low, "els_high": ie.high, "els_ci": _ci(ie, 3),
+                   "pmd_cm": ip.mean, "pmd_sd": ip.sd, "pmd_low": ip.low, "pmd_high": ip.high, "pmd_ci": interval_text(ip, 2),
+                   "els": ie.mean, "els_sd": ie.sd, "els_low": ie.low, "els_high": ie.high, "els_ci": interval_text(ie, 3),
                    "paper": dict(spec.paper).get(set_name)}  # fmt: skip
             if k != "ours":
                 gp, ge = _interval(pmd - o_pmd, config), _interval(els - o_els, config)
-                row.update(d_pmd=gp.mean, d_pmd_low=gp.low, d_pmd_high=gp.high, d_pmd_text=_gap(gp, 2),
-                           d_els=ge.mean, d_els_low=ge.low, d_els_high=ge.high, d_els_text=_gap(ge, 3))  # fmt: skip
+                row.update(d_pmd=gp.mean, d_pmd_low=gp.low, d_pmd_high=gp.high, d_pmd_text=gap_text(gp, 2),
+                           d_els=ge.mean, d_els_low=ge.low, d_els_high=ge.high, d_els_text=gap_text(ge, 3))  # fmt: skip
             rows.append(row)
     return rows
 
@@ -445,14 +436,14 @@ def tab1(
             "(a) the average human's nearest-point skinning weights and scaled joints, posed by LBS "
             "(`zptlib.models.baselines.skinning_transfer`); (b) one rigid transform per predicted part from the pose and "
             "shape codes (`checkpoints/part_level.pt`, trained on the data of our pose module, moving the parts of "
-            "`predict_parts`, as Tab. 2's ours); (c) ours (`checkpoints/pose_deform_kinematic.pt`) without test-time "
+            "`predict_parts`, as Tab. 2's ours); (c) ours (`checkpoints/pose_kinematic.pt`) without test-time "
             "training, its joints turned by the source's rotations measured on the posed source avatar "
             "(`PoseFit.measured_poses`); (c') the same with the rotations decoded from the fitted pose code (the "
             "paper's interface: the pose reaches M only through the code); (e) "
-            "`checkpoints/pose_deform.pt`, the trained module whose blend weights ours keeps, with its learned "
+            "`checkpoints/pose_transforms.pt`, the trained module whose blend weights ours keeps, with its learned "
             "transform net T(s, m) instead of the pose's rotations about the joints read from the weights "
-            "(`zptlib.train.train_joints`), without test-time training; (d) `checkpoints/pose_deform_humans.pt` (the "
-            "paper's data: humans only) with test-time training; ours: `checkpoints/pose_deform_kinematic.pt` "
+            "(`zptlib.train.train_joints`), without test-time training; (d) `checkpoints/pose_transforms_humans.pt` (the "
+            "paper's data: humans only) with test-time training; ours: `checkpoints/pose_kinematic.pt` "
             "with test-time training (`zptlib.fitting.ttt`, 20 iterations, L_T = 0.05 L_v + 0.01 L_e + L_dr, lr 3e-5, the "
             "measured rotations as in (c); (d), whose module reads only the code, has its pose codes fitted by L_dr "
             "beside the weights).",
@@ -590,7 +581,7 @@ def tab4(
                 row.update(
                     {f"d_{metric}_lv": g.mean, f"d_{metric}_lv_low": g.low, f"d_{metric}_lv_high": g.high}
                 )
-                texts.append(f"{metric.upper()} {_gap(g, digits + 1)}")
+                texts.append(f"{metric.upper()} {gap_text(g, digits + 1)}")
             module = "ours" if with_v == "ours" else "(e)"
             parts.append(f"{module} " + ", ".join(texts))
         effect.append(f"- {set_name}, L_v's effect (w/o L_v - with L_v, the same module, paired per character): "
@@ -604,13 +595,13 @@ def tab4(
         [
             _pairs_text(config),
             "w/o inverse MLP: `checkpoints/shape_wo_inv.pt` (no Q, no L_Q) for the shape codes, parts and fits, and "
-            "`checkpoints/pose_deform_wo_inv_kinematic.pt`, the committed recipe on that module's codes (the pose "
-            "module trained on them, `pose_deform_wo_inv.pt`, made kinematic by `zptlib.train.train_joints` with that "
+            "`checkpoints/pose_kinematic_wo_inv.pt`, the committed recipe on that module's codes (the pose "
+            "module trained on them, `pose_transforms_wo_inv.pt`, made kinematic by `zptlib.train.train_joints` with that "
             "module's fitted codes; its parts fused with that pose module's blend weights); w/o L_v: the committed "
             "modules with test-time training without the volume loss; ours: the committed modules with test-time "
             "training. All three with test-time training and the joints turned by the rotations measured on the "
             "posed source avatar.",
-            "(e) + TTT, with and without L_v: `checkpoints/pose_deform.pt` (Tab. 1's (e), the learned transform net "
+            "(e) + TTT, with and without L_v: `checkpoints/pose_transforms.pt` (Tab. 1's (e), the learned transform net "
             "T(s, m) moving each point, no joints turned by measured rotations: it reads the pose only through the "
             "code, fitted by L_dr beside the weights as in (d)), the same test-time training as ours "
             "(`zptlib.evaluation.paper_tables.row_ttt_config`: the committed `TTTConfig`, the volume term off in the "
@@ -648,11 +639,11 @@ def tab2(
             acc = np.asarray(per_character, dtype=np.float64)
             iv = _interval(acc, config)
             row = {"set": set_name, "method": method, "characters": characters, "part_accuracy": iv.mean,
-                   "sd": iv.sd, "low": iv.low, "high": iv.high, "ci": _ci(iv, 1, 100.0), "worst": float(acc.min()),
+                   "sd": iv.sd, "low": iv.low, "high": iv.high, "ci": interval_text(iv, 1, 100.0), "worst": float(acc.min()),
                    "paper": paper.get(method) if set_name == "stylized-test" else None}  # fmt: skip
             if ours is not None and not is_ours:
                 g = _interval(acc - np.asarray(ours.per_character), config)
-                row.update(d=g.mean, d_low=g.low, d_high=g.high, d_text=_gap(g, 1, 100.0))
+                row.update(d=g.mean, d_low=g.low, d_high=g.high, d_text=gap_text(g, 1, 100.0))
             rows.append(row)
     return Table(
         "tab2_parts",
@@ -665,9 +656,9 @@ def tab2(
             "shape_humans_parts.pt`, the paper's recipe (its RigNet characters had no part labels); ours: "
             "`checkpoints/shape.pt`, P also supervised by the stylized-train rigs and then fine-tuned on the embeddings of "
             "the training characters' fitted codes (`zptlib.train.train_parts`; 'w/o inv' likewise), its probabilities fused "
-            "with the blend weights of the pose module that reads its codes (`checkpoints/pose_deform_kinematic.pt`, "
+            "with the blend weights of the pose module that reads its codes (`checkpoints/pose_kinematic.pt`, "
             "summed per part: `zptlib.models.pose_deform.blend_part_probabilities`, `predict_parts(fuse=)`; 'w/o inv' with "
-            "`pose_deform_wo_inv_kinematic.pt`). Every shape-module row applies `zptlib.fitting.part_registration`'s human-like "
+            "`pose_kinematic_wo_inv.pt`). Every shape-module row applies `zptlib.fitting.part_registration`'s human-like "
             "test (a character shaped like the average human takes its nearest-point parts; the registration prior is "
             "off by default), except 'P alone', the committed shape module without it and without the fusion; 'no "
             "blend-weight fusion' is the shape module alone with the test.",

@@ -44,11 +44,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from zptlib.evaluation.metrics import MeanInterval, bootstrap_mean
+from zptlib.evaluation.metrics import bootstrap_mean
 from zptlib.core.presets import preset_name
 from zptlib.core.quadruped import CLIPS, QuadrupedPoses, average_quadruped, body_length, quadruped_test_poses
 from zptlib.fitting.shape_fit import quadruped_parts
-from zptlib.evaluation.tables import Column, Table, fixed
+from zptlib.evaluation.tables import Column, Table, fixed, gap_text, interval_text
 
 __all__ = ["Tab3Config", "CONFIGS", "tab3_config", "ROWS", "ROW_LABELS", "PAPER", "PART_LEVEL_CHECKPOINT", "evaluation_poses", "HippoResult",
            "QuadrupedEvaluation", "evaluate_quadrupeds", "cached_shape_fits", "hippo_evaluation", "tab3_rows", "tab3"]  # fmt: skip
@@ -399,14 +399,6 @@ def cached_shape_fits(shape_checkpoint: str | Path, characters, seed: int = 0) -
     return {c.name: fit_cached(models, c.vertices, c.faces, seed, True)[0] for c in characters}
 
 
-def _ci(iv: MeanInterval, digits: int) -> str:
-    return f"[{iv.low:.{digits}f}, {iv.high:.{digits}f}]"
-
-
-def _gap(iv: MeanInterval, digits: int) -> str:
-    return f"{iv.mean:+.{digits}f} {_ci(iv, digits)}" + ("" if iv.excludes(0.0) else " (within spread)")
-
-
 def tab3_rows(ev: QuadrupedEvaluation, resamples: int = 2000, seed: int = 0) -> list[dict]:
     """One row per method of ``ev`` (the schema of Tab. 1's rows, :func:`zptlib.evaluation.paper_tables.ordering`
     reads them): mean, sd and 95 % interval over animals, and the paired gap to ``"ours"`` when it
@@ -419,13 +411,13 @@ def tab3_rows(ev: QuadrupedEvaluation, resamples: int = 2000, seed: int = 0) -> 
         ie = bootstrap_mean(els_v, resamples=resamples, seed=seed)
         row = {"set": ev.set, "method": ROW_LABELS[k], "method_key": k, "characters": len(pmd_v),
                "pairs": len(pmd_v) * len(ev.poses), "pmd_cm": ip.mean, "pmd_sd": ip.sd, "pmd_low": ip.low,
-               "pmd_high": ip.high, "pmd_ci": _ci(ip, 2), "els": ie.mean, "els_sd": ie.sd, "els_low": ie.low,
-               "els_high": ie.high, "els_ci": _ci(ie, 3), "paper": PAPER.get(k)}  # fmt: skip
+               "pmd_high": ip.high, "pmd_ci": interval_text(ip, 2), "els": ie.mean, "els_sd": ie.sd, "els_low": ie.low,
+               "els_high": ie.high, "els_ci": interval_text(ie, 3), "paper": PAPER.get(k)}  # fmt: skip
         if ours and k != "ours":
             gp = bootstrap_mean(pmd_v - ev.values("ours", "pmd_cm"), resamples=resamples, seed=seed)
             ge = bootstrap_mean(els_v - ev.values("ours", "els"), resamples=resamples, seed=seed)
-            row.update(d_pmd=gp.mean, d_pmd_low=gp.low, d_pmd_high=gp.high, d_pmd_text=_gap(gp, 2),
-                       d_els=ge.mean, d_els_low=ge.low, d_els_high=ge.high, d_els_text=_gap(ge, 3))  # fmt: skip
+            row.update(d_pmd=gp.mean, d_pmd_low=gp.low, d_pmd_high=gp.high, d_pmd_text=gap_text(gp, 2),
+                       d_els=ge.mean, d_els_low=ge.low, d_els_high=ge.high, d_els_text=gap_text(ge, 3))  # fmt: skip
         rows.append(row)
     return rows
 

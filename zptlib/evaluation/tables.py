@@ -15,7 +15,7 @@ from typing import Callable
 
 from zptlib import REPO_ROOT
 
-__all__ = ["Column", "Table", "RESULTS", "fixed", "percent"]
+__all__ = ["Column", "Table", "RESULTS", "fixed", "percent", "interval_text", "gap_text"]
 
 #: Where ``make reproduce`` writes its tables and figures.
 RESULTS = REPO_ROOT / "results"
@@ -92,3 +92,14 @@ def fixed(digits: int) -> Callable[[object], str]:
 def percent(x) -> str:
     """A fraction as a percentage with one decimal."""
     return f"{100 * x:.1f}%"
+
+
+def interval_text(iv, digits: int, scale: float = 1.0) -> str:
+    """``"[low, high]"`` of a :class:`~zptlib.evaluation.metrics.MeanInterval`, times ``scale``."""
+    return f"[{scale * iv.low:.{digits}f}, {scale * iv.high:.{digits}f}]"
+
+
+def gap_text(iv, digits: int, scale: float = 1.0) -> str:
+    """A paired gap: ``"+mean [low, high]"``, with ``" (within spread)"`` when the interval holds 0."""
+    mark = "" if iv.excludes(0.0) else " (within spread)"
+    return f"{scale * iv.mean:+.{digits}f} {interval_text(iv, digits, scale)}{mark}"

@@ -43,7 +43,7 @@ Offset heads (``head``):
   With ``part_source="labels"`` and ``residual=False`` the head is a *part-level* method: every
   part moves rigidly by its own transform, the family of the paper's NBS and SPT baselines
   (``checkpoints/part_level.pt``, row (b) of the results tables).
-  With ``kinematic`` (the committed module, ``checkpoints/pose_deform_kinematic.pt``) the transforms
+  With ``kinematic`` (the committed module, ``checkpoints/pose_kinematic.pt``) the transforms
   are not predicted: ``R_k`` are the pose's own global bone rotations (decoded from ``m``, or, when
   the source's rotations are known, those: ``deform(..., poses=)``, measured on a posed source avatar
   by :attr:`zptlib.fitting.pose_fit.PoseFit.measured_poses`, which the 32 numbers of ``m`` only approximate)
@@ -1049,8 +1049,8 @@ def weights_chunked(model, x, s, shape_model, z, chunk: int) -> torch.Tensor:
 
 
 #: The committed module under ``checkpoints/`` (what the tables, notebooks and ``transfer`` load): the
-#: kinematic head (``zptlib.train.train_joints``) on the blend weights of ``pose_deform.pt``.
-COMMITTED_CHECKPOINT = "pose_deform_kinematic.pt"
+#: kinematic head (``zptlib.train.train_joints``) on the blend weights of ``pose_transforms.pt``.
+COMMITTED_CHECKPOINT = "pose_kinematic.pt"
 #: Every committed pose checkpoint by the short names of the results tables and ``transfer``: ours,
 #: ours with the learned transform net ``T(s, m)`` (the trained module the kinematic one is built
 #: from), the paper's recipe (humans only), the pose module of the "w/o inv" ablation (the same
@@ -1058,9 +1058,9 @@ COMMITTED_CHECKPOINT = "pose_deform_kinematic.pt"
 #: no residual).
 COMMITTED_CHECKPOINTS = {
     "ours": COMMITTED_CHECKPOINT,
-    "transform net": "pose_deform.pt",
-    "paper recipe": "pose_deform_humans.pt",
-    "w/o inv": "pose_deform_wo_inv_kinematic.pt",
+    "transform net": "pose_transforms.pt",
+    "paper recipe": "pose_transforms_humans.pt",
+    "w/o inv": "pose_kinematic_wo_inv.pt",
     "part-level": "part_level.pt",
 }
 

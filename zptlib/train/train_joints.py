@@ -3,9 +3,9 @@ joint regressor fitted on the training characters' rigs.
 
 Usage::
 
-    python -m zptlib.train.train_joints --preset full [--from checkpoints/pose_deform.pt] [--ridge 1e-3]
+    python -m zptlib.train.train_joints --preset full [--from checkpoints/pose_transforms.pt] [--ridge 1e-3]
         [--codes fit|train] [--weight-steps 1500] [--regressor-sets clothed-train] [--pose-steps 0] [--residual]
-        [--out checkpoints/pose_deform_kinematic.pt]
+        [--out checkpoints/pose_kinematic.pt]
 
 ``M``'s ``"parts"`` head with one transform per joint blends 21 rigid transforms that its transform
 net ``T(s, m)`` predicts; the error of a trained ``M`` sits in ``T``, not in the weights
@@ -253,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--preset", choices=PRESETS, default="full")
-    p.add_argument("--from", dest="base", default=str(REPO_ROOT / "checkpoints" / "pose_deform.pt"))
+    p.add_argument("--from", dest="base", default=str(REPO_ROOT / "checkpoints" / "pose_transforms.pt"))
     p.add_argument("--ridge", type=float, default=RIDGE)
     p.add_argument("--codes", choices=CODE_SOURCES, default="fit",
                    help="read the weights with fitted codes (as at test time) or the training codes")  # fmt: skip
@@ -268,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--pose-lr", type=float, default=1e-4)
     p.add_argument("--pose-weight-ce", type=float, default=1e-3,
                    help="weight of the cross-entropy to the rigs' weights in the deformation fine-tune")  # fmt: skip
-    p.add_argument("--out", default=str(REPO_ROOT / "checkpoints" / "pose_deform_kinematic.pt"))
+    p.add_argument("--out", default=str(REPO_ROOT / "checkpoints" / "pose_kinematic.pt"))
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)

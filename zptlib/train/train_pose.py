@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m zptlib.train.train_pose --preset full                          # checkpoints/pose_deform.pt
+    python -m zptlib.train.train_pose --preset full                          # checkpoints/pose_transforms.pt
     python -m zptlib.train.train_pose --preset full --resume                 # continue an interrupted run
     python -m zptlib.train.train_pose --preset full --pose-characters all    # checkpoints/pose_deform_all.pt
     python -m zptlib.train.train_pose --preset fast --out /tmp/pd.pt --steps 200
