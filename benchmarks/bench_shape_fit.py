@@ -31,7 +31,7 @@ def main() -> None:
     from zptlib.io.datasets import load_character_set
     from zptlib.evaluation.evaluate import evaluate_characters
     from zptlib.models.shape import load_shape_model
-    from zptlib.fitting.shape_fit import fit_shape_code
+    from zptlib.fitting.shape_fit import ShapeFitConfig, fit_shape_code
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))
@@ -80,11 +80,15 @@ def main() -> None:
     chars, _, _ = load_character_set(args.set, args.preset, samples=False)
     if args.limit:
         chars = chars[: args.limit]
-    fit_shape_code(model, chars[0], max_iterations=3, seed=args.seed)  # warm-up (library loads)
+    fit_shape_code(
+        model, chars[0], ShapeFitConfig(max_iterations=3), seed=args.seed
+    )  # warm-up (library loads)
     print(
         f"checkpoint {args.checkpoint} ({ckpt['steps_done']} steps); set {args.set}, {len(chars)} characters"
     )
-    rows = evaluate_characters(model, chars, seed=args.seed, progress=False, **fit_kw)
+    rows = evaluate_characters(
+        model, chars, seed=args.seed, progress=False, fit_config=ShapeFitConfig(**fit_kw)
+    )
     for c, e in zip(chars, rows):
         f = e.fit
         print(f"{c.name:28s} fit {f.seconds:5.2f} s (samples {f.sample_seconds:4.2f} s, "
@@ -102,8 +106,8 @@ def main() -> None:
         other = dict(fit_kw, points_per_iteration=tuple(args.against))
         pairs = []
         for c in chars:  # alternate: each pair of fits sees the same machine
-            a = fit_shape_code(model, c, seed=args.seed, **fit_kw)
-            b = fit_shape_code(model, c, seed=args.seed, **other)
+            a = fit_shape_code(model, c, ShapeFitConfig(**fit_kw), seed=args.seed)
+            b = fit_shape_code(model, c, ShapeFitConfig(**other), seed=args.seed)
             pairs.append((a.seconds, b.seconds, a.iterations, b.iterations))
         ta, tb, ia, ib = zip(*pairs)
         print(f"interleaved: median {statistics.median(ta):.2f} s ({sum(ia) / len(ia):.0f} it) with "

@@ -101,7 +101,7 @@ def timing(args) -> None:
     from zptlib.core.pose import pose_all
     from zptlib.models.pose_prior import load_pose_prior
     from zptlib.fitting.shape_fit import fit_shape_code, predict_parts
-    from zptlib.fitting.ttt import DrivingPair, adapt, prepare
+    from zptlib.fitting.ttt import DrivingPair, FittedCharacter, adapt, prepare
 
     model, shape_model = _models(args)
     cfg = _ttt_config(args)
@@ -116,20 +116,18 @@ def timing(args) -> None:
         posed = pose_all(src, prior.decode(m).numpy()[None])[0]
     h = float(ch.height)
     torch.set_num_threads(args.threads)
-    common = dict(config=cfg, shape_model=shape_model, local=fit.local, height=h)
+    common = dict(config=cfg, shape_model=shape_model)
+    fitted = FittedCharacter(ch.vertices, ch.faces, fit.code, labels, local=fit.local, height=h)
 
     def drive(sl):
         return DrivingPair(src.vertices, posed[sl], sfit.code, sfit.local)
 
-    setup = prepare(model, ch.vertices, ch.faces, fit.code, labels, drive(slice(0, 0)), **common)
-    prep = _median(lambda: prepare(model, ch.vertices, ch.faces, fit.code, labels, drive(slice(0, 0)), **common),
+    setup = prepare(model, fitted, drive(slice(0, 0)), **common)
+    prep = _median(lambda: prepare(model, fitted, drive(slice(0, 0)), **common),
                    args.repeats)  # fmt: skip
-    one = _median(lambda: adapt(model, ch.vertices, ch.faces, fit.code, m[:1], labels, drive(slice(0, 1)),
-                                setup=setup, **common), args.repeats)  # fmt: skip
-    cold = _median(lambda: adapt(model, ch.vertices, ch.faces, fit.code, m[:1], labels, drive(slice(0, 1)),
-                                 **common), args.repeats)  # fmt: skip
-    batch = _median(lambda: adapt(model, ch.vertices, ch.faces, fit.code, m, labels, drive(slice(None)),
-                                  setup=setup, **common), args.repeats)  # fmt: skip
+    one = _median(lambda: adapt(model, fitted, m[:1], drive(slice(0, 1)), setup=setup, **common), args.repeats)  # fmt: skip
+    cold = _median(lambda: adapt(model, fitted, m[:1], drive(slice(0, 1)), **common), args.repeats)  # fmt: skip
+    batch = _median(lambda: adapt(model, fitted, m, drive(slice(None)), setup=setup, **common), args.repeats)  # fmt: skip
     B = args.batch
     print(f"TTT on {ch.name} ({ch.num_vertices} vertices), driving avatar {src.num_vertices} vertices; "
           f"{args.threads} thread(s); {cfg}")  # fmt: skip

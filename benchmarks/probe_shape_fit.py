@@ -64,7 +64,7 @@ def main() -> None:
     from zptlib.evaluation.evaluate import character_family
     from zptlib.core.sampling import occupancy, sample_occupancy_queries
     from zptlib.models.shape import load_shape_model, normalize_points, occupancy_loss
-    from zptlib.fitting.shape_fit import fit_shape_code, predict_parts, volumetric_iou
+    from zptlib.fitting.shape_fit import ShapeFitConfig, fit_shape_code, predict_parts, volumetric_iou
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))
@@ -94,18 +94,21 @@ def main() -> None:
         if variant == "default":
             return fit_shape_code(model, c, seed=0)
         if variant in LOCAL_WEIGHTS:
-            return fit_shape_code(model, c, seed=0, local_weight=LOCAL_WEIGHTS[variant])
+            return fit_shape_code(model, c, ShapeFitConfig(local_weight=LOCAL_WEIGHTS[variant]), seed=0)
         if variant == "multistart":
             losses = [
-                probe_loss(c, fit_shape_code(model, c, seed=0, init=s, max_iterations=30)) for s in starts
+                probe_loss(c, fit_shape_code(model, c, ShapeFitConfig(max_iterations=30), seed=0, init=s))
+                for s in starts
             ]
             return fit_shape_code(model, c, seed=0, init=starts[int(np.argmin(losses))])
         if variant == "no-local":
-            return fit_shape_code(model, c, seed=0, local_lr=0.0)
+            return fit_shape_code(model, c, ShapeFitConfig(local_lr=0.0), seed=0)
         if c.name not in names:
             return None
         s = model.codes.weight[names.index(c.name)].detach()
-        return s if variant == "trained s" else fit_shape_code(model, c, seed=0, init=s, lr=0.0)
+        return (
+            s if variant == "trained s" else fit_shape_code(model, c, ShapeFitConfig(lr=0.0), seed=0, init=s)
+        )
 
     rows = []
     for c in chars:

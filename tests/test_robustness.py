@@ -36,8 +36,8 @@ def _quick_fits(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setenv("ZPT_CACHE", str(tmp_path_factory.mktemp("zpt-cache")))
     full = shape_fit.fit_shape_code
-    mp.setattr(shape_fit, "fit_shape_code", lambda m, mesh, **k: full(m, mesh, **{**k, "max_iterations": 3,
-                                                                                  "n_queries": 2000}))  # fmt: skip
+    quick = shape_fit.ShapeFitConfig(max_iterations=3, n_queries=2000)
+    mp.setattr(shape_fit, "fit_shape_code", lambda m, mesh, config=None, **k: full(m, mesh, quick, **k))
     yield
     mp.undo()
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from tests.shape_helpers import TINY, box_mesh as _box_mesh, tiny_model as _tiny
 from zptlib.models.shape import ShapeConfig, ShapeOutput
 from zptlib.fitting.shape_fit import (
     ShapeFit,
+    ShapeFitConfig,
     fit_shape_code,
     predict_occupancy,
     predict_parts,
@@ -25,8 +27,12 @@ def test_fit_shape_code_is_deterministic_and_decoder_frozen():
     m = _tiny_model()
     before = {k: v.clone() for k, v in m.state_dict().items()}
     mesh = _box_mesh()
-    a = fit_shape_code(m, mesh, n_queries=2000, points_per_iteration=256, max_iterations=15, seed=7)
-    b = fit_shape_code(m, mesh, n_queries=2000, points_per_iteration=256, max_iterations=15, seed=7)
+    a = fit_shape_code(
+        m, mesh, ShapeFitConfig(n_queries=2000, points_per_iteration=256, max_iterations=15), seed=7
+    )
+    b = fit_shape_code(
+        m, mesh, ShapeFitConfig(n_queries=2000, points_per_iteration=256, max_iterations=15), seed=7
+    )
     assert isinstance(a, ShapeFit)
     assert torch.equal(a.code, b.code) and a.losses == b.losses
     assert a.iterations == len(a.losses) <= 15 and a.stopped in ("plateau", "max_iterations")
@@ -59,7 +65,9 @@ def test_local_codes_change_occupancy_and_fit_moves_them():
     m.update_local_mean()
     assert torch.allclose(m.local_mean.flatten(), m.local_codes.weight.mean(0))
     mesh = _box_mesh()
-    fit = fit_shape_code(m, mesh, n_queries=2000, points_per_iteration=256, max_iterations=10, seed=1)
+    fit = fit_shape_code(
+        m, mesh, ShapeFitConfig(n_queries=2000, points_per_iteration=256, max_iterations=10), seed=1
+    )
     assert fit.local is not None and fit.local.shape == (2, 4, 4, 4)
     assert not torch.equal(fit.local, m.local_mean)
     pts = np.random.default_rng(0).uniform(-0.3, 1.8, size=(50, 3))
@@ -126,7 +134,7 @@ def test_bad_input_raises_value_error():
     with pytest.raises(ValueError):
         fit_shape_code(m, (np.zeros((3, 3)), np.array([[0, 1, 5]])))
     with pytest.raises(ValueError):
-        fit_shape_code(m, _box_mesh(), max_iterations=0)
+        fit_shape_code(m, _box_mesh(), ShapeFitConfig(max_iterations=0))
     with pytest.raises(ValueError):
         predict_parts(m, np.zeros((4, 2)), torch.zeros(TINY.code_dim), height=1.0)
     with pytest.raises(ValueError):
@@ -222,85 +230,100 @@ def test_fit_recipe_names_the_defaults():
 def test_the_fit_defaults_follow_the_skeleton_of_the_shape_module():
     m = _tiny_model(local_resolution=4, n=4)
     mesh = _box_mesh()
-    kw = dict(n_queries=2000, max_iterations=4, seed=1)
-    human = fit_shape_code(m, mesh, **kw)
+    base = ShapeFitConfig(n_queries=2000, max_iterations=4)
+    human = fit_shape_code(m, mesh, base, seed=1)
     assert human.points == [1024] * 4  # the human module's growing batch starts at 1,024
-    explicit = fit_shape_code(m, mesh, points_per_iteration=(1024, 2048), local_weight=1.0, **kw)
+    explicit = fit_shape_code(
+        m, mesh, replace(base, points_per_iteration=(1024, 2048), local_weight=1.0), seed=1
+    )
     assert torch.equal(human.code, explicit.code) and torch.equal(human.local, explicit.local)
     m.skeleton = "quadruped"
-    quad = fit_shape_code(m, mesh, **kw)
+    quad = fit_shape_code(m, mesh, base, seed=1)
     assert quad.points == [2048] * 4
     assert torch.equal(
-        quad.local, fit_shape_code(m, mesh, points_per_iteration=2048, local_weight=1e-2, **kw).local
+        quad.local,
+        fit_shape_code(m, mesh, replace(base, points_per_iteration=2048, local_weight=1e-2), seed=1).local,
     )
 
 
 def test_average_last_returns_the_mean_of_the_last_iterates():
     m = _tiny_model(local_resolution=4, n=4)  # with a local grid: it is averaged too
     mesh = _box_mesh()
-    kw = dict(n_queries=2000, points_per_iteration=256, patience=100, seed=3)
-    steps = [fit_shape_code(m, mesh, max_iterations=k, **kw) for k in (1, 2, 3)]
-    one = fit_shape_code(m, mesh, max_iterations=3, average_last=1, **kw)
+    base = ShapeFitConfig(n_queries=2000, points_per_iteration=256, patience=100)
+    steps = [fit_shape_code(m, mesh, replace(base, max_iterations=k), seed=3) for k in (1, 2, 3)]
+    one = fit_shape_code(m, mesh, replace(base, max_iterations=3, average_last=1), seed=3)
     assert torch.equal(one.code, steps[-1].code)  # averaging one iterate is the plain fit
-    avg = fit_shape_code(m, mesh, max_iterations=3, average_last=2, **kw)
+    avg = fit_shape_code(m, mesh, replace(base, max_iterations=3, average_last=2), seed=3)
     # The slow reference: the fits stopped after 2 and 3 steps are the run's last two iterates.
     assert torch.allclose(avg.code, (steps[1].code + steps[2].code) / 2, atol=1e-7)
     assert torch.allclose(avg.local, (steps[1].local + steps[2].local) / 2, atol=1e-7)
     assert avg.losses == steps[-1].losses  # the run itself is unchanged
-    every = fit_shape_code(m, mesh, max_iterations=3, average_last=50, **kw)
+    every = fit_shape_code(m, mesh, replace(base, max_iterations=3, average_last=50), seed=3)
     assert torch.allclose(every.code, sum(s.code for s in steps) / 3, atol=1e-7)
 
 
 def test_cosine_schedule_runs_the_whole_budget_and_settles():
     m = _tiny_model()
     mesh = _box_mesh()
-    kw = dict(n_queries=2000, points_per_iteration=256, seed=3, schedule="cosine", max_iterations=40)
+    base = ShapeFitConfig(n_queries=2000, points_per_iteration=256, schedule="cosine", max_iterations=40)
     # patience=1 would stop a plateau run at once: the cosine schedule has a fixed budget.
-    fit = fit_shape_code(m, mesh, patience=1, **kw)
+    fit = fit_shape_code(m, mesh, replace(base, patience=1), seed=3)
     assert fit.iterations == 40 and fit.stopped == "max_iterations"
     # The mean of the last two iterates gives the last step: c40 - c39 = 2 (c40 - mean).
-    pair = fit_shape_code(m, mesh, patience=1, average_last=2, **kw)
+    pair = fit_shape_code(m, mesh, replace(base, patience=1, average_last=2), seed=3)
     last = 2 * (fit.code - pair.code).abs().max()
     # Adam's first step moves a coordinate by about lr (2e-2); the last is taken at
     # lr * (1 + cos(pi * 39 / 40)) / 2, about 0.15 % of it.
-    first = (fit_shape_code(m, mesh, max_iterations=1, schedule="cosine").code - m.mean_code()).abs().max()
+    first = (
+        (fit_shape_code(m, mesh, ShapeFitConfig(max_iterations=1, schedule="cosine")).code - m.mean_code())
+        .abs()
+        .max()
+    )
     assert first == pytest.approx(2e-2, rel=0.05)
     assert 0 < last < 0.01 * first
     with pytest.raises(ValueError, match="schedule"):
-        fit_shape_code(m, mesh, schedule="linear")
+        fit_shape_code(m, mesh, ShapeFitConfig(schedule="linear"))
     with pytest.raises(ValueError, match="average_last"):
-        fit_shape_code(m, mesh, average_last=-1)
+        fit_shape_code(m, mesh, ShapeFitConfig(average_last=-1))
 
 
 def test_a_growing_batch_moves_on_at_each_plateau_and_stops_at_the_last():
     m = _tiny_model()
     mesh = _box_mesh()
     # min_improvement 0.99 and patience 1: every stage plateaus on its second iteration.
-    kw = dict(n_queries=2000, patience=1, min_improvement=0.99, seed=3)
-    grown = fit_shape_code(m, mesh, points_per_iteration=(64, 128, 256), **kw)
+    base = ShapeFitConfig(n_queries=2000, patience=1, min_improvement=0.99)
+    grown = fit_shape_code(m, mesh, replace(base, points_per_iteration=(64, 128, 256)), seed=3)
     assert grown.points == [64, 64, 128, 128, 256, 256] and grown.stopped == "plateau"
     assert grown.iterations == len(grown.losses) == 6
     # The slow reference: until its first plateau the run is the plain fit at the first size.
     plain = fit_shape_code(
-        m, mesh, n_queries=2000, points_per_iteration=64, max_iterations=2, patience=100, seed=3
+        m,
+        mesh,
+        ShapeFitConfig(n_queries=2000, points_per_iteration=64, max_iterations=2, patience=100),
+        seed=3,
     )
     assert grown.losses[:2] == plain.losses and plain.points == [64, 64]
     # One size is the plain fit, as an int or a tuple.
-    one = fit_shape_code(m, mesh, points_per_iteration=(256,), max_iterations=5, seed=3)
+    one = fit_shape_code(m, mesh, ShapeFitConfig(points_per_iteration=(256,), max_iterations=5), seed=3)
     assert torch.equal(
-        one.code, fit_shape_code(m, mesh, points_per_iteration=256, max_iterations=5, seed=3).code
+        one.code,
+        fit_shape_code(m, mesh, ShapeFitConfig(points_per_iteration=256, max_iterations=5), seed=3).code,
     )
     # max_iterations bounds the whole run, whatever stage it is in.
-    assert fit_shape_code(m, mesh, points_per_iteration=(64, 128, 256), max_iterations=3, **kw).points == [
+    assert fit_shape_code(
+        m, mesh, replace(base, points_per_iteration=(64, 128, 256), max_iterations=3), seed=3
+    ).points == [
         64,
         64,
         128,
     ]
     for bad in ((256, 128), (0, 64), (), (64.5, 128)):
         with pytest.raises(ValueError, match="points_per_iteration|batch schedule"):
-            fit_shape_code(m, mesh, points_per_iteration=bad)
+            fit_shape_code(m, mesh, ShapeFitConfig(points_per_iteration=bad))
     # Without plateaus (the cosine schedule) the sizes share the budget.
-    cos = fit_shape_code(m, mesh, points_per_iteration=(64, 128), schedule="cosine", max_iterations=5, seed=3)
+    cos = fit_shape_code(
+        m, mesh, ShapeFitConfig(points_per_iteration=(64, 128), schedule="cosine", max_iterations=5), seed=3
+    )
     assert cos.points == [64, 64, 64, 128, 128]
 
 

@@ -67,9 +67,9 @@ def test_fitted_codes_are_cached_per_character_name_and_height(tmp_path, monkeyp
     calls = []
     real = shape_fit.fit_shape_code
 
-    def counting(model, mesh, **kw):
+    def counting(model, mesh, config=None, **kw):
         calls.append(mesh.name)
-        return real(model, mesh, max_iterations=3, n_queries=512, **kw)
+        return real(model, mesh, shape_fit.ShapeFitConfig(max_iterations=3, n_queries=512), **kw)
 
     monkeypatch.setattr(shape_fit, "fit_shape_code", counting)
     a = fitted_codes(sm, chars, cache_dir=tmp_path / "fits")

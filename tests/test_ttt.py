@@ -12,6 +12,7 @@ from zptlib.core import mesh as meshlib
 from zptlib.models.pose_deform import PoseDeformation, deform
 from zptlib.fitting.ttt import (
     DrivingPair,
+    FittedCharacter,
     TTTConfig,
     adapt,
     edge_loss,
@@ -104,7 +105,7 @@ def test_ttt_lowers_its_loss_and_never_touches_the_checkpoint(setup):
     cfg = TTTConfig(
         iterations=15, lr=5e-3, volume_pairs=256, surface_points=1024, edges=512, driving_points=256
     )
-    res = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg)
+    res = adapt(model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=cfg)
     for k, v in model.state_dict().items():
         assert torch.equal(v, before[k]), f"{k} changed"
     h = res.history
@@ -112,7 +113,7 @@ def test_ttt_lowers_its_loss_and_never_touches_the_checkpoint(setup):
     assert np.mean(h["total"][-3:]) < np.mean(h["total"][:3])
     # The adapted module deforms the mesh differently, and reproducibly for the same seed.
     a = deform(res.model, ch.vertices, code, codes)
-    b = deform(adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg).model,
+    b = deform(adapt(model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=cfg).model,
                ch.vertices, code, codes)  # fmt: skip
     np.testing.assert_array_equal(a, b)
     assert np.abs(a - deform(model, ch.vertices, code, codes)).max() > 1e-4
@@ -121,13 +122,13 @@ def test_ttt_lowers_its_loss_and_never_touches_the_checkpoint(setup):
 def test_without_volume_the_volume_term_is_off(setup):
     model, ch, code, codes, labels, driving = setup
     cfg = TTTConfig(iterations=3, use_volume=False, surface_points=512, edges=256, driving_points=128)
-    res = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg)
+    res = adapt(model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=cfg)
     assert np.isnan(res.history["volume"]).all() and np.isfinite(res.history["edge"]).all()
     with pytest.raises(ValueError, match="poses"):
         bad = DrivingPair(driving.rest, driving.posed[:1], driving.code)
-        adapt(model, ch.vertices, ch.faces, code, codes, labels, bad, config=cfg)
-    with pytest.raises(ValueError, match="part_labels"):
-        adapt(model, ch.vertices, ch.faces, code, codes, labels[:-1], driving, config=cfg)
+        adapt(model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, bad, config=cfg)
+    with pytest.raises(ValueError, match="parts must have shape"):
+        adapt(model, FittedCharacter(ch.vertices, ch.faces, code, labels[:-1]), codes, driving, config=cfg)
     with pytest.raises(ValueError):
         TTTConfig(iterations=-1)
     assert meshlib.height(ch.vertices) > 0
@@ -156,7 +157,9 @@ def test_tuned_parameters_are_what_each_mode_says(setup):
 @pytest.mark.parametrize("tune", ["transforms", "pose"])
 def test_frozen_modes_change_only_their_parameters(setup, tune):
     model, ch, code, codes, labels, driving = setup
-    res = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small(tune=tune))
+    res = adapt(
+        model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=_small(tune=tune)
+    )
     tuned = {n for n, p in model.named_parameters() if any(p is q for q in tuned_parameters(model, tune))}
     after = dict(res.model.named_parameters())
     changed = {n for n, p in model.named_parameters() if not torch.equal(p, after[n])}
@@ -170,12 +173,14 @@ def test_first_step_loss_is_the_same_in_every_mode_and_matches_a_plain_forward(s
     the frozen modes must give the loss the full recomputation gives; and with only L_dr on every
     source vertex the loss is a plain forward of M (the slow reference)."""
     model, ch, code, codes, labels, driving = setup
-    first = [adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small(tune=t, iterations=1))
+    first = [adapt(model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=_small(tune=t, iterations=1))
              .history["total"][0] for t in ("all", "pose", "transforms")]  # fmt: skip
     np.testing.assert_allclose(first, first[0], rtol=1e-5)
     n_src = len(driving.rest)
     cfg = _small(iterations=1, w_volume=0.0, w_edge=0.0, driving_points=n_src)
-    got = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg).history["driving"][0]
+    got = adapt(
+        model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=cfg
+    ).history["driving"][0]
     from zptlib.models.shape import normalize_points
 
     hs = meshlib.height(driving.rest)
@@ -189,29 +194,44 @@ def test_first_step_loss_is_the_same_in_every_mode_and_matches_a_plain_forward(s
 def test_a_prepared_setup_gives_the_same_result_and_is_checked(setup):
     model, ch, code, codes, labels, driving = setup
     cfg = _small(tune="pose")
-    st = prepare(model, ch.vertices, ch.faces, code, labels, driving, config=cfg)
+    st = prepare(model, FittedCharacter(ch.vertices, ch.faces, code, labels), driving, config=cfg)
     assert st.surface_samples == 512 and len(st.character.x) == 512 + len(ch.vertices)
-    a = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg, setup=st)
-    b = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg)
+    a = adapt(
+        model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=cfg, setup=st
+    )
+    b = adapt(model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=cfg)
     assert a.history == b.history
     np.testing.assert_array_equal(
         deform(a.model, ch.vertices, code, codes), deform(b.model, ch.vertices, code, codes)
     )
     with pytest.raises(ValueError, match="another model or config"):
-        adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small(tune="all"), setup=st)
+        adapt(
+            model,
+            FittedCharacter(ch.vertices, ch.faces, code, labels),
+            codes,
+            driving,
+            config=_small(tune="all"),
+            setup=st,
+        )
 
 
 def test_batched_mode_and_zero_iterations(setup):
     model, ch, code, codes, labels, driving = setup
-    res = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small(iterations=0))
+    res = adapt(
+        model,
+        FittedCharacter(ch.vertices, ch.faces, code, labels),
+        codes,
+        driving,
+        config=_small(iterations=0),
+    )
     np.testing.assert_array_equal(
         deform(res.model, ch.vertices, code, codes), deform(model, ch.vertices, code, codes)
     )
     # One pose alone against the same pose inside a batch of two: both adapt, and differently
     # (the batch averages its poses' losses).
     one = DrivingPair(driving.rest, driving.posed[:1], driving.code)
-    r1 = adapt(model, ch.vertices, ch.faces, code, codes[:1], labels, one, config=_small())
-    r2 = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small())
+    r1 = adapt(model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes[:1], one, config=_small())
+    r2 = adapt(model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=_small())
     assert np.mean(r1.history["total"][-2:]) < r1.history["total"][0]
     d1, d2 = deform(r1.model, ch.vertices, code, codes[0]), deform(r2.model, ch.vertices, code, codes[0])
     assert np.abs(d1 - d2).max() > 1e-6
@@ -219,21 +239,27 @@ def test_batched_mode_and_zero_iterations(setup):
 
 def test_pose_codes_are_kept_when_off_and_fitted_by_the_driving_term_alone(setup):
     model, ch, code, codes, labels, driving = setup
-    res = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small(pose_code_lr=0.0))
+    res = adapt(
+        model,
+        FittedCharacter(ch.vertices, ch.faces, code, labels),
+        codes,
+        driving,
+        config=_small(pose_code_lr=0.0),
+    )
     torch.testing.assert_close(res.pose_codes, codes, rtol=0, atol=0)  # off (the paper): the given codes
-    on = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=_small())
+    on = adapt(model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=_small())
     assert (on.pose_codes - codes).abs().max() > 1e-4  # on by default
     # Codes only (no weight moves): the driving loss falls, the module is the checkpoint's, and
     # the codes moved; the character's terms do not reach them (their gradient is cut).
     cfg = _small(lr=0.0, pose_code_lr=5e-2, iterations=12, w_volume=0.0, w_edge=0.0)
-    r = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=cfg)
+    r = adapt(model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=cfg)
     assert r.history["driving"][-1] < r.history["driving"][0]
     for (k, a), b in zip(model.state_dict().items(), r.model.state_dict().values()):
         assert torch.equal(a, b), f"{k} changed at lr 0"
     assert (r.pose_codes - codes).abs().max() > 1e-3
     assert r.pose_codes.shape == codes.shape and not r.pose_codes.requires_grad
     only_char = _small(lr=0.0, pose_code_lr=5e-2, iterations=5, w_driving=0.0)
-    r = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=only_char)
+    r = adapt(model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=only_char)
     torch.testing.assert_close(r.pose_codes, codes, rtol=0, atol=0)
     with pytest.raises(ValueError, match="pose_code_lr"):
         TTTConfig(pose_code_lr=-1.0)
@@ -258,13 +284,15 @@ def test_ttt_of_a_kinematic_module_keeps_its_joints_and_tunes_its_weights(setup)
         with pytest.raises(ValueError, match="nothing to tune"):
             tuned_parameters(model, tune)
     conf = _small()
-    s = prepare(model, ch.vertices, ch.faces, code, labels, driving, config=conf)
+    s = prepare(model, FittedCharacter(ch.vertices, ch.faces, code, labels), driving, config=conf)
     x = s.character.x[s.surface_samples :]
     assert torch.allclose(
         s.character.joints, model.estimate_joints(x, point_masses(ch.vertices, ch.faces), code)
     )
     before = {k: v.clone() for k, v in model.state_dict().items()}
-    res = adapt(model, ch.vertices, ch.faces, code, codes, labels, driving, config=conf, setup=s)
+    res = adapt(
+        model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes, driving, config=conf, setup=s
+    )
     assert np.isfinite(res.history["total"]).all() and min(res.history["total"]) <= res.history["total"][0]
     assert all(torch.equal(v, before[k]) for k, v in model.state_dict().items())
     assert not torch.equal(res.model.assign.point.weight, model.assign.point.weight)
@@ -275,11 +303,21 @@ def test_ttt_of_a_kinematic_module_keeps_its_joints_and_tunes_its_weights(setup)
     with torch.no_grad():
         decoded = lbs.matrix_to_axis_angle(model.pose_prior.decode_rotmats(codes)).numpy()
     given = adapt(
-        model, ch.vertices, ch.faces, code, codes, labels, driving, config=conf, setup=s, poses=decoded
+        model,
+        FittedCharacter(ch.vertices, ch.faces, code, labels),
+        codes,
+        driving,
+        config=conf,
+        setup=s,
+        poses=decoded,
     )
     torch.testing.assert_close(given.pose_codes, codes, rtol=0, atol=0)
     fixed = adapt(
-        model, ch.vertices, ch.faces, code, codes, labels, driving, config=replace(conf, pose_code_lr=0.0)
+        model,
+        FittedCharacter(ch.vertices, ch.faces, code, labels),
+        codes,
+        driving,
+        config=replace(conf, pose_code_lr=0.0),
     )
     assert given.history["total"] == pytest.approx(fixed.history["total"], rel=1e-4)
 
@@ -288,16 +326,18 @@ def test_pose_with_ttt_is_the_batched_loop_of_adapt_then_deform(setup):
     """The one TTT-then-deform helper against the loop written out (a run per batch of poses from the
     checkpoint, each run's module deforming its poses), without TTT against deform itself, and the
     output mesh (a full mesh beside the sampled copy) deformed instead of the sampled one."""
-    from zptlib.fitting.ttt import FittedCharacter, PoseBatching, pose_with_ttt
+    from zptlib.fitting.ttt import PoseBatching, pose_with_ttt
 
     model, ch, code, codes, labels, driving = setup
-    fitted = FittedCharacter(ch.vertices, ch.faces, code, None, float(ch.height), labels)
+    fitted = FittedCharacter(ch.vertices, ch.faces, code, labels, height=float(ch.height))
     cfg = _small()
     got = pose_with_ttt(model, fitted, codes, driving, config=cfg, batching=PoseBatching(batch=1))
     ref = []
     for i in range(len(codes)):
         one = DrivingPair(driving.rest, driving.posed[i : i + 1], driving.code)
-        run = adapt(model, ch.vertices, ch.faces, code, codes[i : i + 1], labels, one, config=cfg)
+        run = adapt(
+            model, FittedCharacter(ch.vertices, ch.faces, code, labels), codes[i : i + 1], one, config=cfg
+        )
         ref.append(
             deform(run.model, ch.vertices, code, run.pose_codes, height=float(ch.height), labels=labels)
         )
@@ -309,7 +349,7 @@ def test_pose_with_ttt_is_the_batched_loop_of_adapt_then_deform(setup):
     assert plain.histories == []
     # The output mesh: every vertex shifted, deformed by the same module (the offsets follow the points).
     shifted = ch.vertices + np.array([0.0, 0.0, 0.01], dtype=np.float32)
-    out = FittedCharacter(ch.vertices, ch.faces, code, None, float(ch.height), labels,
+    out = FittedCharacter(ch.vertices, ch.faces, code, labels, height=float(ch.height),
                           output=(shifted, ch.faces, labels))  # fmt: skip
     moved = pose_with_ttt(model, out, codes, None, config=None).vertices
     np.testing.assert_allclose(moved, deform(model, shifted, code, codes, height=float(ch.height)), atol=1e-6)

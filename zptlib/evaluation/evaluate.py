@@ -74,7 +74,7 @@ class CharacterEvaluation:
 
 def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, iou_points: int = 100_000,
                         device: str | torch.device = "cpu", progress: bool = True, blend_model=None,
-                        **fit_kw) -> list[CharacterEvaluation]:  # fmt: skip
+                        fit_config=None) -> list[CharacterEvaluation]:  # fmt: skip
     """Fit, reconstruct and label each character; ground-truth parts from its rig.
 
     Parameters
@@ -85,7 +85,7 @@ def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, i
     iou_points : uniform points of the IoU.
     blend_model : a pose module that reads ``model``'s codes: its blend weights are fused with
         ``P`` (:func:`~zptlib.models.pose_deform.blend_part_probabilities`, ``predict_parts(fuse=)``).
-    fit_kw : passed to :func:`fit_shape_code`.
+    fit_config : the :class:`~zptlib.fitting.shape_fit.ShapeFitConfig` of the fits (default: its defaults).
 
     Returns
     -------
@@ -93,7 +93,7 @@ def evaluate_characters(model: ShapeAutoDecoder, characters, *, seed: int = 0, i
     """
     rows = []
     for c in tqdm(characters, desc="fit", disable=not progress, leave=False):
-        fit = fit_shape_code(model, c, seed=seed, device=device, **fit_kw)
+        fit = fit_shape_code(model, c, fit_config, seed=seed, device=device)
         iou = volumetric_iou(model, c, fit, n=iou_points, seed=seed, device=device)
         pred = predict_parts(model, c, fit, device=device)
         gt = c.part_labels()
@@ -599,7 +599,9 @@ def _ttt_predict(pose_model, shape_model, ch, fit, labels, codes, source, source
     (the pose-independent preparation included, the final deformation not)."""
     from zptlib.fitting.ttt import DrivingPair, FittedCharacter, PoseBatching, pose_with_ttt
 
-    fitted = FittedCharacter(ch.vertices, ch.faces, fit.code, fit.local, float(ch.height), labels)
+    fitted = FittedCharacter(
+        ch.vertices, ch.faces, fit.code, labels, local=fit.local, height=float(ch.height)
+    )
     drive = DrivingPair(source.vertices, src_posed, source_fit.code, source_fit.local)
     res = pose_with_ttt(pose_model, fitted, codes, drive, config=cfg, shape_model=shape_model, poses=rot,
                         batching=PoseBatching(batch=batch, deform_poses=pose_chunk))  # fmt: skip

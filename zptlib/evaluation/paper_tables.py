@@ -364,18 +364,40 @@ def _pose_table_rows(config: PaperTablesConfig, keys, sets, checkpoints) -> list
             r, spec = res[k], POSE_ROWS[k]
             pmd = np.array([c.pmd_cm for c in r.per_character])
             els = np.array([c.els for c in r.per_character])
-            ip, ie = _interval(pmd, config), _interval(els, config)
             row = {"set": set_name, "paper_set": PAPER_SETS.get(set_name, "-"), "method": spec.label, "method_key": k,
                    "characters": r.characters, "pairs": int(sum(c.per_pose_pmd_cm.size for c in r.per_character)),
-                   "pmd_cm": ip.mean, "pmd_sd": ip.sd, "pmd_low": ip.low, "pmd_high": ip.high, "pmd_ci": interval_text(ip, 2),
-                   "els": ie.mean, "els_sd": ie.sd, "els_low": ie.low, "els_high": ie.high, "els_ci": interval_text(ie, 3),
                    "paper": dict(spec.paper).get(set_name)}  # fmt: skip
-            if k != "ours":
-                gp, ge = _interval(pmd - o_pmd, config), _interval(els - o_els, config)
-                row.update(d_pmd=gp.mean, d_pmd_low=gp.low, d_pmd_high=gp.high, d_pmd_text=gap_text(gp, 2),
-                           d_els=ge.mean, d_els_low=ge.low, d_els_high=ge.high, d_els_text=gap_text(ge, 3))  # fmt: skip
+            row.update(
+                pose_statistics(
+                    pmd, els, lambda v: _interval(v, config), None if k == "ours" else (o_pmd, o_els)
+                )
+            )
             rows.append(row)
     return rows
+
+
+def pose_statistics(pmd, els, interval, ours=None) -> dict:
+    """The statistics of a Tab. 1-style row: PMD's and ELS's mean, sd and 95 % interval over characters
+    and, given ``ours`` (ours' per-character PMD and ELS on the same characters), the paired gaps to it.
+
+    Parameters
+    ----------
+    pmd, els : (C,) float per-character PMD (cm) and ELS.
+    interval : callable ``values -> MeanInterval`` (:func:`zptlib.evaluation.metrics.bootstrap_mean`).
+    ours : optional ``(pmd (C,), els (C,))`` of ours.
+
+    Returns
+    -------
+    dict of the ``pmd_*``, ``els_*`` (and ``d_pmd*``, ``d_els*``) columns of :func:`_pose_columns`.
+    """
+    ip, ie = interval(pmd), interval(els)
+    row = {"pmd_cm": ip.mean, "pmd_sd": ip.sd, "pmd_low": ip.low, "pmd_high": ip.high, "pmd_ci": interval_text(ip, 2),
+           "els": ie.mean, "els_sd": ie.sd, "els_low": ie.low, "els_high": ie.high, "els_ci": interval_text(ie, 3)}  # fmt: skip
+    if ours is not None:
+        gp, ge = interval(pmd - ours[0]), interval(els - ours[1])
+        row.update(d_pmd=gp.mean, d_pmd_low=gp.low, d_pmd_high=gp.high, d_pmd_text=gap_text(gp, 2),
+                   d_els=ge.mean, d_els_low=ge.low, d_els_high=ge.high, d_els_text=gap_text(ge, 3))  # fmt: skip
+    return row
 
 
 def _pose_columns() -> list[Column]:

@@ -48,7 +48,8 @@ from zptlib.evaluation.metrics import bootstrap_mean
 from zptlib.core.presets import preset_name
 from zptlib.core.quadruped import CLIPS, QuadrupedPoses, average_quadruped, body_length, quadruped_test_poses
 from zptlib.fitting.shape_fit import quadruped_parts
-from zptlib.evaluation.tables import Column, Table, fixed, gap_text, interval_text
+from zptlib.evaluation.paper_tables import pose_statistics
+from zptlib.evaluation.tables import Column, Table, fixed
 
 __all__ = ["Tab3Config", "CONFIGS", "tab3_config", "ROWS", "ROW_LABELS", "PAPER", "PART_LEVEL_CHECKPOINT", "evaluation_poses", "HippoResult",
            "QuadrupedEvaluation", "evaluate_quadrupeds", "cached_shape_fits", "hippo_evaluation", "tab3_rows", "tab3"]  # fmt: skip
@@ -339,7 +340,9 @@ def _ttt(model, shape_model, ch, fit, labels, codes, src, source_fit, src_posed,
     """The animal in every pose after test-time training, ``batch`` poses per run: (P, V, 3) float32."""
     from zptlib.fitting.ttt import DrivingPair, FittedCharacter, PoseBatching, TTTConfig, pose_with_ttt
 
-    fitted = FittedCharacter(ch.vertices, ch.faces, fit.code, fit.local, float(ch.height), labels)
+    fitted = FittedCharacter(
+        ch.vertices, ch.faces, fit.code, labels, local=fit.local, height=float(ch.height)
+    )
     drive = DrivingPair(src.vertices, src_posed, source_fit.code, source_fit.local)
     res = pose_with_ttt(model, fitted, codes, drive, config=TTTConfig(iterations=iterations, seed=seed),
                         shape_model=shape_model, batching=PoseBatching(batch=batch))  # fmt: skip
@@ -407,17 +410,12 @@ def tab3_rows(ev: QuadrupedEvaluation, resamples: int = 2000, seed: int = 0) -> 
     ours = "ours" in ev.results
     for k in (m for m in ROWS if m in ev.results):
         pmd_v, els_v = ev.values(k, "pmd_cm"), ev.values(k, "els")
-        ip = bootstrap_mean(pmd_v, resamples=resamples, seed=seed)
-        ie = bootstrap_mean(els_v, resamples=resamples, seed=seed)
         row = {"set": ev.set, "method": ROW_LABELS[k], "method_key": k, "characters": len(pmd_v),
-               "pairs": len(pmd_v) * len(ev.poses), "pmd_cm": ip.mean, "pmd_sd": ip.sd, "pmd_low": ip.low,
-               "pmd_high": ip.high, "pmd_ci": interval_text(ip, 2), "els": ie.mean, "els_sd": ie.sd, "els_low": ie.low,
-               "els_high": ie.high, "els_ci": interval_text(ie, 3), "paper": PAPER.get(k)}  # fmt: skip
-        if ours and k != "ours":
-            gp = bootstrap_mean(pmd_v - ev.values("ours", "pmd_cm"), resamples=resamples, seed=seed)
-            ge = bootstrap_mean(els_v - ev.values("ours", "els"), resamples=resamples, seed=seed)
-            row.update(d_pmd=gp.mean, d_pmd_low=gp.low, d_pmd_high=gp.high, d_pmd_text=gap_text(gp, 2),
-                       d_els=ge.mean, d_els_low=ge.low, d_els_high=ge.high, d_els_text=gap_text(ge, 3))  # fmt: skip
+               "pairs": len(pmd_v) * len(ev.poses), "paper": PAPER.get(k)}  # fmt: skip
+        versus = (ev.values("ours", "pmd_cm"), ev.values("ours", "els")) if ours and k != "ours" else None
+        row.update(
+            pose_statistics(pmd_v, els_v, lambda v: bootstrap_mean(v, resamples=resamples, seed=seed), versus)
+        )
         rows.append(row)
     return rows
 

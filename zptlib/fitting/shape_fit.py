@@ -14,7 +14,7 @@ The model and its losses are :mod:`zptlib.models.shape`.
 
 from __future__ import annotations
 
-import inspect
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -33,7 +33,7 @@ from zptlib.models.shape import (
     occupancy_loss,
 )
 
-__all__ = ["ShapeFit", "PartPrediction", "Reconstruction", "fit_shape_code", "fit_recipe", "predict_occupancy", "predict_parts",
+__all__ = ["ShapeFit", "ShapeFitConfig", "PartPrediction", "Reconstruction", "fit_shape_code", "fit_recipe", "predict_occupancy", "predict_parts",
            "volumetric_iou", "reconstruct"]  # fmt: skip
 
 
@@ -65,22 +65,46 @@ class ShapeFit:
     points: list[int] = field(default_factory=list, repr=False)
 
 
+@dataclass(frozen=True)
+class ShapeFitConfig:
+    """Settings of :func:`fit_shape_code` (its docstring has the loss and the stopping rule).
+
+    Attributes
+    ----------
+    n_queries : size of the labelled query pool.
+    points_per_iteration : points drawn per iteration, or a growing tuple of batch sizes (each used
+        until its plateau). None: the skeleton's :data:`FIT_DEFAULTS`.
+    max_iterations : iteration budget. None: the skeleton's :data:`FIT_DEFAULTS`.
+    lr, local_lr : Adam learning rates of ``s`` and of ``z``.
+    patience, min_improvement : the plateau rule.
+    code_weight : weight of the global code prior.
+    local_weight : weight of the local-grid prior. None: the skeleton's :data:`FIT_DEFAULTS`.
+    near_fraction : share of the pool drawn near the surface.
+    schedule : ``"plateau"`` (a constant rate, the stopping rule) or ``"cosine"`` (the rate decayed to
+        0 over ``max_iterations``, which all run; a batch schedule's sizes take equal shares of them).
+    average_last : return the mean of the last ``average_last`` iterates (code and local grid)
+        instead of the last one (0: the last one).
+    """
+
+    n_queries: int = 20000
+    points_per_iteration: int | tuple[int, ...] | None = None
+    max_iterations: int | None = None
+    lr: float = 2e-2
+    local_lr: float = 5e-2
+    patience: int = 20
+    min_improvement: float = 0.01
+    code_weight: float = 1e-3
+    local_weight: float | None = None
+    near_fraction: float = 0.6
+    schedule: str = "plateau"
+    average_last: int = 0
+
+
 def fit_shape_code(
     model: ShapeAutoDecoder,
     mesh,
+    config: ShapeFitConfig | None = None,
     *,
-    n_queries: int = 20000,
-    points_per_iteration: int | tuple[int, ...] | None = None,
-    max_iterations: int | None = None,
-    lr: float = 2e-2,
-    local_lr: float = 5e-2,
-    patience: int = 20,
-    min_improvement: float = 0.01,
-    code_weight: float = 1e-3,
-    local_weight: float | None = None,
-    near_fraction: float = 0.6,
-    schedule: str = "plateau",
-    average_last: int = 0,
     seed: int = 0,
     device: str | torch.device = "cpu",
     init: torch.Tensor | None = None,
@@ -112,20 +136,7 @@ def fit_shape_code(
     model : trained :class:`ShapeAutoDecoder` (not modified).
     mesh : :class:`~zptlib.core.character.Character`, ``(vertices, faces)`` or an object with
         ``.vertices``/``.faces``; rest pose, canonical frame (metres, Y up).
-    n_queries : size of the labelled query pool.
-    points_per_iteration : points drawn per iteration, or a growing tuple of batch sizes (each
-        used until its plateau). None: the skeleton's :data:`FIT_DEFAULTS`.
-    max_iterations : iteration budget. None: the skeleton's :data:`FIT_DEFAULTS`.
-    lr, local_lr : Adam learning rates of ``s`` and of ``z``.
-    patience, min_improvement : the plateau rule above.
-    code_weight : weight of the global code prior.
-    local_weight : weight of the local-grid prior. None: the skeleton's :data:`FIT_DEFAULTS`.
-    near_fraction : share of the pool drawn near the surface.
-    schedule : ``"plateau"`` (a constant rate, the stopping rule above) or ``"cosine"`` (the rate
-        decayed to 0 over ``max_iterations``, which all run; a batch schedule's sizes take equal
-        shares of them).
-    average_last : return the mean of the last ``average_last`` iterates (code and local grid)
-        instead of the last one (0: the last one).
+    config : :class:`ShapeFitConfig` (default: its defaults and the skeleton's :data:`FIT_DEFAULTS`).
     seed : seeds the query points and the batches; same seed, same code.
     device : where to run.
     init : optional (d,) initial code instead of the mean code.
@@ -134,12 +145,16 @@ def fit_shape_code(
     -------
     ShapeFit.
     """
+    cfg = config if config is not None else ShapeFitConfig()
     defaults = fit_defaults(getattr(model, "skeleton", "human"))
+    n_queries, lr, local_lr, patience = cfg.n_queries, cfg.lr, cfg.local_lr, cfg.patience
+    min_improvement, code_weight, near_fraction = cfg.min_improvement, cfg.code_weight, cfg.near_fraction
+    schedule, average_last = cfg.schedule, cfg.average_last
     points_per_iteration = (
-        defaults["points_per_iteration"] if points_per_iteration is None else points_per_iteration
+        defaults["points_per_iteration"] if cfg.points_per_iteration is None else cfg.points_per_iteration
     )
-    local_weight = defaults["local_weight"] if local_weight is None else local_weight
-    max_iterations = defaults["max_iterations"] if max_iterations is None else max_iterations
+    local_weight = defaults["local_weight"] if cfg.local_weight is None else cfg.local_weight
+    max_iterations = defaults["max_iterations"] if cfg.max_iterations is None else cfg.max_iterations
     sizes = _batch_sizes(points_per_iteration)
     if n_queries < 1 or max_iterations < 1 or patience < 1:
         raise ValueError("n_queries, max_iterations and patience must be >= 1")
@@ -274,9 +289,7 @@ def fit_recipe(skeleton: str = "human") -> str:
     """The settings :func:`fit_shape_code` runs with by default for a shape module of ``skeleton``,
     as ``"name=value,..."``: part of the key of every on-disk cache of fitted codes, so that a
     changed default refits instead of returning codes of the old recipe."""
-    skip = ("mesh", "model", "seed", "device", "init")
-    params = inspect.signature(fit_shape_code).parameters.values()
-    values = {p.name: p.default for p in params if p.name not in skip} | fit_defaults(skeleton)
+    values = dataclasses.asdict(ShapeFitConfig()) | fit_defaults(skeleton)
     return ",".join(f"{k}={v}" for k, v in values.items())
 
 

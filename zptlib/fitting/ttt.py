@@ -342,18 +342,39 @@ def _pool_features(model, shape_model, pool: _Pool, start: int):
     return shape_features(shape_model, pool.x[None, start:], pool.code, pool.local, model.config)
 
 
+@dataclass
+class FittedCharacter:
+    """A character ready to be posed: its canonical rest mesh, shape fit and parts.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float canonical rest vertices (metres) that test-time training samples.
+    faces : (F, 3) int their triangles.
+    code : (d,) float the fitted shape code ``s``.
+    parts : (V,) int predicted part per vertex (:func:`zptlib.fitting.shape_fit.predict_parts`): TTT's
+        volume pairs.
+    local : the fitted local grid, or None (a model without local codes, or the shape module's mean).
+    height : rest height ``h`` (metres); None: the Y extent of ``vertices``.
+    output : optional ``(vertices (V', 3), faces (F', 3), parts (V',))`` of the mesh to deform, when it
+        is not the one TTT samples (a user's full mesh beside its decimated fitting copy).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    code: torch.Tensor
+    parts: np.ndarray
+    local: torch.Tensor | None = None
+    height: float | None = None
+    output: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
+
+
 def prepare(
     model: PoseDeformation,
-    vertices,
-    faces,
-    code,
-    part_labels,
+    character: FittedCharacter,
     driving: DrivingPair,
     *,
     config: TTTConfig = TTTConfig(),
     shape_model=None,
-    local=None,
-    height: float | None = None,
 ) -> TTTSetup:
     """The pose-independent work of :func:`adapt`: surface samples and their parts, edges,
     normalised points and, when the point side of ``M`` is frozen (``config.tune != "all"``), its
@@ -366,12 +387,13 @@ def prepare(
     :class:`TTTSetup`, to pass to :func:`adapt` as ``setup`` for each pose or batch of poses.
     """
     t0 = time.perf_counter()
-    v = np.asarray(vertices, dtype=np.float32)
-    f = np.asarray(faces, dtype=np.int64)
+    v = np.asarray(character.vertices, dtype=np.float32)
+    f = np.asarray(character.faces, dtype=np.int64)
     meshlib.validate_mesh(v, f, what="character")
-    labels = np.asarray(part_labels)
+    labels = np.asarray(character.parts)
     if labels.shape != (len(v),):
-        raise ValueError(f"part_labels must have shape ({len(v)},), got {labels.shape}")
+        raise ValueError(f"the character's parts must have shape ({len(v)},), got {labels.shape}")
+    code, local, height = character.code, character.local, character.height
     src_rest = np.asarray(driving.rest, dtype=np.float32)
     if src_rest.ndim != 2 or src_rest.shape[1] != 3 or len(src_rest) == 0:
         raise ValueError(f"driving.rest must have shape (Vs, 3), got {src_rest.shape}")
@@ -383,33 +405,28 @@ def prepare(
     pts, pts_labels = _points_labels(v, f, labels, cfg.surface_points, cfg.seed)
     edges = torch.as_tensor(meshlib.unique_edges(f, len(v)), dtype=torch.int64)
     x = normalize_points(torch.as_tensor(np.concatenate([pts, v])), h)
-    character = _pool(model, shape_model, x, code, local, frozen)
+    pool = _pool(model, shape_model, x, code, local, frozen)
     src = _pool(model, shape_model, normalize_points(torch.as_tensor(src_rest), hs), driving.code,
                 driving.local, frozen)  # fmt: skip
     if model.config.kinematic:
         # The joints the kinematic head moves each mesh about, read once from the weights of the
         # module as given (the character's vertices weighted by area; the avatar's vertices alike).
-        character.joints = model.estimate_joints(x[len(pts) :], point_masses(v, f), character.code[0],
-                                                 _pool_features(model, shape_model, character, len(pts)))  # fmt: skip
+        pool.joints = model.estimate_joints(x[len(pts) :], point_masses(v, f), pool.code[0],
+                                            _pool_features(model, shape_model, pool, len(pts)))  # fmt: skip
         src.joints = model.estimate_joints(src.x, point_masses(src_rest), src.code[0],
                                            _pool_features(model, shape_model, src, 0))  # fmt: skip
-    return TTTSetup(model, cfg, character, len(pts), torch.as_tensor(pts_labels, dtype=torch.int64), edges,
+    return TTTSetup(model, cfg, pool, len(pts), torch.as_tensor(pts_labels, dtype=torch.int64), edges,
                     src, src_rest, hs, time.perf_counter() - t0)  # fmt: skip
 
 
 def adapt(
     model: PoseDeformation,
-    vertices,
-    faces,
-    code,
+    character: FittedCharacter,
     pose_codes,
-    part_labels,
     driving: DrivingPair,
     *,
     config: TTTConfig = TTTConfig(),
     shape_model=None,
-    local=None,
-    height: float | None = None,
     setup: TTTSetup | None = None,
     poses=None,
     progress: bool = False,
@@ -420,14 +437,11 @@ def adapt(
     Parameters
     ----------
     model : the pose deformation module (not modified).
-    vertices, faces : (V, 3) float rest vertices (canonical metres) and (F, 3) int faces of the character.
-    code : (d,) float its fitted shape code; ``local`` its local grid (or None).
+    character : the :class:`FittedCharacter` (rest mesh in canonical metres, shape fit, parts).
     pose_codes : (B, 32) or (32,) float target pose codes.
-    part_labels : (V,) int predicted part per vertex (:func:`zptlib.fitting.shape_fit.predict_parts`).
     driving : the source avatar's rest and posed meshes for the same B poses, and its code.
     config : :class:`TTTConfig`.
     shape_model : the shape module, when ``model`` reads it.
-    height : the character's rest height (default: its Y extent).
     setup : :func:`prepare` of the same model, character, driving avatar and config, to re-use over
         several calls (default: computed here).
     poses : (B, J, 3) float axis-angle rotations of the source for the B poses, moving a
@@ -446,8 +460,7 @@ def adapt(
     t0 = time.perf_counter()
     cfg = config
     if setup is None:
-        setup = prepare(model, vertices, faces, code, part_labels, driving, config=cfg,
-                        shape_model=shape_model, local=local, height=height)  # fmt: skip
+        setup = prepare(model, character, driving, config=cfg, shape_model=shape_model)
     elif setup.model is not model or setup.config != cfg:
         raise ValueError("setup was prepared for another model or config: call prepare() again")
     m = torch.as_tensor(np.asarray(pose_codes, dtype=np.float32)).reshape(-1, model.config.pose_dim)
@@ -545,30 +558,6 @@ def adapt(
 # --------------------------------------------------------------------------------------------------
 
 
-@dataclass
-class FittedCharacter:
-    """A character ready to be posed: its canonical rest mesh, shape fit and parts.
-
-    Attributes
-    ----------
-    vertices : (V, 3) float canonical rest vertices (metres) that test-time training samples.
-    faces : (F, 3) int their triangles.
-    code : (d,) float the fitted shape code ``s``; local : its local grid, or None.
-    height : rest height ``h`` (metres).
-    parts : (V,) int predicted part per vertex (TTT's volume pairs).
-    output : optional ``(vertices (V', 3), faces (F', 3), parts (V',))`` of the mesh to deform, when it
-        is not the one TTT samples (a user's full mesh beside its decimated fitting copy).
-    """
-
-    vertices: np.ndarray
-    faces: np.ndarray
-    code: torch.Tensor
-    local: torch.Tensor | None
-    height: float
-    parts: np.ndarray
-    output: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-
-
 @dataclass(frozen=True)
 class PoseBatching:
     """How :func:`pose_with_ttt` splits a clip.
@@ -653,8 +642,7 @@ def pose_with_ttt(
     setup = None
     if use_ttt:
         rest = DrivingPair(driving.rest, np.asarray(driving.posed)[:1], driving.code, driving.local)
-        setup = prepare(model, ch.vertices, ch.faces, ch.code, ch.parts, rest, config=config,
-                        shape_model=shape_model, local=ch.local, height=ch.height)  # fmt: skip
+        setup = prepare(model, ch, rest, config=config, shape_model=shape_model)
     result = PosedCharacter(np.zeros((P, len(out_v), 3), np.float32), codes.copy())
     result.ttt_seconds = time.perf_counter() - t0
     step = batching.batch if use_ttt else max(P, 1)
@@ -665,9 +653,9 @@ def pose_with_ttt(
         if use_ttt:
             t = time.perf_counter()
             drive = DrivingPair(driving.rest, np.asarray(driving.posed)[sl], driving.code, driving.local)
-            res = adapt(model, ch.vertices, ch.faces, ch.code, sub, ch.parts, drive, config=config,
-                        shape_model=shape_model, local=ch.local, height=ch.height, setup=setup,
-                        poses=sub_rot)  # fmt: skip
+            res = adapt(
+                model, ch, sub, drive, config=config, shape_model=shape_model, setup=setup, poses=sub_rot
+            )
             adapted, sub = res.model, np.asarray(res.pose_codes, dtype=np.float32)  # the codes TTT fitted
             result.histories.append(res.history)
             result.pose_codes[sl] = sub

@@ -220,7 +220,7 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
             a, d = source_avatar(models), driving_code(models, config.seed)
             drive = DrivingPair(a.vertices, src.avatar_posed, d.code, d.local)
         fitted = FittedCharacter(
-            character.fit_vertices, character.fit_faces, fit.code, fit.local, h, character.fit_parts,
+            character.fit_vertices, character.fit_faces, fit.code, character.fit_parts, local=fit.local, height=h,
             output=(character.canonical, character.faces, labels),
         )  # fmt: skip
         bar = tqdm(total=T, desc="posing", unit="frame", disable=not progress or T < 2, leave=False)
