@@ -408,6 +408,14 @@ def _pose_columns() -> list[Column]:
         Column("method_key", "key", markdown=False),
         Column("characters", "characters"),
         Column("pairs", "pairs", markdown=False),
+        *statistics_columns(),
+        Column("paper", "paper PMD / ELS (other data)"),
+    ]
+
+
+def statistics_columns() -> list[Column]:
+    """The columns of :func:`pose_statistics`: PMD and ELS with sd and interval, the gaps to ours."""
+    return [
         Column("pmd_cm", "PMD cm", fixed(2)),
         Column("pmd_sd", "sd", fixed(2)),
         Column("pmd_low", "", csv=True, markdown=False),
@@ -426,7 +434,6 @@ def _pose_columns() -> list[Column]:
         Column("d_els_low", "", markdown=False),
         Column("d_els_high", "", markdown=False),
         Column("d_els_text", "ELS - ours [95% CI]", csv=False),
-        Column("paper", "paper PMD / ELS (other data)"),
     ]
 
 

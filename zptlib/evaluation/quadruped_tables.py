@@ -48,8 +48,8 @@ from zptlib.evaluation.metrics import bootstrap_mean
 from zptlib.core.presets import preset_name
 from zptlib.core.quadruped import CLIPS, QuadrupedPoses, average_quadruped, body_length, quadruped_test_poses
 from zptlib.fitting.shape_fit import quadruped_parts
-from zptlib.evaluation.paper_tables import pose_statistics
-from zptlib.evaluation.tables import Column, Table, fixed
+from zptlib.evaluation.paper_tables import pose_statistics, statistics_columns
+from zptlib.evaluation.tables import Column, Table
 
 __all__ = ["Tab3Config", "CONFIGS", "tab3_config", "ROWS", "ROW_LABELS", "PAPER", "PART_LEVEL_CHECKPOINT", "evaluation_poses", "HippoResult",
            "QuadrupedEvaluation", "evaluate_quadrupeds", "cached_shape_fits", "hippo_evaluation", "tab3_rows", "tab3"]  # fmt: skip
@@ -427,24 +427,7 @@ def _columns() -> list[Column]:
         Column("method_key", "key", markdown=False),
         Column("characters", "hippos"),
         Column("pairs", "pairs", markdown=False),
-        Column("pmd_cm", "PMD cm", fixed(2)),
-        Column("pmd_sd", "sd", fixed(2)),
-        Column("pmd_low", "", markdown=False),
-        Column("pmd_high", "", markdown=False),
-        Column("pmd_ci", "95% CI", csv=False),
-        Column("els", "ELS", fixed(3)),
-        Column("els_sd", "sd", fixed(3)),
-        Column("els_low", "", markdown=False),
-        Column("els_high", "", markdown=False),
-        Column("els_ci", "95% CI", csv=False),
-        Column("d_pmd", "", markdown=False),
-        Column("d_pmd_low", "", markdown=False),
-        Column("d_pmd_high", "", markdown=False),
-        Column("d_pmd_text", "PMD - ours [95% CI]", csv=False),
-        Column("d_els", "", markdown=False),
-        Column("d_els_low", "", markdown=False),
-        Column("d_els_high", "", markdown=False),
-        Column("d_els_text", "ELS - ours [95% CI]", csv=False),
+        *statistics_columns(),
         Column("paper", "paper PMD / ELS (SMAL -> hippos, other data)"),
     ]
 
