@@ -29,7 +29,7 @@ def main() -> None:
     from data_gen import motions
     from zptlib.core import pose
     from zptlib.core.body import average_human
-    from zptlib.fitting.pose_fit import fit_pose_code
+    from zptlib.fitting.pose_fit import PoseCodeFitConfig, fit_pose_code
     from zptlib.models.pose_prior import CHECKPOINT, _load_cached, load_pose_prior
 
     rows = [("load checkpoint (cold)", _best_of(lambda: _load_cached.__wrapped__(str(CHECKPOINT))))]
@@ -43,7 +43,9 @@ def main() -> None:
     clip = motions.test_motion("walk")
     posed = pose.pose_character(human, clip.poses, clip.transl)
     pj, pv = posed.joints.numpy(), posed.vertices.numpy()
-    fit_pose_code(pj, pv, model=prior, avatar=human, iterations=1)  # warm the LBS-inverse cache
+    fit_pose_code(
+        pj, pv, model=prior, avatar=human, config=PoseCodeFitConfig(iterations=1)
+    )  # warm the LBS-inverse cache
     n = len(clip.poses)
     t_joints = _best_of(lambda: fit_pose_code(pj, model=prior), 2)
     t_mesh = _best_of(lambda: fit_pose_code(pj, pv, model=prior, avatar=human), 2)

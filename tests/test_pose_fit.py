@@ -13,6 +13,8 @@ from data_gen.motions import test_motion
 from zptlib.core import lbs, pose
 from zptlib.core.kinematics import initial_pose
 from zptlib.fitting.pose_fit import (
+    BoneFitConfig,
+    PoseCodeFitConfig,
     BoneFit,
     PoseFit,
     _partial_global_rotations,
@@ -60,7 +62,11 @@ def test_measured_poses_are_the_target_mesh_pose(prior, avatar):
     clip = test_motion("walk").poses[::8]
     posed = pose.pose_character(avatar, clip)
     fit = fit_pose_code(
-        posed.joints.numpy(), posed.vertices.numpy(), model=prior, avatar=avatar, iterations=20
+        posed.joints.numpy(),
+        posed.vertices.numpy(),
+        model=prior,
+        avatar=avatar,
+        config=PoseCodeFitConfig(iterations=20),
     )
     assert fit.measured_poses.shape == clip.shape and fit.measured_poses.dtype == np.float32
 
@@ -70,7 +76,12 @@ def test_measured_poses_are_the_target_mesh_pose(prior, avatar):
 
     assert angle_deg(fit.measured_poses, clip).max() < 0.01
     assert angle_deg(fit.poses, clip).mean() > 0.1  # 32 numbers only approximate the pose
-    assert fit_pose_code(posed.joints.numpy(), model=prior, iterations=2).measured_poses is None
+    assert (
+        fit_pose_code(
+            posed.joints.numpy(), model=prior, config=PoseCodeFitConfig(iterations=2)
+        ).measured_poses
+        is None
+    )
 
 
 def test_fit_from_joints_only(prior):
@@ -166,7 +177,7 @@ def test_warm_start_with_all_joints_is_initial_pose_on_rescaled_joints(prior, ot
 def test_fit_bone_directions_on_other_proportions_under_5_degrees(prior, other_posed):
     joints, truth = other_posed
     t = time.process_time()
-    fit = fit_bone_directions(joints, HUMAN.joint_names, model=prior, iterations=30)
+    fit = fit_bone_directions(joints, HUMAN.joint_names, model=prior, config=BoneFitConfig(iterations=30))
     assert time.process_time() - t < 10.0  # CPU seconds for 6 frames; ~0.2 s alone
     assert isinstance(fit, BoneFit) and fit.codes.shape == (6, LATENT_DIM) and fit.poses.shape == (6, J, 3)
     assert fit.per_bone_error_deg.shape == (6, J - 1) and len(fit.bones) == J - 1
@@ -179,9 +190,11 @@ def test_fit_bone_directions_on_other_proportions_under_5_degrees(prior, other_p
     cos = (d * u).sum(-1) / np.linalg.norm(d, axis=-1) / np.linalg.norm(u, axis=-1)
     np.testing.assert_allclose(np.degrees(np.arccos(np.clip(cos, -1, 1))), fit.per_bone_error_deg, atol=0.05)
     # Adam improves on the warm start; scale (and translation) do not matter.
-    start = fit_bone_directions(joints, HUMAN.joint_names, model=prior, iterations=0)
+    start = fit_bone_directions(joints, HUMAN.joint_names, model=prior, config=BoneFitConfig(iterations=0))
     assert fit.mean_error_deg < start.mean_error_deg
-    big = fit_bone_directions(joints * 25.0 + 3.0, HUMAN.joint_names, model=prior, iterations=30)
+    big = fit_bone_directions(
+        joints * 25.0 + 3.0, HUMAN.joint_names, model=prior, config=BoneFitConfig(iterations=30)
+    )
     np.testing.assert_allclose(big.direction_error_deg, fit.direction_error_deg, atol=0.05)
     # Bone directions pin the pose down: the fitted pose's joints on the avatar are the truth's.
     assert _mpjpe_cm(prior, fit.poses, truth) < 3.0
@@ -203,13 +216,17 @@ def test_fit_bone_directions_with_mixamo_names(prior, other_posed):
     ours = [n for n in HUMAN.joint_names if n in to_mixamo]  # Mixamo has no shoulder01
     names = [f"mixamorig:{to_mixamo[n]}" for n in ours] + ["mixamorig:HeadTop_End", "mixamorig:LeftToeBase"]
     x = np.concatenate([joints[:, [HUMAN.joint_index(n) for n in ours]], joints[:, [4, 17]] + 0.05], 1)
-    fit = fit_bone_directions(x, names, name_map="mixamo", model=prior, iterations=30)
+    fit = fit_bone_directions(x, names, name_map="mixamo", model=prior, config=BoneFitConfig(iterations=30))
     assert ("upperarm.L", "clavicle.L") in fit.bones and len(fit.bones) == len(ours) - 1
     assert fit.direction_error_deg.max() < 5.0, fit.direction_error_deg
     # The map is found from the names alone, and without the prefix too.
-    auto = fit_bone_directions(x, names, name_map="auto", model=prior, iterations=30)
+    auto = fit_bone_directions(x, names, name_map="auto", model=prior, config=BoneFitConfig(iterations=30))
     bare = fit_bone_directions(
-        x, [n.split(":")[1] for n in names], name_map="mixamo", model=prior, iterations=30
+        x,
+        [n.split(":")[1] for n in names],
+        name_map="mixamo",
+        model=prior,
+        config=BoneFitConfig(iterations=30),
     )
     np.testing.assert_allclose(auto.codes, fit.codes, atol=1e-5)
     np.testing.assert_allclose(bare.codes, fit.codes, atol=1e-5)
@@ -220,10 +237,14 @@ def test_fit_bone_directions_removes_heading(prior, other_posed):
     yaw = np.radians(150.0)
     c, s = np.cos(yaw), np.sin(yaw)
     turned = joints @ np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]).T
-    fit = fit_bone_directions(turned, HUMAN.joint_names, model=prior, iterations=30, remove_heading=True)
+    fit = fit_bone_directions(
+        turned, HUMAN.joint_names, model=prior, remove_heading=True, config=BoneFitConfig(iterations=30)
+    )
     assert fit.direction_error_deg.max() < 5.0
     # The heading removed is the turn plus the pose's own small yaw of the hips.
-    straight = fit_bone_directions(joints, HUMAN.joint_names, model=prior, iterations=0, remove_heading=True)
+    straight = fit_bone_directions(
+        joints, HUMAN.joint_names, model=prior, remove_heading=True, config=BoneFitConfig(iterations=0)
+    )
     np.testing.assert_allclose((fit.heading_deg - straight.heading_deg + 180) % 360 - 180, 150.0, atol=1e-3)
 
 
@@ -231,7 +252,9 @@ def test_shipped_bvh_fitted_end_to_end(prior):
     from zptlib.io.bvh import EXAMPLE_BVH_MIXAMO, canonical_positions, read_bvh
 
     m = read_bvh(EXAMPLE_BVH_MIXAMO)
-    fit = fit_bone_directions(canonical_positions(m), m.names, name_map="auto", model=prior, iterations=30)
+    fit = fit_bone_directions(
+        canonical_positions(m), m.names, name_map="auto", model=prior, config=BoneFitConfig(iterations=30)
+    )
     assert fit.direction_error_deg.max() < 5.0, fit.direction_error_deg
     # The file is 30 frames of the walk on the average human: the fit gives the walk back.
     assert _mpjpe_cm(prior, fit.poses, test_motion("walk").poses[:30]) < 2.0
@@ -254,7 +277,7 @@ def test_fit_bone_directions_bad_input(prior, other_posed):
     ]
     for x, n, msg in cases:
         with pytest.raises(ValueError, match=msg):
-            fit_bone_directions(x, n, model=prior, iterations=1)
+            fit_bone_directions(x, n, model=prior, config=BoneFitConfig(iterations=1))
     with pytest.raises(ValueError, match="unknown name map"):
         fit_bone_directions(joints, names, name_map="bvh-of-the-week", model=prior)
     with pytest.raises(ValueError, match="left/right"):
@@ -312,9 +335,16 @@ def test_quadruped_fit_needs_a_quadruped_avatar(quad_prior, quad_avatar, avatar)
     s = quad_prior.sample(1, seed=0)
     posed = pose.pose_character(quad_avatar, s.poses)
     with pytest.raises(ValueError, match="no default avatar"):
-        fit_pose_code(target_vertices=posed.vertices.numpy(), model=quad_prior, iterations=0)
+        fit_pose_code(
+            target_vertices=posed.vertices.numpy(), model=quad_prior, config=PoseCodeFitConfig(iterations=0)
+        )
     with pytest.raises(ValueError, match="'human' skeleton, the prior on 'quadruped'"):
-        fit_pose_code(target_vertices=posed.vertices.numpy(), model=quad_prior, avatar=avatar, iterations=0)
+        fit_pose_code(
+            target_vertices=posed.vertices.numpy(),
+            model=quad_prior,
+            avatar=avatar,
+            config=PoseCodeFitConfig(iterations=0),
+        )
     with pytest.raises(FileNotFoundError, match="--avatar"):
         fit_pose_code(target_vertices=posed.vertices.numpy(), model=quad_prior, avatar="/nonexistent.npz")
     with pytest.raises(ValueError, match="target_joints must be"):

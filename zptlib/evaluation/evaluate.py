@@ -319,13 +319,12 @@ def source_pose_codes(pairs, prior=None, *, seed: int = 0, iterations: int = 100
     ``(M, F, 32)``.
     """
     from zptlib.core.pose import pose_character
-    from zptlib.fitting.pose_fit import fit_pose_code
+    from zptlib.fitting.pose_fit import PoseCodeFitConfig, fit_pose_code
 
     poses = pairs.poses.reshape(-1, *pairs.poses.shape[2:])
     with torch.no_grad():
         target = pose_character(pairs.source, poses)
-    return fit_pose_code(target.joints.numpy(), target.vertices.numpy(), model=prior, avatar=pairs.source,
-                         iterations=iterations, seed=seed)  # fmt: skip
+    return fit_pose_code(target.joints.numpy(), target.vertices.numpy(), model=prior, avatar=pairs.source, seed=seed, config=PoseCodeFitConfig(iterations=iterations))  # fmt: skip
 
 
 def prior_pose_pairs(set_name: str, characters, n: int, prior=None, *, seed: int = 0):

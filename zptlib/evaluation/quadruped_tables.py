@@ -270,14 +270,13 @@ def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shap
     codes = source_fit = src_posed = None
     fit_cm = None
     if learned:
-        from zptlib.fitting.pose_fit import fit_pose_code
+        from zptlib.fitting.pose_fit import PoseCodeFitConfig, fit_pose_code
         from zptlib.fitting.shape_fit import fit_shape_code
 
         with torch.no_grad():
             posed = pose_character(src, pose_arr)
         src_posed = posed.vertices.numpy().astype(np.float32)
-        pf = fit_pose_code(posed.joints.numpy(), src_posed, model=pose_model.pose_prior, avatar=src,
-                           iterations=pose_iterations, seed=seed)  # fmt: skip
+        pf = fit_pose_code(posed.joints.numpy(), src_posed, model=pose_model.pose_prior, avatar=src, seed=seed, config=PoseCodeFitConfig(iterations=pose_iterations))  # fmt: skip
         codes = torch.as_tensor(np.asarray(pf.codes, dtype=np.float32))
         fit_cm = float(np.mean(pf.vertex_error)) * 100.0 / body_length(src)
         fits = dict(shape_fits or {})

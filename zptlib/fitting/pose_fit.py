@@ -106,19 +106,53 @@ def _check_points(x, name: str, n: int | None) -> np.ndarray:
     return x
 
 
+@dataclass(frozen=True)
+class PoseCodeFitConfig:
+    """Settings of :func:`fit_pose_code` (the terms of its loss are in its docstring).
+
+    Attributes
+    ----------
+    iterations, lr : Adam steps and step size on the codes (cosine decay to ``lr / 20``).
+    marker_radius : ``r`` in metres (0 disables the rotation term).
+    vertex_weight : ``w_v`` (0 disables the vertex term).
+    n_vertex_samples : vertices per step in the vertex term (0 = all).
+    code_weight : ``w_z`` (m^2 per unit code^2), keeps codes in the prior's typical set.
+    restarts : starts per frame (1 = the geometric warm start only).
+    """
+
+    iterations: int = 100
+    lr: float = 0.05
+    marker_radius: float = 0.1
+    vertex_weight: float = 1.0
+    n_vertex_samples: int = 256
+    code_weight: float = 1e-4
+    restarts: int = 1
+
+
+@dataclass(frozen=True)
+class BoneFitConfig:
+    """Settings of :func:`fit_bone_directions`.
+
+    Attributes
+    ----------
+    iterations, lr : Adam steps and step size on the codes (cosine decay to ``lr / 20``).
+    code_weight : ``w_z``, keeps codes in the prior's typical set (1 - cos of 1 degree is 1.5e-4).
+    restarts : starts per frame (1 = the geometric warm start; then the zero code, then random).
+    """
+
+    iterations: int = 60
+    lr: float = 0.05
+    code_weight: float = 1e-5
+    restarts: int = 1
+
+
 def fit_pose_code(
     target_joints=None,
     target_vertices=None,
     *,
     model: PosePrior | None = None,
     avatar=None,
-    iterations: int = 100,
-    lr: float = 0.05,
-    marker_radius: float = 0.1,
-    vertex_weight: float = 1.0,
-    n_vertex_samples: int = 256,
-    code_weight: float = 1e-4,
-    restarts: int = 1,
+    config: PoseCodeFitConfig = PoseCodeFitConfig(),
     seed: int = 0,
     progress: bool = False,
 ) -> PoseFit:
@@ -155,12 +189,7 @@ def fit_pose_code(
         (:meth:`~zptlib.core.character.Character.save`). Default: ``average_human()`` for the human prior;
         a quadruped prior needs its avatar when a mesh is given (``data/average_quadruped.npz``), and
         without one poses the prior's own rest joints.
-    iterations, lr : Adam steps and step size on the codes (cosine decay to ``lr / 20``).
-    marker_radius : ``r`` in metres (0 disables the rotation term).
-    vertex_weight : ``w_v`` (0 disables the vertex term).
-    n_vertex_samples : vertices per step in the vertex term (0 = all).
-    code_weight : ``w_z`` (m^2 per unit code^2), keeps codes in the prior's typical set.
-    restarts : starts per frame (1 = the geometric warm start only).
+    config : :class:`PoseCodeFitConfig` (steps, rate, ``r``, ``w_v``, vertex samples, ``w_z``, restarts).
     seed : seed of the random restarts and of the vertex subset.
     progress : show a tqdm bar.
 
@@ -169,9 +198,10 @@ def fit_pose_code(
     :class:`PoseFit`.
     """
     with _single_thread():
+        c = config
         return _fit_pose_code(
-            target_joints, target_vertices, model, avatar, iterations, lr, marker_radius,
-            vertex_weight, n_vertex_samples, code_weight, restarts, seed, progress,
+            target_joints, target_vertices, model, avatar, c.iterations, c.lr, c.marker_radius,
+            c.vertex_weight, c.n_vertex_samples, c.code_weight, c.restarts, seed, progress,
         )  # fmt: skip
 
 
@@ -406,10 +436,7 @@ def fit_bone_directions(
     name_map=None,
     model: PosePrior | None = None,
     avatar=None,
-    iterations: int = 60,
-    lr: float = 0.05,
-    code_weight: float = 1e-5,
-    restarts: int = 1,
+    config: BoneFitConfig = BoneFitConfig(),
     remove_heading: bool = False,
     seed: int = 0,
     progress: bool = False,
@@ -449,9 +476,7 @@ def fit_bone_directions(
     model : the prior (default: the committed checkpoint).
     avatar : a Character whose rest joints define the posed bones (default: the prior's, which
         are ``average_human().joints``).
-    iterations, lr : Adam steps and step size on the codes (cosine decay to ``lr / 20``).
-    code_weight : ``w_z``, keeps codes in the prior's typical set (1 - cos of 1 degree is 1.5e-4).
-    restarts : starts per frame (1 = the geometric warm start; then the zero code, then random).
+    config : :class:`BoneFitConfig` (steps, rate, ``w_z``, restarts).
     remove_heading : rotate each frame about +Y so that its hips (or shoulders, ...) line points
         along +X before fitting: for clips that turn further than the pelvis's +-40 degree yaw
         limit. The yaw removed is returned as ``heading_deg``.
@@ -469,8 +494,9 @@ def fit_bone_directions(
         bones, or a bone of zero length (two given joints on top of each other).
     """
     with _single_thread():
+        c = config
         return _fit_bone_directions(
-            joints, names, name_map, model, avatar, iterations, lr, code_weight, restarts,
+            joints, names, name_map, model, avatar, c.iterations, c.lr, c.code_weight, c.restarts,
             remove_heading, seed, progress,
         )  # fmt: skip
 

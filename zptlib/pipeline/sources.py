@@ -98,7 +98,7 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
     -------
     :class:`SourcePose`.
     """
-    from zptlib.fitting.pose_fit import fit_pose_code
+    from zptlib.fitting.pose_fit import PoseCodeFitConfig, fit_pose_code
     from zptlib.models.pose_prior import load_pose_prior
 
     prior = prior or load_pose_prior()
@@ -126,7 +126,14 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
             body = pose_character(avatar, poses)
         posed = body.vertices.numpy().astype(np.float32)
         joints = body.joints.numpy()
-        fit = fit_pose_code(joints, posed, model=prior, avatar=avatar, iterations=iterations, seed=seed)
+        fit = fit_pose_code(
+            joints,
+            posed,
+            model=prior,
+            avatar=avatar,
+            seed=seed,
+            config=PoseCodeFitConfig(iterations=iterations),
+        )
         transl = np.asarray(motion.transl, dtype=np.float32)[idx]
         return SourcePose(fit.codes, poses, transl, posed, "motion", float(getattr(motion, "fps", 30.0)),
                           {"vertex cm": fit.mpve_cm}, motion.name)  # fmt: skip
@@ -161,7 +168,9 @@ def resolve_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: 
     nv = avatar.num_vertices
     if arr.shape[-2:] == (nv, 3) and arr.ndim in (2, 3):
         arr = arr.reshape(-1, nv, 3)[_frames(len(arr.reshape(-1, nv, 3)), frames)]
-        fit = fit_pose_code(None, arr, model=prior, avatar=avatar, iterations=iterations, seed=seed)
+        fit = fit_pose_code(
+            None, arr, model=prior, avatar=avatar, seed=seed, config=PoseCodeFitConfig(iterations=iterations)
+        )
         transl = np.asarray(fit.transl, dtype=np.float32)
         return SourcePose(fit.codes, fit.measured_poses, transl, arr - transl[:, None], "avatar mesh", 30.0,
                           {"vertex cm": fit.mpve_cm})  # fmt: skip
@@ -269,7 +278,7 @@ def _resolve_quadruped_pose(pose, frames, prior, iterations: int, seed: int) -> 
     """:func:`resolve_pose` with a quadruped prior: a hippo test clip's name, quadruped pose codes or
     the average quadruped posed (``(Vs, 3)`` / ``(T, Vs, 3)``); no BVH or joints (no animal rig maps)."""
     from zptlib.core.pose import FPS, pose_character
-    from zptlib.fitting.pose_fit import fit_pose_code
+    from zptlib.fitting.pose_fit import PoseCodeFitConfig, fit_pose_code
     from zptlib.core.quadruped import CLIPS, average_quadruped, body_length, clip_poses
 
     avatar = average_quadruped()
@@ -287,7 +296,12 @@ def _resolve_quadruped_pose(pose, frames, prior, iterations: int, seed: int) -> 
             posed = pose_character(avatar, poses)
         verts = posed.vertices.numpy().astype(np.float32)
         fit = fit_pose_code(
-            posed.joints.numpy(), verts, model=prior, avatar=avatar, iterations=iterations, seed=seed
+            posed.joints.numpy(),
+            verts,
+            model=prior,
+            avatar=avatar,
+            seed=seed,
+            config=PoseCodeFitConfig(iterations=iterations),
         )
         return SourcePose(fit.codes, poses, np.zeros((len(poses), 3), np.float32), verts, "motion", FPS,
                           {"vertex cm": float(np.mean(fit.vertex_error)) * cm}, pose)  # fmt: skip
@@ -305,7 +319,9 @@ def _resolve_quadruped_pose(pose, frames, prior, iterations: int, seed: int) -> 
         return SourcePose(codes, poses, np.zeros((len(codes), 3), np.float32), verts, "code")
     if arr.shape[-2:] == (nv, 3) and arr.ndim in (2, 3):
         arr = arr.reshape(-1, nv, 3)[_frames(len(arr.reshape(-1, nv, 3)), frames)]
-        fit = fit_pose_code(None, arr, model=prior, avatar=avatar, iterations=iterations, seed=seed)
+        fit = fit_pose_code(
+            None, arr, model=prior, avatar=avatar, seed=seed, config=PoseCodeFitConfig(iterations=iterations)
+        )
         transl = np.asarray(fit.transl, dtype=np.float32)
         return SourcePose(fit.codes, fit.poses, transl, arr - transl[:, None], "avatar mesh", 30.0,
                           {"vertex cm": float(np.mean(fit.vertex_error)) * cm})  # fmt: skip
