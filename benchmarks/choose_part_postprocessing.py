@@ -33,7 +33,7 @@ def main() -> None:
     from zptlib.io.datasets import load_character_set
     from zptlib.evaluation.metrics import part_accuracy
     from zptlib.models.shape import load_shape_model
-    from zptlib.fitting.shape_fit import fit_shape_code, predict_parts
+    from zptlib.fitting.shape_fit import PartOptions, fit_shape_code, predict_parts
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))
@@ -75,7 +75,9 @@ def main() -> None:
             acc = np.array(
                 [
                     part_accuracy(
-                        predict_parts(model, c, f, smooth_radius=s, component_vote=v, fuse=fuse).labels,
+                        predict_parts(
+                            model, c, f, fuse=fuse, options=PartOptions(smooth_radius=s, component_vote=v)
+                        ).labels,
                         c.part_labels(),
                     ).accuracy
                     for c, f in zip(chars, fits)
@@ -100,7 +102,11 @@ def main() -> None:
         rfits = [fit_shape_code(model, t, seed=args.seed) for t in tqdm(targets, desc="fit real-val")]
         acc = {
             f"radius {s:.3f} {'off' if v > 1 else f'vote {v}'}": [
-                t.accuracy(predict_parts(model, t, f, smooth_radius=s, component_vote=v, fuse=fuse).labels)
+                t.accuracy(
+                    predict_parts(
+                        model, t, f, fuse=fuse, options=PartOptions(smooth_radius=s, component_vote=v)
+                    ).labels
+                )
                 for t, f in zip(targets, rfits)
             ]
             for s in RADII

@@ -50,7 +50,7 @@ def main() -> None:
     from zptlib.evaluation.evaluate import character_family
     from zptlib.fitting.part_registration import PartRegistrationConfig
     from zptlib.models.shape import load_shape_model
-    from zptlib.fitting.shape_fit import fit_shape_code, predict_parts
+    from zptlib.fitting.shape_fit import PartOptions, fit_shape_code, predict_parts
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", default=str(REPO_ROOT / "checkpoints" / "shape.pt"))
@@ -79,7 +79,9 @@ def main() -> None:
                     lab = nearest_point_parts(c).labels
                 else:
                     reg = None if change is None else PartRegistrationConfig(**change)
-                    lab = predict_parts(model, c, fit, refine=change is not None, registration=reg).labels
+                    lab = predict_parts(
+                        model, c, fit, options=PartOptions(refine=change is not None, registration=reg)
+                    ).labels
                 acc[name][s].append(100 * float(np.mean(lab == gt)))
                 line.append(f"{acc[name][s][-1]:.1f}")
             print(c.name, fam, " ".join(line), flush=True)
@@ -109,7 +111,9 @@ def main() -> None:
                     lab = nearest_point_parts(t.vertices.astype(np.float64)).labels
                 else:
                     reg = None if change is None else PartRegistrationConfig(**change)
-                    lab = predict_parts(model, t, fit, refine=change is not None, registration=reg).labels
+                    lab = predict_parts(
+                        model, t, fit, options=PartOptions(refine=change is not None, registration=reg)
+                    ).labels
                 racc[name].append(t.accuracy(lab))
         print(
             f"real-val ({len(targets)} bipeds and creatures): coarse part accuracy; real wins where it disagrees"

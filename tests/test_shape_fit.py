@@ -13,6 +13,7 @@ from torch import nn
 from tests.shape_helpers import TINY, box_mesh as _box_mesh, tiny_model as _tiny_model
 from zptlib.models.shape import ShapeConfig, ShapeOutput
 from zptlib.fitting.shape_fit import (
+    PartOptions,
     ShapeFit,
     ShapeFitConfig,
     fit_shape_code,
@@ -46,8 +47,12 @@ def test_fit_shape_code_is_deterministic_and_decoder_frozen():
         8,
         HUMAN.num_parts,
     )
-    assert np.array_equal(predict_parts(m, mesh, a, smooth=0, refine=False).labels, pred.raw_labels)
-    assert np.array_equal(predict_parts(m, mesh, a, refine=False).labels, pred.head_labels)
+    assert np.array_equal(
+        predict_parts(m, mesh, a, options=PartOptions(smooth=0, refine=False)).labels, pred.raw_labels
+    )
+    assert np.array_equal(
+        predict_parts(m, mesh, a, options=PartOptions(refine=False)).labels, pred.head_labels
+    )
     assert np.array_equal(pred.raw_labels, pred.probabilities.argmax(1))
     assert np.allclose(pred.probabilities.sum(1), 1, atol=1e-5)
 
@@ -145,25 +150,25 @@ def test_predict_parts_post_processing_sees_through_split_vertices_and_votes_per
     m = _tiny_model()
     v0, f0 = _box_mesh()
     code = m.mean_code()
-    whole = predict_parts(m, (v0, f0), code, height=1.6, smooth=3)
+    whole = predict_parts(m, (v0, f0), code, height=1.6, options=PartOptions(smooth=3))
     # The same box with every face on its own vertices (flat shading): welded, the same labels.
     v1 = v0[f0.reshape(-1)]
     f1 = np.arange(len(v1)).reshape(-1, 3)
-    split = predict_parts(m, (v1, f1), code, height=1.6, smooth=3)
+    split = predict_parts(m, (v1, f1), code, height=1.6, options=PartOptions(smooth=3))
     assert np.array_equal(split.labels, whole.labels[f0.reshape(-1)])
     # A one-piece body is never voted on; five separate pieces (a fifth of the vertices each) are:
     # with a share of 0 each piece gets one label, its smoothed majority.
-    assert np.array_equal(predict_parts(m, (v0, f0), code, height=1.6, smooth=3, component_vote=0.0).labels,
+    assert np.array_equal(predict_parts(m, (v0, f0), code, height=1.6, options=PartOptions(smooth=3, component_vote=0.0)).labels,
                           whole.labels)  # fmt: skip
     v5 = np.concatenate([v0 * 0.3 + np.array([0.4 * k - 0.8, 0.5, 0.0]) for k in range(5)])
     f5 = np.concatenate([f0 + 8 * k for k in range(5)])
-    apart = predict_parts(m, (v5, f5), code, height=1.6, smooth=3, component_vote=2.0)
-    one = predict_parts(m, (v5, f5), code, height=1.6, smooth=3, component_vote=0.0)
+    apart = predict_parts(m, (v5, f5), code, height=1.6, options=PartOptions(smooth=3, component_vote=2.0))
+    one = predict_parts(m, (v5, f5), code, height=1.6, options=PartOptions(smooth=3, component_vote=0.0))
     for k in range(5):
         piece = slice(8 * k, 8 * k + 8)
         vals, cnt = np.unique(apart.labels[piece], return_counts=True)
         assert np.all(one.labels[piece] == vals[cnt.argmax()])
-    assert np.array_equal(predict_parts(m, (v0, f0), code, height=1.6, smooth=3, component_vote=2.0).labels,
+    assert np.array_equal(predict_parts(m, (v0, f0), code, height=1.6, options=PartOptions(smooth=3, component_vote=2.0)).labels,
                           whole.labels)  # fmt: skip
 
 
@@ -184,10 +189,13 @@ def test_smoothing_rounds_follow_the_radius_not_the_resolution():
     m = _tiny_model()
     v, f = _box_mesh()
     code = m.mean_code()
-    by_radius = predict_parts(m, (v, f), code, height=1.6, smooth_radius=0.5)
+    by_radius = predict_parts(m, (v, f), code, height=1.6, options=PartOptions(smooth_radius=0.5))
     rounds = smoothing_rounds(v, f, 0.5 * 1.6)
     assert rounds > 0
-    assert np.array_equal(by_radius.labels, predict_parts(m, (v, f), code, height=1.6, smooth=rounds).labels)
+    assert np.array_equal(
+        by_radius.labels,
+        predict_parts(m, (v, f), code, height=1.6, options=PartOptions(smooth=rounds)).labels,
+    )
 
 
 def test_predict_parts_refines_with_the_reference_and_keeps_the_head_alone():
@@ -199,7 +207,7 @@ def test_predict_parts_refines_with_the_reference_and_keeps_the_head_alone():
     pred = predict_parts(m, mesh, m.mean_code(), height=1.1 * float(np.ptp(ref.vertices[:, 1])))
     assert pred.refinement is not None and pred.refinement.method == "nearest-point"
     assert (pred.labels == ref.part_labels()).mean() > 0.999  # the untrained head could not do this
-    alone = predict_parts(m, mesh, m.mean_code(), refine=False)
+    alone = predict_parts(m, mesh, m.mean_code(), options=PartOptions(refine=False))
     assert alone.refinement is None and np.array_equal(alone.labels, pred.head_labels)
 
 
@@ -211,7 +219,7 @@ def test_a_quadruped_shape_module_is_refined_only_with_its_own_reference():
     mesh = _box_mesh()
     assert predict_parts(m, mesh, m.mean_code(), height=1.6).refinement is None  # P alone by default
     with pytest.raises(ValueError, match="quadruped reference"):
-        predict_parts(m, mesh, m.mean_code(), height=1.6, refine=True)
+        predict_parts(m, mesh, m.mean_code(), height=1.6, options=PartOptions(refine=True))
     with pytest.raises(ValueError, match="reference is a human"):
         predict_parts(m, mesh, m.mean_code(), height=1.6, reference=reference_human())
 
@@ -338,7 +346,7 @@ def test_fused_parts_are_the_parts_both_predictors_allow():
     m = _tiny_model()
     v, f = _box_mesh()
     code = m.mean_code()
-    plain = dict(height=1.6, smooth=0, component_vote=2.0, refine=False)
+    plain = dict(height=1.6, options=PartOptions(smooth=0, component_vote=2.0, refine=False))
     base = predict_parts(m, (v, f), code, **plain)
     assert base.fused_labels is None
     uniform = np.full((len(v), HUMAN.num_parts), 1.0 / HUMAN.num_parts)

@@ -33,7 +33,7 @@ from zptlib.models.shape import (
     occupancy_loss,
 )
 
-__all__ = ["ShapeFit", "ShapeFitConfig", "PartPrediction", "Reconstruction", "fit_shape_code", "fit_recipe", "predict_occupancy", "predict_parts",
+__all__ = ["ShapeFit", "ShapeFitConfig", "PartOptions", "PartPrediction", "Reconstruction", "fit_shape_code", "fit_recipe", "predict_occupancy", "predict_parts",
            "volumetric_iou", "reconstruct"]  # fmt: skip
 
 
@@ -398,11 +398,31 @@ PART_COMPONENT_VOTE = 0.65
 PART_VOTE_MAX_COMPONENT = 0.25
 
 
+@dataclass(frozen=True)
+class PartOptions:
+    """How :func:`predict_parts` post-processes ``P``'s probabilities (its docstring has the steps).
+
+    Attributes
+    ----------
+    smooth_radius : one-ring smoothing spread over this share of the height (:data:`PART_SMOOTHING_RADIUS`).
+    smooth : exactly this many smoothing rounds instead (None: from ``smooth_radius``).
+    component_vote : a connected component whose majority label holds this share takes it
+        everywhere (:data:`PART_COMPONENT_VOTE`; above 1: no vote).
+    refine : refine with the registered reference (``False``: ``P`` alone, the paper's module; None:
+        refine when the model's skeleton is the human one or a ``reference`` is given).
+    registration : :class:`~zptlib.fitting.part_registration.PartRegistrationConfig` (None: the validated one).
+    """
+
+    smooth_radius: float = PART_SMOOTHING_RADIUS
+    smooth: int | None = None
+    component_vote: float = PART_COMPONENT_VOTE
+    refine: bool | None = None
+    registration: object = None
+
+
 @torch.no_grad()
 def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | None = None, *,
-                  local=None, smooth_radius: float = PART_SMOOTHING_RADIUS, smooth: int | None = None,
-                  component_vote: float = PART_COMPONENT_VOTE, refine: bool | None = None, reference=None,
-                  registration=None, fuse=None, chunk: int = 32768,
+                  local=None, options: PartOptions = PartOptions(), reference=None, fuse=None, chunk: int = 32768,
                   device: str | torch.device = "cpu") -> PartPrediction:  # fmt: skip
     """Part label of every vertex of a character: ``argmax_k P(F([x, s]))_k``, refined by the
     registered reference body.
@@ -445,13 +465,9 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
     fit_or_code : :class:`ShapeFit` from :func:`fit_shape_code`, or a (d,) code.
     height : needed with a bare code when it is not the mesh's own Y extent.
     local : (C, R, R, R) local grid with a bare code (default: the mean local grid).
-    smooth_radius, smooth, component_vote : the post-processing above (defaults
-        :data:`PART_SMOOTHING_RADIUS`, rounds from the radius, :data:`PART_COMPONENT_VOTE`).
-    refine : refine with the registered reference (``False``: ``P`` alone, the paper's module;
-        default None: refine when the model's skeleton is the human one or ``reference`` is given).
+    options : :class:`PartOptions`: smoothing, component vote, refinement and its registration.
     reference : rigged Character on the model's skeleton (default: the average human; a model trained
         on another skeleton is refined only with its own reference).
-    registration : :class:`~zptlib.fitting.part_registration.PartRegistrationConfig` (default: the validated one).
     fuse : (V, K) float part probabilities of every vertex from a second predictor (rows summing
         to 1), or a pose module whose blend weights give them
         (:func:`~zptlib.models.pose_deform.blend_part_probabilities` with this fit), fused with ``P``'s
@@ -481,7 +497,8 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
                         for i in range(0, len(x), chunk)])  # fmt: skip
     prob = torch.softmax(logits, -1).cpu().numpy()
     raw = prob.argmax(-1).astype(np.int64)
-    post = _part_postprocess(v, faces, h, smooth_radius, smooth, component_vote)
+    post = _part_postprocess(v, faces, h, options.smooth_radius, options.smooth, options.component_vote)
+    refine, registration = options.refine, options.registration
     head = post(prob) if post is not None else raw
     fused = None
     used = prob  # the probabilities the labels come from
@@ -610,5 +627,6 @@ def quadruped_parts(shape_model, character, fit, reference=None) -> np.ndarray:
     """(V,) int64 parts of an animal from the quadruped shape module: ``predict_parts`` without the
     default refinement by the average *human* (wrong for animals); with ``reference`` (the average
     quadruped Character), refined by that instead, where ``predict_parts`` can."""
-    pred = predict_parts(shape_model, character, fit, refine=reference is not None, reference=reference)
+    pred = predict_parts(shape_model, character, fit, options=PartOptions(refine=reference is not None),
+                         reference=reference)  # fmt: skip
     return np.asarray(pred.labels, dtype=np.int64)
