@@ -128,7 +128,8 @@ def _build_real(split: str) -> Callable[[Path, str, int, int], dict]:
 
 
 _REAL = ("data_gen/real.py", "data_gen/real_assets/sources.json", "zptlib/io/gltf_rig.py", "zptlib/io/rig_parts.py",
-         "zptlib/io/gltf_compression.py", "data_gen/motions.py", "data_gen/val_motions.py", "data_gen/clips.py")  # fmt: skip
+         "zptlib/io/rig_motion.py", "zptlib/io/gltf_compression.py", "data_gen/motions.py", "data_gen/val_motions.py",
+         "data_gen/clips.py")  # fmt: skip
 
 
 def _build_eval_pairs(out_dir: Path, preset: str, seed: int, workers: int) -> dict:

@@ -62,3 +62,28 @@ def test_manifest_hash_ignores_workers_and_timing_counts():
 def test_workers_are_not_part_of_the_cache_key():
     m = build.build("humans", "fast", quiet=True)
     assert build.build("humans", "fast", quiet=True, workers=2) == m  # a cache hit, whatever N
+
+
+def test_every_kit_module_a_set_builder_reads_is_in_its_sources():
+    """A set is rebuilt when its sources change (``source_hash``): every zptlib module that a set's
+    data_gen files import must be among them (the worker pool and the manifest reader excepted: they
+    do not shape the content), or a change there would leave a stale set (real-val read
+    ``zptlib/io/rig_motion.py`` unlisted)."""
+    import ast
+
+    from zptlib import REPO_ROOT
+
+    infrastructure = {"zptlib/core/parallel.py", "zptlib/io/datasets.py"}
+    for name, spec in build.SETS.items():
+        files = set(build._CORE_SOURCES) | set(spec.sources)
+        for dep in spec.needs:
+            files |= set(build.SETS[dep].sources)
+        missing = set()
+        for rel in (f for f in files if f.startswith("data_gen/") and f.endswith(".py")):
+            for node in ast.walk(ast.parse((REPO_ROOT / rel).read_text())):
+                if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("zptlib"):
+                    for mod in [node.module] + [f"{node.module}.{a.name}" for a in node.names]:
+                        path = mod.replace(".", "/") + ".py"
+                        if (REPO_ROOT / path).exists() and path not in files | infrastructure:
+                            missing.add(path)
+        assert not missing, f"{name}: {sorted(missing)}"
