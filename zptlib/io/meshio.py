@@ -519,12 +519,12 @@ def axis_name(axis: int, sign: float) -> str:
     return ("+" if sign > 0 else "-") + "xyz"[axis]
 
 
-def surface_samples(vertices: np.ndarray, faces: np.ndarray, n: int = N_SAMPLES) -> np.ndarray:
-    """Area-weighted surface samples ``(n, 3)``: the cues weigh surface, not vertex density (a
-    finely meshed head must not outvote the feet)."""
+def surface_samples(vertices: np.ndarray, faces: np.ndarray, n: int = N_SAMPLES, seed: int = 0) -> np.ndarray:
+    """Area-weighted surface samples ``(n, 3)`` drawn with ``seed``: the cues weigh surface, not
+    vertex density (a finely meshed head must not outvote the feet)."""
     # Areas at unit size: scale-safe, see check_geometry.
     area = face_areas(vertices / float(np.ptp(vertices, axis=0).max()), faces)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     cdf = np.cumsum(area)
     idx = np.minimum(np.searchsorted(cdf, rng.random(n) * cdf[-1], side="right"), len(faces) - 1)
     r = rng.random((n, 2))

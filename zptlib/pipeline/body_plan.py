@@ -366,7 +366,7 @@ def detect_body_plan(vertices, faces, *, seed: int = 0) -> BodyPlan:
         vertices, zero-area faces), naming the problem.
     """
     v, f = _validate(vertices, faces)
-    p = _samples(v, f, seed)
+    p = meshio.surface_samples(v, f, N_SAMPLES, seed)
     c, axes, ext = _principal(p)
     if ext[2] < FLAT_SHARE * ext[0]:
         raise ValueError(
@@ -489,16 +489,3 @@ def _decide(p: np.ndarray, size: float, cands: list[Candidate], feet_of: list, v
         f"holds {max(head_share, 1 - head_share):.0%} of the upper surface beyond the legs"
     )
     return plan("quadruped", min(conf, margin), forward, np.cross(up, forward))
-
-
-def _samples(v: np.ndarray, f: np.ndarray, seed: int) -> np.ndarray:
-    """``(N_SAMPLES, 3)`` area-weighted surface samples drawn with ``seed``."""
-    area = meshio.face_areas(v / float(np.ptp(v, axis=0).max()), f)
-    rng = np.random.default_rng(seed)
-    cdf = np.cumsum(area)
-    idx = np.minimum(np.searchsorted(cdf, rng.random(N_SAMPLES) * cdf[-1], side="right"), len(f) - 1)
-    r = rng.random((N_SAMPLES, 2))
-    flip = r.sum(1) > 1
-    r[flip] = 1 - r[flip]
-    t = v[f[idx]]
-    return t[:, 0] + r[:, :1] * (t[:, 1] - t[:, 0]) + r[:, 1:] * (t[:, 2] - t[:, 0])
