@@ -40,9 +40,8 @@ import numpy as np
 from zptlib import REPO_ROOT
 from zptlib.core.frame import axes_to_canonical
 from zptlib.io.gltf_rig import RiggedMesh, read_rig
-from zptlib.core.lbs import nearest_rotation
 from zptlib.core.presets import REAL_FRAMES, preset_name
-from zptlib.io.rig_motion import joints_carrying_their_own
+from zptlib.io.rig_motion import joint_turns, joints_carrying_their_own
 from zptlib.io.rig_parts import coincident_bones, map_rig
 from zptlib.core.skeleton import HUMAN, QUADRUPED
 
@@ -152,8 +151,7 @@ def frame_rotation(up: str, forward: str) -> np.ndarray:
 def _deltas_from_rig(src: RiggedMesh, clip, times: np.ndarray, rig: RiggedMesh) -> np.ndarray:
     """(T, J, 3, 3) world rotations of ``rig``'s joints from ``src``'s clip, by joint name."""
     g = src.joint_world(clip, times)
-    rest = nearest_rotation(src.rest_joints[:, :3, :3])  # the scale of a joint's frame left out
-    rot = nearest_rotation(g[:, :, :3, :3]) @ np.swapaxes(rest, -1, -2)[None]
+    rot = joint_turns(g, src.rest_joints)
     index = {n: k for k, n in enumerate(src.joint_names)}
     return _inherit(rig, [index.get(n) for n in rig.joint_names], rot)
 
@@ -312,13 +310,7 @@ def build_character(entry: dict, split: str, sources: dict[str, dict], n_frames:
     names = tuple(rmap.joint[i] for i in np.flatnonzero(mapped))
     src = pos[pick][:, mapped] @ to_canon.T  # source joints in the canonical axes (facing +Z)
     rest_src = rig.rest_joints[mapped, :3, 3] @ to_canon.T
-    # Each source joint's turn from its bind pose, W_posed W_rest^-1, in the canonical axes.
-    # (The scale of a joint's frame is left out: a rig's scale is no turn.)
-    turn = (
-        nearest_rotation(world[pick][:, turned][..., :3, :3])
-        @ np.swapaxes(nearest_rotation(rig.rest_joints[turned, :3, :3]), -1, -2)[None]
-    )
-    rot_src = to_canon[None, None] @ turn @ to_canon.T[None, None]
+    rot_src = joint_turns(world[pick][:, turned], rig.rest_joints[turned], to_canon)  # canonical axes
     return {
         "rest": rig.vertices.astype(np.float32),
         "faces": rig.faces.astype(np.int32),

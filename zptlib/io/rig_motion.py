@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ClipInfo", "list_clips", "rig_joints", "split_source"]
+__all__ = ["ClipInfo", "list_clips", "rig_joints", "split_source", "joint_turns", "joints_carrying_their_own"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,34 @@ def split_source(text: str) -> tuple[Path, str | None]:
             if rest.startswith(":"):
                 return Path(text[:end]), rest[1:] or None
     return Path(text), None
+
+
+def joint_turns(world: np.ndarray, rest: np.ndarray, axes: np.ndarray | None = None) -> np.ndarray:
+    """Each joint's world turn from its bind pose, ``R(W) R(W_rest)^T``.
+
+    ``R`` is :func:`zptlib.core.lbs.nearest_rotation` (a joint frame's scale is no turn).
+
+    Parameters
+    ----------
+    world : (T, J, 4, 4) or (T, J, 3, 3) posed world transforms of a rig's joints.
+    rest : (J, 4, 4) or (J, 3, 3) their bind-pose transforms.
+    axes : optional (3, 3) rotation into another frame (rows: its axes in the rig's), applied as
+        ``A R A^T`` (the canonical axes of a file's frame, :func:`zptlib.core.frame.axes_to_canonical`).
+
+    Returns
+    -------
+    (T, J, 3, 3) float64.
+    """
+    from zptlib.core.lbs import nearest_rotation
+
+    turn = (
+        nearest_rotation(np.asarray(world)[..., :3, :3])
+        @ np.swapaxes(nearest_rotation(np.asarray(rest)[..., :3, :3]), -1, -2)[None]
+    )
+    if axes is None:
+        return turn
+    a = np.asarray(axes, dtype=np.float64)
+    return a[None, None] @ turn @ a.T[None, None]
 
 
 def joints_carrying_their_own(ours, parents, mapped, skeleton=None) -> np.ndarray:
@@ -118,7 +146,6 @@ def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
     """
     from zptlib.core.frame import axes_to_canonical
     from zptlib.io.gltf_rig import read_rig
-    from zptlib.core.lbs import nearest_rotation
     from zptlib.io.rig_parts import coincident_bones, map_rig
     from zptlib.core.skeleton import Joints
 
@@ -149,14 +176,8 @@ def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
     world = rig.joint_world(chosen, chosen.frame_times(fps))
     names = tuple(rmap.joint[i] for i in np.flatnonzero(mapped))
     pos = world[:, mapped][..., :3, 3] @ to_canon.T
-    # Each joint's turn from its bind pose, W_posed W_rest^-1, in the canonical axes.
-    # (The scale of a joint's frame is left out: a rig's scale is no turn.)
     # A joint on another's place (a torso on the hips) has no bone, so no position, but its turn.
-    turn = (
-        nearest_rotation(world[:, turned][..., :3, :3])
-        @ np.swapaxes(nearest_rotation(rig.rest_joints[turned][:, :3, :3]), -1, -2)[None]
-    )
-    rot = to_canon[None, None] @ turn @ to_canon.T[None, None]
+    rot = joint_turns(world[:, turned], rig.rest_joints[turned], to_canon)
     rot_names = tuple(rmap.joint[i] for i in np.flatnonzero(turned))
     return Joints(pos, names, None, float(fps), rest=rest[mapped] @ to_canon.T, rotations=rot,
                   rotation_names=rot_names)  # fmt: skip
