@@ -7,6 +7,16 @@ import pytest
 os.environ.setdefault("WARP_LOG_LEVEL", "error")
 
 
+@pytest.fixture(scope="session", autouse=True)
+def private_body_cache(tmp_path_factory):
+    """The average human cached in a fresh directory per session (``$ZPT_CACHE_DIR``), never the user's;
+    the subprocesses of the CLI and batch tests inherit it, so they read the session's body."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("ZPT_CACHE_DIR", str(tmp_path_factory.mktemp("zpt-body-cache")))
+    yield
+    mp.undo()
+
+
 @pytest.fixture(scope="session")
 def avatar():
     """The fixed average human (source avatar), canonical frame, T-pose."""

@@ -1,5 +1,6 @@
 """The kit's body model: Anny bodies as :class:`~zptlib.core.character.Character`s, the one place that
-talks to Anny (as ``smplx`` keeps its body models), and the average human, built once per process.
+talks to Anny (as ``smplx`` keeps its body models), and the average human, built once per machine
+(cached on disk, :func:`average_human_cache_path`) and read once per process.
 
 Conversion steps, all here so no other module knows Anny's conventions:
 
@@ -15,10 +16,15 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
+import importlib.metadata
 import io
+import json
+import logging
 import os
 import sys
 import tempfile
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -26,6 +32,21 @@ import torch
 from zptlib.core import frame, skeleton
 from zptlib.core.character import Character
 from zptlib.core.pose import pose_character
+
+_log = logging.getLogger(__name__)
+
+#: Version of the on-disk body cache's layout (:func:`average_human_cache_path`); bump it when what
+#: a cache file holds changes, so old files are ignored rather than misread.
+CACHE_FORMAT = 1
+
+#: The average human's phenotypes (:func:`average_human`), in the order Anny is given them.
+AVERAGE_HUMAN_PHENOTYPES = {"gender": 0.5, "muscle": 0.5, "weight": 0.5, "proportions": 0.5, "age": 2 / 3,
+                            "height": 0.375}  # fmt: skip
+
+# The kit's modules whose code turns Anny's output into the average human: their source is part of
+# the cache key, so an edit to the conversion (frame, T-pose, LBS ...) rebuilds the cached body
+# instead of serving one the current code would not make.
+_BUILD_MODULES = ("body", "character", "frame", "lbs", "mesh", "pose", "skeleton")
 
 
 @contextlib.contextmanager
@@ -188,12 +209,94 @@ def anny_characters(
     return out
 
 
+def cache_dir() -> Path:
+    """The kit's cache directory: ``$ZPT_CACHE_DIR``, else ``$ZPT_CACHE`` (the shape-code cache's
+    variable, so one setting moves both), else ``$XDG_CACHE_HOME/zpt-kit``, else ``~/.cache/zpt-kit``.
+    Nothing is created here."""
+    for var in ("ZPT_CACHE_DIR", "ZPT_CACHE"):
+        if os.environ.get(var):
+            return Path(os.environ[var])
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "zpt-kit"
+
+
+def _package_version(name: str) -> str:
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def _cache_key(what: str, params: dict) -> str:
+    """Hash of everything a cached body depends on: the cache format, the body model's version (and
+    torch's and numpy's, which compute it), the build parameters and the kit's conversion code."""
+    here = Path(__file__).resolve().parent
+    code = hashlib.sha256()
+    for m in _BUILD_MODULES:
+        code.update((here / f"{m}.py").read_bytes())
+    spec = {"format": CACHE_FORMAT, "what": what, "params": params, "code": code.hexdigest(),
+            "versions": {p: _package_version(p) for p in ("anny", "torch", "numpy")}}  # fmt: skip
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:24]
+
+
+def average_human_cache_path() -> Path:
+    """The file the average human is cached in: ``cache_dir()/bodies/average_human-<key>.npz``, the key
+    hashing Anny's version, :data:`AVERAGE_HUMAN_PHENOTYPES`, :data:`CACHE_FORMAT` and the conversion
+    code (a changed key is a new file: the body is rebuilt)."""
+    key = _cache_key("average_human", AVERAGE_HUMAN_PHENOTYPES)
+    return cache_dir() / "bodies" / f"average_human-{key}.npz"
+
+
+def _read_cached(path: Path) -> Character | None:
+    """The character cached at ``path``, or None when there is none or it cannot be trusted."""
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["key"]) != path.stem:  # a file renamed or copied by hand: its key is not this one
+                raise ValueError(f"its key {str(z['key'])!r} is not the file's")
+            return Character(z["vertices"], z["faces"], z["weights"], z["joints"], str(z["name"]),
+                             json.loads(str(z["meta"])), skeleton.get(str(z["skeleton"])))  # fmt: skip
+    except Exception as e:  # corrupt, truncated or foreign: rebuild, never crash
+        _log.warning("zpt-kit: rebuilding the unreadable body cache %s (%s: %s)", path, type(e).__name__, e)
+        return None
+
+
+def _write_cached(path: Path, character: Character) -> None:
+    """Write ``character`` to ``path`` atomically (a temporary file, then ``os.replace``: a reader never
+    sees half a file, two writers never mix); an unwritable cache only costs the next process a build."""
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            # Uncompressed: the arrays are stored exactly and read in milliseconds.
+            np.savez(f, key=np.array(path.stem), vertices=character.vertices, faces=character.faces,
+                     weights=character.weights, joints=character.joints, name=np.array(character.name),
+                     meta=np.array(json.dumps(character.meta)), skeleton=np.array(character.skeleton.name))  # fmt: skip
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; the cache is no secret, others may share it
+        os.replace(tmp, path)
+    except OSError as e:
+        _log.warning("zpt-kit: cannot write the body cache %s (%s); it is rebuilt next time", path, e)
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+
+
+def _build_average_human() -> Character:
+    ph = {k: np.array([v]) for k, v in AVERAGE_HUMAN_PHENOTYPES.items()}
+    return anny_characters(ph, names=["average-human"])[0]
+
+
 @functools.lru_cache(maxsize=1)
 def _average_human() -> Character:
-    ph = {k: np.array([0.5]) for k in ("gender", "muscle", "weight", "proportions")}
-    ph["age"] = np.array([2 / 3])
-    ph["height"] = np.array([0.375])
-    return anny_characters(ph, names=["average-human"])[0]
+    # The disk cache saves each process the Anny build (seconds); the lru_cache saves each call the read.
+    path = average_human_cache_path()
+    c = _read_cached(path)
+    if c is None:
+        c = _build_average_human()
+        _write_cached(path, c)
+    return c
 
 
 def average_human() -> Character:
@@ -201,8 +304,9 @@ def average_human() -> Character:
     reference body of the nearest-point baselines.
 
     Phenotypes at 0.5 except age 2/3 (Anny's "young" adult anchor) and height 0.375, which give
-    an adult of about 1.7 m. Built once per process; each call returns a copy, so a caller that
-    edits its arrays never changes anyone else's."""
+    an adult of about 1.7 m. Built once and cached on disk (:func:`average_human_cache_path`; the
+    cached arrays are the built ones, bit for bit), read once per process; each call returns a copy,
+    so a caller that edits its arrays never changes anyone else's."""
     c = _average_human()
     return Character(
         c.vertices.copy(), c.faces.copy(), c.weights.copy(), c.joints.copy(), c.name, dict(c.meta)

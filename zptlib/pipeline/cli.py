@@ -32,9 +32,8 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from zptlib.pipeline.outputs import TransferFiles, output_paths, rig_files, rig_paths, transfer_files
+# Only the standard library at import time: `zpt --help` and argument errors must not wait for
+# numpy, torch or the body model (issue (P)); each command imports what it runs.
 
 __all__ = [
     "main",
@@ -50,6 +49,12 @@ __all__ = [
 
 #: Exit status for errors the user can fix (bad input, existing output).
 USAGE_ERROR = 2
+
+#: The ``--method`` and ``--skeleton`` choices, spelled out here because the modules that define them
+#: (:data:`zptlib.pipeline.config.METHODS`, :data:`~zptlib.pipeline.config.SKELETONS`) import torch;
+#: ``tests/test_startup.py`` keeps them equal.
+METHOD_CHOICES = ("ours", "paper-recipe", "part-level", "skinning")
+SKELETON_CHOICES = ("human", "quadruped", "auto")
 
 
 def name_value(text: str) -> tuple[str, str]:
@@ -87,6 +92,8 @@ def read_pose_file(path: str | Path):
       any biped skeleton;
     - ``.json``: ``{"names": [...], "positions": [[[x, y, z], ...], ...], "name_map": "mixamo"}``.
     """
+    import numpy as np
+
     from zptlib.pipeline.transfer import Joints
 
     p = Path(path)
@@ -120,9 +127,7 @@ def read_pose_file(path: str | Path):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``python -m zptlib``."""
-    from zptlib.pipeline.transfer import METHODS, SKELETONS
-
+    """The argument parser of ``python -m zptlib`` (builds without importing numpy or torch)."""
     parser = argparse.ArgumentParser(
         prog="zpt", description="zpt-kit: zero-shot pose transfer onto unrigged stylized 3D characters."
     )
@@ -161,7 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-ttt", action="store_true", help="skip test-time training (faster, less accurate)")
     t.add_argument(
         "--method",
-        choices=tuple(METHODS),
+        choices=METHOD_CHOICES,
         default="ours",
         help="ours (default) or a baseline of the results tables: paper-recipe (pose module trained on humans "
         "only), part-level (one rigid transform per predicted part), skinning (the average human's weights)",
@@ -187,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--pose-checkpoint", help="a pose-deformation checkpoint (default: the committed one)")
     t.add_argument(
         "--skeleton",
-        choices=SKELETONS,
+        choices=SKELETON_CHOICES,
         default="human",
         help="the modules' rig: human (default), quadruped (an animal: the quadruped modules, the hippo test clips "
         "as --motion) or auto (detected from the mesh, zptlib.pipeline.body_plan)",
@@ -340,6 +345,7 @@ def pose_and_stem(motion: str | None = None, pose_file: str | None = None, motio
 def _transfer(args) -> int:
     from tqdm.auto import tqdm
 
+    from zptlib.pipeline.outputs import TransferFiles, output_paths, transfer_files
     from zptlib.pipeline.transfer import detect_skeleton, load_models, resolve_pose
 
     target = Path(args.target)
@@ -404,7 +410,7 @@ def _transfer(args) -> int:
 def rig_sources(motions=(), motion_from=(), pose_files=()) -> list[tuple[str, object]]:
     """The named clips of ``zpt rig``'s ``--motion`` / ``--motion-from SOURCE:CLIP`` / ``--pose-file``
     options, in that order: ``[(name, pose source)]``, a ``--motion-from`` clip as ``(source path,
-    clip name)`` (:func:`rig_files` reads it); the names must differ."""
+    clip name)`` (:func:`zptlib.pipeline.outputs.rig_files` reads it); the names must differ."""
     from zptlib.io.rig_motion import list_clips, split_source
 
     sources: list[tuple[str, object]] = [(m, m) for m in motions]
@@ -432,6 +438,8 @@ def rig_config(args):
 
 
 def _rig(args) -> int:
+    from zptlib.pipeline.outputs import rig_files, rig_paths
+
     target = Path(args.target)
     if target.is_dir():
         return _rig_batch(args)

@@ -1,7 +1,11 @@
 """Loading the modules a transfer runs (shape, pose prior, pose deformation and the source avatar:
 :func:`load_human_models`, :func:`load_quadruped_models`; :func:`zptlib.pipeline.skeletons.load_models`
 picks one by skeleton) and the driving avatar of test-time training (:func:`source_avatar`,
-:func:`driving_code`)."""
+:func:`driving_code`).
+
+Checkpoints are read once per process: the modules of a pose checkpoint are kept by its resolved
+path, modification time and size (and its shape checkpoint's), so calls that name one file in
+different ways share one :class:`Models`, and a file rewritten in place is read again."""
 
 from __future__ import annotations
 
@@ -56,10 +60,14 @@ def load_human_models(pose_checkpoint: str | None = None, method: str = "ours") 
     path = Path(pose_checkpoint) if pose_checkpoint else REPO_ROOT / "checkpoints" / file
     if not path.exists():
         raise ValueError(f"the {method!r} pose checkpoint is missing: {path}")
-    pose_model, ck = load_pose_deform(path)
-    shape_path = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
-    shape_model = load_shape_model(shape_path)[0]
-    return Models(pose_model, shape_model, load_pose_prior(), str(shape_path))
+
+    def load() -> Models:
+        pose_model, ck = load_pose_deform(path)
+        shape_path = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
+        shape_model = load_shape_model(shape_path)[0]
+        return Models(pose_model, shape_model, load_pose_prior(), str(shape_path))
+
+    return _once_per_file(path, "human", load)
 
 
 def load_quadruped_models(pose_checkpoint: str | None = None, method: str = "ours") -> Models:
@@ -76,13 +84,42 @@ def load_quadruped_models(pose_checkpoint: str | None = None, method: str = "our
         raise ValueError(f"method must be one of {tuple(METHODS)}, got {method!r}")
     if method not in QUADRUPED_METHODS:
         raise ValueError(f"method {method!r} has no quadruped module; use one of {QUADRUPED_METHODS}")
-    path = quadruped_checkpoint(pose_checkpoint)
-    pose_model, ck = load_pose_deform(path)
-    shape_path = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
-    shape_model = load_shape_model(shape_path)[0]
-    return Models(
-        pose_model, shape_model, pose_model.pose_prior, str(shape_path), "quadruped", average_quadruped()
-    )
+    path = Path(quadruped_checkpoint(pose_checkpoint))
+
+    def load() -> Models:
+        pose_model, ck = load_pose_deform(path)
+        shape_path = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
+        shape_model = load_shape_model(shape_path)[0]
+        return Models(
+            pose_model, shape_model, pose_model.pose_prior, str(shape_path), "quadruped", average_quadruped()
+        )
+
+    return _once_per_file(path, "quadruped", load)
+
+
+def _file_identity(path: str | Path) -> tuple[str, int, int] | None:
+    """``(resolved path, mtime in ns, size)`` of a file, None when it cannot be read."""
+    try:
+        p = Path(path).resolve()
+        st = p.stat()
+    except OSError:
+        return None
+    return str(p), st.st_mtime_ns, st.st_size
+
+
+def _once_per_file(path: Path, skeleton: str, load) -> Models:
+    """``load()``'s :class:`Models` of the pose checkpoint ``path``, read once per process per version
+    of the file and of its shape checkpoint (one entry per resolved path: a rewrite replaces it)."""
+    ident = _file_identity(path)
+    if ident is None:  # cannot stat it: let the loader raise its own error
+        return load()
+    slot = (skeleton, ident[0])
+    hit = _LOADED.get(slot)
+    if hit is not None and hit[0] == ident and _file_identity(hit[2].shape_checkpoint) == hit[1]:
+        return hit[2]
+    models = load()
+    _LOADED[slot] = (ident, _file_identity(models.shape_checkpoint), models)
+    return models
 
 
 def source_avatar(models: Models):
@@ -103,3 +140,5 @@ def driving_code(models: Models, seed: int):
 
 
 _DRIVING_CODES: dict = {}
+# (skeleton, resolved pose checkpoint) -> (its identity, its shape checkpoint's, Models): _once_per_file.
+_LOADED: dict = {}
