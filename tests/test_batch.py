@@ -3,7 +3,8 @@
 A folder of two small characters and a box (refused: not a biped) with two clips of four frames,
 no test-time training: every job's outputs are where the single-file command puts them, the
 summary lists every job, a second run skips the done jobs, a deleted or half-written output redoes
-only its job, two worker processes write the same numbers as one, and an empty folder is an error.
+only its job, a changed option (or none recorded) redoes the jobs it made, two worker processes
+write the same numbers as one, and an empty folder is an error.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
+import json
 import shutil
 from pathlib import Path
 
@@ -141,6 +143,37 @@ def test_a_second_run_skips_the_done_jobs_and_redoes_only_missing_or_half_writte
     assert "4 done, 0 skipped, 2 refused" in stdout
 
 
+def test_a_changed_option_redoes_the_job_and_the_same_options_skip_it(first_run, folder, tmp_path):
+    """Outputs complete but made with other frames (which the outputs alone cannot tell apart) are
+    redone, their extra frames removed; the same options again skip; no record redoes too."""
+    only = tmp_path / "only"  # alice alone: the first run's alice/walk is this batch's one job
+    only.mkdir()
+    shutil.copy(folder / "alice.obj", only)
+    out = tmp_path / "out"
+    shutil.copytree(first_run[0], out)
+    job = batch.transfer_jobs([only / "alice.obj"], only, ["walk"], out)[0]
+    record = out / "alice" / "walk.options.json"
+    assert batch.options_path(job, batch.TransferSettings(None, ())) == record and record.is_file()
+    walk = ["transfer", only, "--motion", "walk", "--no-ttt", "--quiet", "--out", out]
+    # Same options as the first run's (its other clip, run, is not an option of this job): skipped.
+    assert "1 jobs: 0 done, 1 skipped" in _run([*walk, "--frames", "0:4"])[1]
+    code, stdout, _ = _run([*walk, "--frames", "0:3"])
+    assert code == 0 and "1 jobs: 1 done, 0 skipped" in stdout
+    row = _summary(out)[("alice", "walk")]
+    assert row["status"] == "redone: options changed"
+    assert row["message"].startswith("changed: frames; 3 frames")
+    assert sorted(p.name for p in (out / "alice" / "walk").iterdir()) == sorted(
+        [f"frame_{i:04d}.obj" for i in range(3)] + ["walk.glb", "transfer.json"]
+    )
+    assert json.loads(record.read_text())["options"]["frames"] == "slice(0, 3, None)"
+    assert "1 jobs: 0 done, 1 skipped" in _run([*walk, "--frames", "0:3"])[1]
+    # Outputs without a record (a kit from before the records, a run killed just before it): redone.
+    record.unlink()
+    assert "1 jobs: 1 done, 0 skipped" in _run([*walk, "--frames", "0:3"])[1]
+    assert _summary(out)[("alice", "walk")]["status"] == "redone: options not recorded"
+    assert record.is_file() and "1 skipped" in _run([*walk, "--frames", "0:3"])[1]
+
+
 @pytest.mark.slow
 def test_two_workers_write_the_same_numbers_as_one(first_run, folder, tmp_path):
     from zptlib.io.export import read_animated_glb
@@ -164,7 +197,9 @@ def test_zpt_rig_on_a_folder_writes_one_glb_per_character(folder, tmp_path):
     args = ["rig", folder, "--out", out, "--motion", "walk", "--motion", "jump", "--frames", "0:4", "--quiet"]
     code, stdout, stderr = _run(args)
     assert code == 1 and "3 jobs: 2 done, 0 skipped, 1 refused, 0 failed" in stdout and "crate.obj" in stderr
-    assert sorted(p.name for p in out.iterdir()) == ["alice.glb", "bob.glb", "summary.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "alice.glb", "alice.options.json", "bob.glb", "bob.options.json", "summary.csv"
+    ]  # fmt: skip
     for name in ("alice", "bob"):
         back = read_rig(out / f"{name}.glb")
         assert [c.name for c in back.clips] == ["walk", "jump"] and back.num_joints == 21
@@ -178,6 +213,9 @@ def test_zpt_rig_on_a_folder_writes_one_glb_per_character(folder, tmp_path):
     assert "0 done, 2 skipped, 1 refused" in _run(args)[1]
     assert "2 done, 0 skipped, 1 refused" in _run(args[:-5] + ["--frames", "0:4", "--quiet"])[1]
     assert [c.name for c in read_rig(out / "alice.glb").clips] == ["walk"]
+    row = _summary(out)[("alice", "walk")]
+    assert row["status"] == "redone: options changed"
+    assert row["message"].startswith("changed: clips, sources;")
     # Only characters: exit status 0.
     only = tmp_path / "only"
     only.mkdir()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tests.gltf_helpers import quat, two_bone_rig
-from zptlib.io.gltf_rig import GltfError, quat_to_matrix, read_rig, trs_matrix
+from zptlib.io.gltf_rig import DEFAULT_FPS, GltfError, clip_fps, quat_to_matrix, read_rig, trs_matrix
 
 
 def _rot(axis, deg):
@@ -95,6 +95,50 @@ def test_cubicspline_translation(tmp_path):
     r = read_rig(b.write_glb(tmp_path / "cubic.glb"))
     p = r.joint_world("clip", [0.25])[0, 0, :3, 3]
     np.testing.assert_allclose(p, [0.15625, 1.0, 0.0], atol=1e-6)
+
+
+def test_uneven_keys_are_resampled_on_a_uniform_grid(tmp_path):
+    b, v, n = two_bone_rig()
+    # Keys every 0.04 s, and two more between (0.06, 0.26): the median step is 0.04 s, 25 fps; the
+    # last key, between two frames, is reached by one more frame that holds it.
+    times = np.array([0.0, 0.04, 0.06, 0.08, 0.12, 0.16, 0.2, 0.24, 0.26])
+    x = np.array([0.0, 1.0, 3.0, 2.0, 2.0, 5.0, 4.0, 7.0, 6.0])
+    vals = np.stack([x, np.ones(9), np.zeros(9)], axis=1)
+    _add_clip(b, n["root"], "translation", times, vals)
+    r = read_rig(b.write_glb(tmp_path / "uneven.glb"))
+    c = r.clips[0]
+    assert c.fps == 25.0 and c.duration == pytest.approx(0.26)
+    t = c.frame_times()
+    np.testing.assert_allclose(t, np.arange(8) / 25.0, rtol=0, atol=1e-12)
+    got = r.joint_world(c)[:, 0, :3, 3]  # the default times: that grid
+    keys = times.astype(np.float32).astype(np.float64)  # the file's float32 key times
+    np.testing.assert_allclose(got[:, 0], np.interp(t, keys, x), atol=1e-6)
+    np.testing.assert_allclose(got[:, 1:], np.broadcast_to([1.0, 0.0], (8, 2)), atol=1e-7)
+    assert got[-1, 0] == pytest.approx(6.0)  # the last key is reached
+    np.testing.assert_allclose(c.frame_times(10.0), [0.0, 0.1, 0.2, 0.3])  # any other rate too
+
+
+def test_clip_fps_from_the_key_times_and_extras(tmp_path):
+    grid24 = (np.arange(10) / 24.0).astype(np.float32)
+    two = np.array([0.0, 1.25], np.float32)  # start and end only: counts once
+    assert clip_fps([grid24, two, grid24]) == (24.0, True)  # float32 rounding snapped
+    assert clip_fps([(np.arange(10) * 1001 / 30000).astype(np.float32)])[0] == pytest.approx(30000 / 1001)
+    assert clip_fps([grid24], 24) == (24.0, True)
+    assert clip_fps([grid24[::2]], 24) == (24.0, True)  # every other frame keyed: on its grid
+    assert clip_fps([grid24], 30.0) == (24.0, False)  # extras contradicted by the keys
+    assert clip_fps([grid24], True) == (24.0, True)  # not a number: no declared rate
+    assert clip_fps([np.zeros(1)], 25.0) == (25.0, True)  # one key: nothing to contradict it
+    assert clip_fps([np.zeros(1)]) == (DEFAULT_FPS, True)
+    assert clip_fps([two]) == (DEFAULT_FPS, True)  # interpolation keys, not frames
+    uneven = np.array([0.0, 0.04, 0.06, 0.08, 0.12, 0.16, 0.2, 0.24, 0.26], np.float32)
+    assert clip_fps([uneven]) == (25.0, True)
+    assert clip_fps([uneven * 2.5]) == (DEFAULT_FPS, True)  # 10 keys a second: sparser than frames
+    # Read from a file: a contradicted extras.fps is noted.
+    b, v, n = two_bone_rig()
+    _add_clip(b, n["child"], "rotation", grid24, np.tile(quat([0, 0, 1], 10), (10, 1)))
+    b.json["animations"][0]["extras"] = {"fps": 30}
+    r = read_rig(b.write_glb(tmp_path / "fps.glb"))
+    assert r.clips[0].fps == 24.0 and any("extras.fps 30 disagrees" in note for note in r.notes)
 
 
 def test_joint_world_from_rotations_matches_a_clip(tmp_path):

@@ -215,6 +215,9 @@ def test_human_round_trip_through_read_rig(human_file):
         assert len(rc.channels) == mesh.num_joints + 1  # a rotation per joint, the root's translation
         assert rc.duration == pytest.approx(clip.duration, rel=1e-6)
         assert len(rc.frame_times(clip.fps)) == clip.num_frames
+        # The clip's own rate (its extras.fps, agreeing with its key times) is the default grid.
+        assert rc.fps == clip.fps
+        np.testing.assert_allclose(rc.frame_times(), clip.times, rtol=0, atol=1e-12)
         posed = rig.posed(clip.name, clip.times)
         ref = np.stack([pose_skinned(mesh, clip, k) for k in range(clip.num_frames)])
         err = np.abs(posed - ref).max()
@@ -224,6 +227,43 @@ def test_human_round_trip_through_read_rig(human_file):
         world = rig.joint_world(clip.name, clip.times)
         fk = clip_world_transforms(mesh.parents, mesh.rest_joints, clip)
         assert np.abs(world - fk).max() < 1e-5
+
+
+def _without_extras(path: Path, out: Path) -> Path:
+    """A copy of a GLB whose animations carry no ``extras`` (the fps then only in the key times)."""
+    data = path.read_bytes()
+    n_json = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20 : 20 + n_json])
+    for a in doc["animations"]:
+        a.pop("extras")
+    js = json.dumps(doc).encode()
+    js += b" " * (-len(js) % 4)
+    rest = data[20 + n_json :]
+    header = struct.pack("<III", 0x46546C67, 2, 20 + len(js) + len(rest))
+    out.write_bytes(header + struct.pack("<II", len(js), 0x4E4F534A) + js + rest)
+    return out
+
+
+def test_clips_at_24_and_30_fps_read_back_with_their_fps(human_file, tmp_path):
+    """A GLB with a 30 fps and a 24 fps clip: each reads back at its rate, from ``extras.fps`` or,
+    without it, from the float32 key times alone; a rig clip drives a transfer at that rate."""
+    from zptlib.io.rig_motion import list_clips, rig_joints
+
+    _, clips, path = human_file
+    bare = _without_extras(path, tmp_path / "bare.glb")
+    for p in (path, bare):
+        rig = read_rig(p)
+        assert rig.notes == ()
+        for clip in clips:
+            rc = rig.clip(clip.name)
+            assert rc.fps == clip.fps and len(rc.frame_times()) == clip.num_frames
+            assert rig.posed(clip.name).shape[0] == clip.num_frames  # the default grid: its frames
+    info = {c.name: c for c in list_clips(path)}
+    assert {n: (c.fps, c.frames) for n, c in info.items()} == {"wave": (30.0, 12), "sway": (24.0, 9)}
+    for clip in clips:
+        j = rig_joints(path, clip.name)
+        assert j.fps == clip.fps and j.positions.shape[0] == clip.num_frames
+    assert rig_joints(path, "sway", fps=48.0).positions.shape[0] == 17  # resampled on request
 
 
 def test_tree_order_wide_joints_and_indices(tmp_path):

@@ -21,6 +21,10 @@
   ``LINEAR`` (spherical for rotations), ``STEP`` or ``CUBICSPLINE`` interpolation; before the first
   key and after the last one a channel holds its end value. ``weights`` channels and morph targets
   are ignored with a note (a character's pose is its skeleton's).
+- **Frame rate.** A clip's :attr:`Clip.fps` is read from its key times (:func:`clip_fps`: one over
+  the median step, float32 rounding snapped to a whole or NTSC rate); ``animation.extras.fps``
+  (what :func:`zptlib.io.skinned_gltf.write_skinned_glb` writes) is taken when it agrees with the
+  keys. :meth:`Clip.frame_times` is the uniform grid a clip is resampled on, uneven keys included.
 - **Compression.** ``KHR_draco_mesh_compression`` primitives and ``EXT_meshopt_compression`` /
   ``KHR_meshopt_compression`` buffer views are decoded (:mod:`zptlib.io.gltf_compression`);
   ``KHR_mesh_quantization``'s normalised integer attributes are read as the accessors declare.
@@ -42,7 +46,10 @@ import numpy as np
 
 __all__ = [
     "GltfError",
+    "DEFAULT_FPS",
+    "MIN_KEY_FPS",
     "Clip",
+    "clip_fps",
     "RiggedMesh",
     "read_gltf_json",
     "read_rig",
@@ -76,6 +83,12 @@ _SUPPORTED_REQUIRED = {
 }
 _MESHOPT = ("EXT_meshopt_compression", "KHR_meshopt_compression")
 _DRACO = "KHR_draco_mesh_compression"
+#: Frames per second of a clip whose keys give no frame rate (one key each, or keys sparser than
+#: :data:`MIN_KEY_FPS`); sampling such a clip more densely than its keys loses nothing.
+DEFAULT_FPS = 30.0
+#: Keys sparser than this per second are a hand-keyed clip's interpolation keys, not its frames
+#: (animation "on twos" at 24 fps is 12): such a clip is sampled at :data:`DEFAULT_FPS`.
+MIN_KEY_FPS = 12.0
 
 
 class GltfError(ValueError):
@@ -371,16 +384,85 @@ class Clip:
     name : the animation's name (``"animation_<i>"`` when it has none).
     duration : seconds from 0 to the last key.
     channels : the node channels (translation, rotation, scale) it drives.
+    fps : its frame rate (:func:`clip_fps`), what :meth:`frame_times` samples it at by default.
     """
 
     name: str
     duration: float
     channels: tuple[_Channel, ...] = field(repr=False)
+    fps: float = DEFAULT_FPS
 
-    def frame_times(self, fps: float = 30.0) -> np.ndarray:
-        """(T,) float64 times from 0 to :attr:`duration` at ``fps`` (at least one frame)."""
-        n = int(np.floor(self.duration * fps + 1e-6)) + 1
-        return np.arange(n, dtype=np.float64) / fps
+    def frame_times(self, fps: float | None = None) -> np.ndarray:
+        """The uniform grid the clip is resampled on.
+
+        Parameters
+        ----------
+        fps : frames per second (default: the clip's own :attr:`fps`).
+
+        Returns
+        -------
+        (T,) float64 times ``k / fps`` from 0 up to the first at or after :attr:`duration` (at
+        least one frame), so the last key is always reached: uneven keys whose last one falls
+        between two frames end on one more frame, holding it.
+        """
+        fps = self.fps if fps is None else float(fps)
+        if not (np.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps must be finite and positive, got {fps}")
+        # A hundredth of a frame absorbs float32 key times (1e-4 frames after 1000 frames).
+        n = int(np.ceil(self.duration * fps - 1e-2)) + 1
+        return np.arange(max(n, 1), dtype=np.float64) / fps
+
+
+def _declared_fps(value) -> float | None:
+    """``animation.extras.fps`` as a float, or None when absent or not a finite positive number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    value = float(value)
+    return value if np.isfinite(value) and value > 0 else None
+
+
+def _snap_fps(fps: float) -> float:
+    """``fps`` snapped to a whole rate or an NTSC one (``n * 1000 / 1001``) within 1e-4 of it:
+    float32 key times put ``1 / step`` a few millionths off the rate the file was made at."""
+    for rate in (round(fps), round(fps * 1.001) / 1.001):
+        if rate > 0 and abs(fps - rate) <= 1e-4 * rate:
+            return float(rate)
+    return float(fps)
+
+
+def clip_fps(times: Sequence[np.ndarray], declared=None) -> tuple[float, bool]:
+    """The frame rate of a clip from its channels' key times.
+
+    One over the median step between consecutive keys (pooled over the channels, so a channel of
+    two keys, start and end, does not count more than one keyed every frame); the steps within 5 %
+    of the median are averaged first and the rate snapped to a whole or NTSC one within 1e-4, to
+    undo float32 rounding. ``declared`` (``animation.extras.fps``) is taken instead when the median
+    step is a whole number of its frames (within 2 %): the keys are then on its grid.
+
+    Parameters
+    ----------
+    times : (K,) key times of each channel, seconds.
+    declared : the ``extras.fps`` of the animation, if any.
+
+    Returns
+    -------
+    ``(fps, agrees)``: the rate, and False when a declared rate was left out because the keys
+    contradict it. Keys that give no rate (one each) give ``declared`` or :data:`DEFAULT_FPS`; keys
+    sparser than :data:`MIN_KEY_FPS` give :data:`DEFAULT_FPS`.
+    """
+    steps = np.concatenate([np.diff(np.asarray(t, dtype=np.float64)) for t in times] + [np.zeros(0)])
+    steps = steps[steps > 0]
+    rate = _declared_fps(declared)
+    if steps.size == 0:
+        return (rate or DEFAULT_FPS), True
+    median = float(np.median(steps))
+    if rate is not None:
+        k = median * rate
+        if round(k) >= 1 and abs(k - round(k)) <= 0.02 * round(k):
+            return rate, True
+    fps = 1.0 / float(steps[np.abs(steps - median) <= 0.05 * median].mean())
+    fps = DEFAULT_FPS if fps < MIN_KEY_FPS else _snap_fps(fps)
+    return fps, rate is None
 
 
 def _sample_channel(ch: _Channel, t: np.ndarray) -> np.ndarray:
@@ -477,7 +559,7 @@ class RiggedMesh:
         Parameters
         ----------
         clip : a :class:`Clip` or its name; None for the rest pose.
-        times : (T,) seconds (default: every frame at 30 fps).
+        times : (T,) seconds (default: every frame of the clip at its fps, :meth:`Clip.frame_times`).
 
         Returns
         -------
@@ -555,7 +637,7 @@ class RiggedMesh:
         return out
 
     def posed(self, clip: Clip | str, times=None) -> np.ndarray:
-        """(T, V, 3) float64 vertices at times of a clip (default every frame at 30 fps)."""
+        """(T, V, 3) float64 vertices at times of a clip (default every frame at the clip's fps)."""
         return self.pose(self.joint_world(clip, times))
 
 
@@ -675,7 +757,15 @@ def _read_clips(f: _File, notes: list[str]) -> tuple[Clip, ...]:
             channels.append(_Channel(int(target["node"]), path, interp, times, vals))
         if channels:
             dur = max(float(c.times[-1]) for c in channels)
-            clips.append(Clip(anim.get("name") or f"animation_{ai}", dur, tuple(channels)))
+            name = anim.get("name") or f"animation_{ai}"
+            extras = anim.get("extras")
+            declared = extras.get("fps") if isinstance(extras, dict) else None
+            fps, agrees = clip_fps([c.times for c in channels], declared)
+            if not agrees:
+                notes.append(
+                    f"clip {name!r}: extras.fps {declared} disagrees with its key times: read at {fps:g} fps"
+                )
+            clips.append(Clip(name, dur, tuple(channels), fps))
     if weights_ignored:
         notes.append(f"ignored {weights_ignored} morph-target weight channels (the pose is the skeleton's)")
     return tuple(clips)

@@ -21,19 +21,22 @@ __all__ = ["ClipInfo", "list_clips", "rig_joints", "split_source", "joint_turns"
 
 @dataclass(frozen=True)
 class ClipInfo:
-    """One clip of a rigged file: ``name``, ``duration`` (s) and ``frames`` at the sampling rate."""
+    """One clip of a rigged file: ``name``, ``duration`` (s), ``frames`` at the sampling rate and
+    ``fps``, the clip's own frame rate (:attr:`zptlib.io.gltf_rig.Clip.fps`)."""
 
     name: str
     duration: float
     frames: int
+    fps: float = 30.0
 
 
-def list_clips(path, fps: float = 30.0) -> list[ClipInfo]:
-    """The animations of a rigged glTF file (empty for a file without any)."""
+def list_clips(path, fps: float | None = None) -> list[ClipInfo]:
+    """The animations of a rigged glTF file (empty for a file without any), their frames counted at
+    ``fps`` (default: each clip's own rate, as :func:`rig_joints` samples it)."""
     from zptlib.io.gltf_rig import read_rig
 
     rig = read_rig(path)
-    return [ClipInfo(c.name, c.duration, len(c.frame_times(fps))) for c in rig.clips]
+    return [ClipInfo(c.name, c.duration, len(c.frame_times(fps)), c.fps) for c in rig.clips]
 
 
 def split_source(text: str) -> tuple[Path, str | None]:
@@ -122,14 +125,15 @@ def joints_carrying_their_own(ours, parents, mapped, skeleton=None) -> np.ndarra
     return out
 
 
-def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
+def rig_joints(path, clip: str | None = None, *, fps: float | None = None):
     """The posed joints of a rigged file's clip, with the rig's rest, as a pose source.
 
     Parameters
     ----------
     path : a rigged ``.glb`` / ``.gltf`` / ``.vrm``.
     clip : the clip's name (None: the file's only clip).
-    fps : sampling rate of the clip.
+    fps : sampling rate of the clip (default: its own, :attr:`zptlib.io.gltf_rig.Clip.fps`, so the
+        outputs it drives play at the source's speed with one frame per source frame).
 
     Returns
     -------
@@ -173,6 +177,7 @@ def rig_joints(path, clip: str | None = None, *, fps: float = 30.0):
     turned = mapped | (named & joints_carrying_their_own(rmap.joint, rig.parents, mapped))
     if "pelvis" not in [rmap.joint[i] for i in np.flatnonzero(mapped)]:
         raise ValueError(f"{path}: no bone of its rig reads as the hips (bones: {list(rig.joint_names)})")
+    fps = chosen.fps if fps is None else float(fps)
     world = rig.joint_world(chosen, chosen.frame_times(fps))
     names = tuple(rmap.joint[i] for i in np.flatnonzero(mapped))
     pos = world[:, mapped][..., :3, 3] @ to_canon.T

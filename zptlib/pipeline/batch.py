@@ -16,13 +16,20 @@ A directory as the TARGET of ``zpt transfer`` or ``zpt rig`` (:mod:`zptlib.pipel
 - **resumable**: a job writes into a hidden staging directory beside its outputs and then renames
   each file into place, its completion record last (``transfer.json`` for ``transfer``, the GLB for
   ``rig``), so a killed run never leaves a half file under a final name, nor a record of a job whose
-  files are not all there. A job whose outputs are complete (:func:`is_complete`) is skipped;
-  ``force`` redoes every job. Resuming assumes the same options: after changing them (or the
-  meshes), pass ``--force``.
+  files are not all there. After its outputs a job records the options it was made with
+  (:func:`job_options`: the shared settings, its own clip's pose source, a file's or an array's
+  content by its SHA-256) in a sidecar, ``OUT/<character>/<clip>.options.json`` or
+  ``OUT/<character>.options.json`` (:func:`options_path`), written atomically; the old one is removed
+  before new outputs are renamed into place. A job is skipped only when its outputs are complete
+  (:func:`is_complete`) **and** its recorded options are this run's; one made with other options
+  (or with none recorded) is redone, its summary status ``redone: options changed`` (or ``redone:
+  options not recorded``). ``force`` redoes every job. A mesh edited in place is not detected:
+  pass ``--force``.
 - **summary**: every job ends ``done``, ``skipped``, ``refused`` (the kit's user errors, e.g. a mesh
   that is not a biped, :data:`USER_ERRORS`) or ``failed`` (anything else: a bug, its traceback in
   ``OUT/errors.log``); neither stops the batch. :func:`write_summary` writes ``OUT/summary.csv``
-  (:data:`SUMMARY_COLUMNS`); the command prints :meth:`BatchResult.line` and exits with
+  (:data:`SUMMARY_COLUMNS`; a done job that replaced outputs of other options has the status
+  ``redone: <why>`` there, and counts as done); the command prints :meth:`BatchResult.line` and exits with
   :attr:`BatchResult.exit_status`: 0 when every job is done or skipped, 1 when any was refused or
   failed.
 """
@@ -30,15 +37,20 @@ A directory as the TARGET of ``zpt transfer`` or ``zpt rig`` (:mod:`zptlib.pipel
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
+import math
 import os
 import shutil
 import struct
 import time
 import traceback
 import zlib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
+from functools import lru_cache
 from pathlib import Path
+
+import numpy as np
 
 from zptlib.io.meshio import SUPPORTED_FORMATS
 from zptlib.pipeline.config import SourcePose, TransferConfig
@@ -48,6 +60,7 @@ __all__ = [
     "STATUSES",
     "SUMMARY_COLUMNS",
     "USER_ERRORS",
+    "OPTIONS_SUFFIX",
     "Job",
     "JobResult",
     "BatchResult",
@@ -58,6 +71,9 @@ __all__ = [
     "rig_jobs",
     "staging_dir",
     "is_complete",
+    "options_path",
+    "job_options",
+    "recorded_options",
     "execute",
     "run_batch",
     "write_summary",
@@ -74,6 +90,10 @@ SUMMARY_COLUMNS = ("target", "clip", "status", "message", "seconds", "outputs")
 USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError, PermissionError)
 #: Locks shared by the worker processes; a character's is ``crc32(path) % _LOCKS``.
 _LOCKS = 32
+#: The suffix of a job's options record (:func:`options_path`).
+OPTIONS_SUFFIX = ".options.json"
+#: The layout of the options record; a record of another layout counts as other options.
+_OPTIONS_FORMAT = 1
 
 
 @dataclass(frozen=True)
@@ -98,8 +118,9 @@ class Job:
 @dataclass(frozen=True)
 class JobResult:
     """How a job ended: ``status`` (one of :data:`STATUSES`), a one-line ``message`` (the notes, or
-    why it was refused or failed), wall ``seconds``, the ``outputs`` in place, and a failure's
-    traceback (``detail``)."""
+    why it was refused or failed), wall ``seconds``, the ``outputs`` in place, a failure's
+    traceback (``detail``), and for a done job that replaced earlier outputs it could not trust,
+    why (``redone``: ``"options changed"``, ``"options not recorded"``; empty otherwise)."""
 
     job: Job
     status: str
@@ -107,6 +128,7 @@ class JobResult:
     seconds: float = 0.0
     outputs: tuple[Path, ...] = ()
     detail: str = field(default="", repr=False)
+    redone: str = ""
 
 
 @dataclass
@@ -303,6 +325,120 @@ def is_complete(job: Job, settings) -> bool:
     return _glb_json(job.out / f"{clip}.glb") is not None
 
 
+def options_path(job: Job, settings) -> Path:
+    """A job's options record, beside its outputs: ``OUT/<character>/<clip>.options.json`` (a
+    ``transfer`` job, next to its directory) or ``OUT/<character>.options.json`` (a ``rig`` job)."""
+    stem = job.out.stem if isinstance(settings, RigSettings) else job.out.name
+    return job.out.with_name(stem + OPTIONS_SUFFIX)
+
+
+@lru_cache(maxsize=256)
+def _file_digest(path: str, size: int, mtime_ns: int) -> str:
+    """SHA-256 of a file, cached by its size and time (a batch checks every job against it)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _jsonable(value):
+    """``value`` as JSON data that compares equal exactly when the option is the same: dataclasses
+    by their fields, arrays and files by their content (SHA-256), slices by their bounds."""
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        f = float(value)
+        return f if math.isfinite(f) else repr(f)  # JSON has no NaN or infinity
+    if isinstance(value, Path):
+        p = value.resolve()
+        try:
+            st = p.stat()
+            return f"file {p} sha256:{_file_digest(str(p), st.st_size, st.st_mtime_ns)}"
+        except OSError:  # missing or unreadable: the job itself reports it
+            return f"file {p} (unreadable)"
+    if isinstance(value, slice):
+        return f"slice({value.start}, {value.stop}, {value.step})"
+    if hasattr(value, "detach") and hasattr(value, "numpy"):  # a torch tensor
+        value = value.detach().cpu().numpy()
+    if isinstance(value, np.ndarray):
+        a = np.ascontiguousarray(value)
+        digest = hashlib.sha256(a.tobytes()).hexdigest()
+        return f"array {a.dtype} {'x'.join(map(str, a.shape))} sha256:{digest}"
+    if is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _jsonable(getattr(value, f.name)) for f in fields(value)}
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return repr(value)
+
+
+def job_options(job: Job, settings) -> dict:
+    """The options a job's outputs depend on, as the JSON its record holds (:func:`options_path`).
+
+    Every field of the settings (the :class:`TransferConfig` field by field), a ``transfer`` job's
+    own clip's pose source instead of every clip's (adding a clip to a batch redoes no other job);
+    a pose file, a ``--motion-from`` source or a ``pose_checkpoint`` by its content, an array (a
+    pose read from a file) by its SHA-256. ``workers`` and ``force`` are not options of a job.
+    """
+    values = {f.name: getattr(settings, f.name) for f in fields(settings)}
+    if isinstance(settings, RigSettings):
+        kind = "rig"
+    else:
+        kind = "transfer"
+        del values["poses"]
+        values["pose"] = dict(settings.poses).get(job.clips[0])
+        if values.get("pose_checkpoint"):
+            values["pose_checkpoint"] = Path(values["pose_checkpoint"])
+    record = {"format": _OPTIONS_FORMAT, "kind": kind, "clips": list(job.clips), "options": _jsonable(values)}
+    return json.loads(json.dumps(record))  # as it reads back: lists for tuples, string keys
+
+
+def recorded_options(job: Job, settings) -> dict | None:
+    """The options record of a job's outputs (None: no record, or one that does not read)."""
+    try:
+        record = json.loads(options_path(job, settings).read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None
+
+
+def _write_options(job: Job, settings) -> Path:
+    """Record a job's options beside its outputs, atomically (a temporary file renamed)."""
+    path = options_path(job, settings)
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(json.dumps(job_options(job, settings), indent=1) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def _changed(old, new, prefix: str = "") -> list[str]:
+    """The dotted names of the options that differ between two records' ``options``."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        keys = list(new) + [k for k in old if k not in new]
+        return [c for k in keys for c in _changed(old.get(k), new.get(k), f"{prefix}{k}.")]
+    return [] if old == new else [prefix[:-1] or "options"]
+
+
+def _resume(job: Job, settings) -> tuple[bool, str, list[str]]:
+    """Whether a job can be skipped, else why it is redone (empty: nothing trustworthy was there)
+    and the options that changed."""
+    complete = is_complete(job, settings)
+    recorded, current = recorded_options(job, settings), job_options(job, settings)
+    if recorded == current:
+        return complete, "", []
+    if recorded is not None:
+        same_layout = all(recorded.get(k) == current[k] for k in ("format", "kind"))
+        changed = _changed(recorded.get("options"), current["options"]) if same_layout else ["options"]
+        if recorded.get("clips") != current["clips"]:
+            changed.insert(0, "clips")
+        return False, "options changed", changed
+    return False, ("options not recorded" if complete else ""), []
+
+
 def _outputs_of(job: Job, settings) -> tuple[Path, ...]:
     """The outputs of a complete job (what :func:`is_complete` checked)."""
     if isinstance(settings, RigSettings):
@@ -311,16 +447,40 @@ def _outputs_of(job: Job, settings) -> tuple[Path, ...]:
     return tuple(job.out / n for n in record["files"]) + (job.out / "transfer.json",)
 
 
-def _commit(staging: Path, dest: Path, last: str) -> list[Path]:
+def _previous_outputs(job: Job, settings) -> list[Path]:
+    """The files an earlier run of a job wrote besides its GLB, as its records list them: the
+    files of its old ``transfer.json``, the BVHs of the clips of its old options record (``rig``)."""
+    try:
+        if isinstance(settings, RigSettings):
+            from zptlib.pipeline.outputs import rig_paths
+
+            old = recorded_options(job, settings) or {}
+            bvh = bool((old.get("options") or {}).get("bvh"))
+            return rig_paths(job.out, [str(c) for c in old.get("clips") or []], bvh)[1:]
+        files = json.loads((job.out / "transfer.json").read_text())["files"]
+        # Only names inside the job's directory: a record never makes a job delete elsewhere.
+        return [job.out / n for n in files if isinstance(n, str) and n == Path(n).name]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return []
+
+
+def _commit(staging: Path, dest: Path, last: str, stale: Path | None = None, obsolete=()) -> list[Path]:
     """Rename every file of ``staging`` into ``dest``, ``last`` (the completion record) after the
-    others and its old copy removed first; ``staging`` is removed."""
+    others and its old copy removed first, and first of all ``stale`` (the old options record: it
+    must never describe the new files); then remove the ``obsolete`` files the new ones do not
+    replace (an earlier run's extra frames); ``staging`` is removed."""
+    if stale is not None:
+        stale.unlink(missing_ok=True)
     dest.mkdir(parents=True, exist_ok=True)
     (dest / last).unlink(missing_ok=True)
     names = sorted(p.name for p in staging.iterdir() if p.name != last) + [last]
     for n in names:
         os.replace(staging / n, dest / n)
     staging.rmdir()
-    return [dest / n for n in names]
+    written = [dest / n for n in names]
+    for p in set(obsolete) - set(written):
+        p.unlink(missing_ok=True)
+    return written
 
 
 # --------------------------------------------------------------------------------------------------
@@ -356,7 +516,7 @@ def _run_transfer(job: Job, s: TransferSettings, staging: Path, cache: dict, loc
     files = TransferFiles(s.fmt, s.write_frames, s.preview, s.fps)
     transfer_files(job.target, staging, src, clip, config=cfg, models=models, files=files, progress=False,
                    prepare_lock=lock)  # fmt: skip
-    return _commit(staging, job.out, "transfer.json")
+    return _commit(staging, job.out, "transfer.json", options_path(job, s), _previous_outputs(job, s))
 
 
 def _run_rig(job: Job, s: RigSettings, staging: Path, cache: dict, lock) -> list[Path]:
@@ -367,12 +527,13 @@ def _run_rig(job: Job, s: RigSettings, staging: Path, cache: dict, lock) -> list
     sources = [(n, _resolved(cache, n, p, s.frames, models, s.config)) for n, p in s.sources]
     rig_files(job.target, staging / job.out.name, sources, config=s.config, frames=s.frames, bvh=s.bvh,
               progress=False, prepare_lock=lock)  # fmt: skip
-    return _commit(staging, job.out.parent, job.out.name)
+    return _commit(staging, job.out.parent, job.out.name, options_path(job, s), _previous_outputs(job, s))
 
 
 def execute(job: Job, settings, *, cache: dict | None = None, lock=None) -> JobResult:
-    """Run one job (``settings``: :class:`TransferSettings` or :class:`RigSettings`) and write its outputs
-    atomically (:func:`staging_dir`); never raises but ``KeyboardInterrupt``.
+    """Run one job (``settings``: :class:`TransferSettings` or :class:`RigSettings`), write its outputs
+    atomically (:func:`staging_dir`) and then its options record (:func:`options_path`); never
+    raises but ``KeyboardInterrupt``.
 
     Parameters
     ----------
@@ -395,6 +556,7 @@ def execute(job: Job, settings, *, cache: dict | None = None, lock=None) -> JobR
             outputs = _run_rig(job, settings, staging, cache, lock)
         else:
             outputs = _run_transfer(job, settings, staging, cache, lock)
+        _write_options(job, settings)  # last: a record only ever describes outputs all in place
         notes = _notes(job, settings)
         return JobResult(job, "done", notes, time.perf_counter() - t0, tuple(outputs))
     except USER_ERRORS as e:
@@ -452,8 +614,10 @@ def _run_in_worker(job: Job) -> JobResult:
 
 
 def run_batch(jobs, settings, *, workers: int = 1, force: bool = False, progress: bool = True) -> BatchResult:
-    """Run a batch's jobs: the complete ones skipped (unless ``force``), the others by
-    :func:`execute`, in this process (``workers=1``) or in ``workers`` ``spawn`` processes.
+    """Run a batch's jobs: the complete ones made with these options skipped (unless ``force``),
+    the others by :func:`execute`, in this process (``workers=1``) or in ``workers`` ``spawn``
+    processes. A done job that replaced outputs of other options (or of unrecorded ones) has
+    :attr:`JobResult.redone` set and its message starts with the options that changed.
 
     Parameters
     ----------
@@ -475,13 +639,17 @@ def run_batch(jobs, settings, *, workers: int = 1, force: bool = False, progress
     jobs = list(jobs)
     results: dict[Job, JobResult] = {}
     todo = []
+    redo: dict[Job, tuple[str, list[str]]] = {}
     for job in jobs:
-        if not force and is_complete(job, settings):
+        skip, why, changed = (False, "", []) if force else _resume(job, settings)
+        if skip:
             results[job] = JobResult(
                 job, "skipped", "outputs complete (--force redoes it)", 0.0, _outputs_of(job, settings)
             )
         else:
             todo.append(job)
+            if why:
+                redo[job] = (why, changed)
     # Clip by clip, so workers starting together take different characters (each fits its shape once).
     order = {c: i for i, c in enumerate(dict.fromkeys(c for j in jobs for c in j.clips[:1]))}
     todo.sort(key=lambda j: order.get(j.clips[0], 0) if j.clips else 0)
@@ -504,6 +672,11 @@ def run_batch(jobs, settings, *, workers: int = 1, force: bool = False, progress
                 pool.join()
     finally:
         bar.close()
+    for job, (why, changed) in redo.items():
+        r = results.get(job)
+        if r is not None and r.status == "done":
+            message = f"changed: {', '.join(changed)}; {r.message}" if changed else r.message
+            results[job] = replace(r, redone=why, message=message)
     return BatchResult([results[j] for j in jobs if j in results], time.perf_counter() - t0)
 
 
@@ -535,7 +708,7 @@ def _outputs_cell(outputs, out: Path) -> str:
 
 def write_summary(path, results, out=None) -> Path:
     """Write ``summary.csv`` (:data:`SUMMARY_COLUMNS`, one row per result; a ``rig`` job's clips
-    ``;``-separated; outputs relative to ``out``), atomically."""
+    ``;``-separated; a redone job's status ``redone: <why>``; outputs relative to ``out``), atomically."""
     path = Path(path)
     out = Path(out) if out is not None else path.parent
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -544,7 +717,8 @@ def write_summary(path, results, out=None) -> Path:
         w = csv.writer(fh)
         w.writerow(SUMMARY_COLUMNS)
         for r in results:
-            w.writerow([str(r.job.target), ";".join(r.job.clips), r.status, r.message, f"{r.seconds:.2f}",
+            status = f"redone: {r.redone}" if r.redone else r.status
+            w.writerow([str(r.job.target), ";".join(r.job.clips), status, r.message, f"{r.seconds:.2f}",
                         _outputs_cell(r.outputs, out)])  # fmt: skip
     os.replace(tmp, path)
     return path
