@@ -17,7 +17,8 @@ Commands
 **Batches.** A directory as TARGET is a batch (:mod:`zptlib.pipeline.batch`): every mesh file in it
 (``--recursive``: and below) is posed with every ``--motion`` into ``OUT/<character>/<clip>/``
 (``transfer``) or rigged into ``OUT/<character>.glb`` with all the clips (``rig``), by ``--workers N``
-processes; a job whose outputs are complete is skipped (``--force`` redoes it), and
+processes; a job whose outputs are complete and were made with the same options is skipped
+(``--force`` redoes it), and
 ``OUT/summary.csv`` lists every job's status. A refused or failed character does not stop the batch;
 the exit status is 0 when every job is done or skipped, 1 when any was refused or failed.
 
