@@ -421,7 +421,8 @@ def build_real_set(out_dir: Path, preset: str, seed: int, split: str) -> dict:
         np.savez_compressed(out_dir / f"{i}.npz", **arrays)
         written.append(i)
         index.append({
-            "id": i, "class": entry["class"], "style": entry.get("style", ""), "licence": entry.get("licence", ""),
+            "id": i, "class": entry["class"], "style": entry.get("style", ""),
+            "family": entry.get("style_family", ""), "licence": entry.get("licence", ""),
             "author": entry.get("author", ""), "source": f"{entry.get('repo', '')}@{entry.get('commit', '')[:12]}:{entry.get('path', '')}",
             "frames": int(len(arrays["posed"])), "vertices": int(len(arrays["rest"])),
             "poses_from": str(arrays["poses_from"]), "file": _file_ref(asset_file(entry)),

@@ -231,3 +231,35 @@ def test_committed_checkpoint_loads(short, name):
         n_base = sum(1 for n, h in zip(ckpt["names"], ckpt["is_human"]) if h and "~warp" not in n)
         assert model.local_codes.weight.shape[0] == n_base > 0
         assert torch.isfinite(model.local_mean).all() and model.local_mean.abs().sum() > 0
+
+
+def test_part_head_variant_loads_its_base_with_its_own_head_and_fuse_weight(tmp_path, monkeypatch):
+    """A part-head variant holds only ``P``: loaded, it is its base module with that head (every
+    other tensor the base's) and its own fusion weight; a base whose trunk changed is refused."""
+    from zptlib.io import checkpoint as ckpt_io
+    from zptlib.models.shape import model_config_dict as _model_config_dict
+    from zptlib.models.shape import part_head_variant, trunk_key
+
+    base = _tiny_model(n=3, seed=0)
+    ck = {"kind": "shape", "config": {"model": _model_config_dict(base.config), "train": {}},
+          "state_dict": base.state_dict(), "names": base.names, "data_manifest_hash": {}, "command": "x",
+          "final_losses": {}, "part_fuse_weight": 0.25}  # fmt: skip
+    ckpt_io.write_checkpoint(tmp_path / "base.pt", ck)
+    other = _tiny_model(n=3, seed=5)  # another head (and trunk): only its head is kept
+    variant = part_head_variant(tmp_path / "base.pt", base, {**ck, "part_fuse_weight": 0.5})
+    with torch.no_grad():
+        for k, v in base.decoder.part_head.state_dict().items():
+            variant["state_dict"][f"decoder.part_head.{k}"].copy_(other.decoder.part_head.state_dict()[k])
+    assert all(k.startswith("decoder.part_head.") for k in variant["state_dict"])
+    ckpt_io.write_checkpoint(tmp_path / "variant.pt", variant)
+    m, loaded = load_shape_model(tmp_path / "variant.pt")
+    b, _ = load_shape_model(tmp_path / "base.pt")
+    assert b.part_fuse_weight == 0.25 and m.part_fuse_weight == 0.5
+    for k, v in m.state_dict().items():
+        want = other.state_dict()[k] if k.startswith("decoder.part_head.") else b.state_dict()[k]
+        assert torch.equal(v, want), k
+    assert trunk_key(m) == trunk_key(b) and loaded["part_head_of"] and loaded["command"] == "x"
+    # The base re-trained (another trunk): the variant no longer fits it.
+    ckpt_io.write_checkpoint(tmp_path / "base.pt", {**ck, "state_dict": other.state_dict()})
+    with pytest.raises(ValueError, match="other embeddings"):
+        load_shape_model(tmp_path / "variant.pt")

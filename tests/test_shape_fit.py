@@ -368,3 +368,26 @@ def test_fused_parts_are_the_parts_both_predictors_allow():
     assert np.array_equal(a.labels, b.labels)
     with pytest.raises(ValueError, match="fuse must be"):
         predict_parts(m, (v, f), code, fuse=onehot[:3], **plain)
+
+
+def test_fuse_weight_moves_between_the_two_predictors():
+    """``p ~ P^(1-w) q^w``: w = 0 is ``P`` alone, w = 1 the second predictor alone, w = 1/2 the
+    geometric mean (sqrt(P q), as before the weight existed); a bad weight is refused."""
+    from dataclasses import replace
+
+    m = _tiny_model()
+    v, f = _box_mesh()
+    code = m.mean_code()
+    opts = PartOptions(smooth=0, component_vote=2.0, refine=False)
+    base = predict_parts(m, (v, f), code, height=1.6, options=opts)
+    rng = np.random.default_rng(0)
+    q = rng.dirichlet(np.full(HUMAN.num_parts, 0.3), size=len(v))
+    at = {w: predict_parts(m, (v, f), code, height=1.6, fuse=q, options=replace(opts, fuse_weight=w)).labels
+          for w in (0.0, 0.3, 0.5, 1.0)}  # fmt: skip
+    assert np.array_equal(at[0.0], base.raw_labels)
+    assert np.array_equal(at[1.0], q.argmax(1))
+    p = base.probabilities.astype(np.float64)
+    assert np.array_equal(at[0.5], np.sqrt(p * q).argmax(1))
+    assert np.array_equal(at[0.3], (p**0.7 * q**0.3).argmax(1))
+    with pytest.raises(ValueError, match="fuse_weight"):
+        PartOptions(fuse_weight=1.5)

@@ -8,7 +8,13 @@ from tests.pose_helpers import box_character
 from tests.shape_helpers import tiny_model
 
 from zptlib.fitting.shape_fit import fit_key
-from zptlib.train.train_parts import PartEmbeddings, finetune_part_head, head_accuracy, part_embeddings
+from zptlib.train.train_parts import (
+    PartEmbeddings,
+    finetune_part_head,
+    head_accuracy,
+    part_embeddings,
+    warped_characters,
+)
 
 
 def _data(sm, points=64):
@@ -68,3 +74,28 @@ def test_finetune_refuses_bad_settings():
         finetune_part_head(sm, d, -1)
     with pytest.raises(ValueError):
         finetune_part_head(sm, d, 1, batch=0)
+
+
+def test_warped_copies_keep_labels_faces_floor_and_height_band_order():
+    """Each character, then its warped copies: the same faces and labels, on the floor, every
+    vertex moved inside its own height band (the warp keeps the order of heights); the warps are
+    seeded per (seed, character, copy), so adding a character leaves the others' copies alone."""
+    import numpy as np
+
+    chars = [box_character(f"box-{i}", 1.3 + 0.2 * i, i) for i in range(2)]
+    out = warped_characters(chars, 3, seed=5)
+    assert [c.name for c in out] == ["box-0", "box-0~warp0", "box-0~warp1", "box-0~warp2",
+                                     "box-1", "box-1~warp0", "box-1~warp1", "box-1~warp2"]  # fmt: skip
+    for c in out:
+        src = chars[int(c.name[4])]
+        assert np.array_equal(c.faces, src.faces) and np.array_equal(c.labels, src.part_labels())
+        assert abs(float(c.vertices[:, 1].min())) < 1e-6
+        y0 = np.asarray(src.vertices)[:, 1]
+        order = np.argsort(y0, kind="stable")
+        assert np.all(np.diff(c.vertices[order, 1]) >= -1e-5)  # heights keep their order
+    assert np.allclose(out[0].vertices, chars[0].vertices)  # the original is kept as it is
+    assert not np.allclose(out[1].vertices, out[2].vertices)  # copies differ
+    again = warped_characters(chars[:1], 3, seed=5)
+    assert all(np.array_equal(a.vertices, b.vertices) for a, b in zip(again, out[:4]))
+    with pytest.raises(ValueError, match="copies"):
+        warped_characters(chars, -1)

@@ -94,13 +94,15 @@ SHAPE_MODELS = {
     for label, short in (
         ("P on humans only (paper's recipe)", "humans-only P"),
         ("w/o inverse MLP", "w/o inv"),
+        ("ours, P fine-tuned on synthetic characters only", "synthetic P"),
         ("ZPT shape module (full)", "full"),
     )
 }
 #: Shape-module rows whose ``P`` is fused with the blend weights of the pose module that reads
 #: their codes (``predict_parts(fuse=)``, a deviation from the paper): row label -> key of
 #: :data:`POSE_CHECKPOINTS`. The paper's recipe keeps ``P`` alone.
-PART_FUSION = {"w/o inverse MLP": "w/o inv", "ZPT shape module (full)": "ours"}
+PART_FUSION = {"w/o inverse MLP": "w/o inv", "ours, P fine-tuned on synthetic characters only": "ours",
+               "ZPT shape module (full)": "ours"}  # fmt: skip
 NEAREST_POINT = "nearest-point transfer (NBS-like baseline)"
 OURS_SHAPE = "ZPT shape module (full)"
 #: Tab. 2's row of the committed module's part head alone, without the human-like test.
@@ -690,13 +692,17 @@ def tab2(
             "human's labels (`zptlib.models.baselines.nearest_point_parts`). P on humans only: `checkpoints/"
             "shape_humans_parts.pt`, the paper's recipe (its RigNet characters had no part labels); ours: "
             "`checkpoints/shape.pt`, P also supervised by the stylized-train rigs and then fine-tuned on the embeddings of "
-            "the training characters' fitted codes (`zptlib.train.train_parts`; 'w/o inv' likewise), its probabilities fused "
+            "the training characters' fitted codes and of the real training characters' (real-train, with warped copies; "
+            "`zptlib.train.train_parts`; 'w/o inv' on the synthetic ones only), its probabilities fused "
             "with the blend weights of the pose module that reads its codes (`checkpoints/pose_kinematic.pt`, "
             "summed per part: `zptlib.models.deform_mesh.blend_part_probabilities`, `predict_parts(fuse=)`; 'w/o inv' with "
             "`pose_kinematic_wo_inv.pt`). Every shape-module row applies `zptlib.fitting.part_registration`'s human-like "
             "test (a character shaped like the average human takes its nearest-point parts; the registration prior is "
             "off by default), except 'P alone', the committed shape module without it and without the fusion; 'no "
-            "blend-weight fusion' is the shape module alone with the test.",
+            "blend-weight fusion' is the shape module alone with the test. 'P fine-tuned on synthetic characters only': "
+            "the committed module before real-train joined the fine-tune (`checkpoints/shape_synthetic_parts.pt`, its head "
+            "alone over `shape.pt`), fused at its own weight (1/2; ours at the weight chosen on real-val, "
+            "`benchmarks/choose_part_head.py`).",
             "The paper's column is its Tab. 2 on Mixamo (other data); its SPT reaches 75.6 %.",
         ],
         [

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from zptlib.core import mesh as meshlib
 from zptlib.io.datasets import set_dir
 from zptlib.evaluation.metrics import els, pmd
 from zptlib.io.rig_parts import coarse_labels
@@ -62,6 +63,8 @@ class RealCharacter:
     ----------
     id, cls, style, licence, source : what and whose it is (``cls``: realistic, stylized,
         creature, quadruped).
+    family : its style family (robot, chibi, mannequin, ...: ``style_family`` in the real
+        assets' ``sources.json``; empty in a set built before it was kept).
     rest : (V, 3) float32 rest vertices in the file's frame; faces : (F, 3) int64.
     labels : (V,) int64 fine parts of the rig's skeleton table (``skeleton``).
     posed : (N, V, 3) float32 the truth, root translation removed.
@@ -101,6 +104,7 @@ class RealCharacter:
     file: Path | None = None
     own_weights: np.ndarray | None = field(repr=False, default=None)
     own_joints: np.ndarray | None = field(repr=False, default=None)
+    family: str = ""
 
 
 def _asset_path(ref: str | None) -> Path | None:
@@ -141,7 +145,7 @@ def load_real_set(split: str, preset: str | None = None) -> list[RealCharacter]:
                 coarse_limbs=bool(a["coarse_limbs"]) if "coarse_limbs" in a else False,
                 file=_asset_path(r.get("file")),
                 own_weights=a["own_weights"] if "own_weights" in a else None,
-                own_joints=a["own_joints"] if "own_joints" in a else None,
+                own_joints=a["own_joints"] if "own_joints" in a else None, family=r.get("family", ""),
             )
         )  # fmt: skip
     return out
@@ -153,9 +157,12 @@ class RealResult:
 
     Attributes
     ----------
-    id, cls, style : the character.
+    id, cls, style : the character; family : its style family.
     pmd : row label -> mean PMD (cm at 1 m tall) over its frames; els : row label -> mean ELS.
     parts_ours, parts_nearest : coarse part accuracy (0-1) of ours and of nearest-point transfer.
+    parts_synthetic : the same of the shape module before real characters joined its part head's
+        fine-tune (``checkpoints/shape_synthetic_parts.pt``) on ours' prepared fit, or None (no such
+        checkpoint, or a quadruped).
     refused : the biped check refused it (it was posed all the same).
     frames : frames scored.
     failures : ``"<id> / <row>: <error>"`` of every row that raised on it (the row is then missing).
@@ -171,6 +178,8 @@ class RealResult:
     refused: bool
     frames: int
     failures: tuple[str, ...] = ()
+    family: str = ""
+    parts_synthetic: float | None = None
 
 
 def _coarse_accuracy(pred: np.ndarray, gt: np.ndarray, skeleton, limbs: bool = False) -> float:
@@ -214,6 +223,7 @@ def evaluate_real(
             models[key] = load_models(checkpoint, method=method, skeleton=skeleton)
         return models[key]
 
+    synthetic = _synthetic_part_head()
     out = []
     failures: list[str] = []
     for ch in tqdm(list(characters), desc="real characters", unit="character", disable=not progress):
@@ -273,15 +283,34 @@ def evaluate_real(
             )
             refused = bool(check_biped(_canonical(mesh, base), raise_error=False).problems)
             near = nearest_point_parts(prepared.canonical.astype(np.float64)).labels
+            if synthetic is not None:
+                from zptlib.fitting.shape_fit import predict_parts
+
+                # The same fit (the head's fine-tune leaves F and O, so the fit, as they were).
+                fit_labels = predict_parts(synthetic, (prepared.fit_vertices, prepared.fit_faces), prepared.shape_fit,
+                                           fuse=model("ours").pose_model).labels  # fmt: skip
+                parts_syn = _coarse_accuracy(
+                    fit_labels[prepared.vertex_map], ch.labels, skel, ch.coarse_limbs
+                )
         out.append(
             RealResult(
                 id=ch.id, cls=ch.cls, style=ch.style, pmd=p_res, els=e_res,
                 parts_ours=_coarse_accuracy(prepared.parts, ch.labels, skel, ch.coarse_limbs),
                 parts_nearest=_coarse_accuracy(near, ch.labels, skel, ch.coarse_limbs), refused=refused, frames=len(gt),
-                failures=tuple(f for f in failures if f.startswith(f"{ch.id} / ")),
+                failures=tuple(f for f in failures if f.startswith(f"{ch.id} / ")), family=ch.family,
+                parts_synthetic=parts_syn if ch.skeleton != QUADRUPED.name and synthetic is not None else None,
             )
         )  # fmt: skip
     return out
+
+
+def _synthetic_part_head():
+    """The shape module with the part head it had before real-train joined the fine-tune, or None."""
+    from zptlib import REPO_ROOT
+    from zptlib.models.shape import COMMITTED_CHECKPOINTS, load_shape_model
+
+    path = REPO_ROOT / "checkpoints" / COMMITTED_CHECKPOINTS["synthetic P"]
+    return load_shape_model(path)[0] if path.exists() else None
 
 
 def _prepared_key(models, config) -> tuple:
@@ -362,6 +391,7 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
             "x skinning": "",
             "parts ours %": round(100 * float(np.mean([r.parts_ours for r in rs])), 1),
             "parts nearest %": round(100 * float(np.mean([r.parts_nearest for r in rs])), 1),
+            "parts synthetic-only P %": _mean_pct([r.parts_synthetic for r in rs]),
             "refused": sum(r.refused for r in rs),
         })  # fmt: skip
     if synthetic_ratio is not None:
@@ -379,6 +409,7 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
         "x skinning",
         "parts ours %",
         "parts nearest %",
+        "parts synthetic-only P %",
         "refused",
     ]
     for ln in lines:
@@ -393,17 +424,21 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
             "forward and units found from the mesh alone; 'frame from the file': the file read as `zpt transfer FILE` "
             "reads it (its format's convention, checked by the detector); 'x skinning' = the row's PMD over skinning "
             "transfer's (the last line: ours on the synthetic stylized-test). Coarse parts: neck with head, "
-            "pelvis/abdomen/chest as torso. Quadrupeds: parts only (no quadruped pose source reads another rig)."
+            "pelvis/abdomen/chest as torso; 'synthetic-only P': the shape module before real-train joined its part "
+            "head's fine-tune (`checkpoints/shape_synthetic_parts.pt`), on the same fits. Quadrupeds: parts only (no quadruped pose source reads another rig)."
         )],
     )  # fmt: skip
     per = []
     for r in results:
-        row = {"id": r.id, "class": r.cls, "style": r.style, "frames": r.frames}
+        row = {"id": r.id, "class": r.cls, "family": r.family, "style": r.style, "frames": r.frames}
         for lab, *_ in ROWS:
             row[f"PMD {lab}"] = round(r.pmd[lab], 2) if lab in r.pmd else ""
         row["ELS ours"] = round(r.els.get("ours (+ TTT)", float("nan")), 3) if "ours (+ TTT)" in r.els else ""
         row["parts ours %"] = round(100 * r.parts_ours, 1)
         row["parts nearest %"] = round(100 * r.parts_nearest, 1)
+        row["parts synthetic-only P %"] = (
+            "" if r.parts_synthetic is None else round(100 * r.parts_synthetic, 1)
+        )
         row["refused"] = r.refused
         row["failed rows"] = "; ".join(f.split(" / ", 1)[1][:80] for f in r.failures)
         per.append(row)
@@ -433,6 +468,49 @@ def real_per_character_table(preset: str | None = None):
     return real_tables(list(real_results("test", preset)), "test")[1]
 
 
+def _mean_pct(values) -> float | str:
+    """Mean of the values that are there, in % to 0.1 (empty when none is)."""
+    vals = [v for v in values if v is not None]
+    return round(100 * float(np.mean(vals)), 1) if vals else ""
+
+
+def real_family_table(results: list[RealResult], split: str):
+    """Per class and style family: coarse part accuracy of ours and of nearest-point, and the PMD of
+    ours beside skinning transfer's and doing nothing's (the rows of ``real`` that are there)."""
+    from zptlib.evaluation.tables import Column, Table
+
+    groups: dict[tuple[str, str], list[RealResult]] = {}
+    for r in results:
+        groups.setdefault((r.cls, r.family or "-"), []).append(r)
+    order = {c: i for i, c in enumerate(("realistic", "stylized", "creature", "quadruped"))}
+    rows = []
+    for (cls, fam), rs in sorted(groups.items(), key=lambda kv: (order.get(kv[0][0], 9), kv[0][1])):
+        row = {"split": split, "class": cls, "family": fam, "characters": len(rs),
+               "parts ours %": round(100 * float(np.mean([r.parts_ours for r in rs])), 1),
+               "parts nearest %": round(100 * float(np.mean([r.parts_nearest for r in rs])), 1),
+               "parts synthetic-only P %": _mean_pct([r.parts_synthetic for r in rs]),
+               "worst parts ours": min(rs, key=lambda r: r.parts_ours).id}  # fmt: skip
+        for lab, key in (("ours (+ TTT)", "PMD ours"), ("(a) skinning transfer", "PMD skinning"),
+                         ("do nothing", "PMD do nothing")):  # fmt: skip
+            vals = [r.pmd[lab] for r in rs if lab in r.pmd]
+            row[key] = round(float(np.mean(vals)), 2) if vals else ""
+        rows.append(row)
+    cols = ["split", "class", "family", "characters", "parts ours %", "parts nearest %", "parts synthetic-only P %",
+            "worst parts ours",
+            "PMD ours", "PMD skinning", "PMD do nothing"]  # fmt: skip
+    return Table(
+        "real_families", f"Real rigged characters per class and style family ({split} split)", [
+            "As in `real`: coarse part accuracy against each character's own rig, PMD (cm at 1 m tall) driven "
+            "by its own rig, frame given. Family: `style_family` in the real assets' `sources.json`."
+        ], [Column(k, k) for k in cols], rows,
+    )  # fmt: skip
+
+
+def real_families_table(preset: str | None = None):
+    """``results/real_families``: :func:`real_family_table` on ``real-test``."""
+    return real_family_table(list(real_results("test", preset)), "test")
+
+
 # --------------------------------------------------------------------------------------------------
 # Choosing on real-val (the benchmarks' choose_* scripts)
 # --------------------------------------------------------------------------------------------------
@@ -445,7 +523,7 @@ class RealTarget:
 
     Attributes
     ----------
-    id, cls : the character; vertices, faces : (V', 3) float32 / (F', 3) int64 the fit mesh.
+    id, cls : the character (``family``: its style family); vertices, faces : (V', 3) float32 / (F', 3) int64 the fit mesh.
     labels : (V,) int64 the rig's parts of the original vertices; vertex_map : (V,) fit vertex of each.
     coarse_limbs : score whole limbs (single-bone limbs).
     """
@@ -457,6 +535,22 @@ class RealTarget:
     labels: np.ndarray = field(repr=False)
     vertex_map: np.ndarray = field(repr=False)
     coarse_limbs: bool = False
+    family: str = ""
+
+    @property
+    def name(self) -> str:
+        return self.id
+
+    @property
+    def height(self) -> float:
+        return float(meshlib.height(self.vertices))
+
+    def part_labels(self) -> np.ndarray:
+        """(V',) int64 the rig's parts on the fit mesh: each welded vertex takes the part of one of
+        the original vertices merged into it (merged vertices are one point of the surface)."""
+        out = np.zeros(len(self.vertices), dtype=np.int64)
+        out[self.vertex_map] = self.labels
+        return out
 
     def accuracy(self, fit_labels: np.ndarray) -> float:
         """Coarse part accuracy (0-1) of labels on the fit mesh, scored on the original vertices."""
@@ -466,7 +560,8 @@ class RealTarget:
 
 
 def validation_targets(preset: str | None = None, split: str = "val") -> list[RealTarget]:
-    """The bipeds and creatures of ``real-<split>`` as :class:`RealTarget` values."""
+    """The bipeds and creatures of ``real-<split>`` as :class:`RealTarget` values (``split="train"``:
+    the real training characters the part head is fine-tuned on, :mod:`zptlib.train.train_parts`)."""
     from zptlib.io import meshio
     from zptlib.pipeline.transfer import estimate_root
 
@@ -481,7 +576,7 @@ def validation_targets(preset: str | None = None, split: str = "val") -> list[Re
         fit = meshio.prepare_for_fit(canon.vertices + np.array([-root[0], 0.0, -root[1]]), canon.faces)
         out.append(
             RealTarget(ch.id, ch.cls, fit.vertices.astype(np.float32), fit.faces, ch.labels, fit.vertex_map,
-                       ch.coarse_limbs)
+                       ch.coarse_limbs, ch.family)
         )  # fmt: skip
     return out
 

@@ -320,6 +320,7 @@ TABLES: dict[str, Callable[[str], Table]] = {
     # Issue (K): real rigged characters from public repositories (results/real*.*), on real-test.
     "real": real_eval.real_table,
     "real_per_character": real_eval.real_per_character_table,
+    "real_families": real_eval.real_families_table,
     "real_frames": real_eval.real_frames_table,
     "real_body_plan": real_eval.real_body_plan_table,
     # Issue (V): our rig (skeleton + skinning weights) against each real humanoid's own rig.

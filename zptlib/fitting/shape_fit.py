@@ -301,15 +301,9 @@ def fit_key(model: ShapeAutoDecoder) -> str:
     """16 hex digits of SHA-256 over every parameter and buffer :func:`fit_shape_code` reads (all but
     :data:`FIT_IGNORES`): the identity of a module's fits in an on-disk cache. A module whose part
     head was fine-tuned (:mod:`zptlib.train.train_parts`) fits exactly as before, so it keeps its fits."""
-    import hashlib
+    from zptlib.models.shape import trunk_key
 
-    h = hashlib.sha256()
-    for name, t in sorted(model.state_dict().items()):
-        if name.startswith(FIT_IGNORES):
-            continue
-        h.update(name.encode())
-        h.update(np.ascontiguousarray(t.detach().cpu().numpy()).tobytes())
-    return h.hexdigest()[:16]
+    return trunk_key(model, FIT_IGNORES)
 
 
 def _local_of(model: ShapeAutoDecoder, fit_or_code, local) -> torch.Tensor | None:
@@ -411,6 +405,9 @@ class PartOptions:
     refine : refine with the registered reference (``False``: ``P`` alone, the paper's module; None:
         refine when the model's skeleton is the human one or a ``reference`` is given).
     registration : :class:`~zptlib.fitting.part_registration.PartRegistrationConfig` (None: the validated one).
+    fuse_weight : with ``fuse``, the second predictor's exponent ``w`` in ``p ~ P^(1-w) q^w``
+        (0: ``P`` alone, 1: the second predictor alone; None: the module's own,
+        ``ShapeAutoDecoder.part_fuse_weight``, chosen with its head on real-val).
     """
 
     smooth_radius: float = PART_SMOOTHING_RADIUS
@@ -418,6 +415,11 @@ class PartOptions:
     component_vote: float = PART_COMPONENT_VOTE
     refine: bool | None = None
     registration: object = None
+    fuse_weight: float | None = None
+
+    def __post_init__(self):
+        if self.fuse_weight is not None and not 0.0 <= self.fuse_weight <= 1.0:
+            raise ValueError(f"fuse_weight must be in [0, 1], got {self.fuse_weight}")
 
 
 @torch.no_grad()
@@ -446,9 +448,10 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
 
     With ``fuse``, the part probabilities of a second predictor (the pose module's blend weights
     summed per part, :func:`zptlib.models.deform_mesh.blend_part_probabilities`, a deviation from the
-    paper), the smoothing and vote run on their normalised geometric mean with ``P``'s,
-    ``p_k ~ sqrt(P_k q_k)``: a part both predictors agree on wins, and one that either rules out
-    loses (chosen on stylized-val: docs/design_notes.md, "Part post-processing").
+    paper), the smoothing and vote run on their normalised weighted geometric mean with ``P``'s,
+    ``p_k ~ P_k^(1-w) q_k^w`` (``w = options.fuse_weight``; 1/2 gives ``sqrt(P_k q_k)``): a part both
+    predictors agree on wins, and one that either rules out loses (chosen on stylized-val, ``w`` on
+    real-val: docs/design_notes.md, "Part post-processing").
 
     Then, with ``refine`` (the default for a model of the human skeleton, or with a ``reference``),
     :func:`zptlib.fitting.part_registration.refine_parts`: a character
@@ -514,7 +517,10 @@ def predict_parts(model: ShapeAutoDecoder, mesh, fit_or_code, height: float | No
             raise ValueError(
                 f"fuse must be ({len(v)}, {prob.shape[1]}) non-negative probabilities, got {q.shape}"
             )
-        used = np.sqrt(prob.astype(np.float64) * q) + 1e-12
+        w = options.fuse_weight if options.fuse_weight is not None else model.part_fuse_weight
+        p64 = prob.astype(np.float64)
+        # sqrt at w = 1/2 keeps the labels of the modules fused before the weight existed bit-identical.
+        used = (np.sqrt(p64 * q) if w == 0.5 else p64 ** (1.0 - w) * q**w) + 1e-12
         used /= used.sum(1, keepdims=True)
         fused = post(used) if post is not None else used.argmax(-1).astype(np.int64)
     skeleton = getattr(model, "skeleton", "human")

@@ -384,6 +384,9 @@ class ShapeAutoDecoder(nn.Module):
                  skeleton: str = HUMAN.name):  # fmt: skip
         super().__init__()
         self.skeleton = str(skeleton)
+        #: The blend weights' share when ``P`` is fused with a pose module's (``predict_parts(fuse=)``),
+        #: chosen for this module's head (a checkpoint's ``part_fuse_weight``; 1/2 before it was kept).
+        self.part_fuse_weight = DEFAULT_PART_FUSE_WEIGHT
         if num_shapes < 1:
             raise ValueError(f"num_shapes must be >= 1, got {num_shapes}")
         if names is not None and len(names) != num_shapes:
@@ -546,14 +549,79 @@ COMMITTED_CHECKPOINTS = {
     "humans-only P": "shape_humans_parts.pt",
     "w/o inv": "shape_wo_inv.pt",
     "full": "shape.pt",
+    "synthetic P": "shape_synthetic_parts.pt",
 }
+
+#: ``part_fuse_weight`` of a checkpoint that does not store one (the geometric mean, sqrt(P q)).
+DEFAULT_PART_FUSE_WEIGHT = 0.5
+
+#: Parameters a part-head variant leaves to its base module (everything but ``P``).
+_HEAD_PREFIX = "decoder.part_head."
+
+
+def trunk_key(model: ShapeAutoDecoder, ignore: tuple[str, ...] = (_HEAD_PREFIX,)) -> str:
+    """16 hex digits of SHA-256 over every parameter and buffer whose name starts with none of
+    ``ignore``: the identity of what a module computes apart from those heads."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name, t in sorted(model.state_dict().items()):
+        if name.startswith(ignore):
+            continue
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(t.detach().cpu().numpy()).tobytes())
+    return h.hexdigest()[:16]
+
+
+def part_head_variant(base_path: str | Path, model: ShapeAutoDecoder, ckpt: dict, **extra) -> dict:
+    """A checkpoint holding only ``model``'s part head ``P`` over the module at ``base_path``
+    (repo-relative when under the repo): :func:`load_shape_model` loads the base and puts this head
+    on it, after checking that the base still computes everything else as ``model`` does. A
+    part-head fine-tune's earlier head kept as a table row costs its head's size, not the module's.
+
+    Parameters
+    ----------
+    ckpt : ``model``'s checkpoint dict (its config, names and fine-tune record are kept).
+    extra : further entries (e.g. ``command``).
+    """
+    from zptlib import REPO_ROOT
+
+    base = Path(base_path).resolve()
+    rel = base.relative_to(REPO_ROOT) if base.is_relative_to(REPO_ROOT) else base
+    head = {k: v.detach().clone() for k, v in model.state_dict().items() if k.startswith(_HEAD_PREFIX)}
+    # The keys every checkpoint has (zptlib.io.checkpoint), the base's: the variant is its module
+    # with another head, loaded with the base's record apart from the head's own.
+    keep = {k: ckpt[k] for k in ("config", "names", "data_manifest_hash", "command", "final_losses", "history",
+                                 "part_finetune", "part_fuse_weight") if k in ckpt}  # fmt: skip
+    return {**keep, "kind": "shape", "part_head_of": str(rel), "trunk_key": trunk_key(model),
+            "state_dict": head, **extra}  # fmt: skip
 
 
 def load_shape_model(path: str | Path, device: str | torch.device = "cpu") -> tuple[ShapeAutoDecoder, dict]:
-    """Load a checkpoint written by :mod:`zptlib.train.train_shape`: ``(model in eval mode, checkpoint dict)``."""
+    """Load a checkpoint written by :mod:`zptlib.train.train_shape`: ``(model in eval mode, checkpoint dict)``.
+
+    A part-head variant (:func:`part_head_variant`) loads its base module with its own ``P``; it is
+    refused if the base no longer computes the rest as the variant's module did."""
     ckpt = ckpt_io.load_checkpoint(
         path, "shape", device=device, hint="train one with `python -m zptlib.train.train_shape`"
     )
+    if ckpt.get("part_head_of"):
+        from zptlib import REPO_ROOT
+
+        base_path = Path(ckpt["part_head_of"])
+        model, base = load_shape_model(
+            base_path if base_path.is_absolute() else REPO_ROOT / base_path, device
+        )
+        if trunk_key(model) != ckpt["trunk_key"]:
+            raise ValueError(
+                f"{path}: a part head for {ckpt['part_head_of']} as it was (trunk {ckpt['trunk_key']}), "
+                f"but that module now computes other embeddings (trunk {trunk_key(model)})"
+            )
+        model.decoder.part_head.load_state_dict(
+            {k.removeprefix(_HEAD_PREFIX): v for k, v in ckpt["state_dict"].items()}
+        )
+        model.part_fuse_weight = float(ckpt.get("part_fuse_weight", DEFAULT_PART_FUSE_WEIGHT))
+        return model.eval(), {**base, **{k: v for k, v in ckpt.items() if k != "state_dict"}}
     cfg = ckpt_io.config_from_dict(ShapeConfig, ckpt["config"]["model"])
     n = ckpt["state_dict"]["codes.weight"].shape[0]
     n_local = (
@@ -564,6 +632,7 @@ def load_shape_model(path: str | Path, device: str | torch.device = "cpu") -> tu
     skeleton = (ckpt["config"].get("train") or {}).get("skeleton", HUMAN.name)
     model = ShapeAutoDecoder(n, cfg, names=ckpt.get("names"), num_local=n_local, skeleton=skeleton)
     model.load_state_dict(ckpt["state_dict"])
+    model.part_fuse_weight = float(ckpt.get("part_fuse_weight", DEFAULT_PART_FUSE_WEIGHT))
     return model.to(device).eval(), ckpt
 
 
