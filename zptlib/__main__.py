@@ -1,7 +1,5 @@
 """``python -m zptlib``: the command line (:mod:`zptlib.pipeline.cli`)."""
 
-import sys
+from zptlib.pipeline.cli import run
 
-from zptlib.pipeline.cli import main
-
-sys.exit(main())
+run()

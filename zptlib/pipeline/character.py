@@ -1,5 +1,6 @@
 """Steps 2 and 3, normalise and fit: a target brought into the canonical frame, its shape code
-fitted (cached on disk by the mesh's hash, :func:`fit_cached`) and its parts predicted: a biped
+fitted (cached on disk by the mesh's hash, :func:`fit_cached`, as is the driving avatar's,
+:func:`driving_fit`) and its parts predicted: a biped
 (:func:`prepare_human`, an A-pose rest raised) or an animal in the quadruped frame
 (:func:`prepare_quadruped`, :func:`quadruped_canonical`)."""
 
@@ -14,6 +15,7 @@ import numpy as np
 import torch
 
 from zptlib.core import mesh as meshlib
+from zptlib.core.timing import stage
 from zptlib.pipeline.check import axes_of, check_biped, estimate_root, frame_from_evidence, read_target
 from zptlib.pipeline.config import PreparedCharacter, TransferConfig
 from zptlib.pipeline.loading import Models
@@ -21,8 +23,14 @@ from zptlib.pipeline.sources import posed_avatar, resolve_human_pose
 
 
 def shape_cache_dir() -> Path:
-    """Where fitted shape codes are cached: ``$ZPT_CACHE`` or ``~/.cache/zpt-kit``, then ``shape_fits``."""
-    root = os.environ.get("ZPT_CACHE") or Path.home() / ".cache" / "zpt-kit"
+    """Where fitted shape codes are cached: ``shape_fits`` in ``$ZPT_CACHE`` when it is set, else in the
+    kit's cache directory (:func:`zptlib.core.body.cache_dir`: ``$ZPT_CACHE_DIR``, then
+    ``$XDG_CACHE_HOME/zpt-kit`` or ``~/.cache/zpt-kit``), so one setting moves the shape codes and the
+    average human together."""
+    from zptlib.core.body import cache_dir
+
+    # $ZPT_CACHE first: it named the shape-code cache before the kit had one directory for its caches.
+    root = os.environ.get("ZPT_CACHE") or cache_dir()
     return Path(root) / "shape_fits"
 
 
@@ -62,6 +70,27 @@ def fit_cached(models: Models, v: np.ndarray, f: np.ndarray, seed: int, use_cach
     return fit, key, False
 
 
+def driving_fit(models: Models, seed: int, use_cache: bool = True):
+    """The source avatar's shape fit (:func:`zptlib.pipeline.loading.driving_code`'s), read once per
+    process and, with ``use_cache``, kept on disk with the characters' (:func:`fit_cached`): the same
+    fit, bit for bit, that a new process would otherwise redo before every test-time training."""
+    from zptlib.pipeline.loading import driving_code, source_avatar
+
+    if not use_cache:
+        return driving_code(models, seed)
+    key = (models.shape_checkpoint, seed)
+    hit = _DRIVING_FITS.get(key)
+    if hit is None:
+        a = source_avatar(models)
+        hit = _DRIVING_FITS[key] = fit_cached(models, a.vertices, a.faces, seed, True)[0]
+    return hit
+
+
+# (shape checkpoint, seed) -> the source avatar's ShapeFit: driving_fit.
+_DRIVING_FITS: dict = {}
+
+
+@stage("preparation")
 def prepare_human(target, config: TransferConfig, models: Models) -> PreparedCharacter:
     """Read, normalise, fit and segment a biped target character (steps 1-3 of :func:`transfer`).
 
@@ -92,7 +121,8 @@ def prepare_human(target, config: TransferConfig, models: Models) -> PreparedCha
         meshio.check_geometry(np.asarray(v_in, dtype=np.float64), np.asarray(f_in), "mesh")
         v_in, f_in = np.asarray(v_in, dtype=np.float64), np.asarray(f_in, dtype=np.int64)
     else:
-        loaded = meshio.load_mesh(target)
+        with stage("mesh reading"):
+            loaded = meshio.load_mesh(target)
         v_in, f_in = loaded.vertices, loaded.faces
         notes += loaded.notes
         config, frame_notes = frame_from_evidence(
@@ -150,10 +180,13 @@ def _fit_and_segment(models: Models, vc: np.ndarray, faces: np.ndarray, config: 
 
     fit_mesh = meshio.prepare_for_fit(vc, faces, config.max_fit_faces)
     fv, ff = fit_mesh.vertices.astype(np.float32), fit_mesh.faces
-    fit, key, cached = fit_cached(models, fv, ff, config.seed, config.cache)
+    with stage("shape fit"):
+        fit, key, cached = fit_cached(models, fv, ff, config.seed, config.cache)
     # The pose module's blend weights, fused with P's, place the part borders better (predict_parts).
     fuse = models.pose_model if config.part_fusion and fuses_parts(models.pose_model) else None
-    return fit_mesh, fit, key, cached, predict_parts(models.shape_model, (fv, ff), fit, fuse=fuse).labels
+    with stage("parts"):
+        parts = predict_parts(models.shape_model, (fv, ff), fit, fuse=fuse).labels
+    return fit_mesh, fit, key, cached, parts
 
 
 def _raise_arms(
@@ -256,6 +289,7 @@ def quadruped_canonical(vertices, faces, *, up: str = "auto", forward: str = "au
     return meshio.CanonicalMesh(q + t, f, norm, notes)
 
 
+@stage("preparation")
 def prepare_quadruped(target, config: TransferConfig, models: Models) -> PreparedCharacter:
     """:func:`prepare_human` for an animal: the quadruped frame, the quadruped shape module's
     code and parts (refined by the registered average quadruped, not the average human); the root is
@@ -264,7 +298,8 @@ def prepare_quadruped(target, config: TransferConfig, models: Models) -> Prepare
     from zptlib.fitting.shape_fit import quadruped_parts
     from zptlib.core.skeleton import QUADRUPED
 
-    v_in, f_in, notes, convention = read_target(target)
+    with stage("mesh reading"):
+        v_in, f_in, notes, convention = read_target(target)
     config, frame_notes = frame_from_evidence(
         config, convention,
         lambda: axes_of(quadruped_canonical(v_in, f_in, seed=config.seed).normalisation),
@@ -279,10 +314,12 @@ def prepare_quadruped(target, config: TransferConfig, models: Models) -> Prepare
     fit_mesh = meshio.prepare_for_fit(vc, canon.faces, config.max_fit_faces)
     notes += fit_mesh.notes
     fv, ff = fit_mesh.vertices.astype(np.float32), fit_mesh.faces
-    fit, key, cached = fit_cached(models, fv, ff, config.seed, config.cache)
+    with stage("shape fit"):
+        fit, key, cached = fit_cached(models, fv, ff, config.seed, config.cache)
     if cached:
         notes.append(f"shape code read from the cache ({key})")
-    parts = quadruped_parts(models.shape_model, (fv, ff), fit, reference=models.avatar)
+    with stage("parts"):
+        parts = quadruped_parts(models.shape_model, (fv, ff), fit, reference=models.avatar)
     return PreparedCharacter(
         vertices=v_in, faces=f_in, canonical=vc.astype(np.float32), normalisation=canon.normalisation,
         fit_vertices=fv, fit_faces=ff, vertex_map=fit_mesh.vertex_map, height=meshlib.height(vc), shape_fit=fit,

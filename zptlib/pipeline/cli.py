@@ -579,5 +579,16 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def run() -> None:
+    """The ``zpt`` console script: :func:`main`, then exit without the interpreter's last garbage
+    collection of every object the run made (about 1.2 s of a warm ``zpt transfer``'s 6 s,
+    ``benchmarks/bench_transfer.py``); the outputs are written and closed by then."""
+    import gc
+
+    status = main()
+    gc.freeze()
+    sys.exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

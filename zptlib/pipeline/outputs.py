@@ -70,6 +70,7 @@ def transfer_files(target: Path, out: Path, src, stem: str, *, config, models, f
 
     from tqdm.auto import tqdm
 
+    from zptlib.core.timing import stage
     from zptlib.io.export import write_animated_glb, write_frames
     from zptlib.pipeline.transfer import TTT_METHODS, effective_rest_pose, prepare_character, transfer
 
@@ -94,42 +95,45 @@ def transfer_files(target: Path, out: Path, src, stem: str, *, config, models, f
         from zptlib.pipeline.rig import RigConfig
 
         rc = RigConfig(ttt_frames=RigConfig().ttt_frames if cfg.ttt else 0)
-        rg = rig(ch, models=models, config=cfg, rig_config=rc, adapt_to=[src])
-        clip = replace(rig_clip(rg, src, name=stem, config=cfg), fps=fps)
-        res = posed_result(rg, clip, src)
+        with stage("rig"):
+            rg = rig(ch, models=models, config=cfg, rig_config=rc, adapt_to=[src])
+            clip = replace(rig_clip(rg, src, name=stem, config=cfg), fps=fps)
+            res = posed_result(rg, clip, src)
     else:
         res = transfer(None, src, config=cfg, models=models, character=ch, progress=progress)
     res.timings["prepare"] = t_prep  # done above, outside transfer(), to report its stage
     res.timings["total"] += t_prep
     stages.update()
     stages.close()
-    out.mkdir(parents=True, exist_ok=True)
-    if rigged:
-        glb = write_rigged(out / f"{stem}.glb", rg, [clip], name=target.stem, overwrite=overwrite)
-        res.notes.append(
-            "rigged: our skeleton and the pose module's blend weights (4 per vertex) with the clip as an animation"
-            + ("; the module adapted to the character by test-time training on the clip" if cfg.ttt else "")
-        )
-    else:
-        glb = write_animated_glb(out / f"{stem}.glb", res.vertices, res.faces, fps=fps, rest=ch.vertices,
-                                 name=target.stem, overwrite=overwrite)  # fmt: skip
-    written = [glb]
-    if frames and not rigged:
-        written += write_frames(out, res.vertices, res.faces, fmt=fmt, overwrite=overwrite)
-    if preview:
-        written.append(preview_picture(out / "preview.png", res, ch))
-    summary = {
-        "target": str(target), "pose": stem, "pose_kind": res.pose.kind, "frames": res.num_frames, "fps": fps,
-        "vertices": int(len(res.character.vertices)), "faces": int(len(res.faces)),
-        "method": cfg.method, "skeleton": cfg.skeleton, "ttt": cfg.ttt and cfg.method in TTT_METHODS,
-        "format": fmt, "normalisation": {
-            "scale": res.character.normalisation.scale, "up": res.character.normalisation.up,
-            "forward": res.character.normalisation.forward, "unit": res.character.normalisation.unit,
-        },
-        "pose_fit_error": res.pose.fit_error, "timings_s": {k: round(v, 3) for k, v in res.timings.items()},
-        "notes": res.notes, "files": [p.name for p in written],
-    }  # fmt: skip
-    (out / "transfer.json").write_text(json.dumps(summary, indent=2))
+    with stage("writing outputs"):
+        out.mkdir(parents=True, exist_ok=True)
+        if rigged:
+            glb = write_rigged(out / f"{stem}.glb", rg, [clip], name=target.stem, overwrite=overwrite)
+            ttt_note = "; the module adapted to the character by test-time training on the clip"
+            res.notes.append(
+                "rigged: our skeleton and the pose module's blend weights (4 per vertex) with the clip as an animation"
+                + (ttt_note if cfg.ttt else "")
+            )
+        else:
+            glb = write_animated_glb(out / f"{stem}.glb", res.vertices, res.faces, fps=fps, rest=ch.vertices,
+                                     name=target.stem, overwrite=overwrite)  # fmt: skip
+        written = [glb]
+        if frames and not rigged:
+            written += write_frames(out, res.vertices, res.faces, fmt=fmt, overwrite=overwrite)
+        if preview:
+            written.append(preview_picture(out / "preview.png", res, ch))
+        summary = {
+            "target": str(target), "pose": stem, "pose_kind": res.pose.kind, "frames": res.num_frames, "fps": fps,
+            "vertices": int(len(res.character.vertices)), "faces": int(len(res.faces)),
+            "method": cfg.method, "skeleton": cfg.skeleton, "ttt": cfg.ttt and cfg.method in TTT_METHODS,
+            "format": fmt, "normalisation": {
+                "scale": res.character.normalisation.scale, "up": res.character.normalisation.up,
+                "forward": res.character.normalisation.forward, "unit": res.character.normalisation.unit,
+            },
+            "pose_fit_error": res.pose.fit_error, "timings_s": {k: round(v, 3) for k, v in res.timings.items()},
+            "notes": res.notes, "files": [p.name for p in written],
+        }  # fmt: skip
+        (out / "transfer.json").write_text(json.dumps(summary, indent=2))
     return written, res
 
 

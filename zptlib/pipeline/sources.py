@@ -3,10 +3,13 @@ by them: a code, a posed avatar, a motion clip, a BVH file, the joints of any ri
 from its own rest, :func:`effective_rest_pose`, :func:`from_own_rest`) for the human skeleton
 (:func:`resolve_human_pose`); a clip, a code or the average animal posed for the quadruped one
 (:func:`resolve_quadruped_pose`). :func:`zptlib.pipeline.skeletons.resolve_pose` picks one by the
-prior's skeleton."""
+prior's skeleton. The pose codes fitted to a human clip's frames are kept on disk (:func:`pose_cache_dir`):
+a clip's frames are fitted once per machine."""
 
 from __future__ import annotations
 
+import hashlib
+import os
 from functools import lru_cache
 from pathlib import Path
 
@@ -14,6 +17,7 @@ import numpy as np
 import torch
 
 from zptlib.core.skeleton import Joints
+from zptlib.core.timing import stage
 from zptlib.pipeline.config import SourcePose, TransferConfig
 
 
@@ -40,7 +44,8 @@ def _frames(n: int, frames) -> np.ndarray:
 def default_avatar():
     from zptlib.core.body import average_human
 
-    return average_human()
+    with stage("average human"):
+        return average_human()
 
 
 def _motions_on_disk():
@@ -87,7 +92,66 @@ def posed_avatar(poses: np.ndarray) -> np.ndarray:
         return pose_character(default_avatar(), poses).vertices.numpy().astype(np.float32)
 
 
-def resolve_human_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: int = 0) -> SourcePose:
+def pose_cache_dir() -> Path:
+    """Where the pose codes fitted to a motion clip's frames are cached:
+    ``pose_codes`` in :func:`zptlib.core.body.cache_dir` (with the average human)."""
+    from zptlib.core.body import cache_dir
+
+    return cache_dir() / "pose_codes"
+
+
+def _clip_fit_key(poses: np.ndarray, prior, avatar, config, seed: int) -> str:
+    """Hash of everything a clip's pose-code fit reads: the frames' rotations, the avatar posed by
+    them, the prior's weights, the fit's settings, seed and code, and torch's version."""
+    import zptlib.core.kinematics as kinematics
+    import zptlib.core.lbs as lbs
+    import zptlib.fitting.pose_fit as pose_fit
+    import zptlib.models.pose_prior as pose_prior
+
+    h = hashlib.sha256()
+    for a in (poses, avatar.vertices, avatar.faces, avatar.weights, avatar.joints):
+        h.update(np.ascontiguousarray(a).tobytes())
+    for name, t in prior.state_dict().items():
+        h.update(name.encode())
+        h.update(t.detach().cpu().contiguous().numpy().tobytes())
+    h.update(f"{config!r} {seed} {torch.__version__}".encode())
+    # The fit's own code and the code it poses and decodes by: an edited fit refits rather than serve
+    # codes the code would not make.
+    for module in (pose_fit, pose_prior, kinematics, lbs):
+        h.update(Path(module.__file__).read_bytes())
+    return h.hexdigest()[:32]
+
+
+def _fit_clip(joints, posed, poses, prior, avatar, seed: int, iterations: int, cache: bool):
+    """``(codes, vertex error)`` of :func:`zptlib.fitting.pose_fit.fit_pose_code` on a clip's frames,
+    read from :func:`pose_cache_dir` when an earlier process fitted the same (the arrays as they were
+    fitted, bit for bit); a missing, corrupt or unwritable cache only costs the fit."""
+    from zptlib.fitting.pose_fit import PoseCodeFitConfig, fit_pose_code
+
+    config = PoseCodeFitConfig(iterations=iterations)
+    path = pose_cache_dir() / f"{_clip_fit_key(poses, prior, avatar, config, seed)}.npz" if cache else None
+    if path is not None and path.is_file():
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                return z["codes"], z["vertex_error"]
+        except Exception:  # a corrupt entry is refitted, never trusted
+            path.unlink(missing_ok=True)
+    fit = fit_pose_code(joints, posed, model=prior, avatar=avatar, seed=seed, config=config)
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            # Per process: two processes fitting one clip never write the same temporary file.
+            tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
+            np.savez(tmp, codes=fit.codes, vertex_error=fit.vertex_error)
+            tmp.replace(path)  # atomic: a reader never sees half a file
+        except OSError:
+            pass
+    return fit.codes, fit.vertex_error
+
+
+@stage("pose source")
+def resolve_human_pose(pose, *, frames=None, prior=None, iterations: int = 100, seed: int = 0,
+                       cache: bool = True) -> SourcePose:  # fmt: skip
     """Turn any supported pose source into pose codes and the source avatar posed by them.
 
     Parameters
@@ -103,6 +167,9 @@ def resolve_human_pose(pose, *, frames=None, prior=None, iterations: int = 100, 
     frames : which frames of a clip (indices or a slice; default all).
     prior : the pose prior (default: the committed one).
     iterations : steps of the pose-code fits.
+    seed : seeds the fits.
+    cache : keep the pose codes fitted to a clip's frames on disk (:func:`pose_cache_dir`, keyed by
+        what the fit reads), so the same frames are fitted once per machine.
 
     Returns
     -------
@@ -134,17 +201,11 @@ def resolve_human_pose(pose, *, frames=None, prior=None, iterations: int = 100, 
             body = pose_character(avatar, poses)
         posed = body.vertices.numpy().astype(np.float32)
         joints = body.joints.numpy()
-        fit = fit_pose_code(
-            joints,
-            posed,
-            model=prior,
-            avatar=avatar,
-            seed=seed,
-            config=PoseCodeFitConfig(iterations=iterations),
-        )
+        codes, vertex_error = _fit_clip(joints, posed, poses, prior, avatar, seed, iterations, cache)
         transl = np.asarray(motion.transl, dtype=np.float32)[idx]
-        return SourcePose(fit.codes, poses, transl, posed, "motion", float(getattr(motion, "fps", 30.0)),
-                          {"vertex cm": fit.mpve_cm}, motion.name)  # fmt: skip
+        # PoseFit.mpve_cm's formula, on the fitted (or cached) errors.
+        return SourcePose(codes, poses, transl, posed, "motion", float(getattr(motion, "fps", 30.0)),
+                          {"vertex cm": float(vertex_error.mean() * 100)}, motion.name)  # fmt: skip
     if isinstance(pose, Joints):
         from zptlib.fitting.pose_fit import fit_bone_directions
 
@@ -282,6 +343,7 @@ def from_own_rest(poses: np.ndarray, arm_lift: tuple[float, float]) -> np.ndarra
     return lbs.global_to_local(g, HUMAN.parents)
 
 
+@stage("pose source")
 def resolve_quadruped_pose(
     pose, *, frames=None, prior=None, iterations: int = 100, seed: int = 0
 ) -> SourcePose:

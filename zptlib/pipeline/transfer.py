@@ -39,12 +39,14 @@ The command line (``python -m zptlib transfer``) is :mod:`zptlib.pipeline.cli`.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import replace
 
 import numpy as np
 
 from zptlib.core.skeleton import Joints
+from zptlib.core.timing import book, stage
 from zptlib.fitting.ttt import DrivingPair, TTTConfig
 from zptlib.pipeline.config import (
     METHODS,
@@ -82,14 +84,14 @@ from zptlib.pipeline.sources import (
     from_own_rest,
     posed_avatar,
 )
-from zptlib.pipeline.character import fit_cached, quadruped_canonical, shape_cache_dir
+from zptlib.pipeline.character import driving_fit, fit_cached, quadruped_canonical, shape_cache_dir
 from zptlib.pipeline.root_motion import CONTACT_BAND, leg_scale, root_motion
+from zptlib.pipeline import skeletons
 from zptlib.pipeline.skeletons import (
     PLANS,
     SkeletonPlan,
     detect_skeleton,
     list_motions,
-    load_models,
     plan,
     prepare_character,
     resolve_pose,
@@ -127,6 +129,7 @@ __all__ = [
     "default_avatar",
     "detect_skeleton",
     "driving_code",
+    "driving_fit",
     "effective_rest_pose",
     "estimate_root",
     "fit_cached",
@@ -146,6 +149,14 @@ __all__ = [
     "source_avatar",
     "transfer",
 ]
+
+
+@functools.wraps(skeletons.load_models)
+def load_models(*args, **kwargs) -> Models:
+    # The command line and the batches load through this name: timed as the "model loading" stage
+    # of a zptlib.core.timing recording (nothing else differs from skeletons.load_models).
+    with stage("model loading"):
+        return skeletons.load_models(*args, **kwargs)
 
 
 def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConfig(), models: Models | None = None,
@@ -222,14 +233,16 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
         t = time.perf_counter()
         from zptlib.models.baselines import skinning_transfer
 
-        rig = skinning_transfer((character.canonical, character.faces), reference=models.avatar)
-        for i in range(0, T, 64):
-            out[i : i + 64] = rig.pose(src.poses[i : i + 64])
+        with stage("deform"):
+            rig = skinning_transfer((character.canonical, character.faces), reference=models.avatar)
+            for i in range(0, T, 64):
+                out[i : i + 64] = rig.pose(src.poses[i : i + 64])
         t_def = time.perf_counter() - t
     else:
         drive = None
         if ttt:
-            a, d = source_avatar(models), driving_code(models, config.seed)
+            with stage("driving avatar fit"):
+                a, d = source_avatar(models), driving_fit(models, config.seed, config.cache)
             drive = DrivingPair(a.vertices, src.avatar_posed, d.code, d.local)
         fitted = FittedCharacter(
             character.fit_vertices, character.fit_faces, fit.code, character.fit_parts, local=fit.local, height=h,
@@ -237,12 +250,14 @@ def transfer(target, pose, *, frames=None, config: TransferConfig = TransferConf
         )  # fmt: skip
         bar = tqdm(total=T, desc="posing", unit="frame", disable=not progress or T < 2, leave=False)
         use_rotations = config.source_rotations and models.pose_model.config.kinematic
-        posed = pose_with_ttt(
-            models.pose_model, fitted, src.codes, drive, config=config.ttt_config if ttt else None,
-            shape_model=models.shape_model, poses=src.poses if use_rotations else None,
-            batching=PoseBatching(batch=config.ttt_batch, deform_chunk=config.deform_chunk),
-            on_batch=lambda done, total: bar.update(done - bar.n),
-        )  # fmt: skip
+        with stage("TTT"):
+            posed = pose_with_ttt(
+                models.pose_model, fitted, src.codes, drive, config=config.ttt_config if ttt else None,
+                shape_model=models.shape_model, poses=src.poses if use_rotations else None,
+                batching=PoseBatching(batch=config.ttt_batch, deform_chunk=config.deform_chunk),
+                on_batch=lambda done, total: bar.update(done - bar.n),
+            )  # fmt: skip
+            book("deform", posed.deform_seconds)  # the rest of the call is TTT (and its preparation)
         bar.close()
         out, histories = posed.vertices, posed.histories
         t_ttt, t_def = posed.ttt_seconds, posed.deform_seconds
