@@ -3,7 +3,7 @@
 Usage::
 
     python -m zptlib.train.train_parts --preset full [--from checkpoints/shape.pt] [--points 2048]
-        [--steps 6000] [--lr 1e-3] [--real-sets real-train] [--real-warps 16] [--real-weight 4]
+        [--steps 6000] [--lr 1e-3] [--real-sets real-train] [--real-warps 16] [--real-weight 2]
         [--fuse-weight W] [--keep-head checkpoints/shape_synthetic_parts.pt] [--out checkpoints/shape.pt]
 
 ``P`` is trained with ``F``'s embeddings of the training codes ``s_i`` the auto-decoder learns
@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--real-sets", nargs="*", default=["real-train"],
                    help="real rigged sets added to the fine-tune (none: the synthetic-only recipe)")  # fmt: skip
     p.add_argument("--real-warps", type=int, default=16, help="warped copies of each real character")
-    p.add_argument("--real-weight", type=int, default=4, help="each real embedding counted this many times")
+    p.add_argument("--real-weight", type=int, default=2, help="each real embedding counted this many times")
     p.add_argument("--fuse-weight", type=float, default=None,
                    help="the new head's fusion weight (default: keep --from's)")  # fmt: skip
     p.add_argument("--keep-head", default=None, metavar="PATH",
