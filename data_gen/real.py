@@ -317,11 +317,14 @@ def build_character(
     humanoid = _humanoid(path, rig)
     weights = rig.joint_weights()
     rmap = map_rig(rig.joint_names, rig.parents, skeleton=skel, humanoid=humanoid, weights=weights)
-    labels = rmap.labels(weights)
     # The human table's joints are mapped for every biped and creature (the pose source); a
     # quadruped's map onto the quadruped skeleton.
     up, forward = entry.get("up", rig.up), entry.get("forward", rig.forward)
     to_canon = frame_rotation(up, forward)
+    # A rig whose sides are named from the viewer gets the character's own sides (its labels and the
+    # joints its clips drive).
+    rmap, _ = rmap.sides_from_geometry(rig.rest_joints[:, :3, 3], to_canon)
+    labels = rmap.labels(weights)
     world, clip_of, how = _candidates(rig, entry, split, sources, rmap.joint, to_canon, seed)
     if world is None:
         return None

@@ -157,3 +157,27 @@ def test_joint_weights_go_to_the_bone_or_its_nearest_mapped_ancestor():
     assert (
         m.joint_weights(one, parents)[0, HUMAN.joint_names.index("pelvis")] == 1.0
     )  # the skirt rides the hips
+
+
+def test_sides_named_from_the_viewer_are_swapped_by_where_the_bones_are():
+    """A rig whose ``Left`` bones sit on the character's right (canonical -X, the character facing
+    +Z) reads with its sides swapped, joints and parts; a rig named from the character is kept."""
+    names, parents = _mixamo()
+    m = map_rig(names, parents)
+    sign = np.array([1.0 if "Left" in n else -1.0 if "Right" in n else 0.0 for n in names])
+    rest = np.stack([0.3 * sign, np.linspace(0.0, 1.7, len(names)), np.zeros(len(names))], axis=1)
+    kept, swapped = m.sides_from_geometry(rest, np.eye(3))
+    assert not swapped and kept is m
+    mirrored, swapped = m.sides_from_geometry(rest * [-1.0, 1.0, 1.0], np.eye(3))
+    assert swapped
+    got = dict(zip(names, mirrored.joint))
+    assert got["mixamorig:LeftForeArm"] == "lowerarm.R" and got["mixamorig:RightLeg"] == "lowerleg.L"
+    assert got["mixamorig:Hips"] == "pelvis"
+    part = dict(zip(names, (HUMAN.part_names[p] for p in mirrored.part)))
+    assert part["mixamorig:LeftHand"] == "hand.R" and part["mixamorig:RightUpLeg"] == "thigh.L"
+    # The file's frame is read through the rotation: a character facing -Z has its left at file -X.
+    turn = np.diag([-1.0, 1.0, -1.0])  # file -> canonical for a file facing -Z
+    assert not m.sides_from_geometry(rest * [-1.0, 1.0, 1.0], turn)[1]
+    # No side to compare (a spine alone): unchanged.
+    spine = map_rig(["Hips", "Spine", "Head"], np.array([-1, 0, 1]))
+    assert spine.sides_from_geometry(np.zeros((3, 3)), np.eye(3)) == (spine, False)

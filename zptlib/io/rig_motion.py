@@ -168,8 +168,11 @@ def rig_joints(path, clip: str | None = None, *, fps: float | None = None):
         except KeyError:
             raise ValueError(f"{path}: no clip {clip!r}; its clips: {[c.name for c in rig.clips]}") from None
     weights = rig.joint_weights()
-    rmap = map_rig(rig.joint_names, rig.parents, weights=weights)
     to_canon = axes_to_canonical(rig.up, rig.forward)
+    # Sides named from the viewer would mirror the motion: the character's own sides drive ours.
+    rmap, _ = map_rig(rig.joint_names, rig.parents, weights=weights).sides_from_geometry(
+        rig.rest_joints[:, :3, 3], to_canon
+    )
     height = float(np.ptp(rig.vertices @ to_canon[1]))
     rest = rig.rest_joints[:, :3, 3]
     named = np.array([j is not None for j in rmap.joint])

@@ -220,6 +220,40 @@ class RigMap:
         np.add.at(out.T, target, w.T)
         return out
 
+    def sides_from_geometry(self, rest_positions, to_canonical) -> tuple[RigMap, bool]:
+        """This map with left and right swapped when the rig's bones sit on the other side.
+
+        Some exports name a rig's sides from the viewer (a ``L`` bone on the character's right). With
+        the character facing +Z and up +Y in the canonical frame, its left is +X: when the bones read
+        as left sit at negative X on average and those read as right at positive X, more than 1 % of
+        the rig's extent apart, the names are the viewer's and every side is swapped (joints and parts),
+        so the map's left is the character's left.
+
+        Parameters
+        ----------
+        rest_positions : (J, 3) the bones' rest positions in the file's frame.
+        to_canonical : (3, 3) rotation from the file's frame to the canonical one.
+
+        Returns
+        -------
+        ``(map, swapped)``.
+        """
+        x = (np.asarray(rest_positions, dtype=np.float64) @ np.asarray(to_canonical, dtype=np.float64).T)[
+            :, 0
+        ]
+        parts = self.skeleton.part_names
+        side = np.array([_name_side(j if j is not None else parts[p]) for j, p in zip(self.joint, self.part)])
+        left, right = x[side == "L"], x[side == "R"]
+        extent = float(np.ptp(x)) if len(x) else 0.0
+        if not (len(left) and len(right)) or not (
+            left.mean() < -0.01 * extent and right.mean() > 0.01 * extent
+        ):
+            return self, False
+        swap_part = np.array([parts.index(_other_side(n)) if _other_side(n) in parts else i
+                              for i, n in enumerate(parts)], dtype=np.int64)  # fmt: skip
+        joints = tuple(None if j is None else _other_side(j) for j in self.joint)
+        return RigMap(self.skeleton, joints, swap_part[self.part], self.inherited), True
+
     def labels(self, weights: np.ndarray) -> np.ndarray:
         """(V,) int64 part labels from (V, J) skinning weights over the rig's bones."""
         w = np.asarray(weights, dtype=np.float64)
@@ -236,6 +270,16 @@ def _depth_order(parents: np.ndarray) -> np.ndarray:
             p, d = parents[p], d + 1
         depth[i] = d
     return depth
+
+
+def _name_side(name: str) -> str | None:
+    """``"L"`` / ``"R"`` for our ``<name>.L`` / ``<name>.R`` joints and parts, else None."""
+    return name[-1] if name.endswith((".L", ".R")) else None
+
+
+def _other_side(name: str) -> str:
+    side = _name_side(name)
+    return name if side is None else name[:-1] + ("R" if side == "L" else "L")
 
 
 def map_rig(
