@@ -211,7 +211,8 @@ def _adapted(
     drives it)."""
     from zptlib.fitting.ttt import DrivingPair, adapt
     from zptlib.models.fitted_character import FittedCharacter
-    from zptlib.pipeline.loading import driving_code, source_avatar
+    from zptlib.pipeline.character import driving_fit
+    from zptlib.pipeline.loading import source_avatar
 
     codes = np.concatenate([np.asarray(s.codes, np.float32) for s in sources])
     poses = np.concatenate([np.asarray(s.poses, np.float32) for s in sources])
@@ -220,7 +221,8 @@ def _adapted(
     fit = character.shape_fit
     fitted = FittedCharacter(character.fit_vertices, character.fit_faces, fit.code, character.fit_parts,
                              local=fit.local, height=character.height)  # fmt: skip
-    a, d = source_avatar(models), driving_code(models, config.seed)
+    # The same fit transfer() drives with, read from the disk cache when a process made it before.
+    a, d = source_avatar(models), driving_fit(models, config.seed, config.cache)
     drive = DrivingPair(a.vertices, posed[pick], d.code, d.local)
     rot = poses[pick] if config.source_rotations else None
     return adapt(model, fitted, codes[pick], drive, config=config.ttt_config, shape_model=models.shape_model,
