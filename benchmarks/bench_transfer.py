@@ -85,6 +85,9 @@ def _child(record: str, argv: list[str]) -> int:
             from zptlib.pipeline import cli
 
             status = cli.main(argv)
+            import gc
+
+            gc.freeze()  # as the zpt script does after main (cli.run): no last collection at exit
         finally:
             builtins.__import__ = original
     wall = time.perf_counter() - started
