@@ -151,3 +151,15 @@ def test_a_torso_sitting_on_the_hips_gives_its_turn_and_a_shoulder_helper_does_n
     assert "clavicle.L" not in j.rotation_names
     sp = resolve_pose(j, frames=list(range(0, len(j.positions), 4)))
     assert sp.fit_error["bone deg"] < 0.1 and sp.fit_error["bone deg p95"] < 1.0
+
+
+def test_an_animal_rigs_clip_reads_onto_the_quadruped_skeleton():
+    from zptlib.core.skeleton import QUADRUPED
+
+    fox = ASSETS / "m2m_fox_animations.glb"  # Mesh2Motion's fox rig and clips (CC0)
+    j = rig_joints(fox, "Walk", skeleton="quadruped")
+    assert set(j.names) == set(QUADRUPED.joint_names) and j.positions.shape[1:] == (24, 3)
+    assert j.rotations.shape[:2] == (len(j.positions), len(j.rotation_names))
+    # Its bind pose is its rest: the rest's turns are the identity and every bone is in place.
+    k = rig_joints(fox, "Rest Pose", skeleton="quadruped")
+    assert np.linalg.norm(k.positions - k.rest[None], axis=-1).max() < 0.05 * np.ptp(k.rest[:, 2])

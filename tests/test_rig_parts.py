@@ -181,3 +181,39 @@ def test_sides_named_from_the_viewer_are_swapped_by_where_the_bones_are():
     # No side to compare (a spine alone): unchanged.
     spine = map_rig(["Hips", "Spine", "Head"], np.array([-1, 0, 1]))
     assert spine.sides_from_geometry(np.zeros((3, 3)), np.eye(3)) == (spine, False)
+
+
+def test_quadruped_joints_of_a_fox_and_a_horse_rig():
+    # A Mesh2Motion-style fox: girdle bones above each leg, a spine that goes on past the shoulders
+    # into the neck, a five-bone tail, a chin under the nose.
+    fox = [("Hips", -1), ("Spine_1", 0), ("Spine_2", 1), ("Spine_2.001", 2), ("Spine_3", 3), ("Spine_4", 4),
+           ("Head", 5), ("Nose", 6), ("Chin", 7), ("Stomach", 2), ("Front_Leg_Shoulder_L", 3),
+           ("Front_Leg_Upper_L", 10), ("Front_Leg_Lower_L", 11), ("Front_Leg_Ankle_L", 12), ("Front_Leg_Foot_L", 13),
+           ("Back_Leg_Pelvis_R", 0), ("Back_Leg_Upper_R", 15), ("Back_Leg_Lower_R", 16), ("Back_Leg_Ankle_R", 17),
+           ("Back_Leg_Foot_R", 18), ("Tail_Base", 0), ("Tail_Mid", 20), ("Tail_Mid.001", 21), ("Tail_End", 22),
+           ("Tail_Tip", 23)]  # fmt: skip
+    got = {j: n for (n, _), j in zip(fox, map_rig(*zip(*fox), skeleton=QUADRUPED).joint) if j}
+    assert got == {
+        "pelvis": "Hips", "spine_1": "Spine_1", "spine_2": "Spine_2", "spine_3": "Spine_2.001",
+        "neck_1": "Spine_3", "neck_2": "Spine_4", "head": "Head", "jaw": "Chin",
+        "front_upper.L": "Front_Leg_Upper_L", "front_lower.L": "Front_Leg_Lower_L",
+        "front_foot.L": "Front_Leg_Ankle_L", "back_upper.R": "Back_Leg_Upper_R",
+        "back_lower.R": "Back_Leg_Lower_R", "back_foot.R": "Back_Leg_Ankle_R", "tail_1": "Tail_Base",
+        "tail_2": "Tail_Mid", "tail_3": "Tail_Mid.001", "tail_4": "Tail_End",
+    }  # fmt: skip
+    # A horse: scapula, then a humerus no rule names (it inherits the leg's part), so the leg's three
+    # joints are the humerus, the radius ("leg_upper") and the cannon bone ("leg_lower").
+    horse = [("hips", -1), ("spine_1", 0), ("spine_2", 1), ("spine_3", 2), ("spine_4", 3), ("spine_5", 4),
+             ("head", 5), ("front_scapula_l", 4), ("front_humerus_l", 7), ("front_leg_upper_l", 8),
+             ("front_leg_lower_l", 9), ("front_leg_ankle_l", 10)]  # fmt: skip
+    m = map_rig(*zip(*horse), skeleton=QUADRUPED)
+    got = {j: n for (n, _), j in zip(horse, m.joint) if j}
+    assert got["front_upper.L"] == "front_humerus_l" and got["front_lower.L"] == "front_leg_upper_l"
+    assert (
+        got["front_foot.L"] == "front_leg_lower_l"
+        and got["spine_3"] == "spine_4"
+        and got["neck_1"] == "spine_5"
+    )
+    assert got["spine_1"] == "spine_1" and got["spine_2"] == "spine_2"
+    # The parts are the name rules' as before: joints are chosen after them and change none.
+    assert [QUADRUPED.part_names[p] for p in m.part][7:10] == ["front_upper.L"] * 3

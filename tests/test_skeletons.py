@@ -27,7 +27,7 @@ def test_auto_and_unknown_skeletons_are_refused_with_the_choices():
 
 def test_a_method_without_modules_for_the_skeleton_is_refused_early():
     with pytest.raises(ValueError, match="no quadruped module.*ours"):
-        TransferConfig(skeleton="quadruped", method="part-level")
+        TransferConfig(skeleton="quadruped", method="paper-recipe")
     with pytest.raises(ValueError, match="no quadruped module"):
         S.load_models(method="paper-recipe", skeleton="quadruped")
 
@@ -46,7 +46,7 @@ def test_resolve_pose_follows_the_prior_skeleton():
     assert src.kind == "code" and src.avatar_posed.shape == (2, average_quadruped().num_vertices, 3)
     human = S.resolve_pose(np.zeros((1, 32), np.float32))
     assert human.avatar_posed.shape[1] != average_quadruped().num_vertices
-    with pytest.raises(ValueError, match="BVH files and joints are human skeletons"):
+    with pytest.raises(ValueError, match="BVH files are read as human skeletons"):
         S.resolve_pose("walk.bvh", prior=prior)
 
 
@@ -63,3 +63,20 @@ def test_the_quadruped_plan_keeps_every_frame_on_the_floor_without_travel():
     np.testing.assert_allclose(out[..., 1].min(axis=1), 0.0, atol=1e-6)
     np.testing.assert_array_equal(out[..., [0, 2]], posed[..., [0, 2]])  # no travel is stored
     assert out is not posed and np.isfinite(out).all()
+
+
+def test_the_quadruped_plan_moves_an_animal_by_its_sources_travel():
+    from dataclasses import replace
+
+    from zptlib.core.quadruped import body_length
+
+    rng = np.random.default_rng(1)
+    posed = rng.normal(size=(3, 50, 3)).astype(np.float32)
+    tr = np.array([[0.5, 0.2, 1.0], [0.7, 0.9, 1.0], [0.5, 0.2, 3.0]], np.float32)  # metres of the avatar
+    out = S.PLANS["quadruped"].place(posed, replace(_source(3), transl=tr), None)
+    np.testing.assert_allclose(
+        out[..., 1].min(axis=1), 0.0, atol=1e-6
+    )  # height: the floor's, not the travel's
+    step = (tr[:, [0, 2]] - tr[:1, [0, 2]]) / body_length(average_quadruped())  # to the 1 m body
+    np.testing.assert_allclose(out[..., [0, 2]] - posed[..., [0, 2]], np.broadcast_to(step[:, None], (3, 50, 2)),
+                               atol=1e-6)  # fmt: skip

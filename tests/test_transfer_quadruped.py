@@ -69,7 +69,7 @@ def test_config_and_checkpoint_errors(monkeypatch, tmp_path):
     with pytest.raises(ValueError, match="skeleton must be one of"):
         T.TransferConfig(skeleton="spider")
     with pytest.raises(ValueError, match="no quadruped module"):
-        T.TransferConfig(skeleton="quadruped", method="part-level")
+        T.TransferConfig(skeleton="quadruped", method="paper-recipe")
     monkeypatch.setenv(CHECKPOINT_ENV, str(tmp_path / "none.pt"))
     with pytest.raises(FileNotFoundError, match="zptlib.train.train_pose --preset full --skeleton quadruped"):
         T.load_models(method="ours", skeleton="quadruped")
@@ -90,8 +90,10 @@ def test_quadruped_pose_sources(tiny_modules):
     assert c.kind == "code" and c.poses.shape == (3, 24, 3)
     with pytest.raises(ValueError, match="unknown quadruped clip"):
         T.resolve_pose("moonwalk", prior=m.prior)
-    with pytest.raises(ValueError, match="BVH files and joints are human skeletons"):
+    with pytest.raises(ValueError, match="BVH files are read as human skeletons"):
         T.resolve_pose("walk.bvh", prior=m.prior)
+    with pytest.raises(ValueError, match="with the rig's rest"):
+        T.resolve_pose(T.Joints(np.zeros((1, 24, 3)), QUADRUPED.joint_names), prior=m.prior)
     with pytest.raises(ValueError, match="cannot read a quadruped pose"):
         T.resolve_pose(np.zeros((2, 7, 3)), prior=m.prior)
 
@@ -144,6 +146,48 @@ def test_cli_transfer_skeleton_quadruped(tiny_modules, tmp_path, capsys):
     assert (out / "trot.glb").exists() and (out / "frame_0001.obj").exists()
     assert main(["motions", "--skeleton", "quadruped"]) == 0
     assert "lie_down" in capsys.readouterr().out
-    rc = main(["transfer", str(mesh), "--skeleton", "quadruped", "--motion", "walk", "--method", "part-level",
+    rc = main(["transfer", str(mesh), "--skeleton", "quadruped", "--motion", "walk", "--method", "paper-recipe",
                "--out", str(tmp_path / "o2"), "--quiet"])  # fmt: skip
     assert rc == 2 and "no quadruped module" in capsys.readouterr().err
+
+
+def _avatar_clip(poses):
+    """The average quadruped's joints posed by ``poses`` (T, 24, 3), their global turns, and its rest."""
+    from zptlib.core import lbs
+
+    a = average_quadruped()
+    rest = np.asarray(a.joints, np.float64)
+    with torch.no_grad():
+        rot = lbs.axis_angle_to_matrix(torch.as_tensor(np.asarray(poses, np.float32)))
+        pos, glob = lbs.joint_chain(rot, torch.as_tensor(rest, dtype=torch.float32), QUADRUPED.parents)
+    return pos.numpy().astype(np.float64), glob.numpy().astype(np.float64), rest
+
+
+@pytest.mark.parametrize("with_rotations", [True, False])
+def test_an_animal_rigs_joints_turn_each_bone_from_its_own_rest(tiny_modules, with_rotations):
+    m = T.load_models(method="ours", skeleton="quadruped")
+    poses = clip_poses("walk")[[0, 10, 20]]
+    pos, glob, rest = _avatar_clip(poses)
+    # A rig in another scale and place: only directions and turns carry over.
+    src = T.Joints(pos * 3.0 + [1.0, 0.0, -2.0], QUADRUPED.joint_names, rest=rest * 3.0 + [1.0, 0.0, -2.0],
+                   rotations=glob if with_rotations else None)  # fmt: skip
+    out = T.resolve_pose(src, prior=m.prior, iterations=5)
+    assert out.kind == "joints" and out.rest_relative and out.poses.shape == (3, 24, 3)
+    assert out.fit_error["bone deg"] < (1e-3 if with_rotations else 0.5)
+    got = _avatar_clip(out.poses)[0]
+    cm = 100.0 / body_length(average_quadruped())
+    assert np.linalg.norm(got - pos, axis=-1).mean() * cm < (1e-3 if with_rotations else 0.5)
+    # The source's rest gives the avatar's rest exactly.
+    still = T.resolve_pose(T.Joints(rest[None] * 3.0, QUADRUPED.joint_names, rest=rest * 3.0), prior=m.prior,
+                           iterations=5)  # fmt: skip
+    np.testing.assert_allclose(still.poses, 0.0, atol=1e-5)
+
+
+def test_an_animal_turned_upside_down_keeps_its_root_turn(tiny_modules):
+    m = T.load_models(method="ours", skeleton="quadruped")
+    pos, glob, rest = _avatar_clip(np.zeros((1, 24, 3)))
+    flip = np.diag([1.0, -1.0, -1.0])  # half a turn about x: lying on its back, head the other way
+    src = T.Joints(pos @ flip.T, QUADRUPED.joint_names, rest=rest, rotations=flip[None, None] @ glob)
+    out = T.resolve_pose(src, prior=m.prior, iterations=5)
+    assert np.degrees(np.linalg.norm(out.poses[0, 0])) == pytest.approx(180.0, abs=1e-3)
+    np.testing.assert_allclose(out.poses[0, 1:], 0.0, atol=1e-5)

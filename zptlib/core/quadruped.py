@@ -40,6 +40,9 @@ TEST_POSES_FILE = _DATA / "quadruped_test_poses.npz"
 CLIPS = ("walk", "trot", "gallop", "sit", "lie_down", "head_turn", "tail_wag")
 #: The quadruped modules under ``checkpoints/`` (trained by :data:`TRAIN_COMMANDS`).
 POSE_CHECKPOINT = "pose_deform_quadruped_stylized.pt"
+#: The quadruped part-level network (Tab. 3's "part-level network", the method ``"part-level"`` for
+#: animals): one rigid transform per rig part, trained like ``checkpoints/part_level.pt``.
+PART_LEVEL_CHECKPOINT = "part_level_quadruped_stylized.pt"
 SHAPE_CHECKPOINT = "shape_quadruped_stylized.pt"
 #: An environment variable naming another quadruped pose checkpoint (its config names its shape
 #: module): for trying a tiny module before the full one is trained; unset for the real tables.

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from zptlib.core.quadruped import PART_LEVEL_CHECKPOINT
 from zptlib.evaluation.metrics import bootstrap_mean
 from zptlib.core.presets import preset_name
 from zptlib.core.quadruped import CLIPS, QuadrupedPoses, average_quadruped, body_length, quadruped_test_poses
@@ -65,9 +66,8 @@ ROW_LABELS = {
 ROWS = tuple(ROW_LABELS)
 #: The paper's Tab. 3 (trained on SMAL animals, tested on hippos; other data): row -> PMD cm / ELS.
 PAPER = {"part_level": "SPT 10.28 / 0.28", "ours": "ZPT 8.28 / 0.86"}
-#: The part-level module of the "part_level" row (trained like ``checkpoints/part_level.pt``, on the
-#: animals); the row is left out, and the text says so, when the file is absent.
-PART_LEVEL_CHECKPOINT = "part_level_quadruped_stylized.pt"
+# The part-level module of the "part_level" row (zptlib.core.quadruped.PART_LEVEL_CHECKPOINT); the
+# row is left out, and the text says so, when the file is absent.
 PAPER_SPT = "SPT 10.28 / 0.28"
 
 

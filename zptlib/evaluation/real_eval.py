@@ -13,8 +13,10 @@ Part accuracy is on coarse parts (:data:`zptlib.io.rig_parts.COARSE_PARTS`: neck
 abdomen and chest as one torso), the labels of the rig's bones (:mod:`zptlib.io.rig_parts`) against
 ours (the parts :func:`~zptlib.pipeline.transfer.prepare_character` predicts) and nearest-point transfer
 from the average human (:func:`zptlib.models.baselines.nearest_point_parts`). Quadrupeds are read by the
-quadruped modules, for parts only: no quadruped pose source takes another rig's joints yet.
-Bipeds and creatures go the human way; a creature the biped check refuses is posed anyway
+quadruped modules, driven the same way by their rig's clips read onto the quadruped skeleton
+(:func:`zptlib.io.rig_parts.map_rig`); their rows are the methods with quadruped modules
+(:data:`zptlib.pipeline.config.QUADRUPED_METHODS`: skinning transfer from the average quadruped, the
+quadruped part-level network, ours). Bipeds and creatures go the human way; a creature the biped check refuses is posed anyway
 (``force_biped``) and counted in ``refused``.
 """
 
@@ -211,6 +213,7 @@ def evaluate_real(
     from tqdm.auto import tqdm
 
     from zptlib.models.baselines import nearest_point_parts
+    from zptlib.pipeline.config import SKELETON_METHODS
     from zptlib.pipeline.transfer import (
         Joints, TransferConfig, check_biped, effective_rest_pose, load_models, prepare_character, transfer,
     )  # fmt: skip
@@ -235,52 +238,52 @@ def evaluate_real(
         gt = ch.posed.astype(np.float64)
         p_res: dict[str, float] = {}
         e_res: dict[str, float] = {}
-        if ch.skeleton == QUADRUPED.name:
-            qm = model("ours", "quadruped")
-            prepared = prepare_character(mesh, config=base, models=qm)
-            skel = QUADRUPED
-            near = _quadruped_nearest(prepared)
+        quad = ch.skeleton == QUADRUPED.name
+        skel = QUADRUPED if quad else HUMAN
+        prepared_by: dict[str, object] = {}
+        src = Joints(ch.source_joints, ch.source_names, name_map=None, rest=ch.source_rest_joints,
+                     rotations=ch.source_rotations if rig_rotations else None,
+                     rotation_names=ch.source_rotation_names if rig_rotations else None)  # fmt: skip
+        for label, over, *extra in rows:
+            ckpt = extra[0] if extra else None
+            from_file = len(extra) > 1 and extra[1]
+            if from_file and ch.file is None:
+                continue  # the asset is not on this machine: no file to read
+            if over is not None and over.get("method", "ours") not in SKELETON_METHODS[skel.name]:
+                continue  # no module of this method for the skeleton (the paper's recipe for animals)
+            if quad and ckpt is not None:
+                continue  # another human pose module: no quadruped counterpart
+            target = str(ch.file) if from_file else mesh
+            if over is None:
+                pred = np.broadcast_to(ch.rest, gt.shape)
+            else:
+                m = model(over.get("method", "ours"), skel.name, ckpt)
+                cfg = replace(base, **over)
+                cfg = replace(cfg, rest_pose=effective_rest_pose(cfg, src))  # as transfer() prepares
+                key = (*_prepared_key(m, cfg), from_file)
+                try:
+                    if key not in prepared_by:
+                        prepared_by[key] = prepare_character(target, config=cfg, models=m)
+                    res = transfer(
+                        target, src, config=replace(base, **over), models=m, character=prepared_by[key],
+                        progress=False,
+                    )  # fmt: skip
+                except ValueError as exc:
+                    # A method that fails on a real character is a result too: counted, not hidden.
+                    failures.append(f"{ch.id} / {label}: {exc}")
+                    continue
+                pred = res.vertices
+            p_res[label] = float(pmd(pred, gt, height=ch.height).cm)
+            e_res[label] = float(els(pred, gt, ch.faces).score)
+        ours_models = model("ours", skel.name)
+        pcfg = replace(base, rest_pose=effective_rest_pose(base, src))
+        prepared = prepared_by.get((*_prepared_key(ours_models, pcfg), False)) or prepare_character(
+            mesh, config=pcfg, models=ours_models
+        )
+        if quad:
             refused = False
-            rest = np.broadcast_to(ch.rest, gt.shape)
-            p_res["do nothing"] = float(pmd(rest, gt, height=ch.height).cm)
-            e_res["do nothing"] = float(els(rest, gt, ch.faces).score)
+            near = _quadruped_nearest(prepared)
         else:
-            skel = HUMAN
-            prepared_by: dict[str, object] = {}
-            src = Joints(ch.source_joints, ch.source_names, name_map=None, rest=ch.source_rest_joints,
-                         rotations=ch.source_rotations if rig_rotations else None,
-                         rotation_names=ch.source_rotation_names if rig_rotations else None)  # fmt: skip
-            for label, over, *extra in rows:
-                ckpt = extra[0] if extra else None
-                from_file = len(extra) > 1 and extra[1]
-                if from_file and ch.file is None:
-                    continue  # the asset is not on this machine: no file to read
-                target = str(ch.file) if from_file else mesh
-                if over is None:
-                    pred = np.broadcast_to(ch.rest, gt.shape)
-                else:
-                    m = model(over.get("method", "ours"), "human", ckpt)
-                    cfg = replace(base, **over)
-                    cfg = replace(cfg, rest_pose=effective_rest_pose(cfg, src))  # as transfer() prepares
-                    key = (*_prepared_key(m, cfg), from_file)
-                    try:
-                        if key not in prepared_by:
-                            prepared_by[key] = prepare_character(target, config=cfg, models=m)
-                        res = transfer(
-                            target, src, config=replace(base, **over), models=m, character=prepared_by[key],
-                            progress=False,
-                        )  # fmt: skip
-                    except ValueError as exc:
-                        # A method that fails on a real character is a result too: counted, not hidden.
-                        failures.append(f"{ch.id} / {label}: {exc}")
-                        continue
-                    pred = res.vertices
-                p_res[label] = float(pmd(pred, gt, height=ch.height).cm)
-                e_res[label] = float(els(pred, gt, ch.faces).score)
-            pcfg = replace(base, rest_pose=effective_rest_pose(base, src))
-            prepared = prepared_by.get((*_prepared_key(model("ours"), pcfg), False)) or prepare_character(
-                mesh, config=pcfg, models=model("ours")
-            )
             refused = bool(check_biped(_canonical(mesh, base), raise_error=False).problems)
             near = nearest_point_parts(prepared.canonical.astype(np.float64)).labels
             if synthetic is not None:
@@ -288,7 +291,7 @@ def evaluate_real(
 
                 # The same fit (the head's fine-tune leaves F and O, so the fit, as they were).
                 fit_labels = predict_parts(synthetic, (prepared.fit_vertices, prepared.fit_faces), prepared.shape_fit,
-                                           fuse=model("ours").pose_model).labels  # fmt: skip
+                                           fuse=ours_models.pose_model).labels  # fmt: skip
                 parts_syn = _coarse_accuracy(
                     fit_labels[prepared.vertex_map], ch.labels, skel, ch.coarse_limbs
                 )
@@ -425,7 +428,7 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
             "reads it (its format's convention, checked by the detector); 'x skinning' = the row's PMD over skinning "
             "transfer's (the last line: ours on the synthetic stylized-test). Coarse parts: neck with head, "
             "pelvis/abdomen/chest as torso; 'synthetic-only P': the shape module before real-train joined its part "
-            "head's fine-tune (`checkpoints/shape_synthetic_parts.pt`), on the same fits. Quadrupeds: parts only (no quadruped pose source reads another rig)."
+            "head's fine-tune (`checkpoints/shape_synthetic_parts.pt`), on the same fits. Quadrupeds: the quadruped modules, driven by their rig's clips read onto the quadruped skeleton; skinning transfer is from the average quadruped; no paper-recipe module is trained on animals."
         )],
     )  # fmt: skip
     per = []

@@ -12,8 +12,9 @@ given as :mod:`~zptlib.evaluation.real_eval` gives it:
   turned from the source's own rest), beside :mod:`~zptlib.evaluation.real_eval`'s rows for the
   same characters: do nothing, skinning transfer, ours without and with test-time training.
 
-The animals and two-legged creatures have no kinematic pose module yet (their modules move parts by
-learned transforms): they are counted, not rigged.
+The real quadrupeds are rigged the same way, on the quadruped skeleton, when the committed quadruped
+pose module is kinematic (:func:`riggable`); the two-legged creatures have no skeleton of their own
+yet (issue (W)): they are counted, not rigged.
 """
 
 from __future__ import annotations
@@ -24,10 +25,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from zptlib.core.skeleton import HUMAN
+from zptlib.core.skeleton import get as get_skeleton
 from zptlib.evaluation.metrics import pmd
 from zptlib.io.rig_parts import coarse_labels
 
-__all__ = ["RigResult", "evaluate_rigs", "rig_tables", "RIG_ROWS", "HUMANOID_CLASSES"]
+__all__ = ["RigResult", "evaluate_rigs", "riggable", "rig_tables", "RIG_ROWS", "HUMANOID_CLASSES"]
 
 #: The classes of the real suite our (human) skeleton rigs; the two-legged creatures are (W)'s.
 HUMANOID_CLASSES = ("realistic", "stylized")
@@ -69,8 +71,18 @@ class RigResult:
     frames: int
 
 
+def riggable(character) -> bool:
+    """Whether a real character is rigged here: a humanoid of :data:`HUMANOID_CLASSES`, or a character
+    of another skeleton whose committed pose module is kinematic (a quadruped)."""
+    from zptlib.pipeline.transfer import load_models
+
+    if character.skeleton == HUMAN.name:
+        return character.cls in HUMANOID_CLASSES
+    return bool(load_models(skeleton=character.skeleton).pose_model.config.kinematic)
+
+
 def evaluate_rigs(characters, *, seed: int = 0, progress: bool = True) -> list[RigResult]:
-    """:class:`RigResult` of every humanoid (:data:`HUMANOID_CLASSES`) among ``characters``.
+    """:class:`RigResult` of every :func:`riggable` character among ``characters``.
 
     Parameters
     ----------
@@ -83,12 +95,13 @@ def evaluate_rigs(characters, *, seed: int = 0, progress: bool = True) -> list[R
     from zptlib.pipeline.rig import RigConfig, pose_rig, rig, top_influences
     from zptlib.pipeline.transfer import Joints, TransferConfig, load_models, prepare_character, resolve_pose
 
-    models = load_models()
     out = []
-    humans = [c for c in characters if c.skeleton == HUMAN.name and c.cls in HUMANOID_CLASSES]
-    for ch in tqdm(humans, desc="rigs", unit="character", disable=not progress):
+    chosen = [c for c in characters if riggable(c)]
+    for ch in tqdm(chosen, desc="rigs", unit="character", disable=not progress):
+        skel = get_skeleton(ch.skeleton)
+        models = load_models(skeleton=skel.name)
         cfg = TransferConfig(up=ch.up, forward=ch.forward, units=1.0, root_motion=False, seed=seed,
-                             force_biped=True, rest_pose="as-is")  # fmt: skip
+                             force_biped=True, rest_pose="as-is", skeleton=skel.name)  # fmt: skip
         src = Joints(ch.source_joints, ch.source_names, name_map=None, rest=ch.source_rest_joints,
                      rotations=ch.source_rotations, rotation_names=ch.source_rotation_names)  # fmt: skip
         sp = resolve_pose(src, prior=models.prior, iterations=cfg.pose_iterations, seed=seed)
@@ -117,12 +130,12 @@ def evaluate_rigs(characters, *, seed: int = 0, progress: bool = True) -> list[R
             )
             oracle = float(pmd(pose_rig(orc, sp.poses, canonical=False), gt, height=ch.height).cm)
         to_canon = prepared.normalisation.rotation  # the file's axes -> the canonical ones
-        ours = {n: j for n, j in zip(HUMAN.joint_names, rg.joints @ to_canon.T)}
+        ours = {n: j for n, j in zip(skel.joint_names, rg.joints @ to_canon.T)}
         pairs = [(ours[n], t) for n, t in zip(ch.source_names, ch.source_rest_joints) if n in ours]
         dist = [np.linalg.norm(a - b) for a, b in pairs]
-        top = HUMAN.joint_to_part[rg.skin_joints[:, 0]]
-        a, _ = coarse_labels(top, HUMAN, limbs=ch.coarse_limbs)
-        b, _ = coarse_labels(ch.labels, HUMAN, limbs=ch.coarse_limbs)
+        top = skel.joint_to_part[rg.skin_joints[:, 0]]
+        a, _ = coarse_labels(top, skel, limbs=ch.coarse_limbs)
+        b, _ = coarse_labels(ch.labels, skel, limbs=ch.coarse_limbs)
         out.append(RigResult(
             id=ch.id, cls=ch.cls, joint_cm=100.0 * float(np.mean(dist)) / ch.height, joints_compared=len(pairs),
             top_part=float((a == b).mean()), pmd_rig=float(pmd(posed, gt, height=ch.height).cm), pmd_zero_shot=pmd_zero,

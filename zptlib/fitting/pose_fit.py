@@ -27,7 +27,7 @@ import torch
 from zptlib.core import lbs
 from zptlib.models.pose_prior import PosePrior, load_pose_prior
 from zptlib.core.kinematics import global_rotations, kabsch, resolve_avatar, swing
-from zptlib.core.skeleton import HUMAN, resolve_joint_names
+from zptlib.core.skeleton import HUMAN, Skeleton, resolve_joint_names
 
 
 @dataclass
@@ -333,31 +333,34 @@ class BoneFit:
         return float(self.per_bone_error_deg.mean())
 
 
-def bones_of(given) -> tuple[tuple[int, int], ...]:
+def bones_of(given, skeleton: Skeleton = HUMAN) -> tuple[tuple[int, int], ...]:
     """The bones a set of our joints defines: each given joint but the root, with its nearest
     given ancestor.
 
     Parameters
     ----------
     given : our joint indices (or names), the root among them.
+    skeleton : the skeleton of the joints (default :data:`~zptlib.core.skeleton.HUMAN`).
 
     Returns
     -------
     ``(joint, ancestor)`` index pairs, joints ascending.
     """
-    idx = {HUMAN.joint_index(g) if isinstance(g, str) else int(g) for g in given}
+    idx = {skeleton.joint_index(g) if isinstance(g, str) else int(g) for g in given}
     if 0 not in idx:
-        raise ValueError(f"the root joint {HUMAN.joint_names[0]!r} must be given")
+        raise ValueError(f"the root joint {skeleton.joint_names[0]!r} must be given")
     out = []
     for j in sorted(idx - {0}):
-        a = int(HUMAN.parents[j])
+        a = int(skeleton.parents[j])
         while a not in idx:
-            a = int(HUMAN.parents[a])
+            a = int(skeleton.parents[a])
         out.append((j, a))
     return tuple(out)
 
 
-def _partial_global_rotations(unit: np.ndarray, bones, rest_joints: np.ndarray) -> np.ndarray:
+def _partial_global_rotations(
+    unit: np.ndarray, bones, rest_joints: np.ndarray, skeleton: Skeleton = HUMAN
+) -> np.ndarray:
     """Global bone rotations of the avatar that point its bones along target directions.
 
     The joints between a given joint and the given joints below it move rigidly with it; its
@@ -371,14 +374,15 @@ def _partial_global_rotations(unit: np.ndarray, bones, rest_joints: np.ndarray) 
     ----------
     unit : (B, nbones, 3) unit target bone directions, in ``bones`` order.
     bones : ``(joint, ancestor)`` index pairs (:func:`bones_of`).
-    rest_joints : (21, 3) rest joints of the avatar.
+    rest_joints : (J, 3) rest joints of the avatar.
+    skeleton : the avatar's skeleton (default :data:`~zptlib.core.skeleton.HUMAN`, J = 21).
 
     Returns
     -------
-    (B, 21, 3, 3) float64.
+    (B, J, 3, 3) float64.
     """
-    B, J = unit.shape[0], HUMAN.num_joints
-    par = HUMAN.parents
+    B, J = unit.shape[0], skeleton.num_joints
+    par = skeleton.parents
     below = {a: [] for _, a in bones}
     for k, (j, a) in enumerate(bones):
         below[a].append((j, k))
@@ -501,8 +505,9 @@ def fit_bone_directions(
         )  # fmt: skip
 
 
-def target_bones(joints, names, name_map):
-    """Check the input; (B, nbones, 3) float64 bone vectors, the bones, the given joints, their positions."""
+def target_bones(joints, names, name_map, skeleton: Skeleton = HUMAN):
+    """Check the input; (B, nbones, 3) float64 bone vectors, the bones, the given joints, their positions
+    (``skeleton``'s joints, default the human's)."""
     x = np.asarray(joints, dtype=np.float64)
     if isinstance(names, str):
         raise ValueError("names must be a sequence of joint names, got one string")
@@ -515,20 +520,20 @@ def target_bones(joints, names, name_map):
         )
     if not np.isfinite(x).all():
         raise ValueError("joints contain NaN or infinite values")
-    match = resolve_joint_names(names, name_map)
+    match = resolve_joint_names(names, name_map, skeleton=skeleton)
     given = [int(j) for j in match.joint_index]
     tgt = x[:, match.source_index]
-    bones = bones_of(given)
+    bones = bones_of(given, skeleton)
     if len(bones) < MIN_BONES:
         raise ValueError(
-            f"too few joints: got {match.joint_names()}, need the pelvis and at least {MIN_BONES} more"
+            f"too few joints: got {match.joint_names(skeleton)}, need the pelvis and at least {MIN_BONES} more"
         )
     vec = np.stack([tgt[:, given.index(j)] - tgt[:, given.index(a)] for j, a in bones], 1)
     length = np.linalg.norm(vec, axis=-1)
     scale = max(float(np.ptp(tgt.reshape(-1, 3), axis=0).max()), 1e-12)
     short = sorted({bones[k] for k in np.flatnonzero((length < 1e-6 * scale).any(0))})
     if short:
-        pairs = [(HUMAN.joint_names[j], HUMAN.joint_names[a]) for j, a in short]
+        pairs = [(skeleton.joint_names[j], skeleton.joint_names[a]) for j, a in short]
         raise ValueError(f"bones of zero length (the joints coincide; map one of them to None): {pairs}")
     return vec, bones, given, tgt
 
@@ -597,7 +602,15 @@ def _fit_bone_directions(
 
 
 def rest_relative_rotations(
-    joints, rest, names, name_map=None, *, avatar=None, rotations=None, rotation_names=None
+    joints,
+    rest,
+    names,
+    name_map=None,
+    *,
+    avatar=None,
+    rotations=None,
+    rotation_names=None,
+    skeleton: Skeleton = HUMAN,
 ) -> np.ndarray:
     """Global rotations of our joints that turn each bone as the source turns it from its own rest.
 
@@ -620,15 +633,19 @@ def rest_relative_rotations(
         mapped ancestor's (it moves rigidly with it): a rig's leg turns even when no knee is mapped.
     rotation_names : the names of ``rotations``' joints (default ``names``): a rig's joint that sits
         where another one does (a torso on the hips) has no bone, so no position, but its turn.
+    skeleton : our skeleton (default :data:`~zptlib.core.skeleton.HUMAN`; the quadruped's takes an
+        ``avatar``, :func:`zptlib.core.quadruped.average_quadruped`).
 
     Returns
     -------
-    (B, 21, 3, 3) float64 global rotations (relative to the avatar's rest).
+    (B, J, 3, 3) float64 global rotations of ``skeleton``'s joints (relative to the avatar's rest).
     """
     if rotations is not None:
-        return _given_rotations(joints, names, name_map, rotations, rotation_names)
-    posed_vec, bones, _, _ = target_bones(joints, names, name_map)
-    rest_vec, bones_r, _, _ = target_bones(np.asarray(rest, dtype=np.float64)[None], names, name_map)
+        return _given_rotations(joints, names, name_map, rotations, rotation_names, skeleton)
+    posed_vec, bones, _, _ = target_bones(joints, names, name_map, skeleton)
+    rest_vec, bones_r, _, _ = target_bones(
+        np.asarray(rest, dtype=np.float64)[None], names, name_map, skeleton
+    )
     if bones != bones_r:  # pragma: no cover - the same names give the same bones
         raise ValueError("rest and posed joints define different bones")
     rest_j = np.asarray(
@@ -636,16 +653,18 @@ def rest_relative_rotations(
     )
     unit_p = posed_vec / np.linalg.norm(posed_vec, axis=-1, keepdims=True)
     unit_r = rest_vec / np.linalg.norm(rest_vec, axis=-1, keepdims=True)
-    r_posed = _partial_global_rotations(unit_p, bones, rest_j)
-    r_rest = _partial_global_rotations(unit_r, bones, rest_j)
+    r_posed = _partial_global_rotations(unit_p, bones, rest_j, skeleton)
+    r_rest = _partial_global_rotations(unit_r, bones, rest_j, skeleton)
     return r_posed @ np.swapaxes(r_rest, -1, -2)
 
 
-def _given_rotations(joints, names, name_map, rotations, rotation_names=None) -> np.ndarray:
+def _given_rotations(
+    joints, names, name_map, rotations, rotation_names=None, skeleton: Skeleton = HUMAN
+) -> np.ndarray:
     """:func:`rest_relative_rotations` from the source joints' own rotations ``(B, J'', 3, 3)``."""
-    target_bones(joints, names, name_map)  # the positions' checks
+    target_bones(joints, names, name_map, skeleton)  # the positions' checks
     rot_names = list(names if rotation_names is None else rotation_names)
-    match = resolve_joint_names(rot_names, name_map)
+    match = resolve_joint_names(rot_names, name_map, skeleton=skeleton)
     r = np.asarray(rotations, dtype=np.float64)
     r = r[None] if r.ndim == 3 else r
     x = np.asarray(joints)
@@ -655,28 +674,30 @@ def _given_rotations(joints, names, name_map, rotations, rotation_names=None) ->
     from zptlib.core.lbs import nearest_rotation
 
     r = nearest_rotation(r)  # a rig's scale or shear is not a turn
-    out = np.tile(np.eye(3), (b, HUMAN.num_joints, 1, 1))
+    out = np.tile(np.eye(3), (b, skeleton.num_joints, 1, 1))
     src_of = {int(j): int(k) for j, k in zip(match.joint_index, match.source_index, strict=True)}
-    for j in range(HUMAN.num_joints):
+    for j in range(skeleton.num_joints):
         if j in src_of:
             out[:, j] = r[:, src_of[j]]
         elif j > 0:
-            out[:, j] = out[:, int(HUMAN.parents[j])]
+            out[:, j] = out[:, int(skeleton.parents[j])]
     return out
 
 
-def _carrier(a: int, j: int, seated: set[int]) -> int:
+def _carrier(a: int, j: int, seated: set[int], skeleton: Skeleton = HUMAN) -> int:
     """The joint whose turn carries the bone from our joint ``a`` down to ``j``: the deepest of
     ``seated`` strictly between them, else ``a``."""
-    m = int(HUMAN.parents[j])
+    m = int(skeleton.parents[j])
     while m != a:
         if m in seated:
             return m
-        m = int(HUMAN.parents[m])
+        m = int(skeleton.parents[m])
     return a
 
 
-def rest_relative_error(joints, rest, names, name_map, rotations, seated=None) -> np.ndarray:
+def rest_relative_error(
+    joints, rest, names, name_map, rotations, seated=None, skeleton: Skeleton = HUMAN
+) -> np.ndarray:
     """How exactly retargeting rotations reproduce each source bone's turn from its own rest, degrees.
 
     Bone ``b`` from joint ``a`` to joint ``j`` of the source turns from its rest direction ``r_b``
@@ -688,21 +709,22 @@ def rest_relative_error(joints, rest, names, name_map, rotations, seated=None) -
     Parameters
     ----------
     joints, rest, names, name_map : as :func:`rest_relative_rotations`.
-    rotations : (B, 21, 3, 3) the retargeted global rotations.
+    rotations : (B, J, 3, 3) the retargeted global rotations.
     seated : our joints that were given a rig's turn but no position (they sit on another joint,
         ``rotation_names`` of :func:`rest_relative_rotations`): a bone through one is carried by it.
+    skeleton : our skeleton (default :data:`~zptlib.core.skeleton.HUMAN`).
 
     Returns
     -------
     (B, nbones) float64 degrees.
     """
-    posed_vec, bones, _, _ = target_bones(joints, names, name_map)
-    rest_vec, _, _, _ = target_bones(np.asarray(rest, dtype=np.float64)[None], names, name_map)
+    posed_vec, bones, _, _ = target_bones(joints, names, name_map, skeleton)
+    rest_vec, _, _, _ = target_bones(np.asarray(rest, dtype=np.float64)[None], names, name_map, skeleton)
     up = posed_vec / np.linalg.norm(posed_vec, axis=-1, keepdims=True)
     ur = rest_vec[0] / np.linalg.norm(rest_vec[0], axis=-1, keepdims=True)
     # A bone is carried by its start joint's turn, or by the deepest joint on its way down that has a
     # turn of its own but no position (a rig's torso sitting on its hips: it starts there too).
-    carriers = [_carrier(a, j, set(seated or ())) for j, a in bones]
+    carriers = [_carrier(a, j, set(seated or ()), skeleton) for j, a in bones]
     g = np.asarray(rotations, dtype=np.float64)[:, carriers]  # (B, nbones, 3, 3)
     got = np.einsum("bnij,nj->bni", g, ur)
     cross = np.linalg.norm(np.cross(got, up), axis=-1)

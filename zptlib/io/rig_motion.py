@@ -125,7 +125,7 @@ def joints_carrying_their_own(ours, parents, mapped, skeleton=None) -> np.ndarra
     return out
 
 
-def rig_joints(path, clip: str | None = None, *, fps: float | None = None):
+def rig_joints(path, clip: str | None = None, *, fps: float | None = None, skeleton: str = "human"):
     """The posed joints of a rigged file's clip, with the rig's rest, as a pose source.
 
     Parameters
@@ -134,6 +134,8 @@ def rig_joints(path, clip: str | None = None, *, fps: float | None = None):
     clip : the clip's name (None: the file's only clip).
     fps : sampling rate of the clip (default: its own, :attr:`zptlib.io.gltf_rig.Clip.fps`, so the
         outputs it drives play at the source's speed with one frame per source frame).
+    skeleton : the skeleton the rig's bones are read onto, ``"human"`` (default) or ``"quadruped"``
+        (an animal rig: its legs, spine, neck, tail and jaw, :func:`zptlib.io.rig_parts.map_rig`).
 
     Returns
     -------
@@ -151,8 +153,9 @@ def rig_joints(path, clip: str | None = None, *, fps: float | None = None):
     from zptlib.core.frame import axes_to_canonical
     from zptlib.io.gltf_rig import read_rig
     from zptlib.io.rig_parts import coincident_bones, map_rig
-    from zptlib.core.skeleton import Joints
+    from zptlib.core.skeleton import Joints, get
 
+    skel = get(skeleton)
     rig = read_rig(path)
     if not rig.clips:
         raise ValueError(f"{path}: has no animation to take a motion from")
@@ -170,14 +173,14 @@ def rig_joints(path, clip: str | None = None, *, fps: float | None = None):
     weights = rig.joint_weights()
     to_canon = axes_to_canonical(rig.up, rig.forward)
     # Sides named from the viewer would mirror the motion: the character's own sides drive ours.
-    rmap, _ = map_rig(rig.joint_names, rig.parents, weights=weights).sides_from_geometry(
+    rmap, _ = map_rig(rig.joint_names, rig.parents, skeleton=skel, weights=weights).sides_from_geometry(
         rig.rest_joints[:, :3, 3], to_canon
     )
     height = float(np.ptp(rig.vertices @ to_canon[1]))
     rest = rig.rest_joints[:, :3, 3]
     named = np.array([j is not None for j in rmap.joint])
     mapped = named & ~coincident_bones(rmap.joint, rest, height)
-    turned = mapped | (named & joints_carrying_their_own(rmap.joint, rig.parents, mapped))
+    turned = mapped | (named & joints_carrying_their_own(rmap.joint, rig.parents, mapped, skel))
     if "pelvis" not in [rmap.joint[i] for i in np.flatnonzero(mapped)]:
         raise ValueError(f"{path}: no bone of its rig reads as the hips (bones: {list(rig.joint_names)})")
     fps = chosen.fps if fps is None else float(fps)

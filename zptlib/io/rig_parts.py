@@ -439,9 +439,102 @@ def map_rig(
             p = parents[p]
         part_of[i] = part_of[p] if p >= 0 else default
         inherited.append(names[i])
+    if quad:
+        joint_of.update(_quadruped_joints(names, parents, depth, kinds, part_of, joint_of))
     part = np.array([skeleton.part_names.index(part_of[i]) for i in range(len(names))], dtype=np.int64)
     joint = tuple(joint_of.get(i) for i in range(len(names)))
     return RigMap(skeleton, joint, part, tuple(inherited))
+
+
+#: Leg bones that belong to the girdle above the leg (a shoulder blade, a hip bone): an animal rig's
+#: leg chain starts with them, ours at the shoulder and hip joints.
+_GIRDLE = ("shoulder", "scapula", "clavicle", "collar", "pelvis", "hip", "girdle")
+#: Head bones that open the mouth (our ``jaw``).
+_JAW = ("jaw", "chin", "mouth", "mandible")
+
+
+def _quadruped_joints(names, parents, depth, kinds, part_of, joint_of) -> dict[int, str]:
+    """Rig bones for the quadruped joints past the pelvis and head (:func:`map_rig`): the legs, the
+    spine, neck, tail and jaw chains.
+
+    - A leg is the chain of bones whose part is one leg's (shoulder or hip bone first): its girdle
+      bones dropped, its first three are our ``upper`` (the shoulder / hip joint), ``lower`` (elbow /
+      stifle) and ``foot`` (carpus / hock): a fox's ``Front_Leg_Upper``, ``Lower``, ``Ankle`` and a
+      horse's ``front_humerus``, ``front_leg_upper``, ``front_leg_lower``.
+    - The spine is the path from the pelvis to the head: up to the bone the front legs hang from it
+      is ``spine_1`` .. ``spine_3`` (``spine_3`` that bone), past it ``neck_1``, ``neck_2``.
+    - The tail's first four bones down its chain are ``tail_1`` .. ``tail_4``; a head bone named
+      as a jaw, chin or mouth is ``jaw``.
+
+    Returns ``bone index -> our joint`` for the bones found; the rest of ``joint_of`` stays.
+    """
+    out: dict[int, str] = {}
+
+    def chain_from(members: list[int]) -> list[int]:
+        """The longest parent-to-child path through ``members``, shallowest first."""
+        inside = set(members)
+        best: list[int] = []
+        for leaf in members:
+            path, i = [], leaf
+            while i >= 0 and i in inside:
+                path.append(i)
+                i = int(parents[i])
+            if len(path) > len(best) or (len(path) == len(best) and path[::-1] < best):
+                best = path[::-1]
+        return best
+
+    first_front = []
+    for end in ("front", "back"):
+        for side in "LR":
+            parts = {f"{end}_{seg}.{side}" for seg in ("upper", "lower", "foot")}
+            legs = chain_from(sorted((i for i in part_of if part_of[i] in parts), key=lambda i: depth[i]))
+            if end == "front" and legs:
+                first_front.append(legs[0])
+            while len(legs) > 3 and any(w in "".join(_words(names[legs[0]])) for w in _GIRDLE):
+                legs = legs[1:]
+            for seg, i in zip(("upper", "lower", "foot"), legs):
+                out[i] = f"{end}_{seg}.{side}"
+    head = [i for i, j in joint_of.items() if j == "head"]
+    pelvis = [i for i, j in joint_of.items() if j == "pelvis"]
+    if head and pelvis:
+        path, i = [], int(parents[head[0]])
+        while i >= 0 and i != pelvis[0]:
+            path.append(i)
+            i = int(parents[i])
+        path = path[::-1] if i == pelvis[0] else []
+        shoulder = [int(parents[b]) for b in first_front if int(parents[b]) in path]
+        if path and shoulder:
+            cut = max(path.index(b) for b in shoulder) + 1
+            torso, neck = path[:cut], path[cut:]
+            for i in path:  # the name-based guesses give way to the chain's
+                joint_of.pop(i, None)
+            out[torso[-1]] = "spine_3"
+            if len(torso) >= 2:
+                out[torso[0]] = "spine_1"
+            if len(torso) >= 3:
+                out[torso[max(1, (len(torso) - 1) // 2)]] = "spine_2"
+            if neck:
+                out[neck[0]] = "neck_1"
+            if len(neck) >= 2:
+                out[neck[len(neck) // 2]] = "neck_2"
+        below_head = [i for i in range(len(names)) if head[0] in _ancestors(parents, i)]
+        jaw = sorted(
+            (i for i in below_head if any(w in _words(names[i]) for w in _JAW)), key=lambda i: depth[i]
+        )
+        if jaw:
+            out[jaw[0]] = "jaw"
+    tail = chain_from(sorted((i for i, kd in enumerate(kinds) if kd.kind == "tail"), key=lambda i: depth[i]))
+    for k, i in enumerate(tail[:4]):
+        out[i] = f"tail_{k + 1}"
+    return out
+
+
+def _ancestors(parents, i: int) -> set[int]:
+    out = set()
+    while parents[i] >= 0:
+        i = int(parents[i])
+        out.add(i)
+    return out
 
 
 #: Coarse parts for accuracy on real rigs, whose spine splits and neck bones differ from rig to rig:

@@ -493,10 +493,10 @@ def _resolved(cache: dict, key, pose, frames, models, config: TransferConfig) ->
 
     key = (key, models.skeleton, repr(frames), config.pose_iterations, config.seed)
     if key not in cache:
-        if isinstance(pose, tuple):  # a --motion-from clip of zpt rig: (source file, clip)
+        if isinstance(pose, tuple):  # a --motion-from clip: (source file, clip), read onto the skeleton
             from zptlib.io.rig_motion import rig_joints
 
-            pose = rig_joints(*pose)
+            pose = rig_joints(*pose, skeleton=models.skeleton)
         cache[key] = resolve_pose(
             pose, frames=frames, prior=models.prior, iterations=config.pose_iterations, seed=config.seed
         )

@@ -327,15 +327,20 @@ def transfer_config(args, skeleton: str):
                           force_biped=args.force_biped, skeleton=skeleton, rest_pose=args.rest_pose)  # fmt: skip
 
 
-def pose_and_stem(motion: str | None = None, pose_file: str | None = None, motion_from: str | None = None):
+def pose_and_stem(motion: str | None = None, pose_file: str | None = None, motion_from: str | None = None,
+                  skeleton: str | None = None):  # fmt: skip
     """The pose source of ``zpt transfer``'s ``--motion`` / ``--pose-file`` / ``--motion-from`` (one of
     them; a ``--motion-from`` without ``:CLIP`` must hold one clip) and the stem of its outputs:
-    ``(pose, stem)``, the pose as :func:`zptlib.pipeline.transfer.resolve_pose` takes it."""
+    ``(pose, stem)``, the pose as :func:`zptlib.pipeline.transfer.resolve_pose` takes it. A
+    ``--motion-from`` clip is read onto ``skeleton``'s joints (:func:`zptlib.io.rig_motion.rig_joints`);
+    with ``skeleton`` None it stays ``(source path, clip)``, read once each target's skeleton is
+    known (a batch)."""
     if motion_from:
         from zptlib.io.rig_motion import rig_joints, split_source
 
         source, clip = split_source(motion_from)
-        return rig_joints(source, clip), f"{source.stem}_{clip or 'clip'}".replace(" ", "_")
+        stem = f"{source.stem}_{clip or 'clip'}".replace(" ", "_")
+        return ((source, clip) if skeleton is None else rig_joints(source, clip, skeleton=skeleton)), stem
     if motion:
         return motion, motion
     if pose_file:
@@ -387,7 +392,7 @@ def _transfer(args) -> int:
             for c in clips:
                 print(f"  {c.name}  ({c.duration:.2f} s, {c.frames} frames)")
             return 0
-    pose, stem = pose_and_stem(motions[0] if motions else None, args.pose_file, args.motion_from)
+    pose, stem = pose_and_stem(motions[0] if motions else None, args.pose_file, args.motion_from, skeleton)
     stages.set_postfix_str("reading the pose")
     src = resolve_pose(pose, frames=frames, prior=models.prior, iterations=cfg.pose_iterations, seed=cfg.seed)
     paths = output_paths(out, stem, src.num_frames, args.format, not args.no_frames, args.preview)

@@ -39,8 +39,9 @@ REST_POSES = ("auto", "as-is")
 SKELETONS = ("human", "quadruped", "auto")
 
 
-#: The methods with quadruped modules (no paper-recipe or part-level module is trained on animals).
-QUADRUPED_METHODS = ("ours", "skinning")
+#: The methods with quadruped modules (no paper-recipe module is trained on animals; the part-level
+#: network is Tab. 3's, ``checkpoints/part_level_quadruped_stylized.pt``).
+QUADRUPED_METHODS = ("ours", "skinning", "part-level")
 
 
 #: The methods each skeleton has modules for (:class:`zptlib.pipeline.skeletons.SkeletonPlan.methods`).

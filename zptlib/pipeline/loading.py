@@ -84,6 +84,10 @@ def load_quadruped_models(pose_checkpoint: str | None = None, method: str = "our
         raise ValueError(f"method must be one of {tuple(METHODS)}, got {method!r}")
     if method not in QUADRUPED_METHODS:
         raise ValueError(f"method {method!r} has no quadruped module; use one of {QUADRUPED_METHODS}")
+    if method == "part-level" and pose_checkpoint is None:
+        from zptlib.core.quadruped import PART_LEVEL_CHECKPOINT
+
+        pose_checkpoint = REPO_ROOT / "checkpoints" / PART_LEVEL_CHECKPOINT
     path = Path(quadruped_checkpoint(pose_checkpoint))
 
     def load() -> Models:

@@ -1,5 +1,5 @@
 """Step 6, root motion: the source's travel scaled to a biped's legs (:func:`leg_scale`, :func:`root_motion`,
-:func:`walk_with_source`), its feet kept on the floor; an animal only kept on the floor (:func:`keep_on_floor`)."""
+:func:`walk_with_source`), its feet kept on the floor; an animal kept on the floor and moved by its source's travel (:func:`keep_on_floor`)."""
 
 from __future__ import annotations
 
@@ -102,8 +102,17 @@ def walk_with_source(posed: np.ndarray, source: SourcePose, character) -> np.nda
 
 
 def keep_on_floor(posed: np.ndarray, source: SourcePose, character) -> np.ndarray:
-    """Each posed frame lifted or lowered so its lowest point is on the floor (``y = 0``): the root
-    motion of the quadruped clips, whose travel is not stored. Parameters as :func:`walk_with_source`."""
+    """An animal's root motion: each posed frame lifted or lowered so its lowest point is on the floor
+    (``y = 0``), and moved over it by the source's horizontal travel (an animal rig's clip,
+    :attr:`SourcePose.transl` in the average quadruped's metres) scaled to the character's 1 m body
+    length (the quadruped frame); the built-in clips store no travel. Parameters as
+    :func:`walk_with_source`."""
+    from zptlib.core.quadruped import average_quadruped, body_length
+
     out = np.array(posed, dtype=np.float32, copy=True)
     out[..., 1] -= out[..., 1].min(axis=1, keepdims=True)
+    tr = np.asarray(source.transl, dtype=np.float64)
+    if len(tr) == len(out) and np.abs(tr[:, [0, 2]]).max(initial=0.0) > 0:
+        step = (tr[:, [0, 2]] - tr[:1, [0, 2]]) / body_length(average_quadruped())
+        out[..., [0, 2]] += step[:, None, :].astype(np.float32)
     return out

@@ -1,8 +1,8 @@
 """Step 4, the pose source: any supported source turned into pose codes and the source avatar posed
 by them: a code, a posed avatar, a motion clip, a BVH file, the joints of any rig (each bone turned
 from its own rest, :func:`effective_rest_pose`, :func:`from_own_rest`) for the human skeleton
-(:func:`resolve_human_pose`); a clip, a code or the average animal posed for the quadruped one
-(:func:`resolve_quadruped_pose`). :func:`zptlib.pipeline.skeletons.resolve_pose` picks one by the
+(:func:`resolve_human_pose`); a clip, a code, the average animal posed or an animal rig's joints for
+the quadruped one (:func:`resolve_quadruped_pose`). :func:`zptlib.pipeline.skeletons.resolve_pose` picks one by the
 prior's skeleton. The pose codes fitted to a human clip's frames are kept on disk (:func:`pose_cache_dir`):
 a clip's frames are fitted once per machine."""
 
@@ -289,13 +289,15 @@ def _rest_relative_pose(
                       rest_relative=True)  # fmt: skip
 
 
-def _stretched_bones(pos, rest, names, name_map) -> np.ndarray:
+def _stretched_bones(pos, rest, names, name_map, skeleton=None) -> np.ndarray:
     """(B, nbones) bool: bones whose length differs from their rest length by more than
     :data:`STRETCH_SHARE` (the bones of :func:`zptlib.fitting.pose_fit.rest_relative_error`)."""
+    from zptlib.core.skeleton import HUMAN
     from zptlib.fitting.pose_fit import target_bones
 
-    posed_vec, _, _, _ = target_bones(pos, names, name_map)
-    rest_vec, _, _, _ = target_bones(np.asarray(rest, dtype=np.float64)[None], names, name_map)
+    skel = HUMAN if skeleton is None else skeleton
+    posed_vec, _, _, _ = target_bones(pos, names, name_map, skel)
+    rest_vec, _, _, _ = target_bones(np.asarray(rest, dtype=np.float64)[None], names, name_map, skel)
     length = np.linalg.norm(posed_vec, axis=-1)
     rest_len = np.linalg.norm(rest_vec[0], axis=-1)
     return np.abs(length - rest_len[None]) > STRETCH_SHARE * rest_len[None]
@@ -348,8 +350,11 @@ def resolve_quadruped_pose(
     pose, *, frames=None, prior=None, iterations: int = 100, seed: int = 0
 ) -> SourcePose:
     """:func:`resolve_human_pose` for the quadruped skeleton: a hippo test clip's name, quadruped pose
-    codes or the average quadruped posed (``(Vs, 3)`` / ``(T, Vs, 3)``); no BVH or joints (no animal
-    rig maps). ``prior`` defaults to the committed quadruped prior."""
+    codes, the average quadruped posed (``(Vs, 3)`` / ``(T, Vs, 3)``) or the joints of any animal rig
+    with its rest (:class:`Joints` with ``rest``, names of :data:`zptlib.core.skeleton.QUADRUPED`:
+    :func:`zptlib.io.rig_motion.rig_joints` of a rigged file's clip with ``skeleton="quadruped"``);
+    each bone turned from the rig's own rest, as for a human (:func:`_rest_relative_pose`). No BVH
+    (a human skeleton's format here). ``prior`` defaults to the committed quadruped prior."""
     from zptlib.core.pose import FPS, pose_character
     from zptlib.fitting.pose_fit import PoseCodeFitConfig, fit_pose_code
     from zptlib.core.quadruped import CLIPS, average_quadruped, body_length, clip_poses
@@ -359,10 +364,18 @@ def resolve_quadruped_pose(
     avatar = average_quadruped()
     d, nv = prior.cfg.latent_dim, avatar.num_vertices
     cm = 100.0 / body_length(avatar)
-    if isinstance(pose, (Joints, Path)) or (isinstance(pose, str) and pose.lower().endswith(".bvh")):
+    if isinstance(pose, Joints):
+        if pose.rest is None:
+            raise ValueError(
+                "a quadruped is posed from an animal rig's joints with the rig's rest (Joints(rest=...)): "
+                "each bone is turned from its own rest; a rigged file's clip gives both (--motion-from FILE:CLIP)"
+            )
+        return _quadruped_from_joints(pose, frames, prior, avatar, iterations, seed, cm)
+    if isinstance(pose, Path) or (isinstance(pose, str) and pose.lower().endswith(".bvh")):
         raise ValueError(
-            f"a quadruped is posed by a quadruped clip {CLIPS}, quadruped pose codes ({d},) / (T, {d}) or the "
-            f"average quadruped posed ({nv}, 3) / (T, {nv}, 3); BVH files and joints are human skeletons"
+            f"a quadruped is posed by a quadruped clip {CLIPS}, an animal rig's clip (--motion-from FILE:CLIP), "
+            f"quadruped pose codes ({d},) / (T, {d}) or the average quadruped posed ({nv}, 3) / (T, {nv}, 3); "
+            "BVH files are read as human skeletons"
         )
     if isinstance(pose, str):
         all_poses = clip_poses(pose)  # names the clips when unknown
@@ -406,20 +419,80 @@ def resolve_quadruped_pose(
     )
 
 
-def _joint_root_motion(pos: np.ndarray, joints: Joints, avatar) -> np.ndarray:
+def _quadruped_from_joints(
+    pose: Joints, frames, prior, avatar, iterations: int, seed: int, cm: float
+) -> SourcePose:
+    """:class:`SourcePose` of an animal rig's joints with their rest: the rotations exactly (each
+    bone turned from the rig's rest, the root free), the quadruped prior's code fitted to the
+    average quadruped posed by them (for a module that reads codes, and TTT's ``L_dr``)."""
+    from zptlib.core import lbs
+    from zptlib.core.pose import pose_character
+    from zptlib.core.skeleton import QUADRUPED
+    from zptlib.fitting.pose_fit import (
+        PoseCodeFitConfig,
+        fit_pose_code,
+        rest_relative_error,
+        rest_relative_rotations,
+    )
+
+    pos = np.asarray(pose.positions, dtype=np.float64)
+    pos = (pos[None] if pos.ndim == 2 else pos)[_frames(len(pos) if pos.ndim == 3 else 1, frames)]
+    rest = np.asarray(pose.rest, dtype=np.float64)
+    if rest.shape != (len(pose.names), 3) or not np.isfinite(rest).all():
+        raise ValueError(f"Joints.rest must be ({len(pose.names)}, 3) finite positions, got {rest.shape}")
+    rot = None
+    if pose.rotations is not None:
+        rot = np.asarray(pose.rotations, dtype=np.float64)
+        rot = (rot[None] if rot.ndim == 3 else rot)[_frames(len(rot) if rot.ndim == 4 else 1, frames)]
+    g = rest_relative_rotations(pos, rest, pose.names, pose.name_map, avatar=avatar, rotations=rot,
+                                rotation_names=pose.rotation_names, skeleton=QUADRUPED)  # fmt: skip
+    poses = lbs.global_to_local(g, QUADRUPED.parents).astype(np.float32)
+    with torch.no_grad():
+        body = pose_character(avatar, poses)
+    verts = body.vertices.numpy().astype(np.float32)
+    fit = fit_pose_code(body.joints.numpy(), verts, model=prior, avatar=avatar, seed=seed,
+                        config=PoseCodeFitConfig(iterations=iterations))  # fmt: skip
+    seated = None
+    if rot is not None and pose.rotation_names is not None:
+        from zptlib.core.skeleton import resolve_joint_names
+
+        own = set(
+            resolve_joint_names(list(pose.names), pose.name_map, skeleton=QUADRUPED).joint_index.tolist()
+        )
+        seated = set(resolve_joint_names(list(pose.rotation_names), pose.name_map, skeleton=QUADRUPED).joint_index.tolist()) - own  # fmt: skip
+    err = rest_relative_error(pos, rest, pose.names, pose.name_map, g, seated, skeleton=QUADRUPED)
+    stretched = _stretched_bones(pos, rest, pose.names, pose.name_map, QUADRUPED)
+    rigid = err[~stretched] if (~stretched).any() else np.zeros(1)
+    fit_error = {"bone deg": float(rigid.mean()), "bone deg p95": float(np.percentile(rigid, 95)),
+                 "vertex cm (code)": float(np.mean(fit.vertex_error)) * cm,
+                 "stretched bones %": 100.0 * float(stretched.mean())}  # fmt: skip
+    transl = _joint_root_motion(pos, pose, avatar, QUADRUPED)
+    return SourcePose(np.asarray(fit.codes, np.float32), poses, transl, verts, "joints", pose.fps, fit_error,
+                      rest_relative=True)  # fmt: skip
+
+
+#: The leg chain whose length scales a joint clip's root travel to the avatar's, per skeleton.
+_ROOT_LEG = {
+    "human": ("upperleg.L", "lowerleg.L", "foot.L"),
+    "quadruped": ("back_upper.L", "back_lower.L", "back_foot.L"),
+}
+
+
+def _joint_root_motion(pos: np.ndarray, joints: Joints, avatar, skeleton=None) -> np.ndarray:
     """Root translation of a joint clip in the avatar's metres: the pelvis's displacement from the
     first frame, scaled by the avatar's leg length over the skeleton's (proportions differ)."""
     from zptlib.core.skeleton import HUMAN, resolve_joint_names
 
-    match = resolve_joint_names(joints.names, joints.name_map)
-    col = dict(zip(match.joint_names(), match.source_index.tolist()))
+    skel = HUMAN if skeleton is None else skeleton
+    match = resolve_joint_names(joints.names, joints.name_map, skeleton=skel)
+    col = dict(zip(match.joint_names(skel), match.source_index.tolist()))
     pelvis = pos[:, col["pelvis"]]
     scale = 1.0
-    leg = [n for n in ("upperleg.L", "lowerleg.L", "foot.L") if n in col]
+    leg = [n for n in _ROOT_LEG[skel.name] if n in col]
     if len(leg) >= 2:
         theirs = sum(np.linalg.norm(pos[0, col[a]] - pos[0, col[b]]) for a, b in zip(leg, leg[1:]))
         aj = avatar.joints
-        ours = sum(np.linalg.norm(aj[HUMAN.joint_names.index(a)] - aj[HUMAN.joint_names.index(b)])
+        ours = sum(np.linalg.norm(aj[skel.joint_names.index(a)] - aj[skel.joint_names.index(b)])
                    for a, b in zip(leg, leg[1:]))  # fmt: skip
         scale = ours / max(theirs, 1e-9)
     return ((pelvis - pelvis[:1]) * scale).astype(np.float32)

@@ -157,7 +157,7 @@ def character_features(model: PoseDeformation, character, code: torch.Tensor, sh
 
 
 def finetune_weights(model: PoseDeformation, inputs, steps: int, *, lr: float = 3e-4, seed: int = 0,
-                     progress: bool = False) -> list[float]:  # fmt: skip
+                     progress: bool = False, pose_characters: str = "all") -> list[float]:  # fmt: skip
     """Fine-tune the blend-weight net alone towards the training characters' own skinning weights.
 
     ``L_W = -mean_x sum_j w*_j(x) log w_j(x)`` (cross-entropy, the term of
@@ -166,14 +166,15 @@ def finetune_weights(model: PoseDeformation, inputs, steps: int, *, lr: float = 
     ``inputs.data.codes`` as the codes. Under the kinematic head the rig's own weights are exactly
     right (with the rig's joints they reproduce the ground truth), while ``M``'s weights
     were trained for its learned transforms and with training codes. Adam, ``lr`` cosine-decayed to
-    1 %; returns the loss of every step.
+    1 %; returns the loss of every step. ``pose_characters``: the training sets' choice of the base
+    module's config (``"all"`` for humans, ``"quadrupeds-all"`` for animals).
     """
     from tqdm.auto import tqdm
 
     from zptlib.train.pose_batches import draw_batch
     from zptlib.train.pose_config import PoseTrainConfig
 
-    cfg = PoseTrainConfig(model=model.config, pose_characters="all")
+    cfg = PoseTrainConfig(model=model.config, pose_characters=pose_characters)
     params = list(model.assign.parameters())
     opt = torch.optim.Adam(params, lr=lr)
     gen = torch.Generator().manual_seed(seed)
@@ -195,7 +196,7 @@ def finetune_weights(model: PoseDeformation, inputs, steps: int, *, lr: float = 
 
 def finetune_deformation(model: PoseDeformation, inputs, steps: int, *, lr: float = 1e-4, batch: int = 32,
                          joint_points: int = 512, weight_ce: float = 1e-3, seed: int = 0,
-                         progress: bool = False) -> list[float]:  # fmt: skip
+                         progress: bool = False, pose_characters: str = "all") -> list[float]:  # fmt: skip
     """Fine-tune the blend-weight net through the whole kinematic deformation, joints included.
 
     ``L = L_D + weight_ce * L_W``: the deformation loss (paper Sec. 4.2, :func:`zptlib.models.pose_deform.
@@ -215,7 +216,7 @@ def finetune_deformation(model: PoseDeformation, inputs, steps: int, *, lr: floa
     from zptlib.train.pose_batches import draw_batch, posed_samples
     from zptlib.train.pose_config import PoseTrainConfig
 
-    cfg = PoseTrainConfig(model=model.config, pose_characters="all", batch_size=batch)
+    cfg = PoseTrainConfig(model=model.config, pose_characters=pose_characters, batch_size=batch)
     parents = model.config.skel.parents
     A = model.joint_regressor.detach()
     params = list(model.assign.parameters())
@@ -320,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.weight_steps > 0:
         inputs = training_inputs()
         weight_losses = finetune_weights(model, inputs, a.weight_steps, lr=a.weight_lr, seed=cfg["seed"],
-                                         progress=not a.no_progress)  # fmt: skip
+                                         progress=not a.no_progress, pose_characters=cfg["pose_characters"])  # fmt: skip
     rows = [(c, table, i) for i, c in enumerate(chars)] + [(c, extra_table, i) for i, c in enumerate(extra)]
     J = np.stack(
         [
@@ -357,7 +358,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.pose_steps > 0:
         inputs = inputs or training_inputs()
         pose_errs = finetune_deformation(model, inputs, a.pose_steps, lr=a.pose_lr, weight_ce=a.pose_weight_ce,
-                                         seed=cfg["seed"], progress=not a.no_progress)  # fmt: skip
+                                         seed=cfg["seed"], progress=not a.no_progress,
+                                         pose_characters=cfg["pose_characters"])  # fmt: skip
         # The weights moved: the regressor is fitted again to what they now say.
         F, err, held = fit_regressor()
         final.update(joint_err_cm=err, held_out_joint_err_cm=held, pose_err_cm_first=float(np.mean(pose_errs[:50])),
