@@ -70,6 +70,8 @@ train: $(STAMP)
 	$(PY) -m zptlib.train.train_pose_prior --preset $(TRAIN_PRESET) --skeleton quadruped --avatar data/average_quadruped.npz --extra-poses data/quadruped_train_gaits.npz --out checkpoints/pose_prior_quadruped.pt --threads 1
 	$(PY) -m zptlib.train.train_shape --preset $(TRAIN_PRESET) --train-sets quadrupeds quadruped-stylized --out checkpoints/shape_quadruped_stylized.pt --max-minutes 45 --threads 1
 	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --skeleton quadruped --pose-characters quadrupeds-all --shape-checkpoint checkpoints/shape_quadruped_stylized.pt --steps 6500 --max-minutes 55 --threads 1 --no-progress --out checkpoints/pose_deform_quadruped_stylized.pt
+	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --skeleton quadruped --pose-characters quadrupeds-all --shape-checkpoint checkpoints/shape_quadruped_stylized.pt --steps 6500 --max-minutes 55 --transforms joints --weight-supervision 0.1 --residual-penalty 1.0 --threads 1 --no-progress --out checkpoints/pose_transforms_quadruped.pt
+	$(PY) -m zptlib.train.train_joints --preset $(TRAIN_PRESET) --from checkpoints/pose_transforms_quadruped.pt --weight-steps 1500 --regressor-sets --ridge 1e-2 --out checkpoints/pose_kinematic_quadruped.pt
 	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --skeleton quadruped --pose-characters quadrupeds-all --shape-checkpoint checkpoints/shape_quadruped_stylized.pt --steps 4000 --part-source labels --no-residual --transforms parts --out checkpoints/part_level_quadruped_stylized.pt --max-minutes 25 --threads 1 --no-progress
 
 # JupyterLab on the notebooks. Plain `make lab` serves on localhost and opens a browser; for a remote

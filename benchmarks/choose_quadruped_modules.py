@@ -37,7 +37,7 @@ def main() -> None:
     ap.add_argument("--preset", default=None, help="fast (default, or $ZPT_PRESET) or full")
     ap.add_argument("--set", default="quadruped-val")
     ap.add_argument("--pairs", nargs="+", metavar="NAME=SHAPE.pt,POSE.pt", type=name_value,
-                    default=[("committed", f"{ck / 'shape_quadruped_stylized.pt'},{ck / 'pose_deform_quadruped_stylized.pt'}")])  # fmt: skip
+                    default=[("committed", f"{ck / 'shape_quadruped_stylized.pt'},{ck / 'pose_kinematic_quadruped.pt'}")])  # fmt: skip
     ap.add_argument("--poses", type=int, default=16)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
@@ -81,15 +81,25 @@ def main() -> None:
             print(f"{name:>16} {method:>12}: {pmd:6.3f} / {els:.4f}", flush=True)
 
     if args.real:
-        # Real quadrupeds: no quadruped pose source reads another rig yet, so their parts (coarse,
-        # against their own rigs) are what real validation scores here.
-        from zptlib.evaluation.real_eval import quadruped_parts_report
+        # Real quadrupeds: their parts (coarse, against their own rigs) and their poses, driven by their
+        # rig's clips read onto the quadruped skeleton (zptlib.evaluation.real_eval), per pose module.
+        from zptlib.evaluation.real_eval import evaluate_real, load_real_set, quadruped_parts_report
 
         print(
             quadruped_parts_report(
                 {name: pose for name, (_, pose) in pairs.items()}, args.preset, seed=args.seed
             )
         )
+        animals = [c for c in load_real_set("val", args.preset) if c.skeleton == "quadruped"]
+        rows = [(f"{name} {label}", over, pose) for name, (_, pose) in pairs.items()
+                for label, over in (("w/o TTT", {"method": "ours", "ttt": False}), ("+ TTT", {"method": "ours"}))]  # fmt: skip
+        rows = [("do nothing", None), ("skinning transfer", {"method": "skinning"}), *rows]
+        res = evaluate_real(animals, rows=rows, seed=args.seed, progress=False)
+        print(f"real-val: {len(animals)} quadrupeds, PMD cm (1 m tall), driven by their rigs' clips")
+        for label, *_ in rows:
+            vals = [r.pmd[label] for r in res if label in r.pmd]
+            per = " ".join(f"{r.id} {r.pmd[label]:.2f}" for r in res if label in r.pmd)
+            print(f"{label:>28}: {np.mean(vals):6.2f}   ({per})", flush=True)
 
 
 if __name__ == "__main__":

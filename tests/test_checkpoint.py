@@ -68,6 +68,8 @@ def test_errors_name_the_problem(tmp_path):
         ("part_level.pt", "pose_deform"),
         ("shape_quadruped_stylized.pt", "shape"),
         ("pose_deform_quadruped_stylized.pt", "pose_deform"),
+        ("pose_transforms_quadruped.pt", "pose_deform"),
+        ("pose_kinematic_quadruped.pt", "pose_deform"),
         ("part_level_quadruped_stylized.pt", "pose_deform"),
     ],
 )

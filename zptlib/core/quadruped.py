@@ -27,7 +27,8 @@ import numpy as np
 
 from zptlib import REPO_ROOT
 
-__all__ = ["AVATAR_FILE", "TEST_POSES_FILE", "CLIPS", "POSE_CHECKPOINT", "SHAPE_CHECKPOINT", "CHECKPOINT_ENV",
+__all__ = ["AVATAR_FILE", "TEST_POSES_FILE", "CLIPS", "POSE_CHECKPOINT", "TRANSFORMS_CHECKPOINT", "PART_LEVEL_CHECKPOINT",
+           "SHAPE_CHECKPOINT", "CHECKPOINT_ENV",
            "TRAIN_COMMANDS", "average_quadruped", "QuadrupedPoses", "quadruped_test_poses", "clip_poses", "body_length",
            "tail_mask", "pose_checkpoint"]  # fmt: skip
 
@@ -39,7 +40,11 @@ TEST_POSES_FILE = _DATA / "quadruped_test_poses.npz"
 #: The named hippo test clips, in the order of the test poses.
 CLIPS = ("walk", "trot", "gallop", "sit", "lie_down", "head_turn", "tail_wag")
 #: The quadruped modules under ``checkpoints/`` (trained by :data:`TRAIN_COMMANDS`).
-POSE_CHECKPOINT = "pose_deform_quadruped_stylized.pt"
+POSE_CHECKPOINT = "pose_kinematic_quadruped.pt"
+#: The quadruped pose module with the learned transform net (one rigid transform per part from the
+#: pose and shape codes, the paper's recipe of the pose module): Tab. 3's "learned transforms" rows
+#: when :data:`POSE_CHECKPOINT` is another module.
+TRANSFORMS_CHECKPOINT = "pose_deform_quadruped_stylized.pt"
 #: The quadruped part-level network (Tab. 3's "part-level network", the method ``"part-level"`` for
 #: animals): one rigid transform per rig part, trained like ``checkpoints/part_level.pt``.
 PART_LEVEL_CHECKPOINT = "part_level_quadruped_stylized.pt"
@@ -54,6 +59,11 @@ TRAIN_COMMANDS = (
     "python -m zptlib.train.train_shape --preset full --skeleton quadruped --out checkpoints/shape_quadruped_stylized.pt "
     "--max-minutes 45 --threads 1",
     "python -m zptlib.train.train_pose --preset full --skeleton quadruped --steps 6500 --max-minutes 55 --threads 1",
+    "python -m zptlib.train.train_pose --preset full --skeleton quadruped --pose-characters quadrupeds-all "
+    "--shape-checkpoint checkpoints/shape_quadruped_stylized.pt --steps 6500 --max-minutes 55 --transforms joints "
+    "--weight-supervision 0.1 --residual-penalty 1.0 --threads 1 --out checkpoints/pose_transforms_quadruped.pt",
+    "python -m zptlib.train.train_joints --preset full --from checkpoints/pose_transforms_quadruped.pt --weight-steps 1500 "
+    "--regressor-sets --ridge 1e-2 --out checkpoints/pose_kinematic_quadruped.pt",
     "python -m zptlib.train.train_pose --preset full --skeleton quadruped --steps 4000 --part-source labels --no-residual "
     "--transforms parts --out checkpoints/part_level_quadruped_stylized.pt --max-minutes 25 --threads 1",
 )
@@ -148,7 +158,7 @@ def body_length(character) -> float:
 
 def pose_checkpoint(path: str | Path | None = None) -> Path:
     """The quadruped pose checkpoint: ``path``, else ``$ZPT_QUADRUPED_POSE_CHECKPOINT``, else
-    ``checkpoints/pose_deform_quadruped_stylized.pt``.
+    ``checkpoints/pose_kinematic_quadruped.pt``.
 
     Raises
     ------

@@ -2,8 +2,9 @@
 
 The paper (Sec. 5, Tab. 3) trains on SMAL animals and tests on hippos: SPT 10.28 cm / 0.28 ELS,
 ZPT 8.28 cm / 0.86. Here the modules are the quadruped ones (``checkpoints/shape_quadruped_stylized.pt``,
-``checkpoints/pose_deform_quadruped_stylized.pt``, trained on the procedural cats, dogs, horses and cows of
-``quadrupeds``) and the test animals the procedural hippos of ``hippo-test`` (never in training).
+``checkpoints/pose_kinematic_quadruped.pt``, kinematic like the human one; the learned-transform module
+``checkpoints/pose_deform_quadruped_stylized.pt`` as rows of its own; trained on the procedural cats, dogs,
+horses and cows of ``quadrupeds`` and ``quadruped-stylized``) and the test animals the procedural hippos of ``hippo-test`` (never in training).
 
 Every hippo is posed in the same evaluation poses (:func:`evaluation_poses`: evenly spaced frames of
 each of the seven hippo test clips, walk to tail wag, and a few of the sampled test poses; fixed by
@@ -16,7 +17,12 @@ the committed test poses, :mod:`zptlib.core.quadruped`); the ground truth is the
   about the feet would shrink it to half a hippo's length), posed by LBS;
 - **ours w/o TTT**: the pose module on the hippo's fitted shape code, driven by pose codes fitted
   on the average quadruped posed in the same poses (:func:`zptlib.fitting.pose_fit.fit_pose_code` with the
-  quadruped prior and ``avatar=``), deformed by :func:`zptlib.models.deform_mesh.deform`;
+  quadruped prior and ``avatar=``), deformed by :func:`zptlib.models.deform_mesh.deform`; a kinematic
+  module turns its joints by the poses' own rotations (the code drives only TTT's driving term);
+- **ours with the learned transform net** (w/o and with TTT): the same with
+  :data:`zptlib.core.quadruped.TRANSFORMS_CHECKPOINT`, the module whose transform net predicts one rigid
+  transform per joint from the codes (the paper's recipe of the pose module), when the committed module
+  is another (:data:`TRANSFORM_ROWS`);
 - **ours**: the same after test-time training (:func:`zptlib.fitting.ttt.adapt`, the human tables'
   settings) with parts from the quadruped shape module (:func:`zptlib.fitting.shape_fit.predict_parts`
   refined by registering the average quadruped instead of its default average human, chosen on
@@ -38,13 +44,13 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from zptlib.core.quadruped import PART_LEVEL_CHECKPOINT
+from zptlib.core.quadruped import PART_LEVEL_CHECKPOINT, TRANSFORMS_CHECKPOINT
 from zptlib.evaluation.metrics import bootstrap_mean
 from zptlib.core.presets import preset_name
 from zptlib.core.quadruped import CLIPS, QuadrupedPoses, average_quadruped, body_length, quadruped_test_poses
@@ -61,8 +67,13 @@ ROW_LABELS = {
     "skinning": "skinning transfer (average quadruped, aligned by body length)",
     "part_level": "part-level network (SPT family)",
     "ours_no_ttt": "ours w/o test-time training",
+    "transforms_no_ttt": "ours with the learned transform net, w/o test-time training",
+    "transforms": "ours with the learned transform net (+ TTT)",
     "ours": "**ours** (+ TTT)",
 }
+#: The rows of a second pose module, :data:`zptlib.core.quadruped.TRANSFORMS_CHECKPOINT`, evaluated beside
+#: a committed module of another kind (a kinematic one): its key -> the evaluation's method.
+TRANSFORM_ROWS = {"transforms_no_ttt": "ours_no_ttt", "transforms": "ours"}
 ROWS = tuple(ROW_LABELS)
 #: The paper's Tab. 3 (trained on SMAL animals, tested on hippos; other data): row -> PMD cm / ELS.
 PAPER = {"part_level": "SPT 10.28 / 0.28", "ours": "ZPT 8.28 / 0.86"}
@@ -179,6 +190,8 @@ class QuadrupedEvaluation:
     ground_truth : animal name -> (P, V, 3) float32 LBS ground truth (only with ``keep_predictions``).
     parts : animal name -> (V,) int64 predicted parts (the learned methods).
     checkpoints : the pose and shape checkpoint files read (names relative to the repository).
+    alternative : the learned-transform module of the ``transforms*`` rows (:data:`TRANSFORM_ROWS`), if any.
+    kinematic : the evaluated pose module is kinematic (it turns joints by the poses' own rotations).
     """
 
     set: str
@@ -188,9 +201,11 @@ class QuadrupedEvaluation:
     ground_truth: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     parts: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     checkpoints: tuple[str, str] = (
-        "checkpoints/pose_deform_quadruped_stylized.pt",
+        "checkpoints/pose_kinematic_quadruped.pt",
         "checkpoints/shape_quadruped_stylized.pt",
     )
+    alternative: str | None = None
+    kinematic: bool = False
 
     def values(self, method: str, metric: str = "pmd_cm") -> np.ndarray:
         """(n,) float64 per-animal ``metric`` (``"pmd_cm"`` or ``"els"``) of ``method``."""
@@ -333,7 +348,7 @@ def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shap
             elif method == "skinning":
                 pred = skinning_transfer((ch.vertices, ch.faces), reference=src).pose(pose_arr)
             elif method == "ours_no_ttt":
-                pred = _deform(pose_model, shape_model, ch, fit, codes)
+                pred = _deform(pose_model, shape_model, ch, fit, codes, pose_arr)
             else:
                 labels = out.parts.get(ch.name)
                 if labels is None:
@@ -346,7 +361,7 @@ def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shap
                     ])  # fmt: skip
             elif method == "ours":
                 pred = _ttt(pose_model, shape_model, ch, fit, labels, codes, src, source_fit, src_posed,
-                            config)  # fmt: skip
+                            config, pose_arr)  # fmt: skip
             seconds = time.perf_counter() - t0
             p, e = pmd(pred, gt, height=L), els(pred, gt, ch.faces)
             out.results[method].append(HippoResult(
@@ -358,17 +373,24 @@ def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shap
     return out
 
 
-def _deform(model, shape_model, ch, fit, codes, chunk: int = 32) -> np.ndarray:
+def _deform(model, shape_model, ch, fit, codes, poses, chunk: int = 32) -> np.ndarray:
+    """The animal in every pose without test-time training. A ``kinematic`` module turns its joints by
+    the poses' own rotations (as the transfer does), over rest joints read with the mesh's areas."""
     from zptlib.models.deform_mesh import deform
     from zptlib.models.fitted_character import FittedCharacter
 
-    fitted = FittedCharacter(ch.vertices, None, fit.code, local=fit.local, height=float(ch.height))
+    kin = model.config.kinematic
+    fitted = FittedCharacter(
+        ch.vertices, ch.faces if kin else None, fit.code, local=fit.local, height=float(ch.height)
+    )
     with torch.no_grad():
-        return np.concatenate([deform(model, fitted, codes[i : i + chunk], shape_model=shape_model)
+        return np.concatenate([deform(model, fitted, codes[i : i + chunk], shape_model=shape_model,
+                                      poses=poses[i : i + chunk] if kin else None)
                                for i in range(0, len(codes), chunk)])  # fmt: skip
 
 
-def _ttt(model, shape_model, ch, fit, labels, codes, src, source_fit, src_posed, config: QuadrupedEvalConfig):
+def _ttt(model, shape_model, ch, fit, labels, codes, src, source_fit, src_posed, config: QuadrupedEvalConfig,
+         poses=None):  # fmt: skip
     """The animal in every pose after test-time training, ``config.ttt_batch`` poses per run: (P, V, 3) float32."""
     from zptlib.fitting.ttt import DrivingPair, PoseBatching, TTTConfig, pose_with_ttt
     from zptlib.models.fitted_character import FittedCharacter
@@ -379,6 +401,7 @@ def _ttt(model, shape_model, ch, fit, labels, codes, src, source_fit, src_posed,
     drive = DrivingPair(src.vertices, src_posed, source_fit.code, source_fit.local)
     ttt_config = TTTConfig(iterations=config.ttt_iterations, seed=config.seed)
     res = pose_with_ttt(model, fitted, codes, drive, config=ttt_config, shape_model=shape_model,
+                        poses=poses if model.config.kinematic else None,
                         batching=PoseBatching(batch=config.ttt_batch))  # fmt: skip
     return res.vertices
 
@@ -421,6 +444,16 @@ def hippo_evaluation(config: Tab3Config, checkpoint: str | None = None) -> Quadr
     fits = cached_shape_fits(shape_path, [*chars, average_quadruped()], config.seed)
     ev = evaluate_quadrupeds(chars, poses, model, shape_model, part_model=part_model, shape_fits=fits,
                              config=eval_config)  # fmt: skip
+    alt_path = (REPO_ROOT / "checkpoints" / TRANSFORMS_CHECKPOINT).resolve()
+    if alt_path != path and alt_path.exists():
+        # The learned-transform module beside a committed module of another kind: the recipe it replaced.
+        alt, ack = load_pose_deform(alt_path)
+        if (REPO_ROOT / ack["config"]["shape_checkpoint"]).resolve() == shape_path:
+            extra = evaluate_quadrupeds(chars, poses, alt, shape_model, shape_fits=fits,
+                                        config=replace(eval_config, methods=tuple(TRANSFORM_ROWS.values())))  # fmt: skip
+            ev.results.update({k: extra.results[m] for k, m in TRANSFORM_ROWS.items()})
+            ev.alternative = str(alt_path.relative_to(REPO_ROOT))
+    ev.kinematic = bool(model.config.kinematic)
     ev.checkpoints = tuple(str(p.relative_to(REPO_ROOT)) if p.is_relative_to(REPO_ROOT) else str(p)
                            for p in (path, shape_path))  # fmt: skip
     return ev
@@ -507,7 +540,22 @@ def tab3(
             + ("-" if ev.pose_fit_cm is None else f"{ev.pose_fit_cm:.2f} cm")
             + f"), then test-time training ({config.ttt_iterations} iterations, the Tab. 1 weights) with the "
             "quadruped shape module's parts (refined by the registered average quadruped) and the average quadruped "
-            "as the driving avatar.",
+            "as the driving avatar."
+            + (
+                " The module is kinematic: each joint turns by the pose's own rotation about rest joints it reads "
+                "off its blend weights (the pose code drives test-time training's driving term only)."
+                if ev.kinematic
+                else ""
+            ),
+            *(
+                [
+                    f"Learned transform net: `{ev.alternative}`, the pose module with one rigid transform per "
+                    "joint from the pose and shape codes blended by its weights (the paper's recipe of the pose "
+                    "module), on the same codes and with the same test-time training."
+                ]
+                if ev.alternative
+                else []
+            ),
             part_text,
             "The paper's column is its Tab. 3 (trained on SMAL animals, tested on hippos): reference numbers on other "
             "data, to compare orderings, not values.",
@@ -516,7 +564,7 @@ def tab3(
         rows,
         ordering(
             rows,
-            alternatives=("nothing", "skinning", "part_level", "ours_no_ttt"),
+            alternatives=("nothing", "skinning", "part_level", "ours_no_ttt", *TRANSFORM_ROWS),
             sets=(ev.set,),
             among="the other rows",
         ),  # fmt: skip

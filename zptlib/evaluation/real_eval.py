@@ -251,8 +251,8 @@ def evaluate_real(
                 continue  # the asset is not on this machine: no file to read
             if over is not None and over.get("method", "ours") not in SKELETON_METHODS[skel.name]:
                 continue  # no module of this method for the skeleton (the paper's recipe for animals)
-            if quad and ckpt is not None:
-                continue  # another human pose module: no quadruped counterpart
+            if ckpt is not None and _checkpoint_skeleton(ckpt) != skel.name:
+                continue  # a pose module of another skeleton (a human module's row on an animal)
             target = str(ch.file) if from_file else mesh
             if over is None:
                 pred = np.broadcast_to(ch.rest, gt.shape)
@@ -305,6 +305,15 @@ def evaluate_real(
             )
         )  # fmt: skip
     return out
+
+
+@functools.lru_cache(maxsize=16)
+def _checkpoint_skeleton(path: str) -> str:
+    """The skeleton a pose checkpoint's module is on (its config's ``model.skeleton``)."""
+    from zptlib.io.checkpoint import load_checkpoint
+    from zptlib.models.pose_deform import CHECKPOINT_KIND
+
+    return load_checkpoint(path, CHECKPOINT_KIND).get("config", {}).get("model", {}).get("skeleton", "human")
 
 
 def _synthetic_part_head():

@@ -244,6 +244,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="the zero-shot weights: no test-time training on the clips' frames before reading the rig",
     )  # fmt: skip
     _frame_arguments(r)
+    r.add_argument(
+        "--skeleton",
+        choices=SKELETON_CHOICES,
+        default="human",
+        help="the skeleton rigged: human (default), quadruped (an animal: the quadruped modules' 24 joints; a "
+        "--motion-from clip of an animal rig drives it) or auto (detected from the mesh, zptlib.pipeline.body_plan)",
+    )
     r.add_argument("--no-root-motion", action="store_true", help="keep the root on the spot")
     r.add_argument(
         "--force", action="store_true", help="overwrite existing output files (a batch: redo every job)"
@@ -440,7 +447,8 @@ def rig_config(args):
     from zptlib.pipeline.transfer import TransferConfig
 
     return TransferConfig(up=args.up, forward=args.forward, units=_units(args.units), root_motion=not args.no_root_motion,
-                          seed=args.seed, force_biped=args.force_biped, rest_pose="as-is", ttt=not args.no_ttt)  # fmt: skip
+                          seed=args.seed, force_biped=args.force_biped, rest_pose="as-is", ttt=not args.no_ttt,
+                          skeleton=getattr(args, "skeleton", "human"))  # fmt: skip
 
 
 def _rig(args) -> int:

@@ -172,14 +172,16 @@ def rig_files(target: Path, out: Path, sources, *, config, frames=None, bvh: boo
     from zptlib.io.rig_motion import rig_joints
     from zptlib.pipeline.config import SourcePose
     from zptlib.pipeline.rig import RigConfig, rig, rig_clip, write_rigged
-    from zptlib.pipeline.transfer import load_models, prepare_character, resolve_pose
+    from zptlib.pipeline.transfer import detect_skeleton, load_models, prepare_character, resolve_pose
 
     bar = tqdm(total=2 + len(sources), desc="rig", unit="step", disable=not progress, leave=False)
-    models = load_models()
+    skeleton = detect_skeleton(target) if config.skeleton == "auto" else config.skeleton
+    config = replace(config, skeleton=skeleton)
+    models = load_models(skeleton=skeleton)
     resolved = []
     for name, pose in sources:
-        if isinstance(pose, tuple):
-            pose = rig_joints(*pose)
+        if isinstance(pose, tuple):  # (source file, clip): read onto the skeleton rigged
+            pose = rig_joints(*pose, skeleton=skeleton)
         if not isinstance(pose, SourcePose):
             pose = resolve_pose(pose, frames=frames, prior=models.prior, iterations=config.pose_iterations,
                                 seed=config.seed)  # fmt: skip

@@ -24,7 +24,7 @@ This module runs them and re-exports their public names:
 
 **Quadrupeds** (issue (H), ``skeleton="quadruped"``, or ``"auto"``: :func:`detect_skeleton`): the
 same steps by the quadruped :class:`SkeletonPlan` (:data:`PLANS`), with the quadruped modules (``checkpoints/shape_quadruped_stylized.pt``,
-``checkpoints/pose_deform_quadruped_stylized.pt``, :mod:`zptlib.core.quadruped`) and the quadruped frame of
+``checkpoints/pose_kinematic_quadruped.pt``, :mod:`zptlib.core.quadruped`) and the quadruped frame of
 docs/quadrupeds.md: the up and head directions come from :func:`zptlib.pipeline.body_plan.detect_body_plan`
 (or ``up`` / ``forward``), the scale sets the body length (nose to rump, tail excluded) to 1 m and
 the root sits on the middle of the body (:func:`quadruped_canonical`); parts come from the quadruped

@@ -294,11 +294,12 @@ def pose_code_pools(
 @dataclass
 class TrainingInputs:
     """What :func:`zptlib.train.train_pose.train` needs besides the config: the data and the frozen
-    modules."""
+    modules (and the config they were built from, when :func:`load_training_data` built them)."""
 
     data: PoseTrainingData
     pose_prior: PosePrior
     shape_model: ShapeAutoDecoder | None
+    config: PoseTrainConfig | None = None
 
 
 def load_training_data(cfg: PoseTrainConfig, progress: bool = True) -> TrainingInputs:
@@ -369,4 +370,4 @@ def load_training_data(cfg: PoseTrainConfig, progress: bool = True) -> TrainingI
         local=table.local if cfg.model.needs_shape_module else None, pools=pools, description=description,
         skeleton=skel,
     )  # fmt: skip
-    return TrainingInputs(data, prior, shape_model if cfg.model.needs_shape_module else None)
+    return TrainingInputs(data, prior, shape_model if cfg.model.needs_shape_module else None, cfg)

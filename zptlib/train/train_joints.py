@@ -121,6 +121,19 @@ def fitted_codes(shape_model, characters, *, seed: int = 0, cache_dir: str | Pat
     return CodeTable(torch.stack(codes), stacked, ["fit"] * len(characters))
 
 
+def _batch_config(model: PoseDeformation, train_config=None):
+    """The :class:`~zptlib.train.pose_config.PoseTrainConfig` the fine-tunes draw batches with: the
+    defaults (batch, points, code noise: what a batch reads) with the base run's sets and pools
+    (``train_config``, which make it valid for the base's skeleton), else the human recipe's."""
+    from zptlib.train.pose_config import PoseTrainConfig
+
+    if train_config is None:
+        return PoseTrainConfig(model=model.config, pose_characters="all")
+    t = train_config
+    return PoseTrainConfig(model=model.config, pose_characters=t.pose_characters, n_motion_clips=t.n_motion_clips,
+                           motion_poses=t.motion_poses, pose_prior_checkpoint=t.pose_prior_checkpoint)  # fmt: skip
+
+
 def cosine_lr(lr: float, step: int, steps: int, floor: float = 0.01) -> float:
     """The fine-tunes' rate at ``step`` of ``steps``: ``lr`` cosine-decayed to ``floor * lr``."""
     return lr * (floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * step / max(steps - 1, 1))))
@@ -157,7 +170,7 @@ def character_features(model: PoseDeformation, character, code: torch.Tensor, sh
 
 
 def finetune_weights(model: PoseDeformation, inputs, steps: int, *, lr: float = 3e-4, seed: int = 0,
-                     progress: bool = False, pose_characters: str = "all") -> list[float]:  # fmt: skip
+                     progress: bool = False, train_config=None) -> list[float]:  # fmt: skip
     """Fine-tune the blend-weight net alone towards the training characters' own skinning weights.
 
     ``L_W = -mean_x sum_j w*_j(x) log w_j(x)`` (cross-entropy, the term of
@@ -166,15 +179,14 @@ def finetune_weights(model: PoseDeformation, inputs, steps: int, *, lr: float = 
     ``inputs.data.codes`` as the codes. Under the kinematic head the rig's own weights are exactly
     right (with the rig's joints they reproduce the ground truth), while ``M``'s weights
     were trained for its learned transforms and with training codes. Adam, ``lr`` cosine-decayed to
-    1 %; returns the loss of every step. ``pose_characters``: the training sets' choice of the base
-    module's config (``"all"`` for humans, ``"quadrupeds-all"`` for animals).
+    1 %; returns the loss of every step. ``train_config``: the base module's
+    :class:`~zptlib.train.pose_config.PoseTrainConfig` (its batch and pools; default: the human recipe's).
     """
     from tqdm.auto import tqdm
 
     from zptlib.train.pose_batches import draw_batch
-    from zptlib.train.pose_config import PoseTrainConfig
 
-    cfg = PoseTrainConfig(model=model.config, pose_characters=pose_characters)
+    cfg = _batch_config(model, train_config)
     params = list(model.assign.parameters())
     opt = torch.optim.Adam(params, lr=lr)
     gen = torch.Generator().manual_seed(seed)
@@ -196,7 +208,7 @@ def finetune_weights(model: PoseDeformation, inputs, steps: int, *, lr: float = 
 
 def finetune_deformation(model: PoseDeformation, inputs, steps: int, *, lr: float = 1e-4, batch: int = 32,
                          joint_points: int = 512, weight_ce: float = 1e-3, seed: int = 0,
-                         progress: bool = False, pose_characters: str = "all") -> list[float]:  # fmt: skip
+                         progress: bool = False, train_config=None) -> list[float]:  # fmt: skip
     """Fine-tune the blend-weight net through the whole kinematic deformation, joints included.
 
     ``L = L_D + weight_ce * L_W``: the deformation loss (paper Sec. 4.2, :func:`zptlib.models.pose_deform.
@@ -214,9 +226,8 @@ def finetune_deformation(model: PoseDeformation, inputs, steps: int, *, lr: floa
 
     from zptlib.models.pose_deform import deformation_loss
     from zptlib.train.pose_batches import draw_batch, posed_samples
-    from zptlib.train.pose_config import PoseTrainConfig
 
-    cfg = PoseTrainConfig(model=model.config, pose_characters=pose_characters, batch_size=batch)
+    cfg = replace(_batch_config(model, train_config), batch_size=batch)
     parents = model.config.skel.parents
     A = model.joint_regressor.detach()
     params = list(model.assign.parameters())
@@ -313,7 +324,8 @@ def main(argv: list[str] | None = None) -> int:
 
         # Only the data fields matter here; a kinematic base has no residual to penalise.
         tcfg = ckpt_io.config_from_dict(PoseTrainConfig, {**cfg, "residual_penalty": 0.0})
-        data = load_training_data(replace(tcfg, preset=a.preset), progress=not a.no_progress)
+        tcfg = replace(tcfg, preset=a.preset)
+        data = load_training_data(tcfg, progress=not a.no_progress)
         row = {c.name: i for i, c in enumerate(chars)}
         data.data.codes = torch.stack([table.codes[row[n]] for n in data.data.names]).float()
         return data
@@ -321,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.weight_steps > 0:
         inputs = training_inputs()
         weight_losses = finetune_weights(model, inputs, a.weight_steps, lr=a.weight_lr, seed=cfg["seed"],
-                                         progress=not a.no_progress, pose_characters=cfg["pose_characters"])  # fmt: skip
+                                         progress=not a.no_progress, train_config=inputs.config)  # fmt: skip
     rows = [(c, table, i) for i, c in enumerate(chars)] + [(c, extra_table, i) for i, c in enumerate(extra)]
     J = np.stack(
         [
@@ -359,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
         inputs = inputs or training_inputs()
         pose_errs = finetune_deformation(model, inputs, a.pose_steps, lr=a.pose_lr, weight_ce=a.pose_weight_ce,
                                          seed=cfg["seed"], progress=not a.no_progress,
-                                         pose_characters=cfg["pose_characters"])  # fmt: skip
+                                         train_config=inputs.config)  # fmt: skip
         # The weights moved: the regressor is fitted again to what they now say.
         F, err, held = fit_regressor()
         final.update(joint_err_cm=err, held_out_joint_err_cm=held, pose_err_cm_first=float(np.mean(pose_errs[:50])),
