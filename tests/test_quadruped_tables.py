@@ -142,7 +142,7 @@ def test_learned_rows_and_the_table_on_a_tiny_module(animals, monkeypatch):
     config = T3.QuadrupedEvalConfig(ttt_iterations=2, pose_iterations=10, keep_predictions=True)
     ev = T3.evaluate_quadrupeds(animals[:2], poses, model, shape, config=config)
     assert (
-        set(ev.results) == set(T3.ROWS) - {"part_level"}
+        set(ev.results) == set(T3.METHODS) - {"part_level"}
         and ev.pose_fit_cm is not None
         and ev.pose_fit_cm < 5.0
     )
@@ -160,7 +160,7 @@ def test_learned_rows_and_the_table_on_a_tiny_module(animals, monkeypatch):
     monkeypatch.setattr(T3, "hippo_evaluation", lambda config, checkpoint=None: ev)
     table = T3.tab3("fast", config=T3.Tab3Config(preset="fast", frames_per_clip=1, sampled=0, resamples=100))
     assert table.name == "tab3_hippos" and [r["method_key"] for r in table.rows] == [
-        k for k in T3.ROWS if k != "part_level"
+        k for k in T3.METHODS if k != "part_level"
     ]
     md = table.markdown()
     assert (
@@ -177,3 +177,11 @@ def test_reproduce_lists_the_stage():
     from zptlib.evaluation import reproduce
 
     assert reproduce.TABLES["tab3"] is T3.tab3
+
+
+def test_the_learned_transform_rows_sit_before_ours_and_are_no_method_of_one_module():
+    assert set(T3.TRANSFORM_ROWS) <= set(T3.ROWS) and not set(T3.TRANSFORM_ROWS) & set(T3.METHODS)
+    assert set(T3.TRANSFORM_ROWS.values()) <= set(T3.METHODS)
+    assert T3.ROWS.index("transforms") < T3.ROWS.index("ours")
+    with pytest.raises(ValueError, match="unknown methods"):
+        T3.QuadrupedEvalConfig(methods=("transforms",))

@@ -58,7 +58,7 @@ from zptlib.fitting.shape_fit import quadruped_parts
 from zptlib.evaluation.paper_tables import pose_statistics, statistics_columns
 from zptlib.evaluation.tables import Column, Table
 
-__all__ = ["Tab3Config", "CONFIGS", "tab3_config", "ROWS", "ROW_LABELS", "PAPER", "PART_LEVEL_CHECKPOINT", "evaluation_poses", "HippoResult",
+__all__ = ["Tab3Config", "CONFIGS", "tab3_config", "ROWS", "ROW_LABELS", "METHODS", "TRANSFORM_ROWS", "PAPER", "PART_LEVEL_CHECKPOINT", "evaluation_poses", "HippoResult",
            "QuadrupedEvaluation", "QuadrupedEvalConfig", "evaluate_quadrupeds", "cached_shape_fits", "hippo_evaluation", "tab3_rows", "tab3"]  # fmt: skip
 
 #: The rows of Tab. 3, in order: key -> the method's label.
@@ -74,7 +74,9 @@ ROW_LABELS = {
 #: The rows of a second pose module, :data:`zptlib.core.quadruped.TRANSFORMS_CHECKPOINT`, evaluated beside
 #: a committed module of another kind (a kinematic one): its key -> the evaluation's method.
 TRANSFORM_ROWS = {"transforms_no_ttt": "ours_no_ttt", "transforms": "ours"}
+#: What :func:`evaluate_quadrupeds` computes with one pose module: the rows but the second module's.
 ROWS = tuple(ROW_LABELS)
+METHODS = tuple(m for m in ROWS if m not in TRANSFORM_ROWS)
 #: The paper's Tab. 3 (trained on SMAL animals, tested on hippos; other data): row -> PMD cm / ELS.
 PAPER = {"part_level": "SPT 10.28 / 0.28", "ours": "ZPT 8.28 / 0.86"}
 # The part-level module of the "part_level" row (zptlib.core.quadruped.PART_LEVEL_CHECKPOINT); the
@@ -233,7 +235,7 @@ class QuadrupedEvalConfig:
 
     Attributes
     ----------
-    methods : a subset of :data:`ROWS` (None: all of them, ``"part_level"`` only with a ``part_model``).
+    methods : a subset of :data:`METHODS` (None: all of them, ``"part_level"`` only with a ``part_model``).
     ttt_batch : test-time training poses per run.
     ttt_iterations : Adam steps of test-time training (:class:`zptlib.fitting.ttt.TTTConfig`).
     pose_iterations : steps of the pose-code fit on the avatar.
@@ -255,9 +257,9 @@ class QuadrupedEvalConfig:
     def __post_init__(self):
         if self.methods is not None:
             object.__setattr__(self, "methods", tuple(self.methods))
-            unknown = [m for m in self.methods if m not in ROWS]
+            unknown = [m for m in self.methods if m not in METHODS]
             if unknown:
-                raise ValueError(f"unknown methods {unknown}; choose from {ROWS}")
+                raise ValueError(f"unknown methods {unknown}; choose from {METHODS}")
         if self.ttt_batch < 1:
             raise ValueError(f"ttt_batch must be >= 1, got {self.ttt_batch}")
         if self.ttt_iterations < 0:
@@ -302,7 +304,7 @@ def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shap
     methods, seed = config.methods, config.seed
     keep_predictions, set_name = config.keep_predictions, config.set_name
     if methods is None:
-        methods = tuple(m for m in ROWS if m != "part_level" or part_model is not None)
+        methods = tuple(m for m in METHODS if m != "part_level" or part_model is not None)
     _check_inputs(characters, poses)
     if "part_level" in methods and (part_model is None or part_model.config.part_source != "labels"):
         raise ValueError("'part_level' needs part_model, a quadruped pose module with part_source='labels'")

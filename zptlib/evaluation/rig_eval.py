@@ -152,7 +152,7 @@ def _rig_results(split: str, preset: str | None) -> tuple[RigResult, ...]:
 
 
 def rig_tables(preset: str | None = None, split: str = "test"):
-    """``results/real_rig``: per class of the split's humanoids, the rig's joint error, top-part
+    """``results/real_rig``: per class of the split's rigged characters (:func:`riggable`), the rig's joint error, top-part
     agreement and PMD beside :mod:`~zptlib.evaluation.real_eval`'s rows; and the share our rig's PMD is
     above ours without test-time training (the same weights, all of them)."""
     from zptlib.evaluation.real_eval import real_results
@@ -186,7 +186,7 @@ def rig_tables(preset: str | None = None, split: str = "test"):
         )
     cols = [Column(k, k) for k in rows[0]] if rows else []
     notes = [
-        "PMD in cm at 1 m tall on the split's humanoids; the frame given. The rig: `zptlib.pipeline.rig.rig` "
+        "PMD in cm at 1 m tall on the split's humanoids and animals (the quadruped skeleton); the frame given. The rig: `zptlib.pipeline.rig.rig` "
         "(our skeleton at the pose module's rest joints, its blend weights, the 4 strongest per vertex), posed "
         "by the source's rotations as `transfer` poses ours, its module first adapted to the character by test-time "
         "training on the clip's frames (what `zpt rig` does; 'no TTT': the zero-shot module); 'all influences' keeps "
@@ -195,4 +195,4 @@ def rig_tables(preset: str | None = None, split: str = "test"):
         "Joint error: our rest joints against the character's own rig joints of the same name; top part: the "
         "share of vertices whose strongest joint lies in the rig's coarse part.",
     ]
-    return Table("real_rig", f"Our rig on the real {split} split's humanoids", notes, cols, rows)
+    return Table("real_rig", f"Our rig on the real {split} split's humanoids and animals", notes, cols, rows)
