@@ -4,6 +4,7 @@ that reads back (issue (V), quadrupeds)."""
 
 from __future__ import annotations
 
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
@@ -91,6 +92,16 @@ def test_an_animal_rigs_clip_plays_on_the_rig_and_the_glb_reads_back(rigged, mod
     n = rigged.character.normalisation
     low = [n.apply(pose_skinned(rigged.skinned_mesh(), clip, i))[:, 1].min() for i in range(3)]
     np.testing.assert_allclose(low, 0.0, atol=2e-3)
+    # The Khronos validator finds nothing in the animal's file either.
+    if shutil.which("node") is None:
+        pytest.fail(
+            "node is not on PATH: this test runs the Khronos glTF validator (tools/gltf/validate.mjs)"
+        )
+    from tests.test_skinned_gltf import validator_module
+
+    (report,) = validator_module().validate(path)["files"]
+    assert (report["numErrors"], report["numWarnings"]) == (0, 0), report["messages"]
+    assert report["info"]["animationCount"] == 1 and report["info"]["hasSkins"]
 
 
 def test_zpt_rig_skeleton_quadruped(models, animal, tmp_path, capsys):
