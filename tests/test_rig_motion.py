@@ -163,3 +163,20 @@ def test_an_animal_rigs_clip_reads_onto_the_quadruped_skeleton():
     # Its bind pose is its rest: the rest's turns are the identity and every bone is in place.
     k = rig_joints(fox, "Rest Pose", skeleton="quadruped")
     assert np.linalg.norm(k.positions - k.rest[None], axis=-1).max() < 0.05 * np.ptp(k.rest[:, 2])
+
+
+def test_a_bone_map_given_by_hand_wins_over_the_names():
+    fox = ASSETS / "m2m_fox_animations.glb"
+    auto = rig_joints(fox, "Walk", skeleton="quadruped")
+    # Read the fox's chin as its head and drop its tail's end: the map decides those bones.
+    j = rig_joints(fox, "Walk", skeleton="quadruped", bone_map={"Chin": "head", "Tail_End": None})
+    assert "tail_4" not in j.names and "jaw" not in j.names and "head" in j.names
+    assert len(j.names) == len(auto.names) - 2
+    head = list(j.names).index("head")
+    assert not np.allclose(j.rest[head], auto.rest[list(auto.names).index("head")])  # the chin's place
+    with pytest.raises(ValueError, match="does not have: \\['Wing'\\]"):
+        rig_joints(fox, "Walk", skeleton="quadruped", bone_map={"Wing": "head"})
+    with pytest.raises(ValueError, match="skeleton does not have"):
+        rig_joints(fox, "Walk", skeleton="quadruped", bone_map={"Chin": "upperarm.L"})
+    with pytest.raises(ValueError, match="several bones"):
+        rig_joints(fox, "Walk", skeleton="quadruped", bone_map={"Chin": "jaw", "Nose": "jaw"})

@@ -125,7 +125,14 @@ def joints_carrying_their_own(ours, parents, mapped, skeleton=None) -> np.ndarra
     return out
 
 
-def rig_joints(path, clip: str | None = None, *, fps: float | None = None, skeleton: str = "human"):
+def rig_joints(
+    path,
+    clip: str | None = None,
+    *,
+    fps: float | None = None,
+    skeleton: str = "human",
+    bone_map: dict | None = None,
+):
     """The posed joints of a rigged file's clip, with the rig's rest, as a pose source.
 
     Parameters
@@ -136,6 +143,9 @@ def rig_joints(path, clip: str | None = None, *, fps: float | None = None, skele
         outputs it drives play at the source's speed with one frame per source frame).
     skeleton : the skeleton the rig's bones are read onto, ``"human"`` (default) or ``"quadruped"``
         (an animal rig: its legs, spine, neck, tail and jaw, :func:`zptlib.io.rig_parts.map_rig`).
+    bone_map : optional ``rig bone name -> our joint name or None``, given by hand: it wins over what
+        :func:`~zptlib.io.rig_parts.map_rig` reads from the names (a joint it names leaves any other
+        bone; None drops a bone), for a rig whose names no rule knows.
 
     Returns
     -------
@@ -176,6 +186,8 @@ def rig_joints(path, clip: str | None = None, *, fps: float | None = None, skele
     rmap, _ = map_rig(rig.joint_names, rig.parents, skeleton=skel, weights=weights).sides_from_geometry(
         rig.rest_joints[:, :3, 3], to_canon
     )
+    if bone_map:
+        rmap = _with_bone_map(rmap, list(rig.joint_names), dict(bone_map), path)
     height = float(np.ptp(rig.vertices @ to_canon[1]))
     rest = rig.rest_joints[:, :3, 3]
     named = np.array([j is not None for j in rmap.joint])
@@ -192,3 +204,25 @@ def rig_joints(path, clip: str | None = None, *, fps: float | None = None, skele
     rot_names = tuple(rmap.joint[i] for i in np.flatnonzero(turned))
     return Joints(pos, names, None, float(fps), rest=rest[mapped] @ to_canon.T, rotations=rot,
                   rotation_names=rot_names)  # fmt: skip
+
+
+def _with_bone_map(rmap, names: list[str], bone_map: dict, path):
+    """``rmap`` with a hand-given ``bone -> our joint or None`` map applied (:func:`rig_joints`)."""
+    from zptlib.io.rig_parts import RigMap
+
+    skel = rmap.skeleton
+    unknown = sorted(b for b in bone_map if b not in names)
+    if unknown:
+        raise ValueError(f"{path}: bone_map names bones the rig does not have: {unknown}; its bones: {names}")
+    bad = sorted({j for j in bone_map.values() if j is not None and j not in skel.joint_names})
+    if bad:
+        raise ValueError(f"bone_map maps onto joints the {skel.name} skeleton does not have: {bad}; "
+                         f"its joints: {list(skel.joint_names)}")  # fmt: skip
+    taken = [j for j in bone_map.values() if j is not None]
+    dup = sorted({j for j in taken if taken.count(j) > 1})
+    if dup:
+        raise ValueError(f"bone_map gives one joint of ours to several bones: {dup}")
+    joints = [None if j in taken else j for j in rmap.joint]
+    for b, j in bone_map.items():
+        joints[names.index(b)] = j
+    return RigMap(skel, tuple(joints), rmap.part, rmap.inherited)
