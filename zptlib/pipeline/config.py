@@ -146,7 +146,8 @@ class SourcePose:
         rest-relative joints ``"bone deg"`` and ``"bone deg p95"`` are the mean and 95th percentile of
         each source bone's turn from its rest reproduced on the avatar
         (:func:`zptlib.fitting.pose_fit.rest_relative_error`) over the bones the source does not stretch,
-        ``"stretched bones %"`` the share it does, ``"bone deg (code)"`` the pose code's).
+        ``"stretched bones %"`` the share it does, ``"bone deg (code)"`` the pose code's; for an animal rig's
+        joints ``"vertex cm (code)"``, the quadruped code's vertex error in cm of a 1 m body length).
     name : the clip's name, if any.
     rest_relative : ``poses`` turn each bone from the source's own rest (:class:`Joints` with
         ``rest``): a target whose arms were raised from an A-pose rest is turned from that rest.
