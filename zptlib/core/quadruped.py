@@ -27,7 +27,7 @@ import numpy as np
 
 from zptlib import REPO_ROOT
 
-__all__ = ["AVATAR_FILE", "TEST_POSES_FILE", "CLIPS", "POSE_CHECKPOINT", "TRANSFORMS_CHECKPOINT", "PART_LEVEL_CHECKPOINT",
+__all__ = ["AVATAR_FILE", "TEST_POSES_FILE", "CLIPS", "POSE_CHECKPOINT", "TRANSFORMS_CHECKPOINT", "PART_LEVEL_CHECKPOINT", "PART_FUSE_WEIGHT",
            "SHAPE_CHECKPOINT", "CHECKPOINT_ENV",
            "TRAIN_COMMANDS", "average_quadruped", "QuadrupedPoses", "quadruped_test_poses", "clip_poses", "body_length",
            "tail_mask", "pose_checkpoint"]  # fmt: skip
@@ -49,6 +49,11 @@ TRANSFORMS_CHECKPOINT = "pose_deform_quadruped_stylized.pt"
 #: animals): one rigid transform per rig part, trained like ``checkpoints/part_level.pt``.
 PART_LEVEL_CHECKPOINT = "part_level_quadruped_stylized.pt"
 SHAPE_CHECKPOINT = "shape_quadruped_stylized.pt"
+#: An animal's parts fuse the shape module's ``P`` with a kinematic pose module's blend weights as
+#: ``p ~ P^(1-w) q^w`` (:func:`zptlib.fitting.shape_fit.predict_parts`); ``w = 1``: the weights alone,
+#: chosen on validation (``quadruped-val`` fine parts 80.2 % with ``P`` alone, 87.0 % at 1/2, 92.6 %
+#: at 1; real-val's animals, coarse, 62.8, 65.9 and 68.6 %; docs/quadrupeds.md).
+PART_FUSE_WEIGHT = 1.0
 #: An environment variable naming another quadruped pose checkpoint (its config names its shape
 #: module): for trying a tiny module before the full one is trained; unset for the real tables.
 CHECKPOINT_ENV = "ZPT_QUADRUPED_POSE_CHECKPOINT"

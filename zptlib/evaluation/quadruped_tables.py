@@ -354,7 +354,8 @@ def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shap
             else:
                 labels = out.parts.get(ch.name)
                 if labels is None:
-                    labels = out.parts[ch.name] = quadruped_parts(shape_model, ch, fit, reference=src)
+                    labels = out.parts[ch.name] = quadruped_parts(shape_model, ch, fit, reference=src,
+                                                                  fuse=pose_model)  # fmt: skip
             if method == "part_level":
                 parted = FittedCharacter(ch.vertices, None, fit.code, labels, height=float(ch.height))
                 with torch.no_grad():

@@ -630,10 +630,18 @@ def reconstruct(model: ShapeAutoDecoder, fit: ShapeFit, *, resolution: int = 96,
     return Reconstruction(verts.astype(np.float32), faces.astype(np.int64))
 
 
-def quadruped_parts(shape_model, character, fit, reference=None) -> np.ndarray:
+def quadruped_parts(shape_model, character, fit, reference=None, fuse=None) -> np.ndarray:
     """(V,) int64 parts of an animal from the quadruped shape module: ``predict_parts`` without the
     default refinement by the average *human* (wrong for animals); with ``reference`` (the average
-    quadruped Character), refined by that instead, where ``predict_parts`` can."""
-    pred = predict_parts(shape_model, character, fit, options=PartOptions(refine=reference is not None),
-                         reference=reference)  # fmt: skip
+    quadruped Character), refined by that instead, where ``predict_parts`` can. With ``fuse``, a
+    kinematic quadruped pose module, its blend weights fused with ``P`` at
+    :data:`zptlib.core.quadruped.PART_FUSE_WEIGHT` (a module without per-joint weights is not fused)."""
+    from zptlib.core.quadruped import PART_FUSE_WEIGHT
+
+    if fuse is not None and not fuse.config.kinematic:
+        fuse = None
+    options = PartOptions(
+        refine=reference is not None, fuse_weight=PART_FUSE_WEIGHT if fuse is not None else None
+    )
+    pred = predict_parts(shape_model, character, fit, options=options, reference=reference, fuse=fuse)
     return np.asarray(pred.labels, dtype=np.int64)

@@ -319,7 +319,14 @@ def prepare_quadruped(target, config: TransferConfig, models: Models) -> Prepare
     if cached:
         notes.append(f"shape code read from the cache ({key})")
     with stage("parts"):
-        parts = quadruped_parts(models.shape_model, (fv, ff), fit, reference=models.avatar)
+        # A kinematic module's blend weights label the animal (docs/quadrupeds.md, "Parts").
+        parts = quadruped_parts(
+            models.shape_model,
+            (fv, ff),
+            fit,
+            reference=models.avatar,
+            fuse=models.pose_model if config.part_fusion else None,
+        )
     return PreparedCharacter(
         vertices=v_in, faces=f_in, canonical=vc.astype(np.float32), normalisation=canon.normalisation,
         fit_vertices=fv, fit_faces=ff, vertex_map=fit_mesh.vertex_map, height=meshlib.height(vc), shape_fit=fit,
