@@ -357,3 +357,20 @@ def test_pose_with_ttt_is_the_batched_loop_of_adapt_then_deform(setup):
     np.testing.assert_allclose(moved, deform(model, shifted_fit, codes), atol=1e-6)
     with pytest.raises(ValueError, match="driving"):
         pose_with_ttt(model, fitted, codes, None, config=cfg)
+
+
+def test_ttt_takes_torch_adams_steps_bit_for_bit(setup, monkeypatch):
+    # zptlib.fitting.adam replaces torch.optim.Adam only to skip its step wrapper's import: the same
+    # module comes out, with the pose codes tuned too (a second parameter group).
+    import zptlib.fitting.ttt as ttt_module
+
+    model, ch, code, codes, labels, driving = setup
+    cfg = TTTConfig(iterations=6, lr=5e-3, volume_pairs=128, surface_points=512, edges=256, driving_points=128,
+                    pose_code_lr=1e-2)  # fmt: skip
+    fitted = FittedCharacter(ch.vertices, ch.faces, code, labels)
+    ours = adapt(model, fitted, codes, driving, config=cfg)
+    monkeypatch.setattr(ttt_module, "Adam", lambda groups: torch.optim.Adam(groups, foreach=True))
+    theirs = adapt(model, fitted, codes, driving, config=cfg)
+    for (k, a), b in zip(ours.model.state_dict().items(), theirs.model.state_dict().values()):
+        assert torch.equal(a, b), k
+    assert torch.equal(ours.pose_codes, theirs.pose_codes) and ours.history == theirs.history

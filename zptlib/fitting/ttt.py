@@ -36,6 +36,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from zptlib.fitting.adam import Adam
 from zptlib.core import mesh as meshlib
 from zptlib.models.fitted_character import FittedCharacter
 from zptlib.models.joints import point_masses
@@ -469,7 +470,8 @@ def adapt(
     if tune_code:
         m = m.clone().requires_grad_(True)
         groups.append({"params": [m], "lr": cfg.pose_code_lr})
-    opt = torch.optim.Adam(groups, foreach=True)  # one kernel per op over all tensors
+    # torch.optim.Adam's update bit for bit, without its step wrapper's 1.8 s torch._dynamo import.
+    opt = Adam(groups)
     with torch.no_grad():
         pose_feats = adapted.pose_features(m, poses)  # the frozen prior's decoding of m: once, not per step
 
