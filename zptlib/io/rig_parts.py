@@ -440,7 +440,11 @@ def map_rig(
         part_of[i] = part_of[p] if p >= 0 else default
         inherited.append(names[i])
     if quad:
-        joint_of.update(_quadruped_joints(names, parents, depth, kinds, part_of, joint_of))
+        for i, j in _quadruped_joints(names, parents, depth, kinds, part_of, joint_of).items():
+            if j is None:
+                joint_of.pop(i, None)
+            else:
+                joint_of[i] = j
     part = np.array([skeleton.part_names.index(part_of[i]) for i in range(len(names))], dtype=np.int64)
     joint = tuple(joint_of.get(i) for i in range(len(names)))
     return RigMap(skeleton, joint, part, tuple(inherited))
@@ -453,7 +457,7 @@ _GIRDLE = ("shoulder", "scapula", "clavicle", "collar", "pelvis", "hip", "girdle
 _JAW = ("jaw", "chin", "mouth", "mandible")
 
 
-def _quadruped_joints(names, parents, depth, kinds, part_of, joint_of) -> dict[int, str]:
+def _quadruped_joints(names, parents, depth, kinds, part_of, joint_of) -> dict[int, str | None]:
     """Rig bones for the quadruped joints past the pelvis and head (:func:`map_rig`): the legs, the
     spine, neck, tail and jaw chains.
 
@@ -466,7 +470,8 @@ def _quadruped_joints(names, parents, depth, kinds, part_of, joint_of) -> dict[i
     - The tail's first four bones down its chain are ``tail_1`` .. ``tail_4``; a head bone named
       as a jaw, chin or mouth is ``jaw``.
 
-    Returns ``bone index -> our joint`` for the bones found; the rest of ``joint_of`` stays.
+    Returns ``bone index -> our joint``, or None for a spine bone whose name-based joint gives way to
+    the chain's; the bones it does not name keep ``joint_of``'s (which it only reads).
     """
     out: dict[int, str] = {}
 
@@ -507,7 +512,7 @@ def _quadruped_joints(names, parents, depth, kinds, part_of, joint_of) -> dict[i
             cut = max(path.index(b) for b in shoulder) + 1
             torso, neck = path[:cut], path[cut:]
             for i in path:  # the name-based guesses give way to the chain's
-                joint_of.pop(i, None)
+                out[i] = None
             out[torso[-1]] = "spine_3"
             if len(torso) >= 2:
                 out[torso[0]] = "spine_1"

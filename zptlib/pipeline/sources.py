@@ -214,11 +214,7 @@ def resolve_human_pose(pose, *, frames=None, prior=None, iterations: int = 100, 
         idx = _frames(len(pos), frames)
         transl = _joint_root_motion(pos[idx], pose, avatar)
         if pose.rest is not None:
-            rot = None
-            if pose.rotations is not None:
-                rot = np.asarray(pose.rotations, dtype=np.float64)
-                rot = (rot[None] if rot.ndim == 3 else rot)[idx]
-            return _rest_relative_pose(pos[idx], pose, prior, avatar, transl, seed, rot)
+            return _rest_relative_pose(pos[idx], pose, prior, avatar, transl, seed, _rotations_of(pose, idx))
         bf = fit_bone_directions(pos[idx], pose.names, name_map=pose.name_map, model=prior, avatar=avatar,
                                  seed=seed, progress=False)  # fmt: skip
         poses = np.asarray(bf.poses, dtype=np.float32)
@@ -256,12 +252,10 @@ def _rest_relative_pose(
     from the source's rest), the pose code fitted to the avatar posed by them (for TTT's ``L_dr``
     and the decoded-rotation interface)."""
     from zptlib.core import lbs
-    from zptlib.fitting.pose_fit import fit_bone_directions, rest_relative_error, rest_relative_rotations
+    from zptlib.fitting.pose_fit import fit_bone_directions, rest_relative_rotations
     from zptlib.core.skeleton import HUMAN
 
-    rest = np.asarray(pose.rest, dtype=np.float64)
-    if rest.shape != (len(pose.names), 3) or not np.isfinite(rest).all():
-        raise ValueError(f"Joints.rest must be ({len(pose.names)}, 3) finite positions, got {rest.shape}")
+    rest = _rest_of(pose)
     g = rest_relative_rotations(pos, rest, pose.names, pose.name_map, avatar=avatar, rotations=rotations,
                                 rotation_names=pose.rotation_names)  # fmt: skip
     poses = lbs.global_to_local(g, HUMAN.parents)
@@ -271,22 +265,52 @@ def _rest_relative_pose(
         joints = lbs.joint_chain(rot, rest_j, HUMAN.parents)[0].numpy()
     body = posed_avatar(poses)
     bf = fit_bone_directions(joints, HUMAN.joint_names, model=prior, avatar=avatar, seed=seed, progress=False)
-    seated = None
-    if rotations is not None and pose.rotation_names is not None:
-        from zptlib.core.skeleton import resolve_joint_names
-
-        own = set(resolve_joint_names(list(pose.names), pose.name_map).joint_index.tolist())
-        seated = set(resolve_joint_names(list(pose.rotation_names), pose.name_map).joint_index.tolist()) - own
-    err = rest_relative_error(pos, rest, pose.names, pose.name_map, g, seated)
-    # A bone the source stretches (a translation channel on its child: a rig that slides its legs)
-    # changes direction without a turn; its error is the source's, so it is counted apart.
-    stretched = _stretched_bones(pos, rest, pose.names, pose.name_map)
-    rigid = err[~stretched] if (~stretched).any() else np.zeros(1)
-    fit_error = {"bone deg": float(rigid.mean()), "bone deg p95": float(np.percentile(rigid, 95)),
-                 "bone deg (code)": float(np.mean(bf.direction_error_deg)),
-                 "stretched bones %": 100.0 * float(stretched.mean())}  # fmt: skip
+    fit_error = _retarget_error(
+        pos, rest, pose, g, rotations, HUMAN, {"bone deg (code)": float(np.mean(bf.direction_error_deg))}
+    )
     return SourcePose(np.asarray(bf.codes, np.float32), poses, transl, body, "joints", pose.fps, fit_error,
                       rest_relative=True)  # fmt: skip
+
+
+def _rest_of(pose: Joints) -> np.ndarray:
+    """(J, 3) float64 ``pose.rest``, checked against its names."""
+    rest = np.asarray(pose.rest, dtype=np.float64)
+    if rest.shape != (len(pose.names), 3) or not np.isfinite(rest).all():
+        raise ValueError(f"Joints.rest must be ({len(pose.names)}, 3) finite positions, got {rest.shape}")
+    return rest
+
+
+def _rotations_of(pose: Joints, idx) -> np.ndarray | None:
+    """(B, J', 3, 3) float64 ``pose.rotations`` at the frames ``idx``, or None."""
+    if pose.rotations is None:
+        return None
+    rot = np.asarray(pose.rotations, dtype=np.float64)
+    return (rot[None] if rot.ndim == 3 else rot)[idx]
+
+
+def _retarget_error(pos, rest, pose: Joints, g, rotations, skeleton, code_error: dict) -> dict[str, float]:
+    """:attr:`SourcePose.fit_error` of rest-relative rotations ``g``: ``"bone deg"`` and ``"bone deg p95"``
+    (:func:`zptlib.fitting.pose_fit.rest_relative_error`), ``code_error`` (the pose code's fit), then
+    ``"stretched bones %"``."""
+    from zptlib.core.skeleton import resolve_joint_names
+    from zptlib.fitting.pose_fit import rest_relative_error
+
+    seated = None
+    if rotations is not None and pose.rotation_names is not None:
+
+        def ours(names):
+            return set(
+                resolve_joint_names(list(names), pose.name_map, skeleton=skeleton).joint_index.tolist()
+            )
+
+        seated = ours(pose.rotation_names) - ours(pose.names)
+    err = rest_relative_error(pos, rest, pose.names, pose.name_map, g, seated, skeleton=skeleton)
+    # A bone the source stretches (a translation channel on its child: a rig that slides its legs)
+    # changes direction without a turn; its error is the source's, so it is counted apart.
+    stretched = _stretched_bones(pos, rest, pose.names, pose.name_map, skeleton)
+    rigid = err[~stretched] if (~stretched).any() else np.zeros(1)
+    return {"bone deg": float(rigid.mean()), "bone deg p95": float(np.percentile(rigid, 95)), **code_error,
+            "stretched bones %": 100.0 * float(stretched.mean())}  # fmt: skip
 
 
 def _stretched_bones(pos, rest, names, name_map, skeleton=None) -> np.ndarray:
@@ -431,19 +455,13 @@ def _quadruped_from_joints(
     from zptlib.fitting.pose_fit import (
         PoseCodeFitConfig,
         fit_pose_code,
-        rest_relative_error,
         rest_relative_rotations,
     )
 
     pos = np.asarray(pose.positions, dtype=np.float64)
-    pos = (pos[None] if pos.ndim == 2 else pos)[_frames(len(pos) if pos.ndim == 3 else 1, frames)]
-    rest = np.asarray(pose.rest, dtype=np.float64)
-    if rest.shape != (len(pose.names), 3) or not np.isfinite(rest).all():
-        raise ValueError(f"Joints.rest must be ({len(pose.names)}, 3) finite positions, got {rest.shape}")
-    rot = None
-    if pose.rotations is not None:
-        rot = np.asarray(pose.rotations, dtype=np.float64)
-        rot = (rot[None] if rot.ndim == 3 else rot)[_frames(len(rot) if rot.ndim == 4 else 1, frames)]
+    pos = pos[None] if pos.ndim == 2 else pos
+    idx = _frames(len(pos), frames)
+    pos, rot, rest = pos[idx], _rotations_of(pose, idx), _rest_of(pose)
     g = rest_relative_rotations(pos, rest, pose.names, pose.name_map, avatar=avatar, rotations=rot,
                                 rotation_names=pose.rotation_names, skeleton=QUADRUPED)  # fmt: skip
     poses = lbs.global_to_local(g, QUADRUPED.parents).astype(np.float32)
@@ -452,20 +470,9 @@ def _quadruped_from_joints(
     verts = body.vertices.numpy().astype(np.float32)
     fit = fit_pose_code(body.joints.numpy(), verts, model=prior, avatar=avatar, seed=seed,
                         config=PoseCodeFitConfig(iterations=iterations))  # fmt: skip
-    seated = None
-    if rot is not None and pose.rotation_names is not None:
-        from zptlib.core.skeleton import resolve_joint_names
-
-        own = set(
-            resolve_joint_names(list(pose.names), pose.name_map, skeleton=QUADRUPED).joint_index.tolist()
-        )
-        seated = set(resolve_joint_names(list(pose.rotation_names), pose.name_map, skeleton=QUADRUPED).joint_index.tolist()) - own  # fmt: skip
-    err = rest_relative_error(pos, rest, pose.names, pose.name_map, g, seated, skeleton=QUADRUPED)
-    stretched = _stretched_bones(pos, rest, pose.names, pose.name_map, QUADRUPED)
-    rigid = err[~stretched] if (~stretched).any() else np.zeros(1)
-    fit_error = {"bone deg": float(rigid.mean()), "bone deg p95": float(np.percentile(rigid, 95)),
-                 "vertex cm (code)": float(np.mean(fit.vertex_error)) * cm,
-                 "stretched bones %": 100.0 * float(stretched.mean())}  # fmt: skip
+    fit_error = _retarget_error(
+        pos, rest, pose, g, rot, QUADRUPED, {"vertex cm (code)": float(np.mean(fit.vertex_error)) * cm}
+    )
     transl = _joint_root_motion(pos, pose, avatar, QUADRUPED)
     return SourcePose(np.asarray(fit.codes, np.float32), poses, transl, verts, "joints", pose.fps, fit_error,
                       rest_relative=True)  # fmt: skip
