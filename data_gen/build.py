@@ -59,6 +59,10 @@ SET_SEEDS = {
     "quadruped-stylized": 8300,
     # Its test split: item i is make_stylized_quadruped(seed * 100_000 + i, "test").
     "quadruped-stylized-test": 8400,
+    # Two-legged creatures (issue (W)): item i of a family is make_creature(family, seed * 100_000 + i, split).
+    "creatures": 8500,
+    "creature-val": 8600,
+    "creature-test": 8700,
     # Real rigged characters (issue (K); data_gen/real.py): choices on real-val, tables on real-test.
     "real-val": 9000,
     "real-test": 9100,
@@ -251,6 +255,67 @@ def build_quadruped_set(out_dir: Path, preset: str, seed: int, name: str, worker
     return counts
 
 
+def creature_set_characters(
+    name: str, preset: str, seed: int, workers: int = 1, n: int | None = None
+) -> list:
+    """The creatures of a creature set, spread evenly over ``data_gen.creatures.FAMILIES`` (largest
+    remainder), renamed ``<set>-<i>-<family>``: ``creatures`` and ``creature-val`` from the training
+    ranges (each with its own seed, so never the same creature), ``creature-test`` from the widened
+    test ranges. ``n`` overrides the preset's count (tests)."""
+    from data_gen import creatures as cr
+
+    cfg = data_preset(preset)
+    k = {
+        "creatures": cfg.n_creatures,
+        "creature-val": cfg.n_creature_val,
+        "creature-test": cfg.n_creature_test,
+    }
+    if name not in k:
+        raise ValueError(f"{name!r} is not a creature set")
+    split = "test" if name == "creature-test" else "train"
+    counts = quadruped_family_counts(k[name] if n is None else n, dict.fromkeys(cr.FAMILIES, 1))
+    args = [(fam, seed * 100_000 + i, split) for fam, c in counts.items() for i in range(c)]
+    chars = parallel.starmap(cr.make_creature, args, workers=workers, desc=f"{name} creatures")
+    for i, c in enumerate(chars):
+        c.meta["generator_name"] = c.name
+        c.name = f"{name}-{i:04d}-{c.meta['family']}"
+    return chars
+
+
+def build_creature_set(out_dir: Path, preset: str, seed: int, name: str, workers: int = 1,
+                       n: int | None = None) -> dict:  # fmt: skip
+    """Builder of the creature sets: :func:`creature_set_characters` written with surface and
+    occupancy samples in the character-set layout; the counts record the creatures per family and
+    their measured hip heights and faces."""
+    from data_gen.charset import save_character_set
+
+    cfg = data_preset(preset)
+    chars = creature_set_characters(name, preset, seed, workers, n)
+    save_character_set(Path(out_dir), chars, cfg.n_surface, cfg.n_occupancy, seed + 1, desc=name,
+                       workers=workers)  # fmt: skip
+    per: dict[str, dict] = {}
+    for c in chars:
+        m = c.meta["measurements"]
+        d = per.setdefault(c.meta["family"], {"characters": 0, "hip_height": [], "faces": []})
+        d["characters"] += 1
+        d["hip_height"].append(m["hip_height"])
+        d["faces"].append(m["num_faces"])
+    return {
+        "characters": len(chars), "skeleton": "creature", "surface_samples": cfg.n_surface,
+        "occupancy_points": cfg.n_occupancy,
+        "per_family": {f: {"characters": d["characters"], "faces": [int(min(d["faces"])), int(max(d["faces"]))],
+                           "hip_height": [round(min(d["hip_height"]), 3), round(max(d["hip_height"]), 3)]}
+                       for f, d in per.items()},
+    }  # fmt: skip
+
+
+def _build_creatures(name: str) -> Callable[[Path, str, int, int], dict]:
+    def build_set(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
+        return build_creature_set(out_dir, preset, seed, name, workers)
+
+    return build_set
+
+
 def _build_quadrupeds(name: str) -> Callable[[Path, str, int, int], dict]:
     def build_set(out_dir: Path, preset: str, seed: int, workers: int) -> dict:
         return build_quadruped_set(out_dir, preset, seed, name, workers)
@@ -262,6 +327,7 @@ _STYLIZE = ("data_gen/stylize.py", "data_gen/accessories.py", "data_gen/remesh.p
 _FAMILIES = _STYLIZE + ("data_gen/families.py", "data_gen/cartoon.py", "data_gen/hardsurface.py",
                         "data_gen/costume.py", "data_gen/measure.py", "data_gen/clothing.py", "data_gen/humans.py")  # fmt: skip
 _QUADRUPEDS = ("data_gen/quadrupeds.py", "data_gen/remesh.py", "data_gen/build.py")
+_CREATURES = ("data_gen/creatures.py", "data_gen/quadrupeds.py", "data_gen/remesh.py", "data_gen/build.py")
 _QUADRUPED_STYLES = _QUADRUPEDS + ("data_gen/quadruped_styles.py", "data_gen/accessories.py")
 _MOTIONS = ("data_gen/motion_set.py", "data_gen/motions.py", "data_gen/clips.py", "data_gen/train_motions.py")
 
@@ -294,6 +360,10 @@ SETS: dict[str, SetSpec] = {
     "quadruped-stylized-test": SetSpec(
         _build_quadrupeds("quadruped-stylized-test"), sources=_QUADRUPED_STYLES
     ),
+    # Two-legged creatures with tails (issue (W)): training, validation and test-range creatures.
+    "creatures": SetSpec(_build_creatures("creatures"), sources=_CREATURES),
+    "creature-val": SetSpec(_build_creatures("creature-val"), sources=_CREATURES),
+    "creature-test": SetSpec(_build_creatures("creature-test"), sources=_CREATURES),
     # Real rigged characters from public repositories (data_gen/real_assets), posed by their own rigs.
     "real-val": SetSpec(_build_real("val"), sources=_REAL),
     "real-test": SetSpec(_build_real("test"), sources=_REAL),

@@ -502,7 +502,7 @@ def _harmonic_weights(
     v: np.ndarray, f: np.ndarray, prims: list, jt: np.ndarray, lt: float, h: float
 ) -> np.ndarray:
     """(V, 24) float64 harmonic skinning weights (see the module docstring), <= 4 per row."""
-    V, NJ = len(v), SK.num_joints
+    NJ = SK.num_joints
     dist = np.stack([q.sdf(v) for q in prims], 1)  # (V, P)
     owner_prim = dist.argmin(1)
     owner = np.array([q.joint for q in prims])[owner_prim]
@@ -516,6 +516,15 @@ def _harmonic_weights(
             # The shin is the tube under the knee; a leg-owned vertex outside it is the thigh's bulge.
             tube = np.linalg.norm(v[leg][:, [0, 2]] - jt[low, [0, 2]], axis=1) < 1.15 * lt
             owner[leg] = np.where(y <= jt[ft, 1], ft, np.where((y <= jt[low, 1]) & tube, low, up))
+    return harmonic_from_owner(v, f, prims, owner_prim, owner, h, NJ)
+
+
+def harmonic_from_owner(
+    v: np.ndarray, f: np.ndarray, prims: list, owner_prim: np.ndarray, owner: np.ndarray, h: float, NJ: int
+) -> np.ndarray:
+    """(V, NJ) float64 harmonic skinning weights from each vertex's owning primitive and joint (the
+    module docstring's "Skinning" after the owner is decided), <= 4 per row, rows summing to 1."""
+    V = len(v)
     band = np.clip(0.5 * np.array([q.radius for q in prims])[owner_prim], 2.5 * h, 0.08)
     # Distance to the nearest vertex of another bone.
     near_other = np.full(V, np.inf)

@@ -51,6 +51,9 @@ class DataPreset:
         paper: about 80 stylized quadrupeds).
     n_quadruped_stylized_test : stylized quadrupeds of the generator's test split
         (``quadruped-stylized-test``: test-only accessory kinds possible), for part accuracy.
+    n_creatures, n_creature_val, n_creature_test : two-legged creatures of ``creatures`` (training),
+        ``creature-val`` (held-out, training ranges, for choosing) and ``creature-test`` (the
+        generator's widened test ranges), spread evenly over the six families (issue (W)).
     """
 
     n_humans: int
@@ -68,6 +71,9 @@ class DataPreset:
     n_hippo_test: int
     n_quadruped_stylized: int
     n_quadruped_stylized_test: int
+    n_creatures: int
+    n_creature_val: int
+    n_creature_test: int
 
 
 DATA_PRESETS: dict[str, DataPreset] = {
@@ -76,14 +82,14 @@ DATA_PRESETS: dict[str, DataPreset] = {
         n_stylized_train=12, n_stylized_test=7, n_clothed_test=4,
         eval_motions=6, eval_frames_per_motion=4, n_train_motion_clips=64,
         n_quadrupeds=8, n_quadruped_val=4, n_hippo_test=4, n_quadruped_stylized=8,
-        n_quadruped_stylized_test=4,
+        n_quadruped_stylized_test=4, n_creatures=12, n_creature_val=6, n_creature_test=6,
     ),
     "full": DataPreset(
         n_humans=40, poses_per_human=5000, n_surface=20000, n_occupancy=100000,
         n_stylized_train=600, n_stylized_test=28, n_clothed_test=16,
         eval_motions=0, eval_frames_per_motion=10, n_train_motion_clips=1024,
         n_quadrupeds=34, n_quadruped_val=8, n_hippo_test=12, n_quadruped_stylized=80,
-        n_quadruped_stylized_test=16,
+        n_quadruped_stylized_test=16, n_creatures=120, n_creature_val=12, n_creature_test=12,
     ),
 }  # fmt: skip
 

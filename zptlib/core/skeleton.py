@@ -51,6 +51,22 @@ second, nearly coincident pivot that only splits the shoulder's range in two. K 
 (jaw included), neck, front torso (``spine_2``, ``spine_3``), back torso (pelvis, ``spine_1``),
 tail, and per leg upper, lower, foot. Limits are set by hand (leg ranges from canine goniometry,
 see ``_QUAD_LIMITS_LEFT``), written for the left side and mirrored as above. ``bone_map`` is empty.
+
+Creature
+--------
+:data:`CREATURE` (``"creature"``, issue (W)) is the rig of two-legged animals with a tail (raptors,
+tyrannosaurs, hadrosaurs, ground birds, kangaroos, two-legged dragons), in the quadruped canonical
+frame. It has the quadruped's 24 joints, hierarchy and 17 parts under the same names, read as a
+creature's: the ``front_*`` limbs are the **arms** (shoulder, elbow, wrist, hanging from
+``spine_3``, the chest), the ``back_*`` limbs the **digitigrade legs** (hip, knee, ankle: thigh,
+shin, and the metatarsus with the toes), the spine rises from the hips to the shoulders, and a
+folded wing is skinned to its arm. One topology for both animal rigs means one name map for both
+(``zptlib.io.rig_parts``), and lets a creature module start from the quadruped one. The rest pose
+is the creature standing: legs bent as a bird's (knee forward, ankle back), arms hanging forward,
+tail held out behind; rest orientations are the identity. Its limits (``_CREATURE_LIMITS_LEFT``)
+differ from the quadruped's where the body plan does: a pelvis that pitches the whole body (a
+crouch, a rearing roar), a freer neck and tail, arms that reach, a jaw that opens wide, and knees
+and ankles measured from their bent rest.
 """
 
 from __future__ import annotations
@@ -462,8 +478,61 @@ QUADRUPED = Skeleton(
     limits=tuple(_limit_for(j[0], _QUAD_LIMITS_LEFT) for j in _QUAD_JOINTS),
 )
 
+# ---------------------------------------------------------------------------------------------
+# The creature skeleton (see the module docstring's "Creature" section)
+# ---------------------------------------------------------------------------------------------
+
+# Sign conventions as the quadruped's (canonical axes, left side). The arms hang from the chest
+# pointing down and forward: -x swings an arm (or forearm, or hand) forward and up, +x back; +z
+# swings a left arm outwards. The legs rest bent, thigh forward-down, shin back-down, metatarsus
+# down: hip flexion (thigh forward) = -x, knee flexion (shin back) = +x, ankle flexion
+# (metatarsus forward, the heel lifted) = -x. Ranges are judgement from bird and theropod
+# reconstructions (a crouching bird folds its knee and ankle by about 100 degrees each from
+# standing), rounded to 5 degrees; the rest pose (all zeros) is inside every box.
+_CREATURE_LIMITS_LEFT: dict[str, JointLimit] = {
+    # The whole body on the hips: a crouch pitches it forward, a roar rears it up.
+    "pelvis": JointLimit("XYZ", (-35, -45, -20), (35, 45, 20)),
+    "spine_1": JointLimit("XYZ", (-20, -20, -10), (25, 20, 10)),
+    "spine_2": JointLimit("XYZ", (-20, -20, -10), (25, 20, 10)),
+    "spine_3": JointLimit("XYZ", (-20, -20, -10), (25, 20, 10)),
+    # A bird's or a theropod's neck is its most mobile chain.
+    "neck_1": JointLimit("XYZ", (-50, -50, -20), (55, 50, 20)),
+    "neck_2": JointLimit("XYZ", (-50, -50, -20), (55, 50, 20)),
+    "head": JointLimit("XYZ", (-45, -30, -35), (50, 30, 35)),
+    # Roars and bites open the mouth wide.
+    "jaw": JointLimit("XYZ", (0, -5, -5), (55, 5, 5)),
+    # A long balancing tail: lowered / raised, swung, a little roll, per joint.
+    "tail_1": JointLimit("XYZ", (-35, -45, -15), (40, 45, 15)),
+    "tail_2": JointLimit("XYZ", (-35, -45, -15), (40, 45, 15)),
+    "tail_3": JointLimit("XYZ", (-35, -45, -15), (40, 45, 15)),
+    "tail_4": JointLimit("XYZ", (-35, -45, -15), (40, 45, 15)),
+    # Shoulder: the arm forward / up (-x) 100, back 70; outwards 60, inwards 20.
+    "front_upper": JointLimit("XZY", (-100, -20, -40), (70, 60, 40)),
+    # Elbow: flexion (forearm forward and up, -x) 0..130 from hanging.
+    "front_lower": JointLimit("XZY", (-130, -10, -30), (10, 10, 30)),
+    # Wrist / hand (and a folded wing's hand): flexion both ways.
+    "front_foot": JointLimit("XZY", (-60, -20, -20), (80, 20, 20)),
+    # Hip: thigh forward (-x) 100, back 60; abduction 40, adduction 15.
+    "back_upper": JointLimit("XZY", (-100, -15, -30), (60, 40, 30)),
+    # Knee: folds (+x) 110 beyond its bent rest, opens 40 towards straight.
+    "back_lower": JointLimit("XZY", (-40, -5, -10), (110, 5, 10)),
+    # Ankle: the metatarsus forward (-x) 110 (a crouch), back 50 (push-off).
+    "back_foot": JointLimit("XZY", (-110, -10, -10), (50, 10, 10)),
+}
+
+#: The creature skeleton: the quadruped's 24 joints and 17 parts read as a two-legged creature's
+#: (arms on ``spine_3``, digitigrade legs on the pelvis), its own limits; ``bone_map`` is empty.
+CREATURE = Skeleton(
+    name="creature",
+    joint_names=tuple(j[0] for j in _QUAD_JOINTS),
+    parent_names=tuple(j[1] for j in _QUAD_JOINTS),
+    part_names=_QUAD_PART_NAMES,
+    joint_part=tuple(_QUAD_JOINT_PART[j[0]] for j in _QUAD_JOINTS),
+    limits=tuple(_limit_for(j[0], _CREATURE_LIMITS_LEFT) for j in _QUAD_JOINTS),
+)
+
 #: Every skeleton by name (what a saved character's ``skeleton`` field refers to).
-SKELETONS: dict[str, Skeleton] = {HUMAN.name: HUMAN, QUADRUPED.name: QUADRUPED}
+SKELETONS: dict[str, Skeleton] = {HUMAN.name: HUMAN, QUADRUPED.name: QUADRUPED, CREATURE.name: CREATURE}
 
 
 def get(name: str) -> Skeleton:

@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 from zptlib.core.presets import preset_name
-from zptlib.core.skeleton import HUMAN, QUADRUPED, Skeleton
+from zptlib.core.skeleton import CREATURE, HUMAN, QUADRUPED, Skeleton
 from zptlib.core.skeleton import get as get_skeleton
 from zptlib.models.pose_deform import PoseDeformConfig
 
@@ -18,11 +18,12 @@ POSE_SETS: dict[str, tuple[str, ...]] = {
     "all": ("humans", "stylized-train"),
     "quadrupeds": ("quadrupeds",),
     "quadrupeds-all": ("quadrupeds", "quadruped-stylized"),
+    "creatures": ("creatures",),
 }
 POSE_CHARACTERS = tuple(POSE_SETS)
 #: The skeleton each ``pose_characters`` choice is on.
 POSE_CHARACTERS_SKELETON = {"humans": HUMAN.name, "all": HUMAN.name, "quadrupeds": QUADRUPED.name,
-                            "quadrupeds-all": QUADRUPED.name}  # fmt: skip
+                            "quadrupeds-all": QUADRUPED.name, "creatures": CREATURE.name}  # fmt: skip
 
 
 def transform_counts(skeleton: str = HUMAN.name) -> dict[str, int]:
@@ -51,6 +52,11 @@ SKELETON_OVERRIDES: dict[str, dict] = {
         pose_characters="quadrupeds-all", shape_checkpoint="checkpoints/shape_quadruped_stylized.pt",
         pose_prior_checkpoint="checkpoints/pose_prior_quadruped.pt", n_motion_clips=0,
         motion_poses="data/quadruped_train_gaits.npz",
+    ),
+    CREATURE.name: dict(
+        pose_characters="creatures", shape_checkpoint="checkpoints/shape_creature.pt",
+        pose_prior_checkpoint="checkpoints/pose_prior_creature.pt", n_motion_clips=0,
+        motion_poses="data/creature_train_gaits.npz",
     ),
 }  # fmt: skip
 

@@ -69,7 +69,7 @@ from zptlib.io.datasets import load_character_set, manifest_hash
 from zptlib.evaluation.evaluate import evaluate_sets
 from zptlib.core.presets import PRESETS, preset_name, train_overrides
 from zptlib.core.sampling import SurfaceSamples, occupancy
-from zptlib.core.skeleton import HUMAN, QUADRUPED
+from zptlib.core.skeleton import CREATURE, HUMAN, QUADRUPED
 from zptlib.core.skeleton import get as get_skeleton
 from zptlib.models.shape import (
     ShapeAutoDecoder,
@@ -164,10 +164,16 @@ class TrainConfig:
 #: animals reach z = -1.02 (a cat's tail) to 0.83 (a cow's nose), the hippos (test only, short legs)
 #: -1.22 to 1.15, and x = +-0.5; y is +-0.5 for every character.
 QUADRUPED_GRID_BOUNDS = (0.6, 0.55, 1.3)
+#: The creature module's box: the long tails reach z = -1.86 (a raptor's; -2.01 on the test range),
+#: the snouts 0.73, the widest bodies x = +-0.29 (24 creatures per split, seeds 900-903).
+CREATURE_GRID_BOUNDS = (0.45, 0.55, 2.15)
+#: The grid box of each animal skeleton's module.
+GRID_BOUNDS = {QUADRUPED.name: QUADRUPED_GRID_BOUNDS, CREATURE.name: CREATURE_GRID_BOUNDS}
 #: Per skeleton, the fields :func:`train_config` sets (the model's changes apart).
 SKELETON_OVERRIDES: dict[str, dict] = {
     HUMAN.name: dict(),
     QUADRUPED.name: dict(train_sets=("quadrupeds", "quadruped-stylized"), skeleton=QUADRUPED.name),
+    CREATURE.name: dict(train_sets=("creatures",), skeleton=CREATURE.name),
 }
 
 
@@ -184,7 +190,7 @@ def train_config(preset: str | None = None, skeleton: str = HUMAN.name) -> Train
     cfg = replace(TrainConfig(), **SKELETON_OVERRIDES[skeleton], **train_overrides("shape", preset))
     if skeleton != HUMAN.name:
         model = replace(
-            cfg.model, num_parts=get_skeleton(skeleton).num_parts, grid_bounds=QUADRUPED_GRID_BOUNDS
+            cfg.model, num_parts=get_skeleton(skeleton).num_parts, grid_bounds=GRID_BOUNDS[skeleton]
         )
         cfg = replace(cfg, model=model)
     return cfg
