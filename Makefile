@@ -13,7 +13,7 @@ STAMP := .venv/.installed
 SET ?= all
 WORKERS ?= 1
 
-.PHONY: reproduce test test-fast train lab venv data clean-data
+.PHONY: reproduce test test-fast train lab venv data clean-data creature-assets
 
 venv: $(STAMP)
 
@@ -73,6 +73,16 @@ train: $(STAMP)
 	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --skeleton quadruped --pose-characters quadrupeds-all --shape-checkpoint checkpoints/shape_quadruped_stylized.pt --steps 6500 --max-minutes 55 --transforms joints --weight-supervision 0.1 --residual-penalty 1.0 --threads 1 --no-progress --out checkpoints/pose_transforms_quadruped.pt
 	$(PY) -m zptlib.train.train_joints --preset $(TRAIN_PRESET) --from checkpoints/pose_transforms_quadruped.pt --weight-steps 1500 --regressor-sets --ridge 1e-2 --out checkpoints/pose_kinematic_quadruped.pt
 	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --skeleton quadruped --pose-characters quadrupeds-all --shape-checkpoint checkpoints/shape_quadruped_stylized.pt --steps 4000 --part-source labels --no-residual --transforms parts --out checkpoints/part_level_quadruped_stylized.pt --max-minutes 25 --threads 1 --no-progress
+	$(MAKE) creature-assets
+	$(PY) -m zptlib.train.train_pose_prior --preset $(TRAIN_PRESET) --skeleton creature --avatar zptlib/data/average_creature.npz --extra-poses data/creature_train_gaits.npz --out checkpoints/pose_prior_creature.pt --threads 1
+	$(PY) -m zptlib.train.train_shape --preset $(TRAIN_PRESET) --skeleton creature --out checkpoints/shape_creature.pt --max-minutes 50 --threads 1
+	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --skeleton creature --steps 6500 --max-minutes 40 --transforms joints --weight-supervision 0.1 --residual-penalty 1.0 --threads 1 --no-progress --out checkpoints/pose_transforms_creature.pt
+	$(PY) -m zptlib.train.train_joints --preset $(TRAIN_PRESET) --from checkpoints/pose_transforms_creature.pt --weight-steps 1500 --regressor-sets --ridge 1e-2 --out checkpoints/pose_kinematic_creature.pt
+
+# The creature generators' committed files (zptlib/data/, issue (W)) and the training poses (data/).
+creature-assets: $(STAMP)
+	$(PY) -m data_gen.creatures --avatar zptlib/data/average_creature.npz
+	$(PY) -m data_gen.creature_motions --test-poses zptlib/data/creature_test_poses.npz --train-poses data/creature_train_gaits.npz
 
 # JupyterLab on the notebooks. Plain `make lab` serves on localhost and opens a browser; for a remote
 # machine (docs/remote_lab.md): `make lab PORT=8888` (an ssh tunnel: no browser, fail if the port is

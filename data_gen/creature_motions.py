@@ -49,7 +49,7 @@ import torch
 from data_gen import creatures as cr
 from data_gen import quadrupeds as quads
 from data_gen.clips import bump, keys, sin, smoothstep, window
-from data_gen.quadruped_motions import DISJOINT_THRESHOLD_DEG, _foot_path
+from data_gen.quadruped_motions import DISJOINT_THRESHOLD_DEG, foot_path
 from zptlib.core import pose as zpose
 from zptlib.core.character import Character
 from zptlib.core.pose import FPS, Motion, min_pose_distance
@@ -75,7 +75,7 @@ SIDES = ("L", "R")
 def _average_params() -> dict:
     """The parameters of :func:`data_gen.creatures.average_creature` (same recipe)."""
     p: dict = {"family": "raptor", "split": "train", "seed": 0}
-    for k in cr._COLS:
+    for k in cr.PARAMETERS:
         p[k] = float(np.mean([np.mean(cr.TRAIN_RANGES[f][k]) for f in cr.FAMILIES]))
     return p
 
@@ -312,7 +312,7 @@ def gait(c: CClip, g: GaitParams, heading=None) -> None:
     c.chain("spine", y=-0.5 * g.yaw_sway * np.sin(2 * np.pi * (ph + 0.25)))
     planted = np.zeros(c.T, dtype=int)
     for side, t0 in zip(SIDES, (0.0, g.right_phase)):
-        fwd, h, sw = _foot_path(ph - t0, g.duty, g.stride, g.lift)
+        fwd, h, sw = foot_path(ph - t0, g.duty, g.stride, g.lift)
         planted += h == 0
         c.leg_ik(side, g.reach + fwd, h, g.fold * sw)
         # Each arm swings with the opposite leg: back (+x) while that leg swings forward. The
@@ -645,7 +645,7 @@ def _random_gait_frames(rng: np.random.Generator) -> np.ndarray:
         c.drop += 0.3 * dip
         ph = g.cycles * np.arange(T) / T
         for side, t0 in zip(SIDES, (0.0, g.right_phase)):
-            fwd, h, sw = _foot_path(ph - t0, g.duty, g.stride, g.lift)
+            fwd, h, sw = foot_path(ph - t0, g.duty, g.stride, g.lift)
             c.leg_ik(side, g.reach + fwd, h, g.fold * sw - 45 * dip)
     centre = zpose.axis_angle_to_euler(zpose.sample_poses(1, seed=int(rng.integers(2**31)), skel=SK), SK)[0]
     free = [

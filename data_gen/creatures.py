@@ -74,7 +74,7 @@ TRAINING_COUNTS: dict[str, int] = {f: 6 for f in FAMILIES}
 MAX_FACES = quads.MAX_FACES
 GRID_STEP = quads.GRID_STEP
 
-_COLS = ("body_pitch", "trunk_depth", "trunk_width", "leg_length", "leg_thickness", "thigh_angle",
+PARAMETERS = ("body_pitch", "trunk_depth", "trunk_width", "leg_length", "leg_thickness", "thigh_angle",
          "shin_angle", "meta_angle", "meta_share", "toe_length", "arm_length", "arm_thickness", "wing_size",
          "neck_length", "neck_thickness", "neck_angle", "head_size", "snout_length", "muzzle", "head_pitch",
          "crest", "ear_size", "tail_length", "tail_thickness", "tail_angle", "tail_curl", "belly")  # fmt: skip
@@ -106,13 +106,13 @@ _TABLE = {
 }  # fmt: skip
 #: Train parameter ranges (low, high) per family; the module docstring's table.
 TRAIN_RANGES: dict[str, dict[str, tuple[float, float]]] = {
-    fam: {k: (float(lo), float(hi)) for k, (lo, hi) in zip(_COLS, rows)} for fam, rows in _TABLE.items()
+    fam: {k: (float(lo), float(hi)) for k, (lo, hi) in zip(PARAMETERS, rows)} for fam, rows in _TABLE.items()
 }
 #: Parameter ranges per split and family (the test split widens each train range by 10 % a side;
 #: a zero range, a feature the family has not, stays zero).
 RANGES: dict[str, dict[str, dict[str, tuple[float, float]]]] = {
     "train": TRAIN_RANGES,
-    "test": {f: {k: (r if r == (0.0, 0.0) else quads._widen({k: r})[k]) for k, r in rs.items()}
+    "test": {f: {k: (r if r == (0.0, 0.0) else quads.widen({k: r})[k]) for k, r in rs.items()}
              for f, rs in TRAIN_RANGES.items()},
 }  # fmt: skip
 #: Toes per family: three splayed toes, or one long foot (a kangaroo's).
@@ -244,7 +244,7 @@ def build_rig(p: dict) -> tuple[np.ndarray, list, dict]:
     if p["ear_size"] > 0:
         for sgn in (1.0, -1.0):
             base = cran + np.array([sgn * 0.4 * hs, 0.6 * hs, -0.2 * hs])
-            up = quads._unit([sgn * 0.25, 1.0, -0.3])
+            up = quads.unit([sgn * 0.25, 1.0, -0.3])
             prims.append(RoundCone(tuple(base), tuple(base + (p["ear_size"] + 0.3 * hs) * up),
                                    max(0.3 * p["ear_size"], 2.5 * h), 2.2 * h, J("head"), 0.03))  # fmt: skip
 
@@ -320,9 +320,9 @@ def build_rig(p: dict) -> tuple[np.ndarray, list, dict]:
                 _dir(-5, forward=1.0) * np.array([0, 1, 1]),
                 _down(95, -1.0),
             )
-            d1 = quads._unit(d1 + np.array([0.0, -0.3, 0.0]))
-            d2 = quads._unit(np.array([0.0, -0.1, 1.0]))  # the forearm folds forward again
-            d3 = quads._unit(np.array([0.0, -0.15, -1.0]))  # the hand back along the flank
+            d1 = quads.unit(d1 + np.array([0.0, -0.3, 0.0]))
+            d2 = quads.unit(np.array([0.0, -0.1, 1.0]))  # the forearm folds forward again
+            d3 = quads.unit(np.array([0.0, -0.15, -1.0]))  # the hand back along the flank
         else:
             d1, d2, d3 = _down(20), _down(60), _down(45)
         elbow = sh + 0.42 * al * d1
@@ -380,17 +380,17 @@ def build_creature(params: dict, name: str = "creature") -> Character:
     fam = params.get("family")
     if fam not in FAMILIES:
         raise ValueError(f"params['family'] must be one of {FAMILIES}, got {fam!r}")
-    missing = [k for k in _COLS if k not in params]
+    missing = [k for k in PARAMETERS if k not in params]
     if missing:
         raise ValueError(f"params miss {missing}")
-    bad = [k for k in _COLS if not np.isfinite(params[k])]
+    bad = [k for k in PARAMETERS if not np.isfinite(params[k])]
     if bad:
         raise ValueError(f"params {bad} are not finite")
     h = GRID_STEP
     jt, prims, limbs = build_rig(params)
-    v, f = quads._surface(prims, h)
+    v, f = quads.surface(prims, h)
     if len(f) > MAX_FACES:
-        v, f = quads._decimate_closed(v, f)
+        v, f = quads.decimate_closed(v, f)
     W = _weights(v, f, prims, limbs, h)
     length, zmin, zmax = quads.measure_body_length(v, W)
     scale = 1.0 / length
@@ -401,7 +401,7 @@ def build_creature(params: dict, name: str = "creature") -> Character:
         "family": fam,
         "split": params.get("split", "train"),
         "seed": params.get("seed"),
-        "params": {k: float(params[k]) for k in _COLS},
+        "params": {k: float(params[k]) for k in PARAMETERS},
         "scale": float(scale),
         "frame": "quadruped: y up, facing +z, x = left, feet on y = 0, body length 1 m",
     }
@@ -436,7 +436,7 @@ def measure(c: Character) -> dict:
         "tail_ratio": float(np.ptp(tail, 0).max() / length) if len(tail) else 0.0,
         "num_faces": int(len(c.faces)),
         "num_components": int(meshlib.connected_components(c.faces, len(v))[0]),
-        "closed": quads._is_closed(c.faces),
+        "closed": quads.is_closed(c.faces),
     }
 
 
@@ -467,7 +467,7 @@ def average_creature() -> Character:
     parameter at the mean of the six families' range midpoints, a raptor's three toes and forward
     arms, split ``"train"``, named ``"average-creature"``."""
     p: dict = {"family": "raptor", "split": "train", "seed": 0}
-    for k in _COLS:
+    for k in PARAMETERS:
         p[k] = float(np.mean([np.mean(TRAIN_RANGES[f][k]) for f in FAMILIES]))
     return build_creature(p, name="average-creature")
 

@@ -287,7 +287,7 @@ class GaitParams:
     suspension: float = 0.0
 
 
-def _foot_path(u: np.ndarray, duty: float, stride: float, lift: float) -> tuple[np.ndarray, ...]:
+def foot_path(u: np.ndarray, duty: float, stride: float, lift: float) -> tuple[np.ndarray, ...]:
     """(forward, height, swing in [0, 1]) of a paw at stride phase ``u`` (0 = touch-down)."""
     u = np.mod(u, 1.0)
     st = u < duty
@@ -315,7 +315,7 @@ def gait(c: QClip, g: GaitParams) -> None:
     speed = np.mean([g.stride[i] / g.duty[i] for i in range(2)])  # leg heights per cycle
     for leg, t0 in zip(LEGS, g.footfall):
         i = 0 if leg.startswith("front") else 1
-        fwd, h, sw = _foot_path(ph - t0, g.duty[i], g.stride[i], g.lift[i])
+        fwd, h, sw = foot_path(ph - t0, g.duty[i], g.stride[i], g.lift[i])
         planted += h == 0
         c.leg_ik(leg, g.reach[i] + fwd, h, g.fold[i] * sw)
     c.travel[:, 2] = speed * ph

@@ -167,14 +167,14 @@ TRAIN_RANGES: dict[str, dict[str, tuple[float, float]]] = {
 }  # fmt: skip
 
 
-def _widen(r: dict[str, tuple[float, float]], frac: float = 0.1) -> dict[str, tuple[float, float]]:
+def widen(r: dict[str, tuple[float, float]], frac: float = 0.1) -> dict[str, tuple[float, float]]:
     return {k: (lo - frac * (hi - lo), hi + frac * (hi - lo)) for k, (lo, hi) in r.items()}
 
 
 #: Parameter ranges per split and kind (the test split widens each train range by 10 % a side).
 RANGES: dict[str, dict[str, dict[str, tuple[float, float]]]] = {
     "train": TRAIN_RANGES,
-    "test": {k: _widen(r) for k, r in TRAIN_RANGES.items()},
+    "test": {k: widen(r) for k, r in TRAIN_RANGES.items()},
 }
 #: Foot shape per kind.
 FOOT_KIND: dict[str, str] = {"cat": "paw", "dog": "paw", "horse": "hoof", "cow": "hoof", "hippo": "stump"}
@@ -321,7 +321,7 @@ def sample_params(kind: str, seed: int, split: str = "train") -> dict:
 # ---------------------------------------------------------------------------------------------
 
 
-def _unit(v) -> np.ndarray:
+def unit(v) -> np.ndarray:
     v = np.asarray(v, dtype=np.float64)
     return v / np.linalg.norm(v)
 
@@ -384,7 +384,7 @@ def build_rig(p: dict) -> tuple[np.ndarray, list]:
     et = np.radians(EAR_TILT[p["family"]])
     for sgn in (1.0, -1.0):
         base = cran + np.array([sgn * 0.45 * hs, 0.6 * hs, -0.1 * hs])
-        up = _unit([sgn * np.sin(et), np.cos(et), -0.25])
+        up = unit([sgn * np.sin(et), np.cos(et), -0.25])
         r0 = max(0.35 * p["ear_size"], 2.5 * h)
         end = base + (p["ear_size"] + 0.3 * hs) * up
         prims.append(RoundCone(tuple(base), tuple(end), r0, 2.2 * h, J("head"), 0.03))
@@ -443,7 +443,7 @@ def build_rig(p: dict) -> tuple[np.ndarray, list]:
 # ---------------------------------------------------------------------------------------------
 
 
-def _surface(prims: list, h: float) -> tuple[np.ndarray, np.ndarray]:
+def surface(prims: list, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Marching cubes of the smooth union of the primitives cut by y >= 0: (V, 3), (F, 3)."""
     from skimage.measure import marching_cubes
 
@@ -477,18 +477,18 @@ def _surface(prims: list, h: float) -> tuple[np.ndarray, np.ndarray]:
     return v, f
 
 
-def _is_closed(f: np.ndarray) -> bool:
+def is_closed(f: np.ndarray) -> bool:
     und = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
     _, counts = np.unique(und, axis=0, return_counts=True)
     return bool((counts == 2).all())
 
 
-def _decimate_closed(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def decimate_closed(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Decimate below :data:`MAX_FACES`; an edge collapse now and then pinches two sheets (an ear
     tip) into a non-manifold edge, so a few slightly smaller targets are tried in turn."""
     for k in range(6):
         dv, df = decimate(v, f, target_vertices=MAX_FACES // 2 - 2 - 60 * k)
-        if _is_closed(df):
+        if is_closed(df):
             break
     return dv, df
 
@@ -641,7 +641,7 @@ def measure(c: Character) -> QuadrupedMeasurements:
         tail_ratio=float(np.ptp(tail, 0).max() / length) if len(tail) else 0.0,
         num_faces=int(len(c.faces)),
         num_components=int(meshlib.connected_components(c.faces, len(v))[0]),
-        closed=_is_closed(c.faces),
+        closed=is_closed(c.faces),
     )
 
 
@@ -677,9 +677,9 @@ def build_quadruped(params: dict, name: str = "quadruped") -> Character:
         raise ValueError(f"params {bad} are not finite")
     h = GRID_STEP
     jt, prims = build_rig(params)
-    v, f = _surface(prims, h)
+    v, f = surface(prims, h)
     if len(f) > MAX_FACES:
-        v, f = _decimate_closed(v, f)
+        v, f = decimate_closed(v, f)
     W = _harmonic_weights(v, f, prims, jt, params["leg_thickness"], h)
     length, zmin, zmax = measure_body_length(v, W)
     scale = 1.0 / length
@@ -805,7 +805,7 @@ def draw_view(ax, c: Character, view: str, colors: np.ndarray) -> None:
         uv, depth, toward = tri[..., [2, 1]], tri[..., 0].mean(1), np.array([1.0, 0, 0])
     vis = n @ toward > 0
     order = np.argsort(depth[vis])  # painter's algorithm: far faces first
-    light = _unit(toward + np.array([0.3, 0.8, 0.3]))
+    light = unit(toward + np.array([0.3, 0.8, 0.3]))
     shade = 0.35 + 0.65 * np.clip(n[vis] @ light, 0, 1)
     fc = np.clip(colors[vis][:, :3] * shade[:, None], 0, 1)
     ax.add_collection(

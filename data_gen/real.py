@@ -49,6 +49,7 @@ from zptlib.core.presets import REAL_FRAMES, preset_name
 from zptlib.io.rig_motion import joint_turns, joints_carrying_their_own
 from zptlib.io.rig_parts import coincident_bones, map_rig
 from zptlib.core.skeleton import HUMAN, QUADRUPED
+from zptlib.core.skeleton import get as get_skeleton
 
 ASSET_DIR = REPO_ROOT / "data_gen" / "real_assets"
 SOURCES = ASSET_DIR / "sources.json"
@@ -313,12 +314,16 @@ def build_character(
     if path is None:
         return None
     rig = read_rig(path)
-    skel = QUADRUPED if entry["class"] == "quadruped" else HUMAN
+    # The body plan an asset is scored on: its record's ``skeleton`` (a two-legged creature with a tail
+    # on ``creature``, a four-legged dragon on ``quadruped``), else its class's.
+    skel = get_skeleton(
+        entry.get("skeleton", QUADRUPED.name if entry["class"] == "quadruped" else HUMAN.name)
+    )
     humanoid = _humanoid(path, rig)
     weights = rig.joint_weights()
     rmap = map_rig(rig.joint_names, rig.parents, skeleton=skel, humanoid=humanoid, weights=weights)
-    # The human table's joints are mapped for every biped and creature (the pose source); a
-    # quadruped's map onto the quadruped skeleton.
+    # The human table's joints are mapped for every biped and the creatures without a skeleton of
+    # their own (the pose source); an animal's onto its animal skeleton.
     up, forward = entry.get("up", rig.up), entry.get("forward", rig.forward)
     to_canon = frame_rotation(up, forward)
     # A rig whose sides are named from the viewer gets the character's own sides (its labels and the

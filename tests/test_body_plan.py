@@ -249,3 +249,50 @@ def test_contact_labels_match_a_flood_fill():
                 (x[0] + i, x[1] + j) for i in (-1, 0, 1) for j in (-1, 0, 1) if (x[0] + i, x[1] + j) in cells
             ]
     assert n == comps == 3 and len(np.unique(lab)) == 3
+
+
+# --------------------------------------------------------------------------------------------------
+# Two-legged creatures (docs/creatures_body_plan.md)
+# --------------------------------------------------------------------------------------------------
+
+
+def test_kinds_keep_their_order_with_creature_third():
+    assert bp.KINDS == ("biped", "quadruped", "creature", "unknown")
+
+
+@pytest.fixture(scope="module")
+def creatures():
+    from data_gen.creatures import FAMILIES, make_creature
+
+    return {
+        fam: (c.vertices.astype(np.float64), c.faces.astype(np.int64))
+        for fam, c in ((fam, make_creature(fam, 0, "train")) for fam in FAMILIES)
+    }
+
+
+def test_creatures_of_every_family_in_random_frames_stand_up_with_their_head_found(creatures):
+    """Canonical y up, head +z; rotated at random (one in centimetres) and moved."""
+    rng = np.random.default_rng(11)
+    for fam, (v, f) in creatures.items():
+        for scale in (1.0, 100.0):
+            rot = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+            res = bp.detect_body_plan(scale * v @ rot.T + rng.normal(0, 5 * scale, 3), f)
+            assert res.kind == "creature", (fam, scale, res.reasons)
+            assert float(res.up @ (rot @ [0, 1.0, 0])) > np.cos(np.radians(20)), (fam, res.reasons)
+            assert float(res.forward @ (rot @ [0, 0, 1.0])) > np.cos(np.radians(20)), (fam, res.reasons)
+            np.testing.assert_allclose(res.left, np.cross(res.up, res.forward), atol=1e-9)
+            assert abs(float(res.up @ res.forward)) < 1e-9 and 0 <= res.confidence <= 1
+
+
+def test_a_creature_in_a_file_frame_names_its_axes(creatures):
+    v, f = creatures["raptor"]
+    res = bp.detect_body_plan(v @ ZUP.T, f)  # Blender: z up, the head (+z) along -y
+    assert res.kind == "creature" and res.up_axis == "+z" and res.forward_axis == "-y", res.reasons
+
+
+def test_a_synthetic_human_stays_a_biped(bipeds):
+    v, f = bipeds["average human"]
+    rot = Rotation.from_euler("xyz", [20, 75, -40], degrees=True).as_matrix()
+    res = bp.detect_body_plan(v @ rot.T, f)
+    assert res.kind == "biped" and res.forward is None, res.reasons
+    assert float(res.up @ (rot @ [0, 1.0, 0])) > np.cos(np.radians(3))

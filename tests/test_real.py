@@ -129,20 +129,27 @@ def test_real_train_builds_from_its_committed_assets(tmp_path):
 
 @pytest.mark.slow
 def test_real_val_frames_and_body_plans(tmp_path, monkeypatch):
-    """(U) on real-val: every humanoid and quadruped's frame found from its arrays and from its file,
-    no humanoid refused, every two-legged creature refused."""
+    """(U) on real-val: every humanoid, quadruped and two-legged creature's frame found from its arrays
+    and from its file, no humanoid refused, every creature without a skeleton of its own (the robots)
+    refused by the biped check, the creatures with one ((W): birds) taken by the creature path."""
     from zptlib.evaluation import real_eval
 
     (tmp_path / "real-val").mkdir()
     real.build_real_set(tmp_path / "real-val", "fast", 0, "val")
     monkeypatch.setattr(real_eval, "set_dir", lambda name, preset=None: tmp_path / name)
     res = real_eval.frame_accuracy(real_eval.load_real_set("val"))
+    assert {r["skeleton"] for r in res if r["class"] == "creature"} == {"human", "creature"}
+    # From the arrays alone the eagle's frame is found; the seagull, wings spread wide, is read as a
+    # biped tilted 25 degrees (docs/creatures_body_plan.md): a known miss, its file's frame is right.
+    assert {r["id"] for r in res if r["skeleton"] == "creature" and r["arrays right"]} == {"m2m_bird_eagle"}
     for r in res:
         assert r["file right"], r
         if r["class"] != "creature":
             assert r["arrays right"], r
         if r["class"] in ("realistic", "stylized"):
             assert r["biped problems"] == [], r
+        elif r["skeleton"] == "creature":
+            assert r["biped problems"] is None, r  # the creature path, no biped check
         elif r["class"] == "creature":
             assert r["biped problems"], r
 

@@ -217,3 +217,43 @@ def test_quadruped_joints_of_a_fox_and_a_horse_rig():
     assert got["spine_1"] == "spine_1" and got["spine_2"] == "spine_2"
     # The parts are the name rules' as before: joints are chosen after them and change none.
     assert [QUADRUPED.part_names[p] for p in m.part][7:10] == ["front_upper.L"] * 3
+
+
+def test_creature_rigs_map_their_arms_or_wings_and_legs():
+    from zptlib.core.skeleton import CREATURE
+
+    # A bird (Mesh2Motion's bird skeleton, shortened): no arms, wings with feathers, legs with toes.
+    bird = [("root", -1), ("hips", 0), ("spine_0", 1), ("spine_1", 2), ("spine_2", 3), ("spine_3", 4), ("head", 5),
+            ("mouth_lower", 6), ("wing_1_L", 3), ("wing_2_L", 8), ("wing_feather_1_1_L", 9), ("wing_3_L", 9),
+            ("wing_4_L", 11), ("tail_1", 1), ("tail_2", 13), ("UpperLeg_L", 1), ("LowerLeg_L", 15),
+            ("AnkleLeg_L", 16), ("Foot_L", 17), ("Toes_L", 18)]  # fmt: skip
+    m = map_rig(*zip(*bird), skeleton=CREATURE)
+    got = {j: n for (n, _), j in zip(bird, m.joint) if j}
+    # The wings' first three bones along the longest chain are the arms (a folded wing is skinned to
+    # its arm); the feather takes its parent's part.
+    assert (got["front_upper.L"], got["front_lower.L"], got["front_foot.L"]) == (
+        "wing_1_L",
+        "wing_2_L",
+        "wing_3_L",
+    )
+    assert (got["back_upper.L"], got["back_lower.L"], got["back_foot.L"]) == (
+        "UpperLeg_L",
+        "LowerLeg_L",
+        "AnkleLeg_L",
+    )
+    assert got["spine_3"] == "spine_1" and got["neck_1"] == "spine_2" and got["jaw"] == "mouth_lower"
+    parts = dict(zip([n for n, _ in bird], (CREATURE.part_names[p] for p in m.part)))
+    assert parts["wing_feather_1_1_L"] == "front_lower.L" and parts["wing_4_L"] == "front_foot.L"
+    # The quadruped table keeps a bird's wings on its torso (it has no arms to give them).
+    assert "front_upper.L" not in map_rig(*zip(*bird), skeleton=QUADRUPED).joint
+    # A kaiju: arms named as front legs, and a Stomach bone off the spine that must not take a spine joint.
+    kaiju = [("Hips", -1), ("Spine_1", 0), ("Spine_2", 1), ("Spine_2.001", 2), ("Spine_3", 3), ("Head", 4),
+             ("Chin", 5), ("Stomach", 1), ("Front_Leg_Upper_L", 3), ("Front_Leg_Lower_L", 8), ("Hand_L", 9),
+             ("Back_Leg_Upper_L", 0), ("Back_Leg_Lower_L", 11), ("Back_Leg_Ankle_L", 12)]  # fmt: skip
+    joints = map_rig(*zip(*kaiju), skeleton=CREATURE).joint
+    named = [j for j in joints if j]
+    assert len(named) == len(set(named)), "one rig bone per joint"
+    got = {j: n for j, (n, _) in zip(joints, kaiju) if j}
+    assert (
+        got["spine_3"] == "Spine_2.001" and got["front_foot.L"] == "Hand_L" and "Stomach" not in got.values()
+    )

@@ -51,13 +51,15 @@ CHECKPOINT_ENV = "ZPT_CREATURE_POSE_CHECKPOINT"
 #: How the creature checkpoints are made (docs/creatures.md, "Data sets and training").
 TRAIN_COMMANDS = (
     "make data SET=creatures PRESET=full",
-    "python -m data_gen.creatures --avatar zptlib/data/average_creature.npz",
-    "python -m data_gen.creature_motions --test-poses zptlib/data/creature_test_poses.npz "
-    "--train-poses data/creature_train_gaits.npz",
+    "make creature-assets  # the average creature, the test poses, the training poses",
     "python -m zptlib.train.train_pose_prior --preset full --skeleton creature --avatar zptlib/data/average_creature.npz "
     "--extra-poses data/creature_train_gaits.npz --out checkpoints/pose_prior_creature.pt --threads 1",
     "python -m zptlib.train.train_shape --preset full --skeleton creature --out checkpoints/shape_creature.pt "
-    "--max-minutes 30 --threads 1",
+    "--max-minutes 50 --threads 1",
+    "python -m zptlib.train.train_pose --preset full --skeleton creature --steps 6500 --max-minutes 40 --transforms joints "
+    "--weight-supervision 0.1 --residual-penalty 1.0 --threads 1 --out checkpoints/pose_transforms_creature.pt",
+    "python -m zptlib.train.train_joints --preset full --from checkpoints/pose_transforms_creature.pt --weight-steps 1500 "
+    "--regressor-sets --ridge 1e-2 --out checkpoints/pose_kinematic_creature.pt",
 )
 
 

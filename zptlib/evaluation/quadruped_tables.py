@@ -214,17 +214,18 @@ class QuadrupedEvaluation:
         return np.array([getattr(r, metric) for r in self.results[method]], dtype=np.float64)
 
 
-def _check_inputs(characters, poses: QuadrupedPoses) -> None:
+def _check_inputs(characters, poses: QuadrupedPoses, skeleton=None) -> None:
     from zptlib.core.skeleton import QUADRUPED
 
+    skel = skeleton or QUADRUPED
     if not len(characters):
         raise ValueError("no animals to evaluate")
-    bad = [c.name for c in characters if c.skeleton.name != QUADRUPED.name]
+    bad = [c.name for c in characters if c.skeleton.name != skel.name]
     if bad:
-        raise ValueError(f"characters {bad} are not on the quadruped skeleton")
+        raise ValueError(f"characters {bad} are not on the {skel.name} skeleton")
     p = np.asarray(poses.poses)
-    if p.ndim != 3 or p.shape[1:] != (QUADRUPED.num_joints, 3) or not len(p):
-        raise ValueError(f"poses must be (P, {QUADRUPED.num_joints}, 3) with P > 0, got {p.shape}")
+    if p.ndim != 3 or p.shape[1:] != (skel.num_joints, 3) or not len(p):
+        raise ValueError(f"poses must be (P, {skel.num_joints}, 3) with P > 0, got {p.shape}")
     if not np.isfinite(p).all():
         raise ValueError("poses contain NaN or infinite values")
 
@@ -305,17 +306,23 @@ def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shap
     keep_predictions, set_name = config.keep_predictions, config.set_name
     if methods is None:
         methods = tuple(m for m in METHODS if m != "part_level" or part_model is not None)
-    _check_inputs(characters, poses)
+    from zptlib.core.animal import animal
+
+    src = avatar if avatar is not None else average_quadruped()
+    fuse_weight = animal(src.skeleton.name).part_fuse_weight
+    # The avatar's skeleton is the animals' (the quadruped's, or the creature's of the creature table).
+    _check_inputs(characters, poses, src.skeleton)
     if "part_level" in methods and (part_model is None or part_model.config.part_source != "labels"):
         raise ValueError("'part_level' needs part_model, a quadruped pose module with part_source='labels'")
     learned = [m for m in methods if m in ("ours_no_ttt", "ours", "part_level")]
     if learned and (pose_model is None or shape_model is None):
-        raise ValueError(f"methods {learned} need pose_model and shape_model (the quadruped modules)")
-    if learned and pose_model.config.skeleton != "quadruped":
         raise ValueError(
-            f"the pose module is on the {pose_model.config.skeleton!r} skeleton, not the quadruped"
+            f"methods {learned} need pose_model and shape_model (the {src.skeleton.name} modules)"
         )
-    src = avatar if avatar is not None else average_quadruped()
+    if learned and pose_model.config.skeleton != src.skeleton.name:
+        raise ValueError(
+            f"the pose module is on the {pose_model.config.skeleton!r} skeleton, not the {src.skeleton.name}"
+        )
     P = len(poses)
     pose_arr = np.asarray(poses.poses, dtype=np.float32)
     codes = source_fit = src_posed = None
@@ -355,7 +362,7 @@ def evaluate_quadrupeds(characters, poses: QuadrupedPoses, pose_model=None, shap
                 labels = out.parts.get(ch.name)
                 if labels is None:
                     labels = out.parts[ch.name] = quadruped_parts(shape_model, ch, fit, reference=src,
-                                                                  fuse=pose_model)  # fmt: skip
+                                                                  fuse=pose_model, fuse_weight=fuse_weight)  # fmt: skip
             if method == "part_level":
                 parted = FittedCharacter(ch.vertices, None, fit.code, labels, height=float(ch.height))
                 with torch.no_grad():
@@ -462,7 +469,9 @@ def hippo_evaluation(config: Tab3Config, checkpoint: str | None = None) -> Quadr
     return ev
 
 
-def cached_shape_fits(shape_checkpoint: str | Path, characters, seed: int = 0) -> dict:
+def cached_shape_fits(
+    shape_checkpoint: str | Path, characters, seed: int = 0, skeleton: str = "quadruped"
+) -> dict:
     """Shape fits of ``characters`` (name -> :class:`~zptlib.fitting.shape_fit.ShapeFit`) through ``transfer``'s
     on-disk cache (:func:`zptlib.pipeline.transfer.shape_cache_dir`, keyed by the mesh, the checkpoint file and
     its time stamp, and the seed): the same codes as fitting afresh, without the minutes it takes."""
@@ -470,7 +479,7 @@ def cached_shape_fits(shape_checkpoint: str | Path, characters, seed: int = 0) -
     from zptlib.pipeline.transfer import Models, fit_cached
 
     path = Path(shape_checkpoint).resolve()
-    models = Models(None, load_shape_model(path)[0], None, str(path), "quadruped")
+    models = Models(None, load_shape_model(path)[0], None, str(path), skeleton)
     return {c.name: fit_cached(models, c.vertices, c.faces, seed, True)[0] for c in characters}
 
 
@@ -492,7 +501,7 @@ def tab3_rows(ev: QuadrupedEvaluation, resamples: int = 2000, seed: int = 0) -> 
     return rows
 
 
-def _columns() -> list[Column]:
+def table_columns() -> list[Column]:
     return [
         Column("set", "set"),
         Column("method", "method"),
@@ -563,7 +572,7 @@ def tab3(
             "The paper's column is its Tab. 3 (trained on SMAL animals, tested on hippos): reference numbers on other "
             "data, to compare orderings, not values.",
         ],
-        _columns(),
+        table_columns(),
         rows,
         ordering(
             rows,

@@ -34,6 +34,7 @@ from zptlib.io.datasets import set_dir
 from zptlib.evaluation.metrics import els, pmd
 from zptlib.io.rig_parts import coarse_labels
 from zptlib.core.skeleton import HUMAN, QUADRUPED
+from zptlib.core.skeleton import get as get_skeleton
 
 __all__ = ["RealCharacter", "RealResult", "load_real_set", "evaluate_real", "ROWS", "real_tables"]
 
@@ -168,6 +169,7 @@ class RealResult:
     refused : the biped check refused it (it was posed all the same).
     frames : frames scored.
     failures : ``"<id> / <row>: <error>"`` of every row that raised on it (the row is then missing).
+    skeleton : the skeleton it was posed on (``"human"``, ``"quadruped"``, ``"creature"``).
     """
 
     id: str
@@ -182,6 +184,7 @@ class RealResult:
     failures: tuple[str, ...] = ()
     family: str = ""
     parts_synthetic: float | None = None
+    skeleton: str = "human"
 
 
 def _coarse_accuracy(pred: np.ndarray, gt: np.ndarray, skeleton, limbs: bool = False) -> float:
@@ -238,8 +241,8 @@ def evaluate_real(
         gt = ch.posed.astype(np.float64)
         p_res: dict[str, float] = {}
         e_res: dict[str, float] = {}
-        quad = ch.skeleton == QUADRUPED.name
-        skel = QUADRUPED if quad else HUMAN
+        quad = ch.skeleton != HUMAN.name  # an animal: the quadruped's or the creature's modules
+        skel = get_skeleton(ch.skeleton)
         prepared_by: dict[str, object] = {}
         src = Joints(ch.source_joints, ch.source_names, name_map=None, rest=ch.source_rest_joints,
                      rotations=ch.source_rotations if rig_rotations else None,
@@ -282,7 +285,7 @@ def evaluate_real(
         )
         if quad:
             refused = False
-            near = _quadruped_nearest(prepared)
+            near = _quadruped_nearest(prepared, skel.name)
         else:
             refused = bool(check_biped(_canonical(mesh, base), raise_error=False).problems)
             near = nearest_point_parts(prepared.canonical.astype(np.float64)).labels
@@ -301,7 +304,7 @@ def evaluate_real(
                 parts_ours=_coarse_accuracy(prepared.parts, ch.labels, skel, ch.coarse_limbs),
                 parts_nearest=_coarse_accuracy(near, ch.labels, skel, ch.coarse_limbs), refused=refused, frames=len(gt),
                 failures=tuple(f for f in failures if f.startswith(f"{ch.id} / ")), family=ch.family,
-                parts_synthetic=parts_syn if ch.skeleton != QUADRUPED.name and synthetic is not None else None,
+                parts_synthetic=parts_syn if not quad and synthetic is not None else None, skeleton=skel.name,
             )
         )  # fmt: skip
     return out
@@ -337,14 +340,15 @@ def _canonical(mesh, config):
     return meshio.to_canonical(mesh[0], mesh[1], up=config.up, forward=config.forward, units=config.units)
 
 
-def _quadruped_nearest(prepared) -> np.ndarray:
-    """Nearest-point parts from the average quadruped, aligned as the quadruped baselines align it."""
+def _quadruped_nearest(prepared, skeleton: str = "quadruped") -> np.ndarray:
+    """Nearest-point parts from the average quadruped (or creature), aligned as the animal baselines
+    align it."""
     from scipy.spatial import cKDTree
 
+    from zptlib.core.animal import animal
     from zptlib.models.baselines import quadruped_alignment
-    from zptlib.core.quadruped import average_quadruped
 
-    ref = average_quadruped()
+    ref = animal(skeleton).average()
     v = prepared.canonical.astype(np.float64)
     align = quadruped_alignment(v, ref)
     _, j = cKDTree(align.apply(ref.vertices)).query(v)
@@ -379,12 +383,15 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
     """
     from zptlib.evaluation.tables import Column, Table
 
-    classes = [
-        c for c in ("realistic", "stylized", "creature", "quadruped") if any(r.cls == c for r in results)
-    ]
+    # One block per class and skeleton posed on: a class's creatures on the creature skeleton have
+    # other rows (no part-level network, no paper recipe) than its robots on the human one.
+    groups = [
+        (c, sk) for c in ("realistic", "stylized", "creature", "quadruped") for sk in ("human", "creature", "quadruped")
+        if any(r.cls == c and r.skeleton == sk for r in results)
+    ]  # fmt: skip
     lines = []
-    for c in classes:
-        rs = [r for r in results if r.cls == c]
+    for c, sk in groups:
+        rs = [r for r in results if r.cls == c and r.skeleton == sk]
         labels = [lab for lab, *_ in ROWS if any(lab in r.pmd for r in rs)]
         skin_rows = [r.pmd["(a) skinning transfer"] for r in rs if "(a) skinning transfer" in r.pmd]
         skin = float(np.mean(skin_rows)) if skin_rows else None
@@ -392,13 +399,13 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
             # A row that failed on a character is left out of its mean (real_per_character names it).
             p = float(np.mean([r.pmd[lab] for r in rs if lab in r.pmd]))
             line = {
-                "split": split, "class": c, "characters": len(rs), "row": lab, "PMD cm": round(p, 2),
+                "split": split, "class": c, "skeleton": sk, "characters": len(rs), "row": lab, "PMD cm": round(p, 2),
                 "ELS": round(float(np.mean([r.els[lab] for r in rs if lab in r.els])), 3),
                 "x skinning": round(p / skin, 2) if skin else "",
             }  # fmt: skip
             lines.append(line)
         lines.append({
-            "split": split, "class": c, "characters": len(rs), "row": "coarse parts: ours / nearest-point",
+            "split": split, "class": c, "skeleton": sk, "characters": len(rs), "row": "coarse parts: ours / nearest-point",
             "PMD cm": "", "ELS": "",
             "x skinning": "",
             "parts ours %": round(100 * float(np.mean([r.parts_ours for r in rs])), 1),
@@ -414,6 +421,7 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
     cols = [
         "split",
         "class",
+        "skeleton",
         "characters",
         "row",
         "PMD cm",
@@ -437,12 +445,13 @@ def real_tables(results: list[RealResult], split: str, synthetic_ratio: float | 
             "reads it (its format's convention, checked by the detector); 'x skinning' = the row's PMD over skinning "
             "transfer's (the last line: ours on the synthetic stylized-test). Coarse parts: neck with head, "
             "pelvis/abdomen/chest as torso; 'synthetic-only P': the shape module before real-train joined its part "
-            "head's fine-tune (`checkpoints/shape_synthetic_parts.pt`), on the same fits. Quadrupeds: the quadruped modules, driven by their rig's clips read onto the quadruped skeleton; skinning transfer is from the average quadruped; no paper-recipe module is trained on animals."
+            "head's fine-tune (`checkpoints/shape_synthetic_parts.pt`), on the same fits. Quadrupeds: the quadruped modules, driven by their rig's clips read onto the quadruped skeleton; skinning transfer is from the average quadruped; no paper-recipe module is trained on animals. Two-legged creatures with a tail (skeleton `creature`): the creature modules (issue (W)), skinning transfer from the average creature; the creature class's robots stay on the human skeleton, its four-legged dragon on the quadruped one."
         )],
     )  # fmt: skip
     per = []
     for r in results:
-        row = {"id": r.id, "class": r.cls, "family": r.family, "style": r.style, "frames": r.frames}
+        row = {"id": r.id, "class": r.cls, "skeleton": r.skeleton, "family": r.family, "style": r.style,
+               "frames": r.frames}  # fmt: skip
         for lab, *_ in ROWS:
             row[f"PMD {lab}"] = round(r.pmd[lab], 2) if lab in r.pmd else ""
         row["ELS ours"] = round(r.els.get("ours (+ TTT)", float("nan")), 3) if "ours (+ TTT)" in r.els else ""
@@ -691,14 +700,17 @@ def frame_accuracy(characters) -> list[dict]:
     out = []
     for ch in characters:
         v, f = ch.rest.astype(np.float64), ch.faces
-        if ch.skeleton == QUADRUPED.name:
-            n = quadruped_canonical(v, f).normalisation
-        else:
-            n = meshio.to_canonical(v, f).normalisation
-        det = (n.up, n.forward)
+        try:
+            if ch.skeleton != HUMAN.name:
+                n = quadruped_canonical(v, f, skeleton=ch.skeleton).normalisation
+            else:
+                n = meshio.to_canonical(v, f).normalisation
+            det = (n.up, n.forward)
+        except ValueError:  # the body plan not found: no frame from the arrays (counted as wrong)
+            det = ("?", "?")
         truth = (ch.up, ch.forward)
         problems = None
-        if ch.skeleton != QUADRUPED.name:
+        if ch.skeleton == HUMAN.name:
             canon = meshio.to_canonical(v, f, up=ch.up, forward=ch.forward, units=1.0)
             problems = check_biped(canon, raise_error=False).problems
         from_file = None
@@ -711,7 +723,7 @@ def frame_accuracy(characters) -> list[dict]:
             from_file = (cfg.up, cfg.forward) if loaded.convention is not None else det
         out.append({
             "id": ch.id, "class": ch.cls, "truth": " / ".join(truth), "arrays": " / ".join(det),
-            "file": " / ".join(from_file) if from_file else None, "arrays right": det == truth,
+            "file": " / ".join(from_file) if from_file else None, "arrays right": det == truth, "skeleton": ch.skeleton,
             "file right": (from_file == truth) if from_file else None, "biped problems": problems,
         })  # fmt: skip
     return out
@@ -729,7 +741,7 @@ def real_body_plan_table(preset: str | None = None):
                 "split": split, "id": r["id"], "class": r["class"], "truth": r["truth"],
                 "from arrays": r["arrays"] + ("" if r["arrays right"] else " (wrong)"),
                 "from file": (r["file"] + ("" if r["file right"] else " (wrong)")) if r["file"] else None,
-                "body plan": "quadruped path" if probs is None else ("posed as a biped" if not probs else
+                "body plan": f"{r['skeleton']} path" if probs is None else ("posed as a biped" if not probs else
                              "refused: " + probs[0].split(":")[0]),
             })  # fmt: skip
     cols = ["split", "id", "class", "truth", "from arrays", "from file", "body plan"]

@@ -21,7 +21,7 @@ import numpy as np
 
 from zptlib import REPO_ROOT
 from zptlib.core.presets import PRESETS, eval_preset, preset_name
-from zptlib.evaluation import paper_tables, quadruped_tables, real_eval, rig_eval
+from zptlib.evaluation import creature_tables, paper_tables, quadruped_tables, real_eval, rig_eval
 from zptlib.evaluation.paper_tables import NEAREST_POINT, SHAPE_MODELS, pose_codes, shape_rows
 from zptlib.evaluation.tables import RESULTS, Column, Table, fixed, percent
 
@@ -317,6 +317,8 @@ TABLES: dict[str, Callable[[str], Table]] = {
     "per_character": paper_tables.tab1_per_character,
     # Issue (H): the quadruped modules on the unseen hippos (results/tab3_hippos.*).
     "tab3": quadruped_tables.tab3,
+    # Issue (W): the creature modules on the unseen creatures of creature-test (results/creatures.*).
+    "creatures": creature_tables.creature_table,
     # Issue (K): real rigged characters from public repositories (results/real*.*), on real-test.
     "real": real_eval.real_table,
     "real_per_character": real_eval.real_per_character_table,

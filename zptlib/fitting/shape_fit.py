@@ -277,6 +277,8 @@ def _batch_sizes(points_per_iteration) -> tuple[int, ...]:
 FIT_DEFAULTS: dict[str, dict] = {
     "human": {"points_per_iteration": (1024, 2048), "local_weight": 1.0, "max_iterations": 150},
     "quadruped": {"points_per_iteration": 2048, "local_weight": 1e-2, "max_iterations": 200},
+    # Not chosen on creature-val yet: the quadruped's, the same frame and topology.
+    "creature": {"points_per_iteration": 2048, "local_weight": 1e-2, "max_iterations": 200},
 }
 
 
@@ -630,18 +632,20 @@ def reconstruct(model: ShapeAutoDecoder, fit: ShapeFit, *, resolution: int = 96,
     return Reconstruction(verts.astype(np.float32), faces.astype(np.int64))
 
 
-def quadruped_parts(shape_model, character, fit, reference=None, fuse=None) -> np.ndarray:
+def quadruped_parts(shape_model, character, fit, reference=None, fuse=None, fuse_weight: float | None = None
+                    ) -> np.ndarray:  # fmt: skip
     """(V,) int64 parts of an animal from the quadruped shape module: ``predict_parts`` without the
     default refinement by the average *human* (wrong for animals); with ``reference`` (the average
     quadruped Character), refined by that instead, where ``predict_parts`` can. With ``fuse``, a
     kinematic quadruped pose module, its blend weights fused with ``P`` at
-    :data:`zptlib.core.quadruped.PART_FUSE_WEIGHT` (a module without per-joint weights is not fused)."""
+    :data:`zptlib.core.quadruped.PART_FUSE_WEIGHT` (``fuse_weight``: another animal's; a module without
+    per-joint weights is not fused). A creature's modules label a creature the same way."""
     from zptlib.core.quadruped import PART_FUSE_WEIGHT
+
+    w = PART_FUSE_WEIGHT if fuse_weight is None else fuse_weight
 
     if fuse is not None and not fuse.config.kinematic:
         fuse = None
-    options = PartOptions(
-        refine=reference is not None, fuse_weight=PART_FUSE_WEIGHT if fuse is not None else None
-    )
+    options = PartOptions(refine=reference is not None, fuse_weight=w if fuse is not None else None)
     pred = predict_parts(shape_model, character, fit, options=options, reference=reference, fuse=fuse)
     return np.asarray(pred.labels, dtype=np.int64)

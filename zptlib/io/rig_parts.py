@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zptlib.core.skeleton import HUMAN, QUADRUPED, Skeleton
+from zptlib.core.skeleton import CREATURE, HUMAN, QUADRUPED, Skeleton
 
 __all__ = [
     "BoneKind",
@@ -310,7 +310,8 @@ def map_rig(
             kinds.append(classify_bone(humanoid[n]))
         else:
             kinds.append(classify_bone(n))
-    quad = skeleton.name == QUADRUPED.name
+    # A creature's rig is read as a quadruped's: its arms are the front limbs (one topology).
+    quad = skeleton.name in _ANIMALS
     depth = _depth_order(parents)
     # Generic limb bones (``arm_joint_L_1`` .. ``_3``, ``r-leg`` under ``r-thigh``): the next segment
     # after the limb's bones above them (upper, lower, end).
@@ -325,6 +326,8 @@ def map_rig(
                 n = max(n, seq.index(kinds[p].kind) + 1)
             p = parents[p]
         kinds[i] = BoneKind(seq[min(n, 2)], kd.side, kd.front)
+    if skeleton.name == CREATURE.name:
+        kinds = _wings_as_arms(kinds, parents, depth)
     spine = sorted((i for i, kd in enumerate(kinds) if kd.kind == "spine"), key=lambda i: depth[i])
     if not quad:
         # A spine chain that goes on above the bone the arms hang from (Rigify's spine.004 ..
@@ -476,17 +479,7 @@ def _quadruped_joints(names, parents, depth, kinds, part_of, joint_of) -> dict[i
     out: dict[int, str] = {}
 
     def chain_from(members: list[int]) -> list[int]:
-        """The longest parent-to-child path through ``members``, shallowest first."""
-        inside = set(members)
-        best: list[int] = []
-        for leaf in members:
-            path, i = [], leaf
-            while i >= 0 and i in inside:
-                path.append(i)
-                i = int(parents[i])
-            if len(path) > len(best) or (len(path) == len(best) and path[::-1] < best):
-                best = path[::-1]
-        return best
+        return _longest_chain(members, parents)
 
     first_front = []
     for end in ("front", "back"):
@@ -513,6 +506,9 @@ def _quadruped_joints(names, parents, depth, kinds, part_of, joint_of) -> dict[i
             torso, neck = path[:cut], path[cut:]
             for i in path:  # the name-based guesses give way to the chain's
                 out[i] = None
+            for i, j in joint_of.items():  # and so do those off the chain (a kaiju's Stomach bone)
+                if i not in path and j in ("spine_1", "spine_2", "spine_3", "neck_1", "neck_2"):
+                    out[i] = None
             out[torso[-1]] = "spine_3"
             if len(torso) >= 2:
                 out[torso[0]] = "spine_1"
@@ -534,6 +530,43 @@ def _quadruped_joints(names, parents, depth, kinds, part_of, joint_of) -> dict[i
     return out
 
 
+def _longest_chain(members: list[int], parents) -> list[int]:
+    """The longest parent-to-child path through ``members``, shallowest first (ties: the smaller indices)."""
+    inside = set(members)
+    best: list[int] = []
+    for leaf in members:
+        path, i = [], leaf
+        while i >= 0 and i in inside:
+            path.append(i)
+            i = int(parents[i])
+        if len(path) > len(best) or (len(path) == len(best) and path[::-1] < best):
+            best = path[::-1]
+    return best
+
+
+def _wings_as_arms(kinds: list[BoneKind], parents, depth) -> list[BoneKind]:
+    """A creature without arms whose wings are its front limbs (a bird): on each side, the first three
+    bones of the longest wing chain read as upper arm, forearm and hand (our ``front_*`` joints, a
+    folded wing being skinned to its arm, :data:`~zptlib.core.skeleton.CREATURE`); the wing's other
+    bones (feathers, finger tips) take their parent's part. A rig with arms or front legs keeps its
+    wings on the torso."""
+    limbs = ("upperarm", "lowerarm", "wrist", "clavicle")
+    if any(
+        kd.kind in limbs or (kd.front is True and kd.kind in ("upperleg", "lowerleg", "foot")) for kd in kinds
+    ):
+        return kinds
+    out = list(kinds)
+    for side in "LR":
+        wing = sorted((i for i, kd in enumerate(kinds) if kd.kind == "wing" and kd.side == side),
+                      key=lambda i: depth[i])  # fmt: skip
+        chain = _longest_chain(wing, parents)[:3]
+        for i in wing:
+            out[i] = BoneKind(None, side)
+        for kind, i in zip(("upperarm", "lowerarm", "wrist"), chain):
+            out[i] = BoneKind(kind, side, True)
+    return out
+
+
 def _ancestors(parents, i: int) -> set[int]:
     out = set()
     while parents[i] >= 0:
@@ -541,6 +574,9 @@ def _ancestors(parents, i: int) -> set[int]:
         out.add(i)
     return out
 
+
+#: The skeletons of the quadruped topology (:data:`~zptlib.core.skeleton.CREATURE` is the quadruped's).
+_ANIMALS = (QUADRUPED.name, CREATURE.name)
 
 #: Coarse parts for accuracy on real rigs, whose spine splits and neck bones differ from rig to rig:
 #: the neck merged into the head, pelvis / abdomen / chest into one torso; limbs kept per side.
@@ -568,7 +604,7 @@ def coarse_labels(
     -------
     ``(labels (V,) int64, names)``: the coarse label of each vertex and the coarse part names.
     """
-    kind = "quadruped" if skeleton.name == QUADRUPED.name else "human"
+    kind = "quadruped" if skeleton.name in _ANIMALS else "human"
     merge = dict(COARSE_PARTS[kind], **(_LIMBS[kind] if limbs else {}))
     coarse = [merge.get(p, p) for p in skeleton.part_names]
     names = tuple(dict.fromkeys(coarse))

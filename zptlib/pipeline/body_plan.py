@@ -1,10 +1,12 @@
-"""Telling a biped from a quadruped on a raw mesh, in any orientation, scale and placement.
+"""Telling a biped from a quadruped and a two-legged creature on a raw mesh, in any orientation, scale and placement.
 
 :func:`detect_body_plan` looks at a mesh as people export it (Y-up or Z-up, facing any horizontal
-direction, in metres or centimetres, anywhere in space) and says whether it stands on two legs, on
-four, or neither, with the up direction it stands along and, for a quadruped, the head direction
-in the convention of docs/quadrupeds.md (y up, +z towards the head, x = the animal's left), so a
-later ``to_canonical`` for quadrupeds can use them. All lengths below are shares of the *size*,
+direction, in metres or centimetres, anywhere in space) and says whether it stands on two legs as a
+humanoid, on four, on two as a creature with a tail and a horizontal or inclined body (a raptor, a
+bird, a kangaroo, a two-legged dragon: :data:`zptlib.core.skeleton.CREATURE`), or none of these, with
+the up direction it stands along and, for a quadruped or a creature, the head direction in the
+convention of docs/quadrupeds.md (y up, +z towards the head, x = the animal's left), so a later
+``to_canonical`` for quadrupeds (or creatures) can use them. All lengths below are shares of the *size*,
 the largest extent along the principal axes of the area-weighted surface samples (rotation and
 scale invariant). Thresholds and their measurement: docs/quadrupeds.md, "Telling a biped from a
 quadruped".
@@ -32,6 +34,26 @@ quadruped".
    head end is at least :data:`MIN_HEAD_SHARE` of that beyond both ends (the neck and the head
    rise over the front legs; the tail is thin or hangs down). Anything else -> ``"unknown"``
    (a box, a ball, a ring, a table, a tripod, a robe to the floor), with the reason.
+6. **Creatures** (docs/creatures_body_plan.md). A creature need not balance on its feet: set down,
+   it often rests on them and its tail tip or chin, and its bent legs slant. So the sides tried are
+   the candidates of step 1 and the hull planes through any two ground contacts of them (on the
+   coarse and the finest grid of :data:`CREATURE_CELLS`: two feet a hand apart merge on the coarse
+   one), tipped about the line through the two (:func:`_feet_planes`). On each, a *two-legged
+   stance* is exactly two ground contacts whose columns stand free for :data:`CREATURE_MIN_LEG` of
+   the height, slanting at most :data:`CREATURE_MAX_SLANT`, the centroid at most
+   :data:`CREATURE_MAX_OUTSIDE` off the feet. With fore-aft the floor direction across the line
+   through the feet, it looks like a creature when the top of the surface (above the 80th and the
+   90th height percentiles, the smaller offset) lies at least :data:`CREATURE_MIN_TOP` heights
+   ahead of the feet, on one side in both bands (a neck rises, a tail is low and thin; a humanoid's
+   head is over its feet), and the body is at least :data:`CREATURE_MIN_SPREAD` times as long fore
+   and aft as across (head and neck ahead, tail behind; a humanoid is wider across, its arms) or,
+   when steps 4 and 5 found nothing, :data:`CREATURE_MIN_LENGTH` heights long fore and aft (a bird
+   with its wings spread) on legs of :data:`CREATURE_UNKNOWN_MIN_LEG` of its height. Of such
+   stances it stands on the flattest (:func:`_sole`), and the head is at the top's end. The answer
+   of steps 4 and 5 gives way to it unless it stood on another side (over 10 degrees off) as an
+   upright humanoid (its top within :data:`CREATURE_HUMANOID_TOP` heights of its feet, the
+   ``BIPED_MAX_HEAD_FORWARD`` of :mod:`zptlib.pipeline.check`) or flatter on its soles than the
+   creature's stance (a quadruped rearing on its hind legs is not a creature).
 
 Deterministic for a given ``seed`` (the surface samples); the inputs are never modified. It is not
 wired into :mod:`zptlib.pipeline.transfer` or the command line yet.
@@ -39,6 +61,7 @@ wired into :mod:`zptlib.pipeline.transfer` or the command line yet.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,7 +73,7 @@ from zptlib.io import meshio
 __all__ = ["BodyPlan", "detect_body_plan", "KINDS"]
 
 #: The answers :func:`detect_body_plan` gives.
-KINDS = ("biped", "quadruped", "unknown")
+KINDS = ("biped", "quadruped", "creature", "unknown")
 #: Surface samples behind the cues.
 N_SAMPLES = 20_000
 #: Thickness of the ground-contact band, as a share of the size (the largest principal extent).
@@ -86,6 +109,40 @@ MAX_QUADRUPED_CONTACTS = 6
 HEAD_UPPER = 0.7
 HEAD_WINDOW = 0.25
 MIN_HEAD_SHARE = 0.6
+#: Creatures (module docstring, step 6; measurements: docs/creatures_body_plan.md). Band (share of
+#: the size) over the floor that flat soles fill (:func:`_sole`); the flattest stance is chosen.
+SOLE_BAND = 0.003
+#: Hull planes kept per pair of ground contacts (the lowest over the pair first).
+FEET_PLANES = 8
+#: Contact grids tried in turn for exactly two feet (feet a hand apart merge on the coarse one:
+#: synthetic raptors' feet 0.08 of the size apart are one contact on 0.02).
+CREATURE_CELLS = (0.02, 0.015, 0.01, 0.0075)
+#: Bent legs (knee forward, ankle back) slant more than a human's (synthetic creatures up to 0.9;
+#: :data:`MAX_SLANT` 0.7); legs too short to measure a slant on (a bird's) pass.
+CREATURE_MAX_SLANT = 1.5
+#: The centroid may lie this far (share of the size) outside the two feet's hull (synthetic
+#: creatures, which do not balance exactly, down to -0.13).
+CREATURE_MAX_OUTSIDE = 0.15
+#: Free columns over the two feet, share of the height (synthetic creatures 0.18 and up; the eagle
+#: of real-val, legs 0.04 of its wingspan, 0.31).
+CREATURE_MIN_LEG = 0.15
+#: The top (smaller offset of the 80th and 90th percentile bands) ahead of the feet, in heights:
+#: synthetic creatures at least 0.16 at their true stance; humanoids (synthetic and real, true
+#: stance) at most 0.08.
+CREATURE_MIN_TOP = 0.12
+#: Fore-aft over sideways extent: synthetic creatures at least 2.08 (ground birds, short tails);
+#: humanoids at most 0.69 (a chibi), a cat rearing on its hind legs 2.59 (refused as flatter on
+#: four feet), a lying girl 2.39 (refused: short legs).
+CREATURE_MIN_SPREAD = 1.8
+#: Fore-aft extent in heights when nothing else was found (the eagle, wings spread: 2.46 at its
+#: stance; a robot on another side 1.65, a ground bird tipped over 2.03).
+CREATURE_MIN_LENGTH = 2.25
+#: An upright humanoid's top is within this of its feet (``BIPED_MAX_HEAD_FORWARD`` of
+#: :mod:`zptlib.pipeline.check`; humanoids at most 0.08 here).
+CREATURE_HUMANOID_TOP = 0.1
+#: Legs, share of the height, of a creature found where nothing else was (a girl lying on her back
+#: 0.17; synthetic creatures 0.18 and up, the eagle 0.31).
+CREATURE_UNKNOWN_MIN_LEG = 0.2
 #: Thinnest principal extent under this share of the largest: a flat mesh.
 FLAT_SHARE = 0.01
 #: A detected direction within this angle of a file axis is named by it.
@@ -128,16 +185,17 @@ class BodyPlan:
 
     Attributes
     ----------
-    kind : ``"biped"``, ``"quadruped"`` or ``"unknown"``.
+    kind : ``"biped"``, ``"quadruped"``, ``"creature"`` or ``"unknown"``.
     confidence : in [0, 1], the smallest of the margins by which the deciding cues cleared their
         thresholds, each scaled to [0, 1]: the legs' slant (against :data:`MAX_SLANT`), their
         height (against :data:`MIN_LEG_HEIGHT`), the standing side's score over the next side's
         (a 10 % lead counts as 1) and, for a quadruped, the head share (against
-        :data:`MIN_HEAD_SHARE`). 0 for ``"unknown"``.
+        :data:`MIN_HEAD_SHARE`); for a creature, the margins of its top (against
+        :data:`CREATURE_MIN_TOP`) and its spread or length. 0 for ``"unknown"``.
     up : (3,) float64 unit vector, the detected up direction in the input's frame (None if no
         candidate stood on legs).
-    forward : (3,) float64 unit vector towards the head for a quadruped (docs/quadrupeds.md +z),
-        None otherwise.
+    forward : (3,) float64 unit vector towards the head for a quadruped or a creature
+        (docs/quadrupeds.md +z), None otherwise.
     left : (3,) float64, ``up x forward`` (the animal's left, +x), None without ``forward``.
     up_axis, forward_axis : the signed file axis (``"+y"``, ``"-z"`` ...) within
         :data:`AXIS_TOLERANCE_DEG` of ``up`` / ``forward``, or None (a rotated mesh), in the form
@@ -152,6 +210,8 @@ class BodyPlan:
         horizontal axis when there is no ``forward``), for a later scaling.
     candidates : every side considered (module docstring, step 1), with its cues.
     reasons : why the answer is what it is, one line per cue.
+    creature_cues : the two-legged stances that passed the shape screen (module docstring, step 6),
+        each a dict of :func:`_creature_cues`.
     """
 
     kind: str
@@ -169,6 +229,7 @@ class BodyPlan:
     extents: np.ndarray = field(repr=False)
     candidates: list[Candidate] = field(default_factory=list, repr=False)
     reasons: list[str] = field(default_factory=list)
+    creature_cues: list = field(default_factory=list, repr=False)
 
 
 def _validate(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
@@ -243,15 +304,18 @@ def _label(xy: np.ndarray, lo: np.ndarray, cell: float, shape: tuple[int, int]) 
     return lab[ij[:, 0], ij[:, 1]] - 1, n
 
 
-def _contacts(p: np.ndarray, up: np.ndarray, size: float) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
-    """Ground contacts of samples ``p (N, 3)`` standing on ``up``: (list of ``(M_i, 2)`` projected
-    contact points, ``(N,)`` heights above the floor, ``(2, 3)`` plane basis)."""
+def _contacts(
+    p: np.ndarray, up: np.ndarray, size: float, grid: float = GRID_CELL
+) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """Ground contacts of samples ``p (N, 3)`` standing on ``up`` on a grid of ``grid`` (share of the
+    size): (list of ``(M_i, 2)`` projected contact points, ``(N,)`` heights above the floor,
+    ``(2, 3)`` plane basis)."""
     h = p @ up
     h = h - h.min()
     basis = _plane_basis(up)
     xy = p @ basis.T
     band = h <= CONTACT_BAND * size
-    cell = GRID_CELL * size
+    cell = grid * size
     lo = xy.min(0) - cell
     shape = tuple(int(s) for s in np.ceil((np.ptp(xy, axis=0) + 2 * cell) / cell) + 1)
     lab, n = _label(xy[band], lo, cell, shape)
@@ -346,7 +410,7 @@ def _groups_1d(x: np.ndarray, gap: float) -> np.ndarray:
 
 
 def detect_body_plan(vertices, faces, *, seed: int = 0) -> BodyPlan:
-    """Biped, quadruped or neither, and its up (and head) direction, for a mesh in any frame.
+    """Biped, quadruped, two-legged creature or none, and its up (and head) direction, for a mesh in any frame.
 
     Parameters
     ----------
@@ -357,7 +421,7 @@ def detect_body_plan(vertices, faces, *, seed: int = 0) -> BodyPlan:
     Returns
     -------
     :class:`BodyPlan`: ``kind``, ``confidence``, the cues and ``reasons``; ``up`` for a mesh that
-    stands on legs, ``forward`` (towards the head) and ``left`` for a quadruped.
+    stands on legs, ``forward`` (towards the head) and ``left`` for a quadruped or a creature.
 
     Raises
     ------
@@ -399,7 +463,194 @@ def detect_body_plan(vertices, faces, *, seed: int = 0) -> BodyPlan:
         legs = len(feet) if lh >= MIN_LEG_HEIGHT and slant <= MAX_SLANT and inside > 0 else 0
         cands.append(Candidate(u, float(np.ptp(h)) / size, len(feet), legs, lh, slant, inside))
         feet_of.append((feet, basis))
-    return _decide(p, size, cands, feet_of, v)
+    plan = _decide(p, size, cands, feet_of, v)
+    if plan.kind == "biped":
+        # An upright biped (its top over its feet) stays one whatever another side shows
+        # (:func:`_creature_plan`), and on its own side it cannot look like a creature: the other
+        # sides, the costly part, are not tried (1.5 s against 0.1 s on a 20k-sample humanoid).
+        own = _creature_cues(p, size, plan.up, screen=False)
+        if own is None or _top(own) < CREATURE_HUMANOID_TOP or np.sign(own["top80"]) != np.sign(own["top90"]):
+            plan.creature_cues = [] if own is None else [own]
+            return plan
+    sides: list[np.ndarray] = []
+    for u in [cd.up for cd in cands] + _feet_planes(p, size, cands, feet_of, hull.equations):
+        if all(float(u @ w) < np.cos(np.radians(1.0)) for w in sides):
+            sides.append(u)
+    stances = [cue for cue in (_creature_cues(p, size, u) for u in sides) if cue is not None]
+    return _creature_plan(plan, stances, p, size, v)
+
+
+def _feet_planes(
+    p: np.ndarray, size: float, cands: list[Candidate], feet_of: list, eq: np.ndarray
+) -> list[np.ndarray]:
+    """Up directions ``(3,)`` of the hull planes through two ground contacts of a side it rests on
+    (module docstring, step 6): a creature that does not balance on its two feet rests on them and
+    its tail tip or chin; tipped back about the line through its feet, it stands on them alone."""
+    hull_up = -eq[:, :3]
+    low = (p @ hull_up.T).min(0)  # (G,) each plane's floor height
+    out: list[np.ndarray] = []
+    for cd, (feet, basis) in zip(cands, feet_of):
+        # Two feet a hand apart are one contact on the coarse grid: their pair is on the finest.
+        fine = _contacts(p, cd.up, size, CREATURE_CELLS[-1])[0]
+        feet = (feet if len(feet) <= MAX_QUADRUPED_CONTACTS else []) + (
+            fine if len(fine) <= 2 * MAX_QUADRUPED_CONTACTS else []
+        )
+        if len(feet) < 2:
+            continue
+        floor = float((p @ cd.up).min())
+        centres = np.array([f.mean(0) @ basis + floor * cd.up for f in feet])  # (C, 3) on the floor
+        for a, b in itertools.combinations(range(len(feet)), 2):
+            axis = centres[b] - centres[a]
+            axis /= max(float(np.linalg.norm(axis)), 1e-300)
+            rise = np.maximum(centres[a] @ hull_up.T, centres[b] @ hull_up.T) - low
+            ok = (np.abs(hull_up @ axis) < np.sin(np.radians(5.0))) & (rise < CONTACT_BAND * size)
+            ok &= hull_up @ cd.up > np.cos(np.radians(60.0))
+            added = 0
+            for k in np.flatnonzero(ok)[np.argsort(rise[ok], kind="stable")]:
+                if added == FEET_PLANES:
+                    break
+                if all(float(hull_up[k] @ w) < np.cos(np.radians(2.0)) for w in out):
+                    out.append(hull_up[k])
+                    added += 1
+    return out
+
+
+def _creature_cues(p: np.ndarray, size: float, up: np.ndarray, screen: bool = True) -> dict | None:
+    """The cues of a two-legged creature standing on ``up`` (module docstring, step 6), or None when
+    it does not stand there on exactly two free legs (with ``screen``, also when its shape cannot be a
+    creature's: the legs, the costly part, are followed only then).
+
+    ``fore_aft`` is the floor direction normal to the line through the feet; ``top80`` / ``top90``
+    the medians along it of the surface above the 80th / 90th height percentile, from the feet's
+    midpoint, in heights; ``spread`` the fore-aft over the sideways extent (0.1 to 99.9 percentile);
+    ``length`` the fore-aft extent in heights; ``sole`` :func:`_sole`."""
+    for grid in CREATURE_CELLS:
+        feet, h, basis = _contacts(p, up, size, grid)
+        if len(feet) == 2:
+            break
+    else:
+        return None
+    xy = p @ basis.T
+    height = float(np.ptp(h))
+    a, b = (f.mean(0) for f in feet)
+    side2 = (b - a) / max(float(np.linalg.norm(b - a)), 1e-300)
+    fa2 = np.array([-side2[1], side2[0]])
+    s = xy @ fa2 - float((a + b) @ fa2) / 2
+    lo, hi = np.quantile(s, [0.001, 0.999])
+    spread = float((hi - lo) / max(np.ptp(np.quantile(xy @ side2, [0.001, 0.999])), 1e-300))
+    y = h / height
+    top = {q: float(np.median(s[y >= np.quantile(y, q)])) / height for q in (0.8, 0.9)}
+    length = float(hi - lo) / height
+    if screen and (
+        min(abs(top[0.8]), abs(top[0.9])) < CREATURE_MIN_TOP
+        or (spread < CREATURE_MIN_SPREAD and length < CREATURE_MIN_LENGTH)
+    ):
+        return None
+    lh, slant = _legs(xy, h, feet, size)
+    if lh * size < CREATURE_MIN_LEG * height or (np.isfinite(slant) and slant > CREATURE_MAX_SLANT):
+        return None
+    inside = _inside(np.zeros(2), feet) / size
+    if inside < -CREATURE_MAX_OUTSIDE:
+        return None
+    return {
+        "up": up, "fore_aft": fa2 @ basis, "height": height / size, "legs": lh, "slant": slant, "inside": inside,
+        "spread": spread, "length": length, "top80": top[0.8], "top90": top[0.9],
+        "head_share": float(np.mean(s[y >= np.quantile(y, 0.8)] > 0)), "sole": _sole(p, up, size),
+    }  # fmt: skip
+
+
+def _sole(p: np.ndarray, up: np.ndarray, size: float) -> float:
+    """How flat it stands on ``up``: the share of its ground-contact band (:data:`CONTACT_BAND`) within
+    :data:`SOLE_BAND` of the floor (flat soles: most of it; a body tipped about its feet: an edge)."""
+    h = p @ up
+    h = h - h.min()
+    return float(np.mean(h <= SOLE_BAND * size)) / max(float(np.mean(h <= CONTACT_BAND * size)), 1e-300)
+
+
+def _looks_like_creature(cue: dict, kind: str) -> bool:
+    """A horizontal or inclined body on two legs: its top well ahead of the feet (both top bands on
+    the same side) and a body long fore and aft, not across (module docstring, step 6)."""
+    if np.sign(cue["top80"]) != np.sign(cue["top90"]) or _top(cue) < CREATURE_MIN_TOP:
+        return False
+    if kind == "unknown" and cue["legs"] < CREATURE_UNKNOWN_MIN_LEG * cue["height"]:
+        return False
+    return cue["spread"] >= CREATURE_MIN_SPREAD or (
+        kind == "unknown" and cue["length"] >= CREATURE_MIN_LENGTH
+    )
+
+
+def _top(cue: dict) -> float:
+    """How far (heights) the top bands lie ahead of or behind the feet: the smaller offset counts."""
+    return min(abs(cue["top80"]), abs(cue["top90"]))
+
+
+def _creature_score(cue: dict) -> float:
+    """:func:`_standing_score` of a two-legged stance (an unmeasurable slant counts as the largest)."""
+    slant = cue["slant"] if np.isfinite(cue["slant"]) else CREATURE_MAX_SLANT
+    return cue["height"] + SCORE_INSIDE * cue["inside"] - SCORE_SLANT * slant
+
+
+def _creature_plan(
+    plan: BodyPlan, stances: list[dict], p: np.ndarray, size: float, v: np.ndarray
+) -> BodyPlan:
+    """``plan`` turned into a creature when a two-legged stance looks like one (module docstring,
+    step 6), else ``plan`` unchanged."""
+    plan.creature_cues = stances
+    looks = [c for c in stances if _looks_like_creature(c, plan.kind)]
+    if not looks:
+        return plan
+    # Of the stances that look like a creature (near-duplicate planes, or the body tipped about its
+    # feet a little), it stands on the one with its soles flattest on the floor.
+    cue = max(looks, key=lambda c: (c["sole"], _creature_score(c)))
+    up = cue["up"]
+    if plan.kind == "quadruped" or (plan.kind == "biped" and float(plan.up @ up) < np.cos(np.radians(10.0))):
+        # A biped or a quadruped found on another side stays one if it stands flatter there (its soles
+        # on the floor; the creature's stance is then the animal tipped onto its hind legs), or, a biped,
+        # if it stands upright there (its top over its feet: a humanoid).
+        own = _creature_cues(p, size, plan.up, screen=False) if plan.kind == "biped" else None
+        upright = plan.kind == "biped" and (
+            own is None or _top(own) < CREATURE_HUMANOID_TOP or np.sign(own["top80"]) != np.sign(own["top90"])
+        )
+        flatter = _sole(p, plan.up, size) >= cue["sole"]
+        if upright or flatter:
+            plan.reasons.append(
+                f"a two-legged creature's stance along {np.round(up, 2).tolist()} (top {_top(cue):.2f} heights ahead "
+                f"of the feet), but it stands "
+                + (
+                    "upright along its up, its top over its feet"
+                    if upright
+                    else "flatter on its soles along its up"
+                )
+                + f": a {plan.kind}"
+            )
+            return plan
+    sign = 1.0 if cue["top80"] > 0 else -1.0
+    forward = sign * cue["fore_aft"]
+    forward = forward - (forward @ up) * up
+    forward /= np.linalg.norm(forward)
+    left = np.cross(up, forward)
+    route = (
+        f"{cue['spread']:.2f} times as long fore and aft as across (a creature: {CREATURE_MIN_SPREAD})"
+        if cue["spread"] >= CREATURE_MIN_SPREAD
+        else f"{cue['length']:.2f} heights long fore and aft (a creature on no other answer: {CREATURE_MIN_LENGTH})"
+    )
+    margin = min(
+        (_top(cue) - CREATURE_MIN_TOP) / CREATURE_MIN_TOP,
+        (cue["spread"] - CREATURE_MIN_SPREAD) / CREATURE_MIN_SPREAD
+        if cue["spread"] >= CREATURE_MIN_SPREAD
+        else (cue["length"] - CREATURE_MIN_LENGTH) / CREATURE_MIN_LENGTH,
+        1.0,
+    )
+    reasons = [
+        f"was {plan.kind!r}: " + (plan.reasons[-1] if plan.reasons else ""),
+        f"stands along {_axis_name(up) or np.round(up, 3).tolist()} on two legs (free columns "
+        f"{cue['legs']:.2f} of its size, height {cue['height']:.2f}), {route}, its top {_top(cue):.2f} heights "
+        f"ahead of the feet (a creature: {CREATURE_MIN_TOP}; a humanoid's is over them): a two-legged creature, "
+        "head towards the top",
+    ]
+    return BodyPlan("creature", float(np.clip(margin, 0.0, 1.0)), up, forward, left, _axis_name(up),
+                    _axis_name(forward), 2, 2, cue["height"], 1, cue["head_share"] if sign > 0 else 1 - cue["head_share"],
+                    np.ptp(v @ np.stack([left, up, forward]).T, axis=0), plan.candidates, reasons, stances)  # fmt: skip
 
 
 def _standing_score(cd: Candidate) -> float:

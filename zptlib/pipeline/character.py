@@ -210,7 +210,8 @@ def _unit(v) -> np.ndarray:
     return v / max(float(np.linalg.norm(v)), 1e-300)
 
 
-def quadruped_canonical(vertices, faces, *, up: str = "auto", forward: str = "auto", seed: int = 0):
+def quadruped_canonical(vertices, faces, *, up: str = "auto", forward: str = "auto", seed: int = 0,
+                        skeleton: str = "quadruped"):  # fmt: skip
     """Rotate, scale and move an animal into the quadruped frame of docs/quadrupeds.md.
 
     Up and the head's direction are :func:`zptlib.pipeline.body_plan.detect_body_plan`'s (a mesh in any
@@ -224,6 +225,8 @@ def quadruped_canonical(vertices, faces, *, up: str = "auto", forward: str = "au
     vertices : (V, 3) float in the file's frame and units; faces : (F, 3) int.
     up, forward : ``"auto"`` or the file axis (``"+z"``, ``"-y"``) pointing up / towards the head.
     seed : seeds the body-plan detection's samples.
+    skeleton : ``"quadruped"`` or ``"creature"`` (a two-legged creature in the same frame, whose tail is
+        the average creature's and whose body plan must be ``"creature"``).
 
     Returns
     -------
@@ -237,8 +240,10 @@ def quadruped_canonical(vertices, faces, *, up: str = "auto", forward: str = "au
     """
     from zptlib.io import meshio
     from zptlib.models.baselines import quadruped_alignment
+    from zptlib.core.animal import animal
     from zptlib.pipeline.body_plan import detect_body_plan
-    from zptlib.core.quadruped import average_quadruped
+
+    kind = animal(skeleton)
 
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces)
@@ -252,12 +257,12 @@ def quadruped_canonical(vertices, faces, *, up: str = "auto", forward: str = "au
             axes[name] = np.eye(3)[ax] * sign
     if len(axes) < 2:
         plan = detect_body_plan(v, f, seed=seed)
-        if plan.kind != "quadruped":
+        if plan.kind != skeleton:
             raise ValueError(
-                f"the mesh does not look like a standing quadruped (body plan: {plan.kind}; "
+                f"the mesh does not look like a standing {kind.noun} (body plan: {plan.kind}; "
                 + "; ".join(plan.reasons) + "): pass --up and --forward (up=, forward=) to pose it anyway"
             )  # fmt: skip
-        notes.append(f"body plan: quadruped (confidence {plan.confidence:.2f})")
+        notes.append(f"body plan: {skeleton} (confidence {plan.confidence:.2f})")
         # A detected direction within a few degrees of a file axis is that axis (files are drawn
         # on their axes; the resting hull facet of rounded feet tilts by a degree or two).
         for key, vec, ax in (("up", plan.up, plan.up_axis), ("forward", plan.forward, plan.forward_axis)):
@@ -271,7 +276,7 @@ def quadruped_canonical(vertices, faces, *, up: str = "auto", forward: str = "au
         raise ValueError(f"up {up!r} and forward {forward!r} lie on the same axis")
     rot = np.stack([np.cross(up_dir, fw_dir), up_dir, fw_dir])
     q = v @ rot.T
-    align = quadruped_alignment(q - [0.0, q[:, 1].min(), 0.0], average_quadruped())
+    align = quadruped_alignment(q - [0.0, q[:, 1].min(), 0.0], kind.average())
     scale = 1.0 / align.character_length
     q = scale * q
     lo, hi = q.min(0), q.max(0)
@@ -283,7 +288,7 @@ def quadruped_canonical(vertices, faces, *, up: str = "auto", forward: str = "au
             meshio.axis_name(k, d[k]) if abs(d[k]) > 0.9996 else "(" + ", ".join(f"{x:.3f}" for x in d) + ")"
         )
 
-    reason = f"body length {align.character_length:.4g} file units scaled to 1 m (the quadruped frame)"
+    reason = f"body length {align.character_length:.4g} file units scaled to 1 m (the {skeleton} frame)"
     norm = meshio.Normalisation(scale, rot, t, name(up_dir), name(fw_dir), "rescaled", reason)
     notes.insert(0, f"up {norm.up}, forward (head) {norm.forward}, {reason}")
     return meshio.CanonicalMesh(q + t, f, norm, notes)
@@ -294,21 +299,36 @@ def prepare_quadruped(target, config: TransferConfig, models: Models) -> Prepare
     """:func:`prepare_human` for an animal: the quadruped frame, the quadruped shape module's
     code and parts (refined by the registered average quadruped, not the average human); the root is
     the frame's origin (the middle of the body)."""
-    from zptlib.io import meshio
-    from zptlib.fitting.shape_fit import quadruped_parts
-    from zptlib.core.skeleton import QUADRUPED
+    return prepare_animal(target, config, models, "quadruped")
 
+
+@stage("preparation")
+def prepare_creature(target, config: TransferConfig, models: Models) -> PreparedCharacter:
+    """:func:`prepare_quadruped` for a two-legged creature (the same frame, the creature modules)."""
+    return prepare_animal(target, config, models, "creature")
+
+
+def prepare_animal(target, config: TransferConfig, models: Models, skeleton: str) -> PreparedCharacter:
+    """The steps of :func:`prepare_quadruped` for an animal skeleton (:data:`zptlib.core.animal.ANIMALS`)."""
+    from zptlib.core.animal import animal
+    from zptlib.core.skeleton import get
+    from zptlib.fitting.shape_fit import quadruped_parts
+    from zptlib.io import meshio
+
+    kind, skel = animal(skeleton), get(skeleton)
     with stage("mesh reading"):
         v_in, f_in, notes, convention = read_target(target)
     config, frame_notes = frame_from_evidence(
         config, convention,
-        lambda: axes_of(quadruped_canonical(v_in, f_in, seed=config.seed).normalisation),
+        lambda: axes_of(quadruped_canonical(v_in, f_in, seed=config.seed, skeleton=skeleton).normalisation),
         lambda: meshio.mirror_asymmetry(v_in, f_in),
     )  # fmt: skip
     notes += frame_notes
     if config.units != "auto":
-        notes.append("units ignored: a quadruped is scaled to a 1 m body length")
-    canon = quadruped_canonical(v_in, f_in, up=config.up, forward=config.forward, seed=config.seed)
+        notes.append(f"units ignored: a {kind.noun} is scaled to a 1 m body length")
+    canon = quadruped_canonical(
+        v_in, f_in, up=config.up, forward=config.forward, seed=config.seed, skeleton=skeleton
+    )
     notes += canon.notes
     vc = canon.vertices
     fit_mesh = meshio.prepare_for_fit(vc, canon.faces, config.max_fit_faces)
@@ -326,10 +346,11 @@ def prepare_quadruped(target, config: TransferConfig, models: Models) -> Prepare
             fit,
             reference=models.avatar,
             fuse=models.pose_model if config.part_fusion else None,
+            fuse_weight=kind.part_fuse_weight,
         )
     return PreparedCharacter(
         vertices=v_in, faces=f_in, canonical=vc.astype(np.float32), normalisation=canon.normalisation,
         fit_vertices=fv, fit_faces=ff, vertex_map=fit_mesh.vertex_map, height=meshlib.height(vc), shape_fit=fit,
-        parts=fit_mesh.scatter(parts), fit_parts=parts, part_names=QUADRUPED.part_names, mesh_hash=key,
-        cached=cached, notes=notes, skeleton=QUADRUPED.name,
+        parts=fit_mesh.scatter(parts), fit_parts=parts, part_names=skel.part_names, mesh_hash=key,
+        cached=cached, notes=notes, skeleton=skeleton,
     )  # fmt: skip

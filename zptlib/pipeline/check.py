@@ -278,7 +278,8 @@ def check_biped(mesh, *, raise_error: bool = True) -> BipedCheck:
             f"its body is horizontal: {check.torso_depth:.2f} heights deep at the torso (a standing "
             f"humanoid: under {BIPED_MAX_TORSO_DEPTH}) and its top {check.head_forward:.2f} heights ahead of "
             "its legs: a two-legged creature with a tail (a dinosaur, a bird)? The human modules cannot "
-            "pose it; pass --skeleton quadruped if it stands on four legs"
+            "pose it; pass --skeleton creature (--skeleton auto detects it), or --skeleton quadruped if it "
+            "stands on four legs"
         )
     if check.foot_centre > BIPED_MAX_FOOT_CENTRE:
         feet_msg = (

@@ -55,7 +55,7 @@ USAGE_ERROR = 2
 #: (:data:`zptlib.pipeline.config.METHODS`, :data:`~zptlib.pipeline.config.SKELETONS`) import torch;
 #: ``tests/test_startup.py`` keeps them equal.
 METHOD_CHOICES = ("ours", "paper-recipe", "part-level", "skinning")
-SKELETON_CHOICES = ("human", "quadruped", "auto")
+SKELETON_CHOICES = ("human", "quadruped", "creature", "auto")
 
 
 def name_value(text: str) -> tuple[str, str]:
@@ -266,7 +266,10 @@ def build_parser() -> argparse.ArgumentParser:
         "motions", help="list the built-in motion clips", description="List the built-in motion clips."
     )
     m.add_argument(
-        "--skeleton", choices=("human", "quadruped"), default="human", help="human or quadruped clips"
+        "--skeleton",
+        choices=("human", "quadruped", "creature"),
+        default="human",
+        help="human, quadruped or creature clips",
     )
     return parser
 

@@ -36,7 +36,7 @@ REST_POSES = ("auto", "as-is")
 
 
 #: What ``TransferConfig.skeleton`` takes: the rig of the modules (``"auto"``: :func:`detect_skeleton`).
-SKELETONS = ("human", "quadruped", "auto")
+SKELETONS = ("human", "quadruped", "creature", "auto")
 
 
 #: The methods with quadruped modules (no paper-recipe module is trained on animals; the part-level
@@ -44,8 +44,12 @@ SKELETONS = ("human", "quadruped", "auto")
 QUADRUPED_METHODS = ("ours", "skinning", "part-level")
 
 
+#: The methods with creature modules (issue (W)): ours and skinning transfer from the average creature.
+CREATURE_METHODS = ("ours", "skinning")
+
+
 #: The methods each skeleton has modules for (:class:`zptlib.pipeline.skeletons.SkeletonPlan.methods`).
-SKELETON_METHODS = {"human": tuple(METHODS), "quadruped": QUADRUPED_METHODS}
+SKELETON_METHODS = {"human": tuple(METHODS), "quadruped": QUADRUPED_METHODS, "creature": CREATURE_METHODS}
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 
 from zptlib import REPO_ROOT
-from zptlib.pipeline.config import METHODS, QUADRUPED_METHODS
+from zptlib.pipeline.config import METHODS, SKELETON_METHODS
 from zptlib.pipeline.sources import default_avatar
 
 
@@ -76,29 +76,41 @@ def load_quadruped_models(pose_checkpoint: str | None = None, method: str = "our
 
     Parameters are :func:`load_human_models`'s; ``method`` one of :data:`QUADRUPED_METHODS`.
     """
+    return load_animal_models(pose_checkpoint, method, "quadruped")
+
+
+def load_creature_models(pose_checkpoint: str | None = None, method: str = "ours") -> Models:
+    """:func:`load_quadruped_models` for two-legged creatures (:mod:`zptlib.core.creature`)."""
+    return load_animal_models(pose_checkpoint, method, "creature")
+
+
+def load_animal_models(pose_checkpoint: str | None, method: str, skeleton: str) -> Models:
+    """The modules of an animal skeleton (:data:`zptlib.core.animal.ANIMALS`): its pose checkpoint (a
+    missing one is an error naming the training commands), the shape module it names, its prior and
+    its average animal as the source avatar."""
+    from zptlib.core.animal import animal
     from zptlib.models.pose_deform import load_pose_deform
-    from zptlib.core.quadruped import average_quadruped, pose_checkpoint as quadruped_checkpoint
     from zptlib.models.shape import load_shape_model
 
+    kind = animal(skeleton)
+    methods = SKELETON_METHODS[skeleton]
     if method not in METHODS:
         raise ValueError(f"method must be one of {tuple(METHODS)}, got {method!r}")
-    if method not in QUADRUPED_METHODS:
-        raise ValueError(f"method {method!r} has no quadruped module; use one of {QUADRUPED_METHODS}")
+    if method not in methods:
+        raise ValueError(f"method {method!r} has no {kind.noun} module; use one of {methods}")
     if method == "part-level" and pose_checkpoint is None:
-        from zptlib.core.quadruped import PART_LEVEL_CHECKPOINT
-
-        pose_checkpoint = REPO_ROOT / "checkpoints" / PART_LEVEL_CHECKPOINT
-    path = Path(quadruped_checkpoint(pose_checkpoint))
+        pose_checkpoint = REPO_ROOT / "checkpoints" / kind.part_level_checkpoint
+    path = Path(kind.pose_checkpoint(pose_checkpoint))
 
     def load() -> Models:
         pose_model, ck = load_pose_deform(path)
         shape_path = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
         shape_model = load_shape_model(shape_path)[0]
         return Models(
-            pose_model, shape_model, pose_model.pose_prior, str(shape_path), "quadruped", average_quadruped()
+            pose_model, shape_model, pose_model.pose_prior, str(shape_path), skeleton, kind.average()
         )
 
-    return _once_per_file(path, "quadruped", load)
+    return _once_per_file(path, skeleton, load)
 
 
 def _file_identity(path: str | Path) -> tuple[str, int, int] | None:

@@ -105,14 +105,17 @@ def keep_on_floor(posed: np.ndarray, source: SourcePose, character) -> np.ndarra
     """An animal's root motion: each posed frame lifted or lowered so its lowest point is on the floor
     (``y = 0``), and moved over it by the source's horizontal travel (an animal rig's clip,
     :attr:`SourcePose.transl` in the average quadruped's metres) scaled to the character's 1 m body
-    length (the quadruped frame); the built-in clips store no travel. Parameters as
-    :func:`walk_with_source`."""
-    from zptlib.core.quadruped import average_quadruped, body_length
+    length (the quadruped frame; a creature's travel in the average creature's); the built-in clips
+    store no travel. Parameters as :func:`walk_with_source`."""
+    from zptlib.core.animal import animal
+    from zptlib.core.quadruped import body_length
+
+    average = animal(getattr(character, "skeleton", "quadruped")).average
 
     out = np.array(posed, dtype=np.float32, copy=True)
     out[..., 1] -= out[..., 1].min(axis=1, keepdims=True)
     tr = np.asarray(source.transl, dtype=np.float64)
     if len(tr) == len(out) and np.abs(tr[:, [0, 2]]).max(initial=0.0) > 0:
-        step = (tr[:, [0, 2]] - tr[:1, [0, 2]]) / body_length(average_quadruped())
+        step = (tr[:, [0, 2]] - tr[:1, [0, 2]]) / body_length(average())
         out[..., [0, 2]] += step[:, None, :].astype(np.float32)
     return out

@@ -16,14 +16,16 @@ from functools import lru_cache
 
 import numpy as np
 
-from zptlib.pipeline.character import prepare_human, prepare_quadruped
+from zptlib.pipeline.character import prepare_creature, prepare_human, prepare_quadruped
 from zptlib.pipeline.check import read_target
 from zptlib.pipeline.config import SKELETON_METHODS, PreparedCharacter, SourcePose, TransferConfig
-from zptlib.pipeline.loading import Models, load_human_models, load_quadruped_models
+from zptlib.pipeline.loading import Models, load_creature_models, load_human_models, load_quadruped_models
 from zptlib.pipeline.root_motion import keep_on_floor, walk_with_source
 from zptlib.pipeline.sources import (
+    creature_motions,
     human_motions,
     quadruped_motions,
+    resolve_creature_pose,
     resolve_human_pose,
     resolve_quadruped_pose,
 )
@@ -62,6 +64,10 @@ PLANS = {
     "quadruped": SkeletonPlan(
         "quadruped", SKELETON_METHODS["quadruped"], load_quadruped_models, prepare_quadruped,
         resolve_quadruped_pose, quadruped_motions, keep_on_floor,
+    ),
+    "creature": SkeletonPlan(
+        "creature", SKELETON_METHODS["creature"], load_creature_models, prepare_creature,
+        resolve_creature_pose, creature_motions, keep_on_floor,
     ),
 }  # fmt: skip
 

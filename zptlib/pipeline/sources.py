@@ -77,9 +77,20 @@ def human_motions() -> list[tuple[str, int]]:
 
 def quadruped_motions() -> list[tuple[str, int]]:
     """The quadruped clips (:data:`zptlib.core.quadruped.CLIPS`): ``(name, frames)`` each."""
-    from zptlib.core.quadruped import CLIPS, clip_poses
+    return animal_motions("quadruped")
 
-    return [(name, len(clip_poses(name))) for name in CLIPS]
+
+def creature_motions() -> list[tuple[str, int]]:
+    """The creature clips (:data:`zptlib.core.creature.CLIPS`): ``(name, frames)`` each."""
+    return animal_motions("creature")
+
+
+def animal_motions(skeleton: str) -> list[tuple[str, int]]:
+    """An animal skeleton's built-in clips: ``(name, frames)`` each, in clip order."""
+    from zptlib.core.animal import animal
+
+    kind = animal(skeleton)
+    return [(name, len(kind.clip_poses(name))) for name in kind.clips]
 
 
 def posed_avatar(poses: np.ndarray) -> np.ndarray:
@@ -379,26 +390,49 @@ def resolve_quadruped_pose(
     :func:`zptlib.io.rig_motion.rig_joints` of a rigged file's clip with ``skeleton="quadruped"``);
     each bone turned from the rig's own rest, as for a human (:func:`_rest_relative_pose`). No BVH
     (a human skeleton's format here). ``prior`` defaults to the committed quadruped prior."""
-    from zptlib.core.pose import FPS, pose_character
-    from zptlib.fitting.pose_fit import PoseCodeFitConfig, fit_pose_code
-    from zptlib.core.quadruped import CLIPS, average_quadruped, body_length, clip_poses
-    from zptlib.models.pose_prior import QUADRUPED_CHECKPOINT, load_pose_prior
+    return resolve_animal_pose(
+        pose, "quadruped", frames=frames, prior=prior, iterations=iterations, seed=seed
+    )
 
-    prior = prior or load_pose_prior(QUADRUPED_CHECKPOINT)
-    avatar = average_quadruped()
+
+@stage("pose source")
+def resolve_creature_pose(
+    pose, *, frames=None, prior=None, iterations: int = 100, seed: int = 0
+) -> SourcePose:
+    """:func:`resolve_quadruped_pose` for two-legged creatures: a creature clip's name
+    (:data:`zptlib.core.creature.CLIPS`), creature pose codes, the average creature posed, or an animal
+    rig's joints with its rest read onto :data:`zptlib.core.skeleton.CREATURE` (``rig_joints(...,
+    skeleton="creature")``). ``prior`` defaults to the committed creature prior."""
+    return resolve_animal_pose(pose, "creature", frames=frames, prior=prior, iterations=iterations, seed=seed)
+
+
+def resolve_animal_pose(pose, skeleton: str, *, frames=None, prior=None, iterations: int = 100, seed: int = 0
+                        ) -> SourcePose:  # fmt: skip
+    """The pose sources of an animal skeleton (:func:`resolve_quadruped_pose`), by its
+    :class:`~zptlib.core.animal.Animal` record."""
+    from zptlib.core.animal import animal
+    from zptlib.core.pose import FPS, pose_character
+    from zptlib.core.quadruped import body_length
+    from zptlib.fitting.pose_fit import PoseCodeFitConfig, fit_pose_code
+    from zptlib.models.pose_prior import load_pose_prior
+
+    kind = animal(skeleton)
+    CLIPS, clip_poses, noun = kind.clips, kind.clip_poses, kind.noun
+    prior = prior or load_pose_prior(kind.prior_checkpoint)
+    avatar = kind.average()
     d, nv = prior.cfg.latent_dim, avatar.num_vertices
     cm = 100.0 / body_length(avatar)
     if isinstance(pose, Joints):
         if pose.rest is None:
             raise ValueError(
-                "a quadruped is posed from an animal rig's joints with the rig's rest (Joints(rest=...)): "
+                f"a {noun} is posed from an animal rig's joints with the rig's rest (Joints(rest=...)): "
                 "each bone is turned from its own rest; a rigged file's clip gives both (--motion-from FILE:CLIP)"
             )
-        return _quadruped_from_joints(pose, frames, prior, avatar, iterations, seed, cm)
+        return _animal_from_joints(pose, frames, prior, avatar, iterations, seed, cm)
     if isinstance(pose, Path) or (isinstance(pose, str) and pose.lower().endswith(".bvh")):
         raise ValueError(
-            f"a quadruped is posed by a quadruped clip {CLIPS}, an animal rig's clip (--motion-from FILE:CLIP), "
-            f"quadruped pose codes ({d},) / (T, {d}) or the average quadruped posed ({nv}, 3) / (T, {nv}, 3); "
+            f"a {noun} is posed by a {skeleton} clip {CLIPS}, an animal rig's clip (--motion-from FILE:CLIP), "
+            f"{skeleton} pose codes ({d},) / (T, {d}) or the average {skeleton} posed ({nv}, 3) / (T, {nv}, 3); "
             "BVH files are read as human skeletons"
         )
     if isinstance(pose, str):
@@ -438,42 +472,43 @@ def resolve_quadruped_pose(
         return SourcePose(fit.codes, fit.poses, transl, arr - transl[:, None], "avatar mesh", 30.0,
                           {"vertex cm": float(np.mean(fit.vertex_error)) * cm})  # fmt: skip
     raise ValueError(
-        f"cannot read a quadruped pose from an array of shape {arr.shape}: give a ({d},) or (T, {d}) pose code, "
-        f"a ({nv}, 3) or (T, {nv}, 3) posed average quadruped or a clip name {CLIPS}"
+        f"cannot read a {skeleton} pose from an array of shape {arr.shape}: give a ({d},) or (T, {d}) pose code, "
+        f"a ({nv}, 3) or (T, {nv}, 3) posed average {skeleton} or a clip name {CLIPS}"
     )
 
 
-def _quadruped_from_joints(
+def _animal_from_joints(
     pose: Joints, frames, prior, avatar, iterations: int, seed: int, cm: float
 ) -> SourcePose:
     """:class:`SourcePose` of an animal rig's joints with their rest: the rotations exactly (each
-    bone turned from the rig's rest, the root free), the quadruped prior's code fitted to the
-    average quadruped posed by them (for a module that reads codes, and TTT's ``L_dr``)."""
+    bone turned from the rig's rest, the root free), the animal prior's code fitted to the
+    average animal posed by them (for a module that reads codes, and TTT's ``L_dr``); the skeleton
+    is the avatar's."""
     from zptlib.core import lbs
     from zptlib.core.pose import pose_character
-    from zptlib.core.skeleton import QUADRUPED
     from zptlib.fitting.pose_fit import (
         PoseCodeFitConfig,
         fit_pose_code,
         rest_relative_rotations,
     )
 
+    skel = avatar.skeleton  # the quadruped's or the creature's (one topology)
     pos = np.asarray(pose.positions, dtype=np.float64)
     pos = pos[None] if pos.ndim == 2 else pos
     idx = _frames(len(pos), frames)
     pos, rot, rest = pos[idx], _rotations_of(pose, idx), _rest_of(pose)
     g = rest_relative_rotations(pos, rest, pose.names, pose.name_map, avatar=avatar, rotations=rot,
-                                rotation_names=pose.rotation_names, skeleton=QUADRUPED)  # fmt: skip
-    poses = lbs.global_to_local(g, QUADRUPED.parents).astype(np.float32)
+                                rotation_names=pose.rotation_names, skeleton=skel)  # fmt: skip
+    poses = lbs.global_to_local(g, skel.parents).astype(np.float32)
     with torch.no_grad():
         body = pose_character(avatar, poses)
     verts = body.vertices.numpy().astype(np.float32)
     fit = fit_pose_code(body.joints.numpy(), verts, model=prior, avatar=avatar, seed=seed,
                         config=PoseCodeFitConfig(iterations=iterations))  # fmt: skip
     fit_error = _retarget_error(
-        pos, rest, pose, g, rot, QUADRUPED, {"vertex cm (code)": float(np.mean(fit.vertex_error)) * cm}
+        pos, rest, pose, g, rot, skel, {"vertex cm (code)": float(np.mean(fit.vertex_error)) * cm}
     )
-    transl = _joint_root_motion(pos, pose, avatar, QUADRUPED)
+    transl = _joint_root_motion(pos, pose, avatar, skel)
     return SourcePose(np.asarray(fit.codes, np.float32), poses, transl, verts, "joints", pose.fps, fit_error,
                       rest_relative=True)  # fmt: skip
 
@@ -482,6 +517,7 @@ def _quadruped_from_joints(
 _ROOT_LEG = {
     "human": ("upperleg.L", "lowerleg.L", "foot.L"),
     "quadruped": ("back_upper.L", "back_lower.L", "back_foot.L"),
+    "creature": ("back_upper.L", "back_lower.L", "back_foot.L"),
 }
 
 

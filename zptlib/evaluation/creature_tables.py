@@ -1,0 +1,161 @@
+"""Pose transfer onto unseen two-legged creatures (issue (W)): Tab. 3's protocol on the creatures.
+
+The creature modules (``checkpoints/shape_creature.pt``, ``checkpoints/pose_kinematic_creature.pt``,
+:mod:`zptlib.core.creature`) are trained on the procedural raptors, tyrannosaurs, hadrosaurs, ground
+birds, kangaroos and dragons of ``creatures``; the table scores them on ``creature-test`` (the
+generator's test ranges, each widened by 10 % a side; never trained on), every creature posed in
+evenly spaced frames of each creature test clip (walk to crouch) and a few sampled test poses; the
+ground truth is the creature posed by its own rig. The rows are Tab. 3's
+(:func:`zptlib.evaluation.quadruped_tables.evaluate_quadrupeds` with the average creature as the
+source): do nothing, skinning transfer from the average creature (aligned by body length), ours
+w/o test-time training, ours. PMD in cm of a 1 m body length (nose to rump, tail excluded), as for
+the quadrupeds.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from zptlib.core.creature import CLIPS, average_creature, creature_test_poses
+from zptlib.core.presets import preset_name
+from zptlib.core.quadruped import QuadrupedPoses
+from zptlib.evaluation.tables import Table
+
+__all__ = [
+    "CreatureTableConfig",
+    "CONFIGS",
+    "ROW_LABELS",
+    "evaluation_poses",
+    "creature_evaluation",
+    "creature_table",
+]
+
+#: The rows, in order: key -> label.
+ROW_LABELS = {
+    "nothing": "do nothing (rest pose)",
+    "skinning": "skinning transfer (average creature, aligned by body length)",
+    "ours_no_ttt": "ours w/o test-time training",
+    "ours": "**ours** (+ TTT)",
+}
+
+
+@dataclass(frozen=True)
+class CreatureTableConfig:
+    """What the creature table evaluates (the fields of :class:`~zptlib.evaluation.quadruped_tables.Tab3Config`).
+
+    Attributes
+    ----------
+    preset : data preset of the set (fast: 6 creatures, full: 12).
+    set_name : ``"creature-test"`` (the table) or ``"creature-val"`` (for choosing).
+    frames_per_clip, sampled : evaluation poses (:func:`evaluation_poses`).
+    ttt_batch, ttt_iterations, pose_iterations, resamples, seed : as in Tab. 3.
+    """
+
+    preset: str = "full"
+    set_name: str = "creature-test"
+    frames_per_clip: int = 4
+    sampled: int = 4
+    ttt_batch: int = 64
+    ttt_iterations: int = 20
+    pose_iterations: int = 100
+    resamples: int = 2000
+    seed: int = 0
+
+
+#: Per preset: fast (6 creatures x 16 poses), full (12 x 32).
+CONFIGS = {
+    "fast": CreatureTableConfig(preset="fast", frames_per_clip=2, sampled=2),
+    "full": CreatureTableConfig(),
+}
+
+
+def evaluation_poses(frames_per_clip: int, sampled: int = 0) -> QuadrupedPoses:
+    """``frames_per_clip`` evenly spaced frames of each creature test clip (frame ``floor((i + 1/2) T / k)``),
+    then the first ``sampled`` sampled test poses; deterministic (the committed test poses)."""
+    if frames_per_clip < 1 or sampled < 0:
+        raise ValueError(f"need frames_per_clip >= 1 and sampled >= 0, got {frames_per_clip}, {sampled}")
+    t = creature_test_poses()
+    idx = []
+    for name in CLIPS:
+        rows = np.flatnonzero(t.source == name)
+        rows = rows[np.argsort(t.frame[rows])]
+        k = min(frames_per_clip, len(rows))
+        idx += [int(rows[int((i + 0.5) * len(rows) / k)]) for i in range(k)]
+    idx += np.flatnonzero(t.source == "sampled")[:sampled].tolist()
+    return t.subset(np.array(idx, dtype=np.int64))
+
+
+@functools.lru_cache(maxsize=4)
+def creature_evaluation(config: CreatureTableConfig, checkpoint: str | None = None):
+    """:func:`~zptlib.evaluation.quadruped_tables.evaluate_quadrupeds` of the config's set with the creature
+    modules (cached per process), a :class:`~zptlib.evaluation.quadruped_tables.QuadrupedEvaluation`."""
+    from zptlib import REPO_ROOT
+    from zptlib.core.creature import pose_checkpoint
+    from zptlib.evaluation.quadruped_tables import QuadrupedEvalConfig, cached_shape_fits, evaluate_quadrupeds
+    from zptlib.io.datasets import load_character_set
+    from zptlib.models.pose_deform import load_pose_deform
+    from zptlib.models.shape import load_shape_model
+
+    path = pose_checkpoint(checkpoint).resolve()
+    model, ck = load_pose_deform(path)
+    shape_path = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
+    shape_model = load_shape_model(shape_path)[0]
+    chars = load_character_set(config.set_name, config.preset, samples=False).characters
+    poses = evaluation_poses(config.frames_per_clip, config.sampled)
+    avatar = average_creature()
+    fits = cached_shape_fits(shape_path, [*chars, avatar], config.seed, skeleton="creature")
+    eval_config = QuadrupedEvalConfig(
+        methods=tuple(ROW_LABELS), ttt_batch=config.ttt_batch, ttt_iterations=config.ttt_iterations,
+        pose_iterations=config.pose_iterations, seed=config.seed, set_name=config.set_name, progress=True,
+    )  # fmt: skip
+    ev = evaluate_quadrupeds(
+        chars, poses, model, shape_model, avatar=avatar, shape_fits=fits, config=eval_config
+    )
+    ev.kinematic = bool(model.config.kinematic)
+    ev.checkpoints = tuple(str(p.relative_to(REPO_ROOT)) for p in (path, shape_path))
+    return ev
+
+
+def creature_table(preset: str | None = None, config: CreatureTableConfig | None = None) -> Table:
+    """``results/creatures``: pose transfer onto the unseen creatures of ``creature-test``."""
+    from zptlib.evaluation.paper_tables import ordering
+    from zptlib.evaluation.quadruped_tables import table_columns, tab3_rows
+
+    config = config if config is not None else CONFIGS[preset_name(preset)]
+    ev = creature_evaluation(config)
+    rows = tab3_rows(ev, config.resamples, config.seed)
+    for r in rows:
+        r["method"] = ROW_LABELS[r["method_key"]]
+        r["paper"] = None
+    from dataclasses import replace
+
+    cols = [
+        replace(c, header="creatures") if c.key == "characters" else c
+        for c in table_columns()
+        if c.key != "paper"
+    ]
+    return Table(
+        "creatures",
+        f"Pose transfer onto unseen two-legged creatures ({config.preset} preset)",
+        [
+            f"Every creature of `{ev.set}` (the generator's test ranges, never trained on) x {len(ev.poses)} poses: "
+            f"{config.frames_per_clip} evenly spaced frames of each of the {len(CLIPS)} creature test clips "
+            f"({', '.join(CLIPS)}) and {config.sampled} sampled test poses; ground truth: the creature posed by its "
+            "own rig. PMD in cm of a 1 m body length (nose to rump, tail excluded), ELS on its edges; mean over "
+            f"creatures, standard deviation and 95 % bootstrap interval ({config.resamples} draws, seed "
+            f"{config.seed}); the gap to ours is paired per creature.",
+            "Skinning transfer: the average creature's nearest-point weights and joints, aligned by body length. "
+            f"Ours: `{ev.checkpoints[0]}` (kinematic) on the creature's shape code fitted with `{ev.checkpoints[1]}`, "
+            "pose codes fitted on the average creature (the creature prior), then test-time training with the "
+            "creature module's parts and the average creature as the driving avatar. No paper row: the paper "
+            "has no two-legged creatures.",
+        ],
+        cols,
+        rows,
+        ordering(
+            rows, alternatives=("nothing", "skinning", "ours_no_ttt"), sets=(ev.set,), among="the other rows"
+        ),
+    )
