@@ -78,6 +78,7 @@ train: $(STAMP)
 	$(PY) -m zptlib.train.train_shape --preset $(TRAIN_PRESET) --skeleton creature --out checkpoints/shape_creature.pt --max-minutes 50 --threads 1
 	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --skeleton creature --steps 6500 --max-minutes 40 --transforms joints --weight-supervision 0.1 --residual-penalty 1.0 --threads 1 --no-progress --out checkpoints/pose_transforms_creature.pt
 	$(PY) -m zptlib.train.train_joints --preset $(TRAIN_PRESET) --from checkpoints/pose_transforms_creature.pt --weight-steps 1500 --regressor-sets --ridge 1e-2 --out checkpoints/pose_kinematic_creature.pt
+	$(PY) -m zptlib.train.train_pose --preset $(TRAIN_PRESET) --skeleton creature --steps 4000 --part-source labels --no-residual --transforms parts --out checkpoints/part_level_creature.pt --max-minutes 25 --threads 1 --no-progress
 
 # The creature generators' committed files (zptlib/data/, issue (W)) and the training poses (data/).
 creature-assets: $(STAMP)

@@ -54,8 +54,8 @@ ANIMALS: dict[str, Animal] = {
     ),
     "creature": Animal(
         "creature", "two-legged creature", creature.average_creature, creature.CLIPS, creature.clip_poses,
-        creature.pose_checkpoint, REPO_ROOT / "checkpoints" / creature.PRIOR_CHECKPOINT, None,
-        creature.PART_FUSE_WEIGHT,
+        creature.pose_checkpoint, REPO_ROOT / "checkpoints" / creature.PRIOR_CHECKPOINT,
+        creature.PART_LEVEL_CHECKPOINT, creature.PART_FUSE_WEIGHT,
     ),
 }  # fmt: skip
 

@@ -29,6 +29,7 @@ from zptlib import REPO_ROOT
 from zptlib.core.quadruped import QuadrupedPoses
 
 __all__ = ["AVATAR_FILE", "TEST_POSES_FILE", "CLIPS", "POSE_CHECKPOINT", "SHAPE_CHECKPOINT", "PRIOR_CHECKPOINT",
+           "PART_LEVEL_CHECKPOINT",
            "PART_FUSE_WEIGHT", "CHECKPOINT_ENV", "TRAIN_COMMANDS", "average_creature", "creature_test_poses", "clip_poses",
            "pose_checkpoint"]  # fmt: skip
 
@@ -43,6 +44,9 @@ CLIPS = ("walk", "run", "turn", "roar", "bite", "tail_swing", "crouch")
 POSE_CHECKPOINT = "pose_kinematic_creature.pt"
 SHAPE_CHECKPOINT = "shape_creature.pt"
 PRIOR_CHECKPOINT = "pose_prior_creature.pt"
+#: The creature part-level network (the method ``"part-level"`` for creatures): one rigid transform per
+#: rig part, trained like ``checkpoints/part_level_quadruped_stylized.pt``.
+PART_LEVEL_CHECKPOINT = "part_level_creature.pt"
 #: A creature's parts are its kinematic module's blend weights alone, as an animal's
 #: (:data:`zptlib.core.quadruped.PART_FUSE_WEIGHT`).
 PART_FUSE_WEIGHT = 1.0
@@ -60,6 +64,8 @@ TRAIN_COMMANDS = (
     "--weight-supervision 0.1 --residual-penalty 1.0 --threads 1 --out checkpoints/pose_transforms_creature.pt",
     "python -m zptlib.train.train_joints --preset full --from checkpoints/pose_transforms_creature.pt --weight-steps 1500 "
     "--regressor-sets --ridge 1e-2 --out checkpoints/pose_kinematic_creature.pt",
+    "python -m zptlib.train.train_pose --preset full --skeleton creature --steps 4000 --part-source labels --no-residual "
+    "--transforms parts --out checkpoints/part_level_creature.pt --max-minutes 25 --threads 1",
 )
 
 

@@ -7,8 +7,9 @@ generator's test ranges, each widened by 10 % a side; never trained on), every c
 evenly spaced frames of each creature test clip (walk to crouch) and a few sampled test poses; the
 ground truth is the creature posed by its own rig. The rows are Tab. 3's
 (:func:`zptlib.evaluation.quadruped_tables.evaluate_quadrupeds` with the average creature as the
-source): do nothing, skinning transfer from the average creature (aligned by body length), ours
-w/o test-time training, ours. PMD in cm of a 1 m body length (nose to rump, tail excluded), as for
+source): do nothing, skinning transfer from the average creature (aligned by body length), the
+part-level network (``checkpoints/part_level_creature.pt``, when it is there), ours w/o test-time
+training, ours. PMD in cm of a 1 m body length (nose to rump, tail excluded), as for
 the quadrupeds.
 """
 
@@ -37,6 +38,7 @@ __all__ = [
 ROW_LABELS = {
     "nothing": "do nothing (rest pose)",
     "skinning": "skinning transfer (average creature, aligned by body length)",
+    "part_level": "part-level network (SPT family)",
     "ours_no_ttt": "ours w/o test-time training",
     "ours": "**ours** (+ TTT)",
 }
@@ -107,8 +109,19 @@ def creature_evaluation(config: CreatureTableConfig, checkpoint: str | None = No
     poses = evaluation_poses(config.frames_per_clip, config.sampled)
     avatar = average_creature()
     fits = cached_shape_fits(shape_path, [*chars, avatar], config.seed, skeleton="creature")
+    from zptlib.core.creature import PART_LEVEL_CHECKPOINT
+
+    part_path = REPO_ROOT / "checkpoints" / PART_LEVEL_CHECKPOINT
+    part_model = None
+    if part_path.exists():
+        part_model, pck = load_pose_deform(part_path)
+        if (REPO_ROOT / pck["config"]["shape_checkpoint"]).resolve() != shape_path:
+            raise ValueError(
+                f"{part_path} reads another shape module than {path.name}: retrain it on {shape_path}"
+            )
+    methods = tuple(m for m in ROW_LABELS if m != "part_level" or part_model is not None)
     eval_config = QuadrupedEvalConfig(
-        methods=tuple(ROW_LABELS), ttt_batch=config.ttt_batch, ttt_iterations=config.ttt_iterations,
+        methods=methods, ttt_batch=config.ttt_batch, ttt_iterations=config.ttt_iterations,
         pose_iterations=config.pose_iterations, seed=config.seed, set_name=config.set_name, progress=True,
     )  # fmt: skip
     ev = evaluate_quadrupeds(
@@ -150,8 +163,9 @@ def creature_table(preset: str | None = None, config: CreatureTableConfig | None
             "Skinning transfer: the average creature's nearest-point weights and joints, aligned by body length. "
             f"Ours: `{ev.checkpoints[0]}` (kinematic) on the creature's shape code fitted with `{ev.checkpoints[1]}`, "
             "pose codes fitted on the average creature (the creature prior), then test-time training with the "
-            "creature module's parts and the average creature as the driving avatar. No paper row: the paper "
-            "has no two-legged creatures.",
+            "creature module's parts and the average creature as the driving avatar. Part-level network: one rigid "
+            "transform per predicted part from the pose and shape codes, trained on the creatures. No paper row: "
+            "the paper has no two-legged creatures.",
         ],
         cols,
         rows,

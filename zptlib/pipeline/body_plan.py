@@ -314,14 +314,21 @@ def _contacts(
     h = h - h.min()
     basis = _plane_basis(up)
     xy = p @ basis.T
+    return _contacts_on(xy, h, size, grid), h, basis
+
+
+def _contacts_on(xy: np.ndarray, h: np.ndarray, size: float, grid: float) -> list[np.ndarray]:
+    """:func:`_contacts`' ground contacts from the samples already projected (``xy (N, 2)`` on the
+    floor, ``h (N,)`` above it): one projection serves every grid a side is tried on."""
     band = h <= CONTACT_BAND * size
     cell = grid * size
+    pts = xy[band]
     lo = xy.min(0) - cell
-    shape = tuple(int(s) for s in np.ceil((np.ptp(xy, axis=0) + 2 * cell) / cell) + 1)
-    lab, n = _label(xy[band], lo, cell, shape)
+    shape = tuple(int(s) for s in np.ceil((xy.max(0) - xy.min(0) + 2 * cell) / cell) + 1)
+    lab, n = _label(pts, lo, cell, shape)
     counts = np.bincount(lab, minlength=n)
     keep = [k for k in range(n) if counts[k] >= MIN_CONTACT_SHARE * band.sum()]
-    return [xy[band][lab == k] for k in keep], h, basis
+    return [pts[lab == k] for k in keep]
 
 
 def _half_width(xy: np.ndarray) -> float:
@@ -524,13 +531,16 @@ def _creature_cues(p: np.ndarray, size: float, up: np.ndarray, screen: bool = Tr
     the medians along it of the surface above the 80th / 90th height percentile, from the feet's
     midpoint, in heights; ``spread`` the fore-aft over the sideways extent (0.1 to 99.9 percentile);
     ``length`` the fore-aft extent in heights; ``sole`` :func:`_sole`."""
+    h = p @ up
+    h = h - h.min()
+    basis = _plane_basis(up)
+    xy = p @ basis.T
     for grid in CREATURE_CELLS:
-        feet, h, basis = _contacts(p, up, size, grid)
+        feet = _contacts_on(xy, h, size, grid)
         if len(feet) == 2:
             break
     else:
         return None
-    xy = p @ basis.T
     height = float(np.ptp(h))
     a, b = (f.mean(0) for f in feet)
     side2 = (b - a) / max(float(np.linalg.norm(b - a)), 1e-300)
@@ -600,8 +610,11 @@ def _creature_plan(
     if not looks:
         return plan
     # Of the stances that look like a creature (near-duplicate planes, or the body tipped about its
-    # feet a little), it stands on the one with its soles flattest on the floor.
-    cue = max(looks, key=lambda c: (c["sole"], _creature_score(c)))
+    # feet a little), one along a file axis wins (files are drawn on their axes: the synthetic
+    # creatures' tipped planes through toe tips and heels measured flatter than their true floor,
+    # 7 to 10 degrees off); among those it stands on the one with its soles flattest on the floor.
+    on_axis = [c for c in looks if float(np.abs(c["up"]).max()) > np.cos(np.radians(2.0))]
+    cue = max(on_axis or looks, key=lambda c: (c["sole"], _creature_score(c)))
     up = cue["up"]
     if plan.kind == "quadruped" or (plan.kind == "biped" and float(plan.up @ up) < np.cos(np.radians(10.0))):
         # A biped or a quadruped found on another side stays one if it stands flatter there (its soles

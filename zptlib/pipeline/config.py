@@ -44,8 +44,8 @@ SKELETONS = ("human", "quadruped", "creature", "auto")
 QUADRUPED_METHODS = ("ours", "skinning", "part-level")
 
 
-#: The methods with creature modules (issue (W)): ours and skinning transfer from the average creature.
-CREATURE_METHODS = ("ours", "skinning")
+#: The methods with creature modules (issue (W)): the quadrupeds' (``checkpoints/part_level_creature.pt``).
+CREATURE_METHODS = ("ours", "skinning", "part-level")
 
 
 #: The methods each skeleton has modules for (:class:`zptlib.pipeline.skeletons.SkeletonPlan.methods`).
