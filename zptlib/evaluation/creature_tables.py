@@ -125,7 +125,14 @@ def creature_evaluation(config: CreatureTableConfig, checkpoint: str | None = No
         pose_iterations=config.pose_iterations, seed=config.seed, set_name=config.set_name, progress=True,
     )  # fmt: skip
     ev = evaluate_quadrupeds(
-        chars, poses, model, shape_model, avatar=avatar, shape_fits=fits, config=eval_config
+        chars,
+        poses,
+        model,
+        shape_model,
+        avatar=avatar,
+        part_model=part_model,
+        shape_fits=fits,
+        config=eval_config,
     )
     ev.kinematic = bool(model.config.kinematic)
     ev.checkpoints = tuple(str(p.relative_to(REPO_ROOT)) for p in (path, shape_path))

@@ -747,9 +747,11 @@ def real_body_plan_table(preset: str | None = None):
     cols = ["split", "id", "class", "truth", "from arrays", "from file", "body plan"]
     return Table(
         "real_body_plan", "Real rigged characters: frame and body plan, per character", [
-            "Frame as in `real_frames` (up / forward). Body plan: `check_biped` in the rig's frame; a humanoid "
-            "is posed by the human modules, a two-legged creature refused with what to do (`--force-biped`), "
-            "a quadruped taken by the quadruped modules."
+            "Frame as in `real_frames` (up / forward; '? / ?': no frame found from the arrays). Body plan: "
+            "`check_biped` in the rig's frame for the characters on the human skeleton; a humanoid is posed by the "
+            "human modules, a creature without a skeleton of its own (a robot) refused with what to do "
+            "(`--skeleton creature`, `--force-biped`); a two-legged creature with a tail taken by the creature "
+            "modules, a quadruped (and the four-legged dragon) by the quadruped modules."
         ], [Column(k, k) for k in cols], rows,
     )  # fmt: skip
 
