@@ -49,7 +49,7 @@ import torch
 from data_gen import creatures as cr
 from data_gen import quadrupeds as quads
 from data_gen.clips import bump, keys, sin, smoothstep, window
-from data_gen.quadruped_motions import DISJOINT_THRESHOLD_DEG, foot_path
+from data_gen.quadruped_motions import DISJOINT_THRESHOLD_DEG, EulerCurves, foot_path
 from zptlib.core import pose as zpose
 from zptlib.core.character import Character
 from zptlib.core.pose import FPS, Motion, min_pose_distance
@@ -137,51 +137,17 @@ def reference_rig() -> ReferenceRig:
 # ---------------------------------------------------------------------------------------------
 
 
-class CClip:
-    """Euler curves of one creature clip in left-side anatomical meaning (module docstring).
+class CClip(EulerCurves):
+    """One creature clip's Euler curves (:class:`data_gen.quadruped_motions.EulerCurves` on the creature
+    skeleton, whose joints and Euler sequences are the quadruped's) and the creature leg IK;
+    ``travel`` is (sideways, a lift the run's flight adds, forward), ``drop`` the root's lowering the IK
+    assumes."""
 
-    Attributes
-    ----------
-    T : frames.
-    s : (T,) clip time in [0, 1].
-    e : (T, 24, 3) degrees, each joint in its limit sequence's order (left-side meaning).
-    travel : (T, 3) root travel in leg heights: sideways (x), a lift (y) that :func:`ground` adds
-        on top of the grounding (the run's flight), forward (z).
-    drop : (T,) the root's lowering below its rest height (leg heights) that the leg IK assumes.
-    """
-
-    def __init__(self, T: int):
-        self.T = T
-        self.s = np.linspace(0.0, 1.0, T)
-        self.e = np.zeros((T, _J, 3))
-        self.travel = np.zeros((T, 3))
-        self.drop = np.zeros(T)
-
-    def add(self, joint: str, x=0.0, y=0.0, z=0.0) -> None:
-        """Add angle curves (scalars or (T,) arrays, degrees) to a joint, or to both sides of it."""
-        names = [joint] if joint in SK.joint_names else [f"{joint}.L", f"{joint}.R"]
-        for n in names:
-            j = SK.joint_index(n)
-            for a, v in (("X", x), ("Y", y), ("Z", z)):
-                self.e[:, j, _SLOT[j][a]] += v
-
-    def set(self, joint: str, axis: str, v) -> None:
-        """Overwrite one angle curve of one joint (degrees)."""
-        j = SK.joint_index(joint)
-        self.e[:, j, _SLOT[j][axis]] = v
-
-    def get(self, joint: str, axis: str) -> np.ndarray:
-        """(T,) one angle curve of one joint (degrees, a view)."""
-        j = SK.joint_index(joint)
-        return self.e[:, j, _SLOT[j][axis]]
+    skeleton = SK
 
     def chain(self, name: str, x=0.0, y=0.0, z=0.0) -> None:
         """Spread a bend over the chain ``name`` (``"spine"``, ``"neck"``, ``"tail"``) equally."""
-        chain = {"spine": ("spine_1", "spine_2", "spine_3"), "neck": ("neck_1", "neck_2"),
-                 "tail": ("tail_1", "tail_2", "tail_3", "tail_4")}[name]  # fmt: skip
-        k = len(chain)
-        for n in chain:
-            self.add(n, x=np.asarray(x) / k, y=np.asarray(y) / k, z=np.asarray(z) / k)
+        self.spine(name, x=x, y=y, z=z)
 
     def legs_yaw(self, yaw) -> None:
         """Turn both legs by ``yaw`` degrees about the vertical (in world terms, not mirrored):

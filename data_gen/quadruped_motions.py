@@ -122,42 +122,47 @@ def reference_rig() -> ReferenceRig:
 # ---------------------------------------------------------------------------------------------
 
 
-class QClip:
-    """Euler curves of one quadruped clip in left-side anatomical meaning (module docstring).
+class EulerCurves:
+    """Euler curves of one clip on an animal skeleton (:attr:`skeleton`: the quadruped's here, the
+    creature's in :mod:`data_gen.creature_motions`), in left-side anatomical meaning (module docstring).
 
     Attributes
     ----------
     T : frames.
     s : (T,) clip time in [0, 1].
-    e : (T, 24, 3) degrees, each joint in its limit sequence's order (left-side meaning).
+    e : (T, J, 3) degrees, each joint in its limit sequence's order (left-side meaning).
     travel : (T, 3) root travel in leg heights: forward (z), sideways (x), and a lift (y) that
-        :func:`ground` adds on top of the grounding (a gallop's suspension).
+        :func:`ground` adds on top of the grounding (a gallop's suspension, a run's flight).
     drop : (T,) the root's lowering below the rest height (leg heights) that the leg IK assumes.
     """
+
+    skeleton = SK
 
     def __init__(self, T: int):
         self.T = T
         self.s = np.linspace(0.0, 1.0, T)
-        self.e = np.zeros((T, _J, 3))
+        self.e = np.zeros((T, self.skeleton.num_joints, 3))
         self.travel = np.zeros((T, 3))
         self.drop = np.zeros(T)
+        self._slot = [{a: i for i, a in enumerate(lim.seq)} for lim in self.skeleton.limits]
 
     def add(self, joint: str, x=0.0, y=0.0, z=0.0) -> None:
         """Add angle curves (scalars or (T,) arrays, degrees) to a joint, or to both sides of it."""
-        names = [joint] if joint in SK.joint_names else [f"{joint}.L", f"{joint}.R"]
+        names = [joint] if joint in self.skeleton.joint_names else [f"{joint}.L", f"{joint}.R"]
         for n in names:
-            j = SK.joint_index(n)
+            j = self.skeleton.joint_index(n)
             for a, v in (("X", x), ("Y", y), ("Z", z)):
-                self.e[:, j, _SLOT[j][a]] += v
+                self.e[:, j, self._slot[j][a]] += v
 
     def set(self, joint: str, axis: str, v) -> None:
         """Overwrite one angle curve of one joint (degrees)."""
-        j = SK.joint_index(joint)
-        self.e[:, j, _SLOT[j][axis]] = v
+        j = self.skeleton.joint_index(joint)
+        self.e[:, j, self._slot[j][axis]] = v
 
     def get(self, joint: str, axis: str) -> np.ndarray:
-        j = SK.joint_index(joint)
-        return self.e[:, j, _SLOT[j][axis]]
+        """(T,) one angle curve of one joint (degrees, a view)."""
+        j = self.skeleton.joint_index(joint)
+        return self.e[:, j, self._slot[j][axis]]
 
     def spine(self, name: str, x=0.0, y=0.0, z=0.0) -> None:
         """Spread a bend over the chain ``name`` (``"spine"``, ``"neck"``, ``"tail"``) equally."""
@@ -168,7 +173,9 @@ class QClip:
                 n, x=np.asarray(x) / len(chain), y=np.asarray(y) / len(chain), z=np.asarray(z) / len(chain)
             )
 
-    # -- legs ---------------------------------------------------------------------------------
+
+class QClip(EulerCurves):
+    """One quadruped clip's Euler curves (:class:`EulerCurves`) and the quadruped leg IK."""
 
     def _upper_joint(self, end: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World (y, z) of a leg's upper joint and its parent's world pitch (rad), per frame."""

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from zptlib import REPO_ROOT
-from zptlib.core.quadruped import QuadrupedPoses
+from zptlib.core.quadruped import QuadrupedPoses, checked_pose_checkpoint, clip_frames, read_test_poses
 
 __all__ = ["AVATAR_FILE", "TEST_POSES_FILE", "CLIPS", "POSE_CHECKPOINT", "SHAPE_CHECKPOINT", "PRIOR_CHECKPOINT",
            "PART_LEVEL_CHECKPOINT",
@@ -79,36 +79,21 @@ def average_creature():
     return Character.load(AVATAR_FILE)
 
 
-@functools.lru_cache(maxsize=1)
-def _test_poses() -> QuadrupedPoses:
-    if not TEST_POSES_FILE.exists():
-        raise FileNotFoundError(
-            f"the creature test poses are missing: {TEST_POSES_FILE} (they are committed)"
-        )
-    with np.load(TEST_POSES_FILE) as z:
-        return QuadrupedPoses(
-            z["poses"].astype(np.float32), z["source"].astype(str), z["frame"].astype(np.int64)
-        )
-
-
 def creature_test_poses() -> QuadrupedPoses:
     """The 500 creature test poses (see the module docstring); a fresh copy each call."""
-    t = _test_poses()
+    t = read_test_poses(TEST_POSES_FILE, "creature")
     return QuadrupedPoses(t.poses.copy(), t.source.copy(), t.frame.copy())
 
 
 def clip_poses(name: str) -> np.ndarray:
     """Every frame of one named creature test clip, ``(T, 24, 3) float32`` (zero root translation)."""
-    if name not in CLIPS:
-        raise ValueError(f"unknown creature clip {name!r}; the clips are {CLIPS}")
-    t = _test_poses()
-    keep = t.source == name
-    return t.poses[keep][np.argsort(t.frame[keep])].copy()
+    return clip_frames(read_test_poses(TEST_POSES_FILE, "creature"), name, CLIPS, "creature")
 
 
 def pose_checkpoint(path: str | Path | None = None) -> Path:
     """The creature pose checkpoint: ``path``, else ``$ZPT_CREATURE_POSE_CHECKPOINT``, else
-    ``checkpoints/pose_kinematic_creature.pt``.
+    ``checkpoints/pose_kinematic_creature.pt`` (checked as
+    :func:`zptlib.core.quadruped.checked_pose_checkpoint` checks the quadruped's).
 
     Raises
     ------
@@ -116,21 +101,5 @@ def pose_checkpoint(path: str | Path | None = None) -> Path:
         The checkpoint or the shape module its config names is missing; the message gives the
         training commands (:data:`TRAIN_COMMANDS`).
     """
-    import torch
-
     p = Path(path or os.environ.get(CHECKPOINT_ENV) or REPO_ROOT / "checkpoints" / POSE_CHECKPOINT)
-    how = "; ".join(f"`{c}`" for c in TRAIN_COMMANDS)
-    if not p.exists():
-        raise FileNotFoundError(
-            f"the creature pose checkpoint is missing: {p}; train it with {how} (docs/creatures.md)"
-        )
-    ck = torch.load(p, map_location="cpu", weights_only=False)
-    skel = ck.get("config", {}).get("model", {}).get("skeleton", "human")
-    if skel != "creature":
-        raise ValueError(f"{p} is a pose module on the {skel!r} skeleton, not a creature one")
-    shape = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
-    if not shape.exists():
-        raise FileNotFoundError(
-            f"the creature shape checkpoint {shape} that {p.name} reads is missing; train it with {how}"
-        )
-    return p
+    return checked_pose_checkpoint(p, "creature", TRAIN_COMMANDS, "docs/creatures.md")

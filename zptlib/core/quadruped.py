@@ -30,7 +30,7 @@ from zptlib import REPO_ROOT
 __all__ = ["AVATAR_FILE", "TEST_POSES_FILE", "CLIPS", "POSE_CHECKPOINT", "TRANSFORMS_CHECKPOINT", "PART_LEVEL_CHECKPOINT", "PART_FUSE_WEIGHT",
            "SHAPE_CHECKPOINT", "CHECKPOINT_ENV",
            "TRAIN_COMMANDS", "average_quadruped", "QuadrupedPoses", "quadruped_test_poses", "clip_poses", "body_length",
-           "tail_mask", "pose_checkpoint"]  # fmt: skip
+           "tail_mask", "pose_checkpoint", "checked_pose_checkpoint", "read_test_poses", "clip_frames"]  # fmt: skip
 
 _DATA = Path(__file__).resolve().parents[1] / "data"
 #: The average quadruped (:func:`average_quadruped`).
@@ -119,13 +119,13 @@ class QuadrupedPoses:
         return out
 
 
-@functools.lru_cache(maxsize=1)
-def _test_poses() -> QuadrupedPoses:
-    if not TEST_POSES_FILE.exists():
-        raise FileNotFoundError(
-            f"the quadruped test poses are missing: {TEST_POSES_FILE} (they are committed)"
-        )
-    with np.load(TEST_POSES_FILE) as z:
+@functools.lru_cache(maxsize=4)
+def read_test_poses(path: Path, noun: str = "quadruped") -> QuadrupedPoses:
+    """The committed test poses of an animal (``poses``, ``source``, ``frame`` of an ``.npz``), read once
+    per file; :func:`quadruped_test_poses` and :func:`clip_poses` hand out copies."""
+    if not path.exists():
+        raise FileNotFoundError(f"the {noun} test poses are missing: {path} (they are committed)")
+    with np.load(path) as z:
         return QuadrupedPoses(
             z["poses"].astype(np.float32), z["source"].astype(str), z["frame"].astype(np.int64)
         )
@@ -133,15 +133,20 @@ def _test_poses() -> QuadrupedPoses:
 
 def quadruped_test_poses() -> QuadrupedPoses:
     """The 500 quadruped test poses (see the module docstring); a fresh copy each call."""
-    t = _test_poses()
+    t = read_test_poses(TEST_POSES_FILE)
     return QuadrupedPoses(t.poses.copy(), t.source.copy(), t.frame.copy())
 
 
 def clip_poses(name: str) -> np.ndarray:
     """Every frame of one named hippo test clip, ``(T, 24, 3) float32`` (zero root translation)."""
-    if name not in CLIPS:
-        raise ValueError(f"unknown quadruped clip {name!r}; the clips are {CLIPS}")
-    t = _test_poses()
+    return clip_frames(read_test_poses(TEST_POSES_FILE), name, CLIPS, "quadruped")
+
+
+def clip_frames(t: QuadrupedPoses, name: str, clips: tuple[str, ...], noun: str) -> np.ndarray:
+    """Every frame of the clip ``name`` among test poses ``t``, in frame order, ``(T, 24, 3) float32``
+    (a copy); an unknown name is an error listing ``clips``."""
+    if name not in clips:
+        raise ValueError(f"unknown {noun} clip {name!r}; the clips are {clips}")
     keep = t.source == name
     return t.poses[keep][np.argsort(t.frame[keep])].copy()
 
@@ -171,21 +176,27 @@ def pose_checkpoint(path: str | Path | None = None) -> Path:
         The checkpoint or the shape module its config names is missing; the message gives the
         training commands (:data:`TRAIN_COMMANDS`).
     """
+    p = Path(path or os.environ.get(CHECKPOINT_ENV) or REPO_ROOT / "checkpoints" / POSE_CHECKPOINT)
+    return checked_pose_checkpoint(p, "quadruped", TRAIN_COMMANDS, "docs/quadrupeds.md")
+
+
+def checked_pose_checkpoint(p: Path, skeleton: str, commands: tuple[str, ...], doc: str) -> Path:
+    """``p`` once it is there, a pose module on ``skeleton``, and the shape module its config names is
+    there too (an animal's :func:`pose_checkpoint`); the errors name the training ``commands`` and ``doc``."""
     import torch
 
-    p = Path(path or os.environ.get(CHECKPOINT_ENV) or REPO_ROOT / "checkpoints" / POSE_CHECKPOINT)
-    how = "; ".join(f"`{c}`" for c in TRAIN_COMMANDS)
+    how = "; ".join(f"`{c}`" for c in commands)
     if not p.exists():
         raise FileNotFoundError(
-            f"the quadruped pose checkpoint is missing: {p}; train it with {how} (docs/quadrupeds.md)"
+            f"the {skeleton} pose checkpoint is missing: {p}; train it with {how} ({doc})"
         )
     ck = torch.load(p, map_location="cpu", weights_only=False)
     skel = ck.get("config", {}).get("model", {}).get("skeleton", "human")
-    if skel != "quadruped":
-        raise ValueError(f"{p} is a pose module on the {skel!r} skeleton, not a quadruped one")
+    if skel != skeleton:
+        raise ValueError(f"{p} is a pose module on the {skel!r} skeleton, not a {skeleton} one")
     shape = (REPO_ROOT / ck["config"]["shape_checkpoint"]).resolve()
     if not shape.exists():
         raise FileNotFoundError(
-            f"the quadruped shape checkpoint {shape} that {p.name} reads is missing; train it with {how}"
+            f"the {skeleton} shape checkpoint {shape} that {p.name} reads is missing; train it with {how}"
         )
     return p

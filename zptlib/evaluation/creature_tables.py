@@ -18,7 +18,6 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 
-import numpy as np
 
 from zptlib.core.creature import CLIPS, average_creature, creature_test_poses
 from zptlib.core.presets import preset_name
@@ -76,18 +75,11 @@ CONFIGS = {
 
 def evaluation_poses(frames_per_clip: int, sampled: int = 0) -> QuadrupedPoses:
     """``frames_per_clip`` evenly spaced frames of each creature test clip (frame ``floor((i + 1/2) T / k)``),
-    then the first ``sampled`` sampled test poses; deterministic (the committed test poses)."""
-    if frames_per_clip < 1 or sampled < 0:
-        raise ValueError(f"need frames_per_clip >= 1 and sampled >= 0, got {frames_per_clip}, {sampled}")
-    t = creature_test_poses()
-    idx = []
-    for name in CLIPS:
-        rows = np.flatnonzero(t.source == name)
-        rows = rows[np.argsort(t.frame[rows])]
-        k = min(frames_per_clip, len(rows))
-        idx += [int(rows[int((i + 0.5) * len(rows) / k)]) for i in range(k)]
-    idx += np.flatnonzero(t.source == "sampled")[:sampled].tolist()
-    return t.subset(np.array(idx, dtype=np.int64))
+    then the first ``sampled`` sampled test poses (:func:`zptlib.evaluation.quadruped_tables.evaluation_poses`
+    on the creature test poses); deterministic (the committed test poses)."""
+    from zptlib.evaluation.quadruped_tables import evaluation_poses as animal_poses
+
+    return animal_poses(frames_per_clip, sampled, creature_test_poses(), CLIPS)
 
 
 @functools.lru_cache(maxsize=4)

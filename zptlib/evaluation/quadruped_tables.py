@@ -127,15 +127,17 @@ def tab3_config(preset: str | None = None, config: Tab3Config | None = None) -> 
     return config if config is not None else CONFIGS[preset_name(preset)]
 
 
-def evaluation_poses(frames_per_clip: int, sampled: int = 0) -> QuadrupedPoses:
+def evaluation_poses(frames_per_clip: int, sampled: int = 0, test_poses: QuadrupedPoses | None = None,
+                     clips: tuple[str, ...] = CLIPS) -> QuadrupedPoses:  # fmt: skip
     """The evaluation poses: ``frames_per_clip`` evenly spaced frames of each hippo test clip
     (frame ``floor((i + 1/2) T / k)`` of a clip of T frames), then the first ``sampled`` sampled
-    test poses; deterministic (the committed test poses)."""
+    test poses; deterministic (the committed test poses). ``test_poses`` and ``clips``: another
+    animal's (the creatures', :mod:`zptlib.evaluation.creature_tables`)."""
     if frames_per_clip < 1 or sampled < 0:
         raise ValueError(f"need frames_per_clip >= 1 and sampled >= 0, got {frames_per_clip}, {sampled}")
-    t = quadruped_test_poses()
+    t = quadruped_test_poses() if test_poses is None else test_poses
     idx = []
-    for name in CLIPS:
+    for name in clips:
         rows = np.flatnonzero(t.source == name)
         rows = rows[np.argsort(t.frame[rows])]
         if frames_per_clip > len(rows):
