@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from zptlib.core.creature import CLIPS, average_creature, creature_test_poses
 from zptlib.core.presets import preset_name
 from zptlib.core.quadruped import QuadrupedPoses
+from zptlib.evaluation.quadruped_tables import Tab3Config
 from zptlib.evaluation.tables import Table
 
 __all__ = [
@@ -44,26 +45,16 @@ ROW_LABELS = {
 
 
 @dataclass(frozen=True)
-class CreatureTableConfig:
-    """What the creature table evaluates (the fields of :class:`~zptlib.evaluation.quadruped_tables.Tab3Config`).
+class CreatureTableConfig(Tab3Config):
+    """What the creature table evaluates: :class:`~zptlib.evaluation.quadruped_tables.Tab3Config`'s fields
+    (the preset's set: fast 6 creatures, full 12; evaluation poses of :func:`evaluation_poses`) and the set.
 
     Attributes
     ----------
-    preset : data preset of the set (fast: 6 creatures, full: 12).
     set_name : ``"creature-test"`` (the table) or ``"creature-val"`` (for choosing).
-    frames_per_clip, sampled : evaluation poses (:func:`evaluation_poses`).
-    ttt_batch, ttt_iterations, pose_iterations, resamples, seed : as in Tab. 3.
     """
 
-    preset: str = "full"
     set_name: str = "creature-test"
-    frames_per_clip: int = 4
-    sampled: int = 4
-    ttt_batch: int = 64
-    ttt_iterations: int = 20
-    pose_iterations: int = 100
-    resamples: int = 2000
-    seed: int = 0
 
 
 #: Per preset: fast (6 creatures x 16 poses), full (12 x 32).

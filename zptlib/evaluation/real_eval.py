@@ -241,7 +241,7 @@ def evaluate_real(
         gt = ch.posed.astype(np.float64)
         p_res: dict[str, float] = {}
         e_res: dict[str, float] = {}
-        quad = ch.skeleton != HUMAN.name  # an animal: the quadruped's or the creature's modules
+        animal = ch.skeleton != HUMAN.name  # an animal: the quadruped's or the creature's modules
         skel = get_skeleton(ch.skeleton)
         prepared_by: dict[str, object] = {}
         src = Joints(ch.source_joints, ch.source_names, name_map=None, rest=ch.source_rest_joints,
@@ -283,7 +283,7 @@ def evaluate_real(
         prepared = prepared_by.get((*_prepared_key(ours_models, pcfg), False)) or prepare_character(
             mesh, config=pcfg, models=ours_models
         )
-        if quad:
+        if animal:
             refused = False
             near = _quadruped_nearest(prepared, skel.name)
         else:
@@ -304,7 +304,7 @@ def evaluate_real(
                 parts_ours=_coarse_accuracy(prepared.parts, ch.labels, skel, ch.coarse_limbs),
                 parts_nearest=_coarse_accuracy(near, ch.labels, skel, ch.coarse_limbs), refused=refused, frames=len(gt),
                 failures=tuple(f for f in failures if f.startswith(f"{ch.id} / ")), family=ch.family,
-                parts_synthetic=parts_syn if not quad and synthetic is not None else None, skeleton=skel.name,
+                parts_synthetic=parts_syn if not animal and synthetic is not None else None, skeleton=skel.name,
             )
         )  # fmt: skip
     return out
